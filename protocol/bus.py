@@ -1,0 +1,241 @@
+"""The Zenoh side of every process: configuration, publishing, inbox, status, presence.
+
+Services are thin adapters (STYLE.md): a Zenoh callback only copies the payload into a
+bounded inbox; the service's own loop decodes (``protocol.codec``) and acts. Nothing here
+knows about planning or control.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import queue
+import threading
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from protocol import keys
+from protocol.codec import ENCODING, encode
+from protocol.messages import Event, Message, Status
+
+log = logging.getLogger(__name__)
+
+DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
+RETRY = {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 1.5}
+CREDENTIALS_ENV = ("UUV_ZENOH_USER", "UUV_ZENOH_PASSWORD")
+CREDENTIALS_FILE_ENV = "UUV_ZENOH_CREDENTIALS"
+
+_ENCODING = zenoh.Encoding(ENCODING)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class BusConfig:
+    """How a process joins the Zenoh network."""
+
+    mode: str = "client"
+    connect: tuple[str, ...] = (DEFAULT_CONNECT,)
+    listen: tuple[str, ...] = ()
+    config_file: Path | None = None
+    credentials_file: Path | None = None
+
+
+def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
+    """The common ``--vehicle/--mode/--connect/--listen/--config`` options."""
+    g = parser.add_argument_group("zenoh")
+    g.add_argument("--vehicle", default=keys.DEFAULT_VEHICLE, help="vehicle id (one key segment)")
+    g.add_argument("--mode", choices=("client", "peer"), default="client", help="zenoh session mode")
+    g.add_argument("-e", "--connect", action="append", default=None, metavar="ENDPOINT",
+                   help=f"router endpoint to connect to (default {DEFAULT_CONNECT}); repeatable")
+    g.add_argument("-l", "--listen", action="append", default=None, metavar="ENDPOINT",
+                   help="endpoint to listen on (peer mode); repeatable")
+    g.add_argument("-c", "--zenoh-config", type=Path, default=None, metavar="FILE",
+                   help="zenoh json5 configuration file, applied before the options above")
+    g.add_argument("--credentials", type=Path, default=None, metavar="FILE",
+                   help="file with 'user:password' for an authenticating router "
+                        f"(or set {CREDENTIALS_ENV[0]} / {CREDENTIALS_ENV[1]})")
+
+
+def bus_config_from_args(ns: argparse.Namespace) -> BusConfig:
+    return BusConfig(
+        mode=ns.mode,
+        connect=tuple(ns.connect) if ns.connect else (DEFAULT_CONNECT,),
+        listen=tuple(ns.listen or ()),
+        config_file=ns.zenoh_config,
+        credentials_file=ns.credentials,
+    )
+
+
+def read_credentials(path: Path | None) -> tuple[str, str] | None:
+    """``(user, password)`` from ``path`` (``user:password`` on its first line), from the
+    environment, or None. Never from the command line."""
+    path = path or (Path(os.environ[CREDENTIALS_FILE_ENV]) if os.environ.get(CREDENTIALS_FILE_ENV)
+                    else None)
+    if path is not None:
+        text = Path(path).read_text(encoding="utf-8").strip().splitlines()
+        if not text or ":" not in text[0]:
+            raise ValueError(f"credentials file {path} must hold 'user:password' on its first line")
+        user, password = text[0].split(":", 1)
+        return user.strip(), password.strip()
+    user, password = os.environ.get(CREDENTIALS_ENV[0]), os.environ.get(CREDENTIALS_ENV[1])
+    if user and password:
+        return user, password
+    return None
+
+
+def zenoh_config(bc: BusConfig) -> zenoh.Config:
+    """A zenoh.Config that waits for its router forever and reconnects fast."""
+    conf = zenoh.Config.from_file(str(bc.config_file)) if bc.config_file else zenoh.Config()
+    conf.insert_json5("mode", json.dumps(bc.mode))
+    if bc.connect:
+        conf.insert_json5("connect/endpoints", json.dumps(list(bc.connect)))
+    if bc.listen:
+        conf.insert_json5("listen/endpoints", json.dumps(list(bc.listen)))
+    conf.insert_json5("connect/timeout_ms", "-1")
+    conf.insert_json5("connect/exit_on_failure", "false")
+    conf.insert_json5("connect/retry", json.dumps(RETRY))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    creds = read_credentials(bc.credentials_file)
+    if creds is not None:
+        conf.insert_json5("transport/auth/usrpwd/user", json.dumps(creds[0]))
+        conf.insert_json5("transport/auth/usrpwd/password", json.dumps(creds[1]))
+    return conf
+
+
+def open_session(bc: BusConfig) -> zenoh.Session:
+    return zenoh.open(zenoh_config(bc))
+
+
+@dataclass(frozen=True, slots=True)
+class Inbound:
+    """One received sample, handed from a Zenoh callback to the service loop."""
+
+    tag: str
+    payload: bytes
+    key: str
+    received: float  # [s] UNIX time of reception
+
+
+class Bus:
+    """One service's view of the bus: publishers, a bounded inbox, status and presence.
+
+    ``service`` names the source in events and the status/alive keys.
+    """
+
+    def __init__(self, session: zenoh.Session, vehicle: str, service: str,
+                 *, inbox_size: int = 4096, status: Callable[[], Status] | None = None) -> None:
+        self.session = session
+        self.vehicle = keys.check_vehicle(vehicle)
+        self.service = service
+        self.inbox: queue.Queue[Inbound] = queue.Queue(maxsize=inbox_size)
+        self.dropped = 0
+        self.started = time.time()
+        self._status = status
+        self._lock = threading.Lock()
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._subs: list[Any] = []
+        self._queryable = session.declare_queryable(keys.status(vehicle, service), self._on_query)
+        self._token = session.liveliness().declare_token(keys.alive(vehicle, service))
+
+    # ----------------------------------------------------------------- out
+    def publish(self, key: str, msg: Message, *, reliable: bool = False) -> None:
+        """Publish ``msg`` on ``key``. ``reliable`` blocks under congestion instead of dropping
+        (use it for plans, events and commands)."""
+        pub = self._publishers.get(key)
+        if pub is None:
+            cc = zenoh.CongestionControl.BLOCK if reliable else zenoh.CongestionControl.DROP
+            prio = zenoh.Priority.INTERACTIVE_HIGH if reliable else zenoh.Priority.DATA
+            pub = self.session.declare_publisher(key, encoding=_ENCODING, congestion_control=cc,
+                                                 priority=prio)
+            self._publishers[key] = pub
+        pub.put(encode(msg))
+
+    def event(self, kind: str, message: str, *, level: str = "info", goal_id: str | None = None,
+              now: float | None = None, **data: Any) -> Event:
+        ev = Event(stamp=time.time() if now is None else now, source=self.service, kind=kind,
+                   level=level, message=message, goal_id=goal_id, data=data)
+        logf = {"info": log.info, "warning": log.warning, "error": log.error}[level]
+        logf("%s: %s%s", kind, message, f" (goal {goal_id})" if goal_id else "")
+        self.publish(keys.event(self.vehicle), ev, reliable=True)
+        return ev
+
+    # ----------------------------------------------------------------- in
+    def subscribe(self, key: str, tag: str | None = None) -> None:
+        """Deliver every sample on ``key`` to :attr:`inbox` tagged ``tag`` (default: key)."""
+        t = tag or key
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            item = Inbound(t, bytes(sample.payload.to_bytes()), str(sample.key_expr), time.time())
+            try:
+                self.inbox.put_nowait(item)
+            except queue.Full:
+                with self._lock:
+                    self.dropped += 1
+
+        self._subs.append(self.session.declare_subscriber(key, on_sample))
+
+    def get(self, timeout: float) -> Inbound | None:
+        """The next inbound sample, or None after ``timeout`` [s]."""
+        try:
+            return self.inbox.get(timeout=max(0.0, timeout))
+        except queue.Empty:
+            return None
+
+    def drain(self, limit: int) -> Iterable[Inbound]:
+        """Up to ``limit`` samples already waiting, without blocking."""
+        for _ in range(limit):
+            try:
+                yield self.inbox.get_nowait()
+            except queue.Empty:
+                return
+
+    # ----------------------------------------------------------------- status
+    def _on_query(self, query: zenoh.Query) -> None:
+        try:
+            st = self._status() if self._status else Status(
+                stamp=time.time(), service=self.service, state="running")
+            query.reply(query.key_expr, encode(st), encoding=_ENCODING)
+        except Exception:  # a status callback must never take the service down
+            log.exception("status query failed")
+
+    def uptime(self) -> float:
+        return max(0.0, time.time() - self.started)
+
+    def close(self) -> None:
+        for s in self._subs:
+            s.undeclare()
+        self._subs.clear()
+        for p in self._publishers.values():
+            p.undeclare()
+        self._publishers.clear()
+        self._queryable.undeclare()
+        self._token.undeclare()
+
+
+def configure_logging(service: str, level: str = "INFO") -> None:
+    """Log to stderr, including zenoh callback errors (logger ``zenoh.handlers``)."""
+    logging.basicConfig(
+        level=getattr(logging, level.upper(), logging.INFO),
+        format=f"%(asctime)s {service} %(levelname)s %(name)s: %(message)s",
+    )
+    logging.getLogger("zenoh.handlers").setLevel(logging.WARNING)
+
+
+def stop_on_signals() -> threading.Event:
+    """A threading.Event set by SIGINT or SIGTERM (call from the main thread)."""
+    import signal
+
+    stop = threading.Event()
+
+    def handler(signum: int, frame: object) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+    return stop

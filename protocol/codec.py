@@ -1,0 +1,92 @@
+"""Bytes <-> messages (ICD "Payloads").
+
+msgpack maps with string keys are the wire form. Goal and MapUpdate are also accepted as JSON
+text so a person can type them: a payload whose first non-blank byte is ``{`` is JSON,
+whatever its Zenoh encoding says. Every failure raises :class:`ProtocolError`.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any, TypeVar
+
+import msgpack
+
+from protocol.errors import ProtocolError
+from protocol.messages import Goal, MapUpdate, Message
+
+ENCODING = "application/msgpack"
+MAX_PAYLOAD = 1 << 20  # [bytes] default input limit (1 MiB)
+TYPED_BY_PEOPLE = (Goal, MapUpdate)
+
+M = TypeVar("M", bound=Message)
+
+
+def encode(msg: Message) -> bytes:
+    """The msgpack wire form of ``msg``."""
+    return msgpack.packb(msg.to_dict(), use_bin_type=True)
+
+
+def _reject_constant(name: str) -> float:
+    raise ProtocolError(f"JSON contains {name}: numbers must be finite (write a plain number)")
+
+
+def _is_json(payload: bytes) -> bool:
+    head = payload[:64].lstrip()
+    return head.startswith(b"{")
+
+
+def decode_dict(payload: bytes, *, allow_json: bool, max_bytes: int = MAX_PAYLOAD) -> dict[str, Any]:
+    """Parse ``payload`` into a dict without schema checks."""
+    if not isinstance(payload, (bytes, bytearray, memoryview)):
+        raise ProtocolError(f"payload must be bytes, got {type(payload).__name__}")
+    payload = bytes(payload)
+    if len(payload) > max_bytes:
+        raise ProtocolError(
+            f"payload of {len(payload)} bytes exceeds the limit of {max_bytes} bytes; send less"
+        )
+    if not payload.strip():
+        raise ProtocolError("empty payload: send a msgpack map or a JSON object")
+    if allow_json and _is_json(payload):
+        try:
+            text = payload.decode("utf-8")
+            obj = json.loads(text, parse_constant=_reject_constant)
+        except UnicodeDecodeError as exc:
+            raise ProtocolError(f"JSON payload is not UTF-8 text ({exc.reason})") from exc
+        except json.JSONDecodeError as exc:
+            raise ProtocolError(
+                f"invalid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}; "
+                'send e.g. {"position": [9.0, 9.0]}'
+            ) from exc
+        except RecursionError as exc:
+            raise ProtocolError("JSON nested too deeply") from exc
+    else:
+        try:
+            obj = msgpack.unpackb(
+                payload, raw=False, strict_map_key=True,
+            )
+        except (msgpack.ExtraData, msgpack.FormatError, msgpack.StackError, ValueError,
+                TypeError, UnicodeDecodeError) as exc:
+            hint = " or JSON text starting with '{'" if allow_json else ""
+            raise ProtocolError(f"payload is not a valid msgpack map{hint}: {exc}") from exc
+        except Exception as exc:  # msgpack raises a few other types on hostile input
+            raise ProtocolError(f"payload is not valid msgpack: {type(exc).__name__}") from exc
+    if not isinstance(obj, dict):
+        raise ProtocolError(f"payload must be a map/object, got {type(obj).__name__}")
+    if not all(isinstance(k, str) for k in obj):
+        raise ProtocolError("payload map keys must be strings")
+    return obj
+
+
+def decode(cls: type[M], payload: bytes, *, now: float | None = None,
+           max_bytes: int = MAX_PAYLOAD) -> M:
+    """Decode and validate one ``cls`` message.
+
+    For the messages people type (Goal, MapUpdate) JSON is accepted and a missing ``stamp``
+    is filled with ``now`` [s] when given.
+    """
+    people = cls in TYPED_BY_PEOPLE
+    d = decode_dict(payload, allow_json=people, max_bytes=max_bytes)
+    if people and "stamp" not in d and now is not None:
+        d = {**d, "stamp": now}
+    return cls.from_dict(d)

@@ -1,0 +1,80 @@
+"""Zenoh key expressions of the contract (ICD "Zenoh key expressions").
+
+This is the only place key expressions are spelled out; services build every key through
+these functions.
+"""
+
+from __future__ import annotations
+
+import re
+
+from protocol.errors import ProtocolError
+
+DEFAULT_VEHICLE = "uuv1"
+ROOT = "uuv"
+SERVICES = ("planner", "estimator", "controller", "sim")
+
+_SEGMENT = re.compile(r"^[A-Za-z0-9_\-]{1,64}$")
+
+
+def check_vehicle(vehicle: str) -> str:
+    """Return ``vehicle`` if it is a valid single key segment, else raise ProtocolError."""
+    if not isinstance(vehicle, str) or not _SEGMENT.match(vehicle):
+        raise ProtocolError(
+            f"vehicle id {vehicle!r} is not one key segment: use 1-64 letters, digits, '_' or '-'",
+            field="vehicle",
+        )
+    return vehicle
+
+
+def _k(vehicle: str, *rest: str) -> str:
+    return "/".join((ROOT, check_vehicle(vehicle), *rest))
+
+
+def goal(vehicle: str) -> str:
+    return _k(vehicle, "goal")
+
+
+def map_update(vehicle: str) -> str:
+    return _k(vehicle, "map")
+
+
+def plan(vehicle: str) -> str:
+    return _k(vehicle, "plan")
+
+
+def nav(vehicle: str) -> str:
+    return _k(vehicle, "nav")
+
+
+def current(vehicle: str) -> str:
+    return _k(vehicle, "current")
+
+
+def setpoint(vehicle: str) -> str:
+    return _k(vehicle, "setpoint")
+
+
+def event(vehicle: str) -> str:
+    return _k(vehicle, "event")
+
+
+def truth(vehicle: str) -> str:
+    return _k(vehicle, "sim", "truth")
+
+
+def status(vehicle: str, service: str) -> str:
+    return _k(vehicle, "status", check_vehicle(service))
+
+
+def alive(vehicle: str, service: str) -> str:
+    return _k(vehicle, "alive", check_vehicle(service))
+
+
+def alive_all(vehicle: str) -> str:
+    """Key expression matching every service's liveliness token of one vehicle."""
+    return _k(vehicle, "alive", "*")
+
+
+def status_all(vehicle: str) -> str:
+    return _k(vehicle, "status", "*")

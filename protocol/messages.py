@@ -1,0 +1,407 @@
+"""Message schemas of the contract (ICD "Payloads").
+
+Every message is a frozen, slotted, keyword-only dataclass that validates itself on
+construction and raises :class:`ProtocolError` with a message naming the field and the fix.
+Wire form: a msgpack map with string keys (encoding ``application/msgpack``); Goal and
+MapUpdate are also accepted as JSON text (see :mod:`protocol.codec`).
+
+Vectors are tuples of 2 or 3 floats in the map frame (x north, y east, z down) [m] or
+[m/s]; stamps are UNIX time [s]. Unknown fields are ignored on decode (forward
+compatibility); :func:`unknown_fields` lists them so a service can warn once.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any, ClassVar, TypeVar
+
+from protocol.errors import ProtocolError
+
+SCHEMA = 1
+MAX_SPEED = 20.0  # [m/s] anything faster is not a UUV command
+MAX_ID_LEN = 128
+MAX_WAYPOINTS = 1_000_000
+MAX_MAP_CELLS = 100_000
+
+Vec = tuple[float, ...]
+
+LEVELS = ("info", "warning", "error")
+EVENT_KINDS = (
+    "goal_accepted",
+    "goal_rejected",
+    "plan_ready",
+    "no_path",
+    "goal_reached",
+    "goal_cancelled",
+    "replan",
+    "map_updated",
+    "map_rejected",
+    "collision",
+    "failsafe",
+    "warning",
+    "error",
+    "started",
+    "stopped",
+)
+
+T = TypeVar("T", bound="Message")
+
+
+# --------------------------------------------------------------------------- field checks
+def _fail(name: str, what: str) -> ProtocolError:
+    return ProtocolError(f"field '{name}': {what}", field=name)
+
+
+def check_float(name: str, value: Any, *, lo: float = -math.inf, hi: float = math.inf) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise _fail(name, f"expected a number, got {type(value).__name__} {value!r:.40}")
+    x = float(value)
+    if not math.isfinite(x):
+        raise _fail(name, f"must be a finite number, got {x!r}")
+    if not lo <= x <= hi:
+        raise _fail(name, f"must lie in [{lo:g}, {hi:g}], got {x:g}")
+    return x
+
+
+def check_vec(name: str, value: Any, dims: tuple[int, ...] = (2, 3), *, bound: float = 1e6) -> Vec:
+    if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
+        raise _fail(
+            name, f"expected a list of {' or '.join(map(str, dims))} numbers such as [9.0, 9.0], "
+            f"got {type(value).__name__} {value!r:.40}"
+        )
+    if len(value) not in dims:
+        raise _fail(name, f"expected {' or '.join(map(str, dims))} coordinates, got {len(value)}")
+    return tuple(check_float(f"{name}[{i}]", v, lo=-bound, hi=bound) for i, v in enumerate(value))
+
+
+def check_str(name: str, value: Any, *, max_len: int = MAX_ID_LEN) -> str:
+    if not isinstance(value, str):
+        raise _fail(name, f"expected a string, got {type(value).__name__}")
+    if not 0 < len(value) <= max_len:
+        raise _fail(name, f"must have 1 to {max_len} characters, got {len(value)}")
+    return value
+
+
+def check_bool(name: str, value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise _fail(name, f"expected true or false, got {type(value).__name__}")
+    return value
+
+
+def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
+    if value not in choices:
+        raise _fail(name, f"must be one of {', '.join(choices)}; got {value!r:.40}")
+    return str(value)
+
+
+def _vec_list(name: str, value: Any, *, max_len: int) -> tuple[Vec, ...]:
+    if not isinstance(value, (list, tuple)):
+        raise _fail(name, "expected a list of positions such as [[1.0, 2.0], [3.0, 4.0]]")
+    if len(value) > max_len:
+        raise _fail(name, f"at most {max_len} entries, got {len(value)}")
+    out = tuple(check_vec(f"{name}[{i}]", v) for i, v in enumerate(value))
+    if out and len({len(v) for v in out}) != 1:
+        raise _fail(name, "all entries must have the same number of coordinates")
+    return out
+
+
+# --------------------------------------------------------------------------- base class
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Message:
+    """Base of all messages: a stamp, a schema number and dict conversion."""
+
+    stamp: float
+    KIND: ClassVar[str] = "message"
+
+    def __post_init__(self) -> None:
+        check_float("stamp", self.stamp, lo=0.0)
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"schema": SCHEMA}
+        for f in fields(self):
+            out[f.name] = _plain(getattr(self, f.name))
+        return out
+
+    @classmethod
+    def from_dict(cls: type[T], d: Any) -> T:
+        if not isinstance(d, dict):
+            raise ProtocolError(
+                f"a {cls.KIND} must be a map/object with string keys, got {type(d).__name__}"
+            )
+        schema = d.get("schema", SCHEMA)
+        if schema != SCHEMA:
+            raise ProtocolError(f"field 'schema': this service speaks schema {SCHEMA}, got {schema!r}",
+                                field="schema")
+        kwargs: dict[str, Any] = {}
+        for f in fields(cls):
+            if f.name in d:
+                kwargs[f.name] = d[f.name]
+        try:
+            return cls(**kwargs)
+        except TypeError as exc:  # missing required field
+            missing = [f.name for f in fields(cls) if f.name not in d and _required(f)]
+            raise ProtocolError(
+                f"a {cls.KIND} needs field(s) {', '.join(repr(m) for m in missing)}",
+                field=missing[0] if missing else None,
+            ) from exc
+
+
+def _required(f: Any) -> bool:
+    from dataclasses import MISSING
+
+    return bool(f.default is MISSING and f.default_factory is MISSING)
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, tuple):
+        return [_plain(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    return v
+
+
+def unknown_fields(cls: type[Message], d: Any) -> list[str]:
+    """Field names in ``d`` that ``cls`` does not know (for a warn-once log)."""
+    if not isinstance(d, dict):
+        return []
+    known = {f.name for f in fields(cls)} | {"schema"}
+    return sorted(str(k) for k in d if k not in known)
+
+
+# --------------------------------------------------------------------------- messages
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Goal(Message):
+    """A new goal (replaces the current one). ``position`` [m] in the map frame."""
+
+    KIND: ClassVar[str] = "Goal"
+    position: Vec
+    id: str | None = None
+    speed: float | None = None  # desired speed over ground |v_d| [m/s]
+
+    def __post_init__(self) -> None:
+        Message.__post_init__(self)
+        object.__setattr__(self, "position", check_vec("position", self.position))
+        if self.id is not None:
+            check_str("id", self.id)
+        if self.speed is not None:
+            object.__setattr__(self, "speed", check_float("speed", self.speed, lo=1e-3, hi=MAX_SPEED))
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class MapUpdate(Message):
+    """Obstacles added / removed, as positions [m] in the map frame (the cell holding each
+    point changes). ``id`` optional, echoed in events."""
+
+    KIND: ClassVar[str] = "MapUpdate"
+    add: tuple[Vec, ...] = ()
+    remove: tuple[Vec, ...] = ()
+    id: str | None = None
+
+    def __post_init__(self) -> None:
+        Message.__post_init__(self)
+        object.__setattr__(self, "add", _vec_list("add", self.add, max_len=MAX_MAP_CELLS))
+        object.__setattr__(self, "remove", _vec_list("remove", self.remove, max_len=MAX_MAP_CELLS))
+        if not self.add and not self.remove:
+            raise ProtocolError("a MapUpdate needs a non-empty 'add' or 'remove' list of positions",
+                                field="add")
+        if self.id is not None:
+            check_str("id", self.id)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Plan(Message):
+    """The path the vehicle should follow now. Waypoints [m], length [m]."""
+
+    KIND: ClassVar[str] = "Plan"
+    goal_id: str
+    waypoints: tuple[Vec, ...]
+    length: float
+    method: str
+    speed: float  # desired speed over ground |v_d| [m/s]
+    seq: int = 0  # plan revision for this goal, 0 = first
+    reason: str = "goal"  # goal | deviation | map
+    planning_ms: float = 0.0
+
+    def __post_init__(self) -> None:
+        Message.__post_init__(self)
+        check_str("goal_id", self.goal_id)
+        wps = _vec_list("waypoints", self.waypoints, max_len=MAX_WAYPOINTS)
+        if not wps:
+            raise _fail("waypoints", "a plan needs at least one waypoint")
+        object.__setattr__(self, "waypoints", wps)
+        object.__setattr__(self, "length", check_float("length", self.length, lo=0.0))
+        check_str("method", self.method)
+        object.__setattr__(self, "speed", check_float("speed", self.speed, lo=1e-3, hi=MAX_SPEED))
+        if isinstance(self.seq, bool) or not isinstance(self.seq, int) or self.seq < 0:
+            raise _fail("seq", "must be a non-negative integer")
+        check_str("reason", self.reason)
+        object.__setattr__(self, "planning_ms", check_float("planning_ms", self.planning_ms, lo=0.0))
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class NavState(Message):
+    """The vehicle's navigation solution, from its MAVLink telemetry.
+
+    ``velocity`` is over ground [m/s]; ``water_velocity`` is through the water when the vehicle
+    reports it, else None; ``commanded`` is the last velocity setpoint sent to the vehicle
+    (through the water, [m/s]) or None.
+    """
+
+    KIND: ClassVar[str] = "NavState"
+    position: Vec
+    velocity: Vec
+    attitude: Vec = (0.0, 0.0, 0.0)  # roll, pitch, yaw [rad]
+    depth: float = 0.0  # [m], positive down
+    armed: bool = False
+    mode: str = "UNKNOWN"
+    water_velocity: Vec | None = None
+    commanded: Vec | None = None
+    link_ok: bool = True
+
+    def __post_init__(self) -> None:
+        Message.__post_init__(self)
+        pos = check_vec("position", self.position)
+        object.__setattr__(self, "position", pos)
+        object.__setattr__(self, "velocity", check_vec("velocity", self.velocity, (len(pos),)))
+        object.__setattr__(self, "attitude", check_vec("attitude", self.attitude, (3,)))
+        object.__setattr__(self, "depth", check_float("depth", self.depth))
+        check_bool("armed", self.armed)
+        check_str("mode", self.mode)
+        for name in ("water_velocity", "commanded"):
+            v = getattr(self, name)
+            if v is not None:
+                object.__setattr__(self, name, check_vec(name, v, (len(pos),)))
+        check_bool("link_ok", self.link_ok)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class CurrentEstimate(Message):
+    """Estimated water current at the vehicle [m/s] with its 1-sigma uncertainty [m/s]."""
+
+    KIND: ClassVar[str] = "CurrentEstimate"
+    velocity: Vec
+    sigma: Vec
+    samples: int = 0
+    valid: bool = True
+
+    def __post_init__(self) -> None:
+        Message.__post_init__(self)
+        v = check_vec("velocity", self.velocity, bound=MAX_SPEED)
+        object.__setattr__(self, "velocity", v)
+        s = check_vec("sigma", self.sigma, (len(v),))
+        if min(s) < 0:
+            raise _fail("sigma", "standard deviations must be >= 0")
+        object.__setattr__(self, "sigma", s)
+        if isinstance(self.samples, bool) or not isinstance(self.samples, int) or self.samples < 0:
+            raise _fail("samples", "must be a non-negative integer")
+        check_bool("valid", self.valid)
+
+    @property
+    def speed(self) -> float:
+        return math.sqrt(sum(c * c for c in self.velocity))
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Setpoint(Message):
+    """A setpoint just sent to the vehicle, with its parts (paper eqs. 4-5):
+    ``v_plan = v_desired - v_current`` (or ``v_desired`` when compensation is off) [m/s]."""
+
+    KIND: ClassVar[str] = "Setpoint"
+    goal_id: str | None
+    v_desired: Vec
+    v_current: Vec
+    v_plan: Vec
+    compensation: bool = True
+    saturated: bool = False
+    cross_track: float = 0.0  # [m]
+    distance_to_go: float = 0.0  # [m]
+
+    def __post_init__(self) -> None:
+        Message.__post_init__(self)
+        if self.goal_id is not None:
+            check_str("goal_id", self.goal_id)
+        vd = check_vec("v_desired", self.v_desired, bound=MAX_SPEED)
+        object.__setattr__(self, "v_desired", vd)
+        object.__setattr__(self, "v_current", check_vec("v_current", self.v_current, (len(vd),)))
+        object.__setattr__(self, "v_plan", check_vec("v_plan", self.v_plan, (len(vd),)))
+        check_bool("compensation", self.compensation)
+        check_bool("saturated", self.saturated)
+        object.__setattr__(self, "cross_track", check_float("cross_track", self.cross_track, lo=0.0))
+        object.__setattr__(self, "distance_to_go",
+                           check_float("distance_to_go", self.distance_to_go, lo=0.0))
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Event(Message):
+    """What happened, for people and scripts."""
+
+    KIND: ClassVar[str] = "Event"
+    source: str
+    kind: str
+    level: str = "info"
+    message: str = ""
+    goal_id: str | None = None
+    data: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        Message.__post_init__(self)
+        check_str("source", self.source)
+        check_str("kind", self.kind)
+        check_choice("level", self.level, LEVELS)
+        if not isinstance(self.message, str):
+            raise _fail("message", "expected a string")
+        if self.goal_id is not None:
+            check_str("goal_id", self.goal_id)
+        if not isinstance(self.data, dict):
+            raise _fail("data", "expected a map")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Status(Message):
+    """A service's health, answered on ``uuv/{v}/status/{service}``."""
+
+    KIND: ClassVar[str] = "Status"
+    service: str
+    state: str
+    uptime_s: float = 0.0
+    details: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        Message.__post_init__(self)
+        check_str("service", self.service)
+        check_str("state", self.state)
+        object.__setattr__(self, "uptime_s", check_float("uptime_s", self.uptime_s, lo=0.0))
+        if not isinstance(self.details, dict):
+            raise _fail("details", "expected a map")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Truth(Message):
+    """Ground truth from the simulator: position [m], velocity over ground [m/s], true
+    current [m/s]."""
+
+    KIND: ClassVar[str] = "Truth"
+    position: Vec
+    velocity: Vec
+    current: Vec
+    collided: bool
+    armed: bool
+    mode: str
+    water_velocity: Vec | None = None
+    sim_time: float = 0.0  # [s] since the simulator started
+    collisions: int = 0
+
+    def __post_init__(self) -> None:
+        Message.__post_init__(self)
+        pos = check_vec("position", self.position)
+        object.__setattr__(self, "position", pos)
+        object.__setattr__(self, "velocity", check_vec("velocity", self.velocity, (len(pos),)))
+        object.__setattr__(self, "current", check_vec("current", self.current, (len(pos),)))
+        if self.water_velocity is not None:
+            object.__setattr__(self, "water_velocity",
+                               check_vec("water_velocity", self.water_velocity, (len(pos),)))
+        check_bool("collided", self.collided)
+        check_bool("armed", self.armed)
+        check_str("mode", self.mode)
+        object.__setattr__(self, "sim_time", check_float("sim_time", self.sim_time, lo=0.0))

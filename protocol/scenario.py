@@ -1,0 +1,207 @@
+"""Scenario files (ICD "Scenario files (TOML)"), read by the simulator and deploy.launch.
+
+A scenario names the map, the vehicle, the water current, the controller settings and,
+optionally, a goal. Positions are metres in the map frame; map obstacles given inline are
+cells. Every problem raises :class:`ScenarioError` naming the table and key.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+CURRENT_MODELS = ("uniform", "tidal", "vortex", "shear")
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot be used; the message says where and why."""
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class CurrentSpec:
+    """The ``[current]`` table: a model name and its parameters.
+
+    ``speed`` [m/s]; ``direction_deg`` from +x towards +y; ``elevation_deg`` (3D) positive
+    towards +z (down). Model-specific keys are kept in ``params`` (see sim.currents).
+    """
+
+    model: str = "uniform"
+    speed: float = 0.0
+    direction_deg: float = 0.0
+    elevation_deg: float = 0.0
+    params: dict[str, float] = field(default_factory=dict)
+
+    def vector(self, ndim: int) -> tuple[float, ...]:
+        """The nominal (t = 0) current vector [m/s] for a 2D or 3D map."""
+        a, e = math.radians(self.direction_deg), math.radians(self.elevation_deg)
+        if ndim == 2:
+            return (self.speed * math.cos(a), self.speed * math.sin(a))
+        return (self.speed * math.cos(e) * math.cos(a), self.speed * math.cos(e) * math.sin(a),
+                self.speed * math.sin(e))
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Scenario:
+    path: Path | None
+    map_file: Path | None
+    size: tuple[int, ...] | None
+    obstacles: tuple[tuple[int, ...], ...]
+    cell_size: float  # [m]
+    start: tuple[float, ...]  # [m]
+    speed: float  # desired speed over ground |v_d| [m/s]
+    max_speed: float  # top speed through the water [m/s]
+    time_constant: float  # [s] first-order velocity response of the vehicle
+    current: CurrentSpec
+    compensation: bool
+    goal: tuple[float, ...] | None
+    name: str
+    raw: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    @property
+    def ndim(self) -> int:
+        return len(self.start)
+
+    def occupancy(self) -> np.ndarray:
+        """The map as a bool array ``occ[x, y(, z)]`` (True = obstacle)."""
+        if self.map_file is not None:
+            from protocol.mapfile import load_map
+
+            occ = load_map(self.map_file)
+        else:
+            assert self.size is not None
+            occ = np.zeros(self.size, dtype=bool)
+            for cell in self.obstacles:
+                occ[cell] = True
+        if occ.ndim != self.ndim:
+            raise ScenarioError(
+                f"[vehicle] start has {self.ndim} coordinates but the map is {occ.ndim}D"
+            )
+        return occ
+
+
+def _num(table: str, d: dict[str, Any], key: str, default: float | None = None, *,
+         lo: float = -math.inf, hi: float = math.inf) -> float:
+    if key not in d:
+        if default is None:
+            raise ScenarioError(f"[{table}] needs '{key}'")
+        return default
+    v = d[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ScenarioError(f"[{table}] {key} must be a finite number, got {v!r}")
+    if not lo <= v <= hi:
+        raise ScenarioError(f"[{table}] {key} must lie in [{lo:g}, {hi:g}], got {v:g}")
+    return float(v)
+
+
+def _vec(table: str, d: dict[str, Any], key: str, dims: tuple[int, ...] = (2, 3)) -> tuple[float, ...]:
+    v = d.get(key)
+    if not isinstance(v, list) or len(v) not in dims or not all(
+        isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v
+    ):
+        raise ScenarioError(f"[{table}] {key} must be a list of {' or '.join(map(str, dims))} numbers")
+    return tuple(float(x) for x in v)
+
+
+def parse_scenario(data: dict[str, Any], *, base: Path | None = None, name: str = "scenario",
+                   path: Path | None = None) -> Scenario:
+    """Build a Scenario from a parsed TOML document; relative map paths resolve against
+    ``base`` (the scenario file's folder)."""
+    for t in ("map", "vehicle"):
+        if not isinstance(data.get(t), dict):
+            raise ScenarioError(f"scenario needs a [{t}] table")
+    m, veh = data["map"], data["vehicle"]
+    cur = data.get("current", {}) or {}
+    ctl = data.get("controller", {}) or {}
+    goal_t = data.get("goal")
+    map_file = size = None
+    obstacles: tuple[tuple[int, ...], ...] = ()
+    if "file" in m:
+        if not isinstance(m["file"], str) or not m["file"]:
+            raise ScenarioError("[map] file must be a path string")
+        map_file = Path(m["file"])
+        if not map_file.is_absolute() and base is not None:
+            map_file = base / map_file
+    elif "size" in m:
+        s = m["size"]
+        if not isinstance(s, list) or len(s) not in (2, 3) or not all(
+            isinstance(x, int) and not isinstance(x, bool) and 1 <= x <= 10_000 for x in s
+        ):
+            raise ScenarioError("[map] size must be a list of 2 or 3 positive integers")
+        size = tuple(s)
+        obs = m.get("obstacles", [])
+        if not isinstance(obs, list):
+            raise ScenarioError("[map] obstacles must be a list of cells")
+        cells = []
+        for i, c in enumerate(obs):
+            if not isinstance(c, list) or len(c) != len(size) or not all(
+                isinstance(x, int) and not isinstance(x, bool) and 0 <= x < n
+                for x, n in zip(c, size, strict=True)
+            ):
+                raise ScenarioError(f"[map] obstacles[{i}] must be a cell inside size {list(size)}")
+            cells.append(tuple(c))
+        obstacles = tuple(cells)
+    else:
+        raise ScenarioError("[map] needs 'file' or 'size'")
+    start = _vec("vehicle", veh, "start")
+    model = cur.get("model", "uniform")
+    if model not in CURRENT_MODELS:
+        raise ScenarioError(f"[current] model must be one of {', '.join(CURRENT_MODELS)}, got {model!r}")
+    known = {"model", "speed", "direction_deg", "elevation_deg"}
+    params = {}
+    for k in cur:
+        if k not in known:
+            params[k] = _num("current", cur, k)
+    comp = ctl.get("compensation", True)
+    if not isinstance(comp, bool):
+        raise ScenarioError("[controller] compensation must be true or false")
+    goal = None
+    if goal_t is not None:
+        if not isinstance(goal_t, dict):
+            raise ScenarioError("[goal] must be a table with 'position'")
+        goal = _vec("goal", goal_t, "position", (len(start),))
+    return Scenario(
+        path=path,
+        map_file=map_file,
+        size=size,
+        obstacles=obstacles,
+        cell_size=_num("map", m, "cell_size", 1.0, lo=1e-3, hi=1e3),
+        start=start,
+        speed=_num("vehicle", veh, "speed", 1.0, lo=1e-3, hi=20.0),
+        max_speed=_num("vehicle", veh, "max_speed", 2.0, lo=1e-3, hi=20.0),
+        time_constant=_num("vehicle", veh, "time_constant", 0.5, lo=0.0, hi=60.0),
+        current=CurrentSpec(
+            model=model,
+            speed=_num("current", cur, "speed", 0.0, lo=0.0, hi=10.0),
+            direction_deg=_num("current", cur, "direction_deg", 0.0),
+            elevation_deg=_num("current", cur, "elevation_deg", 0.0, lo=-90.0, hi=90.0),
+            params=params,
+        ),
+        compensation=comp,
+        goal=goal,
+        name=name,
+        raw=data,
+    )
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read a scenario TOML file."""
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError as exc:
+        raise ScenarioError(f"scenario file {p} does not exist") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"cannot read scenario file {p}: {exc}") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"scenario file {p} is not valid TOML: {exc}") from exc
+    return parse_scenario(data, base=p.parent, name=p.stem, path=p.resolve())
