@@ -83,9 +83,9 @@ def read_credentials(path: Path | None) -> tuple[str, str] | None:
             raise ValueError(f"credentials file {path} must hold 'user:password' on its first line")
         user, password = text[0].split(":", 1)
         return user.strip(), password.strip()
-    user, password = os.environ.get(CREDENTIALS_ENV[0]), os.environ.get(CREDENTIALS_ENV[1])
-    if user and password:
-        return user, password
+    env_user, env_password = os.environ.get(CREDENTIALS_ENV[0]), os.environ.get(CREDENTIALS_ENV[1])
+    if env_user and env_password:
+        return env_user, env_password
     return None
 
 
