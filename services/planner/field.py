@@ -1,0 +1,324 @@
+r"""Method ``field``: a distance-propagating neural activity field and its exact equilibrium solver.
+
+The network
+-----------
+One neuron per grid cell (the paper's Figs. 2-3: 8 / 26 neighbours in the receptive field).  It belongs to the
+family of Yang & Meng's shunting model and of Willms & Yang's distance-propagating dynamic system (Willms &
+Yang 2006, "An efficient dynamic system for real-time robot-path planning"): activity is injected at the goal,
+obstacle neurons stay at rest, and activity spreads to the neighbours attenuated by the connection length.
+Synchronous, vectorised over every neuron, with ``d_ij`` the move length (1, sqrt2, sqrt3) [cells] and ``N(i)``
+the neighbours j for which the move i -> j is valid (ICD move rule, no corner cutting)::
+
+    x_goal(t)   = E                                                          (external excitation)
+    x_i(t)      = 0                                  if i is an obstacle     (at rest)
+    x_i(t + 1)  = max(0, max_{j in N(i)} (x_j(t) - d_ij))   otherwise        (lateral propagation)
+    x(0)        = 0,   E = sqrt(ndim) * n_free + 1 > any finite path length
+
+Equilibrium: ``x_i = E - D(i)`` for every cell reachable from the goal, with ``D`` the geodesic distance to
+the goal under the move rules, and ``x_i = 0`` for unreachable cells and obstacles (induction on the number of
+moves of a shortest path; it is reached after at most n_free + 1 sweeps).  The activity is therefore a
+navigation function.  **Path rule**: from any free cell i, step to the neighbour j maximising ``x_j - d_ij``
+(equivalently minimising ``D_j + d_ij = D_i``); ties go to the first neighbour in the offset table
+(``grid.OFFSETS``) within a relative epsilon of 1e-12.  Every step lowers D by at least 1, so the climb
+reaches the goal in at most ``D_i + 1`` steps, along a shortest path.
+
+:meth:`NeuralField.iterate_network` runs exactly these sweeps (pure numpy).
+
+The exact solver
+----------------
+The same update applied to one neuron at a time, in the order in which the neurons reach their equilibrium
+value (ordered relaxations, i.e. Dijkstra's algorithm on D = E - x): a settled neuron j never changes again,
+and each unsettled neighbour i keeps the tentative value ``min_j (D_j + d_ij)`` over its settled inputs.  The
+distances D are the primary float array (not E - D, for precision); ``activity`` exposes ``E - D`` (0 where
+unreachable).  The solver is *lazy and goal-directed but exact*: neurons are settled in order of
+``D + h(start)`` with the consistent octile heuristic h (3D-octile in 3D), and it stops as soon as the
+requested start is settled.  The open set and the per-cell state are kept, so a later start resumes the
+search (re-keying the open set with the new heuristic; settled D are exact whatever the heuristic), and a
+start that is already settled is answered by the climb alone (O(path length)).  :meth:`NeuralField.complete`
+runs the solver to exhaustion: then every reachable neuron is settled and the field is the whole navigation
+function.
+
+Incremental updates (:meth:`NeuralField.update`)
+------------------------------------------------
+* Cells that become obstacles: distances can only grow.  Settled cells whose parent move became invalid (the
+  cell itself is now an obstacle, or an obstacle entered the move's corner box) are unsettled together with
+  all their descendants in the parent tree; every other settled D is still exact (its parent chain is intact
+  and no distance can shrink).  The open set is rebuilt from the settled cells and the search continues lazily.
+* Cells that become free: distances can only shrink.  On a complete field, a decrease-propagation Dijkstra is
+  seeded from the cells next to each freed cell (the endpoints of every newly valid move).  A partial field
+  is reset instead (it is re-solved lazily from the goal on the next query): decreases inside the settled
+  region would otherwise have to be chased through a frontier that no longer bounds them.
+* A change of the goal cell itself resets the field (if the goal is now an obstacle every query reports
+  "goal is an obstacle" until it is freed again).
+
+This module imports numpy and the standard library; the compiled kernels live in ``_kernels``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Iterable
+
+import numpy as np
+
+from services.planner import _kernels as K
+from services.planner.api import PlanningError, PlanResult, no_path
+from services.planner.grid import BOX_BITS, COSTS, OFFSETS, Cell, as_cell, as_occupancy
+
+#: Relative tie tolerance of the climb (path rule).
+TIE_EPS = 1e-12
+
+
+class NeuralField:
+    """The activity field of one goal on one map; answers ``path_from(start)`` for any start cell."""
+
+    def __init__(self, occupancy: object, goal: object) -> None:
+        occ = as_occupancy(occupancy)
+        self._goal: Cell = as_cell(goal, occ, "goal")
+        self._ndim = occ.ndim
+        self._shape = tuple(int(s) for s in occ.shape)
+        pshape = tuple(s + 2 for s in self._shape)
+        self._pshape = np.array(pshape, dtype=np.int64)
+        strides = np.array([int(np.prod(pshape[k + 1:])) for k in range(self._ndim)], dtype=np.int64)
+        self._strides = strides
+        self._off = (OFFSETS[self._ndim] @ strides).astype(np.int64)
+        self._cost = COSTS[self._ndim]
+        self._need = BOX_BITS[self._ndim]
+        self._inner = tuple(slice(1, 1 + s) for s in self._shape)
+        pocc = np.ones(pshape, dtype=np.uint8)
+        pocc[self._inner] = occ
+        self._pocc = pocc
+        self._occ_flat = pocc.reshape(-1)
+        n = self._occ_flat.shape[0]
+        self._dist = np.empty(n, dtype=np.float64)
+        self._closed = np.empty(n, dtype=np.uint8)
+        self._parent = np.empty(n, dtype=np.int8)
+        self._hkey = np.empty(n, dtype=np.float64)
+        self._hnode = np.empty(n, dtype=np.int32)
+        self._hpos = np.empty(n, dtype=np.int32)
+        self._hsize = np.zeros(1, dtype=np.int64)
+        self._counter = np.zeros(1, dtype=np.int64)
+        self._complete = False
+        self.reset()
+
+    # -- state -------------------------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget every settled neuron: only the goal's excitation remains (x(0) = 0, x_goal = E)."""
+        self._dist.fill(np.inf)
+        self._closed.fill(0)
+        self._parent.fill(-1)
+        self._hpos.fill(-1)
+        self._hsize[0] = 0
+        self._complete = False
+        g = self._flat(self._goal)
+        if self._occ_flat[g] == 0:
+            self._dist[g] = 0.0
+            self._hkey[0] = 0.0
+            self._hnode[0] = g
+            self._hpos[g] = 0
+            self._hsize[0] = 1
+
+    def _flat(self, cell: Cell) -> int:
+        return int(sum((c + 1) * int(s) for c, s in zip(cell, self._strides)))
+
+    def _unflat(self, flat: np.ndarray) -> np.ndarray:
+        return np.stack(np.unravel_index(flat, tuple(int(s) for s in self._pshape)), axis=1).astype(np.int64) - 1
+
+    @property
+    def goal(self) -> Cell:
+        return self._goal
+
+    @property
+    def occupancy(self) -> np.ndarray:
+        """The current map (read-only view, True = obstacle)."""
+        view = self._pocc[self._inner].view(bool)
+        view.setflags(write=False)
+        return view
+
+    @property
+    def energy(self) -> float:
+        """E, the goal's excitation: larger than any finite path length [cells]."""
+        n_free = int(np.count_nonzero(self._pocc[self._inner] == 0))
+        return math.sqrt(self._ndim) * n_free + 1.0
+
+    @property
+    def is_complete(self) -> bool:
+        return self._complete
+
+    @property
+    def expanded(self) -> int:
+        """Neurons settled so far by the solver (cumulative, for diagnostics)."""
+        return int(self._counter[0])
+
+    @property
+    def distances(self) -> np.ndarray:
+        """D for every cell of the completed field [cells] (inf where unreachable or obstacle)."""
+        self.complete()
+        return self._dist.reshape(tuple(int(s) for s in self._pshape))[self._inner].copy()
+
+    @property
+    def activity(self) -> np.ndarray:
+        """Equilibrium activity x = E - D of the completed field (0 where unreachable or obstacle)."""
+        d = self.distances
+        return np.where(np.isfinite(d), self.energy - d, 0.0)
+
+    # -- solver ------------------------------------------------------------------------------------------
+    def _search(self, target: int) -> bool:
+        if self._complete:
+            return bool(self._closed[target]) if target >= 0 else True
+        ok = K.search(self._occ_flat, self._pshape, self._off, self._cost, self._need, self._dist, self._closed,
+                      self._parent, self._hkey, self._hnode, self._hpos, self._hsize, target, self._counter)
+        if self._hsize[0] == 0:
+            self._complete = True
+        return bool(ok)
+
+    def complete(self) -> None:
+        """Run the solver to exhaustion: every reachable neuron settled (the whole navigation function)."""
+        if not self._complete:
+            self._search(-1)
+            self._complete = True
+
+    def distance(self, cell: object) -> float:
+        """D(cell): shortest path length from ``cell`` to the goal [cells]; math.inf if unreachable."""
+        c = self._cell(cell, "cell")
+        if self._occ_flat[self._flat(c)]:
+            return math.inf
+        f = self._flat(c)
+        return float(self._dist[f]) if self._search(f) else math.inf
+
+    def _cell(self, value: object, name: str) -> Cell:
+        """Validate a cell index against the map's shape (not its occupancy)."""
+        return as_cell(value, np.zeros(self._shape, dtype=bool), name)
+
+    def path_from(self, start: object) -> PlanResult:
+        """Shortest path from ``start`` to the goal by climbing the activity (see the path rule above)."""
+        t0 = time.perf_counter()
+        s = self._cell(start, "start")
+        if self._pocc[self._inner][s]:
+            raise PlanningError(f"start {s} is inside an obstacle; choose a free cell")
+        g = self._flat(self._goal)
+        if self._occ_flat[g]:
+            return no_path(self._ndim, "field", f"goal {self._goal} is an obstacle in the current map",
+                           (time.perf_counter() - t0) * 1e3)
+        sf = self._flat(s)
+        before = self.expanded
+        if not self._search(sf):
+            return no_path(self._ndim, "field", f"no path from {s} to {self._goal}: they are not connected",
+                           (time.perf_counter() - t0) * 1e3)
+        cap = int(self._dist[sf]) + 3
+        out = np.empty(cap, dtype=np.int64)
+        k = K.climb(self._occ_flat, self._off, self._cost, self._need, self._dist, sf, TIE_EPS, out)
+        if k <= 0:  # cannot happen for a settled start; never return a non-path
+            raise RuntimeError(f"activity climb from {s} stopped after {-k} cells")
+        path = self._unflat(out[:k])
+        steps = np.diff(path, axis=0)
+        length = math.fsum(np.sqrt((steps * steps).sum(axis=1)).tolist())
+        return PlanResult(reached=True, path=path, length=length, method="field",
+                          planning_ms=(time.perf_counter() - t0) * 1e3, expanded=self.expanded - before)
+
+    # -- map changes -------------------------------------------------------------------------------------
+    def update(self, cells: Iterable[object], blocked: bool | Iterable[bool]) -> None:
+        """Apply map changes: ``cells`` (cell indices) get occupancy ``blocked`` (one bool for all, or one
+        each); then repair the field incrementally (see the module docstring)."""
+        cell_list = [self._cell(c, "changed cell") for c in cells]
+        if isinstance(blocked, (bool, np.bool_)):
+            flags = [bool(blocked)] * len(cell_list)
+        else:
+            flags = [bool(b) for b in blocked]
+            if len(flags) != len(cell_list):
+                raise PlanningError(f"update got {len(cell_list)} cells but {len(flags)} occupancy values")
+        newly_blocked, newly_freed = [], []
+        for c, b in zip(cell_list, flags):
+            f = self._flat(c)
+            if bool(self._occ_flat[f]) != b:
+                self._occ_flat[f] = 1 if b else 0
+                (newly_blocked if b else newly_freed).append(f)
+        if not newly_blocked and not newly_freed:
+            return
+        g = self._flat(self._goal)
+        if g in newly_blocked or g in newly_freed or (newly_freed and not self._complete):
+            self.reset()
+            return
+        if newly_blocked:
+            roots = self._around(newly_blocked)
+            queue = np.empty(self._dist.shape[0], dtype=np.int64)
+            K.invalidate(self._occ_flat, self._off, self._need, self._dist, self._closed, self._parent, roots,
+                         queue)
+            K.rebuild_frontier(self._occ_flat, self._off, self._cost, self._need, self._dist, self._closed,
+                               self._parent, self._hkey, self._hnode, self._hpos, self._hsize)
+            self._complete = self._hsize[0] == 0
+        if newly_freed:
+            self.complete()
+            K.decrease(self._occ_flat, self._off, self._cost, self._need, self._dist, self._closed, self._parent,
+                       self._hkey, self._hnode, self._hpos, self._hsize, self._around(newly_freed),
+                       self._counter)
+
+    def _around(self, flats: list[int]) -> np.ndarray:
+        """The changed cells and their neighbours (every endpoint of a move whose corner box they touch)."""
+        base = np.asarray(flats, dtype=np.int64)
+        allc = np.concatenate([base] + [base + o for o in self._off])
+        allc = np.unique(allc)
+        return allc[(allc >= 0) & (allc < self._dist.shape[0])]
+
+    # -- the network itself ------------------------------------------------------------------------------
+    def iterate_network(self, max_iters: int | None = None) -> tuple[np.ndarray, int]:
+        """Run the network's synchronous dynamics from x(0) = 0 until it is stationary (pure numpy).
+
+        Returns ``(x, sweeps)``.  Bounded by ``n_free + 1`` sweeps (the number of cells of the longest
+        shortest path bounds the propagation); meant for small maps -- the solver gives the same equilibrium.
+        """
+        from services.planner.grid import valid_move_masks
+
+        occ = self._pocc[self._inner].astype(bool)
+        n_free = int(np.count_nonzero(~occ))
+        cap = n_free + 1 if max_iters is None else min(int(max_iters), n_free + 1)
+        e = self.energy
+        valid = valid_move_masks(occ)
+        x = np.zeros(self._shape, dtype=np.float64)
+        goal_free = not occ[self._goal]
+        if goal_free:
+            x[self._goal] = e
+        xp = np.zeros(tuple(s + 2 for s in self._shape), dtype=np.float64)
+        sweeps = 0
+        for sweeps in range(1, cap + 1):  # noqa: B007 - the count is returned
+            xp[self._inner] = x
+            new = np.zeros_like(x)
+            for m, (o, d) in enumerate(zip(OFFSETS[self._ndim], self._cost)):
+                nb = xp[tuple(slice(1 + k, 1 + k + s) for k, s in zip(o, self._shape))]
+                np.maximum(new, np.where(valid[m], nb - d, 0.0), out=new)
+            new[occ] = 0.0
+            if goal_free:
+                new[self._goal] = e
+            if np.array_equal(new, x):
+                break
+            x = new
+        return x, sweeps
+
+
+def climb_activity(occupancy: object, activity: np.ndarray, start: object, goal: object) -> np.ndarray:
+    """The path rule applied to any activity landscape (pure numpy; e.g. the network's own equilibrium).
+
+    From ``start`` step to the valid neighbour j maximising ``x_j - d_ij`` (ties: first in offset order within
+    ``TIE_EPS``) until the goal; raises ``PlanningError`` if the landscape has no uphill neighbour.
+    """
+    from services.planner.grid import neighbours
+
+    occ = as_occupancy(occupancy)
+    s = as_cell(start, occ, "start")
+    g = as_cell(goal, occ, "goal")
+    e = float(activity[g])
+    dist = np.where(activity > 0, e - activity, np.inf)
+    path = [s]
+    c = s
+    for _ in range(int(np.count_nonzero(~occ)) + 1):
+        if c == g:
+            return np.array(path, dtype=np.int64)
+        nbs = [(nb, float(dist[nb]) + d) for nb, d in neighbours(occ, c) if math.isfinite(dist[nb])]
+        if not nbs:
+            break
+        best = min(v for _, v in nbs)
+        tol = best + TIE_EPS * max(1.0, float(dist[c]))
+        c = next(nb for nb, v in nbs if v <= tol and dist[nb] < dist[c])
+        path.append(c)
+    raise PlanningError(f"activity landscape has no uphill path from {s} to {g}")
