@@ -204,6 +204,10 @@ class Bus:
         except Exception:  # a status callback must never take the service down
             log.exception("status query failed")
 
+    def set_status(self, status: Callable[[], Status]) -> None:
+        """Answer status queries with ``status()`` from now on."""
+        self._status = status
+
     def uptime(self) -> float:
         return max(0.0, time.time() - self.started)
 
