@@ -1,0 +1,279 @@
+"""The whole stack on one machine: router, planner, estimator, controller and simulator.
+
+    python -m deploy.launch [--scenario FILE] [--connect ENDPOINT] [--exit-on-arrival]
+
+Starts a router (unless ``--connect``), the three services and the simulator with the
+scenario's settings as child processes, waits until every service holds its liveliness
+token and the vehicle's navigation flows, sends the scenario's goal (if it has one), prints
+progress and, on arrival, a summary: planned length, travelled length, largest cross-track
+error, time. Stops every child on SIGINT/SIGTERM; exits non-zero if a child died.
+Children's logs go to ``--log-dir`` (default: a fresh temporary folder, printed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+import zenoh
+
+from protocol import keys
+from protocol.bus import BusConfig, configure_logging, open_session, stop_on_signals
+from protocol.codec import ENCODING, decode, encode
+from protocol.errors import ProtocolError
+from protocol.messages import Event, Goal, NavState, Plan, Truth
+from protocol.scenario import Scenario, ScenarioError, load_scenario
+from services.controller.guidance import polyline_distance
+
+ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_SCENARIO = ROOT / "scenarios" / "demo.toml"
+SERVICES = ("planner", "estimator", "controller", "sim")
+
+
+def free_port(kind: int = socket.SOCK_STREAM) -> int:
+    """A port that was free on 127.0.0.1 a moment ago."""
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass(slots=True)
+class Child:
+    name: str
+    proc: subprocess.Popen[bytes]
+    log: IO[bytes]
+
+
+def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: int,
+                   listen: str | None, state_dir: Path) -> list[tuple[str, list[str]]]:
+    """The command line of every process of the stack (router first when ``listen``)."""
+    py = [sys.executable, "-m"]
+    z = ["--vehicle", vehicle, "--connect", endpoint]
+    assert sc.path is not None
+    scen = str(sc.path)
+    cmds: list[tuple[str, list[str]]] = []
+    if listen:
+        cmds.append(("router", py + ["deploy.router", "--listen", listen]))
+    cmds += [
+        ("planner", py + ["services.planner", "--scenario", scen, "--state-file",
+                          str(state_dir / "planner-state.json"), *z]),
+        ("estimator", py + ["services.estimator", "--tau", str(sc.time_constant), *z]),
+        ("controller", py + ["services.controller", "--mavlink", f"udpin:127.0.0.1:{mavlink_port}",
+                             "--speed", str(sc.speed), "--max-speed", str(sc.max_speed),
+                             *([] if sc.compensation else ["--no-compensation"]), *z]),
+        ("sim", py + ["sim", "--scenario", scen, "--mavlink", f"udpout:127.0.0.1:{mavlink_port}", *z]),
+    ]
+    return cmds
+
+
+@dataclass(slots=True)
+class Monitor:
+    """What the launcher watches on the bus (filled from Zenoh callbacks)."""
+
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    alive: set[str] = field(default_factory=set)
+    nav: NavState | None = None
+    plan: Plan | None = None
+    first_plan: Plan | None = None
+    events: list[Event] = field(default_factory=list)
+    track: list[tuple[float, ...]] = field(default_factory=list)
+    collided: bool = False
+    new_events: list[Event] = field(default_factory=list)
+
+
+def watch(session: zenoh.Session, vehicle: str, m: Monitor) -> list[object]:
+    def on_alive(sample: zenoh.Sample) -> None:
+        name = str(sample.key_expr).rsplit("/", 1)[-1]
+        with m.lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                m.alive.add(name)
+            else:
+                m.alive.discard(name)
+
+    def decoder(cls, sink):  # type: ignore[no-untyped-def]
+        def cb(sample: zenoh.Sample) -> None:
+            try:
+                msg = decode(cls, sample.payload.to_bytes())
+            except ProtocolError:
+                return
+            with m.lock:
+                sink(msg)
+        return cb
+
+    def on_plan(p: Plan) -> None:
+        if m.plan is None or (p.goal_id, p.seq) != (m.plan.goal_id, m.plan.seq):
+            m.plan = p
+            if m.first_plan is None or m.first_plan.goal_id != p.goal_id:
+                m.first_plan = p
+
+    def on_event(e: Event) -> None:
+        m.events.append(e)
+        m.new_events.append(e)
+
+    def on_truth(t: Truth) -> None:
+        m.track.append(t.position)
+        m.collided = m.collided or t.collided
+
+    def on_nav(n: NavState) -> None:
+        m.nav = n
+
+    return [
+        session.liveliness().declare_subscriber(keys.alive_all(vehicle), on_alive, history=True),
+        session.declare_subscriber(keys.plan(vehicle), decoder(Plan, on_plan)),
+        session.declare_subscriber(keys.event(vehicle), decoder(Event, on_event)),
+        session.declare_subscriber(keys.truth(vehicle), decoder(Truth, on_truth)),
+        session.declare_subscriber(keys.nav(vehicle), decoder(NavState, on_nav)),
+    ]
+
+
+def summary(m: Monitor, t0: float, t1: float) -> str:
+    with m.lock:
+        plan, first, track = m.plan, m.first_plan, list(m.track)
+    travelled = sum(math.dist(a, b) for a, b in zip(track, track[1:], strict=False))
+    xtrack = max((polyline_distance(p[: len(plan.waypoints[0])], plan.waypoints) for p in track),
+                 default=math.nan) if plan else math.nan
+    lines = [
+        "mission summary",
+        f"  planned length     {first.length if first else math.nan:8.3f} m",
+        f"  travelled length   {travelled:8.3f} m",
+        f"  max cross-track    {xtrack:8.3f} m (against the last plan)",
+        f"  time               {t1 - t0:8.2f} s",
+        f"  collision          {'yes' if m.collided else 'no'}",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m deploy.launch", description=__doc__.split("\n")[0])
+    p.add_argument("--scenario", type=Path, default=DEFAULT_SCENARIO)
+    p.add_argument("--connect", metavar="ENDPOINT", help="use this router instead of starting one")
+    p.add_argument("--port", type=int, default=7447, help="router port on 127.0.0.1 (0 = any free)")
+    p.add_argument("--mavlink-port", type=int, default=0, help="UDP port of the vehicle link (0 = free)")
+    p.add_argument("--vehicle", default=keys.DEFAULT_VEHICLE)
+    p.add_argument("--exit-on-arrival", action="store_true", help="stop everything after the summary")
+    p.add_argument("--timeout", type=float, default=0.0, help="give up after S seconds (0 = never)")
+    p.add_argument("--log-dir", type=Path, default=None)
+    ns = p.parse_args(argv)
+    configure_logging("launch", "WARNING")
+    try:
+        sc = load_scenario(ns.scenario)
+        sc.occupancy()
+    except (ScenarioError, ValueError) as exc:
+        print(f"launch: {exc}", file=sys.stderr)
+        return 2
+    vehicle = keys.check_vehicle(ns.vehicle)
+    listen = None
+    if ns.connect:
+        endpoint = ns.connect
+    else:
+        port = ns.port or free_port()
+        endpoint = listen = f"tcp/127.0.0.1:{port}"
+    log_dir = ns.log_dir or Path(tempfile.mkdtemp(prefix="uuv-launch-"))
+    log_dir.mkdir(parents=True, exist_ok=True)
+    stop = stop_on_signals()
+    children: list[Child] = []
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    rc = 0
+    print(f"launch: scenario {sc.name} ({sc.ndim}D, current {sc.current.model} "
+          f"{sc.current.speed:g} m/s, compensation {'on' if sc.compensation else 'off'}); "
+          f"router {endpoint}; logs in {log_dir}", flush=True)
+    try:
+        for name, cmd in child_commands(sc, endpoint=endpoint, vehicle=vehicle,
+                                        mavlink_port=ns.mavlink_port or free_port(socket.SOCK_DGRAM),
+                                        listen=listen, state_dir=log_dir):
+            log = open(log_dir / f"{name}.log", "wb")  # noqa: SIM115 - closed in finally
+            children.append(Child(name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
+                                                         cwd=ROOT, env=env), log))
+        with open_session(BusConfig(connect=(endpoint,))) as session:
+            rc = supervise(session, sc, vehicle, children, stop, ns)
+    finally:
+        stop_children(children)
+    return rc
+
+
+def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list[Child],
+              stop: threading.Event, ns: argparse.Namespace) -> int:
+    m = Monitor()
+    subs = watch(session, vehicle, m)
+    t_start = time.monotonic()
+    deadline = t_start + ns.timeout if ns.timeout > 0 else math.inf
+    goal_sent = sc.goal is None
+    t_goal = 0.0
+    last_progress = 0.0
+    announced: set[str] = set()
+    rc = 0
+    try:
+        while not stop.wait(0.1):
+            dead = [c for c in children if c.proc.poll() is not None]
+            if dead:
+                for c in dead:
+                    print(f"launch: {c.name} exited with code {c.proc.returncode} "
+                          f"(see {c.log.name})", file=sys.stderr, flush=True)
+                return 1
+            if time.monotonic() > deadline:
+                print("launch: timeout", file=sys.stderr, flush=True)
+                return 1
+            with m.lock:
+                alive, nav = set(m.alive), m.nav
+                evs, m.new_events = m.new_events, []
+            for name in sorted(alive - announced):
+                print(f"launch: {name} up", flush=True)
+            announced |= alive
+            if not goal_sent and set(SERVICES) <= alive and nav is not None:
+                assert sc.goal is not None
+                goal = Goal(stamp=time.time(), position=sc.goal, id="scenario-goal", speed=sc.speed)
+                session.put(keys.goal(vehicle), encode(goal), encoding=zenoh.Encoding(ENCODING),
+                            congestion_control=zenoh.CongestionControl.BLOCK)
+                goal_sent, t_goal = True, time.monotonic()
+                print(f"launch: goal {list(sc.goal)} m sent", flush=True)
+            for e in evs:
+                if e.kind in ("goal_accepted", "goal_rejected", "plan_ready", "no_path", "goal_reached",
+                              "collision", "failsafe", "error"):
+                    print(f"launch: [{e.source}] {e.kind}: {e.message}", flush=True)
+                if e.kind == "goal_reached":
+                    print(summary(m, t_goal, time.monotonic()), flush=True)
+                    if ns.exit_on_arrival:
+                        return 0
+                if e.kind in ("no_path", "goal_rejected") and ns.exit_on_arrival and \
+                        e.goal_id == "scenario-goal":
+                    return 3
+            if goal_sent and nav is not None and m.plan is not None and \
+                    time.monotonic() - last_progress >= 2.0:
+                last_progress = time.monotonic()
+                goal_pos = m.plan.waypoints[-1]
+                d = math.dist(nav.position[: len(goal_pos)], goal_pos)
+                print(f"launch: distance to go {d:6.2f} m", flush=True)
+    finally:
+        for s in subs:
+            s.undeclare()  # type: ignore[attr-defined]
+    return rc
+
+
+def stop_children(children: list[Child], grace: float = 5.0) -> None:
+    """SIGINT every child (the services shut down cleanly on it), then SIGKILL stragglers."""
+    for c in reversed(children):
+        if c.proc.poll() is None:
+            c.proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + grace
+    for c in reversed(children):
+        try:
+            c.proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            c.proc.kill()
+            c.proc.wait(timeout=5)
+        c.log.close()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,345 @@
+"""The planner service's decisions, without IO (STYLE.md "sans-IO cores").
+
+:class:`MissionPlanner` takes decoded messages (Goal, MapUpdate, NavState, controller
+events) with the time ``now`` [s] as an argument and returns what to publish: events and
+plans. The Zenoh adapter (``services.planner.service``) only decodes, calls and publishes.
+
+Frames: bus positions are metres in the map frame; cell ``(i, j[, k])`` has its centre at
+``(i, j[, k]) * cell_size`` (ICD "Frames and units"). The neural field of the current goal
+(:class:`services.planner.field.NeuralField`) is kept, so that re-planning from wherever the
+vehicle has drifted is a climb of the kept activity landscape, not a new search.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from protocol.messages import Goal, MapUpdate, NavState, Plan
+from services.planner.field import NeuralField
+from services.planner.smooth import smooth_path
+
+_goal_ids = itertools.count(1)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Out:
+    """One event to publish (kind, level, message, goal_id, data)."""
+
+    kind: str
+    message: str
+    level: str = "info"
+    goal_id: str | None = None
+    data: dict[str, object] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class PlannerSettings:
+    cell_size: float = 1.0  # [m]
+    speed: float = 1.0  # default desired speed over ground |v_d| [m/s]
+    max_speed: float = 2.0  # fastest goal speed accepted [m/s]
+    smooth: bool = False  # any-angle line-of-sight shortcuts
+    deviation: float = 1.0  # [m] re-plan when the vehicle is farther than this from the plan
+    replan_interval: float = 0.5  # [s] at most one deviation re-plan per interval
+    nav_timeout: float = 5.0  # [s] a vehicle position older than this is not used
+
+
+@dataclass(slots=True)
+class _Active:
+    goal: Goal
+    goal_id: str
+    cell: tuple[int, ...]
+    field: NeuralField
+    plan: Plan | None = None
+    seq: int = -1
+    last_replan: float = -math.inf
+
+
+class MissionPlanner:
+    """Goal validation, planning, re-planning and map updates for one vehicle."""
+
+    def __init__(self, occupancy: np.ndarray, settings: PlannerSettings, *, vehicle: str = "uuv1") -> None:
+        occ = np.asarray(occupancy).astype(bool, copy=True)
+        if occ.ndim not in (2, 3) or occ.size == 0:
+            raise ValueError("the planner needs a non-empty 2D or 3D occupancy grid")
+        self.occ = occ
+        self.s = settings
+        self.vehicle = vehicle
+        self.active: _Active | None = None
+        self.nav: NavState | None = None
+        self.stats = {"goals": 0, "rejected": 0, "plans": 0, "map_updates": 0}
+
+    # ----------------------------------------------------------------- geometry
+    @property
+    def ndim(self) -> int:
+        return int(self.occ.ndim)
+
+    def to_cell(self, position: tuple[float, ...]) -> tuple[int, ...]:
+        """The cell whose centre is nearest to ``position`` [m]."""
+        return tuple(int(math.floor(p / self.s.cell_size + 0.5)) for p in position)
+
+    def inside(self, cell: tuple[int, ...]) -> bool:
+        return all(0 <= c < n for c, n in zip(cell, self.occ.shape, strict=True))
+
+    def _extent(self) -> str:
+        hi = [(n - 1) * self.s.cell_size for n in self.occ.shape]
+        return " x ".join(f"[0, {h:g}]" for h in hi)
+
+    def _vehicle_position(self, now: float) -> tuple[float, ...] | None:
+        nav = self.nav
+        if nav is None or now - nav.stamp > self.s.nav_timeout:
+            return None
+        return nav.position[: self.ndim] if len(nav.position) >= self.ndim else None
+
+    def _start_cell(self, position: tuple[float, ...]) -> tuple[int, ...] | None:
+        """The vehicle's cell, or the nearest free cell around it (radius <= 2) when it
+        sits in an obstacle cell or just outside the map."""
+        c0 = self.to_cell(position)
+        if self.inside(c0) and not self.occ[c0]:
+            return c0
+        best: tuple[float, tuple[int, ...]] | None = None
+        for off in itertools.product(range(-2, 3), repeat=self.ndim):
+            c = tuple(a + b for a, b in zip(c0, off, strict=True))
+            if self.inside(c) and not self.occ[c]:
+                d = math.dist([x * self.s.cell_size for x in c], position)
+                if best is None or d < best[0]:
+                    best = (d, c)
+        return None if best is None else best[1]
+
+    # ----------------------------------------------------------------- goals
+    def handle_goal(self, goal: Goal, now: float) -> list[Out | Plan]:
+        """Validate and adopt a new goal; on any problem the previous goal stays in force."""
+        self.stats["goals"] += 1
+        gid = goal.id or f"g{next(_goal_ids)}-{int(now * 1000) % 100000000}"
+        problem = self._goal_problem(goal)
+        if problem:
+            return self._reject(gid, problem)
+        cell = self.to_cell(goal.position)
+        pos = self._vehicle_position(now)
+        if pos is None:
+            return self._reject(gid, "no recent vehicle position (uuv/{v}/nav) to plan from; "
+                                "start the controller or wait for the vehicle link, then resend")
+        start = self._start_cell(pos)
+        if start is None:
+            return self._reject(gid, f"the vehicle at {_fmt(pos)} m is not in or next to a free "
+                                "cell of the map; move it into free water first")
+        fld = NeuralField(self.occ, cell)
+        res = fld.path_from(start)
+        if not res.reached:
+            self.stats["rejected"] += 1
+            msg = (f"position {_fmt(goal.position)}: no collision-free path from the vehicle's cell "
+                   f"{list(start)} to cell {list(cell)}; choose a goal in the same free region")
+            return [Out(kind="no_path", level="warning", message=msg, goal_id=gid),
+                    Out(kind="goal_rejected", level="warning", message=msg, goal_id=gid,
+                        data={"field": "position"})]
+        goal = Goal(stamp=goal.stamp, position=goal.position, id=gid,
+                    speed=goal.speed if goal.speed is not None else self.s.speed)
+        old = self.active
+        self.active = _Active(goal=goal, goal_id=gid, cell=cell, field=fld)
+        outs: list[Out | Plan] = []
+        if old is not None and old.goal_id != gid:
+            outs.append(Out(kind="goal_cancelled", message=f"goal {old.goal_id} replaced by {gid}",
+                            goal_id=old.goal_id))
+        outs.append(Out(kind="goal_accepted", goal_id=gid,
+                        message=f"goal {gid} at {_fmt(goal.position)} m accepted (cell {list(cell)})",
+                        data={"position": list(goal.position), "speed": goal.speed}))
+        outs += self._publish_plan(res.path, res.length, res.planning_ms, now, "goal", pos)
+        return outs
+
+    def _goal_problem(self, goal: Goal) -> str | None:
+        if len(goal.position) != self.ndim:
+            return (f"field 'position': the map is {self.ndim}D, so give {self.ndim} coordinates "
+                    f"[m], got {len(goal.position)}")
+        if goal.speed is not None and goal.speed > self.s.max_speed:
+            return (f"field 'speed': {goal.speed:g} m/s exceeds the vehicle's {self.s.max_speed:g} m/s; "
+                    "send a lower speed or omit it")
+        cell = self.to_cell(goal.position)
+        if not self.inside(cell):
+            return (f"field 'position': {_fmt(goal.position)} m is outside the map {self._extent()} m; "
+                    "send a position inside it")
+        if self.occ[cell]:
+            return (f"field 'position': {_fmt(goal.position)} m lies in obstacle cell {list(cell)}; "
+                    "send a position in free water")
+        return None
+
+    def _reject(self, gid: str, message: str) -> list[Out | Plan]:
+        self.stats["rejected"] += 1
+        fld = message.split("'")[1] if message.startswith("field '") else None
+        return [Out(kind="goal_rejected", level="warning", message=message, goal_id=gid,
+                    data={"field": fld} if fld else {})]
+
+    def cancel(self, reason: str) -> list[Out | Plan]:
+        a = self.active
+        if a is None:
+            return []
+        self.active = None
+        return [Out(kind="goal_cancelled", message=f"goal {a.goal_id} cancelled: {reason}",
+                    goal_id=a.goal_id)]
+
+    def handle_goal_reached(self, goal_id: str | None) -> list[Out | Plan]:
+        """The controller reports arrival: the goal is done, stop re-planning for it."""
+        if self.active is not None and goal_id == self.active.goal_id:
+            self.active = None
+        return []
+
+    # ----------------------------------------------------------------- plans
+    def _publish_plan(self, path: np.ndarray, length: float, ms: float, now: float, reason: str,
+                      pos: tuple[float, ...]) -> list[Out | Plan]:
+        a = self.active
+        assert a is not None
+        cells = np.asarray(path, dtype=float)
+        if self.s.smooth and len(cells) > 2:
+            cells = np.asarray(smooth_path(self.occ, np.asarray(path)), dtype=float)
+            length = float(np.sum(np.linalg.norm(np.diff(cells, axis=0), axis=1)))
+        wps = tuple(tuple(float(x) * self.s.cell_size for x in c) for c in cells)
+        a.seq += 1
+        speed = a.goal.speed if a.goal.speed is not None else self.s.speed
+        a.plan = Plan(stamp=now, goal_id=a.goal_id, waypoints=wps, length=length * self.s.cell_size,
+                      method="field+smooth" if self.s.smooth else "field", speed=speed, seq=a.seq,
+                      reason=reason, planning_ms=ms)
+        a.last_replan = now
+        self.stats["plans"] += 1
+        return [a.plan, Out(kind="plan_ready", goal_id=a.goal_id,
+                            message=f"plan {a.seq} for goal {a.goal_id}: {len(wps)} waypoints, "
+                                    f"{a.plan.length:.3f} m ({reason})",
+                            data={"seq": a.seq, "length": a.plan.length, "reason": reason,
+                                  "waypoints": len(wps), "planning_ms": ms})]
+
+    def _replan(self, now: float, reason: str) -> list[Out | Plan]:
+        a = self.active
+        pos = self._vehicle_position(now)
+        if a is None or pos is None:
+            return []
+        start = self._start_cell(pos)
+        res = a.field.path_from(start) if start is not None else None
+        if res is None or not res.reached:
+            gid = a.goal_id
+            self.active = None
+            return [Out(kind="no_path", level="warning", goal_id=gid,
+                        message=f"goal {gid}: no collision-free path left from {_fmt(pos)} m "
+                                f"({reason}); the goal is dropped, send a new one")]
+        return self._publish_plan(res.path, res.length, res.planning_ms, now, reason, pos)
+
+    def handle_nav(self, nav: NavState, now: float) -> list[Out | Plan]:
+        """Keep the vehicle position; re-plan from it when it has left the plan."""
+        self.nav = nav
+        a = self.active
+        if a is None or a.plan is None or now - a.last_replan < self.s.replan_interval:
+            return []
+        pos = nav.position[: self.ndim]
+        if polyline_distance(pos, a.plan.waypoints) > self.s.deviation:
+            return self._replan(now, "deviation")
+        return []
+
+    def current_plan(self) -> Plan | None:
+        return None if self.active is None else self.active.plan
+
+    # ----------------------------------------------------------------- map updates
+    def handle_map(self, update: MapUpdate, now: float) -> list[Out | Plan]:
+        """Apply obstacle changes; re-plan when the current plan is affected."""
+        changes: dict[tuple[int, ...], bool] = {}
+        for blocked, pts in ((True, update.add), (False, update.remove)):
+            for p in pts:
+                if len(p) != self.ndim:
+                    return [Out(kind="map_rejected", level="warning",
+                                message=f"field '{'add' if blocked else 'remove'}': the map is "
+                                        f"{self.ndim}D, positions need {self.ndim} coordinates")]
+                c = self.to_cell(p)
+                if not self.inside(c):
+                    return [Out(kind="map_rejected", level="warning",
+                                message=f"field '{'add' if blocked else 'remove'}': {_fmt(p)} m is "
+                                        f"outside the map {self._extent()} m")]
+                changes[c] = blocked
+        a = self.active
+        if a is not None and changes.get(a.cell) is True:
+            outs = self.cancel("the goal cell became an obstacle")
+            self._apply(changes)
+            return outs + [Out(kind="no_path", level="warning", goal_id=outs[0].goal_id if outs else None,
+                               message="the goal now lies in an obstacle; send a new goal")]
+        changed = self._apply(changes)
+        self.stats["map_updates"] += 1
+        outs = [Out(kind="map_updated", message=f"map update: {changed} cell(s) changed",
+                    data={"changed": changed, "id": update.id})]
+        if a is None or a.plan is None or not changed:
+            return outs
+        pos = self._vehicle_position(now)
+        if pos is None:
+            return outs
+        affected = self._plan_affected(a, changes, pos)
+        if affected:
+            outs += self._replan(now, "map")
+        return outs
+
+    def _apply(self, changes: dict[tuple[int, ...], bool]) -> int:
+        real = {c: b for c, b in changes.items() if bool(self.occ[c]) != b}
+        if not real:
+            return 0
+        cells = list(real)
+        blocked = [real[c] for c in cells]
+        for c, b in real.items():
+            self.occ[c] = b
+        if self.active is not None:
+            self.active.field.update(cells, blocked)
+        return len(real)
+
+    def _plan_affected(self, a: _Active, changes: dict[tuple[int, ...], bool],
+                       pos: tuple[float, ...]) -> bool:
+        assert a.plan is not None
+        wps = np.asarray(a.plan.waypoints) / self.s.cell_size
+        added = [c for c, b in changes.items() if b]
+        for c in added:
+            if _near_polyline(np.asarray(c, dtype=float), wps, radius=1.0):
+                return True
+        if any(not b for b in changes.values()):
+            start = self._start_cell(pos)
+            if start is not None:
+                d = a.field.distance(start)
+                remaining = _remaining_length(np.asarray(pos) / self.s.cell_size, wps)
+                if d < remaining - 1e-6:
+                    return True
+        return False
+
+
+# --------------------------------------------------------------------------- geometry helpers
+def _fmt(p: tuple[float, ...]) -> str:
+    return "[" + ", ".join(f"{x:g}" for x in p) + "]"
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """Distance from p to segment ab and the parameter t in [0, 1] of the closest point."""
+    ab = b - a
+    L2 = float(ab @ ab)
+    t = 0.0 if L2 == 0.0 else float(np.clip((p - a) @ ab / L2, 0.0, 1.0))
+    return float(np.linalg.norm(p - (a + t * ab))), t
+
+
+def polyline_distance(p: tuple[float, ...], waypoints: tuple[tuple[float, ...], ...]) -> float:
+    """Distance [m] from ``p`` to the polyline through ``waypoints``."""
+    q = np.asarray(p, dtype=float)
+    w = np.asarray(waypoints, dtype=float)
+    if len(w) == 1:
+        return float(np.linalg.norm(q - w[0]))
+    return min(_segment_distance(q, w[i], w[i + 1])[0] for i in range(len(w) - 1))
+
+
+def _near_polyline(c: np.ndarray, w: np.ndarray, radius: float) -> bool:
+    if len(w) == 1:
+        return bool(np.linalg.norm(c - w[0]) <= radius)
+    return any(_segment_distance(c, w[i], w[i + 1])[0] <= radius for i in range(len(w) - 1))
+
+
+def _remaining_length(p: np.ndarray, w: np.ndarray) -> float:
+    """Length [cells] from the point of the polyline closest to p to its end."""
+    if len(w) == 1:
+        return float(np.linalg.norm(p - w[0]))
+    best = (math.inf, 0, 0.0)
+    for i in range(len(w) - 1):
+        d, t = _segment_distance(p, w[i], w[i + 1])
+        if d < best[0]:
+            best = (d, i, t)
+    _, i, t = best
+    seg = np.linalg.norm(np.diff(w, axis=0), axis=1)
+    return float(best[0] + (1 - t) * seg[i] + seg[i + 1:].sum())

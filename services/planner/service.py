@@ -1,0 +1,269 @@
+"""The planner service: Zenoh in, :class:`MissionPlanner` decisions, Zenoh out.
+
+    python -m services.planner (--map FILE | --scenario FILE) [--cell-size M] [--speed M/S]
+                               [--smooth] [--deviation M] [--state-file F] [zenoh options]
+
+Data flow: ``uuv/{v}/goal``, ``uuv/{v}/map``, ``uuv/{v}/nav`` and ``uuv/{v}/event`` samples
+land in the Bus inbox; the loop decodes them (``protocol.codec``), hands them to the
+MissionPlanner and publishes its plans on ``uuv/{v}/plan`` and events on ``uuv/{v}/event``.
+The current plan is re-sent every ``--republish`` seconds so a controller that starts late
+or reconnects gets it. A message never stops the service: a decode error becomes a
+``goal_rejected`` / ``map_rejected`` / warning event.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from protocol import keys
+from protocol.bus import (
+    Bus,
+    BusConfig,
+    Inbound,
+    add_bus_arguments,
+    bus_config_from_args,
+    configure_logging,
+    open_session,
+    stop_on_signals,
+)
+from protocol.codec import MAX_PAYLOAD, decode
+from protocol.errors import ProtocolError
+from protocol.mapfile import MapFileError, load_map
+from protocol.messages import Event, Goal, MapUpdate, NavState, Plan, Status, unknown_fields
+from protocol.scenario import ScenarioError, load_scenario
+from services.planner.mission import MissionPlanner, Out, PlannerSettings
+
+log = logging.getLogger("services.planner")
+SERVICE = "planner"
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class PlannerConfig:
+    bus: BusConfig
+    vehicle: str
+    occupancy: np.ndarray
+    settings: PlannerSettings
+    state_file: Path | None
+    republish: float  # [s]
+    max_payload: int  # [bytes]
+
+
+def parse_args(argv: list[str]) -> PlannerConfig:
+    p = argparse.ArgumentParser(prog="python -m services.planner",
+                                description="CBNNP planner service (see also: plan --help)")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--map", type=Path, help="map file (.npy, .map, .3dmap)")
+    src.add_argument("--scenario", type=Path, help="scenario TOML (map, cell size, speed)")
+    p.add_argument("--cell-size", type=float, default=None, help="[m] per cell (default 1, or scenario)")
+    p.add_argument("--speed", type=float, default=None, help="default |v_d| [m/s]")
+    p.add_argument("--max-speed", type=float, default=None, help="fastest goal speed accepted [m/s]")
+    p.add_argument("--smooth", action="store_true", help="any-angle line-of-sight smoothing")
+    p.add_argument("--deviation", type=float, default=1.0, help="re-plan beyond this distance [m]")
+    p.add_argument("--state-file", type=Path, default=None, help="persist the current goal here")
+    p.add_argument("--republish", type=float, default=1.0, help="re-send the plan every S seconds")
+    p.add_argument("--max-payload", type=int, default=MAX_PAYLOAD, help="input size limit [bytes]")
+    p.add_argument("--log-level", default="INFO")
+    add_bus_arguments(p)
+    ns = p.parse_args(argv)
+    configure_logging(SERVICE, ns.log_level)
+    cell, speed, vmax = 1.0, 1.0, 2.0
+    try:
+        if ns.scenario is not None:
+            sc = load_scenario(ns.scenario)
+            occ = sc.occupancy()
+            cell, speed, vmax = sc.cell_size, sc.speed, sc.max_speed
+        else:
+            occ = load_map(ns.map)
+    except (ScenarioError, MapFileError) as exc:
+        p.error(str(exc))
+    settings = PlannerSettings(
+        cell_size=ns.cell_size or cell, speed=ns.speed or speed, max_speed=ns.max_speed or vmax,
+        smooth=ns.smooth, deviation=ns.deviation,
+    )
+    return PlannerConfig(bus=bus_config_from_args(ns), vehicle=keys.check_vehicle(ns.vehicle),
+                         occupancy=occ, settings=settings, state_file=ns.state_file,
+                         republish=ns.republish, max_payload=ns.max_payload)
+
+
+class PlannerService:
+    """The adapter: one Bus, one MissionPlanner."""
+
+    def __init__(self, bus: Bus, cfg: PlannerConfig) -> None:
+        self.bus = bus
+        self.cfg = cfg
+        self.core = MissionPlanner(cfg.occupancy, cfg.settings, vehicle=cfg.vehicle)
+        self.v = cfg.vehicle
+        self._warned: set[str] = set()
+        self._last_republish = 0.0
+        self._pending_recovery: Goal | None = None
+        self.errors = 0
+
+    def status(self) -> Status:
+        a = self.core.active
+        return Status(stamp=time.time(), service=SERVICE, state="planning" if a else "idle",
+                      uptime_s=self.bus.uptime(),
+                      details={"goal_id": a.goal_id if a else None,
+                               "goal": list(a.goal.position) if a else None,
+                               "plan_seq": a.seq if a else None,
+                               "map_shape": list(self.core.occ.shape),
+                               "cell_size": self.cfg.settings.cell_size,
+                               "errors": self.errors, "dropped": self.bus.dropped, **self.core.stats})
+
+    def start(self) -> None:
+        for key, tag in ((keys.goal(self.v), "goal"), (keys.map_update(self.v), "map"),
+                         (keys.nav(self.v), "nav"), (keys.event(self.v), "event")):
+            self.bus.subscribe(key, tag)
+        self._recover()
+
+    # ----------------------------------------------------------------- inputs
+    def handle(self, item: Inbound) -> None:
+        now = time.time()
+        try:
+            if item.tag == "goal":
+                self._on_goal(item, now)
+            elif item.tag == "map":
+                self._on_map(item, now)
+            elif item.tag == "nav":
+                self._emit(self.core.handle_nav(decode(NavState, item.payload), now))
+            elif item.tag == "event":
+                ev = decode(Event, item.payload)
+                if ev.kind == "goal_reached" and ev.source == "controller":
+                    self.core.handle_goal_reached(ev.goal_id)
+                    self._persist()
+        except ProtocolError as exc:
+            self.errors += 1
+            if item.tag in ("nav", "event"):
+                self._warn_once(f"bad-{item.tag}", f"ignoring a malformed {item.tag} message: {exc}")
+        except Exception as exc:  # the service never dies from a message
+            self.errors += 1
+            log.exception("while handling %s", item.tag)
+            self.bus.event("error", f"internal error while handling {item.tag}: {exc}", level="error")
+
+    def _on_goal(self, item: Inbound, now: float) -> None:
+        try:
+            goal = decode(Goal, item.payload, now=now, max_bytes=self.cfg.max_payload)
+        except ProtocolError as exc:
+            self.core.stats["rejected"] += 1
+            self.bus.event("goal_rejected", f"{exc}", level="warning",
+                           field=exc.field)
+            return
+        self._warn_unknown(Goal, item.payload, now)
+        self._emit(self.core.handle_goal(goal, now))
+        self._persist()
+
+    def _on_map(self, item: Inbound, now: float) -> None:
+        try:
+            upd = decode(MapUpdate, item.payload, now=now, max_bytes=self.cfg.max_payload)
+        except ProtocolError as exc:
+            self.bus.event("map_rejected", f"{exc}", level="warning", field=exc.field)
+            return
+        self._emit(self.core.handle_map(upd, now))
+
+    def _warn_unknown(self, cls: type[Goal], payload: bytes, now: float) -> None:
+        from protocol.codec import decode_dict
+
+        try:
+            extra = unknown_fields(cls, decode_dict(payload, allow_json=True))
+        except ProtocolError:
+            return
+        for f in extra:
+            self._warn_once(f"unknown-{f}", f"ignoring unknown Goal field '{f}'")
+
+    def _warn_once(self, key: str, message: str) -> None:
+        if key in self._warned or len(self._warned) > 1000:
+            return
+        self._warned.add(key)
+        self.bus.event("warning", message, level="warning")
+
+    # ----------------------------------------------------------------- outputs
+    def _emit(self, outs: list[Out | Plan]) -> None:
+        for o in outs:
+            if isinstance(o, Plan):
+                self.bus.publish(keys.plan(self.v), o, reliable=True)
+                self._last_republish = time.monotonic()
+            else:
+                self.bus.event(o.kind, o.message, level=o.level, goal_id=o.goal_id, **o.data)
+
+    def tick(self) -> None:
+        """Periodic work: re-send the current plan for late joiners."""
+        plan = self.core.current_plan()
+        if plan is not None and time.monotonic() - self._last_republish >= self.cfg.republish:
+            self.bus.publish(keys.plan(self.v), plan, reliable=True)
+            self._last_republish = time.monotonic()
+
+    # ----------------------------------------------------------------- persistence
+    def _persist(self) -> None:
+        path = self.cfg.state_file
+        if path is None:
+            return
+        a = self.core.active
+        state = {"goal": a.goal.to_dict() if a else None}
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        try:
+            tmp.write_text(json.dumps(state), encoding="utf-8")
+            os.replace(tmp, path)
+        except OSError as exc:
+            self._warn_once("persist", f"cannot write state file {path}: {exc}")
+
+    def _recover(self) -> None:
+        """Re-adopt the goal persisted by a previous run, once a vehicle position is known."""
+        path = self.cfg.state_file
+        if path is None or not path.is_file():
+            return
+        try:
+            state = json.loads(path.read_text(encoding="utf-8"))
+            goal = Goal.from_dict(state["goal"]) if state.get("goal") else None
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            self._warn_once("recover", f"ignoring unreadable state file {path}: {exc}")
+            return
+        self._pending_recovery = goal
+
+    def try_recover(self) -> None:
+        goal = self._pending_recovery
+        if goal is None or self.core.nav is None:
+            return
+        self._pending_recovery = None
+        log.info("recovering goal %s from %s", goal.id, self.cfg.state_file)
+        self._emit(self.core.handle_goal(goal, time.time()))
+        self._persist()
+
+
+def run(cfg: PlannerConfig, stop: object) -> int:
+    from services.planner.field import NeuralField
+
+    # compile / warm the field kernels before announcing presence
+    NeuralField(np.zeros((4,) * cfg.occupancy.ndim, dtype=bool), (0,) * cfg.occupancy.ndim).path_from(
+        (3,) * cfg.occupancy.ndim)
+    with open_session(cfg.bus) as session:
+        bus = Bus(session, cfg.vehicle, SERVICE)
+        svc = PlannerService(bus, cfg)
+        bus.set_status(svc.status)
+        svc.start()
+        log.info("planner up: map %s, cell %.3g m, vehicle %s", cfg.occupancy.shape,
+                 cfg.settings.cell_size, cfg.vehicle)
+        try:
+            while not stop.is_set():  # type: ignore[attr-defined]
+                item = bus.get(timeout=0.1)
+                if item is not None:
+                    svc.handle(item)
+                    for more in bus.drain(256):
+                        svc.handle(more)
+                svc.try_recover()
+                svc.tick()
+        finally:
+            bus.close()
+    return 0
+
+
+def main(argv: list[str]) -> int:
+    cfg = parse_args(argv)
+    stop = stop_on_signals()
+    return run(cfg, stop)
