@@ -1,0 +1,373 @@
+"""MAVLink between the controller and the vehicle (ICD "MAVLink"), for both ends.
+
+The controller (:mod:`services.controller.vehicle`) and the simulator (:mod:`sim.ardusub`) build
+and read every MAVLink message through this module, so both speak the same ArduSub dialect:
+
+* MAVLink 2, dialect ``ardupilotmega`` (``MAVLINK20=1`` is set before pymavlink is imported);
+* the vehicle is system 1, component 1 (``MAV_COMP_ID_AUTOPILOT1``), HEARTBEAT as
+  ``MAV_TYPE_SUBMARINE`` / ``MAV_AUTOPILOT_ARDUPILOTMEGA``; its flight mode is the HEARTBEAT's
+  ``custom_mode`` from ArduSub's ``Mode::Number`` table (:data:`SUB_MODES`);
+* velocity setpoints are ``SET_POSITION_TARGET_LOCAL_NED`` in ``MAV_FRAME_LOCAL_NED`` with the
+  velocity-only type mask :data:`VELOCITY_ONLY_MASK` (3527), velocities [m/s] north, east, down;
+* commands are ``COMMAND_LONG`` answered by ``COMMAND_ACK``: ``MAV_CMD_DO_SET_MODE`` (param1 =
+  ``MAV_MODE_FLAG_CUSTOM_MODE_ENABLED``, param2 = custom mode), ``MAV_CMD_COMPONENT_ARM_DISARM``
+  (param1 = 1 arm / 0 disarm), ``MAV_CMD_SET_MESSAGE_INTERVAL`` (param1 = message id, param2 =
+  interval [us], -1 disables);
+* optional MAVLink 2 signing with a 32-byte key (:func:`load_signing_key`, :func:`setup_signing`);
+  pymavlink refuses a signed packet whose 48-bit timestamp (10 us units since 2015-01-01) is not
+  newer than the last one of its (link, system, component) stream, which refuses replays.
+
+The builders and parsers are pure (no IO); :func:`connect` is the only function that opens a link.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+os.environ["MAVLINK20"] = "1"  # before pymavlink is imported: MAVLink 2 framing
+
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import ardupilotmega as mav2  # noqa: E402
+
+DIALECT = "ardupilotmega"
+MAVError = mav2.MAVError
+Message = mav2.MAVLink_message
+
+VEHICLE_SYSTEM = 1
+VEHICLE_COMPONENT = mav2.MAV_COMP_ID_AUTOPILOT1  # 1
+GCS_SYSTEM = 255
+GCS_COMPONENT = mav2.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
+
+#: SET_POSITION_TARGET_LOCAL_NED type_mask: ignore position, acceleration, yaw and yaw rate.
+VELOCITY_ONLY_MASK = 3527
+_POS_IGNORE = 0b111
+_VEL_IGNORE = 0b111 << 3
+_ACC_IGNORE = 0b111 << 6
+_FORCE_SET = 1 << 9
+
+#: ArduSub's flight modes (``Mode::Number`` in ArduSub/mode.h), the HEARTBEAT custom_mode.
+SUB_MODES: dict[str, int] = {
+    "STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "CIRCLE": 7,
+    "SURFACE": 9, "POSHOLD": 16, "MANUAL": 19, "MOTOR_DETECT": 20, "SURFTRAK": 21,
+}
+MODE_NAMES: dict[int, str] = {v: k for k, v in SUB_MODES.items()}
+#: Modes in which ArduSub sets MAV_MODE_FLAG_GUIDED_ENABLED (GCS_MAVLINK_Sub::base_mode).
+_GUIDED_FLAG_MODES = frozenset({"AUTO", "GUIDED", "CIRCLE", "POSHOLD"})
+
+#: ArduSub's guided velocity timeout (GUIDED_POSVEL_TIMEOUT_MS = 3000 in mode_guided.cpp) [s].
+GUIDED_VEL_TIMEOUT = 3.0
+ARM_FORCE_MAGIC = 21196  # COMPONENT_ARM_DISARM param2 that skips checks
+
+#: Telemetry the controller requests and the simulator streams.
+TELEMETRY: dict[str, int] = {
+    "LOCAL_POSITION_NED": mav2.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+    "ATTITUDE": mav2.MAVLINK_MSG_ID_ATTITUDE,
+    "SYS_STATUS": mav2.MAVLINK_MSG_ID_SYS_STATUS,
+    "SCALED_PRESSURE2": mav2.MAVLINK_MSG_ID_SCALED_PRESSURE2,
+    "VFR_HUD": mav2.MAVLINK_MSG_ID_VFR_HUD,
+    "GLOBAL_POSITION_INT": mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+}
+
+# Depth from pressure: ArduSub's depth = (p - p_surface) / (rho g), rho = 1000 * BARO_SPEC_GRAV.
+G = 9.80665  # [m/s^2]
+P_ATM = 101325.0  # [Pa] pressure at the surface
+FRESH_WATER = 1000.0  # [kg/m^3] BARO_SPEC_GRAV = 1.0 (ArduSub default)
+SEA_WATER = 1024.0  # [kg/m^3] BARO_SPEC_GRAV = 1.024
+SIGNING_KEY_LEN = 32  # [bytes]
+_SIGNING_EPOCH = 1420070400  # [s] 2015-01-01, MAVLink signing timestamps start here
+
+
+class MavlinkError(ValueError):
+    """A MAVLink message that does not satisfy the contract (wrong frame, mask, NaN, ...)."""
+
+
+# --------------------------------------------------------------------------- connections
+def connect(url: str, *, source_system: int, source_component: int,
+            signing_key: bytes | None = None,
+            allow_unsigned: Iterable[int] = ()) -> Any:
+    """Open a pymavlink connection (``udpin:HOST:PORT``, ``udpout:HOST:PORT``, ``tcp:...``, a
+    serial device, ...) speaking MAVLink 2 / ardupilotmega with the given ids.
+
+    With ``signing_key`` every outgoing packet is signed and incoming packets must be signed
+    with the same key, except the message ids in ``allow_unsigned``. A ``udpin`` connection
+    cannot send before it has received (it learns its peer's address from the first packet).
+    """
+    conn = mavutil.mavlink_connection(url, source_system=source_system,
+                                      source_component=source_component, dialect=DIALECT,
+                                      autoreconnect=True)
+    if signing_key is not None:
+        setup_signing(conn, signing_key, allow_unsigned=allow_unsigned)
+    return conn
+
+
+def load_signing_key(path: str | Path) -> bytes:
+    """The 32-byte signing key in ``path``: 32 raw bytes, or 64 hexadecimal characters."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise MavlinkError(f"cannot read signing key file {p}: {exc.strerror}") from exc
+    if len(data) == SIGNING_KEY_LEN:
+        return data
+    text = data.strip()
+    if len(text) == 2 * SIGNING_KEY_LEN:
+        try:
+            return bytes.fromhex(text.decode("ascii"))
+        except (UnicodeDecodeError, ValueError) as exc:
+            raise MavlinkError(f"signing key file {p}: 64 characters but not hexadecimal") from exc
+    raise MavlinkError(
+        f"signing key file {p} must hold {SIGNING_KEY_LEN} raw bytes or {2 * SIGNING_KEY_LEN} hex "
+        f"characters, got {len(data)} bytes (make one with: head -c 32 /dev/urandom > key)"
+    )
+
+
+def signing_timestamp(unix_time: float) -> int:
+    """MAVLink signing timestamp for ``unix_time`` [s]: 10 us units since 2015-01-01."""
+    return int(max(0.0, unix_time - _SIGNING_EPOCH) * 100_000)
+
+
+def setup_signing(conn: Any, key: bytes, sign_outgoing: bool = True, *,
+                  allow_unsigned: Iterable[int] = (), unix_time: float | None = None) -> None:
+    """Enable MAVLink 2 signing on ``conn`` (pymavlink ``setup_signing``).
+
+    Incoming unsigned packets are refused except the ids in ``allow_unsigned``; refused and
+    badly signed ones surface as ``BAD_DATA`` and are counted in ``conn.mav.signing``
+    (see :func:`signing_stats`). The outgoing timestamp starts at ``unix_time`` (default: now).
+    """
+    if not isinstance(key, (bytes, bytearray)) or len(key) != SIGNING_KEY_LEN:
+        raise MavlinkError(f"a signing key has {SIGNING_KEY_LEN} bytes")
+    allowed = frozenset(allow_unsigned)
+
+    def allow(_mav: Any, msg_id: int) -> bool:
+        return msg_id in allowed
+
+    initial = None if unix_time is None else signing_timestamp(unix_time)
+    conn.setup_signing(bytes(key), sign_outgoing=sign_outgoing, allow_unsigned_callback=allow,
+                       initial_timestamp=initial)
+
+
+def signing_stats(conn: Any) -> dict[str, int]:
+    """Counters of the signing layer: good/bad signatures, unsigned accepted/refused."""
+    s = conn.mav.signing
+    return {"signed": int(s.sig_count), "good_signature": int(s.goodsig_count),
+            "bad_signature": int(s.badsig_count), "unsigned_accepted": int(s.unsigned_count),
+            "refused": int(s.reject_count)}
+
+
+# --------------------------------------------------------------------------- modes
+def mode_name(custom_mode: int) -> str:
+    """ArduSub mode name of a HEARTBEAT custom_mode (``MODE_<n>`` when unknown)."""
+    return MODE_NAMES.get(int(custom_mode), f"MODE_{int(custom_mode)}")
+
+
+def mode_number(name: str) -> int:
+    """ArduSub custom_mode of a mode name such as ``"GUIDED"``."""
+    try:
+        return SUB_MODES[name.upper()]
+    except KeyError:
+        raise MavlinkError(f"unknown ArduSub mode {name!r}; use one of {', '.join(SUB_MODES)}") from None
+
+
+def base_mode(mode: str, armed: bool) -> int:
+    """HEARTBEAT base_mode as ArduSub computes it (GCS_MAVLINK_Sub::base_mode)."""
+    flags = (mav2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mav2.MAV_MODE_FLAG_STABILIZE_ENABLED
+             | mav2.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED)
+    if mode in _GUIDED_FLAG_MODES:
+        flags |= mav2.MAV_MODE_FLAG_GUIDED_ENABLED
+    if armed:
+        flags |= mav2.MAV_MODE_FLAG_SAFETY_ARMED
+    return flags
+
+
+# --------------------------------------------------------------------------- heartbeat
+@dataclass(frozen=True, slots=True)
+class Heartbeat:
+    """The fields of a HEARTBEAT that matter here."""
+
+    mav_type: int
+    autopilot: int
+    mode: str
+    custom_mode: int
+    armed: bool
+    system_status: int
+
+    @property
+    def is_submarine(self) -> bool:
+        return self.mav_type == mav2.MAV_TYPE_SUBMARINE
+
+
+def vehicle_heartbeat(mode: str, armed: bool) -> Message:
+    """The HEARTBEAT an ArduSub vehicle sends in ``mode``."""
+    status = mav2.MAV_STATE_ACTIVE if armed else mav2.MAV_STATE_STANDBY
+    return mav2.MAVLink_heartbeat_message(
+        mav2.MAV_TYPE_SUBMARINE, mav2.MAV_AUTOPILOT_ARDUPILOTMEGA, base_mode(mode, armed),
+        mode_number(mode), status, 3)
+
+
+def gcs_heartbeat() -> Message:
+    """The HEARTBEAT of a companion computer / ground station."""
+    return mav2.MAVLink_heartbeat_message(mav2.MAV_TYPE_ONBOARD_CONTROLLER, mav2.MAV_AUTOPILOT_INVALID,
+                                          0, 0, mav2.MAV_STATE_ACTIVE, 3)
+
+
+def parse_heartbeat(msg: Message) -> Heartbeat:
+    return Heartbeat(
+        mav_type=int(msg.type), autopilot=int(msg.autopilot), mode=mode_name(msg.custom_mode),
+        custom_mode=int(msg.custom_mode),
+        armed=bool(msg.base_mode & mav2.MAV_MODE_FLAG_SAFETY_ARMED),
+        system_status=int(msg.system_status))
+
+
+# --------------------------------------------------------------------------- setpoints
+def _finite3(name: str, v: Sequence[float]) -> tuple[float, float, float]:
+    if len(v) != 3:
+        raise MavlinkError(f"{name} needs 3 components (north, east, down), got {len(v)}")
+    out = (float(v[0]), float(v[1]), float(v[2]))
+    if not all(math.isfinite(c) for c in out):
+        raise MavlinkError(f"{name} must be finite, got {out}")
+    return out
+
+
+def is_velocity_mask(type_mask: int) -> bool:
+    """True when ``type_mask`` commands velocity only (position and acceleration ignored)."""
+    m = int(type_mask)
+    return (m & _POS_IGNORE == _POS_IGNORE and m & _ACC_IGNORE == _ACC_IGNORE
+            and m & _VEL_IGNORE == 0 and not m & _FORCE_SET)
+
+
+def velocity_setpoint(target_system: int, target_component: int, v_ned: Sequence[float], *,
+                      time_boot_ms: int = 0) -> Message:
+    """SET_POSITION_TARGET_LOCAL_NED commanding velocity ``v_ned`` [m/s] (north, east, down)."""
+    vx, vy, vz = _finite3("velocity", v_ned)
+    return mav2.MAVLink_set_position_target_local_ned_message(
+        int(time_boot_ms) & 0xFFFFFFFF, target_system, target_component, mav2.MAV_FRAME_LOCAL_NED,
+        VELOCITY_ONLY_MASK, 0.0, 0.0, 0.0, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def parse_velocity_setpoint(msg: Message) -> tuple[float, float, float]:
+    """The velocity [m/s] NED of a SET_POSITION_TARGET_LOCAL_NED; MavlinkError when it is not
+    a finite, velocity-only setpoint in MAV_FRAME_LOCAL_NED."""
+    if msg.get_type() != "SET_POSITION_TARGET_LOCAL_NED":
+        raise MavlinkError(f"not a SET_POSITION_TARGET_LOCAL_NED: {msg.get_type()}")
+    if msg.coordinate_frame != mav2.MAV_FRAME_LOCAL_NED:
+        raise MavlinkError(f"frame {msg.coordinate_frame} is not MAV_FRAME_LOCAL_NED (1)")
+    if not is_velocity_mask(msg.type_mask):
+        raise MavlinkError(f"type_mask {msg.type_mask} is not velocity-only (use {VELOCITY_ONLY_MASK})")
+    return _finite3("velocity", (msg.vx, msg.vy, msg.vz))
+
+
+# --------------------------------------------------------------------------- commands
+@dataclass(frozen=True, slots=True)
+class Command:
+    """A COMMAND_LONG: command id, its seven params, target and confirmation count."""
+
+    command: int
+    params: tuple[float, ...]
+    target_system: int
+    target_component: int
+    confirmation: int = 0
+
+
+def command_long(target_system: int, target_component: int, command: int,
+                 params: Sequence[float] = (), *, confirmation: int = 0) -> Message:
+    p = [float(x) for x in params] + [0.0] * (7 - len(params))
+    if len(p) != 7:
+        raise MavlinkError("COMMAND_LONG takes at most 7 params")
+    return mav2.MAVLink_command_long_message(target_system, target_component, command,
+                                             confirmation & 0xFF, *p)
+
+
+def set_mode_command(target_system: int, target_component: int, mode: str, **kw: Any) -> Message:
+    """MAV_CMD_DO_SET_MODE to ArduSub ``mode`` (e.g. ``"GUIDED"``)."""
+    return command_long(target_system, target_component, mav2.MAV_CMD_DO_SET_MODE,
+                        (mav2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode_number(mode)), **kw)
+
+
+def arm_command(target_system: int, target_component: int, arm: bool, *, force: bool = False,
+                **kw: Any) -> Message:
+    """MAV_CMD_COMPONENT_ARM_DISARM (param1 1 = arm, 0 = disarm; param2 21196 = force)."""
+    return command_long(target_system, target_component, mav2.MAV_CMD_COMPONENT_ARM_DISARM,
+                        (1.0 if arm else 0.0, ARM_FORCE_MAGIC if force else 0.0), **kw)
+
+
+def message_interval_command(target_system: int, target_component: int, message_id: int,
+                             interval_s: float | None, **kw: Any) -> Message:
+    """MAV_CMD_SET_MESSAGE_INTERVAL: send ``message_id`` every ``interval_s`` [s] (None = stop)."""
+    interval_us = -1.0 if interval_s is None else float(round(interval_s * 1e6))
+    if interval_s is not None and not (math.isfinite(interval_s) and interval_s > 0):
+        raise MavlinkError(f"message interval must be a positive number of seconds, got {interval_s}")
+    return command_long(target_system, target_component, mav2.MAV_CMD_SET_MESSAGE_INTERVAL,
+                        (float(message_id), interval_us), **kw)
+
+
+def parse_command(msg: Message) -> Command:
+    if msg.get_type() != "COMMAND_LONG":
+        raise MavlinkError(f"not a COMMAND_LONG: {msg.get_type()}")
+    params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
+    return Command(int(msg.command), tuple(float(p) for p in params), int(msg.target_system),
+                   int(msg.target_component), int(msg.confirmation))
+
+
+def command_ack(command: int, result: int, target_system: int = 0, target_component: int = 0) -> Message:
+    return mav2.MAVLink_command_ack_message(command, result, 0, 0, target_system, target_component)
+
+
+def result_name(result: int) -> str:
+    entry = mav2.enums["MAV_RESULT"].get(int(result))
+    return entry.name if entry is not None else f"MAV_RESULT_{int(result)}"
+
+
+# --------------------------------------------------------------------------- parameters
+def param_value(name: str, value: float, index: int, count: int) -> Message:
+    """PARAM_VALUE of a REAL32 parameter (ArduPilot sends every parameter as a float)."""
+    return mav2.MAVLink_param_value_message(name.encode("ascii")[:16], float(value),
+                                            mav2.MAV_PARAM_TYPE_REAL32, count, index)
+
+
+def param_id(raw: str | bytes) -> str:
+    """The name in a PARAM_* message's 16-character, NUL-padded param_id."""
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", errors="replace")
+    return raw.split("\x00", 1)[0]
+
+
+# --------------------------------------------------------------------------- depth
+def pressure_from_depth(depth: float, density: float = FRESH_WATER) -> float:
+    """Absolute pressure [hPa] at ``depth`` [m] (positive down) in water of ``density`` [kg/m^3]."""
+    return (P_ATM + density * G * depth) / 100.0
+
+
+def depth_from_pressure(press_abs_hpa: float, density: float = FRESH_WATER) -> float:
+    """Depth [m] (positive down) from an absolute pressure [hPa] (SCALED_PRESSURE2.press_abs)."""
+    return (press_abs_hpa * 100.0 - P_ATM) / (density * G)
+
+
+# --------------------------------------------------------------------------- bytes
+class Codec:
+    """Bytes <-> messages without a link, as one endpoint (system, component).
+
+    ``encode`` packs (and signs, with a key) one message; ``decode`` returns every message in
+    a byte string, ``BAD_DATA`` entries included.
+    """
+
+    def __init__(self, system: int, component: int, *, signing_key: bytes | None = None,
+                 unix_time: float = _SIGNING_EPOCH + 1.0,
+                 allow_unsigned: Callable[[Any, int], bool] | None = None) -> None:
+        self.mav = mav2.MAVLink(None, srcSystem=system, srcComponent=component)
+        self.mav.robust_parsing = True
+        if signing_key is not None:
+            self.mav.signing.secret_key = bytes(signing_key)
+            self.mav.signing.sign_outgoing = True
+            self.mav.signing.timestamp = signing_timestamp(unix_time)
+            self.mav.signing.allow_unsigned_callback = allow_unsigned or (lambda _m, _i: False)
+
+    def encode(self, msg: Message) -> bytes:
+        return bytes(msg.pack(self.mav))
+
+    def decode(self, data: bytes) -> list[Message]:
+        return list(self.mav.parse_buffer(data) or [])
