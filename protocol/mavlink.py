@@ -33,10 +33,11 @@ os.environ["MAVLINK20"] = "1"  # before pymavlink is imported: MAVLink 2 framing
 
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mav2  # noqa: E402
+from pymavlink.dialects.v20.ardupilotmega import MAVError, MAVLink_message  # noqa: E402, F401 (re-exported)
 
 DIALECT = "ardupilotmega"
-MAVError = mav2.MAVError
-Message = mav2.MAVLink_message
+#: A pymavlink MAVLink_message; its fields are dynamic attributes, so typed loosely.
+Message = Any
 
 VEHICLE_SYSTEM = 1
 VEHICLE_COMPONENT = mav2.MAV_COMP_ID_AUTOPILOT1  # 1
