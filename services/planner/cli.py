@@ -1,0 +1,88 @@
+"""The offline ``plan`` command (ICD "Commands").
+
+``python -m services.planner plan --map FILE --start X,Y[,Z] --goal X,Y[,Z] [--method paper|field] [--smooth]
+[--json] [--k-g K]`` -- cell coordinates.  Exit status: 0 path found, 3 no path exists or was found (the paper
+method trapped), 2 bad input with one line on stderr (no traceback).  ``--json`` prints one object
+``{"reached", "path" (cells), "length" (cells), "method", "planning_ms", "error"?}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+
+EXIT_OK, EXIT_BAD_INPUT, EXIT_NO_PATH = 0, 2, 3
+
+
+class _BadInput(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise _BadInput(message)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="python -m services.planner plan", description="Plan one path on a map file (cells).")
+    p.add_argument("--map", required=True, help="map file: .npy, Moving AI .map or .3dmap")
+    p.add_argument("--start", required=True, help="start cell X,Y[,Z]")
+    p.add_argument("--goal", required=True, help="goal cell X,Y[,Z]")
+    p.add_argument("--method", default="field", help="field (default, optimal) or paper (eqs. 1-3)")
+    p.add_argument("--smooth", action="store_true", help="any-angle line-of-sight smoothing")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--k-g", type=float, default=0.5, help="paper eq. (2) gain, 0 < k_g <= 1 (default 0.5)")
+    return p
+
+
+def _coords(text: str, name: str) -> tuple[int, ...]:
+    parts = [t.strip() for t in text.split(",")]
+    try:
+        vals = [float(t) for t in parts]
+    except ValueError:
+        raise _BadInput(f"--{name} {text!r} is not a list of numbers; write it as X,Y or X,Y,Z") from None
+    if not all(math.isfinite(v) and v == int(v) for v in vals):
+        raise _BadInput(f"--{name} {text!r} must be integer cell indices")
+    return tuple(int(v) for v in vals)
+
+
+def main(argv: Sequence[str]) -> int:
+    from protocol.mapfile import MapFileError, load_map
+    from services.planner.api import PlanningError, plan
+
+    as_json = "--json" in argv
+    try:
+        args = _parser().parse_args(list(argv))
+        occ = load_map(args.map)
+        start = _coords(args.start, "start")
+        goal = _coords(args.goal, "goal")
+        result = plan(occ, start, goal, method=args.method, smooth=args.smooth, k_g=args.k_g)
+    except (_BadInput, MapFileError, PlanningError) as exc:
+        message = " ".join(str(exc).split())
+        print(f"plan: error: {message}", file=sys.stderr)
+        if as_json:
+            print(json.dumps({"reached": False, "path": [], "length": None, "method": None, "planning_ms": 0.0,
+                              "error": message}))
+        return EXIT_BAD_INPUT
+    path = result.path.tolist()
+    if as_json:
+        out: dict[str, object] = {
+            "reached": result.reached,
+            "path": path,
+            "length": result.length if result.reached else None,
+            "method": result.method,
+            "planning_ms": round(result.planning_ms, 3),
+        }
+        if not result.reached:
+            out["error"] = result.reason
+        print(json.dumps(out))
+    elif result.reached:
+        print(f"path found: {len(path)} waypoints, length {result.length:.4f} cells, method {result.method}, "
+              f"{result.planning_ms:.1f} ms")
+        print(" ".join("(" + ",".join(f"{v:g}" for v in c) + ")" for c in path))
+    else:
+        print(f"no path: {result.reason}")
+    return EXIT_OK if result.reached else EXIT_NO_PATH
