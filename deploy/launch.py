@@ -34,7 +34,7 @@ from protocol.codec import ENCODING, decode, encode
 from protocol.errors import ProtocolError
 from protocol.messages import Event, Goal, NavState, Plan, Truth
 from protocol.scenario import Scenario, ScenarioError, load_scenario
-from services.controller.guidance import polyline_distance
+from services.controller.guidance import cross_track_distance
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SCENARIO = ROOT / "scenarios" / "demo.toml"
@@ -141,7 +141,7 @@ def summary(m: Monitor, t0: float, t1: float) -> str:
     with m.lock:
         plan, first, track = m.plan, m.first_plan, list(m.track)
     travelled = sum(math.dist(a, b) for a, b in zip(track, track[1:], strict=False))
-    xtrack = max((polyline_distance(p[: len(plan.waypoints[0])], plan.waypoints) for p in track),
+    xtrack = max((cross_track_distance(p[: len(plan.waypoints[0])], plan.waypoints) for p in track),
                  default=math.nan) if plan else math.nan
     lines = [
         "mission summary",

@@ -1,0 +1,193 @@
+"""The controller's decisions, without IO: which velocity to send the vehicle, and when.
+
+Inputs (each with ``now`` [s]): the latest Plan, CurrentEstimate, the estimator's presence,
+and on every control tick the vehicle's state and link health. Output of a tick: the
+through-water velocity to command (or None: send nothing), the Setpoint record of it and
+any events. The adapter (``services.controller.service``) does the MAVLink and Zenoh IO.
+
+Per tick (paper Sec. II-C): v_d from the path follower (``guidance``), v_cur from the
+latest estimate, v_plan = v_d - v_cur (``compensation``, eqs. 4-5); with compensation off
+the paper's BNNP baseline v_plan = v_d.
+
+Degraded inputs:
+* estimate older than ``current_stale`` [s] or estimator gone: ``warning`` event, keep the
+  last estimate up to ``current_hold`` [s], then a ``failsafe`` event and v_cur = 0;
+* planner gone: nothing special, the current plan is finished, then the vehicle holds;
+* vehicle link lost (no HEARTBEAT for 3 s): ``failsafe`` event, nothing is sent; when the
+  link returns the adapter re-engages GUIDED/armed;
+* no plan, or the goal reached: hold the last position (station keeping against the current).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from protocol.messages import CurrentEstimate, Plan, Setpoint
+from services.controller.compensation import compensate
+from services.controller.guidance import PathFollower
+
+Vec = tuple[float, ...]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ControllerSettings:
+    compensation: bool = True  # False: the paper's BNNP baseline
+    max_speed: float = 2.0  # vehicle's top speed through the water [m/s]
+    hold_speed: float = 0.5  # speed used to return to a hold point [m/s]
+    tolerance: float = 0.25  # arrival radius [m]
+    lookahead: float = 1.0  # [m]
+    current_stale: float = 2.0  # [s] estimate age that raises a warning
+    current_hold: float = 10.0  # [s] after that, v_cur falls back to zero
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Note:
+    """An event for the adapter to publish."""
+
+    kind: str
+    message: str
+    level: str = "info"
+    goal_id: str | None = None
+    data: dict[str, object] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class TickResult:
+    command: Vec | None  # through-water velocity, NED [m/s], 3 components; None = send nothing
+    setpoint: Setpoint | None
+    notes: tuple[Note, ...] = ()
+    want_engaged: bool = False
+
+
+class ControllerCore:
+    def __init__(self, settings: ControllerSettings) -> None:
+        self.s = settings
+        self.plan: Plan | None = None
+        self.follower: PathFollower | None = None
+        self.hold: PathFollower | None = None
+        self.hold_point: Vec | None = None
+        self.estimate: CurrentEstimate | None = None
+        self.estimate_rx: float = -math.inf  # [s] when the last estimate arrived
+        self.estimator_alive = False
+        self.current_state = "none"  # none | fresh | stale | zero
+        self.link_state = "unknown"  # unknown | ok | lost
+        self.reached: set[tuple[str, int]] = set()
+        self.last_command: Vec | None = None
+        self.engaged_wanted = False
+
+    # ----------------------------------------------------------------- inputs
+    def on_plan(self, plan: Plan, now: float) -> bool:
+        """Adopt ``plan`` if it is new (goal id, seq); True when adopted."""
+        if self.plan is not None and (plan.goal_id, plan.seq) == (self.plan.goal_id, self.plan.seq):
+            return False
+        if plan.goal_id in {g for g, _ in self.reached}:
+            return False  # a re-sent plan of a goal already reached
+        self.plan = plan
+        self.follower = PathFollower(plan.waypoints, plan.speed, lookahead=self.s.lookahead,
+                                     tolerance=self.s.tolerance)
+        self.hold = None
+        self.engaged_wanted = True
+        return True
+
+    def cancel(self, goal_id: str | None) -> None:
+        """The goal was cancelled or dropped: stop following, hold where we are."""
+        if self.plan is not None and (goal_id is None or goal_id == self.plan.goal_id):
+            self.plan, self.follower = None, None
+
+    def on_current(self, est: CurrentEstimate, now: float) -> None:
+        if est.valid:
+            self.estimate = est
+            self.estimate_rx = now
+
+    def on_estimator_presence(self, alive: bool) -> None:
+        self.estimator_alive = alive
+
+    # ----------------------------------------------------------------- the current
+    def _current(self, ndim: int, now: float) -> tuple[Vec, list[Note]]:
+        notes: list[Note] = []
+        age = now - self.estimate_rx
+        est = self.estimate
+        if est is None:
+            state = "none"
+        elif age <= self.s.current_stale and self.estimator_alive:
+            state = "fresh"
+        elif age <= self.s.current_hold:
+            state = "stale"
+        else:
+            state = "zero"
+        if state != self.current_state:
+            if state == "stale":
+                why = "gone" if not self.estimator_alive else f"silent for {age:.1f} s"
+                notes.append(Note(kind="warning", level="warning",
+                                  message=f"current estimator {why}: keeping the last estimate "
+                                          f"for up to {self.s.current_hold:g} s"))
+            elif state == "zero":
+                notes.append(Note(kind="failsafe", level="warning",
+                                  message="no current estimate: compensating for zero current"))
+            elif state == "fresh" and self.current_state in ("stale", "zero"):
+                notes.append(Note(kind="warning", level="info",
+                                  message="current estimates are back"))
+            self.current_state = state
+        if est is None or state == "zero":
+            return (0.0,) * ndim, notes
+        v = tuple(est.velocity[:ndim]) + (0.0,) * max(0, ndim - len(est.velocity))
+        return v, notes
+
+    # ----------------------------------------------------------------- a tick
+    def tick(self, now: float, position: Vec, link_ok: bool, engaged: bool) -> TickResult:
+        """One control step at ``position`` (NED [m], 3 components)."""
+        notes: list[Note] = []
+        if not link_ok:
+            if self.link_state != "lost":
+                notes.append(Note(kind="failsafe", level="error",
+                                  message="vehicle link lost (no HEARTBEAT for 3 s): "
+                                          "stopped sending setpoints"))
+            self.link_state = "lost"
+            return TickResult(command=None, setpoint=None, notes=tuple(notes),
+                              want_engaged=self.engaged_wanted)
+        if self.link_state == "lost":
+            notes.append(Note(kind="failsafe", level="info", message="vehicle link back"))
+        self.link_state = "ok"
+        if not self.engaged_wanted or not engaged:
+            return TickResult(command=None, setpoint=None, notes=tuple(notes),
+                              want_engaged=self.engaged_wanted)
+
+        follower, goal_id, speed = self.follower, None, self.s.hold_speed
+        if follower is not None and self.plan is not None:
+            goal_id = self.plan.goal_id
+        ndim = follower.ndim if follower is not None else (
+            len(self.plan.waypoints[0]) if self.plan is not None else len(self.hold_point or position))
+        pos = tuple(position[:ndim])
+        if follower is None:
+            if self.hold is None:
+                self.hold_point = pos
+                self.hold = PathFollower([pos], speed, lookahead=self.s.lookahead,
+                                         tolerance=self.s.tolerance)
+            follower = self.hold
+        g = follower.command(pos)
+        v_cur, cn = self._current(ndim, now)
+        notes += cn
+        c = compensate(g.v_desired, v_cur, max_speed=self.s.max_speed,
+                       compensation=self.s.compensation)
+        if follower is self.follower and g.arrived and self.plan is not None:
+            key = (self.plan.goal_id, self.plan.seq)
+            self.reached.add(key)
+            notes.append(Note(kind="goal_reached", goal_id=self.plan.goal_id,
+                              message=f"goal {self.plan.goal_id} reached: "
+                                      f"{g.distance_to_go:.2f} m from it",
+                              data={"position": list(pos)}))
+            self.plan, self.follower = None, None
+            self.hold_point = tuple(self._goal_point(follower))
+            self.hold = PathFollower([self.hold_point], self.s.hold_speed,
+                                     lookahead=self.s.lookahead, tolerance=self.s.tolerance)
+        cmd = tuple(c.v_plan) + (0.0,) * (3 - ndim)
+        self.last_command = cmd
+        sp = Setpoint(stamp=now, goal_id=goal_id, v_desired=c.v_desired, v_current=c.v_current,
+                      v_plan=c.v_plan, compensation=self.s.compensation, saturated=c.saturated,
+                      cross_track=g.cross_track, distance_to_go=g.distance_to_go)
+        return TickResult(command=cmd, setpoint=sp, notes=tuple(notes), want_engaged=True)
+
+    @staticmethod
+    def _goal_point(f: PathFollower) -> Vec:
+        return tuple(float(x) for x in f.points[-1])
