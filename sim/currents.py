@@ -42,17 +42,23 @@ class CurrentError(ValueError):
 
 
 class CurrentField(Protocol):
-    ndim: int
+    @property
+    def ndim(self) -> int: ...
 
     def current_at(self, position: np.ndarray | tuple[float, ...], t: float) -> np.ndarray: ...
 
 
 class SpecLike(Protocol):
-    model: str
-    speed: float
-    direction_deg: float
-    elevation_deg: float
-    params: Mapping[str, float]
+    @property
+    def model(self) -> str: ...
+    @property
+    def speed(self) -> float: ...
+    @property
+    def direction_deg(self) -> float: ...
+    @property
+    def elevation_deg(self) -> float: ...
+    @property
+    def params(self) -> Mapping[str, float]: ...
 
 
 def direction_vector(ndim: int, direction_deg: float, elevation_deg: float = 0.0) -> np.ndarray:
