@@ -372,3 +372,66 @@ class Codec:
 
     def decode(self, data: bytes) -> list[Message]:
         return list(self.mav.parse_buffer(data) or [])
+
+
+# --------------------------------------------------------------------------- telemetry
+EARTH_RADIUS = 6378137.0  # [m] WGS-84 equatorial radius, for the flat-earth origin offset
+
+
+def ned_to_latlon(origin: tuple[float, float], north: float, east: float) -> tuple[float, float]:
+    """Latitude, longitude [deg] of a point ``north``, ``east`` [m] from ``origin`` [deg]."""
+    lat0, lon0 = origin
+    lat = lat0 + math.degrees(north / EARTH_RADIUS)
+    lon = lon0 + math.degrees(east / (EARTH_RADIUS * math.cos(math.radians(lat0))))
+    return lat, lon
+
+
+def local_position_ned(time_boot_ms: int, pos: Sequence[float], vel: Sequence[float]) -> Message:
+    """LOCAL_POSITION_NED: position [m] and velocity over ground [m/s], north-east-down."""
+    return mav2.MAVLink_local_position_ned_message(int(time_boot_ms) & 0xFFFFFFFF, *map(float, pos),
+                                                   *map(float, vel))
+
+
+def attitude(time_boot_ms: int, roll: float, pitch: float, yaw: float,
+             rates: Sequence[float] = (0.0, 0.0, 0.0)) -> Message:
+    """ATTITUDE: roll, pitch, yaw [rad] and their rates [rad/s]."""
+    return mav2.MAVLink_attitude_message(int(time_boot_ms) & 0xFFFFFFFF, roll, pitch, yaw,
+                                         *map(float, rates))
+
+
+def scaled_pressure2(time_boot_ms: int, depth: float, density: float = FRESH_WATER,
+                     temperature_c: float = 15.0) -> Message:
+    """SCALED_PRESSURE2 (ArduSub's external depth sensor) at ``depth`` [m]."""
+    p = pressure_from_depth(depth, density)
+    return mav2.MAVLink_scaled_pressure2_message(int(time_boot_ms) & 0xFFFFFFFF, p, p - P_ATM / 100.0,
+                                                 int(round(temperature_c * 100)))
+
+
+def vfr_hud(water_speed: float, ground_speed: float, heading_deg: float, throttle_pct: float,
+            alt: float, climb: float) -> Message:
+    """VFR_HUD: speed through the water as airspeed [m/s], over ground [m/s], heading [deg]."""
+    return mav2.MAVLink_vfr_hud_message(water_speed, ground_speed, int(round(heading_deg)) % 360,
+                                        max(0, min(100, int(round(throttle_pct)))), alt, climb)
+
+
+def global_position_int(time_boot_ms: int, origin: tuple[float, float], pos: Sequence[float],
+                        vel: Sequence[float], heading_deg: float) -> Message:
+    """GLOBAL_POSITION_INT from the NED position [m] relative to ``origin`` (lat, lon) [deg]
+    at the surface; altitude = -depth."""
+    lat, lon = ned_to_latlon(origin, pos[0], pos[1])
+    alt_mm = int(round(-pos[2] * 1000))
+    return mav2.MAVLink_global_position_int_message(
+        int(time_boot_ms) & 0xFFFFFFFF, int(round(lat * 1e7)), int(round(lon * 1e7)), alt_mm, alt_mm,
+        *(int(round(v * 100)) for v in vel), int(round(heading_deg * 100)) % 36000)
+
+
+def sys_status(voltage_v: float = 16.0, load_pct: float = 10.0, drop_rate_pct: float = 0.0) -> Message:
+    """SYS_STATUS with gyro, accelerometer, compass, pressure and motor outputs present and
+    healthy."""
+    s = mav2
+    sensors = (s.MAV_SYS_STATUS_SENSOR_3D_GYRO | s.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+               | s.MAV_SYS_STATUS_SENSOR_3D_MAG | s.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+               | s.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
+    return mav2.MAVLink_sys_status_message(
+        sensors, sensors, sensors, int(load_pct * 10), int(voltage_v * 1000), -1, -1,
+        int(drop_rate_pct * 100), 0, 0, 0, 0, 0)
