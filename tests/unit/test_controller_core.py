@@ -1,0 +1,112 @@
+"""The controller's decisions (ControllerCore), without MAVLink or Zenoh."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from protocol.messages import CurrentEstimate, Plan
+from services.controller.core import ControllerCore, ControllerSettings
+
+
+def plan(goal_id="g", seq=0, wps=((0.0, 0.0), (10.0, 0.0)), speed=1.0) -> Plan:
+    return Plan(stamp=1.0, goal_id=goal_id, waypoints=wps, length=10.0, method="field", speed=speed,
+                seq=seq)
+
+
+def est(v, t=1.0) -> CurrentEstimate:
+    return CurrentEstimate(stamp=t, velocity=v, sigma=(0.01,) * len(v), samples=10)
+
+
+@pytest.fixture
+def core() -> ControllerCore:
+    c = ControllerCore(ControllerSettings(compensation=True, max_speed=2.0))
+    c.on_estimator_presence(True)
+    return c
+
+
+def test_nothing_sent_before_a_plan_or_when_not_engaged(core):
+    r = core.tick(1.0, (0.0, 0.0, 0.0), link_ok=True, engaged=True)
+    assert r.command is None and not r.want_engaged
+    core.on_plan(plan(), 1.0)
+    r = core.tick(1.0, (0.0, 0.0, 0.0), link_ok=True, engaged=False)
+    assert r.command is None and r.want_engaged
+
+
+def test_compensated_setpoint_is_v_d_minus_v_cur(core):
+    core.on_plan(plan(), 1.0)
+    core.on_current(est((0.0, 0.5, 0.0)), 1.0)
+    r = core.tick(1.0, (0.0, 0.0, 0.0), link_ok=True, engaged=True)
+    sp = r.setpoint
+    assert sp is not None and sp.goal_id == "g" and sp.compensation
+    assert sp.v_desired == pytest.approx((1.0, 0.0))
+    assert sp.v_current == pytest.approx((0.0, 0.5))
+    assert sp.v_plan == pytest.approx((1.0, -0.5))  # eqs. (4)-(5)
+    assert r.command == pytest.approx((1.0, -0.5, 0.0))
+
+
+def test_bnnp_baseline_sends_v_d():
+    c = ControllerCore(ControllerSettings(compensation=False))
+    c.on_estimator_presence(True)
+    c.on_plan(plan(), 1.0)
+    c.on_current(est((0.0, 0.5, 0.0)), 1.0)
+    r = c.tick(1.0, (0.0, 0.0, 0.0), link_ok=True, engaged=True)
+    assert r.command == pytest.approx((1.0, 0.0, 0.0)) and not r.setpoint.compensation
+
+
+def test_duplicate_plan_is_not_readopted(core):
+    assert core.on_plan(plan(seq=0), 1.0)
+    assert not core.on_plan(plan(seq=0), 2.0)
+    assert core.on_plan(plan(seq=1), 2.0)
+
+
+def test_arrival_reports_once_then_holds(core):
+    core.on_plan(plan(wps=((0.0, 0.0), (1.0, 0.0))), 1.0)
+    r = core.tick(1.0, (0.9, 0.0, 0.0), link_ok=True, engaged=True)
+    assert [n.kind for n in r.notes] == ["goal_reached"] and r.notes[0].goal_id == "g"
+    r = core.tick(1.05, (0.95, 0.0, 0.0), link_ok=True, engaged=True)
+    assert [n.kind for n in r.notes] == [] and r.command is not None  # holding at the goal
+    assert not core.on_plan(plan(wps=((0.0, 0.0), (1.0, 0.0))), 1.1)  # re-sent plan ignored
+
+
+def test_stale_then_missing_estimate(core):
+    core.on_plan(plan(), 0.0)
+    core.on_current(est((0.3, 0.0, 0.0)), 0.0)
+    r = core.tick(1.0, (0.0, 0.0, 0.0), True, True)
+    assert r.setpoint.v_current == pytest.approx((0.3, 0.0))
+    r = core.tick(3.0, (0.0, 0.0, 0.0), True, True)  # 3 s old: warning, keep it
+    assert [n.kind for n in r.notes] == ["warning"]
+    assert r.setpoint.v_current == pytest.approx((0.3, 0.0))
+    r = core.tick(11.0, (0.0, 0.0, 0.0), True, True)  # beyond the hold: zero current
+    assert [n.kind for n in r.notes] == ["failsafe"]
+    assert r.setpoint.v_current == (0.0, 0.0)
+    core.on_current(est((0.3, 0.0, 0.0), t=11.5), 11.5)
+    r = core.tick(11.6, (0.0, 0.0, 0.0), True, True)
+    assert r.setpoint.v_current == pytest.approx((0.3, 0.0))
+
+
+def test_estimator_gone_is_stale_at_once(core):
+    core.on_plan(plan(), 0.0)
+    core.on_current(est((0.3, 0.0, 0.0)), 0.0)
+    core.on_estimator_presence(False)
+    r = core.tick(0.5, (0.0, 0.0, 0.0), True, True)
+    assert [n.kind for n in r.notes] == ["warning"] and "gone" in r.notes[0].message
+
+
+def test_link_loss_stops_sending_and_reports_once(core):
+    core.on_plan(plan(), 0.0)
+    r = core.tick(0.0, (0.0, 0.0, 0.0), link_ok=False, engaged=True)
+    assert r.command is None and [n.kind for n in r.notes] == ["failsafe"]
+    r = core.tick(0.1, (0.0, 0.0, 0.0), link_ok=False, engaged=True)
+    assert r.command is None and r.notes == ()
+    r = core.tick(0.2, (0.0, 0.0, 0.0), link_ok=True, engaged=True)
+    assert r.command is not None and [n.message for n in r.notes] == ["vehicle link back"]
+
+
+def test_saturation_never_nan(core):
+    core.on_plan(plan(speed=1.5), 0.0)
+    core.on_current(est((-1.5, 0.0, 0.0)), 0.0)
+    r = core.tick(0.0, (0.0, 0.0, 0.0), True, True)
+    assert all(math.isfinite(x) for x in r.command)
+    assert math.hypot(*r.command) <= 2.0 + 1e-9 and r.setpoint.saturated

@@ -1,0 +1,137 @@
+"""The planner service's decisions (MissionPlanner), without Zenoh: literal maps and goals."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from protocol.messages import Goal, MapUpdate, NavState, Plan
+from services.planner.mission import MissionPlanner, Out, PlannerSettings
+from tests.unit.reference import dijkstra, is_valid_path
+
+SQ2 = math.sqrt(2.0)
+
+
+def nav(x: float, y: float, t: float = 100.0) -> NavState:
+    return NavState(stamp=t, position=(x, y, 0.0), velocity=(0.0, 0.0, 0.0))
+
+
+def kinds(outs):
+    return [o.kind if isinstance(o, Out) else "PLAN" for o in outs]
+
+
+def plans(outs) -> list[Plan]:
+    return [o for o in outs if isinstance(o, Plan)]
+
+
+@pytest.fixture
+def mp() -> MissionPlanner:
+    occ = np.zeros((10, 10), dtype=bool)
+    occ[5, 0:8] = True  # a wall with a gap at y = 8, 9
+    m = MissionPlanner(occ, PlannerSettings(cell_size=1.0, speed=1.0))
+    m.handle_nav(nav(2.0, 1.0), 100.0)
+    return m
+
+
+def test_goal_accepted_plans_in_metres_from_vehicle(mp):
+    outs = mp.handle_goal(Goal(stamp=100.0, position=(9.0, 1.0), id="g1"), 100.0)
+    assert kinds(outs) == ["goal_accepted", "PLAN", "plan_ready"]
+    p = plans(outs)[0]
+    assert p.goal_id == "g1" and p.seq == 0 and p.method == "field"
+    assert p.waypoints[0] == (2.0, 1.0) and p.waypoints[-1] == (9.0, 1.0)
+    # around the wall through the gap (x = 5, y >= 8): the reference Dijkstra's length
+    assert p.length == pytest.approx(dijkstra(mp.occ, (9, 1))[(2, 1)], rel=1e-9)
+    assert is_valid_path(mp.occ, np.asarray(p.waypoints, dtype=int))
+
+
+def test_cell_size_scales_positions():
+    m = MissionPlanner(np.zeros((5, 5), dtype=bool), PlannerSettings(cell_size=2.0))
+    m.handle_nav(nav(0.0, 0.0), 1.0)
+    p = plans(m.handle_goal(Goal(stamp=1.0, position=(8.0, 0.0), id="g"), 1.0))[0]
+    assert p.waypoints[-1] == (8.0, 0.0) and p.length == pytest.approx(8.0)
+
+
+@pytest.mark.parametrize(
+    ("position", "needle"),
+    [
+        ((20.0, 1.0), "outside the map"),
+        ((-1.0, 1.0), "outside the map"),
+        ((5.0, 3.0), "obstacle cell [5, 3]"),
+        ((1.0, 1.0, 1.0), "the map is 2D"),
+    ],
+)
+def test_bad_goals_rejected_and_previous_goal_kept(mp, position, needle):
+    first = plans(mp.handle_goal(Goal(stamp=100.0, position=(9.0, 1.0), id="keep"), 100.0))[0]
+    outs = mp.handle_goal(Goal(stamp=100.0, position=position, id="bad"), 100.0)
+    assert kinds(outs) == ["goal_rejected"]
+    assert needle in outs[0].message and outs[0].goal_id == "bad"
+    assert mp.current_plan() == first
+
+
+def test_unreachable_goal_is_no_path_and_rejected():
+    occ = np.zeros((6, 6), dtype=bool)
+    occ[3, :] = True
+    m = MissionPlanner(occ, PlannerSettings())
+    m.handle_nav(nav(0.0, 0.0), 1.0)
+    outs = m.handle_goal(Goal(stamp=1.0, position=(5.0, 5.0), id="u"), 1.0)
+    assert kinds(outs) == ["no_path", "goal_rejected"]
+    assert m.active is None
+
+
+def test_goal_without_vehicle_position_is_rejected():
+    m = MissionPlanner(np.zeros((4, 4), dtype=bool), PlannerSettings())
+    outs = m.handle_goal(Goal(stamp=1.0, position=(3.0, 3.0)), 1.0)
+    assert kinds(outs) == ["goal_rejected"] and "vehicle position" in outs[0].message
+
+
+def test_deviation_triggers_replan_from_actual_position(mp):
+    mp.handle_goal(Goal(stamp=100.0, position=(9.0, 1.0), id="g"), 100.0)
+    assert mp.handle_nav(nav(2.2, 1.1, 100.1), 100.1) == []  # on the plan: nothing
+    outs = mp.handle_nav(nav(0.0, 4.0, 101.0), 101.0)  # 3 m off
+    p = plans(outs)[0]
+    assert p.seq == 1 and p.reason == "deviation" and p.waypoints[0] == (0.0, 4.0)
+
+
+def test_new_goal_replaces_old(mp):
+    mp.handle_goal(Goal(stamp=100.0, position=(9.0, 1.0), id="a"), 100.0)
+    outs = mp.handle_goal(Goal(stamp=100.0, position=(0.0, 9.0), id="b"), 100.0)
+    assert kinds(outs)[:2] == ["goal_cancelled", "goal_accepted"]
+
+
+def test_map_update_blocking_the_plan_replans(mp):
+    p0 = plans(mp.handle_goal(Goal(stamp=100.0, position=(9.0, 1.0), id="g"), 100.0))[0]
+    assert (5.0, 8.0) in p0.waypoints
+    outs = mp.handle_map(MapUpdate(stamp=100.0, add=((5.0, 8.0),)), 100.5)
+    assert "map_updated" in kinds(outs)
+    p1 = plans(outs)[0]
+    assert p1.reason == "map" and (5.0, 8.0) not in p1.waypoints and p1.length > p0.length
+    outs = mp.handle_map(MapUpdate(stamp=100.0, add=((5.0, 9.0),)), 101.0)
+    assert "no_path" in kinds(outs) and mp.active is None
+
+
+def test_map_update_opening_a_shortcut_replans(mp):
+    p0 = plans(mp.handle_goal(Goal(stamp=100.0, position=(9.0, 1.0), id="g"), 100.0))[0]
+    outs = mp.handle_map(MapUpdate(stamp=100.0, remove=((5.0, 1.0),)), 100.5)
+    p1 = plans(outs)[0]
+    assert p1.length == pytest.approx(7.0) and p1.length < p0.length
+
+
+def test_map_update_far_away_does_not_replan(mp):
+    mp.handle_goal(Goal(stamp=100.0, position=(9.0, 1.0), id="g"), 100.0)
+    outs = mp.handle_map(MapUpdate(stamp=100.0, add=((0.0, 9.0),)), 100.5)
+    assert kinds(outs) == ["map_updated"]
+
+
+def test_map_update_outside_map_rejected_and_changes_nothing(mp):
+    before = mp.occ.copy()
+    outs = mp.handle_map(MapUpdate(stamp=1.0, add=((1.0, 1.0), (50.0, 1.0))), 1.0)
+    assert kinds(outs) == ["map_rejected"] and "outside the map" in outs[0].message
+    assert np.array_equal(before, mp.occ)
+
+
+def test_goal_reached_stops_replanning(mp):
+    mp.handle_goal(Goal(stamp=100.0, position=(9.0, 1.0), id="g"), 100.0)
+    mp.handle_goal_reached("g")
+    assert mp.active is None and mp.handle_nav(nav(0.0, 5.0, 102.0), 102.0) == []
