@@ -1,0 +1,235 @@
+"""Path following: the desired over-ground velocity v_d along a Plan's polyline.
+
+The planner gives waypoints [m] (2D or 3D); the paper's v_d is the velocity over ground "along
+the optimal path" at the set speed (paper Sec. II-C, the input to eqs. (4)-(5)). This module
+turns a position into that v_d with a carrot-chasing (line-of-sight) law:
+
+1. *Progress.* ``s`` [m] is the arc length of the closest point of the path to the vehicle.
+   The first command searches the whole path; after that only the bounded window
+   ``[s, s + window]`` ahead of the previous progress is searched, so progress is monotonic:
+   it never jumps back to an earlier segment and never skips a corner more than ``window``
+   ahead (e.g. across a hairpin).
+2. *Carrot.* The point ``lookahead`` [m] further along the path (clamped to the goal).
+3. *Command.* ``v_d = speed_cmd * unit(carrot - position)``: along the tangent when on the path,
+   turned back towards the path when off it, and rounding corners from ``lookahead`` before.
+4. *Speed.* ``speed_cmd = speed * min(1, d / slowdown_radius)`` with ``d`` the distance to go,
+   so the vehicle with its lagging velocity response stops at the goal without overshoot
+   (for a first-order response with time constant tau a ramp of ``slowdown_radius >=
+   4 * tau * speed`` is critically damped or slower).
+
+``arrived`` latches once the vehicle is within ``tolerance`` [m] of the last waypoint.
+
+Pure: numpy and stdlib only, no IO; time is not needed (the law is static in the position).
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+Vec = tuple[float, ...]
+Array = NDArray[np.float64]
+Points = Sequence[Sequence[float]] | Array  # waypoints [m], one row per point
+
+MAX_WAYPOINTS = 1_000_000
+
+
+class GuidanceError(ValueError):
+    """Waypoints, gains or a position the path follower cannot use."""
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Guidance:
+    """One guidance output.
+
+    ``v_desired``: the paper's v_d, desired velocity over ground [m/s];
+    ``cross_track``: distance from the vehicle to the path near its progress point [m];
+    ``distance_to_go``: remaining distance to the goal [m] (along the path, or straight when
+    past its end); ``segment_index``: the segment holding the progress point;
+    ``progress``: arc length of the progress point [m]; ``arrived``: within ``tolerance``
+    of the last waypoint (latched).
+    """
+
+    v_desired: Vec
+    cross_track: float
+    distance_to_go: float
+    segment_index: int
+    progress: float
+    arrived: bool
+
+
+def _check_positive(name: str, x: float, *, allow_zero: bool = False) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) \
+            or x < 0.0 or (x == 0.0 and not allow_zero):
+        need = ">= 0" if allow_zero else "> 0"
+        raise GuidanceError(f"{name} must be a finite number {need}, got {x!r}")
+    return float(x)
+
+
+def as_polyline(waypoints: Points) -> Array:
+    """Waypoints [m] as an (n, 2|3) float array without repeated consecutive points.
+
+    Raises :class:`GuidanceError` for an empty, ragged, non-finite or wrongly shaped list.
+    """
+    try:
+        pts = np.asarray(waypoints, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise GuidanceError(f"waypoints must be a list of [x, y(, z)] positions: {exc}") from exc
+    if pts.ndim != 2 or pts.shape[0] == 0 or pts.shape[1] not in (2, 3):
+        raise GuidanceError(f"waypoints must have shape (n, 2) or (n, 3), got {pts.shape}")
+    if pts.shape[0] > MAX_WAYPOINTS:
+        raise GuidanceError(f"at most {MAX_WAYPOINTS} waypoints, got {pts.shape[0]}")
+    if not np.all(np.isfinite(pts)):
+        raise GuidanceError("waypoints must be finite")
+    if pts.shape[0] > 1:
+        keep = np.ones(pts.shape[0], dtype=bool)
+        keep[1:] = np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9
+        pts = pts[keep]
+    return pts
+
+
+def _closest_on_segments(p: Array, a: Array, b: Array, t_lo: Array | float = 0.0,
+                         t_hi: Array | float = 1.0) -> tuple[Array, Array]:
+    """For segments ``a[i] -> b[i]`` restricted to parameters ``[t_lo[i], t_hi[i]]``: the
+    parameter t of the point closest to ``p`` and its distance [m]."""
+    ab = b - a
+    den = np.einsum("ij,ij->i", ab, ab)
+    t = np.einsum("ij,ij->i", p - a, ab) / np.where(den > 0.0, den, 1.0)
+    t = np.minimum(np.maximum(t, t_lo), t_hi)
+    q = a + t[:, None] * ab
+    return t, np.linalg.norm(q - p, axis=1)
+
+
+def cross_track_distance(point: Sequence[float], waypoints: Points) -> float:
+    """Distance [m] from ``point`` to the nearest point of the polyline ``waypoints`` [m]."""
+    pts = as_polyline(waypoints)
+    p = np.asarray(point, dtype=np.float64)
+    if p.shape != (pts.shape[1],) or not np.all(np.isfinite(p)):
+        raise GuidanceError(f"point must be {pts.shape[1]} finite coordinates, got {point!r}")
+    if pts.shape[0] == 1:
+        return float(np.linalg.norm(p - pts[0]))
+    _, dist = _closest_on_segments(p, pts[:-1], pts[1:])
+    return float(dist.min())
+
+
+def max_cross_track(track: Points, waypoints: Points) -> float:
+    """The largest :func:`cross_track_distance` [m] over the points of ``track``."""
+    pts = as_polyline(waypoints)
+    return max((cross_track_distance(p, pts) for p in track), default=0.0)
+
+
+class PathFollower:
+    """Carrot-chasing path follower over a polyline (see the module docstring).
+
+    ``waypoints`` [m]; ``speed``: desired speed over ground |v_d| [m/s]; ``lookahead``: carrot
+    distance along the path [m]; ``tolerance``: arrival radius [m]; ``slowdown_radius``: the
+    linear speed ramp before the goal [m] (0 = none); ``window``: how far ahead of the previous
+    progress the closest point is searched [m] (default ``2 * lookahead``).
+
+    The defaults (lookahead 0.8 m, slowdown radius 2 m) keep a vehicle with a 0.5 s first-order
+    velocity response at 1 m/s within 0.3 m of the path at 45 and 90 degree corners (about
+    0.16 m with an exact current estimate; see tests/unit/test_guidance.py). On a straight line
+    the cross-track error then decays like a damped oscillator ``tau e'' + e' + (speed /
+    lookahead) e = 0`` (damping ratio about 0.6).
+    """
+
+    def __init__(self, waypoints: Points, speed: float, *,
+                 lookahead: float = 0.8, tolerance: float = 0.25, slowdown_radius: float = 2.0,
+                 window: float | None = None) -> None:
+        self.points = as_polyline(waypoints)
+        self.ndim = int(self.points.shape[1])
+        self.speed = _check_positive("speed", speed)
+        self.lookahead = _check_positive("lookahead", lookahead)
+        self.tolerance = _check_positive("tolerance", tolerance)
+        self.slowdown_radius = _check_positive("slowdown_radius", slowdown_radius, allow_zero=True)
+        self.window = _check_positive("window", 2.0 * self.lookahead if window is None else window)
+
+        seg = np.diff(self.points, axis=0)
+        self._seg_len = np.linalg.norm(seg, axis=1)
+        self._cum = np.concatenate(([0.0], np.cumsum(self._seg_len)))
+        self._cum_list: list[float] = self._cum.tolist()
+        self.length = float(self._cum[-1])
+        self._s = 0.0
+        self._seg = 0
+        self._located = False  # the first command searches the whole path
+        self._arrived = False
+
+    # ----------------------------------------------------------------- geometry
+    def point_at(self, s: float) -> Array:
+        """The path point at arc length ``s`` [m] (clamped to the ends)."""
+        if self.points.shape[0] == 1 or s <= 0.0:
+            return self.points[0].copy()
+        if s >= self.length:
+            return self.points[-1].copy()
+        i = min(bisect.bisect_right(self._cum_list, s) - 1, len(self._seg_len) - 1)
+        t = (s - self._cum[i]) / self._seg_len[i]
+        return np.asarray(self.points[i] + t * (self.points[i + 1] - self.points[i]))
+
+    @property
+    def progress(self) -> float:
+        """Arc length [m] of the progress point (monotonic)."""
+        return self._s
+
+    @property
+    def arrived(self) -> bool:
+        return self._arrived
+
+    def _advance(self, p: Array) -> float:
+        """Move the progress to the path point closest to ``p`` within ``[s, s + window]``
+        and return its distance [m] (the cross-track error)."""
+        if self.points.shape[0] == 1:
+            return float(np.linalg.norm(p - self.points[0]))
+        last = len(self._seg_len) - 1
+        s_hi = min(self.length, self._s + self.window) if self._located else self.length
+        self._located = True
+        lo = self._seg
+        hi = max(lo, min(last, bisect.bisect_left(self._cum_list, s_hi) - 1))
+        seg_len = self._seg_len[lo:hi + 1]
+        t_lo = np.zeros(hi - lo + 1)
+        t_hi = np.ones(hi - lo + 1)
+        t_lo[0] = (self._s - self._cum[lo]) / seg_len[0]
+        t_hi[-1] = (s_hi - self._cum[hi]) / seg_len[-1]
+        t, dist = _closest_on_segments(p, self.points[lo:hi + 1], self.points[lo + 1:hi + 2],
+                                       np.clip(t_lo, 0.0, 1.0), np.clip(t_hi, 0.0, 1.0))
+        k = int(np.argmin(dist))
+        s_new = float(self._cum[lo + k] + t[k] * seg_len[k])
+        if s_new > self._s:
+            self._s = min(s_new, s_hi)
+            self._seg = min(last, max(lo, bisect.bisect_right(self._cum_list, self._s) - 1))
+        return float(dist[k])
+
+    # ----------------------------------------------------------------- the law
+    def command(self, position: Sequence[float], now: float | None = None) -> Guidance:
+        """The desired over-ground velocity v_d [m/s] at ``position`` [m].
+
+        ``now`` [s] is accepted for symmetry with the other cores and not used: the law is
+        static in the position.
+        """
+        p = np.asarray(position, dtype=np.float64)
+        if p.shape != (self.ndim,) or not np.all(np.isfinite(p)):
+            raise GuidanceError(f"position must be {self.ndim} finite coordinates, got {position!r}")
+        cross = self._advance(p)
+        goal = self.points[-1]
+        to_goal = float(np.linalg.norm(goal - p))
+        dist_to_go = max(self.length - self._s, to_goal)
+        if to_goal <= self.tolerance:
+            self._arrived = True
+
+        carrot = self.point_at(self._s + self.lookahead)
+        d = carrot - p
+        nd = float(np.linalg.norm(d))
+        if nd < 1e-9:  # on the goal itself
+            return Guidance(v_desired=(0.0,) * self.ndim, cross_track=cross,
+                            distance_to_go=dist_to_go, segment_index=self._seg, progress=self._s,
+                            arrived=self._arrived)
+        v = self.speed
+        if self.slowdown_radius > 0.0:
+            v = min(v, self.speed * dist_to_go / self.slowdown_radius)
+        v_d = tuple(float(x) for x in (v / nd) * d)
+        return Guidance(v_desired=v_d, cross_track=cross, distance_to_go=dist_to_go,
+                        segment_index=self._seg, progress=self._s, arrived=self._arrived)
