@@ -159,7 +159,8 @@ class ControllerService:
         link_ok = self.link.link_ok()
         if st.have_position and st.stamp != self._last_nav_stamp:
             self._last_nav_stamp = st.stamp
-            cmd = self.core.last_command
+            # what the vehicle is obeying: the last setpoint while engaged, else nothing
+            cmd = self.core.last_command if (st.armed and st.mode == "GUIDED") else (0.0, 0.0, 0.0)
             self.bus.publish(keys.nav(self.v), NavState(
                 stamp=st.stamp, position=st.position, velocity=st.velocity, attitude=st.attitude,
                 depth=st.depth, armed=st.armed, mode=st.mode, commanded=cmd, link_ok=link_ok))

@@ -1,0 +1,247 @@
+"""Run the real stack as processes on loopback and watch it through Zenoh, as a user would.
+
+Every process is started with ``subprocess.Popen`` on free 127.0.0.1 ports and stopped by
+its pid (SIGINT, then SIGKILL after a grace period). Conditions are polled with deadlines.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+import zenoh
+
+from protocol import keys
+from protocol.bus import BusConfig, open_session
+from protocol.codec import ENCODING, decode, encode
+from protocol.errors import ProtocolError
+from protocol.messages import CurrentEstimate, Event, Goal, Message, NavState, Plan, Setpoint, Truth
+
+ROOT = Path(__file__).resolve().parents[2]
+T = TypeVar("T")
+
+
+def free_port(kind: int = socket.SOCK_STREAM) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def wait_for(pred: Callable[[], T], timeout: float, what: str, period: float = 0.05) -> T:
+    """Poll ``pred`` until it returns something truthy; fail after ``timeout`` [s]."""
+    deadline = time.monotonic() + timeout
+    while True:
+        v = pred()
+        if v:
+            return v
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+        time.sleep(period)
+
+
+def scenario_toml(*, size: list[int], obstacles: list[list[int]], start: list[float],
+                  current_speed: float, direction_deg: float, elevation_deg: float = 0.0,
+                  model: str = "uniform", compensation: bool = True, speed: float = 1.0,
+                  goal: list[float] | None = None, extra: str = "") -> str:
+    lines = [
+        "[map]", f"size = {size}", f"obstacles = {obstacles}", "cell_size = 1.0", "",
+        "[vehicle]", f"start = {start}", f"speed = {speed}", "max_speed = 2.0", "",
+        "[current]", f'model = "{model}"', f"speed = {current_speed}",
+        f"direction_deg = {direction_deg}", f"elevation_deg = {elevation_deg}", "",
+        "[controller]", f"compensation = {'true' if compensation else 'false'}", "",
+    ]
+    if goal is not None:
+        lines += ["[goal]", f"position = {goal}", ""]
+    return "\n".join(lines) + extra
+
+
+@dataclass
+class Record:
+    """Everything seen on the bus, appended from Zenoh callbacks."""
+
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    events: list[Event] = field(default_factory=list)
+    plans: list[Plan] = field(default_factory=list)
+    truth: list[Truth] = field(default_factory=list)
+    nav: list[NavState] = field(default_factory=list)
+    current: list[CurrentEstimate] = field(default_factory=list)
+    setpoints: list[tuple[float, Setpoint]] = field(default_factory=list)  # (rx monotonic, msg)
+    alive: set[str] = field(default_factory=set)
+
+    def snapshot(self, name: str) -> list[Any]:
+        with self.lock:
+            return list(getattr(self, name))
+
+
+class Stack:
+    """Router, services and simulator of one vehicle, as child processes."""
+
+    def __init__(self, tmp: Path, scenario: Path, *, vehicle: str = "uuv1") -> None:
+        self.tmp = tmp
+        self.scenario = scenario
+        self.vehicle = vehicle
+        self.port = free_port()
+        self.mavlink_port = free_port(socket.SOCK_DGRAM)
+        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        self.logs: dict[str, Any] = {}
+        self.rec = Record()
+        self.session: zenoh.Session | None = None
+        self._subs: list[Any] = []
+        self.extra: dict[str, list[str]] = {}
+
+    # ----------------------------------------------------------------- processes
+    def command(self, name: str) -> list[str]:
+        z = ["--vehicle", self.vehicle, "--connect", self.endpoint]
+        py = [sys.executable, "-m"]
+        extra = self.extra.get(name, [])
+        if name == "router":
+            return py + ["deploy.router", "--listen", self.endpoint, *extra]
+        if name == "planner":
+            return py + ["services.planner", "--scenario", str(self.scenario), "--state-file",
+                         str(self.tmp / "planner-state.json"), *z, *extra]
+        if name == "estimator":
+            return py + ["services.estimator", *z, *extra]
+        if name == "controller":
+            return py + ["services.controller", "--mavlink", f"udpin:127.0.0.1:{self.mavlink_port}",
+                         *z, *extra]
+        if name == "sim":
+            return py + ["sim", "--scenario", str(self.scenario), "--mavlink",
+                         f"udpout:127.0.0.1:{self.mavlink_port}", *z, *extra]
+        raise ValueError(name)
+
+    def start(self, *names: str) -> None:
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        for name in names:
+            assert name not in self.procs or self.procs[name].poll() is not None, f"{name} running"
+            log = open(self.tmp / f"{name}.log", "ab")  # noqa: SIM115 - closed in stop()
+            self.logs[name] = log
+            self.procs[name] = subprocess.Popen(self.command(name), stdout=log, stderr=subprocess.STDOUT,
+                                                cwd=ROOT, env=env)
+
+    def start_all(self) -> None:
+        self.start("router", "planner", "estimator", "controller", "sim")
+
+    def stop(self, name: str, sig: int = signal.SIGINT, grace: float = 10.0) -> int | None:
+        p = self.procs.get(name)
+        if p is None:
+            return None
+        if p.poll() is None:
+            p.send_signal(sig)
+            try:
+                p.wait(timeout=grace)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=10)
+        log = self.logs.pop(name, None)
+        if log:
+            log.close()
+        return p.returncode
+
+    def kill(self, name: str) -> None:
+        self.stop(name, sig=signal.SIGKILL)
+
+    def stop_all(self) -> None:
+        for name in ("sim", "controller", "estimator", "planner", "router"):
+            self.stop(name)
+
+    def log_text(self, name: str) -> str:
+        path = self.tmp / f"{name}.log"
+        return path.read_text(errors="replace") if path.exists() else ""
+
+    def check_running(self) -> None:
+        for name, p in self.procs.items():
+            if name in self.logs and p.poll() is not None:
+                raise AssertionError(f"{name} died with {p.returncode}:\n{self.log_text(name)[-3000:]}")
+
+    # ----------------------------------------------------------------- bus
+    def connect(self) -> zenoh.Session:
+        self.session = open_session(BusConfig(connect=(self.endpoint,)))
+        r, v, s = self.rec, self.vehicle, self.session
+
+        def sub(key: str, cls: type[Message], sink: Callable[[Any], None]) -> None:
+            def cb(sample: zenoh.Sample) -> None:
+                try:
+                    msg = decode(cls, sample.payload.to_bytes())
+                except ProtocolError:
+                    return
+                with r.lock:
+                    sink(msg)
+            self._subs.append(s.declare_subscriber(key, cb))
+
+        sub(keys.event(v), Event, r.events.append)
+        sub(keys.plan(v), Plan, r.plans.append)
+        sub(keys.truth(v), Truth, r.truth.append)
+        sub(keys.current(v), CurrentEstimate, r.current.append)
+        sub(keys.nav(v), NavState, r.nav.append)
+        sub(keys.setpoint(v), Setpoint, lambda m: r.setpoints.append((time.monotonic(), m)))
+
+        def on_alive(sample: zenoh.Sample) -> None:
+            name = str(sample.key_expr).rsplit("/", 1)[-1]
+            with r.lock:
+                (r.alive.add if sample.kind == zenoh.SampleKind.PUT else r.alive.discard)(name)
+        self._subs.append(s.liveliness().declare_subscriber(keys.alive_all(v), on_alive, history=True))
+        return self.session
+
+    def put(self, key: str, payload: bytes, encoding: str = ENCODING) -> None:
+        assert self.session is not None
+        self.session.put(key, payload, encoding=zenoh.Encoding(encoding),
+                         congestion_control=zenoh.CongestionControl.BLOCK)
+
+    def send_goal(self, position: list[float], goal_id: str, speed: float | None = None) -> None:
+        self.put(keys.goal(self.vehicle),
+                 encode(Goal(stamp=time.time(), position=tuple(position), id=goal_id, speed=speed)))
+
+    def close(self) -> None:
+        for s in self._subs:
+            s.undeclare()
+        self._subs.clear()
+        if self.session is not None:
+            self.session.close()
+            self.session = None
+
+    # ----------------------------------------------------------------- waiting
+    def wait_alive(self, names: tuple[str, ...] = ("planner", "estimator", "controller", "sim"),
+                   timeout: float = 120.0) -> None:
+        def ok() -> bool:
+            self.check_running()
+            with self.rec.lock:
+                return set(names) <= self.rec.alive
+        wait_for(ok, timeout, f"liveliness of {names}")
+
+    def wait_nav(self, timeout: float = 30.0) -> NavState:
+        def got() -> NavState | None:
+            self.check_running()
+            navs = self.rec.snapshot("nav")
+            return navs[-1] if navs else None
+        return wait_for(got, timeout, "navigation from the controller")
+
+    def wait_event(self, kind: str, goal_id: str | None = None, timeout: float = 60.0,
+                   since: int = 0) -> Event:
+        def find() -> Event | None:
+            self.check_running()
+            for e in self.rec.snapshot("events")[since:]:
+                if e.kind == kind and (goal_id is None or e.goal_id == goal_id):
+                    return e
+            return None
+        return wait_for(find, timeout, f"event {kind} for goal {goal_id}")
+
+    def events_for(self, goal_id: str) -> list[Event]:
+        return [e for e in self.rec.snapshot("events") if e.goal_id == goal_id]
+
+    def track_between(self, t0: float, t1: float) -> list[tuple[float, ...]]:
+        return [t.position for t in self.rec.snapshot("truth") if t0 <= t.stamp <= t1]
+
+
+def track_length(track: list[tuple[float, ...]]) -> float:
+    return sum(math.dist(a, b) for a, b in zip(track, track[1:], strict=False))
