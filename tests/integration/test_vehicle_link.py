@@ -1,0 +1,228 @@
+"""VehicleLink against the real simulated ArduSub (sim.ardusub) over UDP on 127.0.0.1.
+
+The simulator runs in-process (its fixed-rate loop on a thread, no Zenoh); everything between
+the two ends is real MAVLink 2 over real sockets. Conditions are polled with deadlines.
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from protocol import mavlink as ml
+from protocol.scenario import CurrentSpec
+from services.controller.vehicle import VehicleLink
+from sim.ardusub import ArduSub, SimLoop, World
+from sim.currents import make_current
+from sim.physics import BodyState, Grid
+
+KEY = bytes(range(1, 33))
+pace = threading.Event()  # never set: its wait() paces loops that send at a fixed rate
+
+
+def free_udp_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def wait_until(pred: Callable[[], bool], timeout: float, every: Callable[[], None] | None = None) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        if every is not None:
+            every()
+        pace.wait(0.02)
+    return pred()
+
+
+@dataclass
+class Rig:
+    link: VehicleLink
+    vehicle: ArduSub
+    loop: SimLoop
+    sim_port: int
+    link_port: int
+
+    def truth(self) -> np.ndarray:
+        with self.loop.lock:
+            return self.vehicle.world.state.position.copy()
+
+    def counts(self) -> dict[str, int]:
+        with self.loop.lock:
+            return self.vehicle.stats()
+
+
+def make_rig(key: bytes | None) -> Iterator[Rig]:
+    port = free_udp_port()
+    link = VehicleLink(f"udpin:127.0.0.1:{port}", signing_key=key, telemetry_hz=20.0)
+    link.start()
+    world = World(grid=Grid(np.zeros((30, 30), dtype=bool)), state=BodyState.at((10.0, 10.0)),
+                  current=make_current(CurrentSpec(), 2), tau=0.3, max_speed=2.0, depth=2.0)
+    conn = ml.connect(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1,
+                      signing_key=key)
+    vehicle = ArduSub(conn, world, signed=key is not None)
+    loop = SimLoop(vehicle, rate_hz=50.0)
+    stop = threading.Event()
+    th = threading.Thread(target=loop.run, args=(stop,), daemon=True)
+    th.start()
+    sim_port = conn.port.getsockname()[1]
+    try:
+        yield Rig(link, vehicle, loop, sim_port, port)
+    finally:
+        stop.set()
+        th.join(timeout=5.0)
+        link.close()
+        conn.close()
+    assert not th.is_alive()
+
+
+@pytest.fixture
+def rig() -> Iterator[Rig]:
+    yield from make_rig(None)
+
+
+@pytest.fixture
+def signed_rig() -> Iterator[Rig]:
+    yield from make_rig(KEY)
+
+
+def udp_send(port: int, data: bytes) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.sendto(data, ("127.0.0.1", port))
+
+
+def test_heartbeat_boots_manual_disarmed(rig: Rig) -> None:
+    assert rig.link.wait_heartbeat(5.0)
+    hb = rig.link.conn.messages["HEARTBEAT"]
+    assert hb.type == ml.mav2.MAV_TYPE_SUBMARINE
+    assert hb.autopilot == ml.mav2.MAV_AUTOPILOT_ARDUPILOTMEGA
+    assert hb.custom_mode == 19 and hb.base_mode & ml.mav2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    st = rig.link.state()
+    assert st.mode == "MANUAL" and not st.armed
+    assert rig.link.target_system == 1 and rig.link.target_component == 1
+    assert rig.link.link_ok()
+
+
+def test_setpoint_ignored_before_guided(rig: Rig) -> None:
+    assert rig.link.wait_heartbeat(5.0)
+    rig.link.send_velocity((1.0, 0.0, 0.0))
+    assert wait_until(lambda: rig.counts().get("setpoint_not_guided_armed", 0) >= 1, 3.0)
+    assert rig.vehicle.setpoint_time == -math.inf
+
+
+def test_engage_telemetry_motion_and_timeout(rig: Rig) -> None:
+    link = rig.link
+    assert link.engage(timeout=8.0)
+    st = link.state()
+    assert st.mode == "GUIDED" and st.armed
+    assert wait_until(lambda: link.state().have_position, 3.0)
+    # all requested telemetry arrives
+    for name in ("LOCAL_POSITION_NED", "ATTITUDE", "SYS_STATUS", "SCALED_PRESSURE2", "VFR_HUD",
+                 "GLOBAL_POSITION_INT"):
+        assert wait_until(lambda n=name: n in link.conn.messages, 3.0), name
+    assert link.state().depth == pytest.approx(2.0, abs=1e-3)
+    # LOCAL_POSITION_NED at about 20 Hz
+    assert rig.vehicle.intervals[ml.TELEMETRY["LOCAL_POSITION_NED"]] == pytest.approx(0.05)
+    # a velocity setpoint east moves the vehicle east
+    p0 = rig.truth()
+    assert wait_until(lambda: rig.truth()[1] - p0[1] > 0.5, 5.0,
+                      every=lambda: link.send_velocity((0.0, 1.0, 0.0)))
+    p1 = rig.truth()
+    assert abs(p1[0] - p0[0]) < 0.05
+    # the telemetry follows the truth
+    assert wait_until(lambda: abs(link.state().position[1] - rig.truth()[1]) < 0.2, 2.0)
+    assert link.state().velocity[1] > 0.3
+    # no more setpoints: after 3 s the vehicle stops commanding (ArduSub's guided timeout)
+    last = time.monotonic()
+    assert wait_until(lambda: not rig.vehicle.command(rig.loop.sim_time).any(), 5.0)
+    assert time.monotonic() - last > 2.5
+    assert wait_until(lambda: np.linalg.norm(rig.vehicle.world.state.water_velocity) < 0.01, 3.0)
+    assert link.disarm(timeout=5.0)
+    assert not link.state().armed
+
+
+def test_nan_setpoint_refused_by_link(rig: Rig) -> None:
+    assert rig.link.engage(timeout=8.0)
+    for bad in ((math.nan, 0.0, 0.0), (0.0, math.inf, 0.0), (1.0,)):
+        with pytest.raises(ValueError):
+            rig.link.send_velocity(bad)
+    assert rig.link.stats()["setpoints_refused"] == 3
+    assert rig.counts().get("setpoints", 0) == 0
+
+
+def test_garbage_and_foreign_systems_do_not_crash(rig: Rig) -> None:
+    assert rig.link.engage(timeout=8.0)
+    stranger = ml.Codec(42, 190)
+    bad_frame = ml.mav2.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, ml.mav2.MAV_FRAME_BODY_NED, ml.VELOCITY_ONLY_MASK, 0, 0, 0, 1.0, 0, 0, 0, 0, 0, 0, 0)
+    nan_sp = ml.mav2.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, ml.mav2.MAV_FRAME_LOCAL_NED, ml.VELOCITY_ONLY_MASK, 0, 0, 0, math.nan, 0, 0, 0, 0, 0, 0, 0)
+    pos_mask = ml.mav2.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, ml.mav2.MAV_FRAME_LOCAL_NED, 0b110111111000, 5, 5, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    other_target = ml.velocity_setpoint(7, 1, (1.0, 0.0, 0.0))
+    unknown_cmd = ml.command_long(1, 1, 31000, (1, 2, 3))
+    for data in (stranger.encode(bad_frame), stranger.encode(nan_sp), stranger.encode(pos_mask),
+                 stranger.encode(other_target), stranger.encode(unknown_cmd)):
+        udp_send(rig.sim_port, data)
+        udp_send(rig.link_port, data)
+    udp_send(rig.link_port, stranger.encode(ml.vehicle_heartbeat("GUIDED", False)))
+    assert wait_until(lambda: rig.counts().get("setpoint_rejected", 0) >= 3
+                      and rig.counts().get("wrong_target", 0) >= 1
+                      and rig.counts().get("ack_unsupported", 0) >= 1, 3.0), rig.counts()
+    assert wait_until(lambda: rig.link.stats().get("foreign_system", 0) >= 6, 3.0), rig.link.stats()
+    # garbage (a byte stream parser may lose the packets that follow a false frame start)
+    for data in (b"\xfd\x09\x00\x00garbage", b"\x00" * 300, bytes(range(256)) * 2):
+        udp_send(rig.sim_port, data)
+        udp_send(rig.link_port, data)
+    assert wait_until(lambda: rig.counts().get("bad_data", 0) >= 1, 3.0), rig.counts()
+    assert wait_until(lambda: rig.link.stats().get("bad_data", 0) >= 1, 3.0), rig.link.stats()
+    assert not rig.vehicle.command(rig.loop.sim_time).any()
+    # both ends still work
+    hb = rig.link.stats()["heartbeats"]
+    assert wait_until(lambda: rig.link.stats()["heartbeats"] > hb, 3.0)
+    assert rig.link.state().armed and rig.link.state().mode == "GUIDED"
+    assert rig.counts().get("handler_errors", 0) == 0
+
+
+def test_params(rig: Rig) -> None:
+    assert rig.link.wait_heartbeat(5.0)
+    gcs = ml.Codec(255, 190)
+    udp_send(rig.sim_port, gcs.encode(ml.mav2.MAVLink_param_request_read_message(1, 1, b"SYSID_THISMAV", -1)))
+    assert wait_until(lambda: "PARAM_VALUE" in rig.link.conn.messages, 3.0)
+    pv = rig.link.conn.messages["PARAM_VALUE"]
+    assert ml.param_id(pv.param_id) == "SYSID_THISMAV" and pv.param_value == 1.0
+
+
+def test_signing_refuses_unsigned_and_replayed(signed_rig: Rig) -> None:
+    rig = signed_rig
+    assert rig.link.engage(timeout=8.0)
+    p0 = rig.truth()
+    spoof = ml.Codec(255, 191)  # even with the controller's own ids, but unsigned
+    for _ in range(20):
+        udp_send(rig.sim_port, spoof.encode(ml.velocity_setpoint(1, 1, (2.0, 0.0, 0.0))))
+    assert wait_until(lambda: rig.counts().get("refused_signature", 0) >= 20, 3.0), rig.counts()
+    assert rig.counts().get("setpoints", 0) == 0
+    assert np.linalg.norm(rig.truth() - p0) < 0.01
+    # a correctly signed packet is accepted once; its replay is refused
+    signer = ml.Codec(200, 191, signing_key=KEY, unix_time=time.time())
+    packet = signer.encode(ml.velocity_setpoint(1, 1, (0.0, 0.0, 0.0)))
+    udp_send(rig.sim_port, packet)
+    assert wait_until(lambda: rig.counts().get("setpoints", 0) == 1, 3.0), rig.counts()
+    refused = rig.counts()["refused_signature"]
+    udp_send(rig.sim_port, packet)
+    assert wait_until(lambda: rig.counts()["refused_signature"] == refused + 1, 3.0)
+    assert rig.counts()["setpoints"] == 1
+    # the signed controller still drives the vehicle
+    assert wait_until(lambda: rig.truth()[0] - p0[0] > 0.3, 5.0,
+                      every=lambda: rig.link.send_velocity((1.0, 0.0, 0.0)))
