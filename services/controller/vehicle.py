@@ -256,7 +256,7 @@ class VehicleLink:
             sent = time.monotonic()
             self._send(build(attempt))
             until = min(deadline, sent + ACK_TIMEOUT)
-            if self._wait_for(lambda: self._acks.get(command, (0, -math.inf))[1] >= sent, until):
+            if self._wait_for(lambda s=sent: self._acks.get(command, (0, -math.inf))[1] >= s, until):
                 with self._lock:
                     result = self._acks[command][0]
                 if result == mav2.MAV_RESULT_IN_PROGRESS:
