@@ -31,7 +31,9 @@ Robustness:
   99.9 % by default) is rejected; after ``max_rejections`` consecutive rejections the
   covariance is reset to the prior and the sample accepted, so a real change of current (or a
   bad start) cannot lock the filter out;
-* variable dt; samples not newer than the previous one are refused (``Outcome.STALE``);
+* variable dt; samples not newer than the previous one are refused (``Outcome.STALE``; a
+  repeat of the last stamp still updates the held command); after ``max_rejections`` older
+  samples in a row the time base restarts (the sender's clock went back), keeping the estimate;
 * non-finite or wrongly sized inputs raise :class:`FilterInputError` and leave the state
   unchanged;
 * the covariance is kept symmetric with eigenvalues in ``[p_min, sigma0^2]``.
@@ -123,11 +125,17 @@ class CurrentFilter:
         self.rejected = 0  # gated out, in total
         self.resets = 0
         self.consecutive_rejections = 0
+        self.consecutive_stale = 0
         self.last_accepted: float | None = None  # [s]
         self.last_sample: float | None = None  # [s] time of the last navigation sample
         self._v_w: Array | None = None  # modelled through-water velocity [m/s]
         self._p_w = self.max_speed ** 2  # its variance [m^2/s^2]
         self._u: Array | None = None  # command held since the last sample [m/s]
+
+    def _rebase(self) -> None:
+        """Keep the estimate but restart the time base and the water-velocity model."""
+        self.t = self.last_sample = self.last_accepted = None
+        self._v_w, self._u, self._p_w = None, None, self.max_speed ** 2
 
     # ----------------------------------------------------------------- helpers
     def _vec(self, name: str, v: Sequence[float] | None) -> Array | None:
@@ -189,7 +197,14 @@ class CurrentFilter:
         if v_g is None:
             raise FilterInputError("nav_velocity (over ground [m/s]) is required")
         if self.last_sample is not None and now <= self.last_sample:
-            return Outcome.STALE
+            if now == self.last_sample:  # a repeat of the last sample: keep only its new command
+                self._u = None if u_new is None else self._sat(u_new)
+                return Outcome.STALE
+            self.consecutive_stale += 1
+            if self.consecutive_stale < self.max_rejections:
+                return Outcome.STALE
+            self._rebase()  # the sender's clock went back for good: restart the time base
+        self.consecutive_stale = 0
 
         # through-water velocity: reported, or the first-order model under the held command
         dt = None if self.last_sample is None else now - self.last_sample

@@ -154,6 +154,18 @@ def test_stale_and_missing_measurements() -> None:
     assert f.samples == 1
 
 
+def test_a_clock_that_goes_back_restarts_the_time_base() -> None:
+    f = CurrentFilter(2, max_rejections=3)
+    for k in range(1, 11):
+        f.update(1000.0 + k, (0.8, 0.0), (0.5, 0.0))
+    x = f.estimate(1010.0).velocity
+    outs = [f.update(5.0 + k, (0.8, 0.0), (0.5, 0.0)) for k in range(4)]
+    assert outs[:2] == [Outcome.STALE, Outcome.STALE]
+    assert outs[2:] == [Outcome.ACCEPTED, Outcome.ACCEPTED]
+    assert f.estimate(8.0).velocity == pytest.approx(x, abs=0.01)
+    assert f.age(8.0) == 0.0
+
+
 def test_commands_are_saturated_at_max_speed() -> None:
     f = CurrentFilter(2, q=1e-4, r=1e-4, tau=TAU, max_speed=1.0)
     veh = np.zeros(2)

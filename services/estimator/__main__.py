@@ -1,0 +1,57 @@
+"""``python -m services.estimator``: the current estimator service (see services.estimator.service)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+from protocol import keys
+from protocol.bus import add_bus_arguments, bus_config_from_args, configure_logging, stop_on_signals
+from services.estimator.service import SERVICE, EstimatorConfig, main
+
+
+def _positive(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from exc
+    if not math.isfinite(x) or x <= 0.0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return x
+
+
+def parse_args(argv: list[str]) -> tuple[EstimatorConfig, str]:
+    d = EstimatorConfig.__dataclass_fields__
+    p = argparse.ArgumentParser(prog="python -m services.estimator",
+                                description="water current estimator: NavState in, CurrentEstimate out")
+    p.add_argument("--rate", type=_positive, default=d["rate"].default,
+                   help="publication rate [Hz] (default %(default)s)")
+    p.add_argument("--tau", type=_positive, default=d["tau"].default,
+                   help="vehicle velocity time constant [s] (default %(default)s)")
+    p.add_argument("--q", type=_positive, default=d["q"].default,
+                   help="process noise density of the current [m^2/s^3] (default %(default)s)")
+    p.add_argument("--r", type=_positive, default=d["r"].default,
+                   help="measurement noise variance [m^2/s^2] (default %(default)s)")
+    p.add_argument("--max-speed", type=_positive, default=d["max_speed"].default,
+                   help="vehicle top speed through the water [m/s] (default %(default)s)")
+    p.add_argument("--stale", type=_positive, default=d["stale"].default,
+                   help="estimate invalid after this long without navigation [s] (default %(default)s)")
+    p.add_argument("--ndim", type=int, choices=(2, 3), default=d["ndim"].default,
+                   help="dimension published before the first NavState (default %(default)s)")
+    p.add_argument("--log-level", default="INFO")
+    add_bus_arguments(p)
+    ns = p.parse_args(argv)
+    try:
+        vehicle = keys.check_vehicle(ns.vehicle)
+    except ValueError as exc:
+        p.error(str(exc))
+    cfg = EstimatorConfig(bus=bus_config_from_args(ns), vehicle=vehicle, rate=ns.rate, tau=ns.tau,
+                          q=ns.q, r=ns.r, max_speed=ns.max_speed, stale=ns.stale, ndim=ns.ndim)
+    return cfg, ns.log_level
+
+
+if __name__ == "__main__":
+    config, level = parse_args(sys.argv[1:])
+    configure_logging(SERVICE, level)
+    sys.exit(main(config, stop_on_signals()))

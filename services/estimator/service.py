@@ -1,0 +1,162 @@
+"""The estimator service: NavState in, :class:`CurrentFilter`, CurrentEstimate out.
+
+    python -m services.estimator [--rate HZ] [--tau S] [--q Q] [--r R] [--max-speed M/S]
+                                 [--stale S] [zenoh options]
+
+Data flow: ``uuv/{v}/nav`` samples land in the Bus inbox; the loop decodes each one
+(``protocol.codec``) and feeds the filter (over-ground velocity against the through-water
+velocity the vehicle reports, or the one it was commanded). At a fixed rate against
+``time.monotonic`` it publishes the estimate on ``uuv/{v}/current``; with no accepted sample for
+more than ``--stale`` seconds the estimate is published with ``valid=False`` and its sigma keeps
+growing (the filter's random walk). A bad message never stops the service: decode errors are
+counted and reported as a rate-limited ``warning`` event. Status on ``uuv/{v}/status/estimator``.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass
+
+from protocol import keys
+from protocol.bus import Bus, BusConfig, Inbound, open_session
+from protocol.codec import decode
+from protocol.errors import ProtocolError
+from protocol.messages import CurrentEstimate, NavState, Status
+from services.estimator.filter import CurrentFilter, FilterInputError, Outcome
+
+log = logging.getLogger("services.estimator")
+SERVICE = "estimator"
+WARN_EVERY = 10.0  # [s] at most one warning event per kind this often
+MAX_BATCH = 256  # samples handled between two publication checks
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class EstimatorConfig:
+    bus: BusConfig
+    vehicle: str
+    rate: float = 5.0  # [Hz] publication rate
+    tau: float = 0.5  # [s] vehicle velocity time constant
+    q: float = 1e-3  # [m^2/s^3] process noise density
+    r: float = 0.01  # [m^2/s^2] measurement noise variance
+    max_speed: float = 2.0  # [m/s] vehicle top speed through the water
+    sigma0: float = 1.0  # [m/s] prior 1-sigma of the current
+    stale: float = 2.0  # [s] without accepted samples -> valid=False
+    ndim: int = 2  # dimension published before the first NavState
+
+
+class EstimatorService:
+    """The adapter: one Bus, one CurrentFilter (created on the first NavState, in its dimension)."""
+
+    def __init__(self, bus: Bus, cfg: EstimatorConfig) -> None:
+        self.bus = bus
+        self.cfg = cfg
+        self.filter: CurrentFilter | None = None
+        self.last_nav: float | None = None  # [s] UNIX time of the last NavState received
+        self.bad = 0  # malformed or unusable NavState messages
+        self.outcomes = {o.value: 0 for o in Outcome}
+        self._warned_at: dict[str, float] = {}
+        self._suppressed: dict[str, int] = {}
+
+    def status(self) -> Status:
+        f, now = self.filter, time.time()
+        est = f.estimate(now) if f else None
+        return Status(stamp=now, service=SERVICE, state="estimating" if f and f.samples else "waiting",
+                      uptime_s=self.bus.uptime(),
+                      details={"samples": f.samples if f else 0,
+                               "rejected": f.rejected if f else 0, "resets": f.resets if f else 0,
+                               "last_nav_age_s": None if self.last_nav is None else now - self.last_nav,
+                               "estimate_age_s": None if f is None or f.last_accepted is None
+                               else f.age(now),
+                               "velocity": list(est.velocity) if est else None,
+                               "sigma": list(est.sigma) if est else None,
+                               "bad_messages": self.bad, "dropped": self.bus.dropped,
+                               "outcomes": dict(self.outcomes)})
+
+    # ----------------------------------------------------------------- input
+    def handle(self, item: Inbound) -> None:
+        try:
+            nav = decode(NavState, item.payload)
+        except ProtocolError as exc:
+            self.bad += 1
+            self._warn("bad-nav", f"ignoring a malformed NavState on {item.key}: {exc}")
+            return
+        self.last_nav = item.received
+        ndim = len(nav.velocity)
+        if self.filter is None or self.filter.ndim != ndim:
+            if self.filter is not None:
+                self._warn("ndim", f"NavState changed to {ndim}D: estimator restarted")
+            c = self.cfg
+            self.filter = CurrentFilter(ndim, c.q, c.r, c.tau, c.max_speed, sigma0=c.sigma0)
+        commanded = nav.commanded
+        if commanded is None and nav.water_velocity is None and not nav.armed:
+            commanded = (0.0,) * ndim  # disarmed: no thrust, the vehicle drifts with the water
+        try:
+            out = self.filter.update(nav.stamp, nav.velocity, nav.water_velocity, commanded)
+        except FilterInputError as exc:  # NavState validation makes this unlikely
+            self.bad += 1
+            self._warn("bad-input", f"ignoring an unusable NavState: {exc}")
+            return
+        self.outcomes[out.value] += 1
+        if out is Outcome.RESET:
+            self._warn("reset", f"current estimate reset after {self.filter.max_rejections} "
+                                "rejected samples in a row (the current changed or navigation jumped)")
+
+    # ----------------------------------------------------------------- output
+    def estimate(self, now: float) -> CurrentEstimate:
+        f = self.filter
+        if f is None:
+            n = self.cfg.ndim
+            return CurrentEstimate(stamp=now, velocity=(0.0,) * n, sigma=(self.cfg.sigma0,) * n,
+                                   samples=0, valid=False)
+        est = f.estimate(now)
+        valid = f.samples > 0 and f.age(now) <= self.cfg.stale
+        return CurrentEstimate(stamp=now, velocity=est.velocity, sigma=est.sigma,
+                               samples=est.samples, valid=valid)
+
+    def _warn(self, key: str, message: str) -> None:
+        """A warning event, at most one per ``key`` every WARN_EVERY seconds (others counted)."""
+        mono = time.monotonic()
+        last = self._warned_at.get(key)
+        if last is not None and mono - last < WARN_EVERY:
+            self._suppressed[key] = self._suppressed.get(key, 0) + 1
+            return
+        self._warned_at[key] = mono
+        more = self._suppressed.pop(key, 0)
+        self.bus.event("warning", message + (f" ({more} similar suppressed)" if more else ""),
+                       level="warning")
+
+    # ----------------------------------------------------------------- loop
+    def run(self, stop: threading.Event) -> None:
+        """Handle NavState samples as they come; publish every 1 / rate seconds."""
+        self.bus.subscribe(keys.nav(self.bus.vehicle), "nav")
+        period = 1.0 / self.cfg.rate
+        next_pub = time.monotonic()
+        while not stop.is_set():
+            item = self.bus.get(timeout=next_pub - time.monotonic())
+            if item is not None:
+                self.handle(item)
+                for more in self.bus.drain(MAX_BATCH):
+                    self.handle(more)
+            mono = time.monotonic()
+            if mono >= next_pub:
+                self.bus.publish(keys.current(self.bus.vehicle), self.estimate(time.time()))
+                next_pub += period
+                if next_pub < mono:  # fell behind (e.g. suspended): skip, do not burst
+                    next_pub = mono + period
+
+
+def main(cfg: EstimatorConfig, stop: threading.Event) -> int:
+    """Run the service until ``stop`` is set; 0 on a clean shutdown."""
+    with open_session(cfg.bus) as session:
+        bus = Bus(session, cfg.vehicle, SERVICE)
+        svc = EstimatorService(bus, cfg)
+        bus.set_status(svc.status)
+        try:
+            bus.event("started", f"estimating the current at {cfg.rate:g} Hz (tau {cfg.tau:g} s)")
+            svc.run(stop)
+            bus.event("stopped", "estimator stopped")
+        finally:
+            bus.close()
+    return 0
