@@ -20,7 +20,7 @@ SQRT3 = np.sqrt(3.0)
 INF = np.inf
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _free_bits(occ, off, c):
     bits = 0
     for k in range(off.shape[0]):
@@ -53,7 +53,7 @@ def _heur(c, t, shp):
     return (a - b) + SQRT2 * (b - d) + SQRT3 * d
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _less(i, j, hkey, hnode, dist):
     """Heap order: smaller key first; on equal keys the larger D (nearer the target) first."""
     ki = hkey[i]
@@ -256,15 +256,14 @@ def invalidate(occ, off, need, dist, closed, parent, roots, queue):
 @njit(cache=True)
 def rebuild_frontier(occ, off, cost, need, dist, closed, parent, hkey, hnode, hpos, hsize):
     """Recompute the open set from the settled cells: tentative D of each unsettled cell = min over settled
-    valid neighbours of D_j + d_ij (the field equation restricted to settled inputs)."""
+    valid neighbours of D_j + d_ij (the field equation restricted to settled inputs).
+
+    The caller first resets the unsettled cells (D = inf, parent = -1) and ``hpos`` (= -1) with numpy: a
+    compiled masked int8 store loop was miscompiled on one tested CPU/LLVM combination.
+    """
     nm = off.shape[0]
     n = dist.shape[0]
     hsize[0] = 0
-    for c in range(n):
-        hpos[c] = -1
-        if closed[c] == 0:
-            dist[c] = INF
-            parent[c] = -1
     for c in range(n):
         if closed[c] == 0:
             continue

@@ -245,6 +245,10 @@ class NeuralField:
             queue = np.empty(self._dist.shape[0], dtype=np.int64)
             K.invalidate(self._occ_flat, self._off, self._need, self._dist, self._closed, self._parent, roots,
                          queue)
+            unsettled = self._closed == 0
+            self._dist[unsettled] = np.inf
+            self._parent[unsettled] = -1
+            self._hpos.fill(-1)
             K.rebuild_frontier(self._occ_flat, self._off, self._cost, self._need, self._dist, self._closed,
                                self._parent, self._hkey, self._hnode, self._hpos, self._hsize)
             self._complete = self._hsize[0] == 0
