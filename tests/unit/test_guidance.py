@@ -194,3 +194,43 @@ def test_closed_loop_without_compensation_deviates_more(path: list, direction_de
     without, _ = fly(path, direction_deg, compensation=False)
     assert without >= 0.4
     assert without >= 2.0 * with_comp
+
+
+def fly_estimated(waypoints: list[tuple[float, ...]], direction_deg: float, seed: int = 0) -> float:
+    """As :func:`fly`, but v_cur comes from the estimator's filter (water velocity modelled from
+    the commands, navigation at 10 Hz with 0.02 m/s noise), primed by 5 s of drifting with zero
+    command before the plan starts. Returns the max cross-track [m]; asserts arrival."""
+    from services.estimator.filter import CurrentFilter
+
+    rng = np.random.default_rng(seed)
+    n = len(waypoints[0])
+    a = math.radians(direction_deg)
+    cur = np.zeros(n)
+    cur[:2] = CURRENT * math.cos(a), CURRENT * math.sin(a)
+    f = CurrentFilter(n, tau=TAU, max_speed=MAX_SPEED)
+    e = math.exp(-DT / TAU)
+    p, v_w, u, t = np.array(waypoints[0], dtype=float), np.zeros(n), np.zeros(n), 0.0
+    pf = PathFollower(waypoints, SPEED)
+    track = []
+    for k in range(int(65.0 / DT)):
+        if k >= int(5.0 / DT):  # following the plan
+            if k == int(5.0 / DT):
+                p = np.array(waypoints[0], dtype=float)
+            track.append(p.copy())
+            g = pf.command(tuple(p))
+            if g.arrived:
+                break
+            u = np.array(compensate(g.v_desired, f.estimate(t).velocity, max_speed=MAX_SPEED).v_plan)
+        p = p + (u + cur) * DT + (v_w - u) * TAU * (1.0 - e)
+        v_w = u + (v_w - u) * e
+        t += DT
+        if k % 2:
+            f.update(t, tuple(v_w + cur + rng.normal(0.0, 0.02, n)), None, tuple(u))
+    assert pf.arrived
+    return max_cross_track(track, waypoints)
+
+
+@pytest.mark.parametrize("path", [L_PATH, ZIGZAG, STAIRS], ids=["L", "zigzag90", "stairs"])
+@pytest.mark.parametrize("direction_deg", [0.0, 90.0, 135.0, 180.0])
+def test_closed_loop_with_estimated_current(path: list, direction_deg: float) -> None:
+    assert fly_estimated(path, direction_deg) <= 0.3
