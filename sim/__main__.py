@@ -1,0 +1,55 @@
+"""``python -m sim``: the SITL vehicle simulator (see sim.service)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+from protocol import keys
+from protocol.bus import add_bus_arguments, bus_config_from_args, configure_logging, stop_on_signals
+from sim.service import DEFAULT_MAVLINK, SERVICE, SimConfig, main
+
+
+def _rate(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from exc
+    if not math.isfinite(x) or not 1.0 <= x <= 1000.0:
+        raise argparse.ArgumentTypeError(f"must lie in [1, 1000] Hz, got {text!r}")
+    return x
+
+
+def parse_args(argv: list[str]) -> tuple[SimConfig, str]:
+    p = argparse.ArgumentParser(prog="python -m sim",
+                                description="SITL UUV simulator that looks like ArduSub over MAVLink 2")
+    p.add_argument("--scenario", type=Path, required=True, help="scenario TOML file")
+    p.add_argument("--mavlink", default=DEFAULT_MAVLINK,
+                   help="pymavlink connection string of the vehicle link (default %(default)s)")
+    p.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
+                   help="MAVLink 2 signing key (32 raw bytes or 64 hex characters); "
+                        "unsigned setpoints and commands are then refused")
+    p.add_argument("--system-id", type=int, default=1, help="MAVLink system id (default %(default)s)")
+    p.add_argument("--rate", type=_rate, default=50.0, help="physics/MAVLink loop rate [Hz]")
+    p.add_argument("--truth-hz", type=_rate, default=20.0, help="Truth publication rate [Hz]")
+    p.add_argument("--log-level", default="INFO")
+    add_bus_arguments(p)
+    ns = p.parse_args(argv)
+    if not 1 <= ns.system_id <= 255:
+        p.error("--system-id must lie in 1..255")
+    try:
+        vehicle = keys.check_vehicle(ns.vehicle)
+    except ValueError as exc:
+        p.error(str(exc))
+    cfg = SimConfig(bus=bus_config_from_args(ns), vehicle=vehicle, scenario=ns.scenario,
+                    mavlink=ns.mavlink, signing_key=ns.signing_key, rate=ns.rate,
+                    truth_hz=ns.truth_hz, system_id=ns.system_id)
+    return cfg, ns.log_level
+
+
+if __name__ == "__main__":
+    config, level = parse_args(sys.argv[1:])
+    configure_logging(SERVICE, level)
+    sys.exit(main(config, stop_on_signals()))

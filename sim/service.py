@@ -1,0 +1,177 @@
+"""The simulator service: the SITL vehicle (sim.ardusub) plus its Zenoh side.
+
+    python -m sim --scenario FILE [--mavlink URL] [--signing-key FILE] [--rate HZ]
+                  [--truth-hz HZ] [zenoh options]
+
+Data flow: the scenario gives the map (``Scenario.occupancy()``), the vehicle and the current;
+:class:`sim.ardusub.SimLoop` runs the MAVLink vehicle at a fixed rate (sim time == wall time)
+and after each tick this adapter publishes ground truth (``protocol.messages.Truth``) on
+``uuv/{v}/sim/truth`` at ``--truth-hz`` and a reliable ``collision`` event when a collision
+starts. Status (mode, armed, counters of refused / bad MAVLink input) on
+``uuv/{v}/status/sim``; presence on ``uuv/{v}/alive/sim``.
+
+Optional scenario keys in ``[sim]``: ``depth`` [m] (constant depth of a 2D vehicle, default 2),
+``origin`` = [lat, lon] [deg] for GLOBAL_POSITION_INT (default [47.0, 8.0]), ``water_density``
+[kg/m^3] (1000 fresh water, the default; 1024 sea water).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from protocol import keys
+from protocol import mavlink as ml
+from protocol.bus import Bus, BusConfig, open_session
+from protocol.messages import Status, Truth
+from protocol.scenario import Scenario, ScenarioError, load_scenario
+from sim.ardusub import ArduSub, SimLoop, Tick, World
+from sim.currents import make_current
+from sim.physics import BodyState, Grid
+
+log = logging.getLogger("sim")
+SERVICE = "sim"
+DEFAULT_MAVLINK = "udpout:127.0.0.1:14550"
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class SimConfig:
+    bus: BusConfig
+    vehicle: str
+    scenario: Path
+    mavlink: str = DEFAULT_MAVLINK
+    signing_key: Path | None = None
+    rate: float = 50.0  # [Hz] physics and MAVLink loop
+    truth_hz: float = 20.0  # [Hz] Truth publication
+    system_id: int = ml.VEHICLE_SYSTEM
+
+
+def _sim_table(sc: Scenario) -> dict[str, Any]:
+    t = sc.raw.get("sim", {}) or {}
+    if not isinstance(t, dict):
+        raise ScenarioError("[sim] must be a table")
+    return t
+
+
+def build_world(sc: Scenario) -> tuple[World, dict[str, Any]]:
+    """The physical world of scenario ``sc`` and its ``[sim]`` options (validated)."""
+    t = _sim_table(sc)
+    depth = t.get("depth", 2.0)
+    origin = t.get("origin", [47.0, 8.0])
+    density = t.get("water_density", ml.FRESH_WATER)
+    if isinstance(depth, bool) or not isinstance(depth, (int, float)) or not 0.0 <= depth <= 11000.0:
+        raise ScenarioError(f"[sim] depth must be a number of metres in [0, 11000], got {depth!r}")
+    if (not isinstance(origin, list) or len(origin) != 2
+            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in origin)
+            or not (-89.0 <= origin[0] <= 89.0 and -180.0 <= origin[1] <= 180.0)):
+        raise ScenarioError("[sim] origin must be [latitude, longitude] in degrees")
+    if isinstance(density, bool) or not isinstance(density, (int, float)) or not 900 <= density <= 1100:
+        raise ScenarioError(f"[sim] water_density must lie in [900, 1100] kg/m^3, got {density!r}")
+    grid = Grid(sc.occupancy(), sc.cell_size)
+    if not grid.free_at(sc.start):
+        raise ScenarioError(f"[vehicle] start {list(sc.start)} is in an obstacle or outside the map")
+    try:
+        current = make_current(sc.current, sc.ndim)
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from exc
+    world = World(grid=grid, current=current, state=BodyState.at(sc.start), tau=sc.time_constant,
+                  max_speed=sc.max_speed, depth=float(depth), ground_velocity=np.zeros(sc.ndim))
+    return world, {"origin": (float(origin[0]), float(origin[1])), "density": float(density)}
+
+
+class SimService:
+    """The adapter: one Bus, one SimLoop."""
+
+    def __init__(self, bus: Bus, cfg: SimConfig, loop: SimLoop, scenario: Scenario) -> None:
+        self.bus = bus
+        self.cfg = cfg
+        self.loop = loop
+        self.vehicle = loop.vehicle
+        self.scenario = scenario
+        self.truth_period = 1.0 / cfg.truth_hz
+        self.next_truth = 0.0
+        self.contact_since_truth = False
+        self.published = 0
+        self.publish_errors = 0
+
+    def status(self) -> Status:
+        with self.loop.lock:
+            v = self.vehicle
+            pos = [float(x) for x in v.world.state.position]
+            details: dict[str, Any] = {
+                "scenario": self.scenario.name, "mode": v.mode, "armed": v.armed, "position": pos,
+                "sim_time": v.world.state.t, "collisions": v.world.collisions,
+                "mavlink": self.cfg.mavlink, "signing": v.signed, "mavlink_counts": v.stats(),
+                "ticks": self.loop.ticks, "overruns": self.loop.overruns, "stalls": self.loop.stalls,
+                "truth_published": self.published, "publish_errors": self.publish_errors,
+            }
+        return Status(stamp=time.time(), service=SERVICE, state="running", uptime_s=self.bus.uptime(),
+                      details=details)
+
+    def truth(self) -> Truth:
+        w = self.vehicle.world
+        return Truth(stamp=time.time(), position=tuple(float(x) for x in w.state.position),
+                     velocity=tuple(float(x) for x in w.ground_velocity),
+                     current=tuple(float(x) for x in w.current_now()),
+                     water_velocity=tuple(float(x) for x in w.state.water_velocity),
+                     collided=self.contact_since_truth or w.in_contact, armed=self.vehicle.armed,
+                     mode=self.vehicle.mode, sim_time=w.state.t, collisions=w.collisions)
+
+    def on_tick(self, tick: Tick) -> None:
+        """After each loop tick: the collision event and, when due, Truth. Never raises."""
+        w = self.vehicle.world
+        self.contact_since_truth = self.contact_since_truth or w.in_contact
+        try:
+            if tick.collision_started:
+                pos = [round(float(x), 3) for x in w.state.position]
+                self.bus.event("collision", f"collision at {pos} m (collision {w.collisions})",
+                               level="warning", position=pos, collisions=w.collisions)
+            if tick.sim_time >= self.next_truth:
+                self.bus.publish(keys.truth(self.bus.vehicle), self.truth())
+                self.published += 1
+                self.contact_since_truth = False
+                self.next_truth += self.truth_period
+                if self.next_truth < tick.sim_time:
+                    self.next_truth = tick.sim_time + self.truth_period
+        except Exception:  # the bus must not stop the vehicle: count, log, go on
+            self.publish_errors += 1
+            log.exception("publishing truth/event failed")
+
+
+def main(cfg: SimConfig, stop: threading.Event) -> int:
+    """Run the simulator until ``stop`` is set; 0 on a clean shutdown, 2 on a bad scenario/key."""
+    try:
+        scenario = load_scenario(cfg.scenario)
+        world, opts = build_world(scenario)
+        key = ml.load_signing_key(cfg.signing_key) if cfg.signing_key is not None else None
+    except (ScenarioError, ml.MavlinkError, ValueError, OSError) as exc:
+        log.error("%s", exc)
+        return 2
+    conn = ml.connect(cfg.mavlink, source_system=cfg.system_id, source_component=ml.VEHICLE_COMPONENT,
+                      signing_key=key, allow_unsigned=(ml.mav2.MAVLINK_MSG_ID_RADIO_STATUS,))
+    try:
+        vehicle = ArduSub(conn, world, system_id=cfg.system_id, origin=opts["origin"], signed=key is not None)
+        vehicle.params["BARO_SPEC_GRAV"] = opts["density"] / 1000.0
+        loop = SimLoop(vehicle, rate_hz=cfg.rate)
+        with open_session(cfg.bus) as session:
+            bus = Bus(session, cfg.vehicle, SERVICE)
+            svc = SimService(bus, cfg, loop, scenario)
+            bus.set_status(svc.status)
+            try:
+                bus.event("started", f"simulating {scenario.name} ({scenario.ndim}D, current "
+                          f"{scenario.current.model} {scenario.current.speed:g} m/s) on {cfg.mavlink}"
+                          + (" with MAVLink signing" if key else ""))
+                loop.run(stop, on_tick=svc.on_tick)
+                bus.event("stopped", f"simulator stopped after {loop.sim_time:.1f} s, "
+                          f"{world.collisions} collision(s)")
+            finally:
+                bus.close()
+    finally:
+        conn.close()
+    return 0
