@@ -21,14 +21,24 @@ def _positive(text: str) -> float:
     return x
 
 
+def _non_negative(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from exc
+    if not math.isfinite(x) or x < 0.0:
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return x
+
+
 def parse_args(argv: list[str]) -> tuple[EstimatorConfig, str]:
     d = EstimatorConfig.__dataclass_fields__
     p = argparse.ArgumentParser(prog="python -m services.estimator",
                                 description="water current estimator: NavState in, CurrentEstimate out")
     p.add_argument("--rate", type=_positive, default=d["rate"].default,
                    help="publication rate [Hz] (default %(default)s)")
-    p.add_argument("--tau", type=_positive, default=d["tau"].default,
-                   help="vehicle velocity time constant [s] (default %(default)s)")
+    p.add_argument("--tau", type=_non_negative, default=d["tau"].default,
+                   help="vehicle velocity time constant [s], 0 = ideal (default %(default)s)")
     p.add_argument("--q", type=_positive, default=d["q"].default,
                    help="process noise density of the current [m^2/s^3] (default %(default)s)")
     p.add_argument("--r", type=_positive, default=d["r"].default,

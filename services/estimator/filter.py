@@ -17,7 +17,8 @@ Model (state c in R^2 or R^3, [m/s]):
 ``v_ground`` is NavState.velocity. ``v_water`` is NavState.water_velocity when the vehicle
 reports it; otherwise it is modelled from the commanded through-water velocity u
 (NavState.commanded) with the vehicle's first-order response ``v_w' = (sat(u) - v_w) / tau``
-(``tau`` [s]; ``sat`` limits |u| to ``max_speed`` [m/s]; the simulator uses the same model),
+(``tau`` [s], 0 for an ideal vehicle with ``v_w = sat(u)``; ``sat`` limits |u| to ``max_speed``
+[m/s]; the simulator uses the same model),
 integrated exactly between samples with u held from the previous sample (zero-order hold):
 
     v_w(t + dt) = sat(u) + (v_w(t) - sat(u)) * exp(-dt / tau)
@@ -89,7 +90,7 @@ class CurrentFilter:
     """Kalman filter for the current c [m/s] (see the module docstring).
 
     ``ndim``: 2 or 3; ``q``: process noise density [m^2/s^3]; ``r``: measurement noise
-    variance [m^2/s^2]; ``tau``: vehicle velocity time constant [s]; ``max_speed``: vehicle
+    variance [m^2/s^2]; ``tau``: vehicle velocity time constant [s] (>= 0); ``max_speed``: vehicle
     top speed through the water [m/s]; ``sigma0``: prior 1-sigma of the current [m/s] (also
     the ceiling of the reported sigma); ``gate``: squared Mahalanobis distance above which a
     sample is rejected; ``max_rejections``: consecutive rejections before a reset.
@@ -103,7 +104,7 @@ class CurrentFilter:
         self.ndim = ndim
         self.q = _positive("q", q)
         self.r = _positive("r", r)
-        self.tau = _positive("tau", tau)
+        self.tau = 0.0 if tau == 0 and not isinstance(tau, bool) else _positive("tau", tau)
         self.max_speed = _positive("max_speed", max_speed)
         self.sigma0 = _positive("sigma0", sigma0)
         self.gate = _positive("gate", CHI2_999[ndim] if gate is None else gate)
@@ -247,7 +248,7 @@ class CurrentFilter:
             self._v_w, self._p_w = v_rep.copy(), 0.0
             return v_rep, 0.0
         if self._v_w is not None and self._u is not None and dt is not None:
-            e = math.exp(-dt / self.tau)
+            e = math.exp(-dt / self.tau) if self.tau > 0.0 else 0.0
             self._v_w = self._u + (self._v_w - self._u) * e
             self._p_w *= e * e
             return self._v_w.copy(), self._p_w

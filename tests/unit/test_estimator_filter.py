@@ -166,6 +166,16 @@ def test_a_clock_that_goes_back_restarts_the_time_base() -> None:
     assert f.age(8.0) == 0.0
 
 
+def test_ideal_vehicle_tau_zero() -> None:
+    f = CurrentFilter(2, q=1e-4, r=1e-4, tau=0.0, max_speed=2.0)
+    u = (0.0, 0.0)
+    for k in range(1, 51):
+        v_g = (u[0] + 0.2, u[1] - 0.1)  # v_w is the command held over the last interval
+        u = (math.cos(0.1 * k), math.sin(0.1 * k))
+        f.update(0.1 * k, v_g, None, u)
+    assert f.estimate(5.0).velocity == pytest.approx((0.2, -0.1), abs=1e-3)
+
+
 def test_commands_are_saturated_at_max_speed() -> None:
     f = CurrentFilter(2, q=1e-4, r=1e-4, tau=TAU, max_speed=1.0)
     veh = np.zeros(2)
@@ -199,7 +209,8 @@ def test_non_finite_or_malformed_input_raises_and_changes_nothing(bad: dict) -> 
 
 
 @pytest.mark.parametrize("kwargs", [dict(ndim=1), dict(ndim=2, q=0.0), dict(ndim=2, r=math.nan),
-                                    dict(ndim=2, tau=-1.0), dict(ndim=2, max_rejections=0)])
+                                    dict(ndim=2, tau=-1.0), dict(ndim=2, tau=math.inf),
+                                    dict(ndim=2, max_rejections=0)])
 def test_bad_parameters_raise(kwargs: dict) -> None:
     with pytest.raises(FilterInputError):
         CurrentFilter(**kwargs)
