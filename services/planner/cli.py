@@ -49,13 +49,26 @@ def _coords(text: str, name: str) -> tuple[int, ...]:
     return tuple(int(v) for v in vals)
 
 
+def _join_coordinates(argv: Sequence[str]) -> list[str]:
+    """``--start -1,0`` -> ``--start=-1,0`` so that a negative coordinate reaches the range check."""
+    out: list[str] = []
+    it = iter(argv)
+    for a in it:
+        if a in ("--start", "--goal"):
+            nxt = next(it, None)
+            out.append(a if nxt is None else f"{a}={nxt}")
+        else:
+            out.append(a)
+    return out
+
+
 def main(argv: Sequence[str]) -> int:
     from protocol.mapfile import MapFileError, load_map
     from services.planner.api import PlanningError, plan
 
     as_json = "--json" in argv
     try:
-        args = _parser().parse_args(list(argv))
+        args = _parser().parse_args(_join_coordinates(argv))
         occ = load_map(args.map)
         start = _coords(args.start, "start")
         goal = _coords(args.goal, "goal")

@@ -249,6 +249,7 @@ class NeuralField:
             self._dist[unsettled] = np.inf
             self._parent[unsettled] = -1
             self._hpos.fill(-1)
+            self._dist[g] = 0.0  # the goal's excitation (it is unsettled only in a fresh field)
             K.rebuild_frontier(self._occ_flat, self._off, self._cost, self._need, self._dist, self._closed,
                                self._parent, self._hkey, self._hnode, self._hpos, self._hsize)
             self._complete = self._hsize[0] == 0
