@@ -94,7 +94,9 @@ def load_movingai_map(path: Path) -> np.ndarray:
     dims: dict[str, int] = {}
     for lineno, words in ((2, header[1]), (3, header[2])):
         if len(words) != 2 or words[0] not in ("height", "width"):
-            raise MapFileError(f"{path}:{lineno}: expected 'height H' or 'width W', got {lines[lineno - 1]!r}")
+            raise MapFileError(
+                f"{path}:{lineno}: expected 'height H' or 'width W', got {lines[lineno - 1]!r}"
+            )
         dims[words[0]] = _int(path, lineno, words[1], words[0])
     if set(dims) != {"height", "width"}:
         raise MapFileError(f"{path}: header needs both 'height' and 'width'")
@@ -134,7 +136,7 @@ def load_movingai_3dmap(path: Path) -> np.ndarray:
         if len(vals) != 3:
             raise MapFileError(f"{path}:{lineno}: expected 'x y z', got {line.strip()!r}")
         cell = tuple(_int(path, lineno, v, "coordinate") for v in vals)
-        if not all(0 <= c < s for c, s in zip(cell, shape)):
+        if not all(0 <= c < s for c, s in zip(cell, shape, strict=False)):
             raise MapFileError(f"{path}:{lineno}: voxel {cell} is outside the bounds {shape}")
         occ[cell] = True
     return occ
@@ -171,6 +173,15 @@ def load_scenarios(path: str | Path) -> list[Scenario]:
             opt = float(f[8])
         except ValueError:
             raise MapFileError(f"{p}:{lineno}: optimal length {f[8]!r} is not a number") from None
-        out.append(Scenario(bucket=ints[0], map_name=f[1], width=ints[1], height=ints[2],
-                            start=(ints[3], ints[4]), goal=(ints[5], ints[6]), optimal_length=opt))
+        out.append(
+            Scenario(
+                bucket=ints[0],
+                map_name=f[1],
+                width=ints[1],
+                height=ints[2],
+                start=(ints[3], ints[4]),
+                goal=(ints[5], ints[6]),
+                optimal_length=opt,
+            )
+        )
     return out

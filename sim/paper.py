@@ -4,18 +4,21 @@ The vehicle advances one planning step at a time.  At each step the paper planne
 eqs. (1)-(3), from the cell nearest the vehicle's actual position, with the covered set) picks the next cell;
 the desired velocity is ``v_d = |v_d| unit(next - pos)`` with ``|v_d| = 1 m/s`` and the step lasts
 ``dt = |next - pos| / |v_d|`` [s].  Once in the goal cell the vehicle keeps stepping towards the goal's centre
-(same rule) until it is within ``ARRIVAL_TOL`` of it, so that every travelled length ends at the goal.  Over ground the vehicle moves with ``v_cmd + v_cur``:
+(same rule) until it is within ``ARRIVAL_TOL`` of it, so that every travelled length ends at the goal.
+Over ground the vehicle moves with ``v_cmd + v_cur``:
 
 * BNNP commands ``v_cmd = v_d`` (the current is ignored),
 * CBNNP commands ``v_cmd = v_plan = v_d - v_cur`` (eqs. (4)-(5)), so it moves with exactly ``v_d``.
 
 Travelled length = sum of the actual displacements [m] (cell size 1 m).  A cell of a table prints the length
-(4 decimals), ``C`` if a travelled segment touched an obstacle cell (closed unit square / cube) but the goal was
-reached, ``F`` if the vehicle did not reach the goal cell within the step cap, the planner was trapped or it left
+(4 decimals), ``C`` if a travelled segment touched an obstacle cell (closed unit square / cube) but the goal
+was reached, ``F`` if the vehicle did not reach the goal cell within the step cap, the planner was trapped or
+it left
 the map, ``C&F`` for both.
 
 Current directions: 2D, the angle from +x towards +y [deg].  3D (Tables III-IV), from the paper's two header
-angles: ``alpha`` = "degree to X-Y plane" is the elevation out of the X-Y plane towards +z (grid z), ``beta`` =
+angles: ``alpha`` = "degree to X-Y plane" is the elevation out of the X-Y plane towards +z (grid z),
+``beta`` =
 "degree to X-Z plane" is the azimuth in the X-Y plane measured from the X-Z plane (from +x towards +y):
 ``u = (cos(alpha) cos(beta), cos(alpha) sin(beta), sin(alpha))``.
 
@@ -48,8 +51,17 @@ K_G = 0.5
 ARRIVAL_TOL = 1e-3  # the vehicle has arrived when within this of the goal's centre on every axis [m]
 SPEEDS = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)  # [m/s]
 TABLE1_DIRECTIONS = (0.0, 45.0, 90.0, 135.0, 180.0)  # [deg]
-TABLE3_ANGLES = ((45.0, 0.0), (45.0, 45.0), (45.0, 90.0), (45.0, 135.0), (45.0, 180.0),
-                 (0.0, 45.0), (90.0, 45.0), (135.0, 45.0), (180.0, 45.0))  # (to X-Y, to X-Z) [deg]
+TABLE3_ANGLES = (
+    (45.0, 0.0),
+    (45.0, 45.0),
+    (45.0, 90.0),
+    (45.0, 135.0),
+    (45.0, 180.0),
+    (0.0, 45.0),
+    (90.0, 45.0),
+    (135.0, 45.0),
+    (180.0, 45.0),
+)  # (to X-Y, to X-Z) [deg]
 TABLE4_ANGLES = (0.0, 45.0)
 
 
@@ -101,8 +113,14 @@ def segment_touches_box(p: np.ndarray, q: np.ndarray, lo: np.ndarray, hi: np.nda
     return True
 
 
-def simulate(occ: np.ndarray, start: tuple[int, ...], goal: tuple[int, ...], v_cur: np.ndarray,
-             compensate: bool, max_steps: int | None = None) -> Run:
+def simulate(
+    occ: np.ndarray,
+    start: tuple[int, ...],
+    goal: tuple[int, ...],
+    v_cur: np.ndarray,
+    compensate: bool,
+    max_steps: int | None = None,
+) -> Run:
     """Advance the vehicle one planning step at a time (module docstring); ``compensate`` selects CBNNP."""
     shape = np.array(occ.shape)
     obstacles = np.argwhere(occ).astype(np.float64)
@@ -115,7 +133,7 @@ def simulate(occ: np.ndarray, start: tuple[int, ...], goal: tuple[int, ...], v_c
     reached = False
     for _ in range(cap):
         cell = tuple(int(v) for v in np.floor(pos + 0.5))
-        if any(c < 0 or c >= s for c, s in zip(cell, shape)):
+        if any(c < 0 or c >= s for c, s in zip(cell, shape, strict=False)):
             reason = "left the map"
             break
         if cell == tuple(goal) and float(np.abs(pos - goal).max()) <= ARRIVAL_TOL:
@@ -150,8 +168,14 @@ def simulate(occ: np.ndarray, start: tuple[int, ...], goal: tuple[int, ...], v_c
         travelled.append(pos.copy())
     else:
         reason = f"did not reach the goal within {cap} steps"
-    return Run(planned=np.array(planned), travelled=np.array(travelled), length=length, reached=reached,
-               collided=collided, reason=None if reached else reason)
+    return Run(
+        planned=np.array(planned),
+        travelled=np.array(travelled),
+        length=length,
+        reached=reached,
+        collided=collided,
+        reason=None if reached else reason,
+    )
 
 
 def table(n: int) -> dict[str, object]:
@@ -178,10 +202,20 @@ def table(n: int) -> dict[str, object]:
         header = "Velocity of currents (m/s)"
     else:
         raise ValueError(f"table {n} does not exist; choose 1, 2, 3 or 4")
-    runs = {name: [simulate(occ, start, goal, c, comp) for c in currents]
-            for name, comp in (("CBNNP", True), ("BNNP", False))}
-    return {"table": n, "header": header, "columns": cols, "runs": runs, "occupancy": occ, "start": start,
-            "goal": goal, "currents": currents}
+    runs = {
+        name: [simulate(occ, start, goal, c, comp) for c in currents]
+        for name, comp in (("CBNNP", True), ("BNNP", False))
+    }
+    return {
+        "table": n,
+        "header": header,
+        "columns": cols,
+        "runs": runs,
+        "occupancy": occ,
+        "start": start,
+        "goal": goal,
+        "currents": currents,
+    }
 
 
 def format_table(t: dict[str, object]) -> str:
@@ -204,9 +238,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     numbers = [args.table] if args.table else [1, 2, 3, 4]
     tables = [table(n) for n in numbers]
     if args.json:
-        print(json.dumps([{"table": t["table"], "header": t["header"], "columns": t["columns"],
-                           "rows": {name: [r.cell for r in rs] for name, rs in t["runs"].items()}}  # type: ignore
-                          for t in tables], indent=1))
+        print(
+            json.dumps(
+                [
+                    {
+                        "table": t["table"],
+                        "header": t["header"],
+                        "columns": t["columns"],
+                        "rows": {name: [r.cell for r in rs] for name, rs in t["runs"].items()},
+                    }  # type: ignore
+                    for t in tables
+                ],
+                indent=1,
+            )
+        )
     else:
         print("\n\n".join(format_table(t) for t in tables))
     if args.plot:

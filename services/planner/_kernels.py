@@ -137,7 +137,8 @@ def _pop(hkey, hnode, hpos, hsize, dist):
 def search(occ, shp, off, cost, need, dist, closed, parent, hkey, hnode, hpos, hsize, target, counter):
     """Settle cells in order of D + h(target) until ``target`` is settled (or, target < 0, to exhaustion).
 
-    Each settled cell applies the network update x_j - d_ij (here: D_i + d_ij) to its neighbours -- the ordered
+    Each settled cell applies the network update x_j - d_ij (here: D_i + d_ij) to its
+    neighbours -- the ordered
     relaxation of the field's equilibrium equation.  The open set is re-keyed for the current target first, so
     a field can be resumed for a new start.  Returns 1 if the target is settled, 0 if it is unreachable.
     """

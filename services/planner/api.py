@@ -91,7 +91,9 @@ def plan(
         raise PlanningError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
     if isinstance(k_g, bool) or not isinstance(k_g, (int, float)) or not (0.0 < float(k_g) <= 1.0):
         raise PlanningError(f"k_g = {k_g!r} is out of range; the paper's eq. (2) needs 0 < k_g <= 1")
-    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1):
+    if max_steps is not None and (
+        isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1
+    ):
         raise PlanningError(f"max_steps = {max_steps!r}; pass a positive integer or None")
     occ = grid.as_occupancy(occupancy)
     s = grid.as_cell(start, occ, "start")
@@ -107,5 +109,6 @@ def plan(
     ms = (time.perf_counter() - t0) * 1e3
     if not result.reached:
         return no_path(occ.ndim, method, result.reason or "no path", ms)
-    return PlanResult(reached=True, path=path, length=length, method=method, planning_ms=ms,
-                      expanded=result.expanded)
+    return PlanResult(
+        reached=True, path=path, length=length, method=method, planning_ms=ms, expanded=result.expanded
+    )

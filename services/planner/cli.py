@@ -77,8 +77,18 @@ def main(argv: Sequence[str]) -> int:
         message = " ".join(str(exc).split())
         print(f"plan: error: {message}", file=sys.stderr)
         if as_json:
-            print(json.dumps({"reached": False, "path": [], "length": None, "method": None, "planning_ms": 0.0,
-                              "error": message}))
+            print(
+                json.dumps(
+                    {
+                        "reached": False,
+                        "path": [],
+                        "length": None,
+                        "method": None,
+                        "planning_ms": 0.0,
+                        "error": message,
+                    }
+                )
+            )
         return EXIT_BAD_INPUT
     path = result.path.tolist()
     if as_json:
@@ -93,8 +103,10 @@ def main(argv: Sequence[str]) -> int:
             out["error"] = result.reason
         print(json.dumps(out))
     elif result.reached:
-        print(f"path found: {len(path)} waypoints, length {result.length:.4f} cells, method {result.method}, "
-              f"{result.planning_ms:.1f} ms")
+        print(
+            f"path found: {len(path)} waypoints, length {result.length:.4f} cells, method {result.method}, "
+            f"{result.planning_ms:.1f} ms"
+        )
         print(" ".join("(" + ",".join(f"{v:g}" for v in c) + ")" for c in path))
     else:
         print(f"no path: {result.reason}")

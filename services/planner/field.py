@@ -6,7 +6,8 @@ One neuron per grid cell (the paper's Figs. 2-3: 8 / 26 neighbours in the recept
 family of Yang & Meng's shunting model and of Willms & Yang's distance-propagating dynamic system (Willms &
 Yang 2006, "An efficient dynamic system for real-time robot-path planning"): activity is injected at the goal,
 obstacle neurons stay at rest, and activity spreads to the neighbours attenuated by the connection length.
-Synchronous, vectorised over every neuron, with ``d_ij`` the move length (1, sqrt2, sqrt3) [cells] and ``N(i)``
+Synchronous, vectorised over every neuron, with ``d_ij`` the move length (1, sqrt2, sqrt3) [cells] and
+``N(i)``
 the neighbours j for which the move i -> j is valid (ICD move rule, no corner cutting)::
 
     x_goal(t)   = E                                                          (external excitation)
@@ -43,7 +44,8 @@ Incremental updates (:meth:`NeuralField.update`)
 * Cells that become obstacles: distances can only grow.  Settled cells whose parent move became invalid (the
   cell itself is now an obstacle, or an obstacle entered the move's corner box) are unsettled together with
   all their descendants in the parent tree; every other settled D is still exact (its parent chain is intact
-  and no distance can shrink).  The open set is rebuilt from the settled cells and the search continues lazily.
+  and no distance can shrink).  The open set is rebuilt from the settled cells and the search
+  continues lazily.
 * Cells that become free: distances can only shrink.  On a complete field, a decrease-propagation Dijkstra is
   seeded from the cells next to each freed cell (the endpoints of every newly valid move).  A partial field
   is reset instead (it is re-solved lazily from the goal on the next query): decreases inside the settled
@@ -80,7 +82,7 @@ class NeuralField:
         self._shape = tuple(int(s) for s in occ.shape)
         pshape = tuple(s + 2 for s in self._shape)
         self._pshape = np.array(pshape, dtype=np.int64)
-        strides = np.array([int(np.prod(pshape[k + 1:])) for k in range(self._ndim)], dtype=np.int64)
+        strides = np.array([int(np.prod(pshape[k + 1 :])) for k in range(self._ndim)], dtype=np.int64)
         self._strides = strides
         self._off = (OFFSETS[self._ndim] @ strides).astype(np.int64)
         self._cost = COSTS[self._ndim]
@@ -120,10 +122,12 @@ class NeuralField:
             self._hsize[0] = 1
 
     def _flat(self, cell: Cell) -> int:
-        return int(sum((c + 1) * int(s) for c, s in zip(cell, self._strides)))
+        return int(sum((c + 1) * int(s) for c, s in zip(cell, self._strides, strict=False)))
 
     def _unflat(self, flat: np.ndarray) -> np.ndarray:
-        return np.stack(np.unravel_index(flat, tuple(int(s) for s in self._pshape)), axis=1).astype(np.int64) - 1
+        return (
+            np.stack(np.unravel_index(flat, tuple(int(s) for s in self._pshape)), axis=1).astype(np.int64) - 1
+        )
 
     @property
     def goal(self) -> Cell:
@@ -167,8 +171,22 @@ class NeuralField:
     def _search(self, target: int) -> bool:
         if self._complete:
             return bool(self._closed[target]) if target >= 0 else True
-        ok = K.search(self._occ_flat, self._pshape, self._off, self._cost, self._need, self._dist, self._closed,
-                      self._parent, self._hkey, self._hnode, self._hpos, self._hsize, target, self._counter)
+        ok = K.search(
+            self._occ_flat,
+            self._pshape,
+            self._off,
+            self._cost,
+            self._need,
+            self._dist,
+            self._closed,
+            self._parent,
+            self._hkey,
+            self._hnode,
+            self._hpos,
+            self._hsize,
+            target,
+            self._counter,
+        )
         if self._hsize[0] == 0:
             self._complete = True
         return bool(ok)
@@ -199,13 +217,21 @@ class NeuralField:
             raise PlanningError(f"start {s} is inside an obstacle; choose a free cell")
         g = self._flat(self._goal)
         if self._occ_flat[g]:
-            return no_path(self._ndim, "field", f"goal {self._goal} is an obstacle in the current map",
-                           (time.perf_counter() - t0) * 1e3)
+            return no_path(
+                self._ndim,
+                "field",
+                f"goal {self._goal} is an obstacle in the current map",
+                (time.perf_counter() - t0) * 1e3,
+            )
         sf = self._flat(s)
         before = self.expanded
         if not self._search(sf):
-            return no_path(self._ndim, "field", f"no path from {s} to {self._goal}: they are not connected",
-                           (time.perf_counter() - t0) * 1e3)
+            return no_path(
+                self._ndim,
+                "field",
+                f"no path from {s} to {self._goal}: they are not connected",
+                (time.perf_counter() - t0) * 1e3,
+            )
         cap = int(self._dist[sf]) + 3
         out = np.empty(cap, dtype=np.int64)
         k = K.climb(self._occ_flat, self._off, self._cost, self._need, self._dist, sf, TIE_EPS, out)
@@ -214,8 +240,14 @@ class NeuralField:
         path = self._unflat(out[:k])
         steps = np.diff(path, axis=0)
         length = math.fsum(np.sqrt((steps * steps).sum(axis=1)).tolist())
-        return PlanResult(reached=True, path=path, length=length, method="field",
-                          planning_ms=(time.perf_counter() - t0) * 1e3, expanded=self.expanded - before)
+        return PlanResult(
+            reached=True,
+            path=path,
+            length=length,
+            method="field",
+            planning_ms=(time.perf_counter() - t0) * 1e3,
+            expanded=self.expanded - before,
+        )
 
     # -- map changes -------------------------------------------------------------------------------------
     def update(self, cells: Iterable[object], blocked: bool | Iterable[bool]) -> None:
@@ -228,8 +260,9 @@ class NeuralField:
             flags = [bool(b) for b in blocked]
             if len(flags) != len(cell_list):
                 raise PlanningError(f"update got {len(cell_list)} cells but {len(flags)} occupancy values")
-        newly_blocked, newly_freed = [], []
-        for c, b in zip(cell_list, flags):
+        newly_blocked: list[int] = []
+        newly_freed: list[int] = []
+        for c, b in zip(cell_list, flags, strict=False):
             f = self._flat(c)
             if bool(self._occ_flat[f]) != b:
                 self._occ_flat[f] = 1 if b else 0
@@ -243,21 +276,45 @@ class NeuralField:
         if newly_blocked:
             roots = self._around(newly_blocked)
             queue = np.empty(self._dist.shape[0], dtype=np.int64)
-            K.invalidate(self._occ_flat, self._off, self._need, self._dist, self._closed, self._parent, roots,
-                         queue)
+            K.invalidate(
+                self._occ_flat, self._off, self._need, self._dist, self._closed, self._parent, roots, queue
+            )
             unsettled = self._closed == 0
             self._dist[unsettled] = np.inf
             self._parent[unsettled] = -1
             self._hpos.fill(-1)
             self._dist[g] = 0.0  # the goal's excitation (it is unsettled only in a fresh field)
-            K.rebuild_frontier(self._occ_flat, self._off, self._cost, self._need, self._dist, self._closed,
-                               self._parent, self._hkey, self._hnode, self._hpos, self._hsize)
+            K.rebuild_frontier(
+                self._occ_flat,
+                self._off,
+                self._cost,
+                self._need,
+                self._dist,
+                self._closed,
+                self._parent,
+                self._hkey,
+                self._hnode,
+                self._hpos,
+                self._hsize,
+            )
             self._complete = self._hsize[0] == 0
         if newly_freed:
             self.complete()
-            K.decrease(self._occ_flat, self._off, self._cost, self._need, self._dist, self._closed, self._parent,
-                       self._hkey, self._hnode, self._hpos, self._hsize, self._around(newly_freed),
-                       self._counter)
+            K.decrease(
+                self._occ_flat,
+                self._off,
+                self._cost,
+                self._need,
+                self._dist,
+                self._closed,
+                self._parent,
+                self._hkey,
+                self._hnode,
+                self._hpos,
+                self._hsize,
+                self._around(newly_freed),
+                self._counter,
+            )
 
     def _around(self, flats: list[int]) -> np.ndarray:
         """The changed cells and their neighbours (every endpoint of a move whose corner box they touch)."""
@@ -289,8 +346,8 @@ class NeuralField:
         for sweeps in range(1, cap + 1):  # noqa: B007 - the count is returned
             xp[self._inner] = x
             new = np.zeros_like(x)
-            for m, (o, d) in enumerate(zip(OFFSETS[self._ndim], self._cost)):
-                nb = xp[tuple(slice(1 + k, 1 + k + s) for k, s in zip(o, self._shape))]
+            for m, (o, d) in enumerate(zip(OFFSETS[self._ndim], self._cost, strict=False)):
+                nb = xp[tuple(slice(1 + k, 1 + k + s) for k, s in zip(o, self._shape, strict=False))]
                 np.maximum(new, np.where(valid[m], nb - d, 0.0), out=new)
             new[occ] = 0.0
             if goal_free:

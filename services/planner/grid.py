@@ -8,8 +8,9 @@ in Zhu & Yang's network (Figs. 2 and 3).  A move costs its Euclidean length (1, 
 and b is free.  For a neighbour offset ``o`` the box is ``a + s`` for every ``s`` whose components are each
 either 0 or ``o_k``; its cells other than ``a`` are themselves neighbour offsets ("sub-offsets" of ``o``), so
 the rule is encoded once as a data table: ``BOX_BITS[ndim][m]`` has bit ``k`` set iff offset ``k`` is a
-sub-offset of offset ``m``.  Knowing which neighbours of a cell are free (one bit each), move ``m`` is valid iff
-``free_bits & BOX_BITS[m] == BOX_BITS[m]``.  Moves are symmetric (the box of a -> b is the box of b -> a), so a
+sub-offset of offset ``m``.  Knowing which neighbours of a cell are free (one bit each), move ``m`` is
+valid iff ``free_bits & BOX_BITS[m] == BOX_BITS[m]``.  Moves are symmetric (the box of a -> b is the box of
+b -> a), so a
 distance from the goal equals the distance to it.
 
 This module imports only numpy and the standard library.
@@ -37,7 +38,9 @@ def _offset_table(ndim: int) -> np.ndarray:
 #: Neighbour offsets, one row per move; row order is the tie-break order of every method.
 OFFSETS: dict[int, np.ndarray] = {2: _offset_table(2), 3: _offset_table(3)}
 #: Move cost = Euclidean length of the offset [cells].
-COSTS: dict[int, np.ndarray] = {n: np.sqrt((o * o).sum(axis=1)).astype(np.float64) for n, o in OFFSETS.items()}
+COSTS: dict[int, np.ndarray] = {
+    n: np.sqrt((o * o).sum(axis=1)).astype(np.float64) for n, o in OFFSETS.items()
+}
 
 
 def _box_bits(offsets: np.ndarray) -> np.ndarray:
@@ -45,7 +48,7 @@ def _box_bits(offsets: np.ndarray) -> np.ndarray:
     bits = np.zeros(len(offsets), dtype=np.int64)
     for m, om in enumerate(offsets):
         for k, ok in enumerate(offsets):
-            if all(c == 0 or c == cm for c, cm in zip(ok, om)):
+            if all(c == 0 or c == cm for c, cm in zip(ok, om, strict=False)):
                 bits[m] |= 1 << k
     return bits
 
@@ -62,7 +65,7 @@ def octile(a: Cell | np.ndarray, b: Cell | np.ndarray) -> float:
     2D: ``max + (sqrt2 - 1) min``; 3D with sorted differences d1 >= d2 >= d3:
     ``d1 + (sqrt2 - 1) d2 + (sqrt3 - sqrt2) d3``.  A consistent heuristic for every map.
     """
-    d = sorted((abs(int(p) - int(q)) for p, q in zip(a, b)), reverse=True)
+    d = sorted((abs(int(p) - int(q)) for p, q in zip(a, b, strict=False)), reverse=True)
     if len(d) == 2:
         return (d[0] - d[1]) + math.sqrt(2.0) * d[1]
     return (d[0] - d[1]) + math.sqrt(2.0) * (d[1] - d[2]) + math.sqrt(3.0) * d[2]
@@ -75,9 +78,13 @@ def as_occupancy(occupancy: object) -> np.ndarray:
     except Exception as exc:  # noqa: BLE001 - anything unconvertible is bad input
         raise PlanningError(f"occupancy is not an array ({exc}); pass a 2D or 3D numpy array") from None
     if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
-        raise PlanningError(f"occupancy has dtype {arr.dtype}; pass a bool or integer array (nonzero = obstacle)")
+        raise PlanningError(
+            f"occupancy has dtype {arr.dtype}; pass a bool or integer array (nonzero = obstacle)"
+        )
     if arr.ndim not in (2, 3):
-        raise PlanningError(f"occupancy has {arr.ndim} dimensions; pass a 2D occ[x, y] or 3D occ[x, y, z] grid")
+        raise PlanningError(
+            f"occupancy has {arr.ndim} dimensions; pass a 2D occ[x, y] or 3D occ[x, y, z] grid"
+        )
     if arr.size == 0:
         raise PlanningError(f"occupancy has shape {arr.shape}; every axis needs at least one cell")
     if np.issubdtype(arr.dtype, np.floating) and not np.isfinite(arr).all():
@@ -88,9 +95,11 @@ def as_occupancy(occupancy: object) -> np.ndarray:
 def as_cell(value: object, occ: np.ndarray, name: str) -> Cell:
     """Validate a cell coordinate against a map: right length, integer-valued, finite, inside, free."""
     try:
-        coords = [float(v) for v in value]  # type: ignore[union-attr]
+        coords = [float(v) for v in value]  # type: ignore[attr-defined]
     except (TypeError, ValueError):
-        raise PlanningError(f"{name} {value!r} is not a sequence of numbers; pass integer cell indices") from None
+        raise PlanningError(
+            f"{name} {value!r} is not a sequence of numbers; pass integer cell indices"
+        ) from None
     if len(coords) != occ.ndim:
         raise PlanningError(
             f"{name} has {len(coords)} coordinates but the map is {occ.ndim}D; pass {occ.ndim} cell indices"
@@ -98,8 +107,10 @@ def as_cell(value: object, occ: np.ndarray, name: str) -> Cell:
     if not all(math.isfinite(c) and c == int(c) for c in coords):
         raise PlanningError(f"{name} {tuple(coords)} must be finite integer cell indices")
     cell = tuple(int(c) for c in coords)
-    if not all(0 <= c < s for c, s in zip(cell, occ.shape)):
-        raise PlanningError(f"{name} {cell} is outside the map of shape {occ.shape}; indices run from 0 to shape-1")
+    if not all(0 <= c < s for c, s in zip(cell, occ.shape, strict=False)):
+        raise PlanningError(
+            f"{name} {cell} is outside the map of shape {occ.shape}; indices run from 0 to shape-1"
+        )
     if occ[cell]:
         raise PlanningError(f"{name} {cell} is inside an obstacle; choose a free cell")
     return cell
@@ -107,13 +118,13 @@ def as_cell(value: object, occ: np.ndarray, name: str) -> Cell:
 
 def move_valid(occ: np.ndarray, a: Cell, b: Cell) -> bool:
     """True iff a -> b is a neighbour move inside the map whose whole corner box is free (ICD move rule)."""
-    if a == b or any(abs(p - q) > 1 for p, q in zip(a, b)):
+    if a == b or any(abs(p - q) > 1 for p, q in zip(a, b, strict=False)):
         return False
-    lo = [min(p, q) for p, q in zip(a, b)]
-    hi = [max(p, q) for p, q in zip(a, b)]
-    if any(v < 0 for v in lo) or any(h >= s for h, s in zip(hi, occ.shape)):
+    lo = [min(p, q) for p, q in zip(a, b, strict=False)]
+    hi = [max(p, q) for p, q in zip(a, b, strict=False)]
+    if any(v < 0 for v in lo) or any(h >= s for h, s in zip(hi, occ.shape, strict=False)):
         return False
-    box = occ[tuple(slice(low, high + 1) for low, high in zip(lo, hi))]
+    box = occ[tuple(slice(low, high + 1) for low, high in zip(lo, hi, strict=False))]
     return not bool(box.any())
 
 
@@ -121,24 +132,24 @@ def neighbours(occ: np.ndarray, cell: Cell) -> list[tuple[Cell, float]]:
     """Valid moves from ``cell`` in offset-table order: ``[(neighbour, cost [cells]), ...]``."""
     ndim = occ.ndim
     out = []
-    for o, c in zip(OFFSETS[ndim], COSTS[ndim]):
-        nb = tuple(int(p + d) for p, d in zip(cell, o))
+    for o, c in zip(OFFSETS[ndim], COSTS[ndim], strict=False):
+        nb = tuple(int(p + d) for p, d in zip(cell, o, strict=False))
         if move_valid(occ, cell, nb):
             out.append((nb, float(c)))
     return out
 
 
 def valid_move_masks(occ: np.ndarray) -> np.ndarray:
-    """``valid[m, *cell]`` is True iff move m from ``cell`` is allowed (vectorised; for small maps and tests)."""
+    """``valid[m, *cell]`` is True iff move m from ``cell`` is allowed (vectorised numpy)."""
     ndim = occ.ndim
     free = np.pad(~occ, 1, constant_values=False)
     inner = tuple(slice(1, 1 + s) for s in occ.shape)
     valid = np.empty((len(OFFSETS[ndim]),) + occ.shape, dtype=bool)
-    for m, om in enumerate(OFFSETS[ndim]):
+    for m, _om in enumerate(OFFSETS[ndim]):
         ok = free[inner].copy()
         for k, ok_off in enumerate(OFFSETS[ndim]):
             if BOX_BITS[ndim][m] >> k & 1:
-                ok &= free[tuple(slice(1 + d, 1 + d + s) for d, s in zip(ok_off, occ.shape))]
+                ok &= free[tuple(slice(1 + d, 1 + d + s) for d, s in zip(ok_off, occ.shape, strict=False))]
         valid[m] = ok
     return valid
 
@@ -179,7 +190,7 @@ class Grid:
         return COSTS[self.ndim]
 
     def in_bounds(self, cell: Cell) -> bool:
-        return len(cell) == self.ndim and all(0 <= c < s for c, s in zip(cell, self.shape))
+        return len(cell) == self.ndim and all(0 <= c < s for c, s in zip(cell, self.shape, strict=False))
 
     def is_free(self, cell: Cell) -> bool:
         return self.in_bounds(cell) and not bool(self.occupancy[cell])

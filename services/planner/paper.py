@@ -16,7 +16,8 @@ Because a_j starts at 0 and the chosen neighbour is always free (so its argument
 choice is "uncovered before covered, then nearest to D" whatever a_j and k_g are.  k_g only scales a.
 
 The rule is greedy and can be trapped (dead ends, concave obstacles).  Trap handling: a step cap (default: the
-number of free cells) and cycle detection -- the walk is deterministic given (cell, covered set) and the covered
+number of free cells) and cycle detection -- the walk is deterministic given (cell, covered set) and the
+covered
 set only grows, so arriving at a cell with the covered set unchanged since the last visit is a cycle.  Either
 way the result is ``reached=False`` with a reason; a path that is not one is never returned.
 
@@ -60,11 +61,11 @@ def neighbour_activities(
     """
     out = []
     for o in OFFSETS[occ.ndim]:
-        i = tuple(int(p + d) for p, d in zip(pos, o))
+        i = tuple(int(p + d) for p, d in zip(pos, o, strict=False))
         if not move_valid(occ, pos, i):
             continue  # outside the map, an obstacle, or a corner-cutting move
         external = 0.0 if _is_covered(covered, i) else 1.0  # eq. (3); obstacles are never candidates
-        dist_to_d = math.sqrt(sum((p - q) ** 2 for p, q in zip(i, goal)))
+        dist_to_d = math.sqrt(sum((p - q) ** 2 for p, q in zip(i, goal, strict=False)))
         out.append((i, g(a_j + math.exp(-dist_to_d) + external, k_g)))
     return out
 
@@ -101,31 +102,54 @@ def paper_plan(
     last_visit = {start: n_covered}
     path = [start]
     pos, a_j = start, 0.0
-    costs = dict(zip((tuple(int(v) for v in o) for o in OFFSETS[occ.ndim]), COSTS[occ.ndim].tolist()))
+    costs = dict(
+        zip((tuple(int(v) for v in o) for o in OFFSETS[occ.ndim]), COSTS[occ.ndim].tolist(), strict=False)
+    )
     length = 0.0
     for _ in range(cap):
         if pos == goal:
-            return PlanResult(reached=True, path=np.array(path, dtype=np.int64), length=length, method="paper",
-                              planning_ms=(time.perf_counter() - t0) * 1e3)
+            return PlanResult(
+                reached=True,
+                path=np.array(path, dtype=np.int64),
+                length=length,
+                method="paper",
+                planning_ms=(time.perf_counter() - t0) * 1e3,
+            )
         acts = dict(neighbour_activities(occ, pos, goal, covered, k_g, a_j))
         nxt = paper_step(occ, pos, goal, covered, k_g, a_j)
         if nxt is None:
-            return no_path(occ.ndim, "paper", f"paper method trapped at {pos}: no neighbour can be entered",
-                           (time.perf_counter() - t0) * 1e3)
+            return no_path(
+                occ.ndim,
+                "paper",
+                f"paper method trapped at {pos}: no neighbour can be entered",
+                (time.perf_counter() - t0) * 1e3,
+            )
         a_j = acts[nxt]
-        length += costs[tuple(q - p for p, q in zip(pos, nxt))]
+        length += costs[tuple(q - p for p, q in zip(pos, nxt, strict=False))]
         pos = nxt
         path.append(pos)
         if not covered[pos]:
             covered[pos] = True
             n_covered += 1
         elif last_visit.get(pos) == n_covered:
-            return no_path(occ.ndim, "paper",
-                           f"paper method trapped: it cycles through {pos} without covering new cells",
-                           (time.perf_counter() - t0) * 1e3)
+            return no_path(
+                occ.ndim,
+                "paper",
+                f"paper method trapped: it cycles through {pos} without covering new cells",
+                (time.perf_counter() - t0) * 1e3,
+            )
         last_visit[pos] = n_covered
     if pos == goal:
-        return PlanResult(reached=True, path=np.array(path, dtype=np.int64), length=length, method="paper",
-                          planning_ms=(time.perf_counter() - t0) * 1e3)
-    return no_path(occ.ndim, "paper", f"paper method did not reach the goal within {cap} steps",
-                   (time.perf_counter() - t0) * 1e3)
+        return PlanResult(
+            reached=True,
+            path=np.array(path, dtype=np.int64),
+            length=length,
+            method="paper",
+            planning_ms=(time.perf_counter() - t0) * 1e3,
+        )
+    return no_path(
+        occ.ndim,
+        "paper",
+        f"paper method did not reach the goal within {cap} steps",
+        (time.perf_counter() - t0) * 1e3,
+    )

@@ -6,9 +6,11 @@ two diagonal obstacles therefore is blocked, consistently with the ICD's no-corn
 valid grid move is itself visible).
 
 The check is exact, in integer arithmetic: along p + t (q - p), t in [0, 1], axis k crosses a cell boundary
-(a half-integer) at t = (2m + 1) / (2 |d_k|), m = 0 .. |d_k| - 1.  With L = lcm of the 2|d_k| every crossing is
+(a half-integer) at t = (2m + 1) / (2 |d_k|), m = 0 .. |d_k| - 1.  With L = lcm of the 2|d_k| every crossing
+is
 an integer s / L.  Between crossings the segment lies in one cell; at a crossing it touches, for each axis
-crossing there, both cells on either side of the boundary.  The touched cells are therefore the start cell plus,
+crossing there, both cells on either side of the boundary.  The touched cells are therefore the start cell
+plus,
 for every crossing, the product over axes of {cell} or {cell, cell +- 1}.  The traversal is bounded by
 sum |d_k| crossings.
 
@@ -31,7 +33,7 @@ from services.planner.grid import Cell
 
 def touched_cells(p: Cell, q: Cell) -> list[Cell]:
     """Every cell whose closed unit box the segment p -> q (cell centres) touches, each once."""
-    d = [b - a for a, b in zip(p, q)]
+    d = [b - a for a, b in zip(p, q, strict=False)]
     nz = [abs(v) for v in d if v]
     if not nz:
         return [tuple(p)]
@@ -48,7 +50,7 @@ def touched_cells(p: Cell, q: Cell) -> list[Cell]:
     out = [tuple(p)]
     for s in sorted(crossings):
         axes = crossings[s]
-        choices = []
+        choices: list[tuple[int, ...]] = []
         for k, v in enumerate(d):
             num = p[k] * lcm + s * v  # coordinate * L at t = s / L
             if k in axes:  # exactly on a boundary: num / L is a half-integer
@@ -67,7 +69,7 @@ def visible(occ: np.ndarray, p: Cell, q: Cell) -> bool:
     """True iff the segment between the centres of p and q touches no obstacle cell and stays in the map."""
     shape = occ.shape
     for c in touched_cells(p, q):
-        if not all(0 <= v < s for v, s in zip(c, shape)) or occ[c]:
+        if not all(0 <= v < s for v, s in zip(c, shape, strict=False)) or occ[c]:
             return False
     return True
 

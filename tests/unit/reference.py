@@ -10,14 +10,16 @@ import numpy as np
 
 
 def _moves(ndim: int) -> list[tuple[tuple[int, ...], float]]:
-    return [(o, math.sqrt(sum(c * c for c in o))) for o in itertools.product((-1, 0, 1), repeat=ndim) if any(o)]
+    return [
+        (o, math.sqrt(sum(c * c for c in o))) for o in itertools.product((-1, 0, 1), repeat=ndim) if any(o)
+    ]
 
 
 def _allowed(occ: np.ndarray, a: tuple[int, ...], o: tuple[int, ...]) -> bool:
     """Every cell of the box spanned by a and a + o must be inside the map and free."""
-    ranges = [(p,) if d == 0 else (p, p + d) for p, d in zip(a, o)]
+    ranges = [(p,) if d == 0 else (p, p + d) for p, d in zip(a, o, strict=False)]
     for cell in itertools.product(*ranges):
-        if not all(0 <= c < s for c, s in zip(cell, occ.shape)) or occ[cell]:
+        if not all(0 <= c < s for c, s in zip(cell, occ.shape, strict=False)) or occ[cell]:
             return False
     return True
 
@@ -36,7 +38,7 @@ def dijkstra(occ: np.ndarray, goal: tuple[int, ...]) -> dict[tuple[int, ...], fl
         done.add(c)
         for o, w in moves:
             if _allowed(occ, c, o):
-                u = tuple(p + q for p, q in zip(c, o))
+                u = tuple(p + q for p, q in zip(c, o, strict=False))
                 nd = d + w
                 if nd < dist.get(u, math.inf):
                     dist[u] = nd
@@ -57,8 +59,8 @@ def is_valid_path(occ: np.ndarray, path: np.ndarray) -> bool:
     cells = [tuple(int(v) for v in p) for p in path]
     if not cells or occ[cells[0]]:
         return False
-    for a, b in zip(cells, cells[1:]):
-        o = tuple(q - p for p, q in zip(a, b))
+    for a, b in zip(cells, cells[1:], strict=False):
+        o = tuple(q - p for p, q in zip(a, b, strict=False))
         if not any(o) or max(abs(c) for c in o) > 1 or not _allowed(occ, a, o):
             return False
     return True

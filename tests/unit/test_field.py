@@ -1,4 +1,4 @@
-"""Method field: exact optimality vs the reference Dijkstra, network dynamics == solver, incremental updates."""
+"""Method field: exact optimality vs the reference Dijkstra, network == solver, incremental updates."""
 
 import math
 
@@ -20,8 +20,11 @@ def maze(n: int, seed: int) -> np.ndarray:
         if not stack:
             break
         x, y = stack[-1]
-        nbs = [(x + dx, y + dy) for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1))
-               if 0 <= x + dx < n and 0 <= y + dy < n and (x + dx, y + dy) not in seen]
+        nbs = [
+            (x + dx, y + dy)
+            for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1))
+            if 0 <= x + dx < n and 0 <= y + dy < n and (x + dx, y + dy) not in seen
+        ]
         if not nbs:
             stack.pop()
             continue
@@ -44,8 +47,11 @@ def concave_trap() -> np.ndarray:
 def random_maps():
     rng = np.random.default_rng(2024)
     for i in range(12):
-        shape = (int(rng.integers(5, 30)), int(rng.integers(5, 30))) if i % 2 == 0 else tuple(
-            int(v) for v in rng.integers(3, 10, size=3))
+        shape = (
+            (int(rng.integers(5, 30)), int(rng.integers(5, 30)))
+            if i % 2 == 0
+            else tuple(int(v) for v in rng.integers(3, 10, size=3))
+        )
         yield rng.random(shape) < (0.15 + 0.03 * i), rng
     yield maze(8, 1), rng
     yield maze(6, 2), rng
@@ -145,7 +151,7 @@ def test_incremental_updates_equal_from_scratch(seed):
         cells = [tuple(int(rng.integers(s)) for s in shape) for _ in range(int(rng.integers(1, 6)))]
         cells = [c for c in cells if c != goal]
         flags = [bool(rng.random() < 0.5) for _ in cells]
-        for c, b in zip(cells, flags):
+        for c, b in zip(cells, flags, strict=False):
             occ[c] = b
         f.update(cells, flags)
         assert np.array_equal(f.occupancy, occ)

@@ -6,7 +6,16 @@ import numpy as np
 import pytest
 
 from services.planner import Grid, PlanningError
-from services.planner.grid import BOX_BITS, COSTS, OFFSETS, OPPOSITE, move_valid, neighbours, octile, valid_move_masks
+from services.planner.grid import (
+    BOX_BITS,
+    COSTS,
+    OFFSETS,
+    OPPOSITE,
+    move_valid,
+    neighbours,
+    octile,
+    valid_move_masks,
+)
 
 
 def test_offset_tables():
@@ -21,9 +30,7 @@ def test_offset_tables():
 
 
 def test_corner_rule_literal_3x3():
-    occ = np.array([[0, 1, 0],
-                    [0, 0, 0],
-                    [0, 0, 0]], dtype=bool)  # occ[x, y]: obstacle at (0, 1)
+    occ = np.array([[0, 1, 0], [0, 0, 0], [0, 0, 0]], dtype=bool)  # occ[x, y]: obstacle at (0, 1)
     c = (1, 1)
     got = {nb for nb, _ in neighbours(occ, c)}
     # (0, 0) and (0, 2) would cut the corner of (0, 1); (0, 1) is the obstacle itself
@@ -51,7 +58,7 @@ def test_valid_move_masks_match_move_valid():
         masks = valid_move_masks(occ)
         for idx in np.ndindex(*shape):
             for m, o in enumerate(OFFSETS[len(shape)]):
-                b = tuple(int(p + d) for p, d in zip(idx, o))
+                b = tuple(int(p + d) for p, d in zip(idx, o, strict=False))
                 assert masks[(m,) + idx] == (not occ[idx] and move_valid(occ, idx, b))
 
 

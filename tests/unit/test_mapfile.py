@@ -54,12 +54,15 @@ def test_malformed_text_files(tmp_path, name, text, msg):
     assert "\n" not in str(info.value) and isinstance(info.value, ValueError)
 
 
-@pytest.mark.parametrize("arr,msg", [
-    (np.zeros(4, dtype=bool), "dimensions"),
-    (np.zeros((2, 2, 2, 2), dtype=bool), "dimensions"),
-    (np.zeros((0, 3), dtype=bool), "empty"),
-    (np.zeros((2, 2), dtype=float), "dtype"),
-])
+@pytest.mark.parametrize(
+    "arr,msg",
+    [
+        (np.zeros(4, dtype=bool), "dimensions"),
+        (np.zeros((2, 2, 2, 2), dtype=bool), "dimensions"),
+        (np.zeros((0, 3), dtype=bool), "empty"),
+        (np.zeros((2, 2), dtype=float), "dtype"),
+    ],
+)
 def test_malformed_npy(tmp_path, arr, msg):
     p = tmp_path / "m.npy"
     np.save(p, arr)

@@ -42,14 +42,19 @@ def test_k_g_does_not_change_the_choice():
 
 
 def test_cycle_trap_reports_failure():
-    occ = np.array([[0, 1, 0, 0, 0, 0, 0, 1],
-                    [0, 0, 0, 1, 0, 1, 0, 0],
-                    [1, 0, 0, 0, 0, 0, 0, 0],
-                    [0, 0, 0, 0, 0, 0, 1, 0],
-                    [0, 1, 0, 1, 0, 0, 0, 0],
-                    [1, 0, 0, 0, 0, 0, 1, 0],
-                    [0, 0, 0, 0, 0, 0, 1, 0],
-                    [0, 0, 0, 1, 0, 1, 1, 0]], dtype=bool)
+    occ = np.array(
+        [
+            [0, 1, 0, 0, 0, 0, 0, 1],
+            [0, 0, 0, 1, 0, 1, 0, 0],
+            [1, 0, 0, 0, 0, 0, 0, 0],
+            [0, 0, 0, 0, 0, 0, 1, 0],
+            [0, 1, 0, 1, 0, 0, 0, 0],
+            [1, 0, 0, 0, 0, 0, 1, 0],
+            [0, 0, 0, 0, 0, 0, 1, 0],
+            [0, 0, 0, 1, 0, 1, 1, 0],
+        ],
+        dtype=bool,
+    )
     r = plan(occ, (0, 0), (7, 7), method="paper")
     assert not r.reached and "cycles" in r.reason and len(r.path) == 0 and math.isinf(r.length)
     assert plan(occ, (0, 0), (7, 7), method="field").reached  # a path exists

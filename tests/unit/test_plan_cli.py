@@ -12,8 +12,13 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def run(*args):
-    p = subprocess.run([sys.executable, "-m", "services.planner", "plan", *args], cwd=ROOT,
-                       capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [sys.executable, "-m", "services.planner", "plan", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     return p.returncode, p.stdout, p.stderr
 
 
@@ -41,10 +46,13 @@ def test_json_path_found(maps):
 
 
 def test_paper_3d_and_smooth(maps):
-    code, out, _ = run("--map", str(maps / "cube.npy"), "--start", "2,1,1", "--goal", "9,9,9", "--method",
-                       "paper", "--json")
+    code, out, _ = run(
+        "--map", str(maps / "cube.npy"), "--start", "2,1,1", "--goal", "9,9,9", "--method", "paper", "--json"
+    )
     assert code == 0 and f"{json.loads(out)['length']:.4f}" == "13.5386"
-    code, out, _ = run("--map", str(maps / "empty.npy"), "--start", "2,1", "--goal", "9,9", "--smooth", "--json")
+    code, out, _ = run(
+        "--map", str(maps / "empty.npy"), "--start", "2,1", "--goal", "9,9", "--smooth", "--json"
+    )
     assert code == 0 and f"{json.loads(out)['length']:.4f}" == "10.6301"
     code, out, _ = run("--map", str(maps / "empty.npy"), "--start", "2,1", "--goal", "9,9")
     assert code == 0 and "10.8995" in out
@@ -57,31 +65,38 @@ def test_no_path_exit_3(maps):
     assert obj["reached"] is False and obj["path"] == [] and obj["error"]
 
 
-@pytest.mark.parametrize("args,msg", [
-    (["--start", "10,0", "--goal", "9,9"], "outside the map"),
-    (["--start", "-1,0", "--goal", "9,9"], "outside the map"),
-    (["--start", "5,3", "--goal", "9,9", "--map-override", "wall"], "inside an obstacle"),
-    (["--start", "1,2,3", "--goal", "9,9"], "coordinates"),
-    (["--start", "1", "--goal", "9,9"], "coordinates"),
-    (["--start", "a,b", "--goal", "9,9"], "not a list of numbers"),
-    (["--start", "1.5,2", "--goal", "9,9"], "integer"),
-    (["--start", "0,0", "--goal", "9,9", "--method", "astar"], "unknown method"),
-    (["--start", "0,0", "--goal", "9,9", "--k-g", "2"], "k_g"),
-    (["--start", "0,0", "--goal", "9,9", "--k-g", "x"], "invalid float"),
-    (["--start", "0,0"], "required"),
-    (["--start", "0,0", "--goal", "9,9", "--bogus"], "unrecognized"),
-    (["--start", "0,0", "--goal", "9,9", "--map-override", "missing"], "not found"),
-    (["--start", "0,0", "--goal", "9,9", "--map-override", "corrupt"], "rows"),
-    (["--start", "0,0", "--goal", "9,9", "--map-override", "notnpy"], "npy"),
-])
+@pytest.mark.parametrize(
+    "args,msg",
+    [
+        (["--start", "10,0", "--goal", "9,9"], "outside the map"),
+        (["--start", "-1,0", "--goal", "9,9"], "outside the map"),
+        (["--start", "5,3", "--goal", "9,9", "--map-override", "wall"], "inside an obstacle"),
+        (["--start", "1,2,3", "--goal", "9,9"], "coordinates"),
+        (["--start", "1", "--goal", "9,9"], "coordinates"),
+        (["--start", "a,b", "--goal", "9,9"], "not a list of numbers"),
+        (["--start", "1.5,2", "--goal", "9,9"], "integer"),
+        (["--start", "0,0", "--goal", "9,9", "--method", "astar"], "unknown method"),
+        (["--start", "0,0", "--goal", "9,9", "--k-g", "2"], "k_g"),
+        (["--start", "0,0", "--goal", "9,9", "--k-g", "x"], "invalid float"),
+        (["--start", "0,0"], "required"),
+        (["--start", "0,0", "--goal", "9,9", "--bogus"], "unrecognized"),
+        (["--start", "0,0", "--goal", "9,9", "--map-override", "missing"], "not found"),
+        (["--start", "0,0", "--goal", "9,9", "--map-override", "corrupt"], "rows"),
+        (["--start", "0,0", "--goal", "9,9", "--map-override", "notnpy"], "npy"),
+    ],
+)
 def test_bad_input_exit_2_one_line(maps, args, msg):
     mapfile = maps / "empty.npy"
     if "--map-override" in args:
         i = args.index("--map-override")
         name = args[i + 1]
-        mapfile = {"wall": maps / "wall.npy", "missing": maps / "nope.npy", "corrupt": maps / "corrupt.map",
-                   "notnpy": maps / "notnpy.npy"}[name]
-        args = args[:i] + args[i + 2:]
+        mapfile = {
+            "wall": maps / "wall.npy",
+            "missing": maps / "nope.npy",
+            "corrupt": maps / "corrupt.map",
+            "notnpy": maps / "notnpy.npy",
+        }[name]
+        args = args[:i] + args[i + 2 :]
     code, out, err = run("--map", str(mapfile), *args)
     assert code == 2, (out, err)
     lines = err.strip().splitlines()

@@ -21,7 +21,7 @@ def test_cbnnp_exact_bnnp_differs(n):
     assert len(cb) == len(bn) == NCOLS[n]
     assert [r.cell for r in cb] == [EXPECTED[n]] * NCOLS[n]
     assert all(r.reached and not r.collided for r in cb)
-    for col, r in zip(t["columns"], bn):
+    for col, r in zip(t["columns"], bn, strict=False):
         assert r.cell != EXPECTED[n], col
         if n == 1 and col == "180":
             # a current against +x drags the vehicle inside the staircase's corner: slightly shorter track
@@ -38,8 +38,13 @@ def test_strong_currents_make_bnnp_fail():
 
 
 def test_command_json():
-    p = subprocess.run([sys.executable, "-m", "sim.paper", "--table", "1", "--json"], cwd=ROOT,
-                       capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [sys.executable, "-m", "sim.paper", "--table", "1", "--json"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 0, p.stderr
     (t,) = json.loads(p.stdout)
     assert t["table"] == 1 and t["columns"] == ["0", "45", "90", "135", "180"]

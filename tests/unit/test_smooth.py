@@ -13,7 +13,7 @@ from services.planner.smooth import touched_cells, visible
 def touches_box_exact(p, q, cell) -> bool:
     """Independent check: does segment p -> q meet the closed box of ``cell`` (exact rationals)?"""
     t0, t1 = Fraction(0), Fraction(1)
-    for a, b, c in zip(p, q, cell):
+    for a, b, c in zip(p, q, cell, strict=False):
         lo, hi = Fraction(2 * c - 1, 2), Fraction(2 * c + 1, 2)
         d = b - a
         if d == 0:
@@ -40,9 +40,9 @@ def test_touched_cells_match_exact_box_test():
         nd = int(rng.integers(2, 4))
         p = tuple(int(v) for v in rng.integers(0, 7, nd))
         q = tuple(int(v) for v in rng.integers(0, 7, nd))
-        lo = [min(a, b) - 1 for a, b in zip(p, q)]
-        want = {c for c in np.ndindex(*[max(a, b) - low + 2 for a, b, low in zip(p, q, lo)])}
-        want = {tuple(int(v + low) for v, low in zip(c, lo)) for c in want}
+        lo = [min(a, b) - 1 for a, b in zip(p, q, strict=False)]
+        want = {c for c in np.ndindex(*[max(a, b) - low + 2 for a, b, low in zip(p, q, lo, strict=False)])}
+        want = {tuple(int(v + low) for v, low in zip(c, lo, strict=False)) for c in want}
         want = {c for c in want if touches_box_exact(p, q, c)}
         assert set(touched_cells(p, q)) == want
 
@@ -51,7 +51,9 @@ def test_diagonal_corner_blocks_line_of_sight():
     occ = np.array([[0, 1], [1, 0]], dtype=bool)
     assert not visible(occ, (0, 0), (1, 1))
     occ = np.zeros((3, 3), dtype=bool)
-    occ[1, 0] = True  # the segment (0,0)->(2,1) passes through the corner point (1, 0.5)? no: (1, 0.5) is the edge
+    occ[1, 0] = (
+        True  # the segment (0,0)->(2,1) passes through the corner point (1, 0.5)? no: (1, 0.5) is the edge
+    )
     assert not visible(occ, (0, 0), (2, 1))
 
 
@@ -69,7 +71,10 @@ def test_never_longer_and_never_through_obstacles():
         assert sm.length <= grid.length + 1e-9
         assert sm.path[0].tolist() == list(s) and sm.path[-1].tolist() == list(g)
         obstacles = [tuple(int(v) for v in c) for c in np.argwhere(occ)]
-        for a, b in zip(sm.path.astype(int).tolist(), sm.path[1:].astype(int).tolist()):
-            near = [c for c in obstacles
-                    if all(min(x, y) - 1 <= v <= max(x, y) + 1 for v, x, y in zip(c, a, b))]
+        for a, b in zip(sm.path.astype(int).tolist(), sm.path[1:].astype(int).tolist(), strict=False):
+            near = [
+                c
+                for c in obstacles
+                if all(min(x, y) - 1 <= v <= max(x, y) + 1 for v, x, y in zip(c, a, b, strict=False))
+            ]
             assert not any(touches_box_exact(tuple(a), tuple(b), c) for c in near)
