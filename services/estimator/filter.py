@@ -23,8 +23,10 @@ integrated exactly between samples with u held from the previous sample (zero-or
 
     v_w(t + dt) = sat(u) + (v_w(t) - sat(u)) * exp(-dt / tau)
 
-The model's own uncertainty ``p_w`` starts at ``max_speed^2`` (unknown initial velocity) and
-decays with ``exp(-2 dt / tau)``, so the first samples after the model starts count little.
+The model starts from the first command (the vehicle is assumed settled on it, which holds for a
+drifting, disarmed vehicle commanded zero and for steady cruise); its uncertainty ``p_w`` starts
+at ``max_speed^2`` and decays with ``exp(-2 dt / tau)``, so the first samples after the model
+starts count little when the guess is wrong.
 
 Robustness:
 
@@ -253,8 +255,8 @@ class CurrentFilter:
             self._p_w *= e * e
             return self._v_w.copy(), self._p_w
         # model not running yet (first sample or no command held): start it if we can
-        if u_new is not None:
-            self._v_w = v_g - self.x  # best guess, with the full uncertainty
+        if u_new is not None:  # assume the vehicle has settled on its command, uncertain
+            self._v_w = self._sat(u_new)
             self._p_w = self.max_speed ** 2
         else:
             self._v_w = None
