@@ -54,8 +54,10 @@ def main(argv: list[str] | None = None) -> int:
     plan(np.zeros((3, 3, 3), dtype=bool), (0, 0, 0), (2, 2, 2))
     warm = time.perf_counter() - t0
     print(f"numba warm-up (compile or cache load): {warm:.2f} s")
-    print(f"{'map':>14} {'plan() [s]':>11} {'MCP [s]':>9} {'ratio':>7} {'plan length':>12} {'exact':>12} "
-          f"{'MCP length':>11}")
+    print(
+        f"{'map':>14} {'plan() [s]':>11} {'MCP [s]':>9} {'ratio':>7} {'plan length':>12} {'exact':>12} "
+        f"{'MCP length':>11}"
+    )
     for shape in [(1000, 1000), (100, 100, 100)]:
         occ, start, goal = make_map(shape, args.seed)
         plan(occ, start, goal)
@@ -73,7 +75,9 @@ def main(argv: list[str] | None = None) -> int:
         assert abs(r.length - exact) <= 1e-9 * exact, (r.length, exact)
         mp, mm = statistics.median(tp), statistics.median(tm)
         name = "x".join(str(s) for s in shape)
-        print(f"{name:>14} {mp:11.4f} {mm:9.4f} {mp / mm:7.3f} {r.length:12.4f} {exact:12.4f} {mcp_len:11.4f}")
+        print(
+            f"{name:>14} {mp:11.4f} {mm:9.4f} {mp / mm:7.3f} {r.length:12.4f} {exact:12.4f} {mcp_len:11.4f}"
+        )
     occ, start, goal = make_map((100, 100, 100), args.seed)
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     tracemalloc.start()
@@ -81,8 +85,11 @@ def main(argv: list[str] | None = None) -> int:
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    print(f"3D plan peak memory: tracemalloc {peak / 2**20:.1f} MiB, max-RSS growth {(rss1 - rss0) / 1024:.1f} MiB "
-          f"(process max RSS {rss1 / 1024:.0f} MiB)")
+    print(
+        f"3D plan peak memory: tracemalloc {peak / 2**20:.1f} MiB, "
+        f"max-RSS growth {(rss1 - rss0) / 1024:.1f} MiB "
+        f"(process max RSS {rss1 / 1024:.0f} MiB)"
+    )
     return 0
 
 
