@@ -76,8 +76,9 @@ def make_rig(key: bytes | None) -> Iterator[Rig]:
     stop = threading.Event()
     th = threading.Thread(target=loop.run, args=(stop,), daemon=True)
     th.start()
-    sim_port = conn.port.getsockname()[1]
     try:
+        assert link.wait_heartbeat(5.0)  # the vehicle has sent, so its UDP socket is bound
+        sim_port = conn.port.getsockname()[1]
         yield Rig(link, vehicle, loop, sim_port, port)
     finally:
         stop.set()
