@@ -129,7 +129,8 @@ class Bus:
     """
 
     def __init__(self, session: zenoh.Session, vehicle: str, service: str,
-                 *, inbox_size: int = 4096, status: Callable[[], Status] | None = None) -> None:
+                 *, inbox_size: int = 4096, status: Callable[[], Status] | None = None,
+                 announce: bool = True) -> None:
         self.session = session
         self.vehicle = keys.check_vehicle(vehicle)
         self.service = service
@@ -141,7 +142,14 @@ class Bus:
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._subs: list[Any] = []
         self._queryable = session.declare_queryable(keys.status(vehicle, service), self._on_query)
-        self._token = session.liveliness().declare_token(keys.alive(vehicle, service))
+        self._token: Any = None
+        if announce:
+            self.announce()
+
+    def announce(self) -> None:
+        """Declare the liveliness token ``uuv/{v}/alive/{service}`` (presence)."""
+        if self._token is None:
+            self._token = self.session.liveliness().declare_token(keys.alive(self.vehicle, self.service))
 
     # ----------------------------------------------------------------- out
     def publish(self, key: str, msg: Message, *, reliable: bool = False) -> None:
@@ -219,7 +227,9 @@ class Bus:
             p.undeclare()
         self._publishers.clear()
         self._queryable.undeclare()
-        self._token.undeclare()
+        if self._token is not None:
+            self._token.undeclare()
+            self._token = None
 
 
 def configure_logging(service: str, level: str = "INFO") -> None:

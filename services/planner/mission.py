@@ -45,6 +45,7 @@ class PlannerSettings:
     deviation: float = 1.0  # [m] re-plan when the vehicle is farther than this from the plan
     replan_interval: float = 0.5  # [s] at most one deviation re-plan per interval
     nav_timeout: float = 5.0  # [s] a vehicle position older than this is not used
+    nav_wait: float = 10.0  # [s] a goal waits this long for a first vehicle position
 
 
 @dataclass(slots=True)
@@ -70,6 +71,7 @@ class MissionPlanner:
         self.vehicle = vehicle
         self.active: _Active | None = None
         self.nav: NavState | None = None
+        self.pending: tuple[Goal, float] | None = None  # a goal waiting for a vehicle position
         self.stats = {"goals": 0, "rejected": 0, "plans": 0, "map_updates": 0}
 
     # ----------------------------------------------------------------- geometry
@@ -120,8 +122,11 @@ class MissionPlanner:
         cell = self.to_cell(goal.position)
         pos = self._vehicle_position(now)
         if pos is None:
-            return self._reject(gid, "no recent vehicle position (uuv/{v}/nav) to plan from; "
-                                "start the controller or wait for the vehicle link, then resend")
+            # plan as soon as the vehicle's position arrives (start order must not matter)
+            self.pending = (Goal(stamp=goal.stamp, position=goal.position, id=gid, speed=goal.speed),
+                            now + self.s.nav_wait)
+            return []
+        self.pending = None
         start = self._start_cell(pos)
         if start is None:
             return self._reject(gid, f"the vehicle at {_fmt(pos)} m is not in or next to a free "
@@ -223,9 +228,24 @@ class MissionPlanner:
                                 f"({reason}); the goal is dropped, send a new one")]
         return self._publish_plan(res.path, res.length, res.planning_ms, now, reason, pos)
 
+    def tick(self, now: float) -> list[Out | Plan]:
+        """Periodic work: give up on a goal that waited too long for a vehicle position."""
+        if self.pending is not None and now > self.pending[1]:
+            goal, _ = self.pending
+            self.pending = None
+            assert goal.id is not None
+            return self._reject(goal.id, f"no vehicle position (uuv/{{v}}/nav) within "
+                                f"{self.s.nav_wait:g} s to plan from; start the controller and the "
+                                "vehicle link, then resend the goal")
+        return []
+
     def handle_nav(self, nav: NavState, now: float) -> list[Out | Plan]:
         """Keep the vehicle position; re-plan from it when it has left the plan."""
         self.nav = nav
+        if self.pending is not None:
+            goal, _ = self.pending
+            self.stats["goals"] -= 1  # counted when it arrived
+            return self.handle_goal(goal, now)
         a = self.active
         if a is None or a.plan is None or now - a.last_replan < self.s.replan_interval:
             return []

@@ -194,6 +194,7 @@ class PlannerService:
 
     def tick(self) -> None:
         """Periodic work: re-send the current plan for late joiners."""
+        self._emit(self.core.tick(time.time()))
         plan = self.core.current_plan()
         if plan is not None and time.monotonic() - self._last_republish >= self.cfg.republish:
             self.bus.publish(keys.plan(self.v), plan, reliable=True)
@@ -243,10 +244,11 @@ def run(cfg: PlannerConfig, stop: object) -> int:
     NeuralField(np.zeros((4,) * cfg.occupancy.ndim, dtype=bool), (0,) * cfg.occupancy.ndim).path_from(
         (3,) * cfg.occupancy.ndim)
     with open_session(cfg.bus) as session:
-        bus = Bus(session, cfg.vehicle, SERVICE)
+        bus = Bus(session, cfg.vehicle, SERVICE, announce=False)
         svc = PlannerService(bus, cfg)
         bus.set_status(svc.status)
         svc.start()
+        bus.announce()  # presence only once goals can be received
         log.info("planner up: map %s, cell %.3g m, vehicle %s", cfg.occupancy.shape,
                  cfg.settings.cell_size, cfg.vehicle)
         try:

@@ -80,10 +80,20 @@ def test_unreachable_goal_is_no_path_and_rejected():
     assert m.active is None
 
 
-def test_goal_without_vehicle_position_is_rejected():
-    m = MissionPlanner(np.zeros((4, 4), dtype=bool), PlannerSettings())
-    outs = m.handle_goal(Goal(stamp=1.0, position=(3.0, 3.0)), 1.0)
+def test_goal_waits_for_a_vehicle_position_then_plans():
+    m = MissionPlanner(np.zeros((4, 4), dtype=bool), PlannerSettings(nav_wait=10.0))
+    assert m.handle_goal(Goal(stamp=1.0, position=(3.0, 3.0), id="w"), 1.0) == []
+    assert m.tick(5.0) == []
+    outs = m.handle_nav(nav(0.0, 0.0, 6.0), 6.0)
+    assert kinds(outs) == ["goal_accepted", "PLAN", "plan_ready"] and outs[0].goal_id == "w"
+
+
+def test_goal_without_vehicle_position_is_rejected_after_the_wait():
+    m = MissionPlanner(np.zeros((4, 4), dtype=bool), PlannerSettings(nav_wait=10.0))
+    m.handle_goal(Goal(stamp=1.0, position=(3.0, 3.0), id="w"), 1.0)
+    outs = m.tick(11.5)
     assert kinds(outs) == ["goal_rejected"] and "vehicle position" in outs[0].message
+    assert m.handle_nav(nav(0.0, 0.0, 12.0), 12.0) == []
 
 
 def test_deviation_triggers_replan_from_actual_position(mp):
