@@ -26,7 +26,10 @@ integrated exactly between samples with u held from the previous sample (zero-or
 The model starts from the first command (the vehicle is assumed settled on it, which holds for a
 drifting, disarmed vehicle commanded zero and for steady cruise); its uncertainty ``p_w`` starts
 at ``max_speed^2`` and decays with ``exp(-2 dt / tau)``, so the first samples after the model
-starts count little when the guess is wrong.
+starts count little when the guess is wrong. Each change of command ``du`` adds
+``(|du| * min(1, timing / tau))^2`` to ``p_w`` (``timing`` [s]: how far the command's effect
+may be off in time, from link and telemetry latency), so samples taken while the vehicle is
+accelerating count less than samples in steady motion.
 
 Robustness:
 
@@ -95,12 +98,13 @@ class CurrentFilter:
     variance [m^2/s^2]; ``tau``: vehicle velocity time constant [s] (>= 0); ``max_speed``: vehicle
     top speed through the water [m/s]; ``sigma0``: prior 1-sigma of the current [m/s] (also
     the ceiling of the reported sigma); ``gate``: squared Mahalanobis distance above which a
-    sample is rejected; ``max_rejections``: consecutive rejections before a reset.
+    sample is rejected; ``max_rejections``: consecutive rejections before a reset;
+    ``timing``: uncertainty of when a command takes effect [s] (0 = exact).
     """
 
     def __init__(self, ndim: int, q: float = 1e-3, r: float = 0.01, tau: float = 0.5,
                  max_speed: float = 2.0, *, sigma0: float = 1.0, gate: float | None = None,
-                 max_rejections: int = 5, p_min: float = 1e-8) -> None:
+                 max_rejections: int = 5, p_min: float = 1e-8, timing: float = 0.2) -> None:
         if ndim not in (2, 3):
             raise FilterInputError(f"ndim must be 2 or 3, got {ndim!r}")
         self.ndim = ndim
@@ -115,6 +119,7 @@ class CurrentFilter:
             raise FilterInputError(f"max_rejections must be an integer >= 1, got {max_rejections!r}")
         self.max_rejections = max_rejections
         self.p_min = _positive("p_min", p_min)
+        self.timing = 0.0 if timing == 0 and not isinstance(timing, bool) else _positive("timing", timing)
         self.p_max = self.sigma0 ** 2
         self._eye = np.eye(ndim)
         self.reset()
@@ -153,6 +158,17 @@ class CurrentFilter:
         if not np.all(np.isfinite(a)):
             raise FilterInputError(f"{name} must be finite, got {a.tolist()}")
         return a
+
+    def _hold(self, u_new: Array | None) -> None:
+        """Hold ``u_new`` from now on. A change of command adds model variance
+        ``(|du| * min(1, timing / tau))^2``: the velocity error of a step ``du`` applied
+        ``timing`` [s] earlier or later than the model assumes (link and telemetry latency)."""
+        u = None if u_new is None else self._sat(u_new)
+        if u is not None and self._u is not None and self._v_w is not None:
+            k = 1.0 if self.tau == 0.0 else min(1.0, self.timing / self.tau)
+            self._p_w = min(self.max_speed ** 2,
+                            self._p_w + (float(np.linalg.norm(u - self._u)) * k) ** 2)
+        self._u = u
 
     def _sat(self, u: Array) -> Array:
         n = float(np.linalg.norm(u))
@@ -201,7 +217,7 @@ class CurrentFilter:
             raise FilterInputError("nav_velocity (over ground [m/s]) is required")
         if self.last_sample is not None and now <= self.last_sample:
             if now == self.last_sample:  # a repeat of the last sample: keep only its new command
-                self._u = None if u_new is None else self._sat(u_new)
+                self._hold(u_new)
                 return Outcome.STALE
             self.consecutive_stale += 1
             if self.consecutive_stale < self.max_rejections:
@@ -213,7 +229,7 @@ class CurrentFilter:
         dt = None if self.last_sample is None else now - self.last_sample
         v_w, p_w = self._water_velocity(dt, v_rep, u_new, v_g)
         self.last_sample = now
-        self._u = None if u_new is None else self._sat(u_new)
+        self._hold(u_new)
         self.predict(now)
         if v_w is None:
             return Outcome.NO_MEASUREMENT
