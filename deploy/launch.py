@@ -32,7 +32,7 @@ from protocol import keys
 from protocol.bus import BusConfig, configure_logging, open_session, stop_on_signals
 from protocol.codec import ENCODING, decode, encode
 from protocol.errors import ProtocolError
-from protocol.messages import Event, Goal, NavState, Plan, Truth
+from protocol.messages import CurrentEstimate, Event, Goal, NavState, Plan, Setpoint, Truth
 from protocol.scenario import Scenario, ScenarioError, load_scenario
 from services.controller.guidance import cross_track_distance
 
@@ -84,11 +84,14 @@ class Monitor:
     lock: threading.Lock = field(default_factory=threading.Lock)
     alive: set[str] = field(default_factory=set)
     nav: NavState | None = None
+    current: CurrentEstimate | None = None
+    setpoint: Setpoint | None = None
     plan: Plan | None = None
     first_plan: Plan | None = None
     events: list[Event] = field(default_factory=list)
     track: list[tuple[float, ...]] = field(default_factory=list)
     collided: bool = False
+    recording: bool = False  # the track is kept from the goal on
     new_events: list[Event] = field(default_factory=list)
 
 
@@ -122,11 +125,18 @@ def watch(session: zenoh.Session, vehicle: str, m: Monitor) -> list[object]:
         m.new_events.append(e)
 
     def on_truth(t: Truth) -> None:
-        m.track.append(t.position)
-        m.collided = m.collided or t.collided
+        if m.recording:
+            m.track.append(t.position)
+            m.collided = m.collided or t.collided
 
     def on_nav(n: NavState) -> None:
         m.nav = n
+
+    def on_current(c: CurrentEstimate) -> None:
+        m.current = c
+
+    def on_setpoint(sp: Setpoint) -> None:
+        m.setpoint = sp
 
     return [
         session.liveliness().declare_subscriber(keys.alive_all(vehicle), on_alive, history=True),
@@ -134,6 +144,8 @@ def watch(session: zenoh.Session, vehicle: str, m: Monitor) -> list[object]:
         session.declare_subscriber(keys.event(vehicle), decoder(Event, on_event)),
         session.declare_subscriber(keys.truth(vehicle), decoder(Truth, on_truth)),
         session.declare_subscriber(keys.nav(vehicle), decoder(NavState, on_nav)),
+        session.declare_subscriber(keys.current(vehicle), decoder(CurrentEstimate, on_current)),
+        session.declare_subscriber(keys.setpoint(vehicle), decoder(Setpoint, on_setpoint)),
     ]
 
 
@@ -164,6 +176,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--exit-on-arrival", action="store_true", help="stop everything after the summary")
     p.add_argument("--timeout", type=float, default=0.0, help="give up after S seconds (0 = never)")
     p.add_argument("--log-dir", type=Path, default=None)
+    p.add_argument("--current-sigma", type=float, default=0.05,
+                   help="send the goal once the current estimate's sigma is below this [m/s]")
     ns = p.parse_args(argv)
     configure_logging("launch", "WARNING")
     try:
@@ -225,17 +239,22 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
                 print("launch: timeout", file=sys.stderr, flush=True)
                 return 1
             with m.lock:
-                alive, nav = set(m.alive), m.nav
+                alive, nav, cur, sp = set(m.alive), m.nav, m.current, m.setpoint
                 evs, m.new_events = m.new_events, []
             for name in sorted(alive - announced):
                 print(f"launch: {name} up", flush=True)
             announced |= alive
-            if not goal_sent and set(SERVICES) <= alive and nav is not None:
-                assert sc.goal is not None
+            settled = cur is not None and cur.valid and max(cur.sigma) <= ns.current_sigma
+            if not goal_sent and set(SERVICES) <= alive and nav is not None and settled:
+                assert sc.goal is not None and cur is not None
+                print("launch: current estimate " + ", ".join(f"{c:+.3f}" for c in cur.velocity)
+                      + f" m/s (sigma {max(cur.sigma):.3f})", flush=True)
                 goal = Goal(stamp=time.time(), position=sc.goal, id="scenario-goal", speed=sc.speed)
                 session.put(keys.goal(vehicle), encode(goal), encoding=zenoh.Encoding(ENCODING),
                             congestion_control=zenoh.CongestionControl.BLOCK)
                 goal_sent, t_goal = True, time.monotonic()
+                with m.lock:
+                    m.recording = True
                 print(f"launch: goal {list(sc.goal)} m sent", flush=True)
             for e in evs:
                 if e.kind in ("goal_accepted", "goal_rejected", "plan_ready", "no_path", "goal_reached",
@@ -248,12 +267,12 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
                 if e.kind in ("no_path", "goal_rejected") and ns.exit_on_arrival and \
                         e.goal_id == "scenario-goal":
                     return 3
-            if goal_sent and nav is not None and m.plan is not None and \
+            if goal_sent and sp is not None and sp.goal_id is not None and \
                     time.monotonic() - last_progress >= 2.0:
                 last_progress = time.monotonic()
-                goal_pos = m.plan.waypoints[-1]
-                d = math.dist(nav.position[: len(goal_pos)], goal_pos)
-                print(f"launch: distance to go {d:6.2f} m", flush=True)
+                print(f"launch: distance to go {sp.distance_to_go:6.2f} m, cross-track "
+                      f"{sp.cross_track:4.2f} m, v_plan "
+                      + ", ".join(f"{v:+.2f}" for v in sp.v_plan) + " m/s", flush=True)
     finally:
         for s in subs:
             s.undeclare()  # type: ignore[attr-defined]

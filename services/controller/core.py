@@ -36,7 +36,7 @@ class ControllerSettings:
     max_speed: float = 2.0  # vehicle's top speed through the water [m/s]
     hold_speed: float = 0.5  # speed used to return to a hold point [m/s]
     tolerance: float = 0.25  # arrival radius [m]
-    lookahead: float = 1.0  # [m]
+    lookahead: float = 0.8  # [m]
     current_stale: float = 2.0  # [s] estimate age that raises a warning
     current_hold: float = 10.0  # [s] after that, v_cur falls back to zero
 
@@ -139,6 +139,8 @@ class ControllerCore:
         """One control step at ``position`` (NED [m], 3 components)."""
         notes: list[Note] = []
         if not link_ok:
+            if self.link_state == "unknown":  # no vehicle yet: nothing was lost
+                return TickResult(command=None, setpoint=None, want_engaged=self.engaged_wanted)
             if self.link_state != "lost":
                 notes.append(Note(kind="failsafe", level="error",
                                   message="vehicle link lost (no HEARTBEAT for 3 s): "

@@ -199,10 +199,18 @@ class MissionPlanner:
         if self.s.smooth and len(cells) > 2:
             cells = np.asarray(smooth_path(self.occ, np.asarray(path)), dtype=float)
             length = float(np.sum(np.linalg.norm(np.diff(cells, axis=0), axis=1)))
-        wps = tuple(tuple(float(x) * self.s.cell_size for x in c) for c in cells)
+        wps = [tuple(float(x) * self.s.cell_size for x in c) for c in cells]
+        # Start from where the vehicle actually is. Safe: the vehicle lies in the first cell,
+        # so the segment to the second waypoint stays inside the (free) box of the first move.
+        start = tuple(float(x) for x in pos[: self.ndim])
+        if len(wps) >= 2:
+            wps[0] = start
+        else:
+            wps = [start, wps[0]]
+        length = sum(math.dist(a, b) for a, b in zip(wps, wps[1:], strict=False)) / self.s.cell_size
         a.seq += 1
         speed = a.goal.speed if a.goal.speed is not None else self.s.speed
-        a.plan = Plan(stamp=now, goal_id=a.goal_id, waypoints=wps, length=length * self.s.cell_size,
+        a.plan = Plan(stamp=now, goal_id=a.goal_id, waypoints=tuple(wps), length=length * self.s.cell_size,
                       method="field+smooth" if self.s.smooth else "field", speed=speed, seq=a.seq,
                       reason=reason, planning_ms=ms)
         a.last_replan = now

@@ -94,8 +94,14 @@ def test_estimator_gone_is_stale_at_once(core):
     assert [n.kind for n in r.notes] == ["warning"] and "gone" in r.notes[0].message
 
 
+def test_no_failsafe_before_the_vehicle_was_ever_seen(core):
+    r = core.tick(0.0, (0.0, 0.0, 0.0), link_ok=False, engaged=False)
+    assert r.command is None and r.notes == ()
+
+
 def test_link_loss_stops_sending_and_reports_once(core):
     core.on_plan(plan(), 0.0)
+    core.tick(0.0, (0.0, 0.0, 0.0), link_ok=True, engaged=True)
     r = core.tick(0.0, (0.0, 0.0, 0.0), link_ok=False, engaged=True)
     assert r.command is None and [n.kind for n in r.notes] == ["failsafe"]
     r = core.tick(0.1, (0.0, 0.0, 0.0), link_ok=False, engaged=True)
