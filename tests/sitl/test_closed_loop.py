@@ -70,8 +70,9 @@ def converged_current(st: Stack, tol: float = 0.05) -> bool:
     return cur[-1].valid and math.dist(est[: len(true)], true) <= tol
 
 
-def fly(st: Stack, goal_id: str, goal=GOAL, timeout: float = 60.0):
-    """Send a goal, wait for arrival (or a collision), return (plan, track, events)."""
+def fly(st: Stack, goal_id: str, goal=GOAL, timeout: float = 60.0, must_end: bool = True):
+    """Send a goal and wait for its end (arrival, no path, rejection); without ``must_end``
+    give up quietly after ``timeout`` [s]. Returns (outcome, first plan, track, collided)."""
     n_ev = len(st.rec.snapshot("events"))
     t0 = time.time()
     st.send_goal(goal, goal_id)
@@ -88,7 +89,12 @@ def fly(st: Stack, goal_id: str, goal=GOAL, timeout: float = 60.0):
                 return e.kind
         return None
 
-    outcome = wait_for(done, timeout, f"arrival of {goal_id}")
+    if must_end:
+        outcome = wait_for(done, timeout, f"arrival of {goal_id}")
+    else:
+        deadline = time.monotonic() + timeout
+        while (outcome := done()) is None and time.monotonic() < deadline:
+            time.sleep(0.1)
     track = st.track_between(t0, time.time())
     collided = any(t.collided for t in st.rec.snapshot("truth") if t.stamp >= t0)
     return outcome, plan, track, collided
@@ -116,7 +122,8 @@ def test_without_compensation_drifts_farther(stack, tmp_path):
         stack.start("controller")
         restart_sim(stack, write_scenario(tmp_path, "bnnp", direction_deg=315.0))
         wait_for(lambda: converged_current(stack), 30, "the current estimate to converge")
-        outcome, plan, track, collided = fly(stack, "bnnp-315", timeout=90)
+        # BNNP may never arrive: near the goal v_d ramps down below the current
+        outcome, plan, track, collided = fly(stack, "bnnp-315", timeout=40, must_end=False)
         xt = max_cross_track([p[:2] for p in track], plan.waypoints)
         assert xt > 0.6, f"BNNP stayed within {xt:.3f} m of its first plan"
         setpoints = [sp for _, sp in stack.rec.snapshot("setpoints") if sp.goal_id == "bnnp-315"]
