@@ -1,9 +1,13 @@
 """A Zenoh router opened through the eclipse-zenoh wheel, for machines without ``zenohd``.
 
     python -m deploy.router [--config deploy/zenohd.json5] [--listen ENDPOINT]
+                            [--usrpwd-dictionary FILE]
 
 The configuration is a zenohd-style json5 file (the same file works for ``zenohd -c``);
-``--listen`` replaces its listen endpoints (tests use it to pick a free port). Runs until
+``--listen`` replaces its listen endpoints (tests use it to pick a free port). The user/password
+dictionary of an authenticating router (``transport/auth/usrpwd/dictionary_file``) is taken from
+``--usrpwd-dictionary``, else from the environment variable ``UUV_ZENOH_DICTIONARY``, else from
+the file, where a relative path is resolved against the config file's folder. Runs until
 SIGINT/SIGTERM.
 """
 
@@ -12,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 from pathlib import Path
 
@@ -20,14 +25,36 @@ import zenoh
 from protocol.bus import configure_logging, stop_on_signals
 
 DEFAULT_CONFIG = Path(__file__).with_name("zenohd.json5")
+DICTIONARY_ENV = "UUV_ZENOH_DICTIONARY"
+_DICTIONARY_KEY = "transport/auth/usrpwd/dictionary_file"
 log = logging.getLogger("deploy.router")
 
 
-def router_config(config: Path, listen: list[str] | None) -> zenoh.Config:
+def _configured_dictionary(conf: zenoh.Config) -> str | None:
+    try:
+        value = json.loads(conf.get_json(_DICTIONARY_KEY))
+    except (zenoh.ZError, ValueError):
+        return None
+    return value if isinstance(value, str) and value else None
+
+
+def router_config(config: Path, listen: list[str] | None,
+                  dictionary: Path | None = None) -> zenoh.Config:
     conf = zenoh.Config.from_file(str(config))
     conf.insert_json5("mode", json.dumps("router"))
     if listen:
         conf.insert_json5("listen/endpoints", json.dumps(listen))
+    if dictionary is None and os.environ.get(DICTIONARY_ENV):
+        dictionary = Path(os.environ[DICTIONARY_ENV])
+    if dictionary is None:
+        configured = _configured_dictionary(conf)
+        if configured is not None and not Path(configured).is_absolute():
+            dictionary = config.resolve().parent / configured
+    if dictionary is not None:
+        if not dictionary.is_file():
+            raise ValueError(f"usrpwd dictionary {dictionary} does not exist "
+                             "(make one with: python -m deploy.make_secrets DIR)")
+        conf.insert_json5(_DICTIONARY_KEY, json.dumps(str(dictionary)))
     return conf
 
 
@@ -36,6 +63,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="zenohd json5 file")
     p.add_argument("--listen", action="append", metavar="ENDPOINT",
                    help="listen endpoint, replaces the file's (repeatable)")
+    p.add_argument("--usrpwd-dictionary", type=Path, default=None, metavar="FILE",
+                   help=f"user:password dictionary of an authenticating router (or set {DICTIONARY_ENV})")
     p.add_argument("--log-level", default="INFO")
     ns = p.parse_args(argv)
     configure_logging("router", ns.log_level)
@@ -43,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"router: config file {ns.config} does not exist", file=sys.stderr)
         return 2
     try:
-        conf = router_config(ns.config, ns.listen)
+        conf = router_config(ns.config, ns.listen, ns.usrpwd_dictionary)
     except (zenoh.ZError, ValueError) as exc:
         print(f"router: bad config {ns.config}: {exc}", file=sys.stderr)
         return 2
