@@ -99,6 +99,7 @@ class Stack:
         self.session: zenoh.Session | None = None
         self._subs: list[Any] = []
         self.extra: dict[str, list[str]] = {}
+        self.env: dict[str, dict[str, str]] = {}  # extra environment variables per process
 
     # ----------------------------------------------------------------- processes
     def command(self, name: str) -> list[str]:
@@ -121,8 +122,8 @@ class Stack:
         raise ValueError(name)
 
     def start(self, *names: str) -> None:
-        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
         for name in names:
+            env = {**os.environ, "PYTHONUNBUFFERED": "1", **self.env.get(name, {})}
             assert name not in self.procs or self.procs[name].poll() is not None, f"{name} running"
             log = open(self.tmp / f"{name}.log", "ab")  # noqa: SIM115 - closed in stop()
             self.logs[name] = log
@@ -165,8 +166,10 @@ class Stack:
                 raise AssertionError(f"{name} died with {p.returncode}:\n{self.log_text(name)[-3000:]}")
 
     # ----------------------------------------------------------------- bus
-    def connect(self) -> zenoh.Session:
-        self.session = open_session(BusConfig(connect=(self.endpoint,)))
+    def connect(self, credentials: Path | None = None) -> zenoh.Session:
+        """Open the observing session (with ``credentials``, a ``user:password`` file, for an
+        authenticating router)."""
+        self.session = open_session(BusConfig(connect=(self.endpoint,), credentials_file=credentials))
         r, v, s = self.rec, self.vehicle, self.session
 
         def sub(key: str, cls: type[Message], sink: Callable[[Any], None]) -> None:
