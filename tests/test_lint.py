@@ -1,0 +1,32 @@
+"""Static checks run by the test command: ruff on the whole tree, mypy on the contract and the cores."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TYPED = [
+    "protocol",
+    "services/planner/api.py", "services/planner/grid.py", "services/planner/field.py",
+    "services/planner/paper.py", "services/planner/smooth.py", "services/planner/mission.py",
+    "services/controller/core.py", "services/controller/compensation.py", "services/controller/guidance.py",
+    "services/estimator/filter.py",
+    "sim/physics.py", "sim/currents.py",
+]
+
+
+def run(*cmd: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", *cmd], cwd=ROOT, capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_ruff_clean():
+    r = run("ruff", "check", "protocol", "services", "sim", "deploy", "bench", "tests")
+    assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
+
+
+def test_mypy_clean():
+    r = run("mypy", *TYPED)
+    assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
