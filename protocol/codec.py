@@ -27,13 +27,33 @@ def encode(msg: Message) -> bytes:
     return msgpack.packb(msg.to_dict(), use_bin_type=True)
 
 
-def _reject_constant(name: str) -> float:
-    raise ProtocolError(f"JSON contains {name}: numbers must be finite (write a plain number)")
+class _NonFinite(float):
+    """Stands for a JSON ``NaN`` / ``Infinity`` literal until its field is known."""
+
+    literal: str
+
+    def __new__(cls, literal: str) -> _NonFinite:
+        x = super().__new__(cls, "nan")
+        x.literal = literal
+        return x
+
+
+def _non_finite_path(obj: Any) -> tuple[str, str] | None:
+    """Field path and literal of the first :class:`_NonFinite` in ``obj`` (iterative: any depth)."""
+    stack: list[tuple[str, Any]] = [("", obj)]
+    while stack:
+        path, v = stack.pop()
+        if isinstance(v, _NonFinite):
+            return path, v.literal
+        if isinstance(v, dict):
+            stack.extend((f"{path}.{k}" if path else str(k), x) for k, x in reversed(v.items()))
+        elif isinstance(v, list):
+            stack.extend((f"{path}[{i}]", x) for i, x in reversed(list(enumerate(v))))
+    return None
 
 
 def _is_json(payload: bytes) -> bool:
-    head = payload[:64].lstrip()
-    return head.startswith(b"{")
+    return payload.lstrip().startswith(b"{")
 
 
 def decode_dict(payload: bytes, *, allow_json: bool, max_bytes: int = MAX_PAYLOAD) -> dict[str, Any]:
@@ -48,9 +68,15 @@ def decode_dict(payload: bytes, *, allow_json: bool, max_bytes: int = MAX_PAYLOA
     if not payload.strip():
         raise ProtocolError("empty payload: send a msgpack map or a JSON object")
     if allow_json and _is_json(payload):
+        constants: list[str] = []
+
+        def constant(name: str) -> float:
+            constants.append(name)
+            return _NonFinite(name)
+
         try:
             text = payload.decode("utf-8")
-            obj = json.loads(text, parse_constant=_reject_constant)
+            obj = json.loads(text, parse_constant=constant)
         except UnicodeDecodeError as exc:
             raise ProtocolError(f"JSON payload is not UTF-8 text ({exc.reason})") from exc
         except json.JSONDecodeError as exc:
@@ -59,7 +85,20 @@ def decode_dict(payload: bytes, *, allow_json: bool, max_bytes: int = MAX_PAYLOA
                 'send e.g. {"position": [9.0, 9.0]}'
             ) from exc
         except RecursionError as exc:
-            raise ProtocolError("JSON nested too deeply") from exc
+            raise ProtocolError("JSON nested too deeply; send a flat object such as "
+                                '{"position": [9.0, 9.0]}') from exc
+        except ValueError as exc:  # e.g. an integer of more than 4300 digits
+            raise ProtocolError(f"invalid JSON: {str(exc).split(';')[0]}; write numbers as plain "
+                                "decimals such as 9.0") from exc
+        if constants:
+            where = _non_finite_path(obj)
+            path, literal = where if where is not None else ("", constants[0])
+            top = path.split("[", 1)[0].split(".", 1)[0] or None
+            raise ProtocolError(
+                f"field '{path}': JSON {literal} is not a number here; numbers must be finite, "
+                "write a plain number such as 9.0" if path else
+                f"JSON contains {literal}: numbers must be finite (write a plain number)",
+                field=top)
     else:
         try:
             obj = msgpack.unpackb(

@@ -56,7 +56,11 @@ def _fail(name: str, what: str) -> ProtocolError:
 def check_float(name: str, value: Any, *, lo: float = -math.inf, hi: float = math.inf) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise _fail(name, f"expected a number, got {type(value).__name__} {value!r:.40}")
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:  # an integer beyond float range (JSON allows any number of digits)
+        raise _fail(name, f"must lie in [{lo:g}, {hi:g}], got an integer of "
+                          f"{int(value).bit_length()} bits") from None
     if not math.isfinite(x):
         raise _fail(name, f"must be a finite number, got {x!r}")
     if not lo <= x <= hi:
