@@ -7,8 +7,9 @@ The configuration is a zenohd-style json5 file (the same file works for ``zenohd
 ``--listen`` replaces its listen endpoints (tests use it to pick a free port). The user/password
 dictionary of an authenticating router (``transport/auth/usrpwd/dictionary_file``) is taken from
 ``--usrpwd-dictionary``, else from the environment variable ``UUV_ZENOH_DICTIONARY``, else from
-the file, where a relative path is resolved against the config file's folder. Runs until
-SIGINT/SIGTERM.
+the file. Relative file paths in the config (the dictionary; TLS ``root_ca_certificate``,
+``listen_private_key``, ``listen_certificate``) are resolved against the config file's folder.
+Runs until SIGINT/SIGTERM.
 """
 
 from __future__ import annotations
@@ -30,9 +31,14 @@ _DICTIONARY_KEY = "transport/auth/usrpwd/dictionary_file"
 log = logging.getLogger("deploy.router")
 
 
-def _configured_dictionary(conf: zenoh.Config) -> str | None:
+#: Config entries holding file paths, resolved against the config file's folder when relative.
+_PATH_KEYS = (_DICTIONARY_KEY, "transport/link/tls/root_ca_certificate",
+              "transport/link/tls/listen_private_key", "transport/link/tls/listen_certificate")
+
+
+def _configured_path(conf: zenoh.Config, key: str) -> str | None:
     try:
-        value = json.loads(conf.get_json(_DICTIONARY_KEY))
+        value = json.loads(conf.get_json(key))
     except (zenoh.ZError, ValueError):
         return None
     return value if isinstance(value, str) and value else None
@@ -46,10 +52,14 @@ def router_config(config: Path, listen: list[str] | None,
         conf.insert_json5("listen/endpoints", json.dumps(listen))
     if dictionary is None and os.environ.get(DICTIONARY_ENV):
         dictionary = Path(os.environ[DICTIONARY_ENV])
-    if dictionary is None:
-        configured = _configured_dictionary(conf)
+    for key in _PATH_KEYS:
+        configured = _configured_path(conf, key)
         if configured is not None and not Path(configured).is_absolute():
-            dictionary = config.resolve().parent / configured
+            resolved = config.resolve().parent / configured
+            if key == _DICTIONARY_KEY and dictionary is None:
+                dictionary = resolved
+            elif key != _DICTIONARY_KEY:
+                conf.insert_json5(key, json.dumps(str(resolved)))
     if dictionary is not None:
         if not dictionary.is_file():
             raise ValueError(f"usrpwd dictionary {dictionary} does not exist "
