@@ -250,6 +250,8 @@ class MissionPlanner:
     def handle_nav(self, nav: NavState, now: float) -> list[Out | Plan]:
         """Keep the vehicle position; re-plan from it when it has left the plan."""
         self.nav = nav
+        if self._vehicle_position(now) is None:  # too old, or fewer coordinates than the map
+            return []
         if self.pending is not None:
             goal, _ = self.pending
             self.stats["goals"] -= 1  # counted when it arrived

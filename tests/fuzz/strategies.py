@@ -107,3 +107,68 @@ def to_json(obj: Any) -> bytes | None:
         return json.dumps(obj, allow_nan=True).encode()
     except (TypeError, ValueError):
         return None
+
+
+# --------------------------------------------------------------------------- valid messages
+def coords(n: int, lo: float = -3.0, hi: float = 12.0) -> st.SearchStrategy[tuple[float, ...]]:
+    return st.tuples(*[st.floats(lo, hi, allow_nan=False)] * n)
+
+
+def dims(n: int | None = None) -> st.SearchStrategy[int]:
+    """2 or 3; with ``n``, mostly ``n`` and sometimes the other one (a wrong-dimension message)."""
+    return st.sampled_from([2, 2, 2, 3] if n is None else [n, n, n, n, 5 - n])
+
+
+stamps = st.one_of(st.floats(0.0, 2e9), st.just(1.7e9), st.floats(0.0, 1e12))
+ids = st.one_of(st.none(), st.text(min_size=1, max_size=8), st.sampled_from(["g1", "g2", "dup"]))
+
+
+def goals(n: int | None = None) -> st.SearchStrategy[Goal]:
+    return dims(n).flatmap(lambda n: st.builds(
+        Goal, stamp=stamps, position=coords(n), id=ids,
+        speed=st.one_of(st.none(), st.floats(1e-3, 20.0))))
+
+
+def map_updates(n: int | None = None) -> st.SearchStrategy[MapUpdate]:
+    return dims(n).flatmap(lambda n: st.tuples(st.lists(coords(n), max_size=6),
+                                              st.lists(coords(n), max_size=6))
+                          .filter(lambda ar: ar[0] or ar[1])
+                          .flatmap(lambda ar: st.builds(MapUpdate, stamp=stamps, add=st.just(ar[0]),
+                                                        remove=st.just(ar[1]), id=ids)))
+
+
+def navs(n: int | None = None) -> st.SearchStrategy[NavState]:
+    def build(n: int) -> st.SearchStrategy[NavState]:
+        v = coords(n, -5.0, 5.0)
+        return st.builds(NavState, stamp=stamps, position=coords(n, -1e6, 1e6) | coords(n),
+                         velocity=v, attitude=coords(3, -4.0, 4.0), depth=st.floats(-10, 1e4),
+                         armed=st.booleans(), mode=st.sampled_from(["GUIDED", "MANUAL", "x"]),
+                         water_velocity=st.none() | v, commanded=st.none() | v,
+                         link_ok=st.booleans())
+    return dims(n).flatmap(build)
+
+
+def plans(n: int | None = None) -> st.SearchStrategy[Plan]:
+    def build(n: int) -> st.SearchStrategy[Plan]:
+        wp = st.one_of(coords(n), st.just((1.0,) * n))  # repeats make zero-length segments
+        return st.builds(Plan, stamp=stamps, goal_id=st.sampled_from(["g1", "g2", "dup"]),
+                         waypoints=st.lists(wp, min_size=1, max_size=8),
+                         length=st.floats(0, 1e6), method=st.just("field"),
+                         speed=st.floats(1e-3, 20.0), seq=st.integers(0, 3),
+                         reason=st.sampled_from(["goal", "map"]), planning_ms=st.floats(0, 1e3))
+    return dims(n).flatmap(build)
+
+
+def estimates(n: int | None = None) -> st.SearchStrategy[CurrentEstimate]:
+    def build(n: int) -> st.SearchStrategy[CurrentEstimate]:
+        return st.builds(CurrentEstimate, stamp=stamps, velocity=coords(n, -20.0, 20.0),
+                         sigma=coords(n, 0.0, 1e3), samples=st.integers(0, 10**6),
+                         valid=st.booleans())
+    return dims(n).flatmap(build)
+
+
+def events() -> st.SearchStrategy[Event]:
+    return st.builds(Event, stamp=stamps, source=st.sampled_from(["planner", "controller", "x"]),
+                     kind=st.sampled_from(["goal_reached", "goal_cancelled", "no_path", "warning"]),
+                     level=st.sampled_from(["info", "warning"]), message=st.text(max_size=20),
+                     goal_id=st.none() | st.sampled_from(["g1", "g2", "dup"]))
