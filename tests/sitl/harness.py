@@ -152,6 +152,19 @@ class Stack:
     def kill(self, name: str) -> None:
         self.stop(name, sig=signal.SIGKILL)
 
+    def pid(self, name: str) -> int:
+        return self.procs[name].pid
+
+    def pause(self, name: str) -> None:
+        """SIGSTOP ``name`` (a hung process: sockets open, nothing sent)."""
+        self.procs[name].send_signal(signal.SIGSTOP)
+
+    def resume(self, name: str) -> None:
+        """SIGCONT ``name`` after :meth:`pause`."""
+        p = self.procs.get(name)
+        if p is not None and p.poll() is None:
+            p.send_signal(signal.SIGCONT)
+
     def stop_all(self) -> None:
         for name in ("sim", "controller", "estimator", "planner", "router"):
             self.stop(name)
