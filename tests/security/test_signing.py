@@ -1,0 +1,56 @@
+"""MAVLink 2 signing as the simulator's link applies it (pymavlink's signing layer, set up by
+protocol.mavlink), packet by packet without sockets: what it refuses, and one known weakness."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from protocol import mavlink as ml
+
+KEY = bytes(range(1, 33))
+OTHER = bytes(range(100, 132))
+
+
+def vehicle(now: float) -> ml.Codec:
+    """The receiving side as the simulator configures it: signed, unsigned refused."""
+    return ml.Codec(ml.VEHICLE_SYSTEM, ml.VEHICLE_COMPONENT, signing_key=KEY, unix_time=now)
+
+
+def kinds(rx: ml.Codec, data: bytes) -> list[str]:
+    return [m.get_type() for m in rx.decode(data)]
+
+
+def setpoint() -> ml.Message:
+    return ml.velocity_setpoint(1, 1, (1.0, 0.0, 0.0))
+
+
+def test_signed_accepted_unsigned_wrong_key_and_replay_refused() -> None:
+    now = time.time()
+    rx = vehicle(now)
+    ctl = ml.Codec(ml.GCS_SYSTEM, ml.GCS_COMPONENT, signing_key=KEY, unix_time=now)
+    first = ctl.encode(setpoint())
+    assert kinds(rx, first) == ["SET_POSITION_TARGET_LOCAL_NED"]
+    assert kinds(rx, ml.Codec(ml.GCS_SYSTEM, ml.GCS_COMPONENT).encode(setpoint())) == ["BAD_DATA"]
+    stranger = ml.Codec(77, 190, signing_key=OTHER, unix_time=now)
+    assert kinds(rx, stranger.encode(setpoint())) == ["BAD_DATA"]
+    assert kinds(rx, first) == ["BAD_DATA"]  # replay: timestamp not newer than the stream's last
+    assert kinds(rx, ctl.encode(setpoint())) == ["SET_POSITION_TARGET_LOCAL_NED"]
+    # a stream first seen with a timestamp more than a minute older than ours is refused too
+    stale = ml.Codec(78, 190, signing_key=KEY, unix_time=now - 120.0)
+    assert kinds(rx, stale.encode(setpoint())) == ["BAD_DATA"]
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "pymavlink (2.4.50) stores a packet's timestamp for its (link, system, component) stream "
+    "before it checks the signature, so one forged packet with the controller's ids and a future "
+    "timestamp makes every genuine packet of that stream look like a replay"))
+def test_a_forged_future_timestamp_does_not_lock_out_the_controller() -> None:
+    now = time.time()
+    rx = vehicle(now)
+    ctl = ml.Codec(ml.GCS_SYSTEM, ml.GCS_COMPONENT, signing_key=KEY, unix_time=now)
+    assert kinds(rx, ctl.encode(setpoint())) == ["SET_POSITION_TARGET_LOCAL_NED"]
+    forger = ml.Codec(ml.GCS_SYSTEM, ml.GCS_COMPONENT, signing_key=OTHER, unix_time=now + 3600.0)
+    assert kinds(rx, forger.encode(setpoint())) == ["BAD_DATA"]
+    assert kinds(rx, ctl.encode(setpoint())) == ["SET_POSITION_TARGET_LOCAL_NED"]
