@@ -104,6 +104,7 @@ class PlannerService:
         self._warned: set[str] = set()
         self._last_republish = 0.0
         self._pending_recovery: Goal | None = None
+        self._persisted: dict[str, object] | None = None  # what the state file holds
         self.errors = 0
 
     def status(self) -> Status:
@@ -156,6 +157,11 @@ class PlannerService:
                            field=exc.field)
             return
         self._warn_unknown(Goal, item.payload, now)
+        old = self._pending_recovery
+        if old is not None:  # a new goal replaces the one still waiting to be re-adopted
+            self._pending_recovery = None
+            self.bus.event("goal_cancelled", f"recovered goal {old.id} replaced by a new goal",
+                           goal_id=old.id)
         self._emit(self.core.handle_goal(goal, now))
         self._persist()
 
@@ -185,6 +191,7 @@ class PlannerService:
 
     # ----------------------------------------------------------------- outputs
     def _emit(self, outs: list[Out | Plan]) -> None:
+        self._persist()  # write-ahead: a goal announced as accepted survives a crash
         for o in outs:
             if isinstance(o, Plan):
                 self.bus.publish(keys.plan(self.v), o, reliable=True)
@@ -202,11 +209,15 @@ class PlannerService:
 
     # ----------------------------------------------------------------- persistence
     def _persist(self) -> None:
+        """Write the current goal to the state file when it changed (atomic replace)."""
         path = self.cfg.state_file
         if path is None:
             return
         a = self.core.active
         state = {"goal": a.goal.to_dict() if a else None}
+        if state == self._persisted or self._pending_recovery is not None:
+            return  # unchanged, or the file still holds a goal to re-adopt
+        self._persisted = state
         tmp = path.with_suffix(path.suffix + ".tmp")
         try:
             tmp.write_text(json.dumps(state), encoding="utf-8")
