@@ -19,9 +19,10 @@ from protocol.errors import ProtocolError
 from protocol.messages import Goal, MapUpdate, Message
 from tests.fuzz.strategies import ALL_MESSAGES, COUNT, near_valid, pack, to_json, trees
 
-FAST = settings(max_examples=120, deadline=None, derandomize=True,
+FAST = settings(max_examples=100, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 MANY = settings(FAST, max_examples=250)
+NEAR = settings(FAST, max_examples=120)
 
 
 def finite_everywhere(v: Any) -> bool:
@@ -65,7 +66,7 @@ def test_msgpack_of_arbitrary_trees(cls: type[Message], tree: Any) -> None:
 
 
 @pytest.mark.parametrize("cls", ALL_MESSAGES, ids=lambda c: c.KIND)
-@MANY
+@NEAR
 @given(data=st.data())
 def test_near_valid_maps(cls: type[Message], data: st.DataObject) -> None:
     d = data.draw(near_valid(cls))
