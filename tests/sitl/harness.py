@@ -25,7 +25,17 @@ from protocol import keys
 from protocol.bus import BusConfig, open_session
 from protocol.codec import ENCODING, decode, encode
 from protocol.errors import ProtocolError
-from protocol.messages import CurrentEstimate, Event, Goal, Message, NavState, Plan, Setpoint, Truth
+from protocol.messages import (
+    CurrentEstimate,
+    Event,
+    Goal,
+    Message,
+    NavState,
+    Plan,
+    Setpoint,
+    Status,
+    Truth,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 T = TypeVar("T")
@@ -251,6 +261,17 @@ class Stack:
                     return e
             return None
         return wait_for(find, timeout, f"event {kind} for goal {goal_id}")
+
+    def query_status(self, service: str, timeout: float = 5.0) -> Status | None:
+        """The Status ``service`` answers on ``uuv/{v}/status/{service}``, or None."""
+        assert self.session is not None
+        for reply in self.session.get(keys.status(self.vehicle, service), timeout=timeout):
+            if reply.ok is not None:
+                try:
+                    return decode(Status, reply.ok.payload.to_bytes())
+                except ProtocolError:
+                    return None
+        return None
 
     def events_for(self, goal_id: str) -> list[Event]:
         return [e for e in self.rec.snapshot("events") if e.goal_id == goal_id]
