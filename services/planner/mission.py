@@ -276,12 +276,14 @@ class MissionPlanner:
                 if len(p) != self.ndim:
                     return [Out(kind="map_rejected", level="warning",
                                 message=f"field '{'add' if blocked else 'remove'}': the map is "
-                                        f"{self.ndim}D, positions need {self.ndim} coordinates")]
+                                        f"{self.ndim}D, positions need {self.ndim} coordinates "
+                                        "[m]; send e.g. " + _fmt((1.0,) * self.ndim))]
                 c = self.to_cell(p)
                 if not self.inside(c):
                     return [Out(kind="map_rejected", level="warning",
                                 message=f"field '{'add' if blocked else 'remove'}': {_fmt(p)} m is "
-                                        f"outside the map {self._extent()} m")]
+                                        f"outside the map {self._extent()} m; send positions "
+                                        "inside it")]
                 changes[c] = blocked
         a = self.active
         if a is not None and changes.get(a.cell) is True:
