@@ -64,7 +64,8 @@ def test_controller_killed_new_one_picks_up_the_plan(tmp_path):
         n_sp = len(st.rec.snapshot("setpoints"))
         t0 = time.monotonic()
         st.start("controller")
-        wait_for(lambda: any(sp.goal_id == "controller-fault" for _, sp in st.rec.snapshot("setpoints")[n_sp:]),
+        wait_for(lambda: any(sp.goal_id == "controller-fault"
+                             for _, sp in st.rec.snapshot("setpoints")[n_sp:]),
                  15, "setpoints of the new controller for the goal")
         measured("controller restart -> first setpoint on the plan", time.monotonic() - t0)
         fly_to_end(st, "controller-fault", since)
