@@ -1,29 +1,44 @@
 """Reproduction of Zhu & Yang's idealised experiment, Tables I-IV (``python -m sim.paper``).
 
-The vehicle advances one planning step at a time.  At each step the paper planner (method ``paper``,
-eqs. (1)-(3), from the cell nearest the vehicle's actual position, with the covered set) picks the next cell;
-the desired velocity is ``v_d = |v_d| unit(next - pos)`` with ``|v_d| = 1 m/s`` and the step lasts
-``dt = |next - pos| / |v_d|`` [s].  Once in the goal cell the vehicle keeps stepping towards the goal's centre
-(same rule) until it is within ``ARRIVAL_TOL`` of it, so that every travelled length ends at the goal.
-Over ground the vehicle moves with ``v_cmd + v_cur``:
+Each planning step (Sec. II-C, Fig. 4, Algorithm 1):
 
-* BNNP commands ``v_cmd = v_d`` (the current is ignored),
-* CBNNP commands ``v_cmd = v_plan = v_d - v_cur`` (eqs. (4)-(5)), so it moves with exactly ``v_d``.
+1. The network steps from its current neuron ``n`` (eqs. (1)-(3), method ``paper``, with the covered set) to
+   the next neuron ``m``.
+2. The desired velocity is the grid move at the desired speed, ``v_d = |v_d| (m - n) / |m - n|`` with
+   ``|v_d| = 1 m/s``, for ``dt = |m - n| / |v_d|`` = 1, sqrt(2) or sqrt(3) s.
+3. Over ground the vehicle moves ``(v_cmd + v_cur) dt``:
 
-Travelled length = sum of the actual displacements [m] (cell size 1 m).  A cell of a table prints the length
-(4 decimals), ``C`` if a travelled segment touched an obstacle cell (closed unit square / cube) but the goal
-was reached, ``F`` if the vehicle did not reach the goal cell within the step cap, the planner was trapped or
-it left
-the map, ``C&F`` for both.
+   * BNNP commands ``v_cmd = v_d`` (the current is ignored), so every step adds ``v_cur dt`` to the deviation
+     from the grid path and the deviation accumulates (Fig. 4(a));
+   * CBNNP commands ``v_cmd = v_plan = v_d - v_cur`` (eqs. (4)-(5)), so it moves exactly ``m - n`` and stays
+     on the network's (optimal) path (Fig. 4(b)).
+
+4. The network's current neuron becomes the neuron the vehicle is actually in, the cell nearest its position
+   (cells are unit squares / cubes centred on integer coordinates).  The vehicle keeps whatever offset it has
+   inside that cell: the neuron holds "the wrong location information" and passes it on to the next step
+   (Sec. III-A, obstacle occupied ratios), and once the offset exceeds half a cell the chain of neurons
+   itself deviates.
+
+Arrival: the network's neuron is the goal; the vehicle then steers at ``|v_d|`` straight at the goal's centre
+(BNNP still drifting by ``v_cur dt``) until it is within ``ARRIVAL_TOL`` (0.25 m) of it, so a run that drifts
+short of the goal pays for the rest of the way.  Travelled length = sum of the actual displacements [m].
+A table cell prints the length (4 decimals) if the vehicle arrived without collision; ``C`` if it arrived
+but a travelled segment touched an obstacle cell (closed unit square / cube) -- the run continues after a
+collision, as the paper's BNNP trajectories cross obstacles; ``F`` if it did not arrive: it left the map, the
+network had no move (the vehicle's neuron is an obstacle, or a dead end), or ``MAX_STEPS`` planning steps
+passed; ``C&F`` for both.
+
+Coordinates: the paper's maps are 10 x 10 (x 10) with coordinates 1..10, so its origin (2,1) / (2,1,1) and
+destination (9,9) / (9,9,9) are the cells (1,0) / (1,0,0) and (8,8) / (8,8,8) of the 0-based map arrays;
+so the destination has one free row / column (layer) beyond it.
 
 Current directions: 2D, the angle from +x towards +y [deg].  3D (Tables III-IV), from the paper's two header
-angles: ``alpha`` = "degree to X-Y plane" is the elevation out of the X-Y plane towards +z (grid z),
-``beta`` =
-"degree to X-Z plane" is the azimuth in the X-Y plane measured from the X-Z plane (from +x towards +y):
+angles: ``alpha`` = "degree to X-Y plane" is the elevation out of the X-Y plane towards +z, ``beta`` = "degree
+to X-Z plane" is the azimuth in the X-Y plane measured from the X-Z plane (from +x towards +y):
 ``u = (cos(alpha) cos(beta), cos(alpha) sin(beta), sin(alpha))``.
 
-Maps: ``sim/paper_maps/paper2d.map`` (10 x 10, Moving AI format) and ``paper3d.3dmap`` (10 x 10 x 10), with a
-few obstacles near, but not on, the optimal path (the paper's maps are only shown as figures).
+Maps: ``sim/paper_maps/paper2d.map`` (10 x 10, Moving AI format) and ``paper3d.3dmap`` (10 x 10 x 10), with
+obstacles near, but not on, the optimal path (the paper's maps are only shown as figures).
 
 ``--json`` prints the tables as JSON; ``--plot DIR`` writes Figs. 7-12 style PNGs (needs ``.[plot]``).
 """
@@ -44,11 +59,14 @@ from protocol.mapfile import load_map
 from services.planner.paper import paper_step
 
 MAPS = Path(__file__).resolve().parent / "paper_maps"
-START_2D, GOAL_2D = (2, 1), (9, 9)
-START_3D, GOAL_3D = (2, 1, 1), (9, 9, 9)
+PAPER_START_2D, PAPER_GOAL_2D = (2, 1), (9, 9)  # the paper's coordinates, 1..10 on each axis
+PAPER_START_3D, PAPER_GOAL_3D = (2, 1, 1), (9, 9, 9)
+START_2D, GOAL_2D = tuple(c - 1 for c in PAPER_START_2D), tuple(c - 1 for c in PAPER_GOAL_2D)  # cell indices
+START_3D, GOAL_3D = tuple(c - 1 for c in PAPER_START_3D), tuple(c - 1 for c in PAPER_GOAL_3D)
 SPEED_D = 1.0  # |v_d| [m/s]
 K_G = 0.5
-ARRIVAL_TOL = 1e-3  # the vehicle has arrived when within this of the goal's centre on every axis [m]
+ARRIVAL_TOL = 0.25  # the vehicle has arrived when in the goal cell and within this of its centre [m]
+MAX_STEPS = 24  # planning steps before a run counts as F (3x the 8 moves of the optimal paths)
 SPEEDS = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)  # [m/s]
 TABLE1_DIRECTIONS = (0.0, 45.0, 90.0, 135.0, 180.0)  # [deg]
 TABLE3_ANGLES = (
@@ -113,6 +131,10 @@ def segment_touches_box(p: np.ndarray, q: np.ndarray, lo: np.ndarray, hi: np.nda
     return True
 
 
+def _touches_obstacle(p: np.ndarray, q: np.ndarray, obstacles: np.ndarray) -> bool:
+    return any(segment_touches_box(p, q, ob - 0.5, ob + 0.5) for ob in obstacles)
+
+
 def simulate(
     occ: np.ndarray,
     start: tuple[int, ...],
@@ -124,48 +146,51 @@ def simulate(
     """Advance the vehicle one planning step at a time (module docstring); ``compensate`` selects CBNNP."""
     shape = np.array(occ.shape)
     obstacles = np.argwhere(occ).astype(np.float64)
-    cap = int(np.count_nonzero(~occ)) if max_steps is None else max_steps
+    cap = MAX_STEPS if max_steps is None else max_steps
+    goal_c = np.array(goal, dtype=np.float64)
     pos = np.array(start, dtype=np.float64)
-    covered = {tuple(start)}
-    planned = [tuple(start)]
+    neuron = tuple(start)
+    covered = {neuron}
+    planned = [neuron]
     travelled = [pos.copy()]
-    length, collided, reason = 0.0, False, None
-    reached = False
+    length, collided, reached, reason = 0.0, False, False, None
     for _ in range(cap):
-        cell = tuple(int(v) for v in np.floor(pos + 0.5))
-        if any(c < 0 or c >= s for c, s in zip(cell, shape, strict=False)):
-            reason = "left the map"
-            break
-        if cell == tuple(goal) and float(np.abs(pos - goal).max()) <= ARRIVAL_TOL:
-            reached = True
-            break
-        covered.add(cell)
-        if cell == tuple(goal):
-            nxt: tuple[int, ...] | None = tuple(goal)  # final approach to the goal's centre
+        if neuron == tuple(goal):
+            home = goal_c - pos  # final approach: aim at the goal's centre [m]
+            if float(np.sqrt(home @ home)) <= ARRIVAL_TOL:
+                reached = True
+                break
+            d = home
         else:
-            nxt = None if occ[cell] else paper_step(occ, cell, goal, covered, K_G)
-        if nxt is None:
-            reason = f"planner trapped at {cell}"
-            break
-        covered.add(nxt)
-        if nxt != planned[-1]:
-            planned.append(nxt)
-        d = np.array(nxt, dtype=np.float64) - pos
+            nxt = paper_step(occ, neuron, goal, covered, K_G)  # eqs. (1)-(3) from the believed neuron
+            if nxt is None:
+                reason = (
+                    f"the network has no move from the obstacle neuron {neuron}"
+                    if occ[neuron]
+                    else f"planner trapped at {neuron}"
+                )
+                break
+            covered.add(nxt)
+            d = np.array(nxt, dtype=np.float64) - np.array(neuron, dtype=np.float64)  # grid move [m]
         dist = float(np.sqrt(d @ d))
         v_d = SPEED_D * d / dist  # desired velocity [m/s]
-        dt = dist / SPEED_D  # [s]
+        dt = dist / SPEED_D  # step duration [s]
         v_cmd = v_d - v_cur if compensate else v_d  # eqs. (4)-(5): v_plan = v_d - v_cur
-        new = pos + (v_cmd + v_cur) * dt  # over-ground motion [m]
-        if compensate:
-            new = np.array(nxt, dtype=np.float64)  # v_plan + v_cur = v_d exactly: lands on the cell centre
-        for ob in obstacles:
-            if segment_touches_box(pos, new, ob - 0.5, ob + 0.5):
-                collided = True
-                break
+        new = pos + d if compensate else pos + (v_cmd + v_cur) * dt  # over-ground motion [m]
+        if _touches_obstacle(pos, new, obstacles):
+            collided = True
         step = new - pos
         length += float(np.sqrt(step @ step))
         pos = new
         travelled.append(pos.copy())
+        cell = tuple(int(v) for v in np.floor(pos + 0.5))  # the neuron the vehicle is actually in
+        if any(c < 0 or c >= s for c, s in zip(cell, shape, strict=True)):
+            reason = "left the map"
+            break
+        neuron = cell
+        covered.add(neuron)
+        if neuron != planned[-1]:
+            planned.append(neuron)
     else:
         reason = f"did not reach the goal within {cap} steps"
     return Run(
@@ -178,12 +203,14 @@ def simulate(
     )
 
 
-def table(n: int) -> dict[str, object]:
-    """Columns and CBNNP/BNNP runs of Table ``n`` (1-4)."""
+def table(n: int, occ: np.ndarray | None = None) -> dict[str, object]:
+    """Columns and CBNNP/BNNP runs of Table ``n`` (1-4), on the shipped map or on ``occ``."""
     if n in (1, 2):
-        occ, start, goal = load_map(MAPS / "paper2d.map"), START_2D, GOAL_2D
+        start, goal = START_2D, GOAL_2D
+        occ = load_map(MAPS / "paper2d.map") if occ is None else occ
     else:
-        occ, start, goal = load_map(MAPS / "paper3d.3dmap"), START_3D, GOAL_3D
+        start, goal = START_3D, GOAL_3D
+        occ = load_map(MAPS / "paper3d.3dmap") if occ is None else occ
     if n == 1:
         cols = [f"{d:g}" for d in TABLE1_DIRECTIONS]
         currents = [current_2d(d, 0.05) for d in TABLE1_DIRECTIONS]

@@ -1,5 +1,9 @@
 """Figures in the style of the paper's Figs. 7-12: planned (CBNNP) vs travelled (BNNP) paths.
 
+Axes are in the paper's coordinates (1..10, i.e. cell index + 1).  Each panel shows the obstacles, the CBNNP
+path (the network's optimal path, travelled exactly), the BNNP travelled trajectory and the BNNP chain of
+neurons (the cells the network believed the vehicle in).
+
 Imported only by ``python -m sim.paper --plot DIR``; needs the optional extra ``.[plot]`` (matplotlib).
 """
 
@@ -29,20 +33,24 @@ def write_figures(tables: list[dict[str, object]], outdir: Path) -> list[Path]:
         ncol = min(5, len(cols))
         nrow = -(-len(cols) // ncol)
         fig = plt.figure(figsize=(3.2 * ncol, 3.2 * nrow))
+        obs = np.argwhere(occ) + 1
+        start = np.array(t["start"]) + 1  # type: ignore[call-overload]
+        goal = np.array(t["goal"]) + 1  # type: ignore[call-overload]
         for i, col in enumerate(cols):
             ax = fig.add_subplot(nrow, ncol, i + 1, projection="3d" if three_d else None)
-            obs = np.argwhere(occ)
             cb, bn = runs["CBNNP"][i], runs["BNNP"][i]  # type: ignore[index]
             if three_d:
                 ax.scatter(*obs.T, marker="^", color="k", s=30)
-                ax.plot(*cb.travelled.T, color="tab:blue", lw=2, label=f"CBNNP {cb.cell}")
-                ax.plot(*bn.travelled.T, color="tab:orange", lw=1.5, label=f"BNNP {bn.cell}")
             else:
-                ax.imshow(occ.T, origin="lower", cmap="Greys", extent=(-0.5, occ.shape[0] - 0.5, -0.5,
-                                                                       occ.shape[1] - 0.5))
-                ax.plot(*cb.travelled.T, color="k", lw=2, label=f"CBNNP {cb.cell}")
-                ax.plot(*bn.travelled.T, color="tab:orange", lw=1.5, label=f"BNNP {bn.cell}")
+                ax.imshow(occ.T, origin="lower", cmap="Greys", extent=(0.5, occ.shape[0] + 0.5, 0.5,
+                                                                       occ.shape[1] + 0.5))
                 ax.set_aspect("equal")
+            colour = "tab:blue" if three_d else "k"
+            ax.plot(*(cb.travelled + 1).T, color=colour, lw=2, label=f"CBNNP {cb.cell}")
+            ax.plot(*(bn.travelled + 1).T, color="tab:orange", lw=1.5, label=f"BNNP {bn.cell}")
+            ax.plot(*(bn.planned + 1).T, "x", color="tab:orange", ms=3, label="BNNP neurons")
+            ax.plot(*start[:, None], "o", color="tab:green", ms=5)
+            ax.plot(*goal[:, None], "*", color="tab:red", ms=8)
             ax.set_title(f"{t['header']}: {col}", fontsize=7)
             ax.legend(fontsize=6, loc="upper left")
         fig.suptitle(f"Table {n} runs (cf. paper Fig. {FIGURE[n]})")
