@@ -56,8 +56,13 @@ def _is_json(payload: bytes) -> bool:
     return payload.lstrip().startswith(b"{")
 
 
-def decode_dict(payload: bytes, *, allow_json: bool, max_bytes: int = MAX_PAYLOAD) -> dict[str, Any]:
-    """Parse ``payload`` into a dict without schema checks."""
+#: what a person could type, quoted in the messages of rejected Goal / MapUpdate payloads
+EXAMPLES: dict[type[Message], str] = {Goal: '{"position": [9.0, 9.0]}', MapUpdate: '{"add": [[4.0, 5.0]]}'}
+
+
+def decode_dict(payload: bytes, *, allow_json: bool, max_bytes: int = MAX_PAYLOAD,
+                example: str = EXAMPLES[Goal]) -> dict[str, Any]:
+    """Parse ``payload`` into a dict without schema checks; ``example`` is quoted in errors."""
     if not isinstance(payload, (bytes, bytearray, memoryview)):
         raise ProtocolError(f"payload must be bytes, got {type(payload).__name__}")
     payload = bytes(payload)
@@ -82,11 +87,10 @@ def decode_dict(payload: bytes, *, allow_json: bool, max_bytes: int = MAX_PAYLOA
         except json.JSONDecodeError as exc:
             raise ProtocolError(
                 f"invalid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}; "
-                'send e.g. {"position": [9.0, 9.0]}'
+                f"send e.g. {example}"
             ) from exc
         except RecursionError as exc:
-            raise ProtocolError("JSON nested too deeply; send a flat object such as "
-                                '{"position": [9.0, 9.0]}') from exc
+            raise ProtocolError(f"JSON nested too deeply; send a flat object such as {example}") from exc
         except ValueError as exc:  # e.g. an integer of more than 4300 digits
             raise ProtocolError(f"invalid JSON: {str(exc).split(';')[0]}; write numbers as plain "
                                 "decimals such as 9.0") from exc
@@ -106,8 +110,11 @@ def decode_dict(payload: bytes, *, allow_json: bool, max_bytes: int = MAX_PAYLOA
             )
         except (msgpack.ExtraData, msgpack.FormatError, msgpack.StackError, ValueError,
                 TypeError, UnicodeDecodeError) as exc:
-            hint = " or JSON text starting with '{'" if allow_json else ""
-            raise ProtocolError(f"payload is not a valid msgpack map{hint}: {exc}") from exc
+            why = str(exc).strip().rstrip(".") or type(exc).__name__
+            if allow_json:
+                raise ProtocolError(f"payload is not a valid msgpack map ({why}) nor JSON text "
+                                    f"(a JSON object starts with '{{'); send e.g. {example}") from exc
+            raise ProtocolError(f"payload is not a valid msgpack map ({why})") from exc
         except Exception as exc:  # msgpack raises a few other types on hostile input
             raise ProtocolError(f"payload is not valid msgpack: {type(exc).__name__}") from exc
     if not isinstance(obj, dict):
@@ -125,7 +132,8 @@ def decode(cls: type[M], payload: bytes, *, now: float | None = None,
     is filled with ``now`` [s] when given.
     """
     people = cls in TYPED_BY_PEOPLE
-    d = decode_dict(payload, allow_json=people, max_bytes=max_bytes)
+    d = decode_dict(payload, allow_json=people, max_bytes=max_bytes,
+                    example=EXAMPLES.get(cls, EXAMPLES[Goal]))
     if people and "stamp" not in d and now is not None:
         d = {**d, "stamp": now}
     return cls.from_dict(d)

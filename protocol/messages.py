@@ -146,7 +146,8 @@ class Message:
         except TypeError as exc:  # missing required field
             missing = [f.name for f in fields(cls) if f.name not in d and _required(f)]
             raise ProtocolError(
-                f"a {cls.KIND} needs field(s) {', '.join(repr(m) for m in missing)}",
+                f"a {cls.KIND} needs field(s) {', '.join(repr(m) for m in missing)}; "
+                f"add {'it' if len(missing) == 1 else 'them'}",
                 field=missing[0] if missing else None,
             ) from exc
 
