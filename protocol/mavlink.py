@@ -150,6 +150,44 @@ def setup_signing(conn: Any, key: bytes, sign_outgoing: bool = True, *,
     initial = None if unix_time is None else signing_timestamp(unix_time)
     conn.setup_signing(bytes(key), sign_outgoing=sign_outgoing, allow_unsigned_callback=allow,
                        initial_timestamp=initial)
+    strict_signature_check(conn.mav)
+
+
+def strict_signature_check(mav: Any) -> None:
+    """Make ``mav`` (a pymavlink ``MAVLink`` object) verify a packet's signature BEFORE it
+    records the packet's timestamp for its (link, system, component) stream.
+
+    pymavlink 2.4.50 records the timestamp first, so one forged packet with the controller's ids
+    and a future timestamp would make every genuine packet of that stream look like a replay
+    (a lock-out). The order here is the MAVLink C library's: signature, then the replay check
+    (timestamp strictly increasing per stream; a new stream at most one minute behind ours),
+    then the stream's timestamp is advanced.
+    """
+    import hashlib
+    import types
+
+    def check_signature(self: Any, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+        key = self.signing.secret_key
+        if key is None:
+            return False
+        h = hashlib.sha256()
+        h.update(key)
+        h.update(msgbuf[:-6])
+        if h.digest()[:6] != bytes(msgbuf[-6:]):
+            return False
+        tlow, thigh = self.mav_sign_unpacker.unpack(msgbuf[-12:-6])
+        timestamp = tlow + (thigh << 32)
+        stream = (msgbuf[-13], src_system, src_component)
+        last = self.signing.stream_timestamps.get(stream)
+        if last is not None and timestamp <= last:
+            return False  # a replay, or an older packet
+        if last is None and timestamp + 6000 * 1000 < self.signing.timestamp:
+            return False  # a new stream more than a minute behind us
+        self.signing.stream_timestamps[stream] = timestamp
+        self.signing.timestamp = max(self.signing.timestamp, timestamp)
+        return True
+
+    mav.check_signature = types.MethodType(check_signature, mav)
 
 
 def signing_stats(conn: Any) -> dict[str, int]:
@@ -366,6 +404,7 @@ class Codec:
             self.mav.signing.sign_outgoing = True
             self.mav.signing.timestamp = signing_timestamp(unix_time)
             self.mav.signing.allow_unsigned_callback = allow_unsigned or (lambda _m, _i: False)
+            strict_signature_check(self.mav)
 
     def encode(self, msg: Message) -> bytes:
         return bytes(msg.pack(self.mav))

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import time
 
-import pytest
-
 from protocol import mavlink as ml
 
 KEY = bytes(range(1, 33))
@@ -42,10 +40,6 @@ def test_signed_accepted_unsigned_wrong_key_and_replay_refused() -> None:
     assert kinds(rx, stale.encode(setpoint())) == ["BAD_DATA"]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "pymavlink (2.4.50) stores a packet's timestamp for its (link, system, component) stream "
-    "before it checks the signature, so one forged packet with the controller's ids and a future "
-    "timestamp makes every genuine packet of that stream look like a replay"))
 def test_a_forged_future_timestamp_does_not_lock_out_the_controller() -> None:
     now = time.time()
     rx = vehicle(now)
