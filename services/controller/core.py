@@ -73,6 +73,8 @@ class ControllerCore:
         self.current_state = "none"  # none | fresh | stale | zero
         self.link_state = "unknown"  # unknown | ok | lost
         self.reached: set[tuple[str, int]] = set()
+        self.reached_at: dict[str, float] = {}  # goal id -> [s] time of arrival
+        self._confirmed: set[tuple[str, int, float]] = set()  # re-sent plans answered
         self.last_command: Vec | None = None
         self.engaged_wanted = False
 
@@ -89,6 +91,18 @@ class ControllerCore:
         self.hold = None
         self.engaged_wanted = True
         return True
+
+    def reached_again(self, plan: Plan) -> Note | None:
+        """A plan made after its goal was reached here (a restarted planner re-adopting a goal
+        whose arrival it missed): confirm the arrival once, so that the goal ends."""
+        t = self.reached_at.get(plan.goal_id)
+        key = (plan.goal_id, plan.seq, plan.stamp)
+        if t is None or plan.stamp <= t or key in self._confirmed:
+            return None
+        self._confirmed.add(key)
+        return Note(kind="goal_reached", goal_id=plan.goal_id,
+                    message=f"goal {plan.goal_id} was already reached; not flying its new plan",
+                    data={"again": True})
 
     def cancel(self, goal_id: str | None) -> None:
         """The goal was cancelled or dropped: stop following, hold where we are."""
@@ -175,6 +189,7 @@ class ControllerCore:
         if follower is self.follower and g.arrived and self.plan is not None:
             key = (self.plan.goal_id, self.plan.seq)
             self.reached.add(key)
+            self.reached_at[self.plan.goal_id] = now
             notes.append(Note(kind="goal_reached", goal_id=self.plan.goal_id,
                               message=f"goal {self.plan.goal_id} reached: "
                                       f"{g.distance_to_go:.2f} m from it",
