@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import time
 
@@ -16,6 +17,7 @@ import pytest
 
 from tests.faults.common import (
     GOAL,
+    assert_no_goal_lost,
     events_since,
     fly_to_end,
     measured,
@@ -87,3 +89,12 @@ def test_planner_dead_controller_finishes_plan_then_holds(tmp_path):
         sps = [t for t, _ in st.rec.snapshot("setpoints") if t_arrive <= t <= t1]
         assert len(sps) >= 15 * 4, f"only {len(sps)} setpoints in 4 s of holding"
         assert all(finite(sp) for _, sp in st.rec.snapshot("setpoints"))
+        # a planner started now re-adopts the goal it persisted, which was reached meanwhile:
+        # the goal must still end (the controller confirms the arrival), not hang
+        n = n_events(st)
+        st.start("planner")
+        st.wait_event("goal_accepted", "planner-dead", since=n, timeout=20)
+        st.wait_event("goal_reached", "planner-dead", since=n, timeout=10)
+        state = tmp_path / "planner-state.json"
+        wait_for(lambda: json.loads(state.read_text())["goal"] is None, 5, "the state file cleared")
+        assert_no_goal_lost(st.rec.snapshot("events")[since:])
