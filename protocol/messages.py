@@ -363,6 +363,18 @@ class Event(Message):
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
+class Notice:
+    """An event a pure core decided on, before the adapter stamps it with the time and its
+    service name and publishes it as an :class:`Event`."""
+
+    kind: str
+    message: str
+    level: str = "info"
+    goal_id: str | None = None
+    data: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
 class Status(Message):
     """A service's health, answered on ``uuv/{v}/status/{service}``."""
 

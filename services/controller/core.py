@@ -21,9 +21,9 @@ Degraded inputs:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-from protocol.messages import CurrentEstimate, Plan, Setpoint
+from protocol.messages import CurrentEstimate, Notice, Plan, Setpoint
 from services.controller.compensation import compensate
 from services.controller.guidance import PathFollower
 
@@ -42,21 +42,10 @@ class ControllerSettings:
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
-class Note:
-    """An event for the adapter to publish."""
-
-    kind: str
-    message: str
-    level: str = "info"
-    goal_id: str | None = None
-    data: dict[str, object] = field(default_factory=dict)
-
-
-@dataclass(frozen=True, slots=True, kw_only=True)
 class TickResult:
     command: Vec | None  # through-water velocity, NED [m/s], 3 components; None = send nothing
     setpoint: Setpoint | None
-    notes: tuple[Note, ...] = ()
+    notes: tuple[Notice, ...] = ()
     want_engaged: bool = False
 
 
@@ -92,7 +81,7 @@ class ControllerCore:
         self.engaged_wanted = True
         return True
 
-    def reached_again(self, plan: Plan) -> Note | None:
+    def reached_again(self, plan: Plan) -> Notice | None:
         """A plan made after its goal was reached here (a restarted planner re-adopting a goal
         whose arrival it missed): confirm the arrival once, so that the goal ends."""
         t = self.reached_at.get(plan.goal_id)
@@ -100,7 +89,7 @@ class ControllerCore:
         if t is None or plan.stamp <= t or key in self._confirmed:
             return None
         self._confirmed.add(key)
-        return Note(kind="goal_reached", goal_id=plan.goal_id,
+        return Notice(kind="goal_reached", goal_id=plan.goal_id,
                     message=f"goal {plan.goal_id} was already reached; not flying its new plan",
                     data={"again": True})
 
@@ -118,8 +107,8 @@ class ControllerCore:
         self.estimator_alive = alive
 
     # ----------------------------------------------------------------- the current
-    def _current(self, ndim: int, now: float) -> tuple[Vec, list[Note]]:
-        notes: list[Note] = []
+    def _current(self, ndim: int, now: float) -> tuple[Vec, list[Notice]]:
+        notes: list[Notice] = []
         age = now - self.estimate_rx
         est = self.estimate
         if est is None:
@@ -133,14 +122,14 @@ class ControllerCore:
         if state != self.current_state:
             if state == "stale":
                 why = "gone" if not self.estimator_alive else f"silent for {age:.1f} s"
-                notes.append(Note(kind="warning", level="warning",
+                notes.append(Notice(kind="warning", level="warning",
                                   message=f"current estimator {why}: keeping the last estimate "
                                           f"for up to {self.s.current_hold:g} s"))
             elif state == "zero":
-                notes.append(Note(kind="failsafe", level="warning",
+                notes.append(Notice(kind="failsafe", level="warning",
                                   message="no current estimate: compensating for zero current"))
             elif state == "fresh" and self.current_state in ("stale", "zero"):
-                notes.append(Note(kind="warning", level="info",
+                notes.append(Notice(kind="warning", level="info",
                                   message="current estimates are back"))
             self.current_state = state
         if est is None or state == "zero":
@@ -151,19 +140,19 @@ class ControllerCore:
     # ----------------------------------------------------------------- a tick
     def tick(self, now: float, position: Vec, link_ok: bool, engaged: bool) -> TickResult:
         """One control step at ``position`` (NED [m], 3 components)."""
-        notes: list[Note] = []
+        notes: list[Notice] = []
         if not link_ok:
             if self.link_state == "unknown":  # no vehicle yet: nothing was lost
                 return TickResult(command=None, setpoint=None, want_engaged=self.engaged_wanted)
             if self.link_state != "lost":
-                notes.append(Note(kind="failsafe", level="error",
+                notes.append(Notice(kind="failsafe", level="error",
                                   message="vehicle link lost (no HEARTBEAT for 3 s): "
                                           "stopped sending setpoints"))
             self.link_state = "lost"
             return TickResult(command=None, setpoint=None, notes=tuple(notes),
                               want_engaged=self.engaged_wanted)
         if self.link_state == "lost":
-            notes.append(Note(kind="failsafe", level="info", message="vehicle link back"))
+            notes.append(Notice(kind="failsafe", level="info", message="vehicle link back"))
         self.link_state = "ok"
         if not self.engaged_wanted or not engaged:
             return TickResult(command=None, setpoint=None, notes=tuple(notes),
@@ -190,7 +179,7 @@ class ControllerCore:
             key = (self.plan.goal_id, self.plan.seq)
             self.reached.add(key)
             self.reached_at[self.plan.goal_id] = now
-            notes.append(Note(kind="goal_reached", goal_id=self.plan.goal_id,
+            notes.append(Notice(kind="goal_reached", goal_id=self.plan.goal_id,
                               message=f"goal {self.plan.goal_id} reached: "
                                       f"{g.distance_to_go:.2f} m from it",
                               data={"position": list(pos)}))

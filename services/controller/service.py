@@ -37,8 +37,8 @@ from protocol.bus import (
 from protocol.codec import decode
 from protocol.errors import ProtocolError
 from protocol.mavlink import load_signing_key
-from protocol.messages import CurrentEstimate, Event, NavState, Plan, Status
-from services.controller.core import ControllerCore, ControllerSettings, Note, TickResult
+from protocol.messages import CurrentEstimate, Event, NavState, Notice, Plan, Status
+from services.controller.core import ControllerCore, ControllerSettings, TickResult
 from services.controller.vehicle import VehicleLink
 
 log = logging.getLogger("services.controller")
@@ -192,7 +192,7 @@ class ControllerService:
         else:
             self.bus.event("warning", "could not set GUIDED / arm the vehicle; retrying", level="warning")
 
-    def _note(self, n: Note) -> None:
+    def _note(self, n: Notice) -> None:
         self.bus.event(n.kind, n.message, level=n.level, goal_id=n.goal_id, **n.data)
 
 

@@ -14,26 +14,15 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from protocol.messages import Goal, MapUpdate, NavState, Plan
+from protocol.messages import Goal, MapUpdate, NavState, Notice, Plan
 from services.planner.field import NeuralField
 from services.planner.smooth import smooth_path
 
 _goal_ids = itertools.count(1)
-
-
-@dataclass(frozen=True, slots=True, kw_only=True)
-class Out:
-    """One event to publish (kind, level, message, goal_id, data)."""
-
-    kind: str
-    message: str
-    level: str = "info"
-    goal_id: str | None = None
-    data: dict[str, object] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -112,7 +101,7 @@ class MissionPlanner:
         return None if best is None else best[1]
 
     # ----------------------------------------------------------------- goals
-    def handle_goal(self, goal: Goal, now: float) -> list[Out | Plan]:
+    def handle_goal(self, goal: Goal, now: float) -> list[Notice | Plan]:
         """Validate and adopt a new goal; on any problem the previous goal stays in force."""
         self.stats["goals"] += 1
         gid = goal.id or f"g{next(_goal_ids)}-{int(now * 1000) % 100000000}"
@@ -137,18 +126,18 @@ class MissionPlanner:
             self.stats["rejected"] += 1
             msg = (f"position {_fmt(goal.position)}: no collision-free path from the vehicle's cell "
                    f"{list(start)} to cell {list(cell)}; choose a goal in the same free region")
-            return [Out(kind="no_path", level="warning", message=msg, goal_id=gid),
-                    Out(kind="goal_rejected", level="warning", message=msg, goal_id=gid,
+            return [Notice(kind="no_path", level="warning", message=msg, goal_id=gid),
+                    Notice(kind="goal_rejected", level="warning", message=msg, goal_id=gid,
                         data={"field": "position"})]
         goal = Goal(stamp=goal.stamp, position=goal.position, id=gid,
                     speed=goal.speed if goal.speed is not None else self.s.speed)
         old = self.active
         self.active = _Active(goal=goal, goal_id=gid, cell=cell, field=fld)
-        outs: list[Out | Plan] = []
+        outs: list[Notice | Plan] = []
         if old is not None and old.goal_id != gid:
-            outs.append(Out(kind="goal_cancelled", message=f"goal {old.goal_id} replaced by {gid}",
+            outs.append(Notice(kind="goal_cancelled", message=f"goal {old.goal_id} replaced by {gid}",
                             goal_id=old.goal_id))
-        outs.append(Out(kind="goal_accepted", goal_id=gid,
+        outs.append(Notice(kind="goal_accepted", goal_id=gid,
                         message=f"goal {gid} at {_fmt(goal.position)} m accepted (cell {list(cell)})",
                         data={"position": list(goal.position), "speed": goal.speed}))
         outs += self._publish_plan(res.path, res.length, res.planning_ms, now, "goal", pos)
@@ -170,21 +159,21 @@ class MissionPlanner:
                     "send a position in free water")
         return None
 
-    def _reject(self, gid: str, message: str) -> list[Out | Plan]:
+    def _reject(self, gid: str, message: str) -> list[Notice | Plan]:
         self.stats["rejected"] += 1
         fld = message.split("'")[1] if message.startswith("field '") else None
-        return [Out(kind="goal_rejected", level="warning", message=message, goal_id=gid,
+        return [Notice(kind="goal_rejected", level="warning", message=message, goal_id=gid,
                     data={"field": fld} if fld else {})]
 
-    def cancel(self, reason: str) -> list[Out | Plan]:
+    def cancel(self, reason: str) -> list[Notice | Plan]:
         a = self.active
         if a is None:
             return []
         self.active = None
-        return [Out(kind="goal_cancelled", message=f"goal {a.goal_id} cancelled: {reason}",
+        return [Notice(kind="goal_cancelled", message=f"goal {a.goal_id} cancelled: {reason}",
                     goal_id=a.goal_id)]
 
-    def handle_goal_reached(self, goal_id: str | None) -> list[Out | Plan]:
+    def handle_goal_reached(self, goal_id: str | None) -> list[Notice | Plan]:
         """The controller reports arrival: the goal is done, stop re-planning for it."""
         if self.active is not None and goal_id == self.active.goal_id:
             self.active = None
@@ -192,7 +181,7 @@ class MissionPlanner:
 
     # ----------------------------------------------------------------- plans
     def _publish_plan(self, path: np.ndarray, length: float, ms: float, now: float, reason: str,
-                      pos: tuple[float, ...]) -> list[Out | Plan]:
+                      pos: tuple[float, ...]) -> list[Notice | Plan]:
         a = self.active
         assert a is not None
         cells = np.asarray(path, dtype=float)
@@ -215,13 +204,13 @@ class MissionPlanner:
                       reason=reason, planning_ms=ms)
         a.last_replan = now
         self.stats["plans"] += 1
-        return [a.plan, Out(kind="plan_ready", goal_id=a.goal_id,
+        return [a.plan, Notice(kind="plan_ready", goal_id=a.goal_id,
                             message=f"plan {a.seq} for goal {a.goal_id}: {len(wps)} waypoints, "
                                     f"{a.plan.length:.3f} m ({reason})",
                             data={"seq": a.seq, "length": a.plan.length, "reason": reason,
                                   "waypoints": len(wps), "planning_ms": ms})]
 
-    def _replan(self, now: float, reason: str) -> list[Out | Plan]:
+    def _replan(self, now: float, reason: str) -> list[Notice | Plan]:
         a = self.active
         pos = self._vehicle_position(now)
         if a is None or pos is None:
@@ -231,12 +220,12 @@ class MissionPlanner:
         if res is None or not res.reached:
             gid = a.goal_id
             self.active = None
-            return [Out(kind="no_path", level="warning", goal_id=gid,
+            return [Notice(kind="no_path", level="warning", goal_id=gid,
                         message=f"goal {gid}: no collision-free path left from {_fmt(pos)} m "
                                 f"({reason}); the goal is dropped, send a new one")]
         return self._publish_plan(res.path, res.length, res.planning_ms, now, reason, pos)
 
-    def tick(self, now: float) -> list[Out | Plan]:
+    def tick(self, now: float) -> list[Notice | Plan]:
         """Periodic work: give up on a goal that waited too long for a vehicle position."""
         if self.pending is not None and now > self.pending[1]:
             goal, _ = self.pending
@@ -247,7 +236,7 @@ class MissionPlanner:
                                 "vehicle link, then resend the goal")
         return []
 
-    def handle_nav(self, nav: NavState, now: float) -> list[Out | Plan]:
+    def handle_nav(self, nav: NavState, now: float) -> list[Notice | Plan]:
         """Keep the vehicle position; re-plan from it when it has left the plan."""
         self.nav = nav
         if self._vehicle_position(now) is None:  # too old, or fewer coordinates than the map
@@ -268,19 +257,19 @@ class MissionPlanner:
         return None if self.active is None else self.active.plan
 
     # ----------------------------------------------------------------- map updates
-    def handle_map(self, update: MapUpdate, now: float) -> list[Out | Plan]:
+    def handle_map(self, update: MapUpdate, now: float) -> list[Notice | Plan]:
         """Apply obstacle changes; re-plan when the current plan is affected."""
         changes: dict[tuple[int, ...], bool] = {}
         for blocked, pts in ((True, update.add), (False, update.remove)):
             for p in pts:
                 if len(p) != self.ndim:
-                    return [Out(kind="map_rejected", level="warning",
+                    return [Notice(kind="map_rejected", level="warning",
                                 message=f"field '{'add' if blocked else 'remove'}': the map is "
                                         f"{self.ndim}D, positions need {self.ndim} coordinates "
                                         "[m]; send e.g. " + _fmt((1.0,) * self.ndim))]
                 c = self.to_cell(p)
                 if not self.inside(c):
-                    return [Out(kind="map_rejected", level="warning",
+                    return [Notice(kind="map_rejected", level="warning",
                                 message=f"field '{'add' if blocked else 'remove'}': {_fmt(p)} m is "
                                         f"outside the map {self._extent()} m; send positions "
                                         "inside it")]
@@ -289,11 +278,11 @@ class MissionPlanner:
         if a is not None and changes.get(a.cell) is True:
             outs = self.cancel("the goal cell became an obstacle")
             self._apply(changes)
-            return outs + [Out(kind="no_path", level="warning", goal_id=outs[0].goal_id if outs else None,
+            return outs + [Notice(kind="no_path", level="warning", goal_id=outs[0].goal_id if outs else None,
                                message="the goal now lies in an obstacle; send a new goal")]
         changed = self._apply(changes)
         self.stats["map_updates"] += 1
-        outs = [Out(kind="map_updated", message=f"map update: {changed} cell(s) changed",
+        outs = [Notice(kind="map_updated", message=f"map update: {changed} cell(s) changed",
                     data={"changed": changed, "id": update.id})]
         if a is None or a.plan is None or not changed:
             return outs

@@ -37,9 +37,9 @@ from protocol.bus import (
 from protocol.codec import MAX_PAYLOAD, decode
 from protocol.errors import ProtocolError
 from protocol.mapfile import MapFileError, load_map
-from protocol.messages import Event, Goal, MapUpdate, NavState, Plan, Status, unknown_fields
+from protocol.messages import Event, Goal, MapUpdate, NavState, Notice, Plan, Status, unknown_fields
 from protocol.scenario import ScenarioError, load_scenario
-from services.planner.mission import MissionPlanner, Out, PlannerSettings
+from services.planner.mission import MissionPlanner, PlannerSettings
 
 log = logging.getLogger("services.planner")
 SERVICE = "planner"
@@ -190,7 +190,7 @@ class PlannerService:
         self.bus.event("warning", message, level="warning")
 
     # ----------------------------------------------------------------- outputs
-    def _emit(self, outs: list[Out | Plan]) -> None:
+    def _emit(self, outs: list[Notice | Plan]) -> None:
         self._persist()  # write-ahead: a goal announced as accepted survives a crash
         for o in outs:
             if isinstance(o, Plan):

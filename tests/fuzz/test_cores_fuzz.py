@@ -15,9 +15,9 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from protocol.messages import Goal, MapUpdate, NavState, Plan
+from protocol.messages import Goal, MapUpdate, NavState, Notice, Plan
 from services.controller.core import ControllerCore, ControllerSettings
-from services.planner.mission import MissionPlanner, Out, PlannerSettings
+from services.planner.mission import MissionPlanner, PlannerSettings
 from tests.fuzz.strategies import COUNT, coords, estimates, goals, map_updates, navs, plans
 
 CORE = settings(max_examples=250, deadline=None, derandomize=True,
@@ -90,9 +90,9 @@ def run_planner(occ: np.ndarray, inputs: list[tuple[str, object]]) -> None:
         else:
             outs = p.handle_goal_reached(msg)  # type: ignore[arg-type]
         assert id(p.occ) == occ_id
-        kinds = [o.kind for o in outs if isinstance(o, Out)]
+        kinds = [o.kind for o in outs if isinstance(o, Notice)]
         for o in outs:
-            if isinstance(o, Out):
+            if isinstance(o, Notice):
                 assert o.message and o.level in ("info", "warning", "error")
             else:
                 assert isinstance(o, Plan) and len(o.waypoints[0]) == p.ndim
@@ -102,7 +102,7 @@ def run_planner(occ: np.ndarray, inputs: list[tuple[str, object]]) -> None:
             assert after[3] == before[3] and after[4] == before[4]
             assert not any(isinstance(o, Plan) for o in outs)
         if "goal_rejected" in kinds:
-            msg_ = next(o for o in outs if isinstance(o, Out) and o.kind == "goal_rejected").message
+            msg_ = next(o for o in outs if isinstance(o, Notice) and o.kind == "goal_rejected").message
             assert "field '" in msg_ or "vehicle" in msg_ or "path" in msg_, msg_
 
 

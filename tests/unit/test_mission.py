@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from protocol.messages import Goal, MapUpdate, NavState, Plan
-from services.planner.mission import MissionPlanner, Out, PlannerSettings
+from protocol.messages import Goal, MapUpdate, NavState, Notice, Plan
+from services.planner.mission import MissionPlanner, PlannerSettings
 from tests.unit.reference import dijkstra, is_valid_path
 
 SQ2 = math.sqrt(2.0)
@@ -19,7 +19,7 @@ def nav(x: float, y: float, t: float = 100.0) -> NavState:
 
 
 def kinds(outs):
-    return [o.kind if isinstance(o, Out) else "PLAN" for o in outs]
+    return [o.kind if isinstance(o, Notice) else "PLAN" for o in outs]
 
 
 def plans(outs) -> list[Plan]:
