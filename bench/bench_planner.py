@@ -6,7 +6,9 @@ Maps: 2D 1000 x 1000 and 3D 100 x 100 x 100, 20 % random obstacles (fixed seed; 
 free), corner to corner.  Times are medians over the repeats after a warm-up (numba compilation / cache load
 is timed separately).  MCP allows corner cutting, so its length is only reported, not compared; plan()'s
 length is checked against a full exact field (``NeuralField.complete()``).  Peak memory of the 3D plan is
-measured with tracemalloc (numpy buffers) and as the RSS growth.
+measured with tracemalloc (numpy buffers) and as the RSS growth, with the field's spare-buffer cache emptied
+first so that the plan allocates all of its state (in the timed runs a new field reuses the buffers of the
+previous one).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from services.planner import NeuralField, plan  # noqa: E402
+from services.planner.field import drop_spare_buffers  # noqa: E402
 
 
 def make_map(shape: tuple[int, ...], seed: int) -> tuple[np.ndarray, tuple[int, ...], tuple[int, ...]]:
@@ -79,6 +82,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{name:>14} {mp:11.4f} {mm:9.4f} {mp / mm:7.3f} {r.length:12.4f} {exact:12.4f} {mcp_len:11.4f}"
         )
     occ, start, goal = make_map((100, 100, 100), args.seed)
+    del f
+    drop_spare_buffers()
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     tracemalloc.start()
     plan(occ, start, goal)

@@ -3,11 +3,17 @@
 All arrays are flat views of a grid padded by one obstacle cell on every side, so a neighbour of an interior
 cell is always a valid index.  Per cell: ``occ`` (uint8, 1 = obstacle), ``dist`` (float64, D = distance to the
 goal [cells], inf = unknown), ``closed`` (uint8, 1 = settled: D is exact), ``parent`` (int8, the move index m
-such that ``cell + off[m]`` is the neighbour that gave D; -1 none).  The open set is an indexed binary heap
-(``hkey``, ``hnode``, ``hpos``, ``hsize``) with decrease-key, so it never holds more than one entry per cell.
+such that ``cell + off[m]`` is the neighbour that gave D; -1 none).  The open set is an indexed 4-ary
+heap (``hkey``, ``hg``, ``hnode``, ``hpos``, ``hsize``) with decrease-key, so it never holds more than one
+entry per cell.  ``hg[i]`` is D of the entry's cell, kept next to its key so that comparisons stay inside
+the heap arrays; order: smaller key first, on equal keys the larger D (nearer the search target) first.
 
 ``need[m]`` is the corner-rule table ``grid.BOX_BITS``: move m from c is valid iff every neighbour k of c with
 bit k set in ``need[m]`` is free.  The opposite of move m is ``nm - 1 - m`` (lexicographic offset table).
+``offc[m]`` is offset m as (dx, dy, dz) (dz = 0 in 2D), used to evaluate the heuristic without divisions.
+
+Every helper is inlined into its kernel (``inline="always"``): a call between compiled functions passes each
+array as a struct and adjusts its reference count, which cost more than the heap operation itself.
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ SQRT3 = np.sqrt(3.0)
 INF = np.inf
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _free_bits(occ, off, c):
     bits = 0
     for k in range(off.shape[0]):
@@ -29,21 +35,23 @@ def _free_bits(occ, off, c):
     return bits
 
 
-@njit(cache=True)
-def _heur(c, t, shp):
-    """Octile / 3D-octile distance between flat cells c and t [cells] (consistent for these moves)."""
+@njit(cache=True, inline="always")
+def _coords(c, shp):
+    """(x, y, z) of flat padded cell c (z = 0 in 2D)."""
     if shp.shape[0] == 2:
         s1 = shp[1]
-        a = abs(c // s1 - t // s1)
-        b = abs(c % s1 - t % s1)
-        if a < b:
-            a, b = b, a
-        return (a - b) + SQRT2 * b
+        return c // s1, c % s1, 0
     s2 = shp[2]
-    s12 = shp[1] * s2
-    a = abs(c // s12 - t // s12)
-    b = abs((c // s2) % shp[1] - (t // s2) % shp[1])
-    d = abs(c % s2 - t % s2)
+    q = c // s2
+    return q // shp[1], q % shp[1], c % s2
+
+
+@njit(cache=True, inline="always")
+def _octile(a, b, d):
+    """3D-octile length of the coordinate differences |a|, |b|, |d| [cells] (2D octile for d = 0)."""
+    a = abs(a)
+    b = abs(b)
+    d = abs(d)
     if a < b:
         a, b = b, a
     if b < d:
@@ -53,127 +61,201 @@ def _heur(c, t, shp):
     return (a - b) + SQRT2 * (b - d) + SQRT3 * d
 
 
-@njit(cache=True)
-def _less(i, j, hkey, hnode, dist):
+@njit(cache=True, inline="always")
+def _heur(c, t, shp):
+    """Octile / 3D-octile distance between flat cells c and t [cells] (consistent for these moves)."""
+    cx, cy, cz = _coords(c, shp)
+    tx, ty, tz = _coords(t, shp)
+    return _octile(cx - tx, cy - ty, cz - tz)
+
+
+# -- the open set: an indexed 4-ary min-heap, moved by holes (one store per level) --------------------------
+
+
+@njit(cache=True, inline="always")
+def _before(ka, ga, kb, gb):
     """Heap order: smaller key first; on equal keys the larger D (nearer the target) first."""
-    ki = hkey[i]
-    kj = hkey[j]
-    if ki < kj:
-        return True
-    if ki > kj:
-        return False
-    return dist[hnode[i]] > dist[hnode[j]]
+    return (ka < kb) | ((ka == kb) & (ga > gb))
 
 
-@njit(cache=True)
-def _swap(i, j, hkey, hnode, hpos):
-    ki = hkey[i]
-    hkey[i] = hkey[j]
-    hkey[j] = ki
-    ni = hnode[i]
-    hnode[i] = hnode[j]
-    hnode[j] = ni
-    hpos[hnode[i]] = i
-    hpos[hnode[j]] = j
+@njit(cache=True, inline="always")
+def _place(i, key, g, node, hkey, hg, hnode, hpos):
+    hkey[i] = key
+    hg[i] = g
+    hnode[i] = node
+    hpos[node] = i
 
 
-@njit(cache=True)
-def _sift_up(i, hkey, hnode, hpos, dist):
+@njit(cache=True, inline="always")
+def _sift_up(i, key, g, node, hkey, hg, hnode, hpos):
+    """Move the hole at i towards the root until (key, g, node) fits there, then store it."""
     while i > 0:
-        p = (i - 1) >> 1
-        if _less(i, p, hkey, hnode, dist):
-            _swap(i, p, hkey, hnode, hpos)
-            i = p
-        else:
+        p = (i - 1) >> 2
+        kp = hkey[p]
+        gp = hg[p]
+        if not _before(key, g, kp, gp):
             break
+        _place(i, kp, gp, hnode[p], hkey, hg, hnode, hpos)
+        i = p
+    _place(i, key, g, node, hkey, hg, hnode, hpos)
 
 
-@njit(cache=True)
-def _sift_down(i, size, hkey, hnode, hpos, dist):
+@njit(cache=True, inline="always")
+def _sift_down(i, size, key, g, node, hkey, hg, hnode, hpos):
+    """Move the hole at i towards the leaves until (key, g, node) fits there, then store it."""
     while True:
-        lft = 2 * i + 1
-        if lft >= size:
+        first = 4 * i + 1
+        if first >= size:
             break
-        best = lft
-        r = lft + 1
-        if r < size and _less(r, lft, hkey, hnode, dist):
-            best = r
-        if _less(best, i, hkey, hnode, dist):
-            _swap(best, i, hkey, hnode, hpos)
-            i = best
+        best = first
+        bk = hkey[first]
+        bg = hg[first]
+        if first + 4 <= size:  # all four children: select without data-dependent branches
+            for ch in range(first + 1, first + 4):
+                kc = hkey[ch]
+                gc = hg[ch]
+                b = _before(kc, gc, bk, bg)
+                best = ch if b else best
+                bk = kc if b else bk
+                bg = gc if b else bg
         else:
+            for ch in range(first + 1, size):
+                kc = hkey[ch]
+                gc = hg[ch]
+                if _before(kc, gc, bk, bg):
+                    best = ch
+                    bk = kc
+                    bg = gc
+        if not _before(bk, bg, key, g):
             break
+        _place(i, bk, bg, hnode[best], hkey, hg, hnode, hpos)
+        i = best
+    _place(i, key, g, node, hkey, hg, hnode, hpos)
 
 
-@njit(cache=True)
-def _push_or_decrease(u, key, hkey, hnode, hpos, hsize, dist):
+@njit(cache=True, inline="always")
+def _push_or_decrease(u, key, g, hkey, hg, hnode, hpos, hsize):
+    """Insert u with (key, g), or lower its key (keys only ever decrease here)."""
     i = hpos[u]
     if i < 0:
         i = hsize[0]
         hsize[0] = i + 1
-        hkey[i] = key
-        hnode[i] = u
-        hpos[u] = i
-    else:
-        hkey[i] = key
-    _sift_up(i, hkey, hnode, hpos, dist)
+    _sift_up(i, key, g, u, hkey, hg, hnode, hpos)
 
 
-@njit(cache=True)
-def _pop(hkey, hnode, hpos, hsize, dist):
+@njit(cache=True, inline="always")
+def _pop(hkey, hg, hnode, hpos, hsize):
     c = hnode[0]
     last = hsize[0] - 1
     hsize[0] = last
     hpos[c] = -1
     if last > 0:
-        hkey[0] = hkey[last]
-        hnode[0] = hnode[last]
-        hpos[hnode[0]] = 0
-        _sift_down(0, last, hkey, hnode, hpos, dist)
+        _sift_down(0, last, hkey[last], hg[last], hnode[last], hkey, hg, hnode, hpos)
     return c
 
 
+@njit(cache=True, inline="always")
+def _heapify(hkey, hg, hnode, hpos, hsize):
+    size = hsize[0]
+    for i in range((size - 2) // 4, -1, -1):
+        _sift_down(i, size, hkey[i], hg[i], hnode[i], hkey, hg, hnode, hpos)
+
+
+# -- solver ----------------------------------------------------------------------------------------------
+
+
+#: Index of the single set bit of a 32-bit power of two ``b``: ``_DEBRUIJN[(b * 0x077CB531 >> 27) & 31]``.
+_DEBRUIJN = np.array(
+    [0, 1, 28, 2, 29, 14, 24, 3, 30, 22, 20, 15, 25, 17, 4, 8]
+    + [31, 27, 13, 23, 21, 19, 16, 7, 26, 12, 18, 6, 11, 5, 10, 9],
+    dtype=np.int64,
+)
+
+
+@njit(cache=True, inline="always")
+def _valid_moves(occ, off, need, c):
+    """Bit m set iff move m from c is valid (corner rule), computed without data-dependent branches."""
+    bits = 0
+    for k in range(off.shape[0]):
+        bits |= np.int64(occ[c + off[k]] == 0) << k
+    vm = 0
+    for m in range(need.shape[0]):
+        nb = need[m]
+        vm |= np.int64((bits & nb) == nb) << m
+    return vm
+
+
 @njit(cache=True)
-def search(occ, shp, off, cost, need, dist, closed, parent, hkey, hnode, hpos, hsize, target, counter):
+def search(
+    occ, shp, off, offc, cost, need, dist, closed, parent, hkey, hg, hnode, hpos, hsize, target, counter
+):
     """Settle cells in order of D + h(target) until ``target`` is settled (or, target < 0, to exhaustion).
 
-    Each settled cell applies the network update x_j - d_ij (here: D_i + d_ij) to its
-    neighbours -- the ordered
-    relaxation of the field's equilibrium equation.  The open set is re-keyed for the current target first, so
-    a field can be resumed for a new start.  Returns 1 if the target is settled, 0 if it is unreachable.
+    Each settled cell applies the network update x_j - d_ij (here: D_i + d_ij) to its neighbours -- the
+    ordered relaxation of the field's equilibrium equation.  The open set is re-keyed for the current target
+    first, so a field can be resumed for a new start.  Returns 1 if the target is settled, 0 if it is
+    unreachable.
     """
     nm = off.shape[0]
+    debruijn = _DEBRUIJN
+    goal_directed = target >= 0
+    tx, ty, tz = _coords(target if goal_directed else 0, shp)
     size = hsize[0]
     for i in range(size):
         u = hnode[i]
-        hkey[i] = dist[u] + (_heur(u, target, shp) if target >= 0 else 0.0)
-    for i in range(size // 2 - 1, -1, -1):
-        _sift_down(i, size, hkey, hnode, hpos, dist)
+        hg[i] = dist[u]
+        hkey[i] = dist[u] + (_heur(u, target, shp) if goal_directed else 0.0)
+    _heapify(hkey, hg, hnode, hpos, hsize)
     n = dist.shape[0]
+    # ``pend``: a cell just reached that precedes the whole heap, so it is settled next without entering it
+    # (exact: it is the minimum of the open set either way).
+    pend = -1
+    pk = 0.0
     for _ in range(n):
-        if target >= 0 and closed[target] == 1:
-            return 1
-        if hsize[0] == 0:
+        if goal_directed and closed[target] == 1:
             break
-        c = _pop(hkey, hnode, hpos, hsize, dist)
+        if pend >= 0:
+            c = pend
+            pend = -1
+        elif hsize[0] == 0:
+            break
+        else:
+            c = _pop(hkey, hg, hnode, hpos, hsize)
         closed[c] = 1
         counter[0] += 1
         dc = dist[c]
-        bits = _free_bits(occ, off, c)
+        cx, cy, cz = _coords(c, shp)
+        cx -= tx
+        cy -= ty
+        cz -= tz
+        cand = _valid_moves(occ, off, need, c)
         for m in range(nm):
-            nb = need[m]
-            if bits & nb != nb:
-                continue
+            cand &= ~(np.int64(closed[c + off[m]]) << m)
+        while cand != 0:
+            low = cand & -cand
+            cand ^= low
+            m = debruijn[((low * 0x077CB531) >> 27) & 31]
             u = c + off[m]
-            if closed[u] == 1:
-                continue
             nd = dc + cost[m]
             if nd < dist[u]:
                 dist[u] = nd
                 parent[u] = nm - 1 - m
-                key = nd + (_heur(u, target, shp) if target >= 0 else 0.0)
-                _push_or_decrease(u, key, hkey, hnode, hpos, hsize, dist)
-    if target >= 0:
+                key = nd
+                if goal_directed:
+                    key += _octile(cx + offc[m, 0], cy + offc[m, 1], cz + offc[m, 2])
+                if hpos[u] < 0 and (pend < 0 or _before(key, nd, pk, dist[pend])):
+                    if pend >= 0:
+                        _push_or_decrease(pend, pk, dist[pend], hkey, hg, hnode, hpos, hsize)
+                    pend = u
+                    pk = key
+                else:
+                    _push_or_decrease(u, key, nd, hkey, hg, hnode, hpos, hsize)
+        if pend >= 0 and hsize[0] > 0 and not _before(pk, dist[pend], hkey[0], hg[0]):
+            _push_or_decrease(pend, pk, dist[pend], hkey, hg, hnode, hpos, hsize)
+            pend = -1
+    if pend >= 0:
+        _push_or_decrease(pend, pk, dist[pend], hkey, hg, hnode, hpos, hsize)
+    if goal_directed:
         return 1 if closed[target] == 1 else 0
     return 1
 
@@ -255,7 +337,7 @@ def invalidate(occ, off, need, dist, closed, parent, roots, queue):
 
 
 @njit(cache=True)
-def rebuild_frontier(occ, off, cost, need, dist, closed, parent, hkey, hnode, hpos, hsize):
+def rebuild_frontier(occ, off, cost, need, dist, closed, parent, hkey, hg, hnode, hpos, hsize):
     """Recompute the open set from the settled cells: tentative D of each unsettled cell = min over settled
     valid neighbours of D_j + d_ij (the field equation restricted to settled inputs).
 
@@ -280,11 +362,11 @@ def rebuild_frontier(occ, off, cost, need, dist, closed, parent, hkey, hnode, hp
                 parent[u] = nm - 1 - m
     for c in range(n):
         if closed[c] == 0 and dist[c] < INF:
-            _push_or_decrease(c, dist[c], hkey, hnode, hpos, hsize, dist)
+            _push_or_decrease(c, dist[c], dist[c], hkey, hg, hnode, hpos, hsize)
 
 
 @njit(cache=True)
-def decrease(occ, off, cost, need, dist, closed, parent, hkey, hnode, hpos, hsize, seeds, counter):
+def decrease(occ, off, cost, need, dist, closed, parent, hkey, hg, hnode, hpos, hsize, seeds, counter):
     """Decrease propagation on a complete field after cells became free: seeds (cells next to a freed cell)
     take their best value over now-valid moves, then lower distances spread in Dijkstra order."""
     nm = off.shape[0]
@@ -305,12 +387,12 @@ def decrease(occ, off, cost, need, dist, closed, parent, hkey, hnode, hpos, hsiz
         if bm >= 0:
             dist[s] = best
             parent[s] = bm
-            _push_or_decrease(s, best, hkey, hnode, hpos, hsize, dist)
+            _push_or_decrease(s, best, best, hkey, hg, hnode, hpos, hsize)
     n = dist.shape[0]
     for _ in range(n * nm + 1):
         if hsize[0] == 0:
             break
-        c = _pop(hkey, hnode, hpos, hsize, dist)
+        c = _pop(hkey, hg, hnode, hpos, hsize)
         closed[c] = 1
         counter[0] += 1
         dc = dist[c]
@@ -324,4 +406,4 @@ def decrease(occ, off, cost, need, dist, closed, parent, hkey, hnode, hpos, hsiz
             if nd < dist[u]:
                 dist[u] = nd
                 parent[u] = nm - 1 - m
-                _push_or_decrease(u, nd, hkey, hnode, hpos, hsize, dist)
+                _push_or_decrease(u, nd, nd, hkey, hg, hnode, hpos, hsize)

@@ -59,7 +59,9 @@ This module imports numpy and the standard library; the compiled kernels live in
 from __future__ import annotations
 
 import math
+import threading
 import time
+import weakref
 from collections.abc import Iterable
 
 import numpy as np
@@ -70,6 +72,43 @@ from services.planner.grid import BOX_BITS, COSTS, OFFSETS, Cell, as_cell, as_oc
 
 #: Relative tie tolerance of the climb (path rule).
 TIE_EPS = 1e-12
+
+_STATE_DTYPES = (
+    ("dist", np.float64),
+    ("closed", np.uint8),
+    ("parent", np.int8),
+    ("hkey", np.float64),
+    ("hg", np.float64),
+    ("hnode", np.int32),
+    ("hpos", np.int32),
+)
+#: Per-cell solver buffers of fields that no longer exist, by cell count (at most one set per size, a few
+#: sizes): a new field on a map of the same size reuses them instead of faulting in fresh pages.  Only
+#: internal state goes here -- nothing a field hands out is a view of these arrays.
+_SPARE: dict[int, dict[str, np.ndarray]] = {}
+_SPARE_SIZES = 4
+_SPARE_LOCK = threading.Lock()
+
+
+def _take_state(n: int) -> dict[str, np.ndarray]:
+    with _SPARE_LOCK:
+        bufs = _SPARE.pop(n, None)
+    if bufs is None:
+        bufs = {name: np.empty(n, dtype=dt) for name, dt in _STATE_DTYPES}
+    return bufs
+
+
+def drop_spare_buffers() -> None:
+    """Free the solver buffers kept for reuse (see ``_SPARE``); the next field allocates fresh ones."""
+    with _SPARE_LOCK:
+        _SPARE.clear()
+
+
+def _give_back(n: int, bufs: dict[str, np.ndarray]) -> None:
+    with _SPARE_LOCK:
+        if n not in _SPARE and len(_SPARE) >= _SPARE_SIZES:
+            _SPARE.pop(next(iter(_SPARE)))
+        _SPARE[n] = bufs
 
 
 class NeuralField:
@@ -85,6 +124,9 @@ class NeuralField:
         strides = np.array([int(np.prod(pshape[k + 1 :])) for k in range(self._ndim)], dtype=np.int64)
         self._strides = strides
         self._off = (OFFSETS[self._ndim] @ strides).astype(np.int64)
+        offc = np.zeros((len(self._off), 3), dtype=np.int64)
+        offc[:, : self._ndim] = OFFSETS[self._ndim]
+        self._offc = offc
         self._cost = COSTS[self._ndim]
         self._need = BOX_BITS[self._ndim]
         self._inner = tuple(slice(1, 1 + s) for s in self._shape)
@@ -93,12 +135,15 @@ class NeuralField:
         self._pocc = pocc
         self._occ_flat = pocc.reshape(-1)
         n = self._occ_flat.shape[0]
-        self._dist = np.empty(n, dtype=np.float64)
-        self._closed = np.empty(n, dtype=np.uint8)
-        self._parent = np.empty(n, dtype=np.int8)
-        self._hkey = np.empty(n, dtype=np.float64)
-        self._hnode = np.empty(n, dtype=np.int32)
-        self._hpos = np.empty(n, dtype=np.int32)
+        bufs = _take_state(n)
+        weakref.finalize(self, _give_back, n, bufs)
+        self._dist = bufs["dist"]
+        self._closed = bufs["closed"]
+        self._parent = bufs["parent"]
+        self._hkey = bufs["hkey"]
+        self._hg = bufs["hg"]
+        self._hnode = bufs["hnode"]
+        self._hpos = bufs["hpos"]
         self._hsize = np.zeros(1, dtype=np.int64)
         self._counter = np.zeros(1, dtype=np.int64)
         self._complete = False
@@ -117,6 +162,7 @@ class NeuralField:
         if self._occ_flat[g] == 0:
             self._dist[g] = 0.0
             self._hkey[0] = 0.0
+            self._hg[0] = 0.0
             self._hnode[0] = g
             self._hpos[g] = 0
             self._hsize[0] = 1
@@ -175,12 +221,14 @@ class NeuralField:
             self._occ_flat,
             self._pshape,
             self._off,
+            self._offc,
             self._cost,
             self._need,
             self._dist,
             self._closed,
             self._parent,
             self._hkey,
+            self._hg,
             self._hnode,
             self._hpos,
             self._hsize,
@@ -293,6 +341,7 @@ class NeuralField:
                 self._closed,
                 self._parent,
                 self._hkey,
+                self._hg,
                 self._hnode,
                 self._hpos,
                 self._hsize,
@@ -309,6 +358,7 @@ class NeuralField:
                 self._closed,
                 self._parent,
                 self._hkey,
+                self._hg,
                 self._hnode,
                 self._hpos,
                 self._hsize,
