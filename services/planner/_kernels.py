@@ -134,23 +134,36 @@ def _sift_down(i, size, key, g, node, hkey, hg, hnode, hpos):
 
 
 @njit(cache=True, inline="always")
-def _push_or_decrease(u, key, g, hkey, hg, hnode, hpos, hsize):
-    """Insert u with (key, g), or lower its key (keys only ever decrease here)."""
+def _insert(u, key, g, hkey, hg, hnode, hpos, size):
+    """Insert u with (key, g), or lower its key (keys only ever decrease here); returns the new size."""
     i = hpos[u]
     if i < 0:
-        i = hsize[0]
-        hsize[0] = i + 1
+        i = size
+        size += 1
     _sift_up(i, key, g, u, hkey, hg, hnode, hpos)
+    return size
+
+
+@njit(cache=True, inline="always")
+def _remove_min(hkey, hg, hnode, hpos, size):
+    """Remove and return the first cell of a heap of ``size`` entries (the caller's size becomes size - 1)."""
+    c = hnode[0]
+    last = size - 1
+    hpos[c] = -1
+    if last > 0:
+        _sift_down(0, last, hkey[last], hg[last], hnode[last], hkey, hg, hnode, hpos)
+    return c
+
+
+@njit(cache=True, inline="always")
+def _push_or_decrease(u, key, g, hkey, hg, hnode, hpos, hsize):
+    hsize[0] = _insert(u, key, g, hkey, hg, hnode, hpos, hsize[0])
 
 
 @njit(cache=True, inline="always")
 def _pop(hkey, hg, hnode, hpos, hsize):
-    c = hnode[0]
-    last = hsize[0] - 1
-    hsize[0] = last
-    hpos[c] = -1
-    if last > 0:
-        _sift_down(0, last, hkey[last], hg[last], hnode[last], hkey, hg, hnode, hpos)
+    c = _remove_min(hkey, hg, hnode, hpos, hsize[0])
+    hsize[0] -= 1
     return c
 
 
@@ -173,11 +186,17 @@ _DEBRUIJN = np.array(
 
 
 @njit(cache=True, inline="always")
-def _valid_moves(occ, off, need, c):
-    """Bit m set iff move m from c is valid (corner rule), computed without data-dependent branches."""
+def _free_mask(occ, off, c):
+    """Bit k set iff neighbour k of c is free, computed without data-dependent branches."""
     bits = 0
     for k in range(off.shape[0]):
         bits |= np.int64(occ[c + off[k]] == 0) << k
+    return bits
+
+
+@njit(cache=True, inline="always")
+def _valid_from_free(need, bits):
+    """Bit m set iff move m is valid (corner rule) given the free-neighbour mask ``bits``."""
     vm = 0
     for m in range(need.shape[0]):
         nb = need[m]
@@ -208,27 +227,38 @@ def search(
     _heapify(hkey, hg, hnode, hpos, hsize)
     n = dist.shape[0]
     # ``pend``: a cell just reached that precedes the whole heap, so it is settled next without entering it
-    # (exact: it is the minimum of the open set either way).
+    # (exact: it is the minimum of the open set either way).  Heap size and counter live in locals.
     pend = -1
     pk = 0.0
+    size = hsize[0]
+    settled = 0
+    # 2D: valid-move mask of every free-neighbour mask (256 entries); 3D evaluates the 26 boxes per cell
+    vtab = np.zeros(256 if nm == 8 else 1, dtype=np.int64)
+    if nm == 8:
+        for bits in range(256):
+            vtab[bits] = _valid_from_free(need, bits)
+    done = goal_directed and closed[target] == 1
     for _ in range(n):
-        if goal_directed and closed[target] == 1:
+        if done:
             break
         if pend >= 0:
             c = pend
             pend = -1
-        elif hsize[0] == 0:
+        elif size == 0:
             break
         else:
-            c = _pop(hkey, hg, hnode, hpos, hsize)
+            c = _remove_min(hkey, hg, hnode, hpos, size)
+            size -= 1
         closed[c] = 1
-        counter[0] += 1
+        settled += 1
         dc = dist[c]
         cx, cy, cz = _coords(c, shp)
         cx -= tx
         cy -= ty
         cz -= tz
-        cand = _valid_moves(occ, off, need, c)
+        done = c == target
+        free = _free_mask(occ, off, c)
+        cand = vtab[free] if nm == 8 else _valid_from_free(need, free)
         for m in range(nm):
             cand &= ~(np.int64(closed[c + off[m]]) << m)
         while cand != 0:
@@ -245,16 +275,18 @@ def search(
                     key += _octile(cx + offc[m, 0], cy + offc[m, 1], cz + offc[m, 2])
                 if hpos[u] < 0 and (pend < 0 or _before(key, nd, pk, dist[pend])):
                     if pend >= 0:
-                        _push_or_decrease(pend, pk, dist[pend], hkey, hg, hnode, hpos, hsize)
+                        size = _insert(pend, pk, dist[pend], hkey, hg, hnode, hpos, size)
                     pend = u
                     pk = key
                 else:
-                    _push_or_decrease(u, key, nd, hkey, hg, hnode, hpos, hsize)
-        if pend >= 0 and hsize[0] > 0 and not _before(pk, dist[pend], hkey[0], hg[0]):
-            _push_or_decrease(pend, pk, dist[pend], hkey, hg, hnode, hpos, hsize)
+                    size = _insert(u, key, nd, hkey, hg, hnode, hpos, size)
+        if pend >= 0 and size > 0 and not _before(pk, dist[pend], hkey[0], hg[0]):
+            size = _insert(pend, pk, dist[pend], hkey, hg, hnode, hpos, size)
             pend = -1
     if pend >= 0:
-        _push_or_decrease(pend, pk, dist[pend], hkey, hg, hnode, hpos, hsize)
+        size = _insert(pend, pk, dist[pend], hkey, hg, hnode, hpos, size)
+    hsize[0] = size
+    counter[0] += settled
     if goal_directed:
         return 1 if closed[target] == 1 else 0
     return 1
