@@ -86,7 +86,7 @@ _STATE_DTYPES = (
 #: sizes): a new field on a map of the same size reuses them instead of faulting in fresh pages.  Only
 #: internal state goes here -- nothing a field hands out is a view of these arrays.
 _SPARE: dict[int, dict[str, np.ndarray]] = {}
-_SPARE_SIZES = 4
+_SPARE_SIZES = 2
 _SPARE_LOCK = threading.Lock()
 
 
