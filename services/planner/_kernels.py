@@ -186,15 +186,6 @@ _DEBRUIJN = np.array(
 
 
 @njit(cache=True, inline="always")
-def _free_mask(occ, off, c):
-    """Bit k set iff neighbour k of c is free, computed without data-dependent branches."""
-    bits = 0
-    for k in range(off.shape[0]):
-        bits |= np.int64(occ[c + off[k]] == 0) << k
-    return bits
-
-
-@njit(cache=True, inline="always")
 def _valid_from_free(need, bits):
     """Bit m set iff move m is valid (corner rule) given the free-neighbour mask ``bits``."""
     vm = 0
@@ -213,7 +204,7 @@ def search(
     Each settled cell applies the network update x_j - d_ij (here: D_i + d_ij) to its neighbours -- the
     ordered relaxation of the field's equilibrium equation.  The open set is re-keyed for the current target
     first, so a field can be resumed for a new start.  Returns 1 if the target is settled, 0 if it is
-    unreachable.
+    unreachable.  ``off`` has 8 (2D) or 26 (3D) moves.
     """
     nm = off.shape[0]
     debruijn = _DEBRUIJN
@@ -257,10 +248,25 @@ def search(
         cy -= ty
         cz -= tz
         done = c == target
-        free = _free_mask(occ, off, c)
-        cand = vtab[free] if nm == 8 else _valid_from_free(need, free)
-        for m in range(nm):
-            cand &= ~(np.int64(closed[c + off[m]]) << m)
+        # free / settled neighbour masks with fixed trip counts (8 in 2D, 26 in 3D), so the loops unroll
+        if nm == 8:
+            free = 0
+            shut = 0
+            for k in range(8):
+                free |= np.int64(occ[c + off[k]] == 0) << k
+                shut |= np.int64(closed[c + off[k]]) << k
+            cand = vtab[free] & ~shut
+        else:
+            free = 0
+            shut = 0
+            for k in range(26):
+                free |= np.int64(occ[c + off[k]] == 0) << k
+                shut |= np.int64(closed[c + off[k]]) << k
+            cand = 0
+            for m in range(26):
+                nb = need[m]
+                cand |= np.int64((free & nb) == nb) << m
+            cand &= ~shut
         while cand != 0:
             low = cand & -cand
             cand ^= low
