@@ -61,37 +61,34 @@ class ControllerCore:
         self.estimator_alive = False
         self.current_state = "none"  # none | fresh | stale | zero
         self.link_state = "unknown"  # unknown | ok | lost
-        self.reached: set[tuple[str, int]] = set()
-        self.reached_at: dict[str, float] = {}  # goal id -> [s] time of arrival
-        self._confirmed: set[tuple[str, int, float]] = set()  # re-sent plans answered
+        self.reached: set[tuple[str, int, float]] = set()  # plans flown to the end
         self.last_command: Vec | None = None
         self.engaged_wanted = False
 
     # ----------------------------------------------------------------- inputs
+    @staticmethod
+    def _identity(plan: Plan) -> tuple[str, int, float]:
+        """A plan is (goal id, revision, stamp): the planner re-sends the same Plan every second,
+        while a restarted planner (seq from 0 again) or a reused goal id makes a new stamp."""
+        return (plan.goal_id, plan.seq, plan.stamp)
+
     def on_plan(self, plan: Plan, now: float) -> bool:
-        """Adopt ``plan`` if it is new (goal id, seq); True when adopted."""
-        if self.plan is not None and (plan.goal_id, plan.seq) == (self.plan.goal_id, self.plan.seq):
+        """Adopt ``plan`` if it is new; True when adopted.
+
+        A re-sent copy of the plan being flown, or of one already flown to its end, is ignored.
+        A new plan for a goal already reached (a restarted planner re-adopting a goal whose
+        arrival it missed) is adopted: the vehicle is within tolerance of its end, so the next
+        tick reports ``goal_reached`` again and the goal ends.
+        """
+        ident = self._identity(plan)
+        if (self.plan is not None and ident == self._identity(self.plan)) or ident in self.reached:
             return False
-        if plan.goal_id in {g for g, _ in self.reached}:
-            return False  # a re-sent plan of a goal already reached
         self.plan = plan
         self.follower = PathFollower(plan.waypoints, plan.speed, lookahead=self.s.lookahead,
                                      tolerance=self.s.tolerance)
         self.hold = None
         self.engaged_wanted = True
         return True
-
-    def reached_again(self, plan: Plan) -> Notice | None:
-        """A plan made after its goal was reached here (a restarted planner re-adopting a goal
-        whose arrival it missed): confirm the arrival once, so that the goal ends."""
-        t = self.reached_at.get(plan.goal_id)
-        key = (plan.goal_id, plan.seq, plan.stamp)
-        if t is None or plan.stamp <= t or key in self._confirmed:
-            return None
-        self._confirmed.add(key)
-        return Notice(kind="goal_reached", goal_id=plan.goal_id,
-                    message=f"goal {plan.goal_id} was already reached; not flying its new plan",
-                    data={"again": True})
 
     def cancel(self, goal_id: str | None) -> None:
         """The goal was cancelled or dropped: stop following, hold where we are."""
@@ -176,9 +173,7 @@ class ControllerCore:
         c = compensate(g.v_desired, v_cur, max_speed=self.s.max_speed,
                        compensation=self.s.compensation)
         if follower is self.follower and g.arrived and self.plan is not None:
-            key = (self.plan.goal_id, self.plan.seq)
-            self.reached.add(key)
-            self.reached_at[self.plan.goal_id] = now
+            self.reached.add(self._identity(self.plan))
             notes.append(Notice(kind="goal_reached", goal_id=self.plan.goal_id,
                               message=f"goal {self.plan.goal_id} reached: "
                                       f"{g.distance_to_go:.2f} m from it",

@@ -137,9 +137,6 @@ class ControllerService:
                     log.info("following plan %s/%d (%d waypoints, %.2f m)", plan.goal_id, plan.seq,
                              len(plan.waypoints), plan.length)
                     return True
-                again = self.core.reached_again(plan)
-                if again is not None:
-                    self._note(again)
             elif item.tag == "current":
                 self.core.on_current(decode(CurrentEstimate, item.payload), now)
             elif item.tag == "alive":

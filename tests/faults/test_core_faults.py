@@ -25,18 +25,27 @@ def arrived_core() -> ControllerCore:
 def test_plan_resent_by_the_same_planner_after_arrival_is_ignored_quietly():
     c = arrived_core()
     assert not c.on_plan(plan(1.0), 2.5)
-    assert c.reached_again(plan(1.0)) is None  # made before the arrival
+    r = c.tick(2.6, (0.95, 0.0, 0.0), link_ok=True, engaged=True)
+    assert r.notes == () and c.follower is None  # holding, nothing reported again
 
 
-def test_plan_from_a_restarted_planner_for_a_reached_goal_is_confirmed_once():
+def test_plan_from_a_restarted_planner_for_a_reached_goal_ends_at_once():
     c = arrived_core()
-    p = plan(10.0)  # re-adopted from the state file after the arrival
-    assert not c.on_plan(p, 10.1)
-    note = c.reached_again(p)
-    assert note is not None and note.kind == "goal_reached" and note.goal_id == "g"
-    assert note.data == {"again": True}
-    assert c.reached_again(p) is None  # its re-sends are not answered again
-    assert c.reached_again(plan(20.0, seq=1)) is not None  # a later restart is
+    p = plan(10.0)  # re-adopted from the state file after the arrival: seq 0 again, new stamp
+    assert c.on_plan(p, 10.1)
+    r = c.tick(10.2, (0.97, 0.0, 0.0), link_ok=True, engaged=True)
+    assert [n.kind for n in r.notes] == ["goal_reached"] and r.notes[0].goal_id == "g"
+    assert not c.on_plan(p, 11.0)  # its re-sends are not flown or answered again
+    assert c.tick(11.1, (0.97, 0.0, 0.0), link_ok=True, engaged=True).notes == ()
+
+
+def test_a_reused_goal_id_far_from_the_vehicle_is_flown():
+    c = arrived_core()
+    back = Plan(stamp=30.0, goal_id="g", waypoints=((1.0, 0.0), (5.0, 0.0)), length=4.0,
+                method="field", speed=1.0, seq=0)
+    assert c.on_plan(back, 30.0)
+    r = c.tick(30.1, (1.0, 0.0, 0.0), link_ok=True, engaged=True)
+    assert r.notes == () and r.command is not None and r.command[0] > 0.5
 
 
 def test_link_lost_sends_nothing_and_never_nan():
