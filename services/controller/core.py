@@ -28,6 +28,7 @@ from services.controller.compensation import compensate
 from services.controller.guidance import PathFollower
 
 Vec = tuple[float, ...]
+STOP = "stop"  # Plan.reason of a one-waypoint plan: stop following, hold there
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -62,6 +63,7 @@ class ControllerCore:
         self.current_state = "none"  # none | fresh | stale | zero
         self.link_state = "unknown"  # unknown | ok | lost
         self.reached: set[tuple[str, int, float]] = set()  # plans flown to the end
+        self._stopped: tuple[str, int, float] | None = None  # the last stop plan obeyed
         self.last_command: Vec | None = None
         self.engaged_wanted = False
 
@@ -83,6 +85,15 @@ class ControllerCore:
         ident = self._identity(plan)
         if (self.plan is not None and ident == self._identity(self.plan)) or ident in self.reached:
             return False
+        if plan.reason == STOP:  # the goal was cancelled or has no path left: hold
+            if ident == self._stopped:
+                return False
+            self._stopped = ident
+            self.plan, self.follower = None, None
+            self.hold_point = tuple(plan.waypoints[0])
+            self.hold = PathFollower([self.hold_point], self.s.hold_speed, lookahead=self.s.lookahead,
+                                     tolerance=self.s.tolerance)
+            return True
         self.plan = plan
         self.follower = PathFollower(plan.waypoints, plan.speed, lookahead=self.s.lookahead,
                                      tolerance=self.s.tolerance)

@@ -37,7 +37,7 @@ from protocol.bus import (
 from protocol.codec import decode
 from protocol.errors import ProtocolError
 from protocol.mavlink import load_signing_key
-from protocol.messages import CurrentEstimate, Event, NavState, Notice, Plan, Status
+from protocol.messages import CurrentEstimate, NavState, Notice, Plan, Status
 from services.controller.core import ControllerCore, ControllerSettings, TickResult
 from services.controller.vehicle import VehicleLink
 
@@ -117,7 +117,6 @@ class ControllerService:
     def start(self, session: zenoh.Session) -> None:
         self.bus.subscribe(keys.plan(self.v), "plan")
         self.bus.subscribe(keys.current(self.v), "current")
-        self.bus.subscribe(keys.event(self.v), "event")
 
         def on_alive(sample: zenoh.Sample) -> None:
             flag = b"1" if sample.kind == zenoh.SampleKind.PUT else b""
@@ -141,10 +140,6 @@ class ControllerService:
                 self.core.on_current(decode(CurrentEstimate, item.payload), now)
             elif item.tag == "alive":
                 self.core.on_estimator_presence(bool(item.payload))
-            elif item.tag == "event":
-                ev = decode(Event, item.payload)
-                if ev.source == "planner" and ev.kind in ("goal_cancelled", "no_path"):
-                    self.core.cancel(ev.goal_id)
         except ProtocolError as exc:
             self.errors += 1
             log.warning("ignoring malformed %s: %s", item.tag, exc)

@@ -165,13 +165,25 @@ class MissionPlanner:
         return [Notice(kind="goal_rejected", level="warning", message=message, goal_id=gid,
                     data={"field": fld} if fld else {})]
 
-    def cancel(self, reason: str) -> list[Notice | Plan]:
+    def cancel(self, reason: str, now: float) -> list[Notice | Plan]:
+        """Drop the current goal: a ``goal_cancelled`` event and a stop plan."""
         a = self.active
         if a is None:
             return []
         self.active = None
         return [Notice(kind="goal_cancelled", message=f"goal {a.goal_id} cancelled: {reason}",
-                    goal_id=a.goal_id)]
+                       goal_id=a.goal_id), *self._stop_plan(a, now)]
+
+    def _stop_plan(self, a: _Active, now: float) -> list[Notice | Plan]:
+        """The plan that tells the controller to stop following and hold: one waypoint, where
+        the vehicle is (``reason = "stop"``). Plans are the only orders the controller takes."""
+        if a.plan is None:
+            return []
+        pos = self._vehicle_position(now)
+        hold = tuple(float(x) for x in pos) if pos is not None else a.plan.waypoints[0]
+        a.seq += 1
+        return [Plan(stamp=now, goal_id=a.goal_id, waypoints=(hold,), length=0.0, method=a.plan.method,
+                     speed=a.plan.speed, seq=a.seq, reason="stop")]
 
     def handle_goal_reached(self, goal_id: str | None) -> list[Notice | Plan]:
         """The controller reports arrival: the goal is done, stop re-planning for it."""
@@ -220,9 +232,10 @@ class MissionPlanner:
         if res is None or not res.reached:
             gid = a.goal_id
             self.active = None
-            return [Notice(kind="no_path", level="warning", goal_id=gid,
-                        message=f"goal {gid}: no collision-free path left from {_fmt(pos)} m "
-                                f"({reason}); the goal is dropped, send a new one")]
+            return [*self._stop_plan(a, now),
+                    Notice(kind="no_path", level="warning", goal_id=gid,
+                           message=f"goal {gid}: no collision-free path left from {_fmt(pos)} m "
+                                   f"({reason}); the goal is dropped, send a new one")]
         return self._publish_plan(res.path, res.length, res.planning_ms, now, reason, pos)
 
     def tick(self, now: float) -> list[Notice | Plan]:
@@ -276,7 +289,7 @@ class MissionPlanner:
                 changes[c] = blocked
         a = self.active
         if a is not None and changes.get(a.cell) is True:
-            outs = self.cancel("the goal cell became an obstacle")
+            outs = self.cancel("the goal cell became an obstacle", now)
             self._apply(changes)
             return outs + [Notice(kind="no_path", level="warning", goal_id=outs[0].goal_id if outs else None,
                                message="the goal now lies in an obstacle; send a new goal")]

@@ -116,3 +116,15 @@ def test_saturation_never_nan(core):
     r = core.tick(0.0, (0.0, 0.0, 0.0), True, True)
     assert all(math.isfinite(x) for x in r.command)
     assert math.hypot(*r.command) <= 2.0 + 1e-9 and r.setpoint.saturated
+
+
+def test_a_stop_plan_ends_following_and_holds_there(core):
+    core.on_plan(plan(), 0.0)
+    core.tick(0.0, (0.0, 0.0, 0.0), True, True)
+    stop = Plan(stamp=2.0, goal_id="g", waypoints=((3.0, 0.0),), length=0.0, method="field", speed=1.0,
+                seq=1, reason="stop")
+    assert core.on_plan(stop, 2.0) and core.follower is None and core.hold_point == (3.0, 0.0)
+    assert not core.on_plan(stop, 3.0)  # a re-sent stop changes nothing
+    r = core.tick(2.1, (2.0, 0.0, 0.0), True, True)
+    assert r.setpoint.goal_id is None and r.command[0] > 0  # back to the hold point, no goal
+    assert all(n.kind != "goal_reached" for n in r.notes)

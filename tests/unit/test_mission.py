@@ -119,6 +119,15 @@ def test_map_update_blocking_the_plan_replans(mp):
     assert p1.reason == "map" and (5.0, 8.0) not in p1.waypoints and p1.length > p0.length
     outs = mp.handle_map(MapUpdate(stamp=100.0, add=((5.0, 9.0),)), 101.0)
     assert "no_path" in kinds(outs) and mp.active is None
+    stop = plans(outs)[-1]  # the controller is told to hold where the vehicle is
+    assert stop.reason == "stop" and stop.waypoints == ((2.0, 1.0),) and stop.seq == p1.seq + 1
+
+
+def test_goal_cell_becoming_an_obstacle_cancels_with_a_stop_plan(mp):
+    mp.handle_goal(Goal(stamp=100.0, position=(9.0, 1.0), id="g"), 100.0)
+    outs = mp.handle_map(MapUpdate(stamp=100.0, add=((9.0, 1.0),)), 100.5)
+    assert kinds(outs)[:2] == ["goal_cancelled", "PLAN"] and "no_path" in kinds(outs)
+    assert plans(outs)[0].reason == "stop" and mp.active is None
 
 
 def test_map_update_opening_a_shortcut_replans(mp):
