@@ -28,8 +28,9 @@ from typing import IO
 
 import zenoh
 
+from deploy.make_secrets import CREDENTIALS_SUFFIX, DICTIONARY, SIGNING_KEY
 from protocol import keys
-from protocol.bus import BusConfig, configure_logging, open_session, stop_on_signals
+from protocol.bus import CREDENTIALS_FILE_ENV, BusConfig, configure_logging, open_session, stop_on_signals
 from protocol.codec import ENCODING, decode, encode
 from protocol.errors import ProtocolError
 from protocol.messages import CurrentEstimate, Event, Goal, NavState, Plan, Setpoint, Truth
@@ -38,6 +39,7 @@ from services.controller.guidance import cross_track_distance
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SCENARIO = ROOT / "scenarios" / "demo.toml"
+SECURE_CONFIG = ROOT / "deploy" / "zenohd-secure.json5"
 SERVICES = ("planner", "estimator", "controller", "sim")
 
 
@@ -56,25 +58,43 @@ class Child:
 
 
 def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: int,
-                   listen: str | None, state_dir: Path) -> list[tuple[str, list[str]]]:
-    """The command line of every process of the stack (router first when ``listen``)."""
+                   listen: str | None, state_dir: Path,
+                   secrets: Path | None = None) -> list[tuple[str, list[str]]]:
+    """The command line of every process of the stack (router first when ``listen``).
+
+    With ``secrets`` (a folder made by ``python -m deploy.make_secrets``) the router
+    authenticates and enforces access control (deploy/zenohd-secure.json5) and the vehicle link
+    is signed; each child's credentials are passed in its environment (:func:`child_env`).
+    """
     py = [sys.executable, "-m"]
+    sign = ["--signing-key", str(secrets / SIGNING_KEY)] if secrets else []
     z = ["--vehicle", vehicle, "--connect", endpoint]
     assert sc.path is not None
     scen = str(sc.path)
     cmds: list[tuple[str, list[str]]] = []
     if listen:
-        cmds.append(("router", py + ["deploy.router", "--listen", listen]))
+        secure = (["--config", str(SECURE_CONFIG), "--usrpwd-dictionary", str(secrets / DICTIONARY)]
+                  if secrets else [])
+        cmds.append(("router", py + ["deploy.router", "--listen", listen, *secure]))
     cmds += [
         ("planner", py + ["services.planner", "--scenario", scen, "--state-file",
                           str(state_dir / "planner-state.json"), *z]),
         ("estimator", py + ["services.estimator", "--tau", str(sc.time_constant), *z]),
         ("controller", py + ["services.controller", "--mavlink", f"udpin:127.0.0.1:{mavlink_port}",
                              "--speed", str(sc.speed), "--max-speed", str(sc.max_speed),
-                             *([] if sc.compensation else ["--no-compensation"]), *z]),
-        ("sim", py + ["sim", "--scenario", scen, "--mavlink", f"udpout:127.0.0.1:{mavlink_port}", *z]),
+                             *([] if sc.compensation else ["--no-compensation"]), *sign, *z]),
+        ("sim", py + ["sim", "--scenario", scen, "--mavlink", f"udpout:127.0.0.1:{mavlink_port}",
+                      *sign, *z]),
     ]
     return cmds
+
+
+def child_env(name: str, secrets: Path | None) -> dict[str, str]:
+    """A child's environment: its own credentials file, never a password on the command line."""
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    if secrets is not None and name != "router":
+        env[CREDENTIALS_FILE_ENV] = str(secrets / f"{name}{CREDENTIALS_SUFFIX}")
+    return env
 
 
 @dataclass(slots=True)
@@ -176,6 +196,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--exit-on-arrival", action="store_true", help="stop everything after the summary")
     p.add_argument("--timeout", type=float, default=0.0, help="give up after S seconds (0 = never)")
     p.add_argument("--log-dir", type=Path, default=None)
+    p.add_argument("--secrets", type=Path, default=None, metavar="DIR",
+                   help="secure stack: authenticating router with access control, signed MAVLink; "
+                        "DIR from python -m deploy.make_secrets (the launcher uses the operator account)")
     p.add_argument("--current-sigma", type=float, default=0.05,
                    help="send the goal once the current estimate's sigma is below this [m/s]")
     ns = p.parse_args(argv)
@@ -197,7 +220,6 @@ def main(argv: list[str] | None = None) -> int:
     log_dir.mkdir(parents=True, exist_ok=True)
     stop = stop_on_signals()
     children: list[Child] = []
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     rc = 0
     print(f"launch: scenario {sc.name} ({sc.ndim}D, current {sc.current.model} "
           f"{sc.current.speed:g} m/s, compensation {'on' if sc.compensation else 'off'}); "
@@ -205,11 +227,14 @@ def main(argv: list[str] | None = None) -> int:
     try:
         for name, cmd in child_commands(sc, endpoint=endpoint, vehicle=vehicle,
                                         mavlink_port=ns.mavlink_port or free_port(socket.SOCK_DGRAM),
-                                        listen=listen, state_dir=log_dir):
+                                        listen=listen, state_dir=log_dir, secrets=ns.secrets):
             log = open(log_dir / f"{name}.log", "wb")  # noqa: SIM115 - closed in finally
             children.append(Child(name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
-                                                         cwd=ROOT, env=env), log))
-        with open_session(BusConfig(connect=(endpoint,))) as session:
+                                                         cwd=ROOT, env=child_env(name, ns.secrets)),
+                                  log))
+            print(f"launch: started {name} (pid {children[-1].proc.pid})", flush=True)
+        operator = ns.secrets / f"operator{CREDENTIALS_SUFFIX}" if ns.secrets else None
+        with open_session(BusConfig(connect=(endpoint,), credentials_file=operator)) as session:
             rc = supervise(session, sc, vehicle, children, stop, ns)
     finally:
         stop_children(children)

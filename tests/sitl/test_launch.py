@@ -1,0 +1,117 @@
+"""The launcher as a user runs it: the whole stack from one command, a summary on arrival,
+every child stopped on SIGINT, a non-zero exit when a child dies."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+
+from tests.sitl.harness import ROOT, scenario_toml, wait_for
+
+pytestmark = pytest.mark.sitl
+
+
+def scenario(tmp: Path, goal: list[float] | None) -> Path:
+    p = tmp / "launch.toml"
+    p.write_text(scenario_toml(size=[10, 8], obstacles=[[4, y] for y in range(0, 5)], start=[1.0, 1.0],
+                               current_speed=0.3, direction_deg=90.0, goal=goal))
+    return p
+
+
+class Launcher:
+    """``python -m deploy.launch`` as a child; its output collected line by line."""
+
+    def __init__(self, *args: str) -> None:
+        self.lines: list[str] = []
+        self.proc = subprocess.Popen([sys.executable, "-m", "deploy.launch", "--port", "0", *args],
+                                     cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                     env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip("\n"))
+
+    def text(self) -> str:
+        return "\n".join(self.lines)
+
+    def pids(self) -> dict[str, int]:
+        return {m.group(1): int(m.group(2)) for m in
+                re.finditer(r"launch: started (\w+) \(pid (\d+)\)", self.text())}
+
+    def stop(self) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=10)
+        self._reader.join(timeout=5)
+        return self.proc.returncode
+
+
+def gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    # a zombie child of the (exited) launcher is reaped by init; treat it as gone
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split()[2] == "Z"
+    except FileNotFoundError:
+        return True
+
+
+def test_launch_flies_the_scenario_goal_and_prints_a_summary(tmp_path):
+    la = Launcher("--scenario", str(scenario(tmp_path, [8.0, 1.0])), "--exit-on-arrival", "--timeout", "120",
+                  "--log-dir", str(tmp_path / "logs"))
+    try:
+        rc = la.proc.wait(timeout=150)
+    finally:
+        la.stop()
+    out = la.text()
+    assert rc == 0, out
+    assert "goal_accepted" in out and "plan_ready" in out and "goal_reached" in out
+    m = re.search(r"planned length\s+([\d.]+) m\n\s+travelled length\s+([\d.]+) m\n\s+max cross-track\s+([\d.]+) m",
+                  out)
+    assert m, out
+    planned, travelled, xt = map(float, m.groups())
+    assert planned > 7.0 + 1.0  # around the wall at x = 4
+    assert travelled < planned * 1.15 and xt <= 0.3
+    assert "collision          no" in out
+    assert set(la.pids()) == {"router", "planner", "estimator", "controller", "sim"}
+    assert all(gone(pid) for pid in la.pids().values())
+
+
+def test_sigint_stops_every_child_and_a_dead_child_fails_the_launch(tmp_path):
+    la = Launcher("--scenario", str(scenario(tmp_path, None)), "--log-dir", str(tmp_path / "logs"))
+    try:
+        wait_for(lambda: all(f"launch: {n} up" in la.text() for n in ("planner", "estimator", "controller",
+                                                                        "sim")), 120, "the stack to come up")
+        pids = la.pids()
+        os.kill(pids["estimator"], signal.SIGKILL)
+        rc = la.proc.wait(timeout=30)
+    finally:
+        la.stop()
+    assert rc == 1 and "estimator exited" in la.text()
+    assert all(gone(pid) for pid in pids.values())
+
+    la = Launcher("--scenario", str(scenario(tmp_path, None)), "--log-dir", str(tmp_path / "logs2"))
+    try:
+        wait_for(lambda: "launch: sim up" in la.text(), 120, "the simulator to come up")
+        pids = la.pids()
+    finally:
+        rc = la.stop()
+    assert rc == 0, la.text()
+    assert len(pids) == 5 and all(gone(pid) for pid in pids.values())
