@@ -83,8 +83,8 @@ def test_launch_flies_the_scenario_goal_and_prints_a_summary(tmp_path):
     out = la.text()
     assert rc == 0, out
     assert "goal_accepted" in out and "plan_ready" in out and "goal_reached" in out
-    m = re.search(r"planned length\s+([\d.]+) m\n\s+travelled length\s+([\d.]+) m\n\s+max cross-track\s+([\d.]+) m",
-                  out)
+    m = re.search(r"planned length\s+([\d.]+) m\n\s+travelled length\s+([\d.]+) m\n"
+                  r"\s+max cross-track\s+([\d.]+) m", out)
     assert m, out
     planned, travelled, xt = map(float, m.groups())
     assert planned > 7.0 + 1.0  # around the wall at x = 4
