@@ -11,7 +11,6 @@ import os
 import signal
 import socket
 import subprocess
-import sys
 import threading
 import time
 from collections.abc import Callable
@@ -21,6 +20,7 @@ from typing import Any, TypeVar
 
 import zenoh
 
+from deploy.launch import child_commands
 from protocol import keys
 from protocol.bus import BusConfig, open_session
 from protocol.codec import ENCODING, decode, encode
@@ -36,6 +36,7 @@ from protocol.messages import (
     Status,
     Truth,
 )
+from protocol.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 T = TypeVar("T")
@@ -113,23 +114,13 @@ class Stack:
 
     # ----------------------------------------------------------------- processes
     def command(self, name: str) -> list[str]:
-        z = ["--vehicle", self.vehicle, "--connect", self.endpoint]
-        py = [sys.executable, "-m"]
-        extra = self.extra.get(name, [])
-        if name == "router":
-            return py + ["deploy.router", "--listen", self.endpoint, *extra]
-        if name == "planner":
-            return py + ["services.planner", "--scenario", str(self.scenario), "--state-file",
-                         str(self.tmp / "planner-state.json"), *z, *extra]
-        if name == "estimator":
-            return py + ["services.estimator", *z, *extra]
-        if name == "controller":
-            return py + ["services.controller", "--mavlink", f"udpin:127.0.0.1:{self.mavlink_port}",
-                         *z, *extra]
-        if name == "sim":
-            return py + ["sim", "--scenario", str(self.scenario), "--mavlink",
-                         f"udpout:127.0.0.1:{self.mavlink_port}", *z, *extra]
-        raise ValueError(name)
+        """The same command line ``deploy.launch`` uses for ``name``, plus ``extra[name]``."""
+        cmds = dict(child_commands(load_scenario(self.scenario), endpoint=self.endpoint,
+                                   vehicle=self.vehicle, mavlink_port=self.mavlink_port,
+                                   listen=self.endpoint, state_dir=self.tmp))
+        if name not in cmds:
+            raise ValueError(name)
+        return cmds[name] + self.extra.get(name, [])
 
     def start(self, *names: str) -> None:
         for name in names:
