@@ -99,12 +99,17 @@ class CurrentFilter:
     top speed through the water [m/s]; ``sigma0``: prior 1-sigma of the current [m/s] (also
     the ceiling of the reported sigma); ``gate``: squared Mahalanobis distance above which a
     sample is rejected; ``max_rejections``: consecutive rejections before a reset;
-    ``timing``: uncertainty of when a command takes effect [s] (0 = exact).
+    ``timing``: uncertainty of when a command takes effect [s] (0 = exact);
+    ``command_since_previous``: a sample's ``commanded`` has been in force since the previous
+    sample (the controller reports the setpoint it sent after publishing the previous
+    NavState), so the model integrates it over the interval that ends at this sample; False:
+    it is in force from this sample on (zero-order hold of the previous command).
     """
 
     def __init__(self, ndim: int, q: float = 1e-3, r: float = 0.01, tau: float = 0.5,
                  max_speed: float = 2.0, *, sigma0: float = 1.0, gate: float | None = None,
-                 max_rejections: int = 5, p_min: float = 1e-8, timing: float = 0.2) -> None:
+                 max_rejections: int = 5, p_min: float = 1e-8, timing: float = 0.2,
+                 command_since_previous: bool = False) -> None:
         if ndim not in (2, 3):
             raise FilterInputError(f"ndim must be 2 or 3, got {ndim!r}")
         self.ndim = ndim
@@ -120,6 +125,7 @@ class CurrentFilter:
         self.max_rejections = max_rejections
         self.p_min = _positive("p_min", p_min)
         self.timing = 0.0 if timing == 0 and not isinstance(timing, bool) else _positive("timing", timing)
+        self.command_since_previous = bool(command_since_previous)
         self.p_max = self.sigma0 ** 2
         self._eye = np.eye(ndim)
         self.reset()
@@ -227,9 +233,12 @@ class CurrentFilter:
 
         # through-water velocity: reported, or the first-order model under the held command
         dt = None if self.last_sample is None else now - self.last_sample
+        if self.command_since_previous and dt is not None:
+            self._hold(u_new)  # the command that drove the vehicle since the previous sample
         v_w, p_w = self._water_velocity(dt, v_rep, u_new, v_g)
         self.last_sample = now
-        self._hold(u_new)
+        if not (self.command_since_previous and dt is not None):
+            self._hold(u_new)
         self.predict(now)
         if v_w is None:
             return Outcome.NO_MEASUREMENT

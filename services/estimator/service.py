@@ -88,7 +88,8 @@ class EstimatorService:
             if self.filter is not None:
                 self._warn("ndim", f"NavState changed to {ndim}D: estimator restarted")
             c = self.cfg
-            self.filter = CurrentFilter(ndim, c.q, c.r, c.tau, c.max_speed, sigma0=c.sigma0)
+            self.filter = CurrentFilter(ndim, c.q, c.r, c.tau, c.max_speed, sigma0=c.sigma0,
+                                        command_since_previous=True)
         commanded = nav.commanded
         if commanded is None and nav.water_velocity is None and not nav.armed:
             commanded = (0.0,) * ndim  # disarmed: no thrust, the vehicle drifts with the water

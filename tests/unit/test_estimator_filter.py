@@ -229,3 +229,28 @@ def test_never_nan_under_hostile_finite_input() -> None:
         f.update(t, v_g, v_w, u)
         assert _finite(f, t)
         assert np.all(np.linalg.eigvalsh(f.P) <= f.p_max * (1 + 1e-9))
+
+
+@pytest.mark.parametrize(("since_previous", "biased"), [(True, False), (False, True)])
+def test_command_timing_at_a_step(since_previous: bool, biased: bool) -> None:
+    """The controller reports, with each NavState, the setpoint it sent after the previous one.
+    Read that way (``command_since_previous``) a 1 m/s step costs the estimate nothing; read as
+    "from now on" the model lags one sample and the estimate is pulled towards the step."""
+    c = np.array([0.3, -0.2])
+    tau, dt = 0.5, 0.05
+    f = CurrentFilter(2, q=1e-4, r=1e-4, tau=tau, max_speed=2.0, timing=0.0,
+                      command_since_previous=since_previous)
+    for k in range(40):  # drifting, commanded zero: the estimate settles on c
+        f.update(k * dt, tuple(c), commanded=(0.0, 0.0))
+    before = np.array(f.estimate(40 * dt).velocity)
+    u, t0, worst = np.array([1.0, 0.0]), 39 * dt, 0.0
+    for k in range(40, 60):  # the step was sent right after the sample at t0
+        t = k * dt
+        v_water = u * (1.0 - math.exp(-(t - t0) / tau))
+        f.update(t, tuple(c + v_water), commanded=tuple(u))
+        worst = max(worst, float(np.linalg.norm(np.array(f.estimate(t).velocity) - c)))
+    assert float(np.linalg.norm(before - c)) < 1e-3
+    if biased:
+        assert worst > 0.02
+    else:
+        assert worst < 1e-3
