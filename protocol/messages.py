@@ -249,8 +249,9 @@ class NavState(Message):
     """The vehicle's navigation solution, from its MAVLink telemetry.
 
     ``velocity`` is over ground [m/s]; ``water_velocity`` is through the water when the vehicle
-    reports it, else None; ``commanded`` is the last velocity setpoint sent to the vehicle
-    (through the water, [m/s]) or None.
+    reports it, else None; ``commanded`` is the velocity setpoint (through the water,
+    [m/s]) the vehicle has been obeying since the previous NavState (zero while it is not
+    engaged), or None.
     """
 
     KIND: ClassVar[str] = "NavState"
