@@ -109,7 +109,26 @@ def zenoh_config(bc: BusConfig) -> zenoh.Config:
 
 
 def open_session(bc: BusConfig) -> zenoh.Session:
-    return zenoh.open(zenoh_config(bc))
+    """Open the session; it blocks until the router answers (``connect/timeout_ms: -1``).
+
+    While it blocks no Python signal handler can run, so SIGINT and SIGTERM get their default
+    action (terminate at once) for that time, and the caller's handlers are restored when the
+    session is open: a service waiting for its router can always be stopped.
+    """
+    conf = zenoh_config(bc)
+    log.info("connecting to %s (%s mode)", ", ".join(bc.connect) or "-", bc.mode)
+    if threading.current_thread() is not threading.main_thread():
+        return zenoh.open(conf)
+    import signal
+
+    saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    for sig in saved:
+        signal.signal(sig, signal.SIG_DFL)
+    try:
+        return zenoh.open(conf)
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
 
 
 @dataclass(frozen=True, slots=True)

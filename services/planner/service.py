@@ -43,6 +43,7 @@ from services.planner.mission import MissionPlanner, PlannerSettings
 
 log = logging.getLogger("services.planner")
 SERVICE = "planner"
+DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "demo.toml"
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -59,9 +60,11 @@ class PlannerConfig:
 def parse_args(argv: list[str]) -> PlannerConfig:
     p = argparse.ArgumentParser(prog="python -m services.planner",
                                 description="CBNNP planner service (see also: plan --help)")
-    src = p.add_mutually_exclusive_group(required=True)
+    src = p.add_mutually_exclusive_group()
     src.add_argument("--map", type=Path, help="map file (.npy, .map, .3dmap)")
-    src.add_argument("--scenario", type=Path, help="scenario TOML (map, cell size, speed)")
+    src.add_argument("--scenario", type=Path,
+                     help=f"scenario TOML (map, cell size, speed); default {DEFAULT_SCENARIO.name} "
+                          "when neither --map nor --scenario is given")
     p.add_argument("--cell-size", type=float, default=None, help="[m] per cell (default 1, or scenario)")
     p.add_argument("--speed", type=float, default=None, help="default |v_d| [m/s]")
     p.add_argument("--max-speed", type=float, default=None, help="fastest goal speed accepted [m/s]")
@@ -76,6 +79,9 @@ def parse_args(argv: list[str]) -> PlannerConfig:
     configure_logging(SERVICE, ns.log_level)
     cell, speed, vmax = 1.0, 1.0, 2.0
     try:
+        if ns.scenario is None and ns.map is None:
+            ns.scenario = DEFAULT_SCENARIO
+            log.info("no --map or --scenario: using %s", DEFAULT_SCENARIO)
         if ns.scenario is not None:
             sc = load_scenario(ns.scenario)
             occ = sc.occupancy()
