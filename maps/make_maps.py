@@ -1,6 +1,6 @@
 """Writes the example maps used by scenarios/*.toml: ``python maps/make_maps.py``.
 
-Arrays are indexed ``occ[x, y(, z)]`` (True = obstacle), cell size 1 m (ICD "Frames and units").
+Arrays are indexed ``occ[x, y(, z)]`` (True = obstacle), cell size 1 m (docs/ICD.md, "Frames and units").
 Obstacles are axis-aligned blocks, given below as inclusive cell ranges, with at least three free
 cells between blocks and around the start and goal of the scenarios.
 """

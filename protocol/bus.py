@@ -1,6 +1,6 @@
 """The Zenoh side of every process: configuration, publishing, inbox, status, presence.
 
-Services are thin adapters (STYLE.md): a Zenoh callback only copies the payload into a
+Services are thin adapters: a Zenoh callback only copies the payload into a
 bounded inbox; the service's own loop decodes (``protocol.codec``) and acts. Nothing here
 knows about planning or control.
 """

@@ -1,4 +1,4 @@
-"""Bytes <-> messages (ICD "Payloads").
+"""Bytes <-> messages (docs/ICD.md, "Payloads").
 
 msgpack maps with string keys are the wire form. Goal and MapUpdate are also accepted as JSON
 text so a person can type them: a payload whose first non-blank byte is ``{`` is JSON,

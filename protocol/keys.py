@@ -1,4 +1,4 @@
-"""Zenoh key expressions of the contract (ICD "Zenoh key expressions").
+"""Zenoh key expressions of the contract (docs/ICD.md, "Zenoh key expressions").
 
 This is the only place key expressions are spelled out; services build every key through
 these functions.

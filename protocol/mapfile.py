@@ -1,4 +1,4 @@
-"""Map file loaders (ICD "Map files"): ``.npy``, Moving AI ``.map`` (2D) and ``.3dmap`` (3D voxel list).
+"""Map file loaders (docs/ICD.md, "Map files"): ``.npy``, Moving AI ``.map`` (2D), ``.3dmap`` (3D voxels).
 
 ``load_map(path)`` returns a bool occupancy array indexed ``occ[x, y]`` / ``occ[x, y, z]``, True = obstacle.
 Every malformed file raises :class:`MapFileError` (a ``ValueError``) with a one-line message naming the file

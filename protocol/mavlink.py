@@ -1,4 +1,4 @@
-"""MAVLink between the controller and the vehicle (ICD "MAVLink"), for both ends.
+"""MAVLink between the controller and the vehicle (docs/ICD.md, "MAVLink"), for both ends.
 
 The controller (:mod:`services.controller.vehicle`) and the simulator (:mod:`sim.ardusub`) build
 and read every MAVLink message through this module, so both speak the same ArduSub dialect:

@@ -1,4 +1,4 @@
-"""Message schemas of the contract (ICD "Payloads").
+"""Message schemas of the contract (docs/ICD.md, "Payloads").
 
 Every message is a frozen, slotted, keyword-only dataclass that validates itself on
 construction and raises :class:`ProtocolError` with a message naming the field and the fix.

@@ -1,4 +1,4 @@
-"""Scenario files (ICD "Scenario files (TOML)"), read by the simulator and deploy.launch.
+"""Scenario files (docs/ICD.md, "Scenario files (TOML)"), read by the simulator and deploy.launch.
 
 A scenario names the map, the vehicle, the water current, the controller settings and,
 optionally, a goal. Positions are metres in the map frame; map obstacles given inline are

@@ -1,4 +1,4 @@
-"""The controller's MAVLink client of the vehicle (ICD "MAVLink"); no Zenoh here.
+"""The controller's MAVLink client of the vehicle (docs/ICD.md, "MAVLink"); no Zenoh here.
 
 :class:`VehicleLink` talks to an ArduSub vehicle (or the simulator) the way ArduSub expects:
 it waits for the vehicle's HEARTBEAT (``MAV_TYPE_SUBMARINE``), learns the vehicle's system and

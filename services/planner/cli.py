@@ -1,4 +1,4 @@
-"""The offline ``plan`` command (ICD "Commands").
+"""The offline ``plan`` command (docs/ICD.md, "Commands").
 
 ``python -m services.planner plan --map FILE --start X,Y[,Z] --goal X,Y[,Z] [--method paper|field] [--smooth]
 [--json] [--k-g K]`` -- cell coordinates.  Exit status: 0 path found, 3 no path exists or was found (the paper

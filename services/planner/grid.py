@@ -1,4 +1,4 @@
-"""Grid geometry shared by every planning method (ICD "Frames and units").
+"""Grid geometry shared by every planning method (docs/ICD.md, "Frames and units").
 
 Occupancy grids are boolean arrays indexed ``occ[x, y]`` (2D) or ``occ[x, y, z]`` (3D); True (nonzero) is an
 obstacle.  A cell's neighbourhood is its 8 (2D) / 26 (3D) surrounding cells -- the receptive field of a neuron

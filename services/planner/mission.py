@@ -1,11 +1,11 @@
-"""The planner service's decisions, without IO (STYLE.md "sans-IO cores").
+"""The planner service's decisions, without IO.
 
 :class:`MissionPlanner` takes decoded messages (Goal, MapUpdate, NavState, controller
 events) with the time ``now`` [s] as an argument and returns what to publish: events and
 plans. The Zenoh adapter (``services.planner.service``) only decodes, calls and publishes.
 
 Frames: bus positions are metres in the map frame; cell ``(i, j[, k])`` has its centre at
-``(i, j[, k]) * cell_size`` (ICD "Frames and units"). The neural field of the current goal
+``(i, j[, k]) * cell_size`` (docs/ICD.md, "Frames and units"). The neural field of the current goal
 (:class:`services.planner.field.NeuralField`) is kept, so that re-planning from wherever the
 vehicle has drifted is a climb of the kept activity landscape, not a new search.
 """

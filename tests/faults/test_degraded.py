@@ -26,7 +26,7 @@ from tests.faults.common import (
     running_stack,
     wait_progress,
 )
-from tests.sitl.harness import wait_for
+from tests.support.harness import wait_for
 
 pytestmark = pytest.mark.sitl
 

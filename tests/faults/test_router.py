@@ -23,7 +23,7 @@ from tests.faults.common import (
     wait_progress,
     watch_presence,
 )
-from tests.sitl.harness import wait_for
+from tests.support.harness import wait_for
 
 pytestmark = pytest.mark.sitl
 

@@ -15,7 +15,7 @@ import pytest
 
 from deploy import supervise
 from tests.faults.common import SERVICES, measured, watch_presence, write_scenario
-from tests.sitl.harness import ROOT, Stack, wait_for
+from tests.support.harness import ROOT, Stack, wait_for
 
 pytestmark = pytest.mark.sitl
 

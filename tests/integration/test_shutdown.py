@@ -9,7 +9,7 @@ import threading
 
 import pytest
 
-from tests.sitl.harness import ROOT, free_port, wait_for
+from tests.support.harness import ROOT, free_port, wait_for
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])

@@ -22,7 +22,7 @@ import zenoh
 from deploy.make_secrets import Secrets
 from protocol import keys
 from tests.security.helpers import SECURE_CONFIG, Router, clean_env, client_config, new_secrets
-from tests.sitl.harness import ROOT, wait_for
+from tests.support.harness import ROOT, wait_for
 
 V = "uuv1"
 

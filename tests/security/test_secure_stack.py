@@ -28,7 +28,7 @@ from protocol import mavlink as ml
 from protocol.codec import ENCODING, decode, encode
 from protocol.messages import Goal, Plan, Status
 from tests.security.helpers import SECURE_CONFIG, client_config, new_secrets
-from tests.sitl.harness import Stack, scenario_toml, wait_for
+from tests.support.harness import Stack, scenario_toml, wait_for
 
 pytestmark = pytest.mark.sitl
 

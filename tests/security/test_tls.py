@@ -18,7 +18,7 @@ import zenoh
 from deploy.make_secrets import Secrets
 from protocol import keys
 from tests.security.helpers import SECURE_CONFIG, TLS_CONFIG, Router, clean_env, client_config, new_secrets
-from tests.sitl.harness import ROOT, wait_for
+from tests.support.harness import ROOT, wait_for
 
 pytestmark = pytest.mark.skipif(shutil.which("openssl") is None, reason="needs the openssl command")
 

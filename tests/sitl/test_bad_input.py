@@ -18,7 +18,7 @@ import pytest
 
 from protocol import keys
 from protocol.messages import Event
-from tests.sitl.harness import Stack, scenario_toml, wait_for
+from tests.support.harness import Stack, scenario_toml, wait_for
 
 pytestmark = pytest.mark.sitl
 

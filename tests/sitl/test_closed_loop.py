@@ -11,30 +11,16 @@ from __future__ import annotations
 
 import math
 import time
-from pathlib import Path
 
 import msgpack
 import pytest
 
 from protocol import keys
 from services.controller.guidance import max_cross_track
-from tests.sitl.harness import Stack, scenario_toml, track_length, wait_for
+from tests.support.harness import Stack, track_length, wait_for
+from tests.support.missions import GOAL, converged_current, fly, restart_sim, write_scenario
 
 pytestmark = pytest.mark.sitl
-
-SIZE = [14, 12]
-BLOCK = [[x, y] for x in range(5, 9) for y in range(4, 8)]
-START = [2.0, 2.0]
-GOAL = [11.0, 9.0]
-
-
-def write_scenario(tmp: Path, name: str, **kw) -> Path:
-    path = tmp / f"{name}.toml"
-    args = dict(size=SIZE, obstacles=BLOCK, start=START, current_speed=0.5, direction_deg=0.0)
-    args.update(kw)
-    path.write_text(scenario_toml(**args))
-    return path
-
 
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory):
@@ -49,55 +35,6 @@ def stack(tmp_path_factory):
     finally:
         st.close()
         st.stop_all()
-
-
-def restart_sim(st: Stack, scenario: Path) -> None:
-    """A fresh vehicle at the start in a new current; a fresh estimator."""
-    st.stop("sim")
-    st.stop("estimator")
-    st.scenario = scenario
-    n_truth = len(st.rec.snapshot("truth"))
-    st.start("sim", "estimator")
-    st.wait_alive()
-    wait_for(lambda: len(st.rec.snapshot("truth")) > n_truth + 5, 30, "truth from the new simulator")
-
-
-def converged_current(st: Stack, tol: float = 0.05) -> bool:
-    cur, truth = st.rec.snapshot("current"), st.rec.snapshot("truth")
-    if not cur or not truth:
-        return False
-    est, true = cur[-1].velocity, truth[-1].current
-    return cur[-1].valid and math.dist(est[: len(true)], true) <= tol
-
-
-def fly(st: Stack, goal_id: str, goal=GOAL, timeout: float = 60.0, must_end: bool = True):
-    """Send a goal and wait for its end (arrival, no path, rejection); without ``must_end``
-    give up quietly after ``timeout`` [s]. Returns (outcome, first plan, track, collided)."""
-    n_ev = len(st.rec.snapshot("events"))
-    t0 = time.time()
-    st.send_goal(goal, goal_id)
-    st.wait_event("goal_accepted", goal_id, timeout=15, since=n_ev)
-    plan = wait_for(lambda: next((p for p in st.rec.snapshot("plans") if p.goal_id == goal_id), None),
-                    10, "the plan")
-
-    def done():
-        st.check_running()
-        for e in st.rec.snapshot("events")[n_ev:]:
-            if e.kind == "goal_reached" and e.goal_id == goal_id:
-                return "reached"
-            if e.kind in ("no_path", "goal_rejected") and e.goal_id == goal_id:
-                return e.kind
-        return None
-
-    if must_end:
-        outcome = wait_for(done, timeout, f"arrival of {goal_id}")
-    else:
-        deadline = time.monotonic() + timeout
-        while (outcome := done()) is None and time.monotonic() < deadline:
-            time.sleep(0.1)
-    track = st.track_between(t0, time.time())
-    collided = any(t.collided for t in st.rec.snapshot("truth") if t.stamp >= t0)
-    return outcome, plan, track, collided
 
 
 @pytest.mark.parametrize("direction", [0.0, 135.0, 270.0])

@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 
 from services.controller.guidance import max_cross_track
-from tests.sitl.harness import Stack, scenario_toml, track_length, wait_for
-from tests.sitl.test_closed_loop import converged_current, fly
+from tests.support.harness import Stack, scenario_toml, track_length, wait_for
+from tests.support.missions import converged_current, fly
 
 pytestmark = pytest.mark.sitl
 

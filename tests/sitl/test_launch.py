@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.sitl.harness import ROOT, scenario_toml, wait_for
+from tests.support.harness import ROOT, scenario_toml, wait_for
 
 pytestmark = pytest.mark.sitl
 

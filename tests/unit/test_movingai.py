@@ -7,11 +7,11 @@ import pytest
 from protocol.mapfile import load_map, load_scenarios
 from services.planner import NeuralField, plan
 
-BENCH = Path(__file__).resolve().parents[2].parent / "shared" / "benchmarks" / "movingai"
+BENCH = Path(__file__).resolve().parents[1] / "data" / "movingai"
 
 
 def test_arena_all_scenarios():
-    # deliberately no skip: the benchmark data must be present beside the repository
+    # deliberately no skip: the benchmark data ships with the repository (tests/data/movingai)
     assert (BENCH / "arena.map").is_file(), f"Moving AI benchmark missing at {BENCH}"
     occ = load_map(BENCH / "arena.map")
     scen = load_scenarios(BENCH / "arena.map.scen")
