@@ -27,7 +27,8 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-SERVICES = ("planner", "estimator", "controller", "sim")
+from protocol.keys import SERVICES
+
 DICTIONARY = "zenoh-dictionary.txt"
 SIGNING_KEY = "mavlink-signing.key"
 CREDENTIALS_SUFFIX = ".credentials"

@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from protocol.frames import direction_vector
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
@@ -43,11 +45,7 @@ class CurrentSpec:
 
     def vector(self, ndim: int) -> tuple[float, ...]:
         """The nominal (t = 0) current vector [m/s] for a 2D or 3D map."""
-        a, e = math.radians(self.direction_deg), math.radians(self.elevation_deg)
-        if ndim == 2:
-            return (self.speed * math.cos(a), self.speed * math.sin(a))
-        return (self.speed * math.cos(e) * math.cos(a), self.speed * math.cos(e) * math.sin(a),
-                self.speed * math.sin(e))
+        return tuple(self.speed * c for c in direction_vector(ndim, self.direction_deg, self.elevation_deg))
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

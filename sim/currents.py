@@ -34,6 +34,8 @@ from typing import Protocol
 
 import numpy as np
 
+from protocol.frames import direction_vector as unit_vector
+
 MODELS = ("uniform", "tidal", "vortex", "shear")
 
 
@@ -62,12 +64,8 @@ class SpecLike(Protocol):
 
 
 def direction_vector(ndim: int, direction_deg: float, elevation_deg: float = 0.0) -> np.ndarray:
-    """Unit vector along ``direction_deg`` (from +x towards +y) and, in 3D, ``elevation_deg``
-    (positive towards +z, down)."""
-    a, e = math.radians(direction_deg), math.radians(elevation_deg)
-    if ndim == 2:
-        return np.array([math.cos(a), math.sin(a)])
-    return np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
+    """:func:`protocol.frames.direction_vector` as an array."""
+    return np.array(unit_vector(ndim, direction_deg, elevation_deg))
 
 
 @dataclass(frozen=True, slots=True)

@@ -10,8 +10,10 @@ Each planning step (Sec. II-C, Fig. 4, Algorithm 1):
 
    * BNNP commands ``v_cmd = v_d`` (the current is ignored), so every step adds ``v_cur dt`` to the deviation
      from the grid path and the deviation accumulates (Fig. 4(a));
-   * CBNNP commands ``v_cmd = v_plan = v_d - v_cur`` (eqs. (4)-(5)), so it moves exactly ``m - n`` and stays
-     on the network's (optimal) path (Fig. 4(b)).
+   * CBNNP commands ``v_cmd = v_plan = v_d - v_cur`` (eqs. (4)-(5)), so ``(v_plan + v_cur) dt = m - n``: it
+     moves along the grid move (to rounding) and stays on the network's (optimal) path (Fig. 4(b)).
+
+   Both are integrated the same way, ``pos += (v_cmd + v_cur) dt``; the current is constant during a step.
 
 4. The network's current neuron becomes the neuron the vehicle is actually in, the cell nearest its position
    (cells are unit squares / cubes centred on integer coordinates).  The vehicle keeps whatever offset it has
@@ -47,7 +49,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -57,6 +58,7 @@ import numpy as np
 
 from protocol.mapfile import load_map
 from services.planner.paper import paper_step
+from sim.currents import direction_vector
 
 MAPS = Path(__file__).resolve().parent / "paper_maps"
 PAPER_START_2D, PAPER_GOAL_2D = (2, 1), (9, 9)  # the paper's coordinates, 1..10 on each axis
@@ -104,13 +106,13 @@ class Run:
 
 
 def current_2d(direction_deg: float, speed: float) -> np.ndarray:
-    a = math.radians(direction_deg)
-    return speed * np.array([math.cos(a), math.sin(a)])
+    """The paper's 2D current [m/s]: ``speed`` towards ``direction_deg`` (from +x towards +y)."""
+    return speed * direction_vector(2, direction_deg)
 
 
 def current_3d(alpha_deg: float, beta_deg: float, speed: float) -> np.ndarray:
-    a, b = math.radians(alpha_deg), math.radians(beta_deg)
-    return speed * np.array([math.cos(a) * math.cos(b), math.cos(a) * math.sin(b), math.sin(a)])
+    """The paper's 3D current [m/s]: elevation ``alpha_deg`` (towards +z), azimuth ``beta_deg``."""
+    return speed * direction_vector(3, beta_deg, alpha_deg)
 
 
 def segment_touches_box(p: np.ndarray, q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
@@ -176,7 +178,7 @@ def simulate(
         v_d = SPEED_D * d / dist  # desired velocity [m/s]
         dt = dist / SPEED_D  # step duration [s]
         v_cmd = v_d - v_cur if compensate else v_d  # eqs. (4)-(5): v_plan = v_d - v_cur
-        new = pos + d if compensate else pos + (v_cmd + v_cur) * dt  # over-ground motion [m]
+        new = pos + (v_cmd + v_cur) * dt  # over-ground motion [m]: the command and the current add
         if _touches_obstacle(pos, new, obstacles):
             collided = True
         step = new - pos

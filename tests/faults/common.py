@@ -18,6 +18,7 @@ from pathlib import Path
 import zenoh
 
 from protocol import keys
+from protocol.keys import SERVICES
 from protocol.messages import Event
 from tests.support.harness import Stack, scenario_toml, wait_for
 
@@ -25,8 +26,7 @@ SIZE = [12, 10]
 BLOCK = [[x, y] for x in range(5, 7) for y in range(3, 7)]
 START = [1.0, 1.0]
 GOAL = [10.0, 8.0]
-ALL = ("router", "planner", "estimator", "controller", "sim")
-SERVICES = ("planner", "estimator", "controller", "sim")
+ALL = ("router", *SERVICES)
 TERMINAL = ("goal_reached", "no_path", "goal_rejected", "goal_cancelled")
 
 

@@ -14,7 +14,8 @@ import time
 import pytest
 
 from deploy import supervise
-from tests.faults.common import SERVICES, measured, watch_presence, write_scenario
+from protocol.keys import SERVICES
+from tests.faults.common import measured, watch_presence, write_scenario
 from tests.support.harness import ROOT, Stack, wait_for
 
 pytestmark = pytest.mark.sitl

@@ -87,6 +87,7 @@ def test_credentials_from_systemd_not_the_command_line(name):
 
 
 @pytest.mark.parametrize("name", NAMES)
+@pytest.mark.process
 def test_execstart_runs_a_module_with_options_it_knows(name):
     argv = shlex.split(unit(name)["Service"]["ExecStart"])
     assert argv[0] == VENV_PYTHON and argv[1] == "-m"

@@ -27,6 +27,8 @@ from protocol import keys
 from protocol.codec import decode, encode
 from protocol.messages import CurrentEstimate, Event, NavState, Status
 
+pytestmark = pytest.mark.process
+
 ROOT = Path(__file__).resolve().parents[2]
 VEHICLE = "itest"
 CURRENT = (0.3, -0.4)  # [m/s] the true current of the test

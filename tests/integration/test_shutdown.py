@@ -11,6 +11,8 @@ import pytest
 
 from tests.support.harness import ROOT, free_port, wait_for
 
+pytestmark = pytest.mark.process
+
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 @pytest.mark.parametrize("service", ["services.estimator", "services.planner"])

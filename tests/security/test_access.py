@@ -24,6 +24,8 @@ from protocol import keys
 from tests.security.helpers import SECURE_CONFIG, Router, clean_env, client_config, new_secrets
 from tests.support.harness import ROOT, wait_for
 
+pytestmark = pytest.mark.process
+
 V = "uuv1"
 
 

@@ -26,6 +26,7 @@ from deploy.make_secrets import Secrets
 from protocol import keys
 from protocol import mavlink as ml
 from protocol.codec import ENCODING, decode, encode
+from protocol.keys import SERVICES
 from protocol.messages import Goal, Plan, Status
 from tests.security.helpers import SECURE_CONFIG, client_config, new_secrets
 from tests.support.harness import Stack, scenario_toml, wait_for
@@ -37,7 +38,6 @@ BLOCK = [[x, y] for x in range(5, 9) for y in range(4, 8)]
 START = [2.0, 2.0]
 GOAL = [11.0, 9.0]
 CURRENT_DIRECTION = 90.0  # [deg] east; the forged setpoints push north
-SERVICES = ("planner", "estimator", "controller", "sim")
 SETPOINT_ID = ml.mav2.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED
 
 

@@ -20,7 +20,8 @@ from protocol import keys
 from tests.security.helpers import SECURE_CONFIG, TLS_CONFIG, Router, clean_env, client_config, new_secrets
 from tests.support.harness import ROOT, wait_for
 
-pytestmark = pytest.mark.skipif(shutil.which("openssl") is None, reason="needs the openssl command")
+pytestmark = [pytest.mark.process,
+              pytest.mark.skipif(shutil.which("openssl") is None, reason="needs the openssl command")]
 
 
 def openssl(*args: str, cwd: Path) -> None:

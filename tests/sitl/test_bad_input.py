@@ -17,6 +17,7 @@ import msgpack
 import pytest
 
 from protocol import keys
+from protocol.keys import SERVICES
 from protocol.messages import Event
 from tests.support.harness import Stack, scenario_toml, wait_for
 
@@ -27,7 +28,6 @@ BLOCK = [[x, y] for x in range(4, 6) for y in range(3, 6)]
 POCKET_WALL = [[9, 7], [9, 8], [9, 9], [10, 7], [11, 7]]  # cells (10..11, 8..9) are unreachable
 START = [1.0, 1.0]
 BASE = [8.0, 1.0]  # 7 m at 0.02 m/s: far longer than this module runs
-SERVICES = ("planner", "estimator", "controller", "sim")
 
 
 @pytest.fixture(scope="module")

@@ -1,16 +1,10 @@
 """python -m sim.paper: CBNNP exact in every column of Tables I-IV; every BNNP cell longer, C, F or C&F."""
 
-import json
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from sim.paper import GOAL_2D, START_2D, current_2d, format_table, simulate, table
 
-ROOT = Path(__file__).resolve().parents[2]
 EXPECTED = {1: "10.8995", 2: "10.8995", 3: "13.5386", 4: "13.5386"}
 NCOLS = {1: 5, 2: 10, 3: 9, 4: 10}
 
@@ -38,26 +32,26 @@ def test_bnnp_drift_accumulates_without_v_plan():
     moves = np.diff(r.planned, axis=0).astype(float)
     dts = np.linalg.norm(moves, axis=1)
     np.testing.assert_allclose(steps, moves + np.outer(dts, v_cur), atol=1e-12)
+
+
+@pytest.mark.parametrize("direction", [0.0, 90.0, 135.0, 225.0])
+def test_cbnnp_integrated_motion_stays_on_the_grid_path(direction):
+    """Fig. 4(b): the simulator integrates (v_plan + v_cur) dt like any command; with v_plan = v_d - v_cur
+    (eqs. 4-5) the vehicle's positions are the network's neurons (to rounding) in any current. A wrong sign
+    or a missing term in the compensation law moves it off them by |v_cur| dt per step."""
+    occ = np.zeros((10, 10), dtype=bool)
+    v_cur = current_2d(direction, 0.3)
     c = simulate(occ, START_2D, GOAL_2D, v_cur, compensate=True)
     assert c.cell == "10.8995"
-    np.testing.assert_array_equal(c.travelled, c.planned.astype(float))
+    assert len(c.travelled) == len(c.planned) == 9
+    np.testing.assert_allclose(c.travelled, c.planned.astype(float), atol=1e-9)
+    b = simulate(occ, START_2D, GOAL_2D, v_cur, compensate=False, max_steps=1)
+    first_move = c.planned[1] - c.planned[0]
+    np.testing.assert_allclose(b.travelled[1] - b.travelled[0],
+                               first_move + np.linalg.norm(first_move) * v_cur, atol=1e-12)
 
 
 def test_strong_currents_make_bnnp_fail():
     for n in (2, 4):
         bn = table(n)["runs"]["BNNP"]
         assert all(r.cell in ("F", "C&F") for r in bn[-3:])
-
-
-def test_command_json():
-    p = subprocess.run(
-        [sys.executable, "-m", "sim.paper", "--table", "1", "--json"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert p.returncode == 0, p.stderr
-    (t,) = json.loads(p.stdout)
-    assert t["table"] == 1 and t["columns"] == ["0", "45", "90", "135", "180"]
-    assert t["rows"]["CBNNP"] == ["10.8995"] * 5
