@@ -19,7 +19,7 @@ import pytest
 from protocol import keys
 from protocol.keys import SERVICES
 from protocol.messages import Event
-from tests.support.harness import Stack, scenario_toml, wait_for
+from tests.support.harness import Stack, running, scenario_toml, wait_for
 
 pytestmark = pytest.mark.sitl
 
@@ -36,18 +36,10 @@ def stack(tmp_path_factory):
     scenario = tmp / "bad.toml"
     scenario.write_text(scenario_toml(size=SIZE, obstacles=BLOCK + POCKET_WALL, start=START,
                                       current_speed=0.0, direction_deg=0.0))
-    st = Stack(tmp, scenario)
-    try:
-        st.start_all()
-        st.connect()
-        st.wait_alive()
-        st.wait_nav()
+    with running(tmp, scenario) as st:
         st.send_goal(BASE, "base", speed=0.02)
         st.wait_event("plan_ready", "base", timeout=30)
         yield st
-    finally:
-        st.close()
-        st.stop_all()
 
 
 def planner_state(st: Stack) -> tuple[object, object]:

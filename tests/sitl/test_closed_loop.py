@@ -17,7 +17,7 @@ import pytest
 
 from protocol import keys
 from services.controller.guidance import max_cross_track
-from tests.support.harness import Stack, track_length, wait_for
+from tests.support.harness import running, track_length, wait_for
 from tests.support.missions import GOAL, converged_current, fly, restart_sim, write_scenario
 
 pytestmark = pytest.mark.sitl
@@ -25,16 +25,8 @@ pytestmark = pytest.mark.sitl
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("sitl2d")
-    st = Stack(tmp, write_scenario(tmp, "base"))
-    try:
-        st.start_all()
-        st.connect()
-        st.wait_alive()
-        st.wait_nav()
+    with running(tmp, write_scenario(tmp, "base")) as st:
         yield st
-    finally:
-        st.close()
-        st.stop_all()
 
 
 @pytest.mark.parametrize("direction", [0.0, 135.0, 270.0])

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from services.controller.guidance import max_cross_track
-from tests.support.harness import Stack, scenario_toml, track_length, wait_for
+from tests.support.harness import running, scenario_toml, track_length, wait_for
 from tests.support.missions import converged_current, fly
 
 pytestmark = pytest.mark.sitl
@@ -27,16 +27,8 @@ def stack3d(tmp_path_factory):
     path = Path(tmp) / "s3d.toml"
     path.write_text(scenario_toml(size=SIZE, obstacles=BLOCK, start=START, current_speed=0.5,
                                   direction_deg=120.0, elevation_deg=25.0))
-    st = Stack(tmp, path)
-    try:
-        st.start_all()
-        st.connect()
-        st.wait_alive()
-        st.wait_nav()
+    with running(tmp, path) as st:
         yield st
-    finally:
-        st.close()
-        st.stop_all()
 
 
 def test_3d_compensated_mission_arrives_on_the_plan(stack3d):

@@ -6,6 +6,7 @@ its pid (SIGINT, then SIGKILL after a grace period). Conditions are polled with 
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import signal
@@ -13,7 +14,7 @@ import socket
 import subprocess
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
@@ -273,3 +274,19 @@ class Stack:
 
 def track_length(track: list[tuple[float, ...]]) -> float:
     return sum(math.dist(a, b) for a, b in zip(track, track[1:], strict=False))
+
+
+@contextlib.contextmanager
+def running(tmp: Path, scenario: Path, **kw: Any) -> Iterator[Stack]:
+    """The whole stack started, connected and with navigation flowing; every process stopped
+    (by pid) on exit."""
+    st = Stack(tmp, scenario, **kw)
+    try:
+        st.start_all()
+        st.connect()
+        st.wait_alive()
+        st.wait_nav()
+        yield st
+    finally:
+        st.close()
+        st.stop_all()
