@@ -1,0 +1,342 @@
+"""``uuv``: the operator's command-line tool (also ``python -m deploy.cli``).
+
+    uuv goal X Y [Z] [--id ID] [--speed S] [--wait]   send a goal; --wait follows it to its end
+    uuv map add|remove X,Y[,Z] ...                     add or remove obstacles (positions [m])
+    uuv status                                         every service's Status and presence, one table
+    uuv watch                                          a live view of the vehicle (plain lines when piped)
+
+Every subcommand takes ``--vehicle``, ``--connect`` and ``--credentials`` (docs/ICD.md) and fails
+with one line when no router answers within ``--timeout`` seconds. Exit codes of ``goal --wait``:
+0 reached, 3 no path or rejected, 4 failsafe (an ``error``-level failsafe event while the goal was
+active), 5 cancelled or replaced by another goal, 1 no answer in time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import queue
+import shutil
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import zenoh
+
+from protocol import keys
+from protocol.bus import DEFAULT_CONNECT, BusConfig, zenoh_config
+from protocol.codec import ENCODING, decode, encode
+from protocol.errors import ProtocolError
+from protocol.messages import (
+    CurrentEstimate,
+    Event,
+    Goal,
+    MapUpdate,
+    Message,
+    NavState,
+    Plan,
+    Setpoint,
+    Status,
+)
+
+EXIT_REACHED, EXIT_NO_ANSWER, EXIT_USAGE, EXIT_NO_PATH, EXIT_FAILSAFE, EXIT_CANCELLED = 0, 1, 2, 3, 4, 5
+ENDINGS = {"goal_reached": EXIT_REACHED, "no_path": EXIT_NO_PATH, "goal_rejected": EXIT_NO_PATH,
+           "goal_cancelled": EXIT_CANCELLED}
+
+
+class CliError(Exception):
+    """A problem to report in one line (exit code ``code``)."""
+
+    def __init__(self, message: str, code: int = EXIT_NO_ANSWER) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+# --------------------------------------------------------------------------- session
+def open_bounded(ns: argparse.Namespace) -> zenoh.Session:
+    """A client session that gives up after ``ns.timeout`` seconds instead of waiting forever."""
+    bc = BusConfig(connect=tuple(ns.connect or (DEFAULT_CONNECT,)), credentials_file=ns.credentials)
+    try:
+        conf = zenoh_config(bc)
+    except (OSError, ValueError) as exc:
+        raise CliError(f"cannot read the credentials: {exc}", EXIT_USAGE) from exc
+    conf.insert_json5("connect/timeout_ms", str(max(1, int(ns.timeout * 1000))))
+    conf.insert_json5("connect/exit_on_failure", "true")
+    try:
+        return zenoh.open(conf)
+    except zenoh.ZError as exc:
+        raise CliError(f"no Zenoh router answered at {', '.join(bc.connect)} within {ns.timeout:g} s; "
+                       "start one with 'python -m deploy.router' or give --connect") from exc
+
+
+def put(session: zenoh.Session, key: str, msg: Message) -> None:
+    session.put(key, encode(msg), encoding=zenoh.Encoding(ENCODING),
+                congestion_control=zenoh.CongestionControl.BLOCK, priority=zenoh.Priority.INTERACTIVE_HIGH)
+
+
+def subscribe(session: zenoh.Session, key: str, cls: type[Message],
+              sink: Callable[[Any], None]) -> Any:
+    """Decoded messages of ``cls`` on ``key`` to ``sink`` (on Zenoh's thread: keep it short)."""
+    def on_sample(sample: zenoh.Sample) -> None:
+        try:
+            sink(decode(cls, bytes(sample.payload.to_bytes())))
+        except ProtocolError:
+            pass
+    return session.declare_subscriber(key, on_sample)
+
+
+# --------------------------------------------------------------------------- parsing
+def parse_points(tokens: Sequence[str], dims: int) -> list[tuple[float, ...]]:
+    """Positions from ``X,Y[,Z]`` tokens, or from a flat list of numbers taken ``dims`` at a time."""
+    if any("," in t for t in tokens):
+        pts = [tuple(float(c) for c in t.split(",")) for t in tokens]
+    else:
+        nums = [float(t) for t in tokens]
+        if len(nums) % dims:
+            raise CliError(f"{len(nums)} numbers do not make positions of {dims} coordinates; "
+                           "give X Y pairs (or --3d for X Y Z), or X,Y tokens", EXIT_USAGE)
+        pts = [tuple(nums[i:i + dims]) for i in range(0, len(nums), dims)]
+    if not pts:
+        raise CliError("give at least one position", EXIT_USAGE)
+    return pts
+
+
+def build_goal(position: Sequence[float], goal_id: str | None, speed: float | None, now: float) -> Goal:
+    try:
+        return Goal(stamp=now, position=tuple(position), id=goal_id, speed=speed)
+    except ProtocolError as exc:
+        raise CliError(f"bad goal: {exc}", EXIT_USAGE) from exc
+
+
+# --------------------------------------------------------------------------- goal
+def follow(events: queue.Queue[Event], goal_id: str, deadline: float,
+           echo: Callable[[str], None]) -> int:
+    """Print the events about ``goal_id`` until one ends it; the exit code (module docstring)."""
+    while (left := deadline - time.monotonic()) > 0:
+        try:
+            ev = events.get(timeout=min(left, 0.5))
+        except queue.Empty:
+            continue
+        about_it = ev.goal_id == goal_id
+        if about_it or ev.kind in ("failsafe", "autopilot"):
+            echo(f"[{ev.source}] {ev.kind}: {ev.message}")
+        if ev.kind == "failsafe" and ev.level == "error":
+            return EXIT_FAILSAFE
+        if about_it and ev.kind in ENDINGS:
+            return ENDINGS[ev.kind]
+    echo(f"goal {goal_id}: no end within the timeout")
+    return EXIT_NO_ANSWER
+
+
+def cmd_goal(ns: argparse.Namespace) -> int:
+    goal = build_goal(ns.position, ns.id or f"cli-{int(time.time() * 1000) % 10**9}", ns.speed, time.time())
+    with open_bounded(ns) as s:
+        events: queue.Queue[Event] = queue.Queue(maxsize=10_000)
+        sub = subscribe(s, keys.event(ns.vehicle), Event, lambda e: events.put_nowait(e)) if ns.wait else None
+        put(s, keys.goal(ns.vehicle), goal)
+        print(f"goal {goal.id} at {list(goal.position)} m sent to {ns.vehicle}")
+        if sub is None:
+            return EXIT_REACHED
+        try:
+            return follow(events, str(goal.id), time.monotonic() + ns.wait_timeout, print)
+        finally:
+            sub.undeclare()
+
+
+# --------------------------------------------------------------------------- map
+def cmd_map(ns: argparse.Namespace) -> int:
+    pts = parse_points(ns.points, 3 if ns.three_d else 2)
+    try:
+        upd = MapUpdate(stamp=time.time(), **{ns.action: tuple(pts)})
+    except ProtocolError as exc:
+        raise CliError(f"bad map update: {exc}", EXIT_USAGE) from exc
+    with open_bounded(ns) as s:
+        put(s, keys.map_update(ns.vehicle), upd)
+    print(f"map update sent: {ns.action} {len(pts)} position(s)")
+    return 0
+
+
+# --------------------------------------------------------------------------- status
+def gather_status(s: zenoh.Session, vehicle: str, timeout: float) -> tuple[set[str], dict[str, Status]]:
+    alive = set()
+    for reply in s.liveliness().get(keys.alive_all(vehicle), timeout=timeout):
+        if reply.ok is not None:
+            alive.add(str(reply.ok.key_expr).rsplit("/", 1)[-1])
+    status: dict[str, Status] = {}
+    for reply in s.get(keys.status_all(vehicle), target=zenoh.QueryTarget.ALL,
+                       consolidation=zenoh.ConsolidationMode.NONE, timeout=timeout):
+        if reply.ok is None:
+            continue
+        try:
+            st = decode(Status, bytes(reply.ok.payload.to_bytes()))
+        except ProtocolError:
+            continue
+        status[st.service] = st
+    return alive, status
+
+
+def status_table(alive: set[str], status: dict[str, Status]) -> list[str]:
+    rows = [f"{'service':<11} {'alive':<5} {'state':<12} {'uptime':>8}  details"]
+    for name in sorted(set(keys.SERVICES) | alive | set(status)):
+        st = status.get(name)
+        details = "" if st is None else json.dumps(_brief(st.details), separators=(",", ":"))
+        rows.append(f"{name:<11} {'yes' if name in alive else 'no':<5} "
+                    f"{st.state if st else '—':<12} {f'{st.uptime_s:.0f} s' if st else '—':>8}  "
+                    f"{details[:120]}")
+    return rows
+
+
+def _brief(d: dict[str, Any]) -> dict[str, Any]:
+    """Scalars only, for one table row."""
+    return {k: round(v, 3) if isinstance(v, float) else v for k, v in d.items()
+            if isinstance(v, (str, int, float, bool)) or v is None}
+
+
+def cmd_status(ns: argparse.Namespace) -> int:
+    with open_bounded(ns) as s:
+        alive, status = gather_status(s, ns.vehicle, ns.timeout)
+    for row in status_table(alive, status):
+        print(row)
+    return 0 if alive else EXIT_NO_ANSWER
+
+
+# --------------------------------------------------------------------------- watch
+@dataclass
+class View:
+    """What ``uuv watch`` shows: the latest of each message, the last events."""
+
+    nav: NavState | None = None
+    current: CurrentEstimate | None = None
+    setpoint: Setpoint | None = None
+    plan: Plan | None = None
+    events: list[Event] = field(default_factory=list)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def add_event(self, ev: Event) -> None:
+        with self.lock:
+            self.events = [*self.events[-7:], ev]
+
+    def lines(self, vehicle: str, now: float) -> list[str]:
+        with self.lock:
+            nav, cur, sp, pl, evs = self.nav, self.current, self.setpoint, self.plan, list(self.events)
+        out = [f"uuv watch — vehicle {vehicle} — {time.strftime('%H:%M:%S', time.localtime(now))}"]
+        if nav is None:
+            out.append("vehicle      no navigation yet")
+        else:
+            age = now - nav.stamp
+            out.append(f"vehicle      {nav.mode:<10} {'ARMED' if nav.armed else 'disarmed':<9} "
+                       f"link {'ok' if nav.link_ok else 'LOST'}   ({age:.1f} s ago)")
+            out.append(f"position     {_vec(nav.position)} m   velocity {_vec(nav.velocity)} m/s")
+        if pl is not None:
+            out.append(f"plan         goal {pl.goal_id} seq {pl.seq} ({pl.reason}), "
+                       f"{len(pl.waypoints)} waypoints, {pl.length:.1f} m")
+        if sp is not None:
+            out.append(f"to go        {sp.distance_to_go:7.2f} m   cross-track {sp.cross_track:5.2f} m"
+                       f"{'   SATURATED' if sp.saturated else ''}")
+            out.append(f"setpoint     v_d {_vec(sp.v_desired)}  v_cur {_vec(sp.v_current)}  "
+                       f"v_plan {_vec(sp.v_plan)} m/s")
+        if cur is not None:
+            out.append(f"current      {_vec(cur.velocity)} m/s ± {_vec(cur.sigma)} "
+                       f"{'' if cur.valid else '(not valid yet)'}")
+        out.append("events")
+        for ev in evs:
+            stamp = time.strftime("%H:%M:%S", time.localtime(ev.stamp))
+            out.append(f"  {stamp} {ev.level:<7} [{ev.source}] {ev.kind}: {ev.message}")
+        return out
+
+
+def _vec(v: Sequence[float]) -> str:
+    return "(" + ", ".join(f"{x:+.2f}" for x in v) + ")"
+
+
+def cmd_watch(ns: argparse.Namespace) -> int:
+    view = View()
+    tty = sys.stdout.isatty() and not ns.plain
+
+    def setter(name: str) -> Callable[[Any], None]:
+        def f(m: Any) -> None:
+            with view.lock:
+                setattr(view, name, m)
+        return f
+
+    with open_bounded(ns) as s:
+        subs = [subscribe(s, keys.nav(ns.vehicle), NavState, setter("nav")),
+                subscribe(s, keys.current(ns.vehicle), CurrentEstimate, setter("current")),
+                subscribe(s, keys.setpoint(ns.vehicle), Setpoint, setter("setpoint")),
+                subscribe(s, keys.plan(ns.vehicle), Plan, setter("plan")),
+                subscribe(s, keys.event(ns.vehicle), Event, view.add_event)]
+        end = time.monotonic() + ns.duration if ns.duration else math.inf
+        try:
+            while time.monotonic() < end:
+                lines = view.lines(ns.vehicle, time.time())
+                if tty:
+                    width = shutil.get_terminal_size().columns
+                    sys.stdout.write("\x1b[H\x1b[2J" + "\n".join(line[:width] for line in lines) + "\n")
+                else:
+                    sys.stdout.write(" | ".join(lines[1:4]) + "\n")
+                sys.stdout.flush()
+                time.sleep(min(ns.period, max(0.0, end - time.monotonic())))
+        except KeyboardInterrupt:
+            pass
+        finally:
+            for sub in subs:
+                sub.undeclare()
+    return 0
+
+
+# --------------------------------------------------------------------------- main
+def parser() -> argparse.ArgumentParser:
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--vehicle", default=keys.DEFAULT_VEHICLE, help="vehicle id (default %(default)s)")
+    common.add_argument("-e", "--connect", action="append", metavar="ENDPOINT",
+                        help=f"router endpoint (default {DEFAULT_CONNECT}); repeatable")
+    common.add_argument("--credentials", metavar="FILE", help="'user:password' file for a secured router")
+    common.add_argument("--timeout", type=float, default=3.0, help="seconds to wait for the router [s]")
+    p = argparse.ArgumentParser(prog="uuv", description="Operate a UUV running the CBNNP autonomy stack.")
+    sub = p.add_subparsers(dest="command", required=True)
+    g = sub.add_parser("goal", parents=[common], help="send a goal")
+    g.add_argument("position", type=float, nargs="+", metavar="X Y [Z]", help="goal position [m], local NED")
+    g.add_argument("--id", help="goal id (default: generated)")
+    g.add_argument("--speed", type=float, help="desired speed over ground [m/s]")
+    g.add_argument("--wait", action="store_true", help="follow the goal's events to its end")
+    g.add_argument("--wait-timeout", type=float, default=600.0, help="give up waiting after [s]")
+    g.set_defaults(run=cmd_goal)
+    m = sub.add_parser("map", parents=[common], help="add or remove obstacles")
+    m.add_argument("action", choices=("add", "remove"))
+    m.add_argument("points", nargs="+", metavar="X,Y[,Z]", help="positions [m]: X,Y tokens or X Y pairs")
+    m.add_argument("--3d", dest="three_d", action="store_true", help="flat numbers are X Y Z triples")
+    m.set_defaults(run=cmd_map)
+    st = sub.add_parser("status", parents=[common], help="every service's status and presence")
+    st.set_defaults(run=cmd_status)
+    w = sub.add_parser("watch", parents=[common], help="a live view of the vehicle")
+    w.add_argument("--period", type=float, default=0.5, help="refresh period [s]")
+    w.add_argument("--duration", type=float, default=0.0, help="stop after [s] (default: until Ctrl-C)")
+    w.add_argument("--plain", action="store_true", help="plain lines even on a terminal")
+    w.set_defaults(run=cmd_watch)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ns = parser().parse_args(argv)
+    try:
+        keys.check_vehicle(ns.vehicle)
+        if ns.command == "goal" and len(ns.position) not in (2, 3):
+            raise CliError("a goal has 2 or 3 coordinates: uuv goal X Y [Z]", EXIT_USAGE)
+        return int(ns.run(ns))
+    except ProtocolError as exc:
+        print(f"uuv: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except CliError as exc:
+        print(f"uuv: {exc}", file=sys.stderr)
+        return exc.code
+    except ValueError as exc:
+        print(f"uuv: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    sys.exit(main())

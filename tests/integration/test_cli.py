@@ -1,0 +1,114 @@
+"""``uuv`` (deploy/cli.py): its pure parts, then the tool as an operator runs it against the real stack."""
+
+from __future__ import annotations
+
+import queue
+import subprocess
+import sys
+import time
+
+import pytest
+
+from deploy.cli import (
+    EXIT_CANCELLED,
+    EXIT_FAILSAFE,
+    EXIT_NO_ANSWER,
+    EXIT_NO_PATH,
+    EXIT_REACHED,
+    CliError,
+    follow,
+    parse_points,
+    status_table,
+)
+from protocol.messages import Event, Status
+from tests.support.harness import ROOT, free_port, running, wait_for
+from tests.support.missions import write_scenario
+
+
+def ev(kind: str, goal_id: str | None = "g1", level: str = "info", source: str = "planner") -> Event:
+    return Event(stamp=1.0, source=source, kind=kind, level=level, message=kind, goal_id=goal_id)
+
+
+@pytest.mark.parametrize(("events", "code"), [
+    ([ev("goal_accepted"), ev("plan_ready"), ev("goal_reached", source="controller")], EXIT_REACHED),
+    ([ev("goal_rejected")], EXIT_NO_PATH),
+    ([ev("goal_accepted"), ev("no_path")], EXIT_NO_PATH),
+    ([ev("goal_accepted"), ev("goal_cancelled")], EXIT_CANCELLED),
+    ([ev("goal_accepted"), ev("failsafe", None, "error", "controller")], EXIT_FAILSAFE),
+    ([ev("goal_reached", goal_id="other"), ev("failsafe", None, "warning", "controller")], EXIT_NO_ANSWER),
+])
+def test_follow_ends_with_the_goals_outcome(events, code):
+    q: queue.Queue[Event] = queue.Queue()
+    for e in events:
+        q.put(e)
+    printed: list[str] = []
+    assert follow(q, "g1", time.monotonic() + 0.3, printed.append) == code
+    assert printed  # the operator sees what happened
+
+
+def test_parse_points():
+    assert parse_points(["12,7", "13,7.5"], 2) == [(12.0, 7.0), (13.0, 7.5)]
+    assert parse_points(["1", "2", "3", "4"], 2) == [(1.0, 2.0), (3.0, 4.0)]
+    assert parse_points(["1", "2", "3"], 3) == [(1.0, 2.0, 3.0)]
+    with pytest.raises(CliError, match="do not make positions"):
+        parse_points(["1", "2", "3"], 2)
+
+
+def test_status_table_lists_every_service():
+    rows = status_table({"planner", "sim"}, {"planner": Status(stamp=1.0, service="planner", state="idle",
+                                                               uptime_s=12.0, details={"goals": 2})})
+    assert rows[0].split()[:3] == ["service", "alive", "state"]
+    by_name = {r.split()[0]: r.split() for r in rows[1:]}
+    assert set(by_name) == {"planner", "estimator", "controller", "sim"}
+    assert by_name["planner"][1:3] == ["yes", "idle"] and '{"goals":2}' in rows[3]
+    assert by_name["controller"][1] == "no"
+
+
+def uuv(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "deploy.cli", *args], cwd=ROOT, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+@pytest.mark.process
+def test_no_router_is_one_clear_line():
+    r = uuv("status", "--connect", f"tcp/127.0.0.1:{free_port()}", "--timeout", "0.5")
+    assert r.returncode == EXIT_NO_ANSWER
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "no Zenoh router answered" in lines[0], r.stderr
+
+
+@pytest.mark.process
+def test_bad_goal_is_refused_before_sending():
+    r = uuv("goal", "1", "--timeout", "0.5")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "2 or 3 coordinates" in r.stderr
+
+
+@pytest.mark.sitl
+def test_goal_wait_status_watch_map_against_the_stack(tmp_path):
+    with running(tmp_path, write_scenario(tmp_path, "cli", current_speed=0.2)) as st:
+        ep = ["--connect", st.endpoint]
+        r = uuv("goal", "11", "9", "--id", "cli-goal", "--wait", *ep)
+        assert r.returncode == EXIT_REACHED, r.stdout + r.stderr
+        assert "goal_accepted" in r.stdout and "goal_reached" in r.stdout
+        assert any(e.kind == "goal_reached" and e.goal_id == "cli-goal" for e in st.rec.snapshot("events"))
+
+        r = uuv("goal", "6", "5", "--id", "in-block", "--wait", *ep)  # inside the obstacle block
+        assert r.returncode == EXIT_NO_PATH and "goal_rejected" in r.stdout, r.stdout + r.stderr
+
+        r = uuv("status", *ep)
+        assert r.returncode == 0, r.stderr
+        rows = {line.split()[0]: line.split() for line in r.stdout.splitlines()[1:]}
+        assert all(rows[s][1] == "yes" and rows[s][2] != "—" for s in ("planner", "estimator",
+                                                                       "controller", "sim")), r.stdout
+
+        n = len(st.rec.snapshot("events"))
+        r = uuv("map", "add", "2,9", "3,9", *ep)
+        assert r.returncode == 0, r.stderr
+        wait_for(lambda: any(e.kind == "map_updated" for e in st.rec.snapshot("events")[n:]), 10,
+                 "map_updated after uuv map add")
+
+        r = uuv("watch", "--duration", "1.5", "--period", "0.5", *ep)
+        assert r.returncode == 0, r.stderr
+        lines = r.stdout.strip().splitlines()
+        assert len(lines) >= 2, r.stdout
+        assert all("GUIDED" in line and "position" in line for line in lines[1:]), r.stdout
