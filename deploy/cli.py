@@ -4,6 +4,8 @@
     uuv map add|remove X,Y[,Z] ...                     add or remove obstacles (positions [m])
     uuv status                                         every service's Status and presence, one table
     uuv watch                                          a live view of the vehicle (plain lines when piped)
+    uuv record FILE.mcap [--duration S]                record every key of the vehicle to MCAP
+    uuv replay FILE.mcap [--speed X]                   put a recording back on the bus
 
 Every subcommand takes ``--vehicle``, ``--connect`` and ``--credentials`` (docs/ICD.md) and fails
 with one line when no router answers within ``--timeout`` seconds. Exit codes of ``goal --wait``:
@@ -23,6 +25,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import zenoh
@@ -288,6 +291,42 @@ def cmd_watch(ns: argparse.Namespace) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------- record / replay
+def cmd_record(ns: argparse.Namespace) -> int:
+    from deploy.record import record
+
+    stop = _stop_on_signals()
+    with open_bounded(ns) as s:
+        stats = record(s, ns.vehicle, Path(ns.file), stop, duration=ns.duration,
+                       on_start=lambda: print(f"recording uuv/{ns.vehicle}/** to {ns.file} (Ctrl-C to stop)",
+                                              file=sys.stderr, flush=True))
+    print(f"{stats.written} messages written to {ns.file} ({stats.undecodable} undecodable, "
+          f"{stats.dropped} dropped)")
+    return 0
+
+
+def cmd_replay(ns: argparse.Namespace) -> int:
+    from deploy.record import replay
+
+    path = Path(ns.file)
+    if not path.is_file():
+        raise CliError(f"no recording at {path}", EXIT_USAGE)
+    stop = _stop_on_signals()
+    with open_bounded(ns) as s:
+        n = replay(s, path, stop, speed=ns.speed, vehicle=ns.as_vehicle)
+    print(f"{n} messages replayed from {path}")
+    return 0
+
+
+def _stop_on_signals() -> threading.Event:
+    import signal
+
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    return stop
+
+
 # --------------------------------------------------------------------------- main
 def parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
@@ -317,6 +356,15 @@ def parser() -> argparse.ArgumentParser:
     w.add_argument("--duration", type=float, default=0.0, help="stop after [s] (default: until Ctrl-C)")
     w.add_argument("--plain", action="store_true", help="plain lines even on a terminal")
     w.set_defaults(run=cmd_watch)
+    r = sub.add_parser("record", parents=[common], help="record the vehicle's keys to an MCAP file")
+    r.add_argument("file", metavar="FILE.mcap")
+    r.add_argument("--duration", type=float, default=0.0, help="stop after [s] (default: until Ctrl-C)")
+    r.set_defaults(run=cmd_record)
+    rp = sub.add_parser("replay", parents=[common], help="put an MCAP recording back on the bus")
+    rp.add_argument("file", metavar="FILE.mcap")
+    rp.add_argument("--speed", type=float, default=1.0, help="time scale (2 = twice as fast)")
+    rp.add_argument("--as-vehicle", help="replay under this vehicle id instead of the recorded one")
+    rp.set_defaults(run=cmd_replay)
     return p
 
 

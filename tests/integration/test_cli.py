@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import queue
+import select
 import subprocess
 import sys
 import time
@@ -112,3 +113,46 @@ def test_goal_wait_status_watch_map_against_the_stack(tmp_path):
         lines = r.stdout.strip().splitlines()
         assert len(lines) >= 2, r.stdout
         assert all("GUIDED" in line and "position" in line for line in lines[1:]), r.stdout
+
+
+@pytest.mark.sitl
+def test_record_a_mission_and_replay_it(tmp_path):
+    from deploy.record import read_recording
+
+    path = tmp_path / "mission.mcap"
+    with running(tmp_path, write_scenario(tmp_path, "rec", current_speed=0.2)) as st:
+        ep = ["--connect", st.endpoint]
+        rec = subprocess.Popen([sys.executable, "-m", "deploy.cli", "record", str(path), *ep], cwd=ROOT,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            n_truth = len(st.rec.snapshot("truth"))
+            ready, _, _ = select.select([rec.stderr], [], [], 30)  # it says so once subscribed
+            assert ready and "recording" in rec.stderr.readline()
+            wait_for(lambda: len(st.rec.snapshot("truth")) > n_truth + 10, 15, "truth while recording")
+            r = uuv("goal", "11", "9", "--id", "rec-goal", "--wait", *ep)
+            assert r.returncode == EXIT_REACHED, r.stdout + r.stderr
+        finally:
+            rec.send_signal(subprocess.signal.SIGINT)
+            out, err = rec.communicate(timeout=20)
+        assert rec.returncode == 0, err
+        got = list(read_recording(path))
+        kinds = {r.key.rsplit("/", 1)[-1] for r in got}
+        assert {"goal", "plan", "nav", "current", "setpoint", "event", "truth"} <= kinds, kinds
+        assert any(r.key.endswith("/event") and r.message.kind == "goal_reached" for r in got)
+        assert f"{len(got)} messages written" in out
+
+        # replayed under another vehicle id: an observer of that vehicle sees the mission's events
+        seen: list[str] = []
+        import zenoh
+
+        from protocol import keys
+        from protocol.codec import decode
+        sub = st.session.declare_subscriber(
+            keys.event("replayed"), lambda s: seen.append(decode(Event, bytes(s.payload.to_bytes())).kind))
+        try:
+            r = uuv("replay", str(path), "--speed", "20", "--as-vehicle", "replayed", *ep)
+            assert r.returncode == 0, r.stderr
+            wait_for(lambda: "goal_reached" in seen, 10, "the replayed goal_reached")
+        finally:
+            sub.undeclare()
+        del zenoh

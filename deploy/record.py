@@ -1,0 +1,231 @@
+"""Recordings of the bus as MCAP files, and replay (``uuv record`` / ``uuv replay``).
+
+Every sample under ``uuv/{v}/**`` whose key names a message of the contract (docs/ICD.md) is
+written to an MCAP file (the robotics log format that Foxglove, the ``mcap`` CLI and ROS 2 tools
+read) on a channel named after its key, encoded as JSON with a JSON Schema per message type, so a
+viewer decodes it without this project's code. Log time is the time of reception, publish time the
+message's own ``stamp``. Samples that do not decode are counted, not written.
+
+Replay puts each recorded message back on its key in msgpack (the bus's own encoding), in the
+recorded order, with the recorded gaps divided by ``speed``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import queue
+import threading
+import time
+import types
+import typing
+from collections.abc import Callable, Iterator
+from dataclasses import MISSING, dataclass, fields
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import zenoh
+from mcap.reader import make_reader
+from mcap.writer import Writer
+
+from protocol import keys
+from protocol.codec import ENCODING, decode, encode
+from protocol.errors import ProtocolError
+from protocol.messages import (
+    CurrentEstimate,
+    Event,
+    Goal,
+    MapUpdate,
+    Message,
+    NavState,
+    Plan,
+    Setpoint,
+    Truth,
+)
+
+#: key suffix (after ``uuv/{v}/``) -> message class
+TOPICS: dict[str, type[Message]] = {
+    "goal": Goal, "map": MapUpdate, "plan": Plan, "nav": NavState, "current": CurrentEstimate,
+    "setpoint": Setpoint, "event": Event, "sim/truth": Truth,
+}
+BY_KIND = {cls.KIND: cls for cls in TOPICS.values()}
+PROFILE = "uuv-cbnnp"
+
+
+def message_class(key: str) -> type[Message] | None:
+    """The message class of a bus key ``uuv/{v}/...``, or None."""
+    parts = key.split("/", 2)
+    if len(parts) != 3 or parts[0] != keys.ROOT:
+        return None
+    return TOPICS.get(parts[2])
+
+
+# --------------------------------------------------------------------------- schemas
+def _json_type(tp: Any) -> dict[str, Any]:
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType):
+        inner = [a for a in args if a is not type(None)]
+        sub = _json_type(inner[0]) if len(inner) == 1 else {}
+        return {"anyOf": [sub, {"type": "null"}]}
+    if tp is float:
+        return {"type": "number"}
+    if tp is int:
+        return {"type": "integer"}
+    if tp is bool:
+        return {"type": "boolean"}
+    if tp is str:
+        return {"type": "string"}
+    if origin is tuple:
+        item = args[0] if args else Any
+        return {"type": "array", "items": _json_type(item)}
+    if origin is dict or tp is dict:
+        return {"type": "object"}
+    return {}
+
+
+def json_schema(cls: type[Message]) -> dict[str, Any]:
+    """A JSON Schema (draft 2020-12) of ``cls``'s wire form."""
+    hints = typing.get_type_hints(cls)
+    props: dict[str, Any] = {"schema": {"type": "integer"}}
+    required = []
+    for f in fields(cls):
+        props[f.name] = _json_type(hints[f.name])
+        if f.default is MISSING and f.default_factory is MISSING:
+            required.append(f.name)
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": cls.KIND,
+            "type": "object", "properties": props, "required": required}
+
+
+# --------------------------------------------------------------------------- writing
+@dataclass
+class RecordStats:
+    written: int = 0
+    undecodable: int = 0
+    dropped: int = 0
+
+
+class McapRecorder:
+    """Writes decoded bus messages to an MCAP stream; one thread calls :meth:`write`."""
+
+    def __init__(self, out: BinaryIO) -> None:
+        self._w = Writer(out)
+        self._w.start(profile=PROFILE, library="uuv-cbnnp record")
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._seq = 0
+        self.stats = RecordStats()
+
+    def _channel(self, key: str, cls: type[Message]) -> int:
+        ch = self._channels.get(key)
+        if ch is None:
+            sid = self._schemas.get(cls.KIND)
+            if sid is None:
+                sid = self._w.register_schema(cls.KIND, "jsonschema",
+                                              json.dumps(json_schema(cls)).encode())
+                self._schemas[cls.KIND] = sid
+            ch = self._w.register_channel(key, "json", sid, {"zenoh_encoding": ENCODING})
+            self._channels[key] = ch
+        return ch
+
+    def write(self, key: str, payload: bytes, received: float) -> bool:
+        """Decode ``payload`` by its key and write it; False (and counted) if it does not decode."""
+        cls = message_class(key)
+        if cls is None:
+            self.stats.undecodable += 1
+            return False
+        try:
+            msg = decode(cls, payload)
+        except ProtocolError:
+            self.stats.undecodable += 1
+            return False
+        ch = self._channel(key, cls)
+        data = json.dumps(msg.to_dict(), separators=(",", ":")).encode()
+        self._seq += 1
+        self._w.add_message(ch, log_time=int(received * 1e9), data=data,
+                            publish_time=int(msg.stamp * 1e9), sequence=self._seq)
+        self.stats.written += 1
+        return True
+
+    def finish(self) -> None:
+        self._w.finish()
+
+
+def record(session: zenoh.Session, vehicle: str, path: Path, stop: threading.Event,
+           *, duration: float = 0.0, on_start: Callable[[], None] | None = None) -> RecordStats:
+    """Record ``uuv/{vehicle}/**`` to ``path`` until ``stop`` is set (or ``duration`` [s] passed);
+    ``on_start`` is called once the subscriber is declared."""
+    inbox: queue.Queue[tuple[str, bytes, float]] = queue.Queue(maxsize=100_000)
+    stats_dropped = [0]
+
+    def on_sample(sample: zenoh.Sample) -> None:  # hand on only
+        try:
+            inbox.put_nowait((str(sample.key_expr), bytes(sample.payload.to_bytes()), time.time()))
+        except queue.Full:
+            stats_dropped[0] += 1
+
+    end = time.monotonic() + duration if duration > 0 else math.inf
+    with open(path, "wb") as f:
+        rec = McapRecorder(f)
+        sub = session.declare_subscriber(f"{keys.ROOT}/{keys.check_vehicle(vehicle)}/**", on_sample)
+        if on_start is not None:
+            on_start()
+        try:
+            while not stop.is_set() and time.monotonic() < end:
+                try:
+                    key, payload, t = inbox.get(timeout=0.2)
+                except queue.Empty:
+                    continue
+                rec.write(key, payload, t)
+        finally:
+            sub.undeclare()
+            while True:  # what arrived before the subscriber was undeclared
+                try:
+                    rec.write(*inbox.get_nowait())
+                except queue.Empty:
+                    break
+            rec.stats.dropped = stats_dropped[0]
+            rec.finish()
+    return rec.stats
+
+
+# --------------------------------------------------------------------------- reading
+@dataclass(frozen=True, slots=True)
+class Recorded:
+    key: str
+    log_time: float  # [s] UNIX time of reception
+    message: Message
+
+
+def read_recording(path: Path) -> Iterator[Recorded]:
+    """The messages of a recording, in log-time order."""
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        for schema, channel, msg in reader.iter_messages(log_time_order=True):
+            cls = BY_KIND.get(schema.name) if schema is not None else None
+            if cls is None:
+                continue
+            yield Recorded(channel.topic, msg.log_time / 1e9, cls.from_dict(json.loads(msg.data)))
+
+
+def replay(session: zenoh.Session, path: Path, stop: threading.Event, *, speed: float = 1.0,
+           vehicle: str | None = None) -> int:
+    """Put a recording back on the bus (optionally under another vehicle id); the count sent."""
+    if not speed > 0:
+        raise ValueError("replay speed must be > 0")
+    n, t0, w0 = 0, None, time.monotonic()
+    for r in read_recording(path):
+        if stop.is_set():
+            break
+        if t0 is None:
+            t0 = r.log_time
+        wait = (r.log_time - t0) / speed - (time.monotonic() - w0)
+        if wait > 0 and stop.wait(wait):
+            break
+        key = r.key
+        if vehicle is not None:
+            key = "/".join((keys.ROOT, keys.check_vehicle(vehicle), key.split("/", 2)[2]))
+        session.put(key, encode(r.message), encoding=zenoh.Encoding(ENCODING),
+                    congestion_control=zenoh.CongestionControl.BLOCK)
+        n += 1
+    return n
