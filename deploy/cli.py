@@ -6,6 +6,7 @@
     uuv watch                                          a live view of the vehicle (plain lines when piped)
     uuv record FILE.mcap [--duration S]                record every key of the vehicle to MCAP
     uuv replay FILE.mcap [--speed X]                   put a recording back on the bus
+    uuv plot FILE.mcap -o mission.png [--scenario F]   a picture of a recorded mission (needs .[plot])
 
 Every subcommand takes ``--vehicle``, ``--connect`` and ``--credentials`` (docs/ICD.md) and fails
 with one line when no router answers within ``--timeout`` seconds. Exit codes of ``goal --wait``:
@@ -318,6 +319,27 @@ def cmd_replay(ns: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_plot(ns: argparse.Namespace) -> int:
+    path = Path(ns.file)
+    if not path.is_file():
+        raise CliError(f"no recording at {path}", EXIT_USAGE)
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError as exc:
+        raise CliError("uuv plot needs matplotlib: pip install 'uuv-cbnnp[plot]'", EXIT_USAGE) from exc
+    from deploy.plot import load_mission, plot_mission
+    from protocol.scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(ns.scenario) if ns.scenario else None
+    except ScenarioError as exc:
+        raise CliError(str(exc), EXIT_USAGE) from exc
+    out = Path(ns.output)
+    summary = plot_mission(load_mission(path), out, scenario=scenario, title=ns.title or path.stem)
+    print(f"wrote {out}: " + ", ".join(f"{k} {v:.3f}" for k, v in summary.items()))
+    return 0
+
+
 def _stop_on_signals() -> threading.Event:
     import signal
 
@@ -365,6 +387,13 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument("--speed", type=float, default=1.0, help="time scale (2 = twice as fast)")
     rp.add_argument("--as-vehicle", help="replay under this vehicle id instead of the recorded one")
     rp.set_defaults(run=cmd_replay)
+    pl = argparse.ArgumentParser(add_help=False)
+    pp = sub.add_parser("plot", parents=[pl], help="a picture of a recorded mission")
+    pp.add_argument("file", metavar="FILE.mcap")
+    pp.add_argument("-o", "--output", default="mission.png", metavar="PNG")
+    pp.add_argument("--scenario", help="scenario file whose map to draw under the tracks")
+    pp.add_argument("--title")
+    pp.set_defaults(run=cmd_plot, vehicle=keys.DEFAULT_VEHICLE)
     return p
 
 

@@ -17,6 +17,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from sim import plotstyle as ps  # noqa: E402
+
 FIGURE = {1: 7, 2: 8, 3: 11, 4: 12}
 
 
@@ -42,15 +44,14 @@ def write_figures(tables: list[dict[str, object]], outdir: Path) -> list[Path]:
             if three_d:
                 ax.scatter(*obs.T, marker="^", color="k", s=30)
             else:
-                ax.imshow(occ.T, origin="lower", cmap="Greys", extent=(0.5, occ.shape[0] + 0.5, 0.5,
-                                                                       occ.shape[1] + 0.5))
+                ps.draw_occupancy(ax, occ, offset=1.0)
                 ax.set_aspect("equal")
-            colour = "tab:blue" if three_d else "k"
-            ax.plot(*(cb.travelled + 1).T, color=colour, lw=2, label=f"CBNNP {cb.cell}")
-            ax.plot(*(bn.travelled + 1).T, color="tab:orange", lw=1.5, label=f"BNNP {bn.cell}")
-            ax.plot(*(bn.planned + 1).T, "x", color="tab:orange", ms=3, label="BNNP neurons")
-            ax.plot(*start[:, None], "o", color="tab:green", ms=5)
-            ax.plot(*goal[:, None], "*", color="tab:red", ms=8)
+            plan_style = {**ps.PLAN, "color": "tab:blue"} if three_d else ps.PLAN
+            ax.plot(*(cb.travelled + 1).T, **plan_style, label=f"CBNNP {cb.cell}")
+            ax.plot(*(bn.travelled + 1).T, **ps.TRUE_TRACK, label=f"BNNP {bn.cell}")
+            ax.plot(*(bn.planned + 1).T, **ps.NEURONS, label="BNNP neurons")
+            ax.plot(*start[:, None], **ps.START)
+            ax.plot(*goal[:, None], **ps.GOAL)
             ax.set_title(f"{t['header']}: {col}", fontsize=7)
             ax.legend(fontsize=6, loc="upper left")
         fig.suptitle(f"Table {n} runs (cf. paper Fig. {FIGURE[n]})")

@@ -141,6 +141,14 @@ def test_record_a_mission_and_replay_it(tmp_path):
         assert any(r.key.endswith("/event") and r.message.kind == "goal_reached" for r in got)
         assert f"{len(got)} messages written" in out
 
+        png = tmp_path / "mission.png"
+        r = uuv("plot", str(path), "-o", str(png), "--scenario", str(tmp_path / "rec.toml"))
+        assert r.returncode == 0, r.stderr
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+        figures = dict(item.rsplit(" ", 1) for item in r.stdout.split(": ", 1)[1].split(", "))
+        assert 0.0 < float(figures["max_cross_track"]) < 0.5
+        assert float(figures["final_current_error"]) < 0.1
+
         # replayed under another vehicle id: an observer of that vehicle sees the mission's events
         seen: list[str] = []
         import zenoh
