@@ -7,6 +7,7 @@
     uuv record FILE.mcap [--duration S]                record every key of the vehicle to MCAP
     uuv replay FILE.mcap [--speed X]                   put a recording back on the bus
     uuv plot FILE.mcap -o mission.png [--scenario F]   a picture of a recorded mission (needs .[plot])
+    uuv foxglove [--port 8765] [--scenario F]          live view in Foxglove (needs .[foxglove])
 
 Every subcommand takes ``--vehicle``, ``--connect`` and ``--credentials`` (docs/ICD.md) and fails
 with one line when no router answers within ``--timeout`` seconds. Exit codes of ``goal --wait``:
@@ -299,6 +300,7 @@ def cmd_record(ns: argparse.Namespace) -> int:
     stop = _stop_on_signals()
     with open_bounded(ns) as s:
         stats = record(s, ns.vehicle, Path(ns.file), stop, duration=ns.duration,
+                       scenario=_scenario(ns.scenario),
                        on_start=lambda: print(f"recording uuv/{ns.vehicle}/** to {ns.file} (Ctrl-C to stop)",
                                               file=sys.stderr, flush=True))
     print(f"{stats.written} messages written to {ns.file} ({stats.undecodable} undecodable, "
@@ -328,16 +330,39 @@ def cmd_plot(ns: argparse.Namespace) -> int:
     except ImportError as exc:
         raise CliError("uuv plot needs matplotlib: pip install 'uuv-cbnnp[plot]'", EXIT_USAGE) from exc
     from deploy.plot import load_mission, plot_mission
-    from protocol.scenario import ScenarioError, load_scenario
 
-    try:
-        scenario = load_scenario(ns.scenario) if ns.scenario else None
-    except ScenarioError as exc:
-        raise CliError(str(exc), EXIT_USAGE) from exc
+    scenario = _scenario(ns.scenario)
     out = Path(ns.output)
     summary = plot_mission(load_mission(path), out, scenario=scenario, title=ns.title or path.stem)
     print(f"wrote {out}: " + ", ".join(f"{k} {v:.3f}" for k, v in summary.items()))
     return 0
+
+
+def cmd_foxglove(ns: argparse.Namespace) -> int:
+    try:
+        import foxglove  # noqa: F401
+    except ImportError as exc:
+        raise CliError("uuv foxglove needs foxglove-sdk: pip install 'uuv-cbnnp[foxglove]'",
+                       EXIT_USAGE) from exc
+    from deploy.foxglove_live import serve
+
+    scenario = _scenario(ns.scenario)
+    stop = _stop_on_signals()
+    with open_bounded(ns) as s:
+        n = serve(s, ns.vehicle, stop, host=ns.host, port=ns.port, scenario=scenario,
+                  on_start=lambda port: print(f"foxglove: serving {ns.vehicle} on ws://{ns.host}:{port}",
+                                              file=sys.stderr, flush=True))
+    print(f"{n} messages served")
+    return 0
+
+
+def _scenario(path: str | None) -> Any:
+    from protocol.scenario import ScenarioError, load_scenario
+
+    try:
+        return load_scenario(path) if path else None
+    except ScenarioError as exc:
+        raise CliError(str(exc), EXIT_USAGE) from exc
 
 
 def _stop_on_signals() -> threading.Event:
@@ -381,6 +406,7 @@ def parser() -> argparse.ArgumentParser:
     r = sub.add_parser("record", parents=[common], help="record the vehicle's keys to an MCAP file")
     r.add_argument("file", metavar="FILE.mcap")
     r.add_argument("--duration", type=float, default=0.0, help="stop after [s] (default: until Ctrl-C)")
+    r.add_argument("--scenario", help="scenario file whose map to record (as a foxglove.Grid)")
     r.set_defaults(run=cmd_record)
     rp = sub.add_parser("replay", parents=[common], help="put an MCAP recording back on the bus")
     rp.add_argument("file", metavar="FILE.mcap")
@@ -394,6 +420,11 @@ def parser() -> argparse.ArgumentParser:
     pp.add_argument("--scenario", help="scenario file whose map to draw under the tracks")
     pp.add_argument("--title")
     pp.set_defaults(run=cmd_plot, vehicle=keys.DEFAULT_VEHICLE)
+    fx = sub.add_parser("foxglove", parents=[common], help="serve a live view to Foxglove")
+    fx.add_argument("--host", default="127.0.0.1", help="address to serve on (default %(default)s)")
+    fx.add_argument("--port", type=int, default=8765, help="WebSocket port (0 = any free)")
+    fx.add_argument("--scenario", help="scenario file whose map to show")
+    fx.set_defaults(run=cmd_foxglove)
     return p
 
 

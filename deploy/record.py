@@ -3,8 +3,11 @@
 Every sample under ``uuv/{v}/**`` whose key names a message of the contract (docs/ICD.md) is
 written to an MCAP file (the robotics log format that Foxglove, the ``mcap`` CLI and ROS 2 tools
 read) on a channel named after its key, encoded as JSON with a JSON Schema per message type, so a
-viewer decodes it without this project's code. Log time is the time of reception, publish time the
-message's own ``stamp``. Samples that do not decode are counted, not written.
+viewer decodes it without this project's code. Beside them go the same messages in Foxglove's own
+schemas (:mod:`deploy.foxglove_map`, the mapping of the live view ``uuv foxglove``): pose, true
+pose, plan, current arrow, log, and the map when a scenario is given, so a recording opens in
+Foxglove with the same panels. Log time is the time of reception, publish time the message's own
+``stamp``. Samples that do not decode are counted, not written.
 
 Replay puts each recorded message back on its key in msgpack (the bus's own encoding), in the
 recorded order, with the recorded gaps divided by ``speed``.
@@ -28,6 +31,8 @@ import zenoh
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
+from deploy.foxglove_map import SCHEMAS as FOXGLOVE_SCHEMAS
+from deploy.foxglove_map import FoxgloveMapper
 from protocol import keys
 from protocol.codec import ENCODING, decode, encode
 from protocol.errors import ProtocolError
@@ -42,6 +47,7 @@ from protocol.messages import (
     Setpoint,
     Truth,
 )
+from protocol.scenario import Scenario
 
 #: key suffix (after ``uuv/{v}/``) -> message class
 TOPICS: dict[str, type[Message]] = {
@@ -108,25 +114,36 @@ class RecordStats:
 class McapRecorder:
     """Writes decoded bus messages to an MCAP stream; one thread calls :meth:`write`."""
 
-    def __init__(self, out: BinaryIO) -> None:
+    def __init__(self, out: BinaryIO, mapper: FoxgloveMapper | None = None) -> None:
         self._w = Writer(out)
         self._w.start(profile=PROFILE, library="uuv-cbnnp record")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._seq = 0
+        self.mapper = mapper
         self.stats = RecordStats()
 
-    def _channel(self, key: str, cls: type[Message]) -> int:
-        ch = self._channels.get(key)
+    def _channel(self, topic: str, name: str, schema: dict[str, Any], metadata: dict[str, str]) -> int:
+        ch = self._channels.get(topic)
         if ch is None:
-            sid = self._schemas.get(cls.KIND)
+            sid = self._schemas.get(name)
             if sid is None:
-                sid = self._w.register_schema(cls.KIND, "jsonschema",
-                                              json.dumps(json_schema(cls)).encode())
-                self._schemas[cls.KIND] = sid
-            ch = self._w.register_channel(key, "json", sid, {"zenoh_encoding": ENCODING})
-            self._channels[key] = ch
+                sid = self._w.register_schema(name, "jsonschema", json.dumps(schema).encode())
+                self._schemas[name] = sid
+            ch = self._w.register_channel(topic, "json", sid, metadata)
+            self._channels[topic] = ch
         return ch
+
+    def _add(self, ch: int, obj: dict[str, Any], log_time: float, publish_time: float) -> None:
+        self._seq += 1
+        data = json.dumps(obj, separators=(",", ":")).encode()
+        self._w.add_message(ch, log_time=int(log_time * 1e9), data=data,
+                            publish_time=int(publish_time * 1e9), sequence=self._seq)
+
+    def write_foxglove(self, outs: list[tuple[str, str, dict[str, Any]]], t: float) -> None:
+        """Messages already in Foxglove's schemas (the map, the static transform)."""
+        for topic, name, obj in outs:
+            self._add(self._channel(topic, name, FOXGLOVE_SCHEMAS[name], {}), obj, t, t)
 
     def write(self, key: str, payload: bytes, received: float) -> bool:
         """Decode ``payload`` by its key and write it; False (and counted) if it does not decode."""
@@ -139,12 +156,12 @@ class McapRecorder:
         except ProtocolError:
             self.stats.undecodable += 1
             return False
-        ch = self._channel(key, cls)
-        data = json.dumps(msg.to_dict(), separators=(",", ":")).encode()
-        self._seq += 1
-        self._w.add_message(ch, log_time=int(received * 1e9), data=data,
-                            publish_time=int(msg.stamp * 1e9), sequence=self._seq)
+        ch = self._channel(key, cls.KIND, json_schema(cls), {"zenoh_encoding": ENCODING})
+        self._add(ch, msg.to_dict(), received, msg.stamp)
         self.stats.written += 1
+        if self.mapper is not None:
+            for topic, name, obj in self.mapper.map(msg):
+                self._add(self._channel(topic, name, FOXGLOVE_SCHEMAS[name], {}), obj, received, msg.stamp)
         return True
 
     def finish(self) -> None:
@@ -152,7 +169,8 @@ class McapRecorder:
 
 
 def record(session: zenoh.Session, vehicle: str, path: Path, stop: threading.Event,
-           *, duration: float = 0.0, on_start: Callable[[], None] | None = None) -> RecordStats:
+           *, duration: float = 0.0, on_start: Callable[[], None] | None = None,
+           scenario: Scenario | None = None) -> RecordStats:
     """Record ``uuv/{vehicle}/**`` to ``path`` until ``stop`` is set (or ``duration`` [s] passed);
     ``on_start`` is called once the subscriber is declared."""
     inbox: queue.Queue[tuple[str, bytes, float]] = queue.Queue(maxsize=100_000)
@@ -166,7 +184,13 @@ def record(session: zenoh.Session, vehicle: str, path: Path, stop: threading.Eve
 
     end = time.monotonic() + duration if duration > 0 else math.inf
     with open(path, "wb") as f:
-        rec = McapRecorder(f)
+        mapper = FoxgloveMapper(vehicle)
+        rec = McapRecorder(f, mapper)
+        now = time.time()
+        rec.write_foxglove(mapper.static(now), now)
+        if scenario is not None:
+            origin = getattr(scenario, "origin", None) or (0.0, 0.0, 0.0)
+            rec.write_foxglove(mapper.grid(scenario.occupancy(), scenario.cell_size, origin, now), now)
         sub = session.declare_subscriber(f"{keys.ROOT}/{keys.check_vehicle(vehicle)}/**", on_sample)
         if on_start is not None:
             on_start()
@@ -202,7 +226,7 @@ def read_recording(path: Path) -> Iterator[Recorded]:
     with open(path, "rb") as f:
         reader = make_reader(f)
         for schema, channel, msg in reader.iter_messages(log_time_order=True):
-            cls = BY_KIND.get(schema.name) if schema is not None else None
+            cls = BY_KIND.get(schema.name) if schema is not None else None  # the bus's own channels
             if cls is None:
                 continue
             yield Recorded(channel.topic, msg.log_time / 1e9, cls.from_dict(json.loads(msg.data)))

@@ -122,7 +122,8 @@ def test_record_a_mission_and_replay_it(tmp_path):
     path = tmp_path / "mission.mcap"
     with running(tmp_path, write_scenario(tmp_path, "rec", current_speed=0.2)) as st:
         ep = ["--connect", st.endpoint]
-        rec = subprocess.Popen([sys.executable, "-m", "deploy.cli", "record", str(path), *ep], cwd=ROOT,
+        rec = subprocess.Popen([sys.executable, "-m", "deploy.cli", "record", str(path), *ep,
+                                "--scenario", str(tmp_path / "rec.toml")], cwd=ROOT,
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             n_truth = len(st.rec.snapshot("truth"))
@@ -140,6 +141,15 @@ def test_record_a_mission_and_replay_it(tmp_path):
         assert {"goal", "plan", "nav", "current", "setpoint", "event", "truth"} <= kinds, kinds
         assert any(r.key.endswith("/event") and r.message.kind == "goal_reached" for r in got)
         assert f"{len(got)} messages written" in out
+        from mcap.reader import make_reader
+
+        with open(path, "rb") as f:  # the same mission in Foxglove's schemas, for its panels
+            summary = make_reader(f).get_summary()
+        topics = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+        assert {topics[t] for t in ("/tf", "/uuv1/map", "/uuv1/pose", "/uuv1/truth/pose", "/uuv1/plan/scene",
+                                    "/uuv1/current/scene", "/uuv1/log")} == {
+            "foxglove.FrameTransforms", "foxglove.Grid", "foxglove.PoseInFrame", "foxglove.SceneUpdate",
+            "foxglove.Log"}
 
         png = tmp_path / "mission.png"
         r = uuv("plot", str(path), "-o", str(png), "--scenario", str(tmp_path / "rec.toml"))
