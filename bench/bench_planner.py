@@ -6,9 +6,9 @@ Maps: 2D 1000 x 1000 and 3D 100 x 100 x 100, 20 % random obstacles (fixed seed; 
 free), corner to corner.  Times are medians over the repeats after a warm-up (numba compilation / cache load
 is timed separately).  MCP allows corner cutting, so its length is only reported, not compared; plan()'s
 length is checked against a full exact field (``NeuralField.complete()``).  Peak memory of the 3D plan is
-measured with tracemalloc (numpy buffers) and as the RSS growth, with the field's spare-buffer cache emptied
-first so that the plan allocates all of its state (in the timed runs a new field reuses the buffers of the
-previous one).
+measured with tracemalloc (numpy buffers) and as the RSS growth, without a buffer pool so that the plan
+allocates all of its state (in the timed runs a new field reuses the buffers of the previous one through the
+``BufferPool`` the benchmark owns, as the planner service's mission core does).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from services.planner import NeuralField, plan  # noqa: E402
-from services.planner.field import drop_spare_buffers  # noqa: E402
+from services.planner.field import BufferPool  # noqa: E402
 
 
 def make_map(shape: tuple[int, ...], seed: int) -> tuple[np.ndarray, tuple[int, ...], tuple[int, ...]]:
@@ -61,14 +61,15 @@ def main(argv: list[str] | None = None) -> int:
         f"{'map':>14} {'plan() [s]':>11} {'MCP [s]':>9} {'ratio':>7} {'plan length':>12} {'exact':>12} "
         f"{'MCP length':>11}"
     )
+    pool = BufferPool()
     for shape in [(1000, 1000), (100, 100, 100)]:
         occ, start, goal = make_map(shape, args.seed)
-        plan(occ, start, goal)
+        plan(occ, start, goal, pool=pool)
         time_mcp(occ, start, goal)
         tp, tm = [], []
         for _ in range(args.repeats):
             t = time.perf_counter()
-            r = plan(occ, start, goal)
+            r = plan(occ, start, goal, pool=pool)
             tp.append(time.perf_counter() - t)
             dt, mcp_len = time_mcp(occ, start, goal)
             tm.append(dt)
@@ -83,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
         )
     occ, start, goal = make_map((100, 100, 100), args.seed)
     del f
-    drop_spare_buffers()
+    pool.clear()
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     tracemalloc.start()
     plan(occ, start, goal)

@@ -31,7 +31,7 @@ class MapFileError(ValueError):
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
-class Scenario:
+class MovingAIScenario:
     """One line of a Moving AI ``.scen`` file; start/goal are (x = column, y = row)."""
 
     bucket: int
@@ -155,7 +155,7 @@ def load_map(path: str | Path) -> np.ndarray:
     raise MapFileError(f"{p}: unknown map format {suffix or '(no extension)'!r}; use .npy, .map or .3dmap")
 
 
-def load_scenarios(path: str | Path) -> list[Scenario]:
+def load_scenarios(path: str | Path) -> list[MovingAIScenario]:
     """Parse a Moving AI ``.scen`` file (``version 1``, then tab-separated scenario lines)."""
     p = Path(path)
     lines = _read_text(p).splitlines()
@@ -174,7 +174,7 @@ def load_scenarios(path: str | Path) -> list[Scenario]:
         except ValueError:
             raise MapFileError(f"{p}:{lineno}: optimal length {f[8]!r} is not a number") from None
         out.append(
-            Scenario(
+            MovingAIScenario(
                 bucket=ints[0],
                 map_name=f[1],
                 width=ints[1],

@@ -11,6 +11,7 @@ TYPED = [
     "protocol",
     "services/planner/api.py", "services/planner/grid.py", "services/planner/field.py",
     "services/planner/paper.py", "services/planner/smooth.py", "services/planner/mission.py",
+    "services/planner/result.py", "services/geometry.py",
     "services/controller/core.py", "services/controller/compensation.py", "services/controller/guidance.py",
     "services/estimator/filter.py",
     "sim/physics.py", "sim/currents.py",

@@ -32,6 +32,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from services.geometry import closest_on_segments as _closest_on_segments
+from services.geometry import polyline_distance
+
 Vec = tuple[float, ...]
 Array = NDArray[np.float64]
 Points = Sequence[Sequence[float]] | Array  # waypoints [m], one row per point
@@ -93,28 +96,13 @@ def as_polyline(waypoints: Points) -> Array:
     return pts
 
 
-def _closest_on_segments(p: Array, a: Array, b: Array, t_lo: Array | float = 0.0,
-                         t_hi: Array | float = 1.0) -> tuple[Array, Array]:
-    """For segments ``a[i] -> b[i]`` restricted to parameters ``[t_lo[i], t_hi[i]]``: the
-    parameter t of the point closest to ``p`` and its distance [m]."""
-    ab = b - a
-    den = np.einsum("ij,ij->i", ab, ab)
-    t = np.einsum("ij,ij->i", p - a, ab) / np.where(den > 0.0, den, 1.0)
-    t = np.minimum(np.maximum(t, t_lo), t_hi)
-    q = a + t[:, None] * ab
-    return t, np.linalg.norm(q - p, axis=1)
-
-
 def cross_track_distance(point: Sequence[float], waypoints: Points) -> float:
     """Distance [m] from ``point`` to the nearest point of the polyline ``waypoints`` [m]."""
     pts = as_polyline(waypoints)
     p = np.asarray(point, dtype=np.float64)
     if p.shape != (pts.shape[1],) or not np.all(np.isfinite(p)):
         raise GuidanceError(f"point must be {pts.shape[1]} finite coordinates, got {point!r}")
-    if pts.shape[0] == 1:
-        return float(np.linalg.norm(p - pts[0]))
-    _, dist = _closest_on_segments(p, pts[:-1], pts[1:])
-    return float(dist.min())
+    return polyline_distance(p, pts)
 
 
 def max_cross_track(track: Points, waypoints: Points) -> float:

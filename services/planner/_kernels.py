@@ -197,7 +197,7 @@ def _valid_from_free(need, bits):
 
 @njit(cache=True)
 def search(
-    occ, shp, off, offc, cost, need, dist, closed, parent, hkey, hg, hnode, hpos, hsize, target, counter
+    occ, off, cost, need, dist, closed, parent, hkey, hg, hnode, hpos, hsize, shp, offc, target, counter
 ):
     """Settle cells in order of D + h(target) until ``target`` is settled (or, target < 0, to exhaustion).
 

@@ -12,6 +12,7 @@ import argparse
 import json
 import math
 import sys
+import time
 from collections.abc import Sequence
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_NO_PATH = 0, 2, 3
@@ -72,7 +73,8 @@ def main(argv: Sequence[str]) -> int:
         occ = load_map(args.map)
         start = _coords(args.start, "start")
         goal = _coords(args.goal, "goal")
-        result = plan(occ, start, goal, method=args.method, smooth=args.smooth, k_g=args.k_g)
+        result = plan(occ, start, goal, method=args.method, smooth=args.smooth, k_g=args.k_g,
+                      clock=time.perf_counter)
     except (_BadInput, MapFileError, PlanningError) as exc:
         message = " ".join(str(exc).split())
         print(f"plan: error: {message}", file=sys.stderr)

@@ -7,8 +7,7 @@ family of Yang & Meng's shunting model and of Willms & Yang's distance-propagati
 Yang 2006, "An efficient dynamic system for real-time robot-path planning"): activity is injected at the goal,
 obstacle neurons stay at rest, and activity spreads to the neighbours attenuated by the connection length.
 Synchronous, vectorised over every neuron, with ``d_ij`` the move length (1, sqrt2, sqrt3) [cells] and
-``N(i)``
-the neighbours j for which the move i -> j is valid (ICD move rule, no corner cutting)::
+``N(i)`` the neighbours j for which the move i -> j is valid (ICD move rule, no corner cutting)::
 
     x_goal(t)   = E                                                          (external excitation)
     x_i(t)      = 0                                  if i is an obstacle     (at rest)
@@ -44,8 +43,8 @@ Incremental updates (:meth:`NeuralField.update`)
 * Cells that become obstacles: distances can only grow.  Settled cells whose parent move became invalid (the
   cell itself is now an obstacle, or an obstacle entered the move's corner box) are unsettled together with
   all their descendants in the parent tree; every other settled D is still exact (its parent chain is intact
-  and no distance can shrink).  The open set is rebuilt from the settled cells and the search
-  continues lazily.
+  and no distance can shrink).  The open set is rebuilt from the settled cells and the search continues
+  lazily.
 * Cells that become free: distances can only shrink.  On a complete field, a decrease-propagation Dijkstra is
   seeded from the cells next to each freed cell (the endpoints of every newly valid move).  A partial field
   is reset instead (it is re-solved lazily from the goal on the next query): decreases inside the settled
@@ -53,22 +52,22 @@ Incremental updates (:meth:`NeuralField.update`)
 * A change of the goal cell itself resets the field (if the goal is now an obstacle every query reports
   "goal is an obstacle" until it is freed again).
 
-This module imports numpy and the standard library; the compiled kernels live in ``_kernels``.
+This module imports numpy and the standard library; the compiled kernels live in ``_kernels`` (the only
+module that imports numba).  It reads no clock: timing is the caller's (``api.plan(clock=...)``).  Solver
+buffers can be reused across fields through a :class:`BufferPool` the caller owns.
 """
 
 from __future__ import annotations
 
 import math
-import threading
-import time
 import weakref
 from collections.abc import Iterable
 
 import numpy as np
 
 from services.planner import _kernels as K
-from services.planner.api import PlanningError, PlanResult, no_path
 from services.planner.grid import BOX_BITS, COSTS, OFFSETS, Cell, as_cell, as_occupancy
+from services.planner.result import PlanningError, PlanResult, no_path
 
 #: Relative tie tolerance of the climb (path rule).
 TIE_EPS = 1e-12
@@ -82,39 +81,46 @@ _STATE_DTYPES = (
     ("hnode", np.int32),
     ("hpos", np.int32),
 )
-#: Per-cell solver buffers of fields that no longer exist, by cell count (at most one set per size, a few
-#: sizes): a new field on a map of the same size reuses them instead of faulting in fresh pages.  Only
-#: internal state goes here -- nothing a field hands out is a view of these arrays.
-_SPARE: dict[int, dict[str, np.ndarray]] = {}
-_SPARE_SIZES = 2
-_SPARE_LOCK = threading.Lock()
 
 
-def _take_state(n: int) -> dict[str, np.ndarray]:
-    with _SPARE_LOCK:
-        bufs = _SPARE.pop(n, None)
-    if bufs is None:
-        bufs = {name: np.empty(n, dtype=dt) for name, dt in _STATE_DTYPES}
-    return bufs
+class BufferPool:
+    """Per-cell solver buffers of fields that no longer exist, by cell count, for reuse by new fields.
+
+    A new field on a map of the same size then reuses them instead of faulting in fresh pages.  The caller
+    owns the pool and passes it to every :class:`NeuralField` that may use it (``NeuralField(..., pool=p)``);
+    a field gives its buffers back when it is garbage-collected.  Only internal state goes here -- nothing a
+    field hands out is a view of these arrays.  Not thread-safe: one owner (e.g. one ``MissionPlanner``).
+    """
+
+    def __init__(self, max_sizes: int = 2) -> None:
+        self.max_sizes = max_sizes
+        self._spare: dict[int, dict[str, np.ndarray]] = {}
+
+    def take(self, n: int) -> dict[str, np.ndarray]:
+        """A set of buffers for ``n`` padded cells: a kept one, or newly allocated."""
+        bufs = self._spare.pop(n, None)
+        return bufs if bufs is not None else _new_state(n)
+
+    def give_back(self, n: int, bufs: dict[str, np.ndarray]) -> None:
+        """Keep ``bufs`` for the next field of ``n`` cells (at most ``max_sizes`` sizes are kept)."""
+        if n not in self._spare and len(self._spare) >= self.max_sizes:
+            self._spare.pop(next(iter(self._spare)))
+        if self.max_sizes > 0:
+            self._spare[n] = bufs
+
+    def clear(self) -> None:
+        """Free every kept buffer; the next field allocates fresh ones."""
+        self._spare.clear()
 
 
-def drop_spare_buffers() -> None:
-    """Free the solver buffers kept for reuse (see ``_SPARE``); the next field allocates fresh ones."""
-    with _SPARE_LOCK:
-        _SPARE.clear()
-
-
-def _give_back(n: int, bufs: dict[str, np.ndarray]) -> None:
-    with _SPARE_LOCK:
-        if n not in _SPARE and len(_SPARE) >= _SPARE_SIZES:
-            _SPARE.pop(next(iter(_SPARE)))
-        _SPARE[n] = bufs
+def _new_state(n: int) -> dict[str, np.ndarray]:
+    return {name: np.empty(n, dtype=dt) for name, dt in _STATE_DTYPES}
 
 
 class NeuralField:
     """The activity field of one goal on one map; answers ``path_from(start)`` for any start cell."""
 
-    def __init__(self, occupancy: object, goal: object) -> None:
+    def __init__(self, occupancy: object, goal: object, *, pool: BufferPool | None = None) -> None:
         occ = as_occupancy(occupancy)
         self._goal: Cell = as_cell(goal, occ, "goal")
         self._ndim = occ.ndim
@@ -135,8 +141,11 @@ class NeuralField:
         self._pocc = pocc
         self._occ_flat = pocc.reshape(-1)
         n = self._occ_flat.shape[0]
-        bufs = _take_state(n)
-        weakref.finalize(self, _give_back, n, bufs)
+        if pool is None:
+            bufs = _new_state(n)
+        else:
+            bufs = pool.take(n)
+            weakref.finalize(self, pool.give_back, n, bufs)
         self._dist = bufs["dist"]
         self._closed = bufs["closed"]
         self._parent = bufs["parent"]
@@ -146,6 +155,11 @@ class NeuralField:
         self._hpos = bufs["hpos"]
         self._hsize = np.zeros(1, dtype=np.int64)
         self._counter = np.zeros(1, dtype=np.int64)
+        #: The arguments every solver kernel starts with (arrays updated in place, never rebound).
+        self._state = (
+            self._occ_flat, self._off, self._cost, self._need, self._dist, self._closed, self._parent,
+            self._hkey, self._hg, self._hnode, self._hpos, self._hsize,
+        )
         self._complete = False
         self.reset()
 
@@ -217,24 +231,7 @@ class NeuralField:
     def _search(self, target: int) -> bool:
         if self._complete:
             return bool(self._closed[target]) if target >= 0 else True
-        ok = K.search(
-            self._occ_flat,
-            self._pshape,
-            self._off,
-            self._offc,
-            self._cost,
-            self._need,
-            self._dist,
-            self._closed,
-            self._parent,
-            self._hkey,
-            self._hg,
-            self._hnode,
-            self._hpos,
-            self._hsize,
-            target,
-            self._counter,
-        )
+        ok = K.search(*self._state, self._pshape, self._offc, target, self._counter)
         if self._hsize[0] == 0:
             self._complete = True
         return bool(ok)
@@ -259,27 +256,16 @@ class NeuralField:
 
     def path_from(self, start: object) -> PlanResult:
         """Shortest path from ``start`` to the goal by climbing the activity (see the path rule above)."""
-        t0 = time.perf_counter()
         s = self._cell(start, "start")
         if self._pocc[self._inner][s]:
             raise PlanningError(f"start {s} is inside an obstacle; choose a free cell")
         g = self._flat(self._goal)
         if self._occ_flat[g]:
-            return no_path(
-                self._ndim,
-                "field",
-                f"goal {self._goal} is an obstacle in the current map",
-                (time.perf_counter() - t0) * 1e3,
-            )
+            return no_path(self._ndim, "field", f"goal {self._goal} is an obstacle in the current map")
         sf = self._flat(s)
         before = self.expanded
         if not self._search(sf):
-            return no_path(
-                self._ndim,
-                "field",
-                f"no path from {s} to {self._goal}: they are not connected",
-                (time.perf_counter() - t0) * 1e3,
-            )
+            return no_path(self._ndim, "field", f"no path from {s} to {self._goal}: they are not connected")
         cap = int(self._dist[sf]) + 3
         out = np.empty(cap, dtype=np.int64)
         k = K.climb(self._occ_flat, self._off, self._cost, self._need, self._dist, sf, TIE_EPS, out)
@@ -288,14 +274,8 @@ class NeuralField:
         path = self._unflat(out[:k])
         steps = np.diff(path, axis=0)
         length = math.fsum(np.sqrt((steps * steps).sum(axis=1)).tolist())
-        return PlanResult(
-            reached=True,
-            path=path,
-            length=length,
-            method="field",
-            planning_ms=(time.perf_counter() - t0) * 1e3,
-            expanded=self.expanded - before,
-        )
+        return PlanResult(reached=True, path=path, length=length, method="field",
+                          expanded=self.expanded - before)
 
     # -- map changes -------------------------------------------------------------------------------------
     def update(self, cells: Iterable[object], blocked: bool | Iterable[bool]) -> None:
@@ -332,39 +312,11 @@ class NeuralField:
             self._parent[unsettled] = -1
             self._hpos.fill(-1)
             self._dist[g] = 0.0  # the goal's excitation (it is unsettled only in a fresh field)
-            K.rebuild_frontier(
-                self._occ_flat,
-                self._off,
-                self._cost,
-                self._need,
-                self._dist,
-                self._closed,
-                self._parent,
-                self._hkey,
-                self._hg,
-                self._hnode,
-                self._hpos,
-                self._hsize,
-            )
+            K.rebuild_frontier(*self._state)
             self._complete = self._hsize[0] == 0
         if newly_freed:
             self.complete()
-            K.decrease(
-                self._occ_flat,
-                self._off,
-                self._cost,
-                self._need,
-                self._dist,
-                self._closed,
-                self._parent,
-                self._hkey,
-                self._hg,
-                self._hnode,
-                self._hpos,
-                self._hsize,
-                self._around(newly_freed),
-                self._counter,
-            )
+            K.decrease(*self._state, self._around(newly_freed), self._counter)
 
     def _around(self, flats: list[int]) -> np.ndarray:
         """The changed cells and their neighbours (every endpoint of a move whose corner box they touch)."""

@@ -8,10 +8,9 @@ in Zhu & Yang's network (Figs. 2 and 3).  A move costs its Euclidean length (1, 
 and b is free.  For a neighbour offset ``o`` the box is ``a + s`` for every ``s`` whose components are each
 either 0 or ``o_k``; its cells other than ``a`` are themselves neighbour offsets ("sub-offsets" of ``o``), so
 the rule is encoded once as a data table: ``BOX_BITS[ndim][m]`` has bit ``k`` set iff offset ``k`` is a
-sub-offset of offset ``m``.  Knowing which neighbours of a cell are free (one bit each), move ``m`` is
-valid iff ``free_bits & BOX_BITS[m] == BOX_BITS[m]``.  Moves are symmetric (the box of a -> b is the box of
-b -> a), so a
-distance from the goal equals the distance to it.
+sub-offset of offset ``m``.  Knowing which neighbours of a cell are free (one bit each), move ``m`` is valid
+iff ``free_bits & BOX_BITS[m] == BOX_BITS[m]``.  Moves are symmetric (the box of a -> b is the box of
+b -> a), so a distance from the goal equals the distance to it.
 
 This module imports only numpy and the standard library.
 """
@@ -24,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from services.planner.api import PlanningError
+from services.planner.result import PlanningError
 
 Cell = tuple[int, ...]
 

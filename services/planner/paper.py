@@ -17,9 +17,8 @@ choice is "uncovered before covered, then nearest to D" whatever a_j and k_g are
 
 The rule is greedy and can be trapped (dead ends, concave obstacles).  Trap handling: a step cap (default: the
 number of free cells) and cycle detection -- the walk is deterministic given (cell, covered set) and the
-covered
-set only grows, so arriving at a cell with the covered set unchanged since the last visit is a cycle.  Either
-way the result is ``reached=False`` with a reason; a path that is not one is never returned.
+covered set only grows, so arriving at a cell with the covered set unchanged since the last visit is a
+cycle.  Either way the result is ``reached=False`` with a reason; a path that is not one is never returned.
 
 This module imports only numpy and the standard library.
 """
@@ -27,13 +26,12 @@ This module imports only numpy and the standard library.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Collection
 
 import numpy as np
 
-from services.planner.api import PlanResult, no_path
 from services.planner.grid import COSTS, OFFSETS, Cell, move_valid
+from services.planner.result import PlanResult, no_path
 
 
 def g(x: float, k_g: float) -> float:
@@ -78,7 +76,7 @@ def paper_step(
     k_g: float = 0.5,
     a_j: float = 0.0,
 ) -> Cell | None:
-    """The next cell chosen by the network from ``pos`` (highest activity, eqs. 1-3), or None if no
+    """The next cell chosen by the network from ``pos`` (highest activity, eqs. (1)-(3)), or None if no
     neighbour can be entered."""
     best: Cell | None = None
     best_a = -math.inf
@@ -93,7 +91,6 @@ def paper_plan(
 ) -> PlanResult:
     """Run the step rule from ``start`` until the goal, a trap, a cycle or the step cap (inputs validated by
     the caller: ``occ`` bool, ``start``/``goal`` free cells)."""
-    t0 = time.perf_counter()
     n_free = int(np.count_nonzero(~occ))
     cap = n_free if max_steps is None else max_steps
     covered = np.zeros(occ.shape, dtype=bool)
@@ -113,7 +110,6 @@ def paper_plan(
                 path=np.array(path, dtype=np.int64),
                 length=length,
                 method="paper",
-                planning_ms=(time.perf_counter() - t0) * 1e3,
             )
         acts = dict(neighbour_activities(occ, pos, goal, covered, k_g, a_j))
         nxt = paper_step(occ, pos, goal, covered, k_g, a_j)
@@ -122,7 +118,6 @@ def paper_plan(
                 occ.ndim,
                 "paper",
                 f"paper method trapped at {pos}: no neighbour can be entered",
-                (time.perf_counter() - t0) * 1e3,
             )
         a_j = acts[nxt]
         length += costs[tuple(q - p for p, q in zip(pos, nxt, strict=False))]
@@ -136,7 +131,6 @@ def paper_plan(
                 occ.ndim,
                 "paper",
                 f"paper method trapped: it cycles through {pos} without covering new cells",
-                (time.perf_counter() - t0) * 1e3,
             )
         last_visit[pos] = n_covered
     if pos == goal:
@@ -145,11 +139,9 @@ def paper_plan(
             path=np.array(path, dtype=np.int64),
             length=length,
             method="paper",
-            planning_ms=(time.perf_counter() - t0) * 1e3,
         )
     return no_path(
         occ.ndim,
         "paper",
         f"paper method did not reach the goal within {cap} steps",
-        (time.perf_counter() - t0) * 1e3,
     )

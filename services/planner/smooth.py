@@ -7,11 +7,9 @@ valid grid move is itself visible).
 
 The check is exact, in integer arithmetic: along p + t (q - p), t in [0, 1], axis k crosses a cell boundary
 (a half-integer) at t = (2m + 1) / (2 |d_k|), m = 0 .. |d_k| - 1.  With L = lcm of the 2|d_k| every crossing
-is
-an integer s / L.  Between crossings the segment lies in one cell; at a crossing it touches, for each axis
+is an integer s / L.  Between crossings the segment lies in one cell; at a crossing it touches, for each axis
 crossing there, both cells on either side of the boundary.  The touched cells are therefore the start cell
-plus,
-for every crossing, the product over axes of {cell} or {cell, cell +- 1}.  The traversal is bounded by
+plus, for every crossing, the product over axes of {cell} or {cell, cell +- 1}.  The traversal is bounded by
 sum |d_k| crossings.
 
 Smoothing is greedy: from the current waypoint, the shortcut is extended along the path while the next path
