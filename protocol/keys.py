@@ -47,6 +47,11 @@ def nav(vehicle: str) -> str:
     return _k(vehicle, "nav")
 
 
+def origin(vehicle: str) -> str:
+    """The vehicle's EKF origin (Origin), published by the controller."""
+    return _k(vehicle, "origin")
+
+
 def current(vehicle: str) -> str:
     return _k(vehicle, "current")
 

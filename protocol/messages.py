@@ -282,6 +282,28 @@ class NavState(Message):
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
+class Origin(Message):
+    """The vehicle's EKF origin: where local NED (0, 0, 0) lies on the Earth.
+
+    ``latitude``, ``longitude`` [deg] (WGS-84); ``altitude`` [m] above mean sea level (MAVLink
+    GPS_GLOBAL_ORIGIN / HOME_POSITION). Needed to place a georeferenced map (docs/ICD.md,
+    "Frames and units").
+    """
+
+    KIND: ClassVar[str] = "Origin"
+    latitude: float
+    longitude: float
+    altitude: float = 0.0
+
+    def __post_init__(self) -> None:
+        Message.__post_init__(self)
+        object.__setattr__(self, "latitude", check_float("latitude", self.latitude, lo=-90.0, hi=90.0))
+        object.__setattr__(self, "longitude",
+                           check_float("longitude", self.longitude, lo=-180.0, hi=180.0))
+        object.__setattr__(self, "altitude", check_float("altitude", self.altitude, lo=-1e4, hi=1e5))
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
 class CurrentEstimate(Message):
     """Estimated water current at the vehicle [m/s] with its 1-sigma uncertainty [m/s]."""
 

@@ -1,8 +1,11 @@
 """Scenario files (docs/ICD.md, "Scenario files (TOML)"), read by the simulator and deploy.launch.
 
 A scenario names the map, the vehicle, the water current, the controller settings and,
-optionally, a goal. Positions are metres in the map frame; map obstacles given inline are
-cells. Every problem raises :class:`ScenarioError` naming the table and key.
+optionally, a goal. Positions (``[vehicle] start``, ``[goal] position``) are metres in the
+vehicle's local NED frame; map obstacles given inline are cells. ``[map] origin`` places cell
+(0, 0(, 0)) in the local frame (default all 0), or ``[map] origin_geo`` on the Earth (then the
+local position follows from the vehicle's EKF origin; in simulation that is ``[sim] origin``).
+Every problem raises :class:`ScenarioError` naming the table and key.
 """
 
 from __future__ import annotations
@@ -15,12 +18,15 @@ from typing import Any
 
 import numpy as np
 
+from protocol.geo import map_origin_local
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
 
 CURRENT_MODELS = ("uniform", "tidal", "vortex", "shear")
+SIM_ORIGIN = (47.0, 8.0)  # [deg] default [sim] origin: the simulated vehicle's EKF origin
 
 
 class ScenarioError(ValueError):
@@ -66,10 +72,30 @@ class Scenario:
     goal: tuple[float, ...] | None
     name: str
     raw: dict[str, Any] = field(default_factory=dict, repr=False)
+    #: [m] local NED position of cell (0, 0(, 0)); for a georeferenced map, resolved against the
+    #: simulated vehicle's EKF origin ``sim_origin`` (a real vehicle reports its own: message Origin)
+    origin: tuple[float, ...] = ()
+    #: ``[map] origin_geo``: (lat, lon[, depth]) [deg, deg, m] of cell (0, 0(, 0)), or None
+    origin_geo: tuple[float, ...] | None = None
+    sim_origin: tuple[float, float] = SIM_ORIGIN  # [deg] ``[sim] origin``
+
+    def __post_init__(self) -> None:
+        if not self.origin:
+            object.__setattr__(self, "origin", (0.0,) * len(self.start))
 
     @property
     def ndim(self) -> int:
         return len(self.start)
+
+    def to_cell(self, position: tuple[float, ...]) -> tuple[int, ...]:
+        """The map cell holding local ``position`` [m] (the cell whose centre is nearest; a half
+        rounds up). It may lie outside the map."""
+        return tuple(int(math.floor((p - o) / self.cell_size + 0.5))
+                     for p, o in zip(position, self.origin, strict=True))
+
+    def cell_centre(self, cell: tuple[int, ...]) -> tuple[float, ...]:
+        """The local position [m] of ``cell``'s centre: ``cell * cell_size + origin``."""
+        return tuple(c * self.cell_size + o for c, o in zip(cell, self.origin, strict=True))
 
     def occupancy(self) -> np.ndarray:
         """The map as a bool array ``occ[x, y(, z)]`` (True = obstacle)."""
@@ -169,6 +195,25 @@ def parse_scenario(data: dict[str, Any], *, base: Path | None = None, name: str 
         if not isinstance(goal_t, dict):
             raise ScenarioError("[goal] must be a table with 'position'")
         goal = _vec("goal", goal_t, "position", (len(start),))
+    sim_t = data.get("sim", {}) or {}
+    sim_origin = SIM_ORIGIN
+    if isinstance(sim_t, dict) and "origin" in sim_t:
+        so = _vec("sim", sim_t, "origin", (2,))
+        if not (-89.0 <= so[0] <= 89.0 and -180.0 <= so[1] <= 180.0):
+            raise ScenarioError("[sim] origin must be [latitude, longitude] in degrees")
+        sim_origin = (so[0], so[1])
+    origin: tuple[float, ...] = (0.0,) * len(start)
+    origin_geo = None
+    if "origin" in m and "origin_geo" in m:
+        raise ScenarioError("[map] give either 'origin' (local metres) or 'origin_geo' (degrees), not both")
+    if "origin" in m:
+        origin = _vec("map", m, "origin", (len(start),))
+    elif "origin_geo" in m:
+        origin_geo = _vec("map", m, "origin_geo", (2, 3) if len(start) == 3 else (2,))
+        if not (-89.0 <= origin_geo[0] <= 89.0 and -180.0 <= origin_geo[1] <= 180.0):
+            raise ScenarioError("[map] origin_geo must be [latitude, longitude(, depth)] in degrees "
+                                "(latitude within +-89) and metres")
+        origin = map_origin_local(origin_geo, len(start), sim_origin[0], sim_origin[1])
     return Scenario(
         path=path,
         map_file=map_file,
@@ -190,6 +235,9 @@ def parse_scenario(data: dict[str, Any], *, base: Path | None = None, name: str 
         goal=goal,
         name=name,
         raw=data,
+        origin=origin,
+        origin_geo=origin_geo,
+        sim_origin=sim_origin,
     )
 
 

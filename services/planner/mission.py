@@ -1,28 +1,45 @@
 """The planner service's decisions, without IO.
 
-:class:`MissionPlanner` takes decoded messages (Goal, MapUpdate, NavState, controller
-events) with the time ``now`` [s] as an argument and returns what to publish: events and
-plans. The Zenoh adapter (``services.planner.service``) only decodes, calls and publishes.
+:class:`MissionPlanner` takes decoded messages (Goal, MapUpdate, NavState, Origin) with the time
+``now`` [s] as an argument and returns what to publish: events and plans. The Zenoh adapter
+(``services.planner.service``) only decodes, calls and publishes. It reads no clock: the
+optional ``clock`` [s] it is given (the adapter passes ``time.perf_counter``) only times the
+planning for ``Plan.planning_ms``.
 
-Frames: bus positions are metres in the map frame; cell ``(i, j[, k])`` has its centre at
-``(i, j[, k]) * cell_size`` (docs/ICD.md, "Frames and units"). The neural field of the current goal
-(:class:`services.planner.field.NeuralField`) is kept, so that re-planning from wherever the
-vehicle has drifted is a climb of the kept activity landscape, not a new search.
+Frames (docs/ICD.md, "Frames and units"): bus positions are metres in the vehicle's local NED
+frame; cell ``(i, j[, k])`` has its centre at ``(i, j[, k]) * cell_size + origin``, with
+``origin`` the local position of cell 0 (``PlannerSettings.origin``, or, for a georeferenced map,
+``PlannerSettings.origin_geo`` placed by the vehicle's EKF origin from :meth:`handle_origin`).
+
+Arrival: the goal ends when the vehicle's own navigation (``uuv/{v}/nav``, which only the
+controller's account may publish) is within ``tolerance`` of the plan's end -- the controller's
+own arrival rule -- and not on an event, which any service account could forge. The controller
+announces the arrival (``goal_reached``); the planner just stops planning for the goal.
+
+The neural field of the current goal (:class:`services.planner.field.NeuralField`) is kept, so
+that re-planning from wherever the vehicle has drifted is a climb of the kept activity
+landscape, not a new search.
 """
 
 from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from protocol.messages import Goal, MapUpdate, NavState, Notice, Plan
-from services.planner.field import NeuralField
+from protocol.geo import map_origin_local
+from protocol.messages import Goal, MapUpdate, NavState, Notice, Origin, Plan
+from services.geometry import polyline_distance, remaining_length
+from services.planner.field import BufferPool, NeuralField
+from services.planner.result import PlanResult
 from services.planner.smooth import smooth_path
 
 _goal_ids = itertools.count(1)
+#: [m] the controller's arrival radius (services.controller.core.ControllerSettings.tolerance)
+ARRIVAL_TOLERANCE = 0.25
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -35,6 +52,13 @@ class PlannerSettings:
     replan_interval: float = 0.5  # [s] at most one deviation re-plan per interval
     nav_timeout: float = 5.0  # [s] a vehicle position older than this is not used
     nav_wait: float = 10.0  # [s] a goal waits this long for a first vehicle position
+    #: [m] the goal is reached within this distance of the plan's end: the controller's arrival
+    #: radius (services.controller.core.ControllerSettings.tolerance, ``--tolerance``)
+    tolerance: float = ARRIVAL_TOLERANCE
+    origin: tuple[float, ...] | None = None  # [m] local NED position of cell 0 (None: all 0)
+    #: (lat, lon[, depth]) [deg, deg, m] of cell 0 for a georeferenced map (then ``origin`` is
+    #: unused and the vehicle's EKF origin, message Origin, places the map)
+    origin_geo: tuple[float, ...] | None = None
 
 
 @dataclass(slots=True)
@@ -51,33 +75,77 @@ class _Active:
 class MissionPlanner:
     """Goal validation, planning, re-planning and map updates for one vehicle."""
 
-    def __init__(self, occupancy: np.ndarray, settings: PlannerSettings, *, vehicle: str = "uuv1") -> None:
+    def __init__(self, occupancy: np.ndarray, settings: PlannerSettings, *, vehicle: str = "uuv1",
+                 clock: Callable[[], float] | None = None) -> None:
         occ = np.asarray(occupancy).astype(bool, copy=True)
         if occ.ndim not in (2, 3) or occ.size == 0:
             raise ValueError("the planner needs a non-empty 2D or 3D occupancy grid")
+        for name, v, dims in (("origin", settings.origin, (occ.ndim,)),
+                              ("origin_geo", settings.origin_geo, (2, 3) if occ.ndim == 3 else (2,))):
+            if v is not None and (len(v) not in dims or not all(math.isfinite(x) for x in v)):
+                raise ValueError(f"{name} needs {' or '.join(map(str, dims))} finite numbers, got {v!r}")
+        if settings.origin is not None and settings.origin_geo is not None:
+            raise ValueError("give origin (local metres) or origin_geo (degrees), not both")
         self.occ = occ
         self.s = settings
         self.vehicle = vehicle
+        self._clock = clock
+        self._pool = BufferPool()  # solver buffers reused by the next goal's field
         self.active: _Active | None = None
         self.nav: NavState | None = None
         self.pending: tuple[Goal, float] | None = None  # a goal waiting for a vehicle position
-        self.stats = {"goals": 0, "rejected": 0, "plans": 0, "map_updates": 0}
+        #: [m] local NED position of cell 0; None while a georeferenced map waits for the Origin
+        self.origin: tuple[float, ...] | None = (
+            None if settings.origin_geo is not None
+            else tuple(float(x) for x in (settings.origin or (0.0,) * occ.ndim)))
+        self.ekf_origin: Origin | None = None
+        self.stats = {"goals": 0, "rejected": 0, "plans": 0, "map_updates": 0, "reached": 0}
 
     # ----------------------------------------------------------------- geometry
     @property
     def ndim(self) -> int:
         return int(self.occ.ndim)
 
+    def _o(self) -> tuple[float, ...]:
+        assert self.origin is not None, "no map origin yet"
+        return self.origin
+
     def to_cell(self, position: tuple[float, ...]) -> tuple[int, ...]:
-        """The cell whose centre is nearest to ``position`` [m]."""
-        return tuple(int(math.floor(p / self.s.cell_size + 0.5)) for p in position)
+        """The cell whose centre is nearest to local ``position`` [m]."""
+        return tuple(int(math.floor((p - o) / self.s.cell_size + 0.5))
+                     for p, o in zip(position, self._o(), strict=True))
+
+    def to_local(self, cell: tuple[float, ...] | np.ndarray) -> tuple[float, ...]:
+        """The local position [m] of a cell centre (or of fractional cell coordinates)."""
+        return tuple(float(c) * self.s.cell_size + o for c, o in zip(cell, self._o(), strict=True))
+
+    def _in_cells(self, points: object) -> np.ndarray:
+        """Local positions [m] as (fractional) cell coordinates."""
+        return (np.asarray(points, dtype=float) - np.asarray(self._o())) / self.s.cell_size
 
     def inside(self, cell: tuple[int, ...]) -> bool:
         return all(0 <= c < n for c, n in zip(cell, self.occ.shape, strict=True))
 
     def _extent(self) -> str:
-        hi = [(n - 1) * self.s.cell_size for n in self.occ.shape]
-        return " x ".join(f"[0, {h:g}]" for h in hi)
+        """The map's cell centres in the local frame [m], axis by axis."""
+        lo = self.to_local((0,) * self.ndim)
+        hi = self.to_local(tuple(n - 1 for n in self.occ.shape))
+        return " x ".join(f"[{a:g}, {b:g}]" for a, b in zip(lo, hi, strict=True))
+
+    def _no_origin(self) -> str | None:
+        if self.origin is not None:
+            return None
+        return (f"the map is georeferenced (cell 0 at {_fmt(self.s.origin_geo or ())}) and the "
+                f"vehicle's EKF origin (uuv/{self.vehicle}/origin) has not arrived yet; wait "
+                "until the controller publishes it, then resend")
+
+    def _timed(self, fn: Callable[[], PlanResult]) -> tuple[PlanResult, float]:
+        """Run a planning query; its duration [ms] by the injected clock (0 without one)."""
+        if self._clock is None:
+            return fn(), 0.0
+        t0 = self._clock()
+        res = fn()
+        return res, (self._clock() - t0) * 1e3
 
     def _vehicle_position(self, now: float) -> tuple[float, ...] | None:
         nav = self.nav
@@ -95,7 +163,7 @@ class MissionPlanner:
         for off in itertools.product(range(-2, 3), repeat=self.ndim):
             c = tuple(a + b for a, b in zip(c0, off, strict=True))
             if self.inside(c) and not self.occ[c]:
-                d = math.dist([x * self.s.cell_size for x in c], position)
+                d = math.dist(self.to_local(c), position)
                 if best is None or d < best[0]:
                     best = (d, c)
         return None if best is None else best[1]
@@ -120,8 +188,8 @@ class MissionPlanner:
         if start is None:
             return self._reject(gid, f"the vehicle at {_fmt(pos)} m is not in or next to a free "
                                 "cell of the map; move it into free water first")
-        fld = NeuralField(self.occ, cell)
-        res = fld.path_from(start)
+        fld = NeuralField(self.occ, cell, pool=self._pool)
+        res, ms = self._timed(lambda: fld.path_from(start))
         if not res.reached:
             self.stats["rejected"] += 1
             msg = (f"position {_fmt(goal.position)}: no collision-free path from the vehicle's cell "
@@ -140,10 +208,13 @@ class MissionPlanner:
         outs.append(Notice(kind="goal_accepted", goal_id=gid,
                         message=f"goal {gid} at {_fmt(goal.position)} m accepted (cell {list(cell)})",
                         data={"position": list(goal.position), "speed": goal.speed}))
-        outs += self._publish_plan(res.path, res.length, res.planning_ms, now, "goal", pos)
+        outs += self._publish_plan(res.path, ms, now, "goal", pos)
         return outs
 
     def _goal_problem(self, goal: Goal) -> str | None:
+        no_origin = self._no_origin()
+        if no_origin:
+            return no_origin
         if len(goal.position) != self.ndim:
             return (f"field 'position': the map is {self.ndim}D, so give {self.ndim} coordinates "
                     f"[m], got {len(goal.position)}")
@@ -185,22 +256,44 @@ class MissionPlanner:
         return [Plan(stamp=now, goal_id=a.goal_id, waypoints=(hold,), length=0.0, method=a.plan.method,
                      speed=a.plan.speed, seq=a.seq, reason="stop")]
 
-    def handle_goal_reached(self, goal_id: str | None) -> list[Notice | Plan]:
-        """The controller reports arrival: the goal is done, stop re-planning for it."""
-        if self.active is not None and goal_id == self.active.goal_id:
-            self.active = None
-        return []
+    def _arrived(self, pos: tuple[float, ...]) -> bool:
+        """The vehicle is within ``tolerance`` of the current plan's end (the controller's rule)."""
+        a = self.active
+        return (a is not None and a.plan is not None
+                and math.dist(pos, a.plan.waypoints[-1]) <= self.s.tolerance)
+
+    def handle_origin(self, origin: Origin, now: float) -> list[Notice | Plan]:
+        """The vehicle's EKF origin: place a georeferenced map in the local frame. If it moves
+        while a goal is active, that goal is cancelled (its cell would no longer be where the
+        operator meant)."""
+        geo = self.s.origin_geo
+        if geo is None:
+            return []
+        new = map_origin_local(geo, self.ndim, origin.latitude, origin.longitude, origin.altitude)
+        old = self.origin
+        self.ekf_origin = origin
+        self.origin = new
+        if old is None or math.dist(old, new) <= 1e-3:
+            if old is None:
+                return [Notice(kind="map_updated", message=f"map placed by the vehicle's EKF origin: "
+                                                           f"cell 0 at {_fmt(new)} m",
+                               data={"origin": list(new)})]
+            return []
+        outs = self.cancel("the vehicle's EKF origin moved; the map moved with it, resend the goal", now)
+        self.pending = None
+        return [*outs, Notice(kind="map_updated", level="warning",
+                              message=f"the vehicle's EKF origin moved: map cell 0 now at {_fmt(new)} m",
+                              data={"origin": list(new)})]
 
     # ----------------------------------------------------------------- plans
-    def _publish_plan(self, path: np.ndarray, length: float, ms: float, now: float, reason: str,
+    def _publish_plan(self, path: np.ndarray, ms: float, now: float, reason: str,
                       pos: tuple[float, ...]) -> list[Notice | Plan]:
         a = self.active
         assert a is not None
         cells = np.asarray(path, dtype=float)
         if self.s.smooth and len(cells) > 2:
             cells = np.asarray(smooth_path(self.occ, np.asarray(path)), dtype=float)
-            length = float(np.sum(np.linalg.norm(np.diff(cells, axis=0), axis=1)))
-        wps = [tuple(float(x) * self.s.cell_size for x in c) for c in cells]
+        wps = [self.to_local(c) for c in cells]
         # Start from where the vehicle actually is. Safe: the vehicle lies in the first cell,
         # so the segment to the second waypoint stays inside the (free) box of the first move.
         start = tuple(float(x) for x in pos[: self.ndim])
@@ -208,10 +301,10 @@ class MissionPlanner:
             wps[0] = start
         else:
             wps = [start, wps[0]]
-        length = sum(math.dist(a, b) for a, b in zip(wps, wps[1:], strict=False)) / self.s.cell_size
+        length = sum(math.dist(p, q) for p, q in zip(wps, wps[1:], strict=False))  # [m]
         a.seq += 1
         speed = a.goal.speed if a.goal.speed is not None else self.s.speed
-        a.plan = Plan(stamp=now, goal_id=a.goal_id, waypoints=tuple(wps), length=length * self.s.cell_size,
+        a.plan = Plan(stamp=now, goal_id=a.goal_id, waypoints=tuple(wps), length=length,
                       method="field+smooth" if self.s.smooth else "field", speed=speed, seq=a.seq,
                       reason=reason, planning_ms=ms)
         a.last_replan = now
@@ -228,7 +321,7 @@ class MissionPlanner:
         if a is None or pos is None:
             return []
         start = self._start_cell(pos)
-        res = a.field.path_from(start) if start is not None else None
+        res, ms = self._timed(lambda: a.field.path_from(start)) if start is not None else (None, 0.0)
         if res is None or not res.reached:
             gid = a.goal_id
             self.active = None
@@ -236,7 +329,7 @@ class MissionPlanner:
                     Notice(kind="no_path", level="warning", goal_id=gid,
                            message=f"goal {gid}: no collision-free path left from {_fmt(pos)} m "
                                    f"({reason}); the goal is dropped, send a new one")]
-        return self._publish_plan(res.path, res.length, res.planning_ms, now, reason, pos)
+        return self._publish_plan(res.path, ms, now, reason, pos)
 
     def tick(self, now: float) -> list[Notice | Plan]:
         """Periodic work: give up on a goal that waited too long for a vehicle position."""
@@ -259,9 +352,15 @@ class MissionPlanner:
             self.stats["goals"] -= 1  # counted when it arrived
             return self.handle_goal(goal, now)
         a = self.active
-        if a is None or a.plan is None or now - a.last_replan < self.s.replan_interval:
+        if a is None or a.plan is None:
             return []
         pos = nav.position[: self.ndim]
+        if self._arrived(pos):  # the goal is done: stop planning for it (the controller says so)
+            self.active = None
+            self.stats["reached"] += 1
+            return []
+        if now - a.last_replan < self.s.replan_interval:
+            return []
         if polyline_distance(pos, a.plan.waypoints) > self.s.deviation:
             return self._replan(now, "deviation")
         return []
@@ -272,6 +371,9 @@ class MissionPlanner:
     # ----------------------------------------------------------------- map updates
     def handle_map(self, update: MapUpdate, now: float) -> list[Notice | Plan]:
         """Apply obstacle changes; re-plan when the current plan is affected."""
+        no_origin = self._no_origin()
+        if no_origin:
+            return [Notice(kind="map_rejected", level="warning", message=no_origin)]
         changes: dict[tuple[int, ...], bool] = {}
         for blocked, pts in ((True, update.add), (False, update.remove)):
             for p in pts:
@@ -322,17 +424,16 @@ class MissionPlanner:
     def _plan_affected(self, a: _Active, changes: dict[tuple[int, ...], bool],
                        pos: tuple[float, ...]) -> bool:
         assert a.plan is not None
-        wps = np.asarray(a.plan.waypoints) / self.s.cell_size
+        wps = self._in_cells(a.plan.waypoints)
         added = [c for c, b in changes.items() if b]
         for c in added:
-            if _near_polyline(np.asarray(c, dtype=float), wps, radius=1.0):
+            if polyline_distance(np.asarray(c, dtype=float), wps) <= 1.0:
                 return True
         if any(not b for b in changes.values()):
             start = self._start_cell(pos)
             if start is not None:
                 d = a.field.distance(start)
-                remaining = _remaining_length(np.asarray(pos) / self.s.cell_size, wps)
-                if d < remaining - 1e-6:
+                if d < remaining_length(self._in_cells(pos), wps) - 1e-6:
                     return True
         return False
 
@@ -340,40 +441,3 @@ class MissionPlanner:
 # --------------------------------------------------------------------------- geometry helpers
 def _fmt(p: tuple[float, ...]) -> str:
     return "[" + ", ".join(f"{x:g}" for x in p) + "]"
-
-
-def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
-    """Distance from p to segment ab and the parameter t in [0, 1] of the closest point."""
-    ab = b - a
-    L2 = float(ab @ ab)
-    t = 0.0 if L2 == 0.0 else float(np.clip((p - a) @ ab / L2, 0.0, 1.0))
-    return float(np.linalg.norm(p - (a + t * ab))), t
-
-
-def polyline_distance(p: tuple[float, ...], waypoints: tuple[tuple[float, ...], ...]) -> float:
-    """Distance [m] from ``p`` to the polyline through ``waypoints``."""
-    q = np.asarray(p, dtype=float)
-    w = np.asarray(waypoints, dtype=float)
-    if len(w) == 1:
-        return float(np.linalg.norm(q - w[0]))
-    return min(_segment_distance(q, w[i], w[i + 1])[0] for i in range(len(w) - 1))
-
-
-def _near_polyline(c: np.ndarray, w: np.ndarray, radius: float) -> bool:
-    if len(w) == 1:
-        return bool(np.linalg.norm(c - w[0]) <= radius)
-    return any(_segment_distance(c, w[i], w[i + 1])[0] <= radius for i in range(len(w) - 1))
-
-
-def _remaining_length(p: np.ndarray, w: np.ndarray) -> float:
-    """Length [cells] from the point of the polyline closest to p to its end."""
-    if len(w) == 1:
-        return float(np.linalg.norm(p - w[0]))
-    best = (math.inf, 0, 0.0)
-    for i in range(len(w) - 1):
-        d, t = _segment_distance(p, w[i], w[i + 1])
-        if d < best[0]:
-            best = (d, i, t)
-    _, i, t = best
-    seg = np.linalg.norm(np.diff(w, axis=0), axis=1)
-    return float(best[0] + (1 - t) * seg[i] + seg[i + 1:].sum())

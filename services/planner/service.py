@@ -1,11 +1,15 @@
 """The planner service: Zenoh in, :class:`MissionPlanner` decisions, Zenoh out.
 
     python -m services.planner (--map FILE | --scenario FILE) [--cell-size M] [--speed M/S]
-                               [--smooth] [--deviation M] [--state-file F] [zenoh options]
+                               [--map-origin N,E[,D] | --map-origin-geo LAT,LON[,DEPTH]]
+                               [--smooth] [--deviation M] [--tolerance M] [--state-file F]
+                               [zenoh options]
 
-Data flow: ``uuv/{v}/goal``, ``uuv/{v}/map``, ``uuv/{v}/nav`` and ``uuv/{v}/event`` samples
+Data flow: ``uuv/{v}/goal``, ``uuv/{v}/map``, ``uuv/{v}/nav`` and ``uuv/{v}/origin`` samples
 land in the Bus inbox; the loop decodes them (``protocol.codec``), hands them to the
 MissionPlanner and publishes its plans on ``uuv/{v}/plan`` and events on ``uuv/{v}/event``.
+The planner acts on no other service's events: it learns of arrival from ``uuv/{v}/nav``
+(docs/security.md).
 The current plan is re-sent every ``--republish`` seconds so a controller that starts late
 or reconnects gets it. A message never stops the service: a decode error becomes a
 ``goal_rejected`` / ``map_rejected`` / warning event.
@@ -16,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import os
 import time
 from dataclasses import dataclass
@@ -37,9 +42,9 @@ from protocol.bus import (
 from protocol.codec import MAX_PAYLOAD, decode
 from protocol.errors import ProtocolError
 from protocol.mapfile import MapFileError, load_map
-from protocol.messages import Event, Goal, MapUpdate, NavState, Notice, Plan, Status, unknown_fields
+from protocol.messages import Goal, MapUpdate, NavState, Notice, Origin, Plan, Status, unknown_fields
 from protocol.scenario import ScenarioError, load_scenario
-from services.planner.mission import MissionPlanner, PlannerSettings
+from services.planner.mission import ARRIVAL_TOLERANCE, MissionPlanner, PlannerSettings
 
 log = logging.getLogger("services.planner")
 SERVICE = "planner"
@@ -70,6 +75,15 @@ def parse_args(argv: list[str]) -> PlannerConfig:
     p.add_argument("--max-speed", type=float, default=None, help="fastest goal speed accepted [m/s]")
     p.add_argument("--smooth", action="store_true", help="any-angle line-of-sight smoothing")
     p.add_argument("--deviation", type=float, default=1.0, help="re-plan beyond this distance [m]")
+    p.add_argument("--tolerance", type=float, default=ARRIVAL_TOLERANCE,
+                   help="the goal is reached within this distance of the plan's end [m]; the "
+                        "controller's --tolerance (default %(default)s)")
+    org = p.add_mutually_exclusive_group()
+    org.add_argument("--map-origin", default=None, metavar="N,E[,D]",
+                     help="[m] local NED position of map cell 0 (overrides the scenario's [map] origin)")
+    org.add_argument("--map-origin-geo", default=None, metavar="LAT,LON[,DEPTH]",
+                     help="[deg, deg, m] georeference map cell 0 (the vehicle's EKF origin, "
+                          "uuv/{v}/origin, then places the map)")
     p.add_argument("--state-file", type=Path, default=None, help="persist the current goal here")
     p.add_argument("--republish", type=float, default=1.0, help="re-send the plan every S seconds")
     p.add_argument("--max-payload", type=int, default=MAX_PAYLOAD, help="input size limit [bytes]")
@@ -78,6 +92,8 @@ def parse_args(argv: list[str]) -> PlannerConfig:
     ns = p.parse_args(argv)
     configure_logging(SERVICE, ns.log_level)
     cell, speed, vmax = 1.0, 1.0, 2.0
+    origin: tuple[float, ...] | None = None
+    origin_geo: tuple[float, ...] | None = None
     try:
         if ns.scenario is None and ns.map is None:
             ns.scenario = DEFAULT_SCENARIO
@@ -86,17 +102,42 @@ def parse_args(argv: list[str]) -> PlannerConfig:
             sc = load_scenario(ns.scenario)
             occ = sc.occupancy()
             cell, speed, vmax = sc.cell_size, sc.speed, sc.max_speed
+            if sc.origin_geo is not None:
+                origin_geo = sc.origin_geo
+            else:
+                origin = sc.origin
         else:
             occ = load_map(ns.map)
     except (ScenarioError, MapFileError) as exc:
         p.error(str(exc))
+    if ns.map_origin is not None:
+        origin, origin_geo = _numbers(p, "--map-origin", ns.map_origin, (occ.ndim,)), None
+    elif ns.map_origin_geo is not None:
+        origin_geo = _numbers(p, "--map-origin-geo", ns.map_origin_geo, (2, 3) if occ.ndim == 3 else (2,))
+        origin = None
+        if not (-89.0 <= origin_geo[0] <= 89.0 and -180.0 <= origin_geo[1] <= 180.0):
+            p.error("--map-origin-geo: latitude must lie within +-89 and longitude within +-180 degrees")
+    if not ns.tolerance > 0:
+        p.error("--tolerance must be a positive distance [m]")
     settings = PlannerSettings(
         cell_size=ns.cell_size or cell, speed=ns.speed or speed, max_speed=ns.max_speed or vmax,
-        smooth=ns.smooth, deviation=ns.deviation,
+        smooth=ns.smooth, deviation=ns.deviation, tolerance=ns.tolerance, origin=origin,
+        origin_geo=origin_geo,
     )
     return PlannerConfig(bus=bus_config_from_args(ns), vehicle=keys.check_vehicle(ns.vehicle),
                          occupancy=occ, settings=settings, state_file=ns.state_file,
                          republish=ns.republish, max_payload=ns.max_payload)
+
+
+def _numbers(p: argparse.ArgumentParser, option: str, text: str, dims: tuple[int, ...]) -> tuple[float, ...]:
+    """``"1,2.5"`` -> (1.0, 2.5); an argparse error unless finite and ``len in dims``."""
+    try:
+        vals = tuple(float(t) for t in text.split(","))
+    except ValueError:
+        p.error(f"{option} {text!r} is not a comma-separated list of numbers")
+    if len(vals) not in dims or not all(math.isfinite(v) for v in vals):
+        p.error(f"{option} {text!r}: give {' or '.join(map(str, dims))} finite numbers for this map")
+    return vals
 
 
 class PlannerService:
@@ -105,7 +146,7 @@ class PlannerService:
     def __init__(self, bus: Bus, cfg: PlannerConfig) -> None:
         self.bus = bus
         self.cfg = cfg
-        self.core = MissionPlanner(cfg.occupancy, cfg.settings, vehicle=cfg.vehicle)
+        self.core = MissionPlanner(cfg.occupancy, cfg.settings, vehicle=cfg.vehicle, clock=time.perf_counter)
         self.v = cfg.vehicle
         self._warned: set[str] = set()
         self._last_republish = 0.0
@@ -122,11 +163,14 @@ class PlannerService:
                                "plan_seq": a.seq if a else None,
                                "map_shape": list(self.core.occ.shape),
                                "cell_size": self.cfg.settings.cell_size,
+                               "origin": list(self.core.origin) if self.core.origin is not None else None,
+                               "origin_geo": (list(self.cfg.settings.origin_geo)
+                                              if self.cfg.settings.origin_geo is not None else None),
                                "errors": self.errors, "dropped": self.bus.dropped, **self.core.stats})
 
     def start(self) -> None:
         for key, tag in ((keys.goal(self.v), "goal"), (keys.map_update(self.v), "map"),
-                         (keys.nav(self.v), "nav"), (keys.event(self.v), "event")):
+                         (keys.nav(self.v), "nav"), (keys.origin(self.v), "origin")):
             self.bus.subscribe(key, tag)
         self._recover()
 
@@ -140,14 +184,11 @@ class PlannerService:
                 self._on_map(item, now)
             elif item.tag == "nav":
                 self._emit(self.core.handle_nav(decode(NavState, item.payload), now))
-            elif item.tag == "event":
-                ev = decode(Event, item.payload)
-                if ev.kind == "goal_reached" and ev.source == "controller":
-                    self.core.handle_goal_reached(ev.goal_id)
-                    self._persist()
+            elif item.tag == "origin":
+                self._emit(self.core.handle_origin(decode(Origin, item.payload), now))
         except ProtocolError as exc:
             self.errors += 1
-            if item.tag in ("nav", "event"):
+            if item.tag in ("nav", "origin"):
                 self._warn_once(f"bad-{item.tag}", f"ignoring a malformed {item.tag} message: {exc}")
         except Exception as exc:  # the service never dies from a message
             self.errors += 1
@@ -220,7 +261,7 @@ class PlannerService:
         if path is None:
             return
         a = self.core.active
-        state = {"goal": a.goal.to_dict() if a else None}
+        state: dict[str, object] = {"goal": a.goal.to_dict() if a else None}
         if state == self._persisted or self._pending_recovery is not None:
             return  # unchanged, or the file still holds a goal to re-adopt
         self._persisted = state

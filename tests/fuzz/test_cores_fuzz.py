@@ -15,7 +15,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from protocol.messages import Goal, MapUpdate, NavState, Notice, Plan
+from protocol.messages import Goal, MapUpdate, NavState, Notice, Origin, Plan
 from services.controller.core import ControllerCore, ControllerSettings
 from services.planner.mission import MissionPlanner, PlannerSettings
 from tests.fuzz.strategies import COUNT, coords, estimates, goals, map_updates, navs, plans
@@ -37,7 +37,9 @@ def planner_inputs(n: int) -> st.SearchStrategy[list[tuple[str, object]]]:
                         NavState, stamp=st.just(1.7e9), position=coords(n, 0.0, 3.0),
                         velocity=st.just((0.0,) * n))),
                     st.tuples(st.just("tick"), st.floats(0, 2e9)),
-                    st.tuples(st.just("reached"), st.sampled_from([None, "g1", "dup"])))
+                    st.tuples(st.just("origin"), st.builds(
+                        Origin, stamp=st.just(1.7e9), latitude=st.floats(46.99995, 47.00005),
+                        longitude=st.floats(7.99995, 8.00005), altitude=st.floats(-5.0, 5.0))))
     return st.lists(one, min_size=1, max_size=8)
 
 
@@ -48,15 +50,15 @@ def snapshot(p: MissionPlanner) -> tuple[object, object, object, bytes, int | No
 
 
 @CORE
-@given(inputs=planner_inputs(2))
-def test_mission_planner_2d(inputs: list[tuple[str, object]]) -> None:
-    run_planner(OCC2, inputs)
+@given(inputs=planner_inputs(2), geo=st.booleans())
+def test_mission_planner_2d(inputs: list[tuple[str, object]], geo: bool) -> None:
+    run_planner(OCC2, inputs, geo)
 
 
 @CORE
-@given(inputs=planner_inputs(3))
-def test_mission_planner_3d(inputs: list[tuple[str, object]]) -> None:
-    run_planner(OCC3, inputs)
+@given(inputs=planner_inputs(3), geo=st.booleans())
+def test_mission_planner_3d(inputs: list[tuple[str, object]], geo: bool) -> None:
+    run_planner(OCC3, inputs, geo)
 
 
 def test_wrong_dimension_nav_after_a_plan_is_ignored() -> None:
@@ -68,8 +70,11 @@ def test_wrong_dimension_nav_after_a_plan_is_ignored() -> None:
     assert p.current_plan() is plan
 
 
-def run_planner(occ: np.ndarray, inputs: list[tuple[str, object]]) -> None:
-    p = MissionPlanner(occ, PlannerSettings(nav_timeout=1e13, nav_wait=5.0))
+def run_planner(occ: np.ndarray, inputs: list[tuple[str, object]], geo: bool = False) -> None:
+    """``geo``: a georeferenced map (cell 0 near the EKF origins generated), else origin (0.5, -1(, 0))."""
+    place = (dict(origin_geo=(47.0, 8.0)) if geo
+             else dict(origin=(0.5, -1.0, 0.0)[: occ.ndim]))
+    p = MissionPlanner(occ, PlannerSettings(nav_timeout=1e13, nav_wait=5.0, **place))  # type: ignore[arg-type]
     now = 1.7e9
     for kind, msg in inputs:
         COUNT["MissionPlanner"] += 1
@@ -88,7 +93,8 @@ def run_planner(occ: np.ndarray, inputs: list[tuple[str, object]]) -> None:
         elif kind == "tick":
             outs = p.tick(float(msg))  # type: ignore[arg-type]
         else:
-            outs = p.handle_goal_reached(msg)  # type: ignore[arg-type]
+            assert isinstance(msg, Origin)
+            outs = p.handle_origin(msg, now)
         assert id(p.occ) == occ_id
         kinds = [o.kind for o in outs if isinstance(o, Notice)]
         for o in outs:

@@ -150,7 +150,23 @@ def test_map_update_outside_map_rejected_and_changes_nothing(mp):
     assert np.array_equal(before, mp.occ)
 
 
-def test_goal_reached_stops_replanning(mp):
+def test_arrival_seen_in_nav_ends_the_goal_silently(mp):
+    """The goal ends when the vehicle's own navigation is within the controller's arrival radius
+    of the plan's end; the controller announces it, so the planner publishes nothing."""
     mp.handle_goal(Goal(stamp=100.0, position=(9.0, 1.0), id="g"), 100.0)
-    mp.handle_goal_reached("g")
-    assert mp.active is None and mp.handle_nav(nav(0.0, 5.0, 102.0), 102.0) == []
+    mp.handle_nav(nav(9.3, 1.0, 101.0), 101.0)  # 0.3 m from the end: not yet
+    assert mp.active is not None
+    assert mp.handle_nav(nav(9.2, 1.1, 102.0), 102.0) == []  # 0.22 m <= 0.25 m
+    assert mp.active is None and mp.stats["reached"] == 1
+    assert mp.handle_nav(nav(0.0, 5.0, 103.0), 103.0) == []  # no more re-planning
+
+
+def test_arrival_tolerance_is_the_controllers():
+    from services.controller.core import ControllerSettings
+
+    assert PlannerSettings().tolerance == ControllerSettings().tolerance
+
+
+def test_planner_has_no_event_entry_point(mp):
+    """No event (which any service account may forge) ends a goal: there is no way to give one."""
+    assert not any("reached" in name for name in dir(mp) if name.startswith("handle"))

@@ -1,0 +1,60 @@
+"""Georeferenced positions (docs/ICD.md, "Frames and units"): a flat-earth approximation, no IO.
+
+Latitude/longitude [deg] near a reference point (the vehicle's EKF origin, message ``Origin``) map to
+local NED metres by the equirectangular approximation on a sphere of the WGS-84 equatorial radius, the
+same model ArduPilot uses for its location offsets::
+
+    north = R * radians(lat - lat0)
+    east  = R * radians(lon - lon0) * cos(radians(lat0))        (lon - lon0 wrapped to [-180, 180))
+    down  = alt0 - alt
+
+Its error grows with the square of the distance from the reference (below 1 m within about 10 km at
+mid latitudes), which is far more than a UUV's mission area needs.  Pure functions, standard library only.
+"""
+
+from __future__ import annotations
+
+import math
+
+WGS84_A = 6378137.0  # [m] WGS-84 equatorial radius
+MAX_LATITUDE = 89.0  # [deg] cos(lat0) must not vanish
+
+
+def _wrap(dlon: float) -> float:
+    return (dlon + 180.0) % 360.0 - 180.0
+
+
+def _check_reference(lat0: float) -> None:
+    if not (math.isfinite(lat0) and abs(lat0) <= MAX_LATITUDE):
+        raise ValueError(f"reference latitude {lat0!r} must be finite and within +-{MAX_LATITUDE:g} deg")
+
+
+def geodetic_to_ned(lat: float, lon: float, alt: float, lat0: float, lon0: float, alt0: float = 0.0
+                    ) -> tuple[float, float, float]:
+    """Local (north, east, down) [m] of (lat, lon [deg], alt [m, up]) relative to (lat0, lon0, alt0)."""
+    _check_reference(lat0)
+    north = WGS84_A * math.radians(lat - lat0)
+    east = WGS84_A * math.radians(_wrap(lon - lon0)) * math.cos(math.radians(lat0))
+    return north, east, alt0 - alt
+
+
+def ned_to_geodetic(north: float, east: float, down: float, lat0: float, lon0: float, alt0: float = 0.0
+                    ) -> tuple[float, float, float]:
+    """The inverse of :func:`geodetic_to_ned`: (lat, lon [deg], alt [m, up])."""
+    _check_reference(lat0)
+    lat = lat0 + math.degrees(north / WGS84_A)
+    lon = _wrap(lon0 + math.degrees(east / (WGS84_A * math.cos(math.radians(lat0)))))
+    return lat, lon, alt0 - down
+
+
+def map_origin_local(origin_geo: tuple[float, ...], ndim: int, lat0: float, lon0: float,
+                     alt0: float = 0.0) -> tuple[float, ...]:
+    """Local NED position [m] of a georeferenced map's cell (0, 0(, 0)).
+
+    ``origin_geo`` is ``(lat, lon)`` or ``(lat, lon, depth)`` (depth [m] below mean sea level, positive
+    down, 0 when absent); (lat0, lon0, alt0 [m above mean sea level]) is the vehicle's EKF origin.  Returns
+    ``ndim`` coordinates: (north, east) or (north, east, down) with down = depth + alt0.
+    """
+    depth = origin_geo[2] if len(origin_geo) > 2 else 0.0
+    n, e, d = geodetic_to_ned(origin_geo[0], origin_geo[1], -depth, lat0, lon0, alt0)
+    return (n, e) if ndim == 2 else (n, e, d)
