@@ -120,11 +120,12 @@ def test_service_without_credentials_never_joins(router: Router, sec: Secrets, t
 KEYS = {
     "goal": keys.goal(V), "map": keys.map_update(V), "plan": keys.plan(V), "nav": keys.nav(V),
     "setpoint": keys.setpoint(V), "current": keys.current(V), "truth": keys.truth(V),
-    "event": keys.event(V), "status": keys.status(V, "planner"), "alive": keys.alive(V, "planner"),
+    "origin": keys.origin(V), "event": keys.event(V), "status": keys.status(V, "planner"),
+    "alive": keys.alive(V, "planner"),
 }
 ALLOWED = {
     "planner": {"plan", "event"},
-    "controller": {"nav", "setpoint", "event"},
+    "controller": {"nav", "setpoint", "origin", "event"},
     "estimator": {"current", "event"},
     "sim": {"truth", "event"},
     "operator": {"goal", "map"},

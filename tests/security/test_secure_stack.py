@@ -26,7 +26,7 @@ from deploy.make_secrets import Secrets
 from protocol import keys
 from protocol import mavlink as ml
 from protocol.codec import ENCODING, decode, encode
-from protocol.messages import Goal, Plan, Status
+from protocol.messages import Event, Goal, Plan, Status
 from tests.security.helpers import SECURE_CONFIG, client_config, new_secrets
 from tests.support.harness import Stack, scenario_toml, wait_for
 
@@ -280,3 +280,42 @@ def test_replayed_signed_packets_are_refused(rig: SecureRig) -> None:
     # the controller's current stream is still accepted: its setpoints keep counting
     n = counts["setpoints"]
     wait_for(lambda: rig.sim_counts()["setpoints"] > n + 10, 5, "the controller's setpoints")
+
+
+def test_a_forged_goal_reached_event_does_not_end_the_goal(rig: SecureRig) -> None:
+    """The estimator's and the sim's accounts may put events (every service reports on
+    ``uuv/*/event``) and claim to be the controller: a forged ``goal_reached`` for the active
+    goal reaches every subscriber, yet the planner keeps the goal (status, plan re-sent every
+    second) because it learns of arrival from ``uuv/{v}/nav``, which only the controller's account
+    may publish. The goal then ends once, when the vehicle really arrives."""
+    st = rig.st
+    n_ev = len(st.rec.snapshot("events"))
+    st.send_goal(GOAL, "forge-target")
+    st.wait_event("goal_accepted", "forge-target", timeout=15, since=n_ev)
+    wait_for(lambda: any(p.goal_id == "forge-target" for p in st.rec.snapshot("plans")), 10, "the plan")
+    for user in ("estimator", "sim"):
+        with rig.session_as(user) as s:
+            forged = Event(stamp=time.time(), source="controller", kind="goal_reached",
+                           goal_id="forge-target", message="goal forge-target reached: 0.00 m from it",
+                           data={"position": GOAL})
+            s.put(keys.event(st.vehicle), encode(forged), encoding=zenoh.Encoding(ENCODING),
+                  congestion_control=zenoh.CongestionControl.BLOCK)
+    # the forgeries were delivered (the router lets every service account put events) ...
+    wait_for(lambda: len([e for e in st.rec.snapshot("events")[n_ev:]
+                          if e.kind == "goal_reached" and e.goal_id == "forge-target"]) >= 2,
+             10, "the two forged events on the bus")
+    t_forged = time.time()
+    n_plans = len(st.rec.snapshot("plans"))
+    # ... and the planner keeps the goal: 2 more re-sends of its plan, status still planning it
+    wait_for(lambda: len([p for p in st.rec.snapshot("plans")[n_plans:] if p.goal_id == "forge-target"]) >= 2,
+             10, "the plan re-sent after the forged arrival")
+    assert time.time() - t_forged >= 1.0
+    status = rig.status("planner")
+    assert status.state == "planning" and status.details["goal_id"] == "forge-target", status
+    assert math.dist(st.rec.snapshot("truth")[-1].position[:2], GOAL) > 1.0  # still on its way
+    # the real arrival: the controller says so, and the planner, from the vehicle's navigation, agrees
+    wait_for(lambda: math.dist(st.rec.snapshot("truth")[-1].position[:2], GOAL) <= 0.5, 90, "the arrival")
+    wait_for(lambda: rig.status("planner").details["goal_id"] is None, 10, "the planner to end the goal")
+    reached = [e for e in st.rec.snapshot("events")[n_ev:]
+               if e.kind == "goal_reached" and e.goal_id == "forge-target"]
+    assert len(reached) >= 3  # two forged, then the controller's own
