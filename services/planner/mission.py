@@ -265,7 +265,8 @@ class MissionPlanner:
     def handle_origin(self, origin: Origin, now: float) -> list[Notice | Plan]:
         """The vehicle's EKF origin: place a georeferenced map in the local frame. If it moves
         while a goal is active, that goal is cancelled (its cell would no longer be where the
-        operator meant)."""
+        operator meant); a goal still waiting for a vehicle position is checked again when it
+        arrives."""
         geo = self.s.origin_geo
         if geo is None:
             return []
@@ -280,7 +281,6 @@ class MissionPlanner:
                                data={"origin": list(new)})]
             return []
         outs = self.cancel("the vehicle's EKF origin moved; the map moved with it, resend the goal", now)
-        self.pending = None
         return [*outs, Notice(kind="map_updated", level="warning",
                               message=f"the vehicle's EKF origin moved: map cell 0 now at {_fmt(new)} m",
                               data={"origin": list(new)})]

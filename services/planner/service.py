@@ -287,8 +287,8 @@ class PlannerService:
 
     def try_recover(self) -> None:
         goal = self._pending_recovery
-        if goal is None or self.core.nav is None:
-            return
+        if goal is None or self.core.nav is None or self.core.origin is None:
+            return  # a georeferenced map also waits for the vehicle's EKF origin
         self._pending_recovery = None
         log.info("recovering goal %s from %s", goal.id, self.cfg.state_file)
         self._emit(self.core.handle_goal(goal, time.time()))

@@ -21,7 +21,17 @@ from hypothesis import strategies as st
 
 from protocol.bus import BusConfig, Inbound
 from protocol.codec import encode
-from protocol.messages import CurrentEstimate, Event, Goal, MapUpdate, Message, NavState, Plan, Status
+from protocol.messages import (
+    CurrentEstimate,
+    Event,
+    Goal,
+    MapUpdate,
+    Message,
+    NavState,
+    Origin,
+    Plan,
+    Status,
+)
 from services.controller.core import ControllerSettings
 from services.controller.service import ControllerConfig, ControllerService
 from services.estimator.service import EstimatorConfig, EstimatorService
@@ -126,6 +136,10 @@ def planner_items() -> st.SearchStrategy[list[tuple[str, bytes]]]:
         st.tuples(st.just("nav"), payloads(navs(2), NavState)),
         st.tuples(st.just("nav"), nav_here),
         st.tuples(st.just("event"), payloads(events(), Event)),
+        st.tuples(st.just("origin"), st.builds(Origin, stamp=st.floats(1.6e9, 1.8e9),
+                                               latitude=st.floats(-90, 90), longitude=st.floats(-180, 180),
+                                               altitude=st.floats(-100, 100)).map(encode)),
+        st.tuples(st.just("origin"), st.binary(max_size=20)),
         st.tuples(st.sampled_from(["alive", "bogus"]), st.binary(max_size=20)),
     )
     return st.lists(one, min_size=1, max_size=10)
@@ -144,6 +158,8 @@ def test_planner_service(no_internal_errors: list[str], items: list[tuple[str, b
         n_ev, n_pub = len(bus.events), len(bus.published)
         svc.handle(item(tag, payload))
         new = [e.kind for e in bus.events[n_ev:]]
+        if tag in ("event", "origin"):  # no event (forgeable) and no Origin (map in metres) ends a goal
+            assert svc.core.active is active
         if ("goal_rejected" in new and tag == "goal") or ("map_rejected" in new and tag == "map"):
             after = svc.status()
             assert svc.core.active is active
