@@ -16,7 +16,8 @@ Motion model (per axis, over a step ``dt`` with the command and the current held
 ``max_speed``, every intermediate ``w`` is a convex combination of them and stays within it.
 
 Collisions: grid cell ``(i, j[, k])`` is a square/cube of side ``cell_size`` centred at
-``(i, j[, k]) * cell_size``; outside the grid counts as an obstacle. The straight segment from
+``(i, j[, k]) * cell_size + origin`` (``origin``: where the map's cell 0 lies in the local
+frame); outside the grid counts as an obstacle. The straight segment from
 the old to the new position is traced through the grid (Amanatides & Woo's voxel traversal);
 if it enters an obstacle cell the vehicle **stops at that cell's boundary** (backed off by
 :data:`STANDOFF` so it stays in the free cell), its velocity through the water is zeroed and
@@ -102,7 +103,8 @@ def step(state: BodyState, dt: float, v_cmd_water: np.ndarray | tuple[float, ...
 class Grid:
     """An occupancy grid ``occ[x, y(, z)]`` (nonzero = obstacle) with cells of ``cell_size`` [m]."""
 
-    def __init__(self, occupancy: np.ndarray, cell_size: float = 1.0) -> None:
+    def __init__(self, occupancy: np.ndarray, cell_size: float = 1.0,
+                 origin: tuple[float, ...] | None = None) -> None:
         occ = np.asarray(occupancy)
         if occ.ndim not in (2, 3) or min(occ.shape) < 1:
             raise ValueError(f"occupancy must be a non-empty 2D or 3D array, got shape {occ.shape}")
@@ -112,10 +114,11 @@ class Grid:
         self.cell_size = float(cell_size)
         self.ndim = occ.ndim
         self.shape = occ.shape
+        self.origin = np.zeros(occ.ndim) if origin is None else np.asarray(origin, dtype=float)
 
     def cell_of(self, p: np.ndarray | tuple[float, ...]) -> tuple[int, ...]:
         """The cell holding point ``p`` [m] (may lie outside the grid)."""
-        g = np.asarray(p, dtype=float) / self.cell_size + 0.5
+        g = (np.asarray(p, dtype=float) - self.origin) / self.cell_size + 0.5
         return tuple(int(math.floor(x)) for x in g)
 
     def blocked(self, cell: tuple[int, ...]) -> bool:
@@ -135,7 +138,7 @@ class Grid:
         cell = list(self.cell_of(p0))
         if self.blocked(tuple(cell)):
             return True, p1.copy()
-        g0 = p0 / self.cell_size + 0.5  # grid coordinates: cell i spans [i, i + 1)
+        g0 = (p0 - self.origin) / self.cell_size + 0.5  # grid coordinates: cell i spans [i, i + 1)
         d = (p1 - p0) / self.cell_size
         last = self.cell_of(p1)
         steps = [0] * self.ndim

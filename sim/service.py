@@ -73,7 +73,7 @@ def build_world(sc: Scenario) -> tuple[World, dict[str, Any]]:
         raise ScenarioError("[sim] origin must be [latitude, longitude] in degrees")
     if isinstance(density, bool) or not isinstance(density, (int, float)) or not 900 <= density <= 1100:
         raise ScenarioError(f"[sim] water_density must lie in [900, 1100] kg/m^3, got {density!r}")
-    grid = Grid(sc.occupancy(), sc.cell_size)
+    grid = Grid(sc.occupancy(), sc.cell_size, sc.origin)
     if not grid.free_at(sc.start):
         raise ScenarioError(f"[vehicle] start {list(sc.start)} is in an obstacle or outside the map")
     try:

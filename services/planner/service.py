@@ -89,7 +89,7 @@ def parse_args(argv: list[str]) -> PlannerConfig:
     p.add_argument("--max-payload", type=int, default=MAX_PAYLOAD, help="input size limit [bytes]")
     p.add_argument("--log-level", default="INFO")
     add_bus_arguments(p)
-    ns = p.parse_args(argv)
+    ns = p.parse_args(_join_vectors(argv))
     configure_logging(SERVICE, ns.log_level)
     cell, speed, vmax = 1.0, 1.0, 2.0
     origin: tuple[float, ...] | None = None
@@ -127,6 +127,16 @@ def parse_args(argv: list[str]) -> PlannerConfig:
     return PlannerConfig(bus=bus_config_from_args(ns), vehicle=keys.check_vehicle(ns.vehicle),
                          occupancy=occ, settings=settings, state_file=ns.state_file,
                          republish=ns.republish, max_payload=ns.max_payload)
+
+
+def _join_vectors(argv: list[str]) -> list[str]:
+    """``--map-origin -3,4`` -> ``--map-origin=-3,4`` (argparse takes ``-3,4`` for an option)."""
+    out: list[str] = []
+    it = iter(argv)
+    for a in it:
+        nxt = next(it, None) if a in ("--map-origin", "--map-origin-geo") else None
+        out.append(a if nxt is None else f"{a}={nxt}")
+    return out
 
 
 def _numbers(p: argparse.ArgumentParser, option: str, text: str, dims: tuple[int, ...]) -> tuple[float, ...]:

@@ -219,3 +219,33 @@ def test_bad_origin_settings() -> None:
         MissionPlanner(wall(), PlannerSettings(origin=(0.0, 0.0), origin_geo=GEO))
     with pytest.raises(ValueError, match="origin needs 2"):
         MissionPlanner(wall(), PlannerSettings(origin=(0.0, 0.0, 0.0)))
+
+
+def test_simulator_collision_map_uses_the_scenario_origin() -> None:
+    from sim.physics import Grid
+
+    occ = np.zeros((4, 3), dtype=bool)
+    occ[2, 1] = True
+    g = Grid(occ, 2.0, (100.0, -50.0))
+    assert g.cell_of((104.9, -47.1)) == (2, 1) and not g.free_at((104.0, -48.0))
+    assert g.free_at((100.0, -50.0)) and not g.free_at((0.0, 0.0))
+    hit, stop = g.trace(np.array([100.0, -48.0]), np.array([106.0, -48.0]))
+    assert hit and stop[0] == pytest.approx(103.0, abs=0.05)  # the cell's boundary at 103 m
+    assert Grid(occ, 2.0).cell_of((4.0, 2.0)) == (2, 1)  # no origin: map and local frames coincide
+
+
+def test_planner_service_origin_options(tmp_path) -> None:
+    from services.planner.service import parse_args
+
+    path = tmp_path / "s.toml"
+    path.write_text('[map]\nsize = [5, 5]\norigin = [10.0, 20.0]\n[vehicle]\nstart = [11.0, 21.0]\n')
+    assert parse_args(["--scenario", str(path)]).settings.origin == (10.0, 20.0)
+    cfg = parse_args(["--scenario", str(path), "--map-origin", "-3,4.5"])
+    assert cfg.settings.origin == (-3.0, 4.5) and cfg.settings.origin_geo is None
+    cfg = parse_args(["--scenario", str(path), "--map-origin-geo", "47.1,8.2", "--tolerance", "0.3"])
+    assert cfg.settings.origin is None and cfg.settings.origin_geo == (47.1, 8.2)
+    assert cfg.settings.tolerance == 0.3
+    for bad in (["--map-origin", "1,2,3"], ["--map-origin", "a,b"], ["--map-origin-geo", "95,8"],
+                ["--map-origin", "1,2", "--map-origin-geo", "47,8"], ["--tolerance", "0"]):
+        with pytest.raises(SystemExit):
+            parse_args(["--scenario", str(path), *bad])
