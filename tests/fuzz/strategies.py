@@ -18,6 +18,7 @@ from protocol.messages import (
     MapUpdate,
     Message,
     NavState,
+    Origin,
     Plan,
     Setpoint,
     Status,
@@ -28,7 +29,7 @@ from protocol.messages import (
 COUNT: Counter[str] = Counter()
 
 ALL_MESSAGES: tuple[type[Message], ...] = (Goal, MapUpdate, Plan, NavState, CurrentEstimate, Setpoint,
-                                           Event, Status, Truth)
+                                           Event, Status, Truth, Origin)
 
 # numbers a hostile sender may write: NaN, inf, huge, tiny, negative zero, bools, 64-bit ints
 nasty_floats = st.one_of(
@@ -77,7 +78,7 @@ def field_value(name: str) -> st.SearchStrategy[Any]:
         return st.one_of(st.lists(vector_values(), max_size=5), st.lists(st.lists(
             st.floats(-30, 30), min_size=2, max_size=2), min_size=1, max_size=5), scalars)
     if name in ("stamp", "speed", "length", "depth", "planning_ms", "uptime_s", "cross_track",
-                "distance_to_go", "sim_time"):
+                "distance_to_go", "sim_time", "latitude", "longitude", "altitude"):
         return st.one_of(nasty_floats, nasty_ints, st.floats(0, 2e9), scalars)
     if name in ("level",):
         return st.one_of(st.sampled_from(["info", "warning", "error", "INFO", ""]), scalars)

@@ -17,6 +17,7 @@ from protocol.messages import (
     Goal,
     MapUpdate,
     NavState,
+    Origin,
     Plan,
     Setpoint,
     Status,
@@ -36,6 +37,7 @@ def test_keys_follow_the_icd():
     assert keys.truth("a") == "uuv/a/sim/truth"
     assert keys.status("a", "planner") == "uuv/a/status/planner"
     assert keys.alive("a", "estimator") == "uuv/a/alive/estimator"
+    assert keys.origin("a") == "uuv/a/origin"
 
 
 @pytest.mark.parametrize("bad", ["", "a/b", "*", "uuv 1", "x" * 65, "$"])
@@ -121,9 +123,21 @@ def test_every_message_round_trips():
         Status(stamp=1.0, service="planner", state="idle", details={"a": [1, 2]}),
         Truth(stamp=1.0, position=(1.0, 2.0), velocity=(0.0, 0.0), current=(0.1, 0.1),
               collided=False, armed=True, mode="GUIDED"),
+        Origin(stamp=1.0, latitude=47.3977419, longitude=8.5455938, altitude=488.0),
     ]
     for m in msgs:
         assert decode(type(m), encode(m)) == m
+
+
+@pytest.mark.parametrize(("kw", "needle"), [
+    ({"latitude": 91.0, "longitude": 0.0}, "field 'latitude'"),
+    ({"latitude": 0.0, "longitude": -180.5}, "field 'longitude'"),
+    ({"latitude": 0.0, "longitude": 0.0, "altitude": math.nan}, "field 'altitude'"),
+    ({"latitude": "47", "longitude": 0.0}, "field 'latitude'"),
+])
+def test_origin_is_validated(kw, needle):
+    with pytest.raises(ProtocolError, match=needle):
+        Origin(stamp=1.0, **kw)
 
 
 def test_vectors_must_agree_in_dimension():
