@@ -5,7 +5,7 @@ construction and raises :class:`ProtocolError` with a message naming the field a
 Wire form: a msgpack map with string keys (encoding ``application/msgpack``); Goal and
 MapUpdate are also accepted as JSON text (see :mod:`protocol.codec`).
 
-Vectors are tuples of 2 or 3 floats in the map frame (x north, y east, z down) [m] or
+Vectors are tuples of 2 or 3 floats in the vehicle's local NED frame (x north, y east, z down) [m] or
 [m/s]; stamps are UNIX time [s]. Unknown fields are ignored on decode (forward
 compatibility); :func:`unknown_fields` lists them so a service can warn once.
 """
@@ -177,7 +177,7 @@ def unknown_fields(cls: type[Message], d: Any) -> list[str]:
 # --------------------------------------------------------------------------- messages
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Goal(Message):
-    """A new goal (replaces the current one). ``position`` [m] in the map frame."""
+    """A new goal (replaces the current one). ``position`` [m] in the local NED frame."""
 
     KIND: ClassVar[str] = "Goal"
     position: Vec
@@ -195,7 +195,7 @@ class Goal(Message):
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class MapUpdate(Message):
-    """Obstacles added / removed, as positions [m] in the map frame (the cell holding each
+    """Obstacles added / removed, as positions [m] in the local NED frame (the cell holding each
     point changes). ``id`` optional, echoed in events."""
 
     KIND: ClassVar[str] = "MapUpdate"

@@ -1,6 +1,6 @@
 """Vehicle kinematics and collision detection of the simulator (pure: numpy + stdlib).
 
-State lives in the map frame (x north, y east, z down) in 2D or 3D, matching the map.
+State lives in the vehicle's local NED frame (x north, y east, z down) in 2D or 3D, matching the map.
 
 Motion model (per axis, over a step ``dt`` with the command and the current held constant):
 
