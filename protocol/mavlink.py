@@ -35,6 +35,8 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mav2  # noqa: E402
 from pymavlink.dialects.v20.ardupilotmega import MAVError, MAVLink_message  # noqa: E402, F401 (re-exported)
 
+from protocol.frames import ned_to_geodetic  # noqa: E402
+
 DIALECT = "ardupilotmega"
 #: A pymavlink MAVLink_message; its fields are dynamic attributes, so typed loosely.
 Message = Any
@@ -414,14 +416,10 @@ class Codec:
 
 
 # --------------------------------------------------------------------------- telemetry
-EARTH_RADIUS = 6378137.0  # [m] WGS-84 equatorial radius, for the flat-earth origin offset
-
-
 def ned_to_latlon(origin: tuple[float, float], north: float, east: float) -> tuple[float, float]:
-    """Latitude, longitude [deg] of a point ``north``, ``east`` [m] from ``origin`` [deg]."""
-    lat0, lon0 = origin
-    lat = lat0 + math.degrees(north / EARTH_RADIUS)
-    lon = lon0 + math.degrees(east / (EARTH_RADIUS * math.cos(math.radians(lat0))))
+    """Latitude, longitude [deg] of a point ``north``, ``east`` [m] from ``origin`` [deg]
+    (:func:`protocol.frames.ned_to_geodetic`)."""
+    lat, lon, _ = ned_to_geodetic(north, east, 0.0, origin[0], origin[1])
     return lat, lon
 
 

@@ -5,7 +5,7 @@ construction and raises :class:`ProtocolError` with a message naming the field a
 Wire form: a msgpack map with string keys (encoding ``application/msgpack``); Goal and
 MapUpdate are also accepted as JSON text (see :mod:`protocol.codec`).
 
-Vectors are tuples of 2 or 3 floats in the map frame (x north, y east, z down) [m] or
+Vectors are tuples of 2 or 3 floats in the vehicle's local NED frame (x north, y east, z down) [m] or
 [m/s]; stamps are UNIX time [s]. Unknown fields are ignored on decode (forward
 compatibility); :func:`unknown_fields` lists them so a service can warn once.
 """
@@ -177,7 +177,7 @@ def unknown_fields(cls: type[Message], d: Any) -> list[str]:
 # --------------------------------------------------------------------------- messages
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Goal(Message):
-    """A new goal (replaces the current one). ``position`` [m] in the map frame."""
+    """A new goal (replaces the current one). ``position`` [m] in the local NED frame."""
 
     KIND: ClassVar[str] = "Goal"
     position: Vec
@@ -195,7 +195,7 @@ class Goal(Message):
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class MapUpdate(Message):
-    """Obstacles added / removed, as positions [m] in the map frame (the cell holding each
+    """Obstacles added / removed, as positions [m] in the local NED frame (the cell holding each
     point changes). ``id`` optional, echoed in events."""
 
     KIND: ClassVar[str] = "MapUpdate"
@@ -279,6 +279,28 @@ class NavState(Message):
             if v is not None:
                 object.__setattr__(self, name, check_vec(name, v, (len(pos),)))
         check_bool("link_ok", self.link_ok)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Origin(Message):
+    """The vehicle's EKF origin: where local NED (0, 0, 0) lies on the Earth.
+
+    ``latitude``, ``longitude`` [deg] (WGS-84); ``altitude`` [m] above mean sea level (MAVLink
+    GPS_GLOBAL_ORIGIN / HOME_POSITION). Needed to place a georeferenced map (docs/ICD.md,
+    "Frames and units").
+    """
+
+    KIND: ClassVar[str] = "Origin"
+    latitude: float
+    longitude: float
+    altitude: float = 0.0
+
+    def __post_init__(self) -> None:
+        Message.__post_init__(self)
+        object.__setattr__(self, "latitude", check_float("latitude", self.latitude, lo=-90.0, hi=90.0))
+        object.__setattr__(self, "longitude",
+                           check_float("longitude", self.longitude, lo=-180.0, hi=180.0))
+        object.__setattr__(self, "altitude", check_float("altitude", self.altitude, lo=-1e4, hi=1e5))
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
