@@ -1,0 +1,119 @@
+"""Measure ArduSub SITL's GUIDED step response: 1 m/s north over ground for 10 s, in still water.
+
+    python bench/bench_sitl_step.py [--speed 1.0] [--duration 10] [--json OUT]
+
+Starts ``/work/shared/ardusub/ardusub --model vectored`` (bench/ardusub_sitl.py), reads the
+parameters the GUIDED velocity loop uses (PARAM_REQUEST_READ), dives 2 m, then commands the
+velocity and records the true velocity (SIM_STATE on SERIAL1) and the EKF's (LOCAL_POSITION_NED)
+and the motor PWMs (SERVO_OUTPUT_RAW). Prints the rise times and the top of the response, and the
+time series at 0.5 s. The numbers are the fixtures of tests/unit/test_hydro.py.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from ardusub_sitl import Sitl, free_udp_port  # noqa: E402
+
+from protocol import mavlink as mv  # noqa: E402
+from services.estimator.calibrate import Link  # noqa: E402
+
+PARAMS = ["PSC_VELXY_P", "PSC_VELXY_I", "PSC_VELXY_D", "PSC_VELXY_IMAX", "PSC_VELXY_FLTE",
+          "PSC_VELXY_FLTD", "PSC_VELXY_FF", "PSC_POSXY_P", "PSC_ANGLE_MAX", "ANGLE_MAX",
+          "PSC_VELZ_P", "PSC_VELZ_I", "PSC_VELZ_IMAX", "PSC_POSZ_P", "PSC_ACCZ_P", "PSC_ACCZ_I",
+          "PSC_ACCZ_D", "PSC_ACCZ_FF", "PSC_ACCZ_IMAX", "PSC_JERK_XY", "PSC_JERK_Z", "PILOT_SPEED_UP",
+          "PILOT_SPEED_DN", "PILOT_ACCEL_Z", "WPNAV_ACCEL", "WPNAV_SPEED", "SCHED_LOOP_RATE",
+          "MOT_PWM_MIN", "MOT_PWM_MAX", "MOT_FV_CPLNG_K", "FRAME_CONFIG", "SIM_BUOYANCY",
+          "FS_PILOT_INPUT", "FS_GCS_ENABLE", "SIM_WIND_SPD", "SIM_WIND_DIR"]
+
+
+class SimState(threading.Thread):
+    """Reads SIM_STATE (true NED velocity [m/s]) from SERIAL1 in the background."""
+
+    def __init__(self, url: str) -> None:
+        super().__init__(daemon=True)
+        self.url = url
+        self.latest: tuple[float, ...] | None = None  # t, vn, ve, vd [m/s], yaw [rad]
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        conn = None
+        for _ in range(100):
+            try:
+                conn = mv.connect(self.url, source_system=254, source_component=mv.GCS_COMPONENT)
+                break
+            except OSError:
+                time.sleep(0.5)
+        if conn is None:
+            return
+        last_req = 0.0
+        while not self.stop.is_set():
+            if time.monotonic() - last_req > 2.0:
+                conn.mav.heartbeat_send(6, 8, 0, 0, 0)
+                conn.mav.command_long_send(1, 1, mv.mav2.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                           mv.mav2.MAVLINK_MSG_ID_SIM_STATE, 50000, 0, 0, 0, 0, 0)
+                last_req = time.monotonic()
+            m = conn.recv_match(type="SIM_STATE", blocking=True, timeout=0.2)
+            if m is not None:
+                self.latest = (time.monotonic(), m.vn, m.ve, m.vd, m.yaw)
+        conn.close()
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--speed", type=float, default=1.0)
+    ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--json", type=Path)
+    ns = ap.parse_args()
+    port = free_udp_port()
+    with Sitl(port, {"FS_PILOT_INPUT": 0}) as sitl:
+        link = Link(f"udpin:127.0.0.1:{port}").open()
+        truth = SimState(sitl.sim_state_url)
+        truth.start()
+        for name in ("SERVO_OUTPUT_RAW", "LOCAL_POSITION_NED", "ATTITUDE"):
+            link.request(getattr(mv.mav2, f"MAVLINK_MSG_ID_{name}"), 20.0)
+        params = {n: link.get_param(n) for n in PARAMS}
+        print(json.dumps(params))
+        link.guided_and_arm()
+        link.fly((0.0, 0.0, 0.5), 4.0)
+        link.fly((0.0, 0.0, 0.0), 6.0)
+        settled = {"true": truth.latest, "ekf": link.velocity, "pwm": link.pwm, "att": link.attitude}
+        print("before the step:", settled)
+        rows: list[dict[str, object]] = []
+        t0 = time.monotonic()
+
+        def sample(lk: Link) -> None:
+            if truth.latest is not None:
+                rows.append({"t": round(time.monotonic() - t0, 3), "true": truth.latest[1:],
+                             "ekf": lk.velocity, "pwm": lk.pwm[:6] if lk.pwm else None,
+                             "att": lk.attitude, "pos": lk.position})
+
+        link.on_sample = sample
+        link.fly((ns.speed, 0.0, 0.0), ns.duration)
+        link.on_sample = None
+        link.fly((0.0, 0.0, 0.0), 1.0)
+        link.disarm()
+        truth.stop.set()
+        link.close()
+    for r in rows[::10]:
+        print(r)
+    vn = [(r["t"], r["true"][0]) for r in rows]  # type: ignore[index]
+    for frac in (0.5, 0.9, 0.95):
+        t = next((t for t, v in vn if v >= frac * ns.speed), None)
+        print(f"t to {frac:.0%}: {t}")
+    print(f"max vn {max(v for _, v in vn):.3f}, final vn {vn[-1][1]:.3f}")
+    if ns.json:
+        ns.json.write_text(json.dumps({"params": params, "rows": rows}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,285 @@
+"""Identify the thrust model of :mod:`services.estimator.thrust_model` on the vehicle, in still water.
+
+    python -m services.estimator.calibrate --mavlink udpin:127.0.0.1:PORT --out FILE [--frame vectored]
+
+The tool speaks MAVLink 2 (dialect ardupilotmega, :mod:`protocol.mavlink`) to an ArduSub vehicle:
+it waits for the vehicle's HEARTBEAT, asks for SERVO_OUTPUT_RAW, LOCAL_POSITION_NED and ATTITUDE at
+``--rate`` [Hz] (MAV_CMD_SET_MESSAGE_INTERVAL), switches to GUIDED (retrying while ArduSub refuses it
+for want of a position, about 30 s after boot), arms, dives ``--depth`` [m] and flies the legs of
+:data:`LEGS`: over-ground velocity targets (SET_POSITION_TARGET_LOCAL_NED, MAV_FRAME_LOCAL_NED,
+velocity only) held ``--leg`` [s] each, forward, lateral and diagonal at three speeds, both ways,
+separated by ``--pause`` [s] at zero. ArduSub holds its heading in GUIDED, so north is forward and
+east is right (the fit uses the measured attitude anyway). The last ``--window`` [s] of each leg
+are the steady part: there the thrust balances the drag on the water-relative velocity, which in
+still water is the EKF's over-ground velocity. :func:`services.estimator.thrust_model.fit_drag`
+fits the per-axis quadratic drag coefficients by least squares and the model is written as TOML
+(format: :mod:`services.estimator.thrust_model`). It then disarms. Every wait is bounded; the tool
+sends a GCS HEARTBEAT every second (ArduSub's ``FS_GCS_ENABLE``).
+
+Exit status: 0 written, 1 the vehicle did not answer or refused, 2 bad arguments.
+Run it in still water only (SIM_WIND_SPD 0 on SITL): a current biases the fit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from protocol import mavlink as mv
+from services.estimator import thrust_model as tm
+
+#: Velocity legs [m/s] (north, east, down): forward, lateral, diagonal at 3 speeds, both ways.
+LEGS: tuple[tuple[float, float, float], ...] = tuple(
+    (s * dn, s * de, 0.0)
+    for s in (0.3, 0.6, 1.0)
+    for dn, de in ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0),
+                   (math.sqrt(0.5), math.sqrt(0.5)), (-math.sqrt(0.5), -math.sqrt(0.5)))
+)
+
+_SERVO = mv.mav2.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW
+_LPOS = mv.mav2.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+_ATT = mv.mav2.MAVLINK_MSG_ID_ATTITUDE
+
+
+class VehicleError(RuntimeError):
+    """The vehicle did not answer in time or refused a command."""
+
+
+@dataclass
+class Link:
+    """A bounded, single-threaded MAVLink session with one ArduSub vehicle (GCS side)."""
+
+    url: str
+    clock: Callable[[], float] = time.monotonic
+    target: int = 0
+    conn: object = None
+    pwm: tuple[int, ...] | None = None  # SERVO_OUTPUT_RAW servo1..servo8 [us]
+    velocity: tuple[float, float, float] | None = None  # LOCAL_POSITION_NED vx, vy, vz [m/s]
+    position: tuple[float, float, float] | None = None  # [m]
+    attitude: tuple[float, float, float] | None = None  # roll, pitch, yaw [rad]
+    texts: list[str] = field(default_factory=list)
+    on_sample: Callable[[Link], None] | None = None  # called on every LOCAL_POSITION_NED
+    _last_hb: float = -math.inf
+    _acks: dict[int, int] = field(default_factory=dict)
+
+    def open(self, timeout: float = 60.0) -> Link:
+        self.conn = mv.connect(self.url, source_system=mv.GCS_SYSTEM, source_component=mv.GCS_COMPONENT)
+        end = self.clock() + timeout
+        while self.clock() < end:
+            self._keepalive()
+            msg = self.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)  # type: ignore[attr-defined]
+            if msg is not None and msg.get_srcComponent() == mv.VEHICLE_COMPONENT \
+                    and msg.type == mv.mav2.MAV_TYPE_SUBMARINE:
+                self.target = msg.get_srcSystem()
+                return self
+        raise VehicleError(f"no submarine HEARTBEAT on {self.url} within {timeout:.0f} s")
+
+    def close(self) -> None:
+        if self.conn is not None:
+            self.conn.close()  # type: ignore[attr-defined]
+
+    def send(self, msg: object) -> None:
+        self.conn.mav.send(msg)  # type: ignore[attr-defined]
+
+    def _keepalive(self) -> None:
+        now = self.clock()
+        if now - self._last_hb >= 1.0 and self.conn is not None:
+            try:
+                self.send(mv.gcs_heartbeat())
+            except OSError:
+                pass  # udpin: no peer yet
+            self._last_hb = now
+
+    def pump(self, duration: float) -> None:
+        """Read and dispatch messages for ``duration`` [s]."""
+        end = self.clock() + duration
+        for _ in range(1_000_000):
+            self._keepalive()
+            left = end - self.clock()
+            if left <= 0.0:
+                return
+            msg = self.conn.recv_match(blocking=True, timeout=min(0.05, left))  # type: ignore[attr-defined]
+            if msg is not None:
+                self._dispatch(msg)
+
+    def _dispatch(self, msg: object) -> None:
+        mid = msg.get_msgId()  # type: ignore[attr-defined]
+        if msg.get_srcSystem() != self.target:  # type: ignore[attr-defined]
+            return
+        if mid == _SERVO:
+            self.pwm = tuple(int(getattr(msg, f"servo{i}_raw")) for i in range(1, 9))
+        elif mid == _ATT:
+            self.attitude = (float(msg.roll), float(msg.pitch), float(msg.yaw))  # type: ignore[attr-defined]
+        elif mid == _LPOS:
+            self.velocity = (float(msg.vx), float(msg.vy), float(msg.vz))  # type: ignore[attr-defined]
+            self.position = (float(msg.x), float(msg.y), float(msg.z))  # type: ignore[attr-defined]
+            if self.on_sample is not None:
+                self.on_sample(self)
+        elif mid == mv.mav2.MAVLINK_MSG_ID_COMMAND_ACK:
+            self._acks[int(msg.command)] = int(msg.result)  # type: ignore[attr-defined]
+        elif mid == mv.mav2.MAVLINK_MSG_ID_STATUSTEXT:
+            self.texts.append(str(msg.text))  # type: ignore[attr-defined]
+
+    def command(self, msg: object, command: int, timeout: float = 3.0) -> int:
+        """Send a COMMAND_LONG and return its COMMAND_ACK result (-1 if none came)."""
+        self._acks.pop(command, None)
+        self.send(msg)
+        end = self.clock() + timeout
+        for _ in range(10_000):
+            if command in self._acks or self.clock() >= end:
+                break
+            self.pump(0.05)
+        return self._acks.pop(command, -1)
+
+    def request(self, message_id: int, rate_hz: float) -> None:
+        cmd = mv.message_interval_command(self.target, mv.VEHICLE_COMPONENT, message_id, 1.0 / rate_hz)
+        self.command(cmd, mv.mav2.MAV_CMD_SET_MESSAGE_INTERVAL)
+
+    def set_param(self, name: str, value: float) -> None:
+        self.conn.mav.param_set_send(self.target, mv.VEHICLE_COMPONENT,  # type: ignore[attr-defined]
+                                     name.encode(), float(value), mv.mav2.MAV_PARAM_TYPE_REAL32)
+        self.pump(0.2)
+
+    def get_param(self, name: str, timeout: float = 3.0) -> float | None:
+        """PARAM_REQUEST_READ ``name``; its PARAM_VALUE, or None."""
+        self.conn.mav.param_request_read_send(self.target, mv.VEHICLE_COMPONENT,  # type: ignore[attr-defined]
+                                              name.encode(), -1)
+        end = self.clock() + timeout
+        for _ in range(10_000):
+            if self.clock() >= end:
+                return None
+            msg = self.conn.recv_match(blocking=True, timeout=0.1)  # type: ignore[attr-defined]
+            self._keepalive()
+            if msg is None:
+                continue
+            if msg.get_type() == "PARAM_VALUE" and mv.param_id(msg.param_id) == name:
+                return float(msg.param_value)
+            self._dispatch(msg)
+        return None
+
+    def guided_and_arm(self, timeout: float = 120.0) -> None:
+        """GUIDED (retried every 2 s: refused until the EKF has a position), then arm."""
+        end = self.clock() + timeout
+        ok = False
+        for _ in range(10_000):
+            if self.clock() >= end:
+                break
+            r = self.command(mv.set_mode_command(self.target, mv.VEHICLE_COMPONENT, "GUIDED"),
+                             mv.mav2.MAV_CMD_DO_SET_MODE)
+            if r == mv.mav2.MAV_RESULT_ACCEPTED:
+                ok = True
+                break
+            self.pump(2.0)
+        if not ok:
+            raise VehicleError(f"GUIDED refused for {timeout:.0f} s: {self.texts[-3:]}")
+        for force in (False, True):
+            r = self.command(mv.arm_command(self.target, mv.VEHICLE_COMPONENT, True, force=force),
+                             mv.mav2.MAV_CMD_COMPONENT_ARM_DISARM)
+            if r == mv.mav2.MAV_RESULT_ACCEPTED:
+                return
+            self.pump(1.0)
+        raise VehicleError(f"arming refused: {self.texts[-3:]}")
+
+    def disarm(self) -> None:
+        self.command(mv.arm_command(self.target, mv.VEHICLE_COMPONENT, False),
+                     mv.mav2.MAV_CMD_COMPONENT_ARM_DISARM)
+
+    def fly(self, v_ned: Sequence[float], duration: float, rate_hz: float = 10.0) -> None:
+        """Send the over-ground velocity target ``v_ned`` [m/s] at ``rate_hz`` for ``duration`` [s]."""
+        end = self.clock() + duration
+        for _ in range(int(duration * rate_hz) + 2):
+            if self.clock() >= end:
+                return
+            self.send(mv.velocity_setpoint(self.target, mv.VEHICLE_COMPONENT, v_ned))
+            self.pump(min(1.0 / rate_hz, max(0.0, end - self.clock())))
+
+
+@dataclass
+class Recorder:
+    """Collects (time, PWMs, EKF velocity, attitude) samples, tagged with the current leg."""
+
+    clock: Callable[[], float] = time.monotonic
+    leg: int = -1
+    samples: list[tuple[int, float, tuple[int, ...], tuple[float, ...], tuple[float, ...]]] = \
+        field(default_factory=list)
+
+    def __call__(self, link: Link) -> None:
+        if link.pwm is not None and link.attitude is not None and link.velocity is not None:
+            self.samples.append((self.leg, self.clock(), link.pwm, link.velocity, link.attitude))
+
+
+def fly_legs(link: Link, legs: Sequence[Sequence[float]], *, leg_s: float, pause_s: float,
+             window_s: float, depth: float, log: Callable[[str], None] = print) -> list[tm.SteadySample]:
+    """Dive, fly ``legs`` and return the steady samples (last ``window_s`` [s] of each leg)."""
+    rec = Recorder(clock=link.clock)
+    link.on_sample = rec
+    if depth > 0.0:
+        log(f"diving {depth:.1f} m")
+        link.fly((0.0, 0.0, 0.5), depth / 0.5)
+        link.fly((0.0, 0.0, 0.0), 3.0)
+    starts: list[float] = []
+    for i, v in enumerate(legs):
+        rec.leg = i
+        starts.append(link.clock())
+        log(f"leg {i + 1}/{len(legs)}: v = ({v[0]:+.2f}, {v[1]:+.2f}, {v[2]:+.2f}) m/s")
+        link.fly(v, leg_s)
+        rec.leg = -1
+        link.fly((0.0, 0.0, 0.0), pause_s)
+    link.on_sample = None
+    out = []
+    for leg, t, pwm, vel, att in rec.samples:
+        if leg >= 0 and t >= starts[leg] + leg_s - window_s:
+            out.append(tm.SteadySample(pwm=pwm[:6], v_ned=vel, attitude=att, leg=leg))
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m services.estimator.calibrate",
+                                description="identify the thrust/drag model of the vehicle in still water")
+    p.add_argument("--mavlink", required=True, help="pymavlink connection string, e.g. udpin:127.0.0.1:14550")
+    p.add_argument("--out", required=True, type=Path, help="vehicle model file to write (TOML)")
+    p.add_argument("--frame", default="vectored", choices=sorted(tm.FRAMES), help="motor frame")
+    p.add_argument("--name", default="ArduSub vectored (calibrated)", help="model name written to the file")
+    p.add_argument("--rate", type=float, default=20.0, help="telemetry rate [Hz] (default %(default)s)")
+    p.add_argument("--leg", type=float, default=10.0, help="duration of a leg [s] (default %(default)s)")
+    p.add_argument("--window", type=float, default=4.0, help="steady window at the end of a leg [s]")
+    p.add_argument("--pause", type=float, default=2.0, help="zero-velocity pause between legs [s]")
+    p.add_argument("--depth", type=float, default=2.0, help="dive this deep first [m] (0: stay)")
+    p.add_argument("--timeout", type=float, default=120.0, help="wait for GUIDED at most [s]")
+    ns = p.parse_args(argv)
+    if not (0.0 < ns.window < ns.leg) or ns.rate <= 0.0 or ns.pause < 0.0 or ns.depth < 0.0:
+        p.error("need 0 < --window < --leg, --rate > 0, --pause >= 0, --depth >= 0")
+    link = Link(ns.mavlink)
+    try:
+        link.open()
+        for mid in (_SERVO, _LPOS, _ATT):
+            link.request(mid, ns.rate)
+        link.guided_and_arm(ns.timeout)
+        samples = fly_legs(link, LEGS, leg_s=ns.leg, pause_s=ns.pause, window_s=ns.window, depth=ns.depth,
+                           log=lambda s: print(s, file=sys.stderr))
+        link.fly((0.0, 0.0, 0.0), 1.0)
+        link.disarm()
+    except VehicleError as exc:
+        print(f"calibrate: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        link.close()
+    try:
+        model = tm.fit_drag(samples, tm.FRAMES[ns.frame], name=ns.name)
+    except ValueError as exc:
+        print(f"calibrate: fit failed: {exc}", file=sys.stderr)
+        return 1
+    ns.out.write_text(tm.dumps(model, comment=f"calibrate: {len(samples)} steady samples, "
+                                              f"{len(LEGS)} legs, rms residual {model.fit_rms:.3f} N"))
+    print(f"wrote {ns.out}: drag = {model.drag} N/(m/s)^2, rms residual {model.fit_rms:.3f} N",
+          file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

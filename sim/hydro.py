@@ -1,0 +1,276 @@
+"""ArduSub SITL's submarine physics for the vectored frame, as a pure model (numpy + stdlib).
+
+Source: ArduPilot master 90700977 (2025-05-02, the SITL binary in /work/shared/ardusub):
+``libraries/SITL/SIM_Submarine.cpp`` / ``.h`` (``Submarine::calculate_forces``,
+``calculate_drag_force``, ``calculate_buoyancy_acceleration``, ``frame_property``),
+``libraries/SITL/SIM_Aircraft.cpp`` (``update_dynamics``, ``update_wind``) and
+``libraries/AP_Motors/AP_Motors6DOF.cpp`` (``setup_motors`` SUB_FRAME_VECTORED,
+``output_armed_stabilizing_vectored``, ``calc_thrust_to_pwm``).
+
+Mixing (AP_Motors6DOF, vectored): motor ``i`` gets
+``out_i = clip(roll r_i + pitch p_i + yaw y_i + throttle t_i + forward f_i + lateral l_i, -1, 1)``
+with the factors of :data:`VECTORED_FACTORS`; on motors 1-4 the forward input is limited to
+``1 - MOT_FV_CPLNG_K |throttle|`` for the "rear" thrusters of the direction of travel; the PWM is
+``int(1500 + out * 400)`` [us] (MOT_PWM_MIN/MAX 1100/1900).
+
+Thrust (SIM_Submarine): a PWM in (1000, 2000) outside the ESC deadzone [1475, 1525] gives
+``o = (pwm - 1500) / 400`` and the thrust ``T = o |o| * 51.48`` [N] along the thruster's
+``linear`` vector ``(forward, lateral, -throttle factor)`` of :data:`VECTORED_LINEAR` (body FRD).
+
+Rigid body (SIM_Submarine + SIM_Aircraft::update_dynamics): translational only, attitude held level
+at a fixed yaw (ArduSub's attitude controller holds it; the SITL thrusters add no yaw moment for pure
+translation):
+
+    a_ned = R(yaw) (F_thrust - F_drag) / weight + (0, 0, -b(z))                         [m/s^2]
+    F_drag = rho A / 2 * Cd * u |u|   per body axis, u = R(yaw)^T (v - c)                  [N]
+
+``weight`` 10.5 kg (SITL divides forces by it), ``rho`` 1023.6 kg/m^3, ``A = pi/4 (3 V / 4)^(2/3)``
+[m^2] with ``V = 4/3 pi 0.2^3`` [m^3], ``Cd = (1.4, 1.8, 2.0)``; ``c`` is the water current [m/s]
+NED (the direction SIM_WIND_DIR comes *from*: ``c = -SIM_WIND_SPD (cos dir, sin dir, 0)``,
+SIM_Aircraft::update_wind); ``b(z)`` is the net buoyancy SIM_BUOYANCY / mass (mass = 500 kg/m^3 * V)
+times the submerged fraction of the 0.254 m frame height (0 above the surface). Integrated like
+SIM_Aircraft (semi-implicit Euler: ``v += a h``, ``p += v h``) with the fixed step ``h`` (1/400 s).
+A current faster than the thrust can hold pushes the vehicle away.
+
+:class:`ArduSubVehicle` closes the loop with :class:`sim.autopilot.GuidedVelocity` (on the true
+velocity: no EKF model). The paper's idealised first-order vehicle stays in :mod:`sim.physics`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sim.autopilot import GRAVITY, GuidedParams, GuidedVelocity
+
+Array = NDArray[np.float64]
+
+#: AP_Motors6DOF SUB_FRAME_VECTORED: (roll, pitch, yaw, throttle, forward, lateral) per motor 1..6.
+VECTORED_FACTORS: tuple[tuple[float, float, float, float, float, float], ...] = (
+    (0.0, 0.0, 1.0, 0.0, -1.0, 1.0),
+    (0.0, 0.0, -1.0, 0.0, -1.0, -1.0),
+    (0.0, 0.0, -1.0, 0.0, 1.0, 1.0),
+    (0.0, 0.0, 1.0, 0.0, 1.0, -1.0),
+    (1.0, 0.0, 0.0, -1.0, 0.0, 0.0),
+    (-1.0, 0.0, 0.0, -1.0, 0.0, 0.0),
+)
+#: AP_Motors6DOF ``forward_coupling_direction`` of motors 1..6.
+FORWARD_COUPLING_DIRECTION = (-1, -1, 1, 1, 0, 0)
+#: SIM_Submarine ``vectored_thrusters``: body force direction (forward, lateral, -throttle) per motor.
+VECTORED_LINEAR: tuple[tuple[float, float, float], ...] = tuple(
+    (f[4], f[5], -f[3]) for f in VECTORED_FACTORS)
+
+
+@dataclass(frozen=True, slots=True)
+class HydroParams:
+    """SIM_Submarine ``frame_property`` and the SITL parameters it reads."""
+
+    water_density: float = 1023.6  # [kg/m^3] SIM_Submarine::water_density
+    sphere_radius: float = 0.2  # [m] equivalent_sphere_radius
+    density: float = 500.0  # [kg/m^3] frame_property.density (mass = density * volume)
+    weight: float = 10.5  # [kg] frame_property.weight: SITL divides thrust and drag by it
+    thrust: float = 51.48  # [N] frame_property.thrust, one thruster at full output
+    drag_cd: tuple[float, float, float] = (1.4, 1.8, 2.0)  # linear_drag_coefficient (body x, y, z)
+    height: float = 0.254  # [m] frame_property.height
+    buoyancy: float = 1.0  # [N] SIM_BUOYANCY (default 1)
+    deadzone: tuple[int, int] = (1475, 1525)  # [us] ESC deadzone (zero thrust inside, inclusive)
+    pwm_valid: tuple[int, int] = (1000, 2000)  # [us] a PWM must lie strictly inside
+    pwm_neutral: int = 1500  # [us]
+    pwm_range: float = 400.0  # [us] MOT_PWM_MAX - 1500 = 1500 - MOT_PWM_MIN
+    fv_coupling: float = 1.0  # MOT_FV_CPLNG_K
+    step: float = 0.0025  # [s] integration step (ArduSub loop, 400 Hz)
+    max_substeps: int = 40_000  # bound on the substeps of one call (100 s at 400 Hz)
+
+    @property
+    def volume(self) -> float:
+        """[m^3] 4/3 pi r^3."""
+        return 4.0 * math.pi * self.sphere_radius ** 3 / 3.0
+
+    @property
+    def mass(self) -> float:
+        """[kg] frame_property.mass (16.76 kg), used for the buoyancy."""
+        return self.volume * self.density
+
+    @property
+    def area(self) -> float:
+        """[m^2] equivalent_sphere_area = pi/4 (3 V / 4)^(2/3)."""
+        return math.pi / 4.0 * (self.volume * 3.0 / 4.0) ** (2.0 / 3.0)
+
+    @property
+    def drag_k(self) -> Array:
+        """Quadratic drag coefficients ``rho A Cd / 2`` per body axis [N/(m/s)^2]."""
+        return 0.5 * self.water_density * self.area * np.asarray(self.drag_cd, dtype=float)
+
+
+def mix_vectored(forward: float, lateral: float, throttle: float = 0.0, roll: float = 0.0,
+                 pitch: float = 0.0, yaw: float = 0.0, fv_coupling: float = 1.0) -> Array:
+    """AP_Motors6DOF::output_armed_stabilizing_vectored: motor outputs 1..6 in [-1, 1] from the
+    inputs (each in [-1, 1]; throttle is the bidirectional throttle, positive up)."""
+    throttle = max(-1.0, min(1.0, throttle))
+    limit = max(0.0, 1.0 - fv_coupling * abs(throttle))
+    out = np.zeros(6)
+    for i, (r, p, y, t, f, lat) in enumerate(VECTORED_FACTORS):
+        fwd = forward
+        d = FORWARD_COUPLING_DIRECTION[i]
+        if forward != 0.0 and d != 0 and (forward < 0) == (d < 0):
+            fwd = max(-limit, min(limit, forward))
+        out[i] = max(-1.0, min(1.0, roll * r + pitch * p + yaw * y + throttle * t + fwd * f + lateral * lat))
+    return out
+
+
+def pwm_from_outputs(out: Array | tuple[float, ...], params: HydroParams | None = None) -> tuple[int, ...]:
+    """AP_Motors6DOF::calc_thrust_to_pwm: ``int16(1500 + out * 400)`` (C truncation) [us]."""
+    p = params or HydroParams()
+    return tuple(int(p.pwm_neutral + float(o) * p.pwm_range) for o in out)
+
+
+def motor_thrust(pwm: int, params: HydroParams | None = None) -> float:
+    """SIM_Submarine::calculate_forces: thrust of one thruster [N] from its PWM [us]."""
+    p = params or HydroParams()
+    if not (p.pwm_valid[0] < pwm < p.pwm_valid[1]) or p.deadzone[0] <= pwm <= p.deadzone[1]:
+        return 0.0
+    o = (pwm - p.pwm_neutral) / p.pwm_range
+    return o * abs(o) * p.thrust
+
+
+def body_force(pwm: tuple[int, ...] | list[int], params: HydroParams | None = None) -> Array:
+    """Sum of the thrusters' forces in the body frame (forward, right, down) [N]."""
+    f = np.zeros(3)
+    for i, lin in enumerate(VECTORED_LINEAR):
+        f += np.asarray(lin) * motor_thrust(int(pwm[i]), params)
+    return f
+
+
+def rotation(yaw: float) -> Array:
+    """Body (FRD, level) to NED rotation by ``yaw`` [rad]."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def drag_force(u_body: Array, params: HydroParams | None = None) -> Array:
+    """SIM_Submarine::calculate_drag_force on the water-relative body velocity [m/s] -> [N]."""
+    p = params or HydroParams()
+    return p.drag_k * u_body * np.abs(u_body)
+
+
+def steady_water_velocity(force_body: Array, params: HydroParams | None = None) -> Array:
+    """The body water-relative velocity [m/s] at which the drag balances ``force_body`` [N]
+    (``u = sign(F) sqrt(|F| / k)`` per axis)."""
+    p = params or HydroParams()
+    f = np.asarray(force_body, dtype=float)
+    return np.sign(f) * np.sqrt(np.abs(f) / p.drag_k)
+
+
+def current_from_sitl_wind(speed: float, direction_deg: float) -> Array:
+    """SIM_Aircraft::update_wind: the water velocity [m/s] NED of SIM_WIND_SPD [m/s] coming from
+    SIM_WIND_DIR [deg] (SIM_WIND_DIR_Z = 0)."""
+    d = math.radians(direction_deg)
+    return np.array([-speed * math.cos(d), -speed * math.sin(d), 0.0])
+
+
+@dataclass(frozen=True, slots=True)
+class HydroState:
+    """Position [m] and over-ground velocity [m/s] NED, yaw [rad], time [s]."""
+
+    position: Array
+    velocity: Array
+    yaw: float = 0.0
+    t: float = 0.0
+
+    @staticmethod
+    def at(position: tuple[float, ...] | Array, yaw: float = 0.0, t: float = 0.0) -> HydroState:
+        p = np.zeros(3)
+        q = np.asarray(position, dtype=float)
+        p[: q.shape[0]] = q
+        return HydroState(position=p, velocity=np.zeros(3), yaw=float(yaw), t=float(t))
+
+
+def _buoyancy_accel(z: float, p: HydroParams) -> float:
+    """SIM_Submarine::calculate_buoyancy_acceleration minus gravity: the net upward acceleration
+    [m/s^2] at depth ``z`` [m]. Above ``height / 2`` the frame falls (``-g``); below it gravity is
+    cancelled and SIM_BUOYANCY acts in proportion to ``(z - height/2) / height`` up to a half."""
+    below = z - p.height / 2.0
+    if below < 0.0:
+        return -GRAVITY
+    if below > p.height / 2.0:
+        return p.buoyancy / p.mass
+    return p.buoyancy * below / p.height / p.mass
+
+
+def _current3(current: tuple[float, ...] | Array) -> Array:
+    c = np.zeros(3)
+    q = np.asarray(current, dtype=float)
+    if q.shape not in ((2,), (3,)) or not np.all(np.isfinite(q)):
+        raise ValueError(f"current must be 2 or 3 finite components [m/s], got {q!r}")
+    c[: q.shape[0]] = q
+    return c
+
+
+def acceleration(state: HydroState, pwm: tuple[int, ...], current: Array, params: HydroParams) -> Array:
+    """``a_ned`` [m/s^2] (module docstring)."""
+    rot = rotation(state.yaw)
+    u = rot.T @ (state.velocity - current)
+    f = body_force(pwm, params) - drag_force(u, params)
+    a = rot @ f / params.weight
+    a[2] -= _buoyancy_accel(float(state.position[2]), params)
+    return np.asarray(a)
+
+
+def step(state: HydroState, dt: float, pwm: tuple[int, ...] | list[int],
+         current: tuple[float, ...] | Array = (0.0, 0.0, 0.0), params: HydroParams | None = None) -> HydroState:
+    """Advance ``state`` by ``dt`` [s] with the motor PWMs [us] held, in the current [m/s] NED,
+    in fixed steps of at most ``params.step`` (at most ``params.max_substeps``)."""
+    p = params or HydroParams()
+    if not (math.isfinite(dt) and dt >= 0.0):
+        raise ValueError(f"dt must be a finite, non-negative number of seconds, got {dt}")
+    if len(pwm) < 6:
+        raise ValueError(f"need the PWMs of 6 motors, got {len(pwm)}")
+    c = _current3(current)
+    n = max(1, math.ceil(dt / p.step - 1e-9)) if dt > 0.0 else 0
+    if n > p.max_substeps:
+        raise ValueError(f"dt {dt} s needs {n} steps of {p.step} s, more than {p.max_substeps}")
+    h = dt / n if n else 0.0
+    pos, vel = state.position.copy(), state.velocity.copy()
+    pw = tuple(int(x) for x in pwm[:6])
+    for _ in range(n):
+        a = acceleration(HydroState(pos, vel, state.yaw, state.t), pw, c, p)
+        vel = vel + a * h
+        pos = pos + vel * h
+    return HydroState(position=pos, velocity=vel, yaw=state.yaw, t=state.t + dt)
+
+
+@dataclass
+class ArduSubVehicle:
+    """ArduSub GUIDED velocity loop (:mod:`sim.autopilot`) + vectored mixing + SITL physics, run at
+    ArduSub's loop rate. ``update(v_target, current, dt)`` advances by ``dt`` [s] (a multiple of the
+    loop period is exact) under an over-ground velocity target [m/s] NED and a current [m/s] NED."""
+
+    state: HydroState
+    hydro: HydroParams = field(default_factory=HydroParams)
+    guided: GuidedParams = field(default_factory=GuidedParams)
+    autopilot: GuidedVelocity = field(init=False)
+    pwm: tuple[int, ...] = (1500,) * 6
+
+    def __post_init__(self) -> None:
+        self.autopilot = GuidedVelocity(self.guided)
+
+    def update(self, v_target: tuple[float, ...] | Array, current: tuple[float, ...] | Array,
+               dt: float) -> HydroState:
+        vt = np.zeros(3)
+        q = np.asarray(v_target, dtype=float)
+        vt[: q.shape[0]] = q
+        loop = 1.0 / self.guided.loop_rate
+        n = max(1, round(dt / loop))
+        if n > self.hydro.max_substeps:
+            raise ValueError(f"dt {dt} s is more than {self.hydro.max_substeps} loops")
+        h = dt / n
+        for _ in range(n):
+            s = self.state
+            fwd, lat, up = self.autopilot.update(vt, s.velocity, s.yaw, h, z=float(s.position[2]))
+            out = mix_vectored(fwd, lat, up, fv_coupling=self.hydro.fv_coupling)
+            self.pwm = pwm_from_outputs(out, self.hydro)
+            self.state = step(s, h, self.pwm, current, self.hydro)
+        return self.state
