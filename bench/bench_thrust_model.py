@@ -1,0 +1,116 @@
+"""How well the thrust model measures the current on ArduSub SITL.
+
+    python bench/bench_thrust_model.py [--model services/estimator/models/ardusub_vectored.toml]
+        [--conditions 0:0,0.3:0,0.3:90,0.3:225,0.5:0,0.5:90,0.5:225] [--phase 25] [--at 20] [--json OUT]
+
+Boots one ArduSub SITL (``--model vectored``, bench/ardusub_sitl.py), switches to GUIDED, arms and
+dives 2 m. For each condition ``SPEED:FROM_DEG`` it sets SIM_WIND_SPD [m/s] and SIM_WIND_DIR [deg,
+where the current comes *from*] by PARAM_SET and flies two phases of ``--phase`` [s]: station
+keeping (over-ground target 0) and 0.5 m/s north over ground. Every LOCAL_POSITION_NED sample
+gives the estimate ``c_hat = v_ground(EKF) - v_water(model)`` (services/estimator/thrust_model.py
+on SERVO_OUTPUT_RAW and ATTITUDE); the true current is ``-SPEED (cos FROM, sin FROM)``
+(SIM_Aircraft::update_wind) and SIM_STATE (SERIAL1) gives the true velocity, so the error splits
+into the EKF's part and the model's. Printed per phase: the error of the mean estimate over
+``[--at, --at + 3]`` s of the phase, and of ``v_true - v_water(model)``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from ardusub_sitl import Sitl, free_udp_port  # noqa: E402
+from bench_sitl_step import SimState  # noqa: E402
+
+from protocol import mavlink as mv  # noqa: E402
+from services.estimator import thrust_model as tm  # noqa: E402
+from services.estimator.calibrate import Link  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+PHASES = (("hold", (0.0, 0.0, 0.0)), ("north 0.5", (0.5, 0.0, 0.0)))
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--model", type=Path, default=ROOT / "services/estimator/models/ardusub_vectored.toml")
+    ap.add_argument("--conditions", default="0:0,0.3:0,0.3:90,0.3:225,0.5:0,0.5:90,0.5:225")
+    ap.add_argument("--phase", type=float, default=25.0, help="duration of each phase [s]")
+    ap.add_argument("--at", type=float, default=20.0, help="evaluate this long into a phase [s]")
+    ap.add_argument("--json", type=Path)
+    ns = ap.parse_args()
+    model = tm.load(str(ns.model))
+    conds = [tuple(float(x) for x in c.split(":")) for c in ns.conditions.split(",")]
+    port = free_udp_port()
+    rows: list[dict[str, object]] = []
+    results: list[dict[str, object]] = []
+    with Sitl(port, {"FS_PILOT_INPUT": 0, "SIM_WIND_SPD": 0, "SIM_WIND_DIR": 0, "SIM_WIND_TURB": 0}) as sitl:
+        link = Link(f"udpin:127.0.0.1:{port}").open()
+        truth = SimState(sitl.sim_state_url)
+        truth.start()
+        for name in ("SERVO_OUTPUT_RAW", "LOCAL_POSITION_NED", "ATTITUDE"):
+            link.request(getattr(mv.mav2, f"MAVLINK_MSG_ID_{name}"), 20.0)
+        link.guided_and_arm()
+        link.fly((0.0, 0.0, 0.5), 4.0)
+        link.fly((0.0, 0.0, 0.0), 3.0)
+        tag: dict[str, object] = {}
+        t_phase = [0.0]
+
+        def sample(lk: Link) -> None:
+            if lk.pwm is None or lk.attitude is None or lk.velocity is None or truth.latest is None:
+                return
+            w = tm.water_velocity(lk.pwm[:6], lk.attitude, model)
+            rows.append({**tag, "t": time.monotonic() - t_phase[0], "pwm": lk.pwm[:6], "att": lk.attitude,
+                         "ekf": lk.velocity, "true": truth.latest[1:4], "water": w.tolist()})
+
+        link.on_sample = sample
+        for spd, frm in conds:
+            c_true = np.array([-spd * math.cos(math.radians(frm)), -spd * math.sin(math.radians(frm)), 0.0])
+            link.set_param("SIM_WIND_SPD", spd)
+            link.set_param("SIM_WIND_DIR", frm)
+            for phase, v in PHASES:
+                tag = {"speed": spd, "from": frm, "phase": phase}
+                t_phase[0] = time.monotonic()
+                first = len(rows)
+                link.fly(v, ns.phase)
+                sel = [r for r in rows[first:] if ns.at <= float(r["t"]) <= ns.at + 3.0]  # type: ignore[arg-type]
+                if not sel:
+                    continue
+                ekf = np.array([r["ekf"] for r in sel])
+                tru = np.array([r["true"] for r in sel])
+                wat = np.array([r["water"] for r in sel])
+                est = (ekf - wat).mean(axis=0)
+                est_true = (tru - wat).mean(axis=0)
+                res = {"speed": spd, "from": frm, "phase": phase, "current": c_true[:2].round(3).tolist(),
+                       "estimate": est[:2].round(3).tolist(),
+                       "error": float(np.linalg.norm(est[:2] - c_true[:2])),
+                       "error_true_velocity": float(np.linalg.norm(est_true[:2] - c_true[:2])),
+                       "ekf_minus_true": (ekf - tru).mean(axis=0)[:2].round(3).tolist(),
+                       "ground": ekf.mean(axis=0)[:2].round(3).tolist()}
+                results.append(res)
+                print(json.dumps(res), flush=True)
+        link.on_sample = None
+        link.fly((0.0, 0.0, 0.0), 1.0)
+        link.disarm()
+        truth.stop.set()
+        link.close()
+    print("\n| current [m/s] | from [deg] | phase | estimate N, E [m/s] | error [m/s] | error with true v [m/s] |")
+    print("|---|---|---|---|---|---|")
+    for r in results:
+        print(f"| {r['speed']} | {r['from']:.0f} | {r['phase']} | {r['estimate']} | {r['error']:.3f} "
+              f"| {r['error_true_velocity']:.3f} |")
+    if ns.json:
+        ns.json.write_text(json.dumps({"results": results, "rows": rows}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
