@@ -1,0 +1,123 @@
+"""services/estimator/thrust_model.py: PWMs -> body thrust -> steady water velocity, the drag fit,
+the model file, and the round trip against sim/hydro's physics."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from services.estimator import thrust_model as tm
+from sim import hydro
+
+MODEL_FILE = Path(__file__).resolve().parents[2] / "services/estimator/models/ardusub_vectored.toml"
+NOMINAL = tm.VehicleModel()
+# SIM_BUOYANCY 1 N on the 16.755 kg sphere, expressed on SITL's 10.5 kg force scale [N]
+SITL_HOLD_DOWN = 1.0 / 16.755160819145566 * 10.5
+
+
+def test_thrust_curve_on_literal_pwms():
+    np.testing.assert_allclose(tm.motor_thrusts((1900, 1700, 1300, 1525, 1474, 2000), NOMINAL),
+                               [51.48, 12.87, -12.87, 0.0, -0.217503, 0.0], atol=1e-6)
+    with pytest.raises(tm.ModelError):
+        tm.motor_thrusts((1500,) * 5, NOMINAL)
+
+
+def test_frame_directions_are_sim_submarine_vectored():
+    np.testing.assert_array_equal(tm.VECTORED.directions, np.asarray(hydro.VECTORED_LINEAR))
+
+
+def test_mixing_inversion_on_literal_pwms():
+    # AP_Motors6DOF vectored: forward 0.3, lateral -0.2, throttle 0.1 (up), yaw 0.05
+    # -> outputs (-0.45, -0.15, 0.05, 0.55, -0.1, -0.1) -> PWMs (1320, 1440, 1520, 1720, 1460, 1460)
+    pwm = (1320, 1440, 1520, 1720, 1460, 1460)
+    out = tm.outputs_from_pwm(pwm, NOMINAL)
+    np.testing.assert_allclose(out, [-0.45, -0.15, 0.05, 0.55, -0.1, -0.1], atol=1e-12)
+    inputs = tm.inputs_from_outputs(out, NOMINAL)  # roll, pitch, yaw, throttle, forward, lateral
+    np.testing.assert_allclose(inputs, [0.0, 0.0, 0.05, 0.1, 0.3, -0.2], atol=1e-12)
+    # ... and the same PWMs as a body force: motor 3 (1520) is in the deadzone
+    np.testing.assert_allclose(tm.body_force(pwm, NOMINAL),
+                               [51.48 * (0.2025 + 0.0225 + 0.3025), 51.48 * (-0.2025 + 0.0225 - 0.3025),
+                                -51.48 * 0.02], atol=1e-9)
+
+
+def test_water_velocity_of_the_sitl_cruise():
+    # SITL 1 m/s step at 9.5 s: true 0.765 m/s north, EKF 0.744; the thrust alone says 0.769
+    w = tm.water_velocity((1351, 1350, 1648, 1649, 1500, 1500), (0.0, 0.0, 0.0), NOMINAL)
+    np.testing.assert_allclose(w, [0.769263, 0.003220, 0.0], atol=1e-6)
+    # yawed 90 deg (facing east) the same thrust is an eastward water velocity
+    w = tm.water_velocity((1351, 1350, 1648, 1649, 1500, 1500), (0.0, 0.0, math.pi / 2), NOMINAL)
+    np.testing.assert_allclose(w, [-0.003220, 0.769263, 0.0], atol=1e-6)
+    assert tm.water_velocity((1500,) * 6, (0.0, 0.0, 0.0), NOMINAL).tolist() == [0.0, 0.0, 0.0]
+    with pytest.raises(tm.ModelError):
+        tm.water_velocity((1500,) * 6, (0.0, math.nan, 0.0), NOMINAL)
+
+
+def test_rotation_is_zyx_body_to_ned():
+    r = tm.rotation(0.1, -0.2, 0.3)
+    np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(tm.rotation(0.0, 0.0, math.pi / 2) @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(tm.rotation(0.0, math.pi / 2, 0.0) @ [1.0, 0.0, 0.0], [0.0, 0.0, -1.0], atol=1e-12)
+    np.testing.assert_allclose(tm.rotation(math.pi / 2, 0.0, 0.0) @ [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], atol=1e-12)
+
+
+@pytest.mark.parametrize("pwm, yaw, current", [
+    ((1351, 1350, 1648, 1649, 1500, 1500), 0.0, (0.0, 0.0)),
+    ((1320, 1440, 1530, 1720, 1500, 1500), math.radians(30.0), (0.3, -0.2)),
+    ((1600, 1400, 1600, 1400, 1500, 1500), math.radians(-120.0), (-0.5, 0.1)),
+])
+def test_round_trip_against_the_hydro_steady_state(pwm, yaw, current):
+    """Hold the PWMs in sim/hydro for 60 s in a current: the vehicle settles where the drag
+    balances the thrust, and the model recovers its water-relative velocity from the PWMs."""
+    s = hydro.step(hydro.HydroState.at((0.0, 0.0, 20.0), yaw=yaw), 60.0, pwm, current)
+    model = tm.VehicleModel(bias=(0.0, 0.0, SITL_HOLD_DOWN))
+    w = tm.water_velocity(pwm, (0.0, 0.0, yaw), model)
+    c = np.array([*current, 0.0])
+    np.testing.assert_allclose(w, s.velocity - c, atol=0.006)
+    # the current estimate the estimator will form: over ground minus through the water
+    np.testing.assert_allclose((s.velocity - w)[:2], current, atol=0.006)
+
+
+def test_fit_recovers_the_drag_from_exact_samples():
+    k_true = (50.0, 60.0, 68.97844)
+    model = tm.VehicleModel(drag=k_true)
+    samples = []
+    for i, (f, lat) in enumerate([(0.4, 0.0), (-0.4, 0.0), (0.7, 0.0), (-0.7, 0.0), (0.0, 0.5),
+                                  (0.0, -0.5), (0.0, 0.8), (0.0, -0.8), (0.5, 0.5), (-0.5, -0.5)]):
+        pwm = hydro.pwm_from_outputs(hydro.mix_vectored(f, lat))
+        yaw = 0.1 * i
+        v = tm.water_velocity(pwm, (0.0, 0.0, yaw), model)
+        for _ in range(3):
+            samples.append(tm.SteadySample(pwm=pwm, v_ned=tuple(v), attitude=(0.0, 0.0, yaw), leg=i))
+    fit = tm.fit_drag(samples, name="synthetic")
+    np.testing.assert_allclose(fit.drag, k_true, rtol=1e-9)
+    np.testing.assert_allclose(fit.bias, [0.0, 0.0, 0.0], atol=1e-9)
+    assert fit.fitted == (True, True, False) and fit.samples == 30 and fit.fit_rms < 1e-9
+    with pytest.raises(tm.ModelError):
+        tm.fit_drag([])
+
+
+def test_model_file_round_trip_and_errors():
+    m = tm.VehicleModel(drag=(47.1, 60.5, 68.97844), bias=(0.1, -0.05, 0.6), fitted=(True, True, False),
+                        name="t", samples=12, fit_rms=0.25)
+    assert tm.loads(tm.dumps(m, comment="line one\nline two")) == m
+    text = tm.dumps(m)
+    with pytest.raises(tm.ModelError, match="drag.k"):
+        tm.loads(text.replace("k = [47.1,", "k = [-47.1,"))
+    with pytest.raises(tm.ModelError, match="thrust.max"):
+        tm.loads(text.replace("max = 51.48\n", ""))
+    with pytest.raises(tm.ModelError, match="TOML"):
+        tm.loads("k = [")
+    with pytest.raises(tm.ModelError, match="thruster"):
+        tm.loads(text.split("[[thruster]]")[0])
+
+
+def test_shipped_model_is_a_calibration_of_the_sitl_vehicle():
+    m = tm.load(str(MODEL_FILE))
+    assert m.frame.factors == tm.VECTORED.factors and m.fitted[:2] == (True, True)
+    assert m.samples > 100
+    # identified on ArduSub SITL: within 5 % of SIM_Submarine's coefficients
+    np.testing.assert_allclose(m.drag[:2], tm.SITL_DRAG_K[:2], rtol=0.05)
+    assert abs(m.bias[0]) < 1.0 and abs(m.bias[1]) < 1.0
