@@ -102,7 +102,8 @@ def main() -> int:
         link.disarm()
         truth.stop.set()
         link.close()
-    print("\n| current [m/s] | from [deg] | phase | estimate N, E [m/s] | error [m/s] | error with true v [m/s] |")
+    print("\n| current [m/s] | from [deg] | phase | estimate N, E [m/s] | error [m/s] "
+          "| error with true v [m/s] |")
     print("|---|---|---|---|---|---|")
     for r in results:
         print(f"| {r['speed']} | {r['from']:.0f} | {r['phase']} | {r['estimate']} | {r['error']:.3f} "

@@ -141,7 +141,8 @@ class GuidedVelocity:
         vt = np.asarray(v_target_ned, dtype=float)
         ve = np.asarray(v_ekf_ned, dtype=float)
         if vt.shape not in ((2,), (3,)) or ve.shape != vt.shape:
-            raise ValueError(f"targets and velocity need 2 or 3 matching components, got {vt.shape}, {ve.shape}")
+            raise ValueError(f"targets and velocity need 2 or 3 matching components, "
+                             f"got {vt.shape}, {ve.shape}")
         if not (np.all(np.isfinite(vt)) and np.all(np.isfinite(ve)) and math.isfinite(yaw)):
             raise ValueError("inputs must be finite")
         p = self.p
@@ -166,7 +167,8 @@ class GuidedVelocity:
         n = float(np.linalg.norm(self.integrator))
         if n > imax:
             self.integrator *= imax / n
-        accel = self.error * p.vel_xy_p + self.integrator + self.derivative * p.vel_xy_d + vt[:2] * p.vel_xy_ff
+        accel = (self.error * p.vel_xy_p + self.integrator + self.derivative * p.vel_xy_d
+                 + vt[:2] * p.vel_xy_ff)
         # --- limit_accel_xy with the lean-angle limit
         limited_accel, limited = limit_accel_xy(vt[:2], accel, p.accel_max(self.throttle))
         self.limit = accel.copy() if limited else np.zeros(2)
@@ -199,7 +201,8 @@ class GuidedVelocity:
         a_meas = 0.0 if self.vz_last is None else (vz_up - self.vz_last) / dt * 100.0
         self.vz_last = vz_up
         e = a_t - a_meas
-        self.acc_z_integrator = max(-p.acc_z_imax, min(p.acc_z_imax, self.acc_z_integrator + e * p.acc_z_i * dt))
+        i = self.acc_z_integrator + e * p.acc_z_i * dt
+        self.acc_z_integrator = max(-p.acc_z_imax, min(p.acc_z_imax, i))
         thr = 0.001 * (p.acc_z_p * e + self.acc_z_integrator + p.acc_z_ff * a_t) + p.throttle_hover
         self.throttle = max(0.0, min(1.0, thr))
         return 2.0 * (self.throttle - 0.5)

@@ -220,7 +220,8 @@ def acceleration(state: HydroState, pwm: tuple[int, ...], current: Array, params
 
 
 def step(state: HydroState, dt: float, pwm: tuple[int, ...] | list[int],
-         current: tuple[float, ...] | Array = (0.0, 0.0, 0.0), params: HydroParams | None = None) -> HydroState:
+         current: tuple[float, ...] | Array = (0.0, 0.0, 0.0),
+         params: HydroParams | None = None) -> HydroState:
     """Advance ``state`` by ``dt`` [s] with the motor PWMs [us] held, in the current [m/s] NED,
     in fixed steps of at most ``params.step`` (at most ``params.max_substeps``)."""
     p = params or HydroParams()

@@ -12,8 +12,8 @@ TYPED = [
     "services/planner/api.py", "services/planner/grid.py", "services/planner/field.py",
     "services/planner/paper.py", "services/planner/smooth.py", "services/planner/mission.py",
     "services/controller/core.py", "services/controller/compensation.py", "services/controller/guidance.py",
-    "services/estimator/filter.py",
-    "sim/physics.py", "sim/currents.py",
+    "services/estimator/filter.py", "services/estimator/thrust_model.py",
+    "sim/physics.py", "sim/currents.py", "sim/autopilot.py", "sim/hydro.py",
 ]
 
 

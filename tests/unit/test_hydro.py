@@ -44,7 +44,8 @@ def test_sim_submarine_constants():
 
 @pytest.mark.parametrize("pwm, thrust", [
     (1900, 51.48), (1700, 12.87), (1300, -12.87), (1526, 0.217503), (1474, -0.217503),
-    (1525, 0.0), (1475, 0.0), (1500, 0.0), (2000, 0.0), (1000, 0.0), (1999, 80.116072)  # SITL accepts PWMs past MOT_PWM_MAX: o > 1,
+    (1525, 0.0), (1475, 0.0), (1500, 0.0), (2000, 0.0), (1000, 0.0),
+    (1999, 80.116072),  # SITL accepts PWMs past MOT_PWM_MAX: o > 1
 ])
 def test_motor_thrust_from_pwm(pwm, thrust):
     assert h.motor_thrust(pwm) == pytest.approx(thrust, abs=1e-6)

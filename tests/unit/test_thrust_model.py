@@ -58,9 +58,10 @@ def test_water_velocity_of_the_sitl_cruise():
 def test_rotation_is_zyx_body_to_ned():
     r = tm.rotation(0.1, -0.2, 0.3)
     np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
-    np.testing.assert_allclose(tm.rotation(0.0, 0.0, math.pi / 2) @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], atol=1e-12)
-    np.testing.assert_allclose(tm.rotation(0.0, math.pi / 2, 0.0) @ [1.0, 0.0, 0.0], [0.0, 0.0, -1.0], atol=1e-12)
-    np.testing.assert_allclose(tm.rotation(math.pi / 2, 0.0, 0.0) @ [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], atol=1e-12)
+    x, y = [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]
+    np.testing.assert_allclose(tm.rotation(0.0, 0.0, math.pi / 2) @ x, [0.0, 1.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(tm.rotation(0.0, math.pi / 2, 0.0) @ x, [0.0, 0.0, -1.0], atol=1e-12)
+    np.testing.assert_allclose(tm.rotation(math.pi / 2, 0.0, 0.0) @ y, [0.0, 0.0, 1.0], atol=1e-12)
 
 
 @pytest.mark.parametrize("pwm, yaw, current", [
