@@ -23,6 +23,7 @@ Run it in still water only (SIM_WIND_SPD 0 on SITL): a current biases the fit.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 import time
@@ -241,7 +242,8 @@ def fly_legs(link: Link, legs: Sequence[Sequence[float]], *, leg_s: float, pause
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m services.estimator.calibrate",
                                 description="identify the thrust/drag model of the vehicle in still water")
-    p.add_argument("--mavlink", required=True, help="pymavlink connection string, e.g. udpin:127.0.0.1:14550")
+    p.add_argument("--mavlink", default="udpin:0.0.0.0:14550",
+                   help="pymavlink connection string (default %(default)s)")
     p.add_argument("--out", required=True, type=Path, help="vehicle model file to write (TOML)")
     p.add_argument("--frame", default="vectored", choices=sorted(tm.FRAMES), help="motor frame")
     p.add_argument("--name", default="ArduSub vectored (calibrated)", help="model name written to the file")
@@ -251,24 +253,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--pause", type=float, default=2.0, help="zero-velocity pause between legs [s]")
     p.add_argument("--depth", type=float, default=2.0, help="dive this deep first [m] (0: stay)")
     p.add_argument("--timeout", type=float, default=120.0, help="wait for GUIDED at most [s]")
+    p.add_argument("--samples", type=Path, help="also write the steady samples here (JSON lines)")
+    p.add_argument("--refit", type=Path, help="no flight: fit the samples of an earlier --samples file")
     ns = p.parse_args(argv)
     if not (0.0 < ns.window < ns.leg) or ns.rate <= 0.0 or ns.pause < 0.0 or ns.depth < 0.0:
         p.error("need 0 < --window < --leg, --rate > 0, --pause >= 0, --depth >= 0")
-    link = Link(ns.mavlink)
-    try:
-        link.open()
-        for mid in (_SERVO, _LPOS, _ATT):
-            link.request(mid, ns.rate)
-        link.guided_and_arm(ns.timeout)
-        samples = fly_legs(link, LEGS, leg_s=ns.leg, pause_s=ns.pause, window_s=ns.window, depth=ns.depth,
-                           log=lambda s: print(s, file=sys.stderr))
-        link.fly((0.0, 0.0, 0.0), 1.0)
-        link.disarm()
-    except VehicleError as exc:
-        print(f"calibrate: {exc}", file=sys.stderr)
-        return 1
-    finally:
-        link.close()
+    if ns.refit is not None:
+        samples = [tm.SteadySample(pwm=tuple(d["pwm"]), v_ned=tuple(d["v_ned"]),
+                                   attitude=tuple(d["attitude"]), leg=int(d["leg"]))
+                   for d in (json.loads(line) for line in ns.refit.read_text().splitlines() if line.strip())]
+    else:
+        link = Link(ns.mavlink)
+        try:
+            link.open()
+            for mid in (_SERVO, _LPOS, _ATT):
+                link.request(mid, ns.rate)
+            link.guided_and_arm(ns.timeout)
+            samples = fly_legs(link, LEGS, leg_s=ns.leg, pause_s=ns.pause, window_s=ns.window,
+                               depth=ns.depth, log=lambda s: print(s, file=sys.stderr))
+            link.fly((0.0, 0.0, 0.0), 1.0)
+            link.disarm()
+        except VehicleError as exc:
+            print(f"calibrate: {exc}", file=sys.stderr)
+            return 1
+        finally:
+            link.close()
+        if ns.samples is not None:
+            ns.samples.write_text("".join(
+                json.dumps({"leg": s.leg, "pwm": list(s.pwm), "v_ned": list(s.v_ned),
+                            "attitude": list(s.attitude)}) + "\n" for s in samples))
     try:
         model = tm.fit_drag(samples, tm.FRAMES[ns.frame], name=ns.name)
     except ValueError as exc:

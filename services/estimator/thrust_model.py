@@ -57,6 +57,7 @@ import math
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -68,6 +69,8 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 Array = NDArray[np.float64]
+#: The shipped model of ArduSub SITL's vectored vehicle (identified by services/estimator/calibrate.py).
+DEFAULT_MODEL = Path(__file__).resolve().parent / "models" / "ardusub_vectored.toml"
 Factors = tuple[float, float, float, float, float, float]
 
 
@@ -205,11 +208,14 @@ class SteadySample:
 
 def fit_drag(samples: Sequence[SteadySample], frame: Frame = VECTORED, *, name: str = "calibrated",
              thrust: ThrustCurve | None = None, min_speed: float = 0.1,
-             min_samples: int = 10) -> VehicleModel:
-    """Least-squares fit of ``F_j = k_j u_j |u_j| + b_j`` per body axis ``j`` [N] over the samples,
+             min_samples: int = 10, fit_bias: tuple[bool, bool, bool] = (False, False, True)) -> VehicleModel:
+    """Least-squares fit of ``F_j = k_j u_j |u_j| (+ b_j)`` per body axis ``j`` [N] over the samples,
     ``F`` from the PWMs (steps 1-2), ``u`` the body velocity (in still water the water-relative
-    velocity is the EKF's over-ground one). An axis with fewer than ``min_samples`` samples faster
-    than ``min_speed`` [m/s] keeps SIM_Submarine's coefficient and gets ``b_j = mean(F_j)``."""
+    velocity is the EKF's over-ground one). ``fit_bias[j]``: fit the rest force ``b_j`` too (else 0).
+    By default only the vertical one is: a horizontal ``b`` would also soak up an offset of the EKF's
+    velocity (0.035 m/s on SITL) and then read ``sqrt(|b| / k)`` of water velocity at rest. An axis
+    with fewer than ``min_samples`` samples faster than ``min_speed`` [m/s], or without samples in
+    both directions, keeps SIM_Submarine's coefficient and gets ``b_j = mean(F_j)`` if ``fit_bias[j]``."""
     model = VehicleModel(frame=frame, thrust=thrust or ThrustCurve())
     if not samples:
         raise ModelError("no samples to fit")
@@ -222,13 +228,15 @@ def fit_drag(samples: Sequence[SteadySample], frame: Frame = VECTORED, *, name: 
     for j in range(3):
         moving = np.abs(u[:, j]) >= min_speed
         if int(moving.sum()) >= min_samples and len({np.sign(x) for x in u[moving, j]}) == 2:
-            a = np.stack([u[:, j] * np.abs(u[:, j]), np.ones(len(u))], axis=1)
+            cols = [u[:, j] * np.abs(u[:, j])] + ([np.ones(len(u))] if fit_bias[j] else [])
+            a = np.stack(cols, axis=1)
             sol, *_ = np.linalg.lstsq(a, forces[:, j], rcond=None)
             if not sol[0] > 0.0:
                 raise ModelError(f"axis {j}: fitted drag coefficient {sol[0]:.3g} is not positive")
-            k[j], b[j], fitted[j] = float(sol[0]), float(sol[1]), True
+            k[j], fitted[j] = float(sol[0]), True
+            b[j] = float(sol[1]) if fit_bias[j] else 0.0
             res.extend((forces[:, j] - a @ sol).tolist())
-        else:
+        elif fit_bias[j]:
             b[j] = float(forces[:, j].mean())
     rms = float(np.sqrt(np.mean(np.square(res)))) if res else 0.0
     return replace(model, drag=(k[0], k[1], k[2]), bias=(b[0], b[1], b[2]),

@@ -83,18 +83,19 @@ def test_round_trip_against_the_hydro_steady_state(pwm, yaw, current):
 
 def test_fit_recovers_the_drag_from_exact_samples():
     k_true = (50.0, 60.0, 68.97844)
-    model = tm.VehicleModel(drag=k_true)
+    hold = 2 * 51.48 * (32 / 400) ** 2  # motors 5, 6 at 1532 us push 0.65894 N down against buoyancy
+    model = tm.VehicleModel(drag=k_true, bias=(0.0, 0.0, hold))
     samples = []
     for i, (f, lat) in enumerate([(0.4, 0.0), (-0.4, 0.0), (0.7, 0.0), (-0.7, 0.0), (0.0, 0.5),
                                   (0.0, -0.5), (0.0, 0.8), (0.0, -0.8), (0.5, 0.5), (-0.5, -0.5)]):
-        pwm = hydro.pwm_from_outputs(hydro.mix_vectored(f, lat))
+        pwm = hydro.pwm_from_outputs(hydro.mix_vectored(f, lat))[:4] + (1532, 1532)
         yaw = 0.1 * i
         v = tm.water_velocity(pwm, (0.0, 0.0, yaw), model)
         for _ in range(3):
             samples.append(tm.SteadySample(pwm=pwm, v_ned=tuple(v), attitude=(0.0, 0.0, yaw), leg=i))
     fit = tm.fit_drag(samples, name="synthetic")
     np.testing.assert_allclose(fit.drag, k_true, rtol=1e-9)
-    np.testing.assert_allclose(fit.bias, [0.0, 0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(fit.bias, [0.0, 0.0, 0.658937], atol=1e-6)  # vertical: the rest force
     assert fit.fitted == (True, True, False) and fit.samples == 30 and fit.fit_rms < 1e-9
     with pytest.raises(tm.ModelError):
         tm.fit_drag([])

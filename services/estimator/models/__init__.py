@@ -1,0 +1,1 @@
+"""Vehicle model files of services/estimator/thrust_model.py (TOML, package data)."""
