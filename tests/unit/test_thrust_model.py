@@ -83,7 +83,7 @@ def test_round_trip_against_the_hydro_steady_state(pwm, yaw, current):
 
 def test_fit_recovers_the_drag_from_exact_samples():
     k_true = (50.0, 60.0, 68.97844)
-    hold = 2 * 51.48 * (32 / 400) ** 2  # motors 5, 6 at 1532 us push 0.65894 N down against buoyancy
+    hold = 2 * 51.48 * (32 / 400) ** 2  # motors 5, 6 at 1532 us push 0.658944 N down against buoyancy
     model = tm.VehicleModel(drag=k_true, bias=(0.0, 0.0, hold))
     samples = []
     for i, (f, lat) in enumerate([(0.4, 0.0), (-0.4, 0.0), (0.7, 0.0), (-0.7, 0.0), (0.0, 0.5),
@@ -95,7 +95,7 @@ def test_fit_recovers_the_drag_from_exact_samples():
             samples.append(tm.SteadySample(pwm=pwm, v_ned=tuple(v), attitude=(0.0, 0.0, yaw), leg=i))
     fit = tm.fit_drag(samples, name="synthetic")
     np.testing.assert_allclose(fit.drag, k_true, rtol=1e-9)
-    np.testing.assert_allclose(fit.bias, [0.0, 0.0, 0.658937], atol=1e-6)  # vertical: the rest force
+    np.testing.assert_allclose(fit.bias, [0.0, 0.0, 0.658944], atol=1e-6)  # vertical: the rest force
     assert fit.fitted == (True, True, False) and fit.samples == 30 and fit.fit_rms < 1e-9
     with pytest.raises(tm.ModelError):
         tm.fit_drag([])
