@@ -11,7 +11,8 @@ gives the estimate ``c_hat = v_ground(EKF) - v_water(model)`` (services/estimato
 on SERVO_OUTPUT_RAW and ATTITUDE); the true current is ``-SPEED (cos FROM, sin FROM)``
 (SIM_Aircraft::update_wind) and SIM_STATE (SERIAL1) gives the true velocity, so the error splits
 into the EKF's part and the model's. Printed per phase: the error of the mean estimate over
-``[--at, --at + 3]`` s of the phase, and of ``v_true - v_water(model)``.
+``[--at, --at + 3]`` s of the phase, and of ``v_true - v_water(model)``. ``--replay JSON`` (a
+``--json`` file of an earlier run) evaluates another ``--model`` on the recorded samples, no SITL.
 """
 
 from __future__ import annotations
@@ -39,6 +40,39 @@ ROOT = Path(__file__).resolve().parents[1]
 PHASES = (("hold", (0.0, 0.0, 0.0)), ("north 0.5", (0.5, 0.0, 0.0)))
 
 
+def evaluate(rows: list[dict[str, object]], at: float) -> list[dict[str, object]]:
+    """Per (condition, phase): the mean estimate over ``[at, at + 3]`` s of the phase and its errors."""
+    out: list[dict[str, object]] = []
+    keys = list(dict.fromkeys((r["speed"], r["from"], r["phase"]) for r in rows))
+    for spd, frm, phase in keys:
+        sel = [r for r in rows if (r["speed"], r["from"], r["phase"]) == (spd, frm, phase)
+               and at <= float(r["t"]) <= at + 3.0]  # type: ignore[arg-type]
+        if not sel:
+            continue
+        d = math.radians(float(frm))  # type: ignore[arg-type]
+        c_true = np.array([-float(spd) * math.cos(d), -float(spd) * math.sin(d)])  # type: ignore[arg-type]
+        ekf = np.array([r["ekf"] for r in sel])[:, :2]
+        tru = np.array([r["true"] for r in sel])[:, :2]
+        wat = np.array([r["water"] for r in sel])[:, :2]
+        est = (ekf - wat).mean(axis=0)
+        est_true = (tru - wat).mean(axis=0)
+        out.append({"speed": spd, "from": frm, "phase": phase, "current": c_true.round(3).tolist(),
+                    "estimate": est.round(3).tolist(), "error": float(np.linalg.norm(est - c_true)),
+                    "error_true_velocity": float(np.linalg.norm(est_true - c_true)),
+                    "ekf_minus_true": (ekf - tru).mean(axis=0).round(3).tolist(),
+                    "ground": ekf.mean(axis=0).round(3).tolist(), "samples": len(sel)})
+    return out
+
+
+def report(results: list[dict[str, object]]) -> None:
+    print("\n| current [m/s] | from [deg] | phase | true N, E [m/s] | estimate N, E [m/s] | error [m/s] "
+          "| error with true v [m/s] | EKF - true v [m/s] |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in results:
+        print(f"| {r['speed']} | {float(r['from']):.0f} | {r['phase']} | {r['current']} | {r['estimate']} "  # type: ignore[arg-type]
+              f"| {float(r['error']):.3f} | {float(r['error_true_velocity']):.3f} | {r['ekf_minus_true']} |")  # type: ignore[arg-type]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--model", type=Path, default=ROOT / "services/estimator/models/ardusub_vectored.toml")
@@ -46,8 +80,15 @@ def main() -> int:
     ap.add_argument("--phase", type=float, default=25.0, help="duration of each phase [s]")
     ap.add_argument("--at", type=float, default=20.0, help="evaluate this long into a phase [s]")
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--replay", type=Path, help="evaluate the samples of an earlier --json run")
     ns = ap.parse_args()
     model = tm.load(str(ns.model))
+    if ns.replay is not None:
+        recorded = json.loads(ns.replay.read_text())["rows"]
+        for r in recorded:
+            r["water"] = tm.water_velocity(r["pwm"], r["att"], model).tolist()
+        report(evaluate(recorded, ns.at))
+        return 0
     conds = [tuple(float(x) for x in c.split(":")) for c in ns.conditions.split(",")]
     port = free_udp_port()
     rows: list[dict[str, object]] = []
@@ -73,7 +114,6 @@ def main() -> int:
 
         link.on_sample = sample
         for spd, frm in conds:
-            c_true = np.array([-spd * math.cos(math.radians(frm)), -spd * math.sin(math.radians(frm)), 0.0])
             link.set_param("SIM_WIND_SPD", spd)
             link.set_param("SIM_WIND_DIR", frm)
             for phase, v in PHASES:
@@ -81,33 +121,15 @@ def main() -> int:
                 t_phase[0] = time.monotonic()
                 first = len(rows)
                 link.fly(v, ns.phase)
-                sel = [r for r in rows[first:] if ns.at <= float(r["t"]) <= ns.at + 3.0]  # type: ignore[arg-type]
-                if not sel:
-                    continue
-                ekf = np.array([r["ekf"] for r in sel])
-                tru = np.array([r["true"] for r in sel])
-                wat = np.array([r["water"] for r in sel])
-                est = (ekf - wat).mean(axis=0)
-                est_true = (tru - wat).mean(axis=0)
-                res = {"speed": spd, "from": frm, "phase": phase, "current": c_true[:2].round(3).tolist(),
-                       "estimate": est[:2].round(3).tolist(),
-                       "error": float(np.linalg.norm(est[:2] - c_true[:2])),
-                       "error_true_velocity": float(np.linalg.norm(est_true[:2] - c_true[:2])),
-                       "ekf_minus_true": (ekf - tru).mean(axis=0)[:2].round(3).tolist(),
-                       "ground": ekf.mean(axis=0)[:2].round(3).tolist()}
-                results.append(res)
-                print(json.dumps(res), flush=True)
+                results.extend(evaluate(rows[first:], ns.at))
+                if results:
+                    print(json.dumps(results[-1]), flush=True)
         link.on_sample = None
         link.fly((0.0, 0.0, 0.0), 1.0)
         link.disarm()
         truth.stop.set()
         link.close()
-    print("\n| current [m/s] | from [deg] | phase | estimate N, E [m/s] | error [m/s] "
-          "| error with true v [m/s] |")
-    print("|---|---|---|---|---|---|")
-    for r in results:
-        print(f"| {r['speed']} | {r['from']:.0f} | {r['phase']} | {r['estimate']} | {r['error']:.3f} "
-              f"| {r['error_true_velocity']:.3f} |")
+    report(results)
     if ns.json:
         ns.json.write_text(json.dumps({"results": results, "rows": rows}))
     return 0
