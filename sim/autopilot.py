@@ -57,7 +57,14 @@ class GuidedParams:
     by PARAM_REQUEST_READ with ``sub.parm`` loaded (measured 2026-12-15). ``sub.parm`` sets
     PSC_VELXY_P 5.0, _I 0.5, _D 0.8, PSC_POSXY_P 2.5, PSC_VELZ_P 8, PSC_POSZ_P 3, PSC_ACCZ_P 2, _I 4,
     _FF 0.75, PSC_JERK_Z 8; the firmware's own Sub defaults (AC_PosControl.cpp, APM_BUILD_ArduSub)
-    are VELXY_P 1.0, _I 0.5, _D 0.0, IMAX 1000, FLTE/FLTD 5."""
+    are VELXY_P 1.0, _I 0.5, _D 0.0, IMAX 1000, FLTE/FLTD 5.
+
+    Read but not used by this path: PSC_POSXY_P 2.5 (``stop_pos_NE_stabilisation`` pins the position
+    target), PSC_JERK_XY 5 m/s^3, WPNAV_ACCEL 250 cm/s^2 and WPNAV_SPEED 100 cm/s (``guided_set_velocity``
+    sets the desired velocity without shaping), PILOT_SPEED_UP 200 cm/s, PILOT_SPEED_DN 0 and
+    PILOT_ACCEL_Z 200 cm/s^2 (the vertical limits of ``guided_vel_control_start``), PSC_VELZ_I 0,
+    PSC_ACCZ_D 0, MOT_PWM_MIN/MAX 1100/1900, MOT_FV_CPLNG_K 1 (:mod:`sim.hydro`), FRAME_CONFIG 1
+    (vectored)."""
 
     vel_xy_p: float = 5.0  # PSC_VELXY_P [(m/s^2)/(m/s)]
     vel_xy_i: float = 0.5  # PSC_VELXY_I [(m/s^2)/m]
