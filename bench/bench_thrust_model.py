@@ -5,7 +5,8 @@
 
 Boots one ArduSub SITL (``--model vectored``, bench/ardusub_sitl.py), switches to GUIDED, arms and
 dives 2 m. For each condition ``SPEED:FROM_DEG`` it sets SIM_WIND_SPD [m/s] and SIM_WIND_DIR [deg,
-where the current comes *from*] by PARAM_SET and flies two phases of ``--phase`` [s]: station
+where the current comes *from*] by PARAM_SET (SIM_WIND_T 1 is set at boot: the default altitude
+law gives no current underwater) and flies two phases of ``--phase`` [s]: station
 keeping (over-ground target 0) and 0.5 m/s north over ground. Every LOCAL_POSITION_NED sample
 gives the estimate ``c_hat = v_ground(EKF) - v_water(model)`` (services/estimator/thrust_model.py
 on SERVO_OUTPUT_RAW and ATTITUDE); the true current is ``-SPEED (cos FROM, sin FROM)``
@@ -93,7 +94,10 @@ def main() -> int:
     port = free_udp_port()
     rows: list[dict[str, object]] = []
     results: list[dict[str, object]] = []
-    with Sitl(port, {"FS_PILOT_INPUT": 0, "SIM_WIND_SPD": 0, "SIM_WIND_DIR": 0, "SIM_WIND_TURB": 0}) as sitl:
+    # SIM_WIND_T 1: no altitude law. The default 0 scales the wind by sqrt(altitude / SIM_WIND_T_ALT),
+    # clipped at 0 (AP_HAL_SITL/SITL_State.cpp): no current at all below the surface.
+    with Sitl(port, {"FS_PILOT_INPUT": 0, "SIM_WIND_SPD": 0, "SIM_WIND_DIR": 0, "SIM_WIND_TURB": 0,
+                     "SIM_WIND_T": 1}) as sitl:
         link = Link(f"udpin:127.0.0.1:{port}").open()
         truth = SimState(sitl.sim_state_url)
         truth.start()
@@ -116,6 +120,8 @@ def main() -> int:
         for spd, frm in conds:
             link.set_param("SIM_WIND_SPD", spd)
             link.set_param("SIM_WIND_DIR", frm)
+            got = tuple(link.get_param(n) for n in ("SIM_WIND_SPD", "SIM_WIND_DIR", "SIM_WIND_T"))
+            print(f"SIM_WIND_SPD, _DIR, _T = {got}", flush=True)
             for phase, v in PHASES:
                 tag = {"speed": spd, "from": frm, "phase": phase}
                 t_phase[0] = time.monotonic()
