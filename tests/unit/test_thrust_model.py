@@ -123,3 +123,24 @@ def test_shipped_model_is_a_calibration_of_the_sitl_vehicle():
     # identified on ArduSub SITL: within 5 % of SIM_Submarine's coefficients
     np.testing.assert_allclose(m.drag[:2], tm.SITL_DRAG_K[:2], rtol=0.05)
     assert abs(m.bias[0]) < 1.0 and abs(m.bias[1]) < 1.0
+
+
+def test_refit_of_the_recorded_sitl_calibration_gives_the_shipped_model():
+    """tests/data/ardusub/calibration_samples.jsonl: the steady samples of the calibration run that
+    produced the shipped model (``calibrate --samples``, ArduSub SITL, still water)."""
+    import json
+
+    path = Path(__file__).resolve().parents[1] / "data/ardusub/calibration_samples.jsonl"
+    samples = [tm.SteadySample(pwm=tuple(d["pwm"]), v_ned=tuple(d["v_ned"]), attitude=tuple(d["attitude"]),
+                               leg=d["leg"])
+               for d in map(json.loads, path.read_text().splitlines())]
+    fit = tm.fit_drag(samples)
+    shipped = tm.load(str(MODEL_FILE))
+    np.testing.assert_allclose(fit.drag, shipped.drag, rtol=1e-6)
+    np.testing.assert_allclose(fit.bias, shipped.bias, atol=1e-6)
+    assert fit.samples == shipped.samples == 1437
+    # still water: the model reads the EKF velocity back within 0.045 m/s rms (measured 0.040; what is
+    # left is the EKF offset of about (-0.023, +0.025) m/s against SIM_STATE)
+    err = [np.linalg.norm(tm.water_velocity(s.pwm, s.attitude, shipped)[:2] - np.asarray(s.v_ned[:2]))
+           for s in samples]
+    assert float(np.sqrt(np.mean(np.square(err)))) < 0.045
