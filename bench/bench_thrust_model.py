@@ -44,6 +44,7 @@ PHASES = (("hold", (0.0, 0.0, 0.0)), ("north 0.5", (0.5, 0.0, 0.0)))
 def evaluate(rows: list[dict[str, object]], at: float) -> list[dict[str, object]]:
     """Per (condition, phase): the mean estimate over ``[at, at + 3]`` s of the phase and its errors."""
     out: list[dict[str, object]] = []
+    rows = [r for r in rows if "phase" in r]  # not the dive
     keys = list(dict.fromkeys((r["speed"], r["from"], r["phase"]) for r in rows))
     for spd, frm, phase in keys:
         sel = [r for r in rows if (r["speed"], r["from"], r["phase"]) == (spd, frm, phase)

@@ -129,6 +129,21 @@ def test_cross_current_converges_to_the_over_ground_target():
     assert v.autopilot.integrator[1] < -1.0
 
 
+# bench/bench_thrust_model.py on SITL: station keeping (target 0) after SIM_WIND_SPD 0.5,
+# SIM_WIND_DIR 0 (from the north) was set at t = 0: EKF north velocity [m/s]
+SITL_HOLD_IN_CURRENT_EKF = {2.0: -0.192, 3.0: -0.191, 5.0: -0.175, 10.0: -0.130, 15.0: -0.096,
+                            20.0: -0.072, 24.0: -0.058}
+
+
+def test_station_keeping_in_a_current_matches_sitl():
+    v = settled_vehicle()
+    t = 0.0
+    for t_fix, ekf in sorted(SITL_HOLD_IN_CURRENT_EKF.items()):
+        v.update((0.0, 0.0, 0.0), (-0.5, 0.0, 0.0), t_fix - t)
+        t = t_fix
+        assert float(v.state.velocity[0]) == pytest.approx(ekf, abs=0.015), t_fix
+
+
 def test_current_stronger_than_the_thrust_pushes_the_vehicle_away():
     v = settled_vehicle()
     v.update((0.0, 0.0, 0.0), (-3.0, 0.0, 0.0), 30.0)  # 3 m/s to the south, hold station
