@@ -144,3 +144,30 @@ def test_refit_of_the_recorded_sitl_calibration_gives_the_shipped_model():
     err = [np.linalg.norm(tm.water_velocity(s.pwm, s.attitude, shipped)[:2] - np.asarray(s.v_ned[:2]))
            for s in samples]
     assert float(np.sqrt(np.mean(np.square(err)))) < 0.045
+
+
+# ArduSub SITL with SIM_WIND_SPD / SIM_WIND_DIR (bench/bench_thrust_model.py), one telemetry sample
+# 20 s into a phase: (current [m/s], from [deg], SERVO_OUTPUT_RAW 1-6 [us], ATTITUDE [rad],
+# LOCAL_POSITION_NED vx, vy [m/s])
+SITL_IN_CURRENT = [
+    (0.0, 0, (1475, 1502, 1496, 1525, 1526, 1528), (-0.0003, 0.0028, -0.0020), (-0.0039, 0.0097)),  # hold
+    (0.3, 0, (1435, 1435, 1564, 1564, 1535, 1539), (-0.0002, 0.0027, -0.0001), (0.0112, 0.0004)),  # hold
+    (0.3, 90, (1541, 1445, 1555, 1458, 1528, 1533), (0.0018, 0.0027, -0.0002), (0.1173, -0.0556)),  # hold
+    (0.3, 225, (1469, 1547, 1452, 1529, 1540, 1543), (-0.0010, 0.0027, 0.0002), (0.0558, 0.0584)),  # hold
+    (0.5, 0, (1412, 1413, 1587, 1587, 1526, 1528), (-0.0006, 0.0027, -0.0008), (-0.0718, -0.0018)),  # hold
+    (0.5, 0, (1319, 1320, 1680, 1680, 1526, 1528), (-0.0012, 0.0027, -0.0001), (0.4082, -0.0003)),  # north
+    (0.5, 90, (1581, 1409, 1590, 1418, 1534, 1537), (-0.0009, 0.0027, -0.0003), (0.1373, -0.0855)),  # hold
+    (0.5, 90, (1536, 1360, 1640, 1462, 1534, 1537), (0.0007, 0.0027, 0.0004), (0.4810, -0.0120)),  # north
+    (0.5, 225, (1482, 1580, 1420, 1516, 1525, 1530), (0.0017, 0.0027, 0.0000), (0.0385, 0.1289)),  # hold
+    (0.5, 225, (1419, 1568, 1431, 1580, 1538, 1542), (0.0018, 0.0027, -0.0002), (0.4815, 0.0376)),  # north
+]
+
+
+@pytest.mark.parametrize("speed, frm, pwm, att, ekf", SITL_IN_CURRENT)
+def test_shipped_model_measures_the_sitl_current(speed, frm, pwm, att, ekf):
+    """v_ground(EKF) - v_water(model) against the true current -SPEED (cos FROM, sin FROM): within
+    0.05 m/s on one sample (measured at most 0.047; SITL's EKF is off by 0.034 m/s by itself)."""
+    model = tm.load(str(MODEL_FILE))
+    c = np.asarray(ekf) - tm.water_velocity(pwm, att, model)[:2]
+    d = math.radians(frm)
+    assert float(np.linalg.norm(c - [-speed * math.cos(d), -speed * math.sin(d)])) < 0.05
