@@ -1,6 +1,8 @@
 """Identify the thrust model of :mod:`services.estimator.thrust_model` on the vehicle, in still water.
 
     python -m services.estimator.calibrate --mavlink udpin:127.0.0.1:PORT --out FILE [--frame vectored]
+        [--samples SAMPLES.jsonl]          # also keep the steady samples
+    python -m services.estimator.calibrate --refit SAMPLES.jsonl --out FILE   # fit again, no flight
 
 The tool speaks MAVLink 2 (dialect ardupilotmega, :mod:`protocol.mavlink`) to an ArduSub vehicle:
 it waits for the vehicle's HEARTBEAT, asks for SERVO_OUTPUT_RAW, LOCAL_POSITION_NED and ATTITUDE at
@@ -17,7 +19,10 @@ fits the per-axis quadratic drag coefficients by least squares and the model is 
 sends a GCS HEARTBEAT every second (ArduSub's ``FS_GCS_ENABLE``).
 
 Exit status: 0 written, 1 the vehicle did not answer or refused, 2 bad arguments.
-Run it in still water only (SIM_WIND_SPD 0 on SITL): a current biases the fit.
+Run it in still water only (SIM_WIND_SPD 0 on SITL): a current biases the fit. On SITL start ArduSub
+with ``FS_PILOT_INPUT 0`` (no pilot input failsafe); about 4.5 min including the ~40 s until GUIDED
+is accepted. The shipped model came from
+``bench/ardusub_sitl.py``'s instance and ``--samples tests/data/ardusub/calibration_samples.jsonl``.
 """
 
 from __future__ import annotations
