@@ -66,8 +66,9 @@ def test_a_goal_in_cell_coordinates_is_outside_the_placed_map(stack: Stack) -> N
 
 
 def test_mission_in_the_local_frame_arrives_without_collision(stack: Stack) -> None:
-    nav = stack.wait_nav()
-    assert math.dist(nav.position[:2], START) < 0.3  # the simulator starts the vehicle in the local frame
+    first = stack.rec.snapshot("truth")[0]  # the simulator starts the vehicle in the local frame ...
+    drift = math.hypot(*first.current[:2]) * first.sim_time  # ... and the current moves it until engaged
+    assert math.dist(first.position[:2], START) < 0.3 + drift, (first.position, first.sim_time)
     outcome, plan, track, collided = fly(stack, "local-1", goal=GOAL, timeout=60)
     assert outcome == "reached" and not collided
     assert math.dist(plan.waypoints[0], START) < 0.5 and plan.waypoints[-1] == tuple(GOAL)
