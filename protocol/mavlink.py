@@ -474,3 +474,170 @@ def sys_status(voltage_v: float = 16.0, load_pct: float = 10.0, drop_rate_pct: f
     return mav2.MAVLink_sys_status_message(
         sensors, sensors, sensors, int(load_pct * 10), int(voltage_v * 1000), -1, -1,
         int(drop_rate_pct * 100), 0, 0, 0, 0, 0)
+
+
+# --------------------------------------------------------------------------- ArduSub's wider face
+# Added for the simulator's conformance with ArduSub (docs/conformance.md); the builders and
+# parsers above are unchanged.
+
+#: Frames ArduSub accepts for SET_POSITION_TARGET_LOCAL_NED (GCS_MAVLink_Sub.cpp).
+VELOCITY_FRAMES = frozenset({mav2.MAV_FRAME_LOCAL_NED, mav2.MAV_FRAME_LOCAL_OFFSET_NED,
+                             mav2.MAV_FRAME_BODY_NED, mav2.MAV_FRAME_BODY_OFFSET_NED,
+                             mav2.MAV_FRAME_BODY_FRD})
+#: Of those, the frames whose x/y ArduSub rotates from the body's heading to north/east.
+BODY_FRAMES = frozenset({mav2.MAV_FRAME_BODY_NED, mav2.MAV_FRAME_BODY_OFFSET_NED, mav2.MAV_FRAME_BODY_FRD})
+_YAW_IGNORE = 1 << 10
+_YAW_RATE_IGNORE = 1 << 11
+
+
+def ardusub_velocity_mask(type_mask: int) -> bool:
+    """True when ArduSub reads ``type_mask`` as a velocity target (``guided_set_velocity``).
+
+    ArduSub tests each group with ``type_mask & GROUP``: position is ignored when any of its
+    three bits is set, acceleration likewise, and velocity is used only when none of its bits
+    is set. The force bit (512) and the yaw bits do not matter: 3527, 4039 (MAVProxy's
+    ``velocity`` command), 1479 (yaw rate given) and 2503 (yaw given) are all velocity targets.
+    """
+    m = int(type_mask)
+    return bool(m & _POS_IGNORE) and not (m & _VEL_IGNORE) and bool(m & _ACC_IGNORE)
+
+
+@dataclass(frozen=True, slots=True)
+class VelocityTarget:
+    """A SET_POSITION_TARGET_LOCAL_NED that ArduSub obeys as a velocity target.
+
+    ``velocity`` [m/s] as sent (body frames: forward, right, down); ``yaw`` [rad] and
+    ``yaw_rate`` [rad/s] when the type mask gives them; ``yaw_relative`` for BODY_OFFSET_NED.
+    """
+
+    frame: int
+    velocity: tuple[float, float, float]
+    yaw: float | None = None
+    yaw_rate: float | None = None
+
+    @property
+    def body(self) -> bool:
+        return self.frame in BODY_FRAMES
+
+    @property
+    def yaw_relative(self) -> bool:
+        return self.frame == mav2.MAV_FRAME_BODY_OFFSET_NED
+
+    def velocity_ned(self, heading: float) -> tuple[float, float, float]:
+        """The velocity [m/s] north, east, down for a vehicle heading ``heading`` [rad]."""
+        return rotate_body_to_ned(self.velocity, heading) if self.body else self.velocity
+
+
+def rotate_body_to_ned(v: Sequence[float], yaw: float) -> tuple[float, float, float]:
+    """Rotate a body-frame vector's x (forward) and y (right) by ``yaw`` [rad] to north/east, as
+    ArduSub's ``rotate_body_frame_to_NE`` does (heading only; z stays down)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return (float(v[0]) * c - float(v[1]) * s, float(v[0]) * s + float(v[1]) * c, float(v[2]))
+
+
+def parse_velocity_target(msg: Message) -> VelocityTarget:
+    """The velocity target of a SET_POSITION_TARGET_LOCAL_NED as ArduSub reads it; MavlinkError
+    when ArduSub would not treat it as one (frame, type mask) or a used field is not finite."""
+    if msg.get_type() != "SET_POSITION_TARGET_LOCAL_NED":
+        raise MavlinkError(f"not a SET_POSITION_TARGET_LOCAL_NED: {msg.get_type()}")
+    frame = int(msg.coordinate_frame)
+    if frame not in VELOCITY_FRAMES:
+        raise MavlinkError(f"frame {frame} is not one ArduSub accepts ({sorted(VELOCITY_FRAMES)})")
+    mask = int(msg.type_mask)
+    if not ardusub_velocity_mask(mask):
+        raise MavlinkError(f"type_mask {mask} is not a velocity target (position and acceleration "
+                           f"ignored, velocity used; e.g. {VELOCITY_ONLY_MASK})")
+    v = _finite3("velocity", (msg.vx, msg.vy, msg.vz))
+    yaw = None if mask & _YAW_IGNORE else float(msg.yaw)
+    rate = None if mask & _YAW_RATE_IGNORE else float(msg.yaw_rate)
+    if (yaw is not None and not math.isfinite(yaw)) or (rate is not None and not math.isfinite(rate)):
+        raise MavlinkError(f"yaw/yaw_rate must be finite, got {yaw}, {rate}")
+    return VelocityTarget(frame, v, yaw, rate)
+
+
+# ArduSub's parameter types (PARAM_VALUE.param_type) and text severities
+PARAM_INT8 = mav2.MAV_PARAM_TYPE_INT8  # 2
+PARAM_INT16 = mav2.MAV_PARAM_TYPE_INT16  # 4
+PARAM_INT32 = mav2.MAV_PARAM_TYPE_INT32  # 6
+PARAM_REAL32 = mav2.MAV_PARAM_TYPE_REAL32  # 9
+PARAM_INDEX_BY_NAME = 65535  # ArduPilot's param_index in the answer to a read (or set) by name
+
+
+def typed_param_value(name: str, value: float, param_type: int, index: int, count: int) -> Message:
+    """PARAM_VALUE with ArduPilot's own param_type (INT8/INT16/INT32/REAL32; the value is always
+    carried as a float, MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT)."""
+    return mav2.MAVLink_param_value_message(name.encode("ascii")[:16], float(value), int(param_type),
+                                            int(count), int(index))
+
+
+def statustext(severity: int, text: str) -> Message:
+    """STATUSTEXT (one chunk: at most 50 characters, as ArduPilot's send_text truncates)."""
+    return mav2.MAVLink_statustext_message(int(severity), text.encode("ascii", errors="replace")[:50])
+
+
+def statustext_text(msg: Message) -> str:
+    raw = msg.text
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", errors="replace")
+    return str(raw).split("\x00", 1)[0]
+
+
+#: AUTOPILOT_VERSION.flight_sw_version of ArduSub 4.7.0-dev (major, minor, patch, FIRMWARE_VERSION_TYPE_DEV)
+ARDUSUB_SW_VERSION = (4 << 24) | (7 << 16) | (0 << 8) | 0
+
+
+def autopilot_version(capabilities: int, flight_sw_version: int = ARDUSUB_SW_VERSION, *,
+                      custom_version: bytes = b"", uid2: bytes = b"") -> Message:
+    """AUTOPILOT_VERSION (``custom_version``: 8 bytes, ArduPilot puts its git hash there)."""
+    cv = list(custom_version[:8].ljust(8, b"\0"))
+    u2 = list(uid2[:18].ljust(18, b"\0"))
+    return mav2.MAVLink_autopilot_version_message(int(capabilities), int(flight_sw_version), 0, 0, 0, cv,
+                                                  [0] * 8, [0] * 8, 0, 0, 0, u2)
+
+
+def home_position(lat_lon: tuple[float, float], alt_m: float, local: Sequence[float],
+                  time_usec: int) -> Message:
+    """HOME_POSITION: ``lat_lon`` [deg], altitude [m] (AMSL), ``local`` NED [m] from the origin;
+    q NaN as ArduPilot sends it."""
+    nan = float("nan")
+    return mav2.MAVLink_home_position_message(
+        int(round(lat_lon[0] * 1e7)), int(round(lat_lon[1] * 1e7)), int(round(alt_m * 1000)),
+        float(local[0]), float(local[1]), float(local[2]), [nan] * 4, 0.0, 0.0, 0.0, int(time_usec))
+
+
+def gps_global_origin(lat_lon: tuple[float, float], alt_m: float, time_usec: int) -> Message:
+    return mav2.MAVLink_gps_global_origin_message(int(round(lat_lon[0] * 1e7)), int(round(lat_lon[1] * 1e7)),
+                                                  int(round(alt_m * 1000)), int(time_usec))
+
+
+def mission_count(target_system: int, target_component: int, count: int, mission_type: int = 0) -> Message:
+    return mav2.MAVLink_mission_count_message(target_system, target_component, int(count), int(mission_type))
+
+
+def mission_ack(target_system: int, target_component: int, result: int, mission_type: int = 0) -> Message:
+    return mav2.MAVLink_mission_ack_message(target_system, target_component, int(result), int(mission_type))
+
+
+def home_mission_item_int(target_system: int, target_component: int, lat_lon: tuple[float, float],
+                          alt_m: float) -> Message:
+    """Mission item 0 as ArduPilot sends it: home, MAV_CMD_NAV_WAYPOINT in MAV_FRAME_GLOBAL
+    (absolute altitude [m])."""
+    return mav2.MAVLink_mission_item_int_message(
+        target_system, target_component, 0, mav2.MAV_FRAME_GLOBAL, mav2.MAV_CMD_NAV_WAYPOINT, 0, 1,
+        0.0, 0.0, 0.0, 0.0, int(round(lat_lon[0] * 1e7)), int(round(lat_lon[1] * 1e7)), float(alt_m), 0)
+
+
+def home_mission_item(target_system: int, target_component: int, lat_lon: tuple[float, float],
+                      alt_m: float) -> Message:
+    """The same item as a (float) MISSION_ITEM, the answer to the older MISSION_REQUEST."""
+    return mav2.MAVLink_mission_item_message(
+        target_system, target_component, 0, mav2.MAV_FRAME_GLOBAL, mav2.MAV_CMD_NAV_WAYPOINT, 0, 1,
+        0.0, 0.0, 0.0, 0.0, float(lat_lon[0]), float(lat_lon[1]), float(alt_m), 0)
+
+
+def vehicle_sys_status(present: int, enabled: int, health: int, *, voltage_v: float = 16.0,
+                       load_pct: float = 10.0, battery_pct: int = 100) -> Message:
+    """SYS_STATUS with the given MAV_SYS_STATUS_SENSOR bit sets (see sim.ardusub)."""
+    return mav2.MAVLink_sys_status_message(
+        int(present), int(enabled), int(health), int(load_pct * 10), int(voltage_v * 1000), 0,
+        int(battery_pct), 0, 0, 0, 0, 0, 0)

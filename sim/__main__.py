@@ -32,6 +32,9 @@ def parse_args(argv: list[str]) -> tuple[SimConfig, str]:
                    help="MAVLink 2 signing key (32 raw bytes or 64 hex characters); "
                         "unsigned setpoints and commands are then refused")
     p.add_argument("--system-id", type=int, default=1, help="MAVLink system id (default %(default)s)")
+    p.add_argument("--ekf-delay", type=float, default=None, metavar="S",
+                   help="seconds after boot without a position estimate (GUIDED refused); "
+                        "default: the scenario's [sim] ekf_delay_s, else 2")
     p.add_argument("--rate", type=_rate, default=50.0, help="physics/MAVLink loop rate [Hz]")
     p.add_argument("--truth-hz", type=_rate, default=20.0, help="Truth publication rate [Hz]")
     p.add_argument("--log-level", default="INFO")
@@ -39,13 +42,15 @@ def parse_args(argv: list[str]) -> tuple[SimConfig, str]:
     ns = p.parse_args(argv)
     if not 1 <= ns.system_id <= 255:
         p.error("--system-id must lie in 1..255")
+    if ns.ekf_delay is not None and not (math.isfinite(ns.ekf_delay) and 0.0 <= ns.ekf_delay <= 600.0):
+        p.error("--ekf-delay must lie in [0, 600] s")
     try:
         vehicle = keys.check_vehicle(ns.vehicle)
     except ValueError as exc:
         p.error(str(exc))
     cfg = SimConfig(bus=bus_config_from_args(ns), vehicle=vehicle, scenario=ns.scenario,
                     mavlink=ns.mavlink, signing_key=ns.signing_key, rate=ns.rate,
-                    truth_hz=ns.truth_hz, system_id=ns.system_id)
+                    truth_hz=ns.truth_hz, system_id=ns.system_id, ekf_delay=ns.ekf_delay)
     return cfg, ns.log_level
 
 

@@ -5,21 +5,45 @@ autopilot side (modes, arming, setpoints, telemetry streams, parameters; MAVLink
 :mod:`protocol.mavlink`), and :class:`SimLoop` runs both at a fixed rate with sim time equal to
 wall time.
 
-ArduSub behaviour reproduced here:
+ArduSub behaviour reproduced here (compared with the real ArduSub SITL, answer by answer, in
+tests/ardusub/test_conformance.py; the table is docs/conformance.md):
 
 * HEARTBEAT at 1 Hz as MAV_TYPE_SUBMARINE / MAV_AUTOPILOT_ARDUPILOTMEGA, base_mode as ArduSub
-  computes it, custom_mode from ArduSub's mode table; boots in MANUAL, disarmed.
-* COMMAND_LONG: MAV_CMD_DO_SET_MODE, MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_SET_MESSAGE_INTERVAL,
-  MAV_CMD_REQUEST_MESSAGE answered with COMMAND_ACK; any other command gets
-  MAV_RESULT_UNSUPPORTED. The SET_MODE message is acknowledged like ArduPilot does (COMMAND_ACK
-  with command = 11, the SET_MODE message id). REQUEST_DATA_STREAM sets stream rates (no ack,
-  as in ArduPilot). PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET answer PARAM_VALUE.
-* SET_POSITION_TARGET_LOCAL_NED is obeyed only in GUIDED and armed, only in MAV_FRAME_LOCAL_NED
-  with a velocity-only type mask and finite values, and only when addressed to this system;
-  everything else is counted and ignored. After :data:`protocol.mavlink.GUIDED_VEL_TIMEOUT`
-  (3 s) without a setpoint the commanded velocity is zero.
+  computes it, custom_mode from ArduSub's mode table; boots in MANUAL, disarmed; STATUSTEXT
+  "ArduPilot Ready".
+* A position estimate only ``ekf_delay`` [s] after boot (ArduSub's EKF takes ~30-40 s): then
+  STATUSTEXT "EKF3 IMU0 origin set", GPS_GLOBAL_ORIGIN and HOME_POSITION (home = where the
+  vehicle is; reset on arming). Before it GUIDED (and AUTO, POSHOLD, CIRCLE) is refused with
+  MAV_RESULT_FAILED and "Mode change failed: GUIDED requires position"; an unknown mode gets
+  MAV_RESULT_FAILED and "No such mode N".
+* COMMAND_LONG: DO_SET_MODE, COMPONENT_ARM_DISARM ("Arming motors" / "Disarming motors"; arming
+  when armed or disarming when disarmed is ACCEPTED, param1 other than 0/1 UNSUPPORTED),
+  SET_MESSAGE_INTERVAL, REQUEST_MESSAGE (streams, HEARTBEAT, AUTOPILOT_VERSION, HOME_POSITION
+  and GPS_GLOBAL_ORIGIN once set; others FAILED), REQUEST_AUTOPILOT_CAPABILITIES,
+  GET_HOME_POSITION; any other command MAV_RESULT_UNSUPPORTED. Commands are taken from any
+  system id that targets this vehicle (or broadcasts). SET_MODE is acknowledged like ArduPilot
+  does (COMMAND_ACK with command = 11). REQUEST_DATA_STREAM sets stream rates (no ack).
+* Parameters (:data:`ARDUSUB_PARAMS`: ArduSub's names, defaults and types): PARAM_REQUEST_LIST,
+  PARAM_REQUEST_READ (by index, or by name answered with index 65535), PARAM_SET answered with
+  the value in force; unknown names and NaN values get no answer, as in ArduPilot.
+* Mission protocol, download only: MISSION_COUNT 1 once home is set (0 before), item 0 is home
+  (MISSION_ITEM_INT or MISSION_ITEM); fence and rally lists are empty; uploads are refused.
+* GCS failsafe on FS_GCS_ENABLE (1 warn, 2 disarm, 3 ALT_HOLD, 4 SURFACE): after a HEARTBEAT
+  (or MANUAL_CONTROL / RC_CHANNELS_OVERRIDE) from system MAV_GCS_SYSID (255) was seen and none
+  for FS_GCS_TIMEOUT (5 s), while armed; "MYGCS: 255, heartbeat lost" at most every 30 s
+  (not in the first 30 s after boot, as ArduSub), "GCS Failsafe Cleared" when it returns.
+* SET_POSITION_TARGET_LOCAL_NED is taken in GUIDED (armed or not; it moves the vehicle only
+  when armed) when addressed to this system, as a velocity target when ArduSub would read it
+  as one (:func:`protocol.mavlink.ardusub_velocity_mask`: 3527, 4039, 1479, 2503, ...) in
+  MAV_FRAME_LOCAL_NED, LOCAL_OFFSET_NED, BODY_NED, BODY_OFFSET_NED or BODY_FRD (body frames
+  rotated by the heading when received), with finite values; yaw and yaw rate, when given,
+  turn the vehicle (yaw at ATC_SLEW_YAW), otherwise the heading is held. Everything else is
+  counted and ignored. After :data:`protocol.mavlink.GUIDED_VEL_TIMEOUT` (3 s) without a
+  setpoint the commanded velocity is zero.
 * The setpoint is a velocity **through the water** [m/s] (the simulated vehicle has no
   over-ground velocity loop: rejecting the current is the controller's job, paper eqs. 4-5).
+* SYS_STATUS with the sensors this vehicle has, present/enabled/healthy as ArduSub reports them
+  (geofence healthy: no breach; AHRS and pre-arm healthy once the EKF is ready).
 * With a signing key, unsigned or wrongly signed packets (setpoints and commands alike) are
   refused by pymavlink's signing layer and counted; replays are refused by its timestamps.
 
@@ -123,44 +147,148 @@ class World:
 
 
 # --------------------------------------------------------------------------- autopilot side
-def default_params(system_id: int, max_speed: float) -> dict[str, float]:
-    """A few real ArduSub parameters with the values this simulator behaves by."""
-    return {
-        "SYSID_THISMAV": float(system_id),
-        "SYSID_MYGCS": float(ml.GCS_SYSTEM),
-        "FRAME_CONFIG": 1.0,  # vectored (BlueROV2)
-        "SURFACE_DEPTH": -10.0,  # [cm]
-        "BARO_SPEC_GRAV": 1.0,  # fresh water
-        "FS_GCS_ENABLE": 0.0,
-        "WPNAV_SPEED": round(max_speed * 100.0),  # [cm/s]
-    }
+#: The parameters a companion computer or ground station reads, with the defaults and
+#: PARAM_VALUE types of ArduSub 4.7.0-dev SITL with ArduPilot's sub.parm (read off the real
+#: SITL, docs/conformance.md). MAV_SYSID is refused by PARAM_SET (ArduSub applies it at reboot).
+ARDUSUB_PARAMS: dict[str, tuple[float, int]] = {
+    "MAV_SYSID": (1.0, ml.PARAM_INT16),
+    "MAV_GCS_SYSID": (255.0, ml.PARAM_INT16),
+    "FRAME_CONFIG": (1.0, ml.PARAM_INT8),  # vectored (BlueROV2)
+    "ARMING_CHECK": (448.0, ml.PARAM_INT32),
+    "FS_GCS_ENABLE": (2.0, ml.PARAM_INT8),  # 0 off, 1 warn, 2 disarm, 3 depth hold, 4 surface
+    "FS_GCS_TIMEOUT": (5.0, ml.PARAM_REAL32),  # [s]
+    "FS_PILOT_INPUT": (2.0, ml.PARAM_INT8),
+    "FS_PILOT_TIMEOUT": (3.0, ml.PARAM_REAL32),  # [s]
+    "FS_EKF_ACTION": (0.0, ml.PARAM_INT8),
+    "FS_EKF_THRESH": (0.8, ml.PARAM_REAL32),
+    "FS_LEAK_ENABLE": (1.0, ml.PARAM_INT8),
+    "FS_PRESS_ENABLE": (0.0, ml.PARAM_INT8),
+    "FS_TEMP_ENABLE": (0.0, ml.PARAM_INT8),
+    "FS_TERRAIN_ENAB": (0.0, ml.PARAM_INT8),
+    "FS_THR_ENABLE": (0.0, ml.PARAM_INT8),
+    "FS_CRASH_CHECK": (0.0, ml.PARAM_INT8),
+    "WPNAV_SPEED": (100.0, ml.PARAM_REAL32),  # [cm/s]
+    "WPNAV_SPEED_UP": (250.0, ml.PARAM_REAL32),
+    "WPNAV_SPEED_DN": (150.0, ml.PARAM_REAL32),
+    "WPNAV_ACCEL": (250.0, ml.PARAM_REAL32),  # [cm/s^2]
+    "WPNAV_ACCEL_Z": (100.0, ml.PARAM_REAL32),
+    "WPNAV_RADIUS": (200.0, ml.PARAM_REAL32),  # [cm]
+    "PSC_POSXY_P": (2.5, ml.PARAM_REAL32),
+    "PSC_POSZ_P": (3.0, ml.PARAM_REAL32),
+    "PSC_VELXY_P": (5.0, ml.PARAM_REAL32),
+    "PSC_VELXY_I": (0.5, ml.PARAM_REAL32),
+    "PSC_VELXY_D": (0.8, ml.PARAM_REAL32),
+    "PSC_VELXY_IMAX": (1000.0, ml.PARAM_REAL32),
+    "PSC_VELZ_P": (8.0, ml.PARAM_REAL32),
+    "PSC_ACCZ_P": (2.0, ml.PARAM_REAL32),
+    "PSC_ACCZ_I": (4.0, ml.PARAM_REAL32),
+    "PSC_JERK_XY": (5.0, ml.PARAM_REAL32),
+    "PSC_JERK_Z": (8.0, ml.PARAM_REAL32),
+    "PILOT_SPEED": (200.0, ml.PARAM_INT16),  # [cm/s]
+    "PILOT_SPEED_UP": (200.0, ml.PARAM_INT16),
+    "PILOT_SPEED_DN": (0.0, ml.PARAM_INT16),
+    "PILOT_ACCEL_Z": (200.0, ml.PARAM_INT16),
+    "ATC_SLEW_YAW": (6000.0, ml.PARAM_REAL32),  # [cdeg/s] how fast a yaw target is approached
+    "SURFACE_DEPTH": (-10.0, ml.PARAM_REAL32),  # [cm]
+    "BARO_SPEC_GRAV": (1.0, ml.PARAM_REAL32),  # fresh water
+    "MIS_TOTAL": (0.0, ml.PARAM_INT16),  # mission items stored (1 once home is set)
+}
+READ_ONLY_PARAMS = frozenset({"MAV_SYSID", "MIS_TOTAL"})
+_INT_RANGE = {ml.PARAM_INT8: (-128, 127), ml.PARAM_INT16: (-32768, 32767),
+              ml.PARAM_INT32: (-(2**31), 2**31 - 1)}
+
+#: ArduSub modes that need a position estimate (Mode::requires_GPS()).
+POSITION_MODES = frozenset({"GUIDED", "AUTO", "POSHOLD", "CIRCLE"})
+_XY_MODES = frozenset({"GUIDED", "AUTO", "POSHOLD", "CIRCLE"})
+_Z_MODES = _XY_MODES | {"ALT_HOLD", "SURFTRAK", "SURFACE"}
+#: GCS failsafe actions (FS_GCS_ENABLE, ArduSub/defines.h).
+FS_GCS_DISABLED, FS_GCS_WARN_ONLY, FS_GCS_DISARM, FS_GCS_HOLD, FS_GCS_SURFACE = range(5)
+GCS_WARN_PERIOD = 30.0  # [s] ArduSub repeats "MYGCS: n, heartbeat lost" at most this often
+
+_S = mav2
+#: SYS_STATUS sensor bits: what this vehicle has (a subset of what ArduSub SITL reports: no
+#: rangefinder, RC receiver or logging); the geofence bit is present and healthy (no breach)
+#: as in ArduSub, so that a ground station does not read a fence breach.
+
+
+def _bits(*names: str) -> int:
+    out = 0
+    for n in names:
+        out |= int(getattr(_S, "MAV_SYS_STATUS_" + n))
+    return out
+
+
+SENSORS_PRESENT = _bits("SENSOR_3D_GYRO", "SENSOR_3D_ACCEL", "SENSOR_3D_MAG", "SENSOR_ABSOLUTE_PRESSURE",
+                        "SENSOR_ANGULAR_RATE_CONTROL", "SENSOR_ATTITUDE_STABILIZATION", "SENSOR_YAW_POSITION",
+                        "SENSOR_Z_ALTITUDE_CONTROL", "SENSOR_XY_POSITION_CONTROL", "SENSOR_MOTOR_OUTPUTS",
+                        "GEOFENCE", "AHRS", "SENSOR_BATTERY", "PREARM_CHECK")
+_CONTROL_BITS = _bits("SENSOR_Z_ALTITUDE_CONTROL", "SENSOR_XY_POSITION_CONTROL")
+SENSORS_ENABLED_ALWAYS = SENSORS_PRESENT & ~(_CONTROL_BITS | _bits("GEOFENCE", "AHRS"))
+_NEED_EKF = _S.MAV_SYS_STATUS_AHRS | _S.MAV_SYS_STATUS_PREARM_CHECK
+#: AUTOPILOT_VERSION.capabilities: ArduSub's (63975) without what this vehicle does not answer
+#: (MAVLink FTP, compass calibration, flight termination).
+CAPABILITIES = 63975 & ~(_S.MAV_PROTOCOL_CAPABILITY_FTP | _S.MAV_PROTOCOL_CAPABILITY_COMPASS_CALIBRATION
+                         | _S.MAV_PROTOCOL_CAPABILITY_FLIGHT_TERMINATION)
+#: Mission types answered: the mission (item 0 is home), and empty fence and rally lists.
+_MISSION_TYPES = (_S.MAV_MISSION_TYPE_MISSION, _S.MAV_MISSION_TYPE_FENCE, _S.MAV_MISSION_TYPE_RALLY)
+#: Messages MAV_CMD_REQUEST_MESSAGE can ask for besides the telemetry streams.
+_ON_REQUEST = frozenset({_S.MAVLINK_MSG_ID_HEARTBEAT, _S.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                         _S.MAVLINK_MSG_ID_HOME_POSITION, _S.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN})
+
+
+def default_params(system_id: int, max_speed: float | None = None) -> dict[str, float]:
+    """ArduSub's values of :data:`ARDUSUB_PARAMS` (``MAV_SYSID`` = ``system_id``).
+
+    ``max_speed`` is accepted for compatibility and unused: the simulated vehicle's speed limit
+    is the scenario's ``[vehicle] max_speed`` through the water, not WPNAV_SPEED."""
+    out = {k: v for k, (v, _t) in ARDUSUB_PARAMS.items()}
+    out["MAV_SYSID"] = float(system_id)
+    return out
 
 
 class ArduSub:
     """ArduSub's MAVLink face over ``conn`` (a pymavlink connection from protocol.mavlink.connect),
     driving ``world``. Call :meth:`poll` then :meth:`command` and :meth:`send_due` each tick;
-    ``now`` is sim time [s]."""
+    ``now`` is sim time [s] since boot.
+
+    ``ekf_delay`` [s]: until then the vehicle has no position estimate (as ArduSub's EKF for
+    its first ~30-40 s): GUIDED is refused, no home is set. ``origin`` [deg] is the local
+    frame's origin (the EKF origin), ``origin_alt`` [m] its altitude.
+    """
 
     def __init__(self, conn: object, world: World, *, system_id: int = ml.VEHICLE_SYSTEM,
                  component_id: int = ml.VEHICLE_COMPONENT, origin: tuple[float, float] = (47.0, 8.0),
-                 signed: bool = False) -> None:
+                 signed: bool = False, ekf_delay: float = 0.0, origin_alt: float = 0.0) -> None:
+        if not (math.isfinite(ekf_delay) and ekf_delay >= 0.0):
+            raise ValueError(f"ekf_delay must be a number of seconds >= 0, got {ekf_delay}")
         self.conn = conn
         self.world = world
         self.system_id = system_id
         self.component_id = component_id
         self.origin = origin
+        self.origin_alt = float(origin_alt)
         self.signed = signed
+        self.ekf_delay = float(ekf_delay)
+        self.ekf_ready = False  # set by update() once now >= ekf_delay
         self.mode = "MANUAL"
         self.armed = False
         self.setpoint = np.zeros(3)  # NED [m/s] through the water
         self.setpoint_time = -math.inf  # [s] sim time of the last accepted setpoint
-        self.params = default_params(system_id, world.max_speed)
+        self.yaw_target: float | None = None  # [rad] given by the last velocity target
+        self.yaw_rate_target: float | None = None  # [rad/s]
+        self.params = default_params(system_id)
+        self.param_types = {k: t for k, (_v, t) in ARDUSUB_PARAMS.items()}
         self.intervals: dict[int, float] = dict(DEFAULT_INTERVALS)
         self.next_due: dict[int, float] = {}
         self.next_heartbeat = 0.0
         self.counts: Counter[str] = Counter()
-        self.last_gcs_heartbeat = -math.inf
-        self.yaw = 0.0  # [rad]
+        self.gcs_last_seen: float | None = None  # [s] last HEARTBEAT from MAV_GCS_SYSID
+        self.failsafe_gcs = False
+        self.last_gcs_warn = 0.0  # [s] (boot: ArduSub's first warning comes 30 s after boot at the earliest)
+        self.home: tuple[float, float, float] | None = None  # NED [m] of home, once set
+        self.booted = False
+        self.last_update: float | None = None
+        self.yaw = 0.0  # [rad] heading, held unless a velocity target gives yaw or a yaw rate
 
     # ----------------------------------------------------------------- receive
     def poll(self, now: float, limit: int = MAX_MESSAGES_PER_POLL) -> int:
@@ -204,73 +332,130 @@ class ArduSub:
             self.counts["wrong_target"] += 1
         return ok
 
+    @property
+    def gcs_sysid(self) -> int:
+        return int(self.params["MAV_GCS_SYSID"])
+
     def _on_heartbeat(self, msg: ml.Message, now: float) -> None:
-        if msg.get_srcSystem() != self.system_id:
-            self.last_gcs_heartbeat = now
+        # only the ground station's heartbeat (MAV_GCS_SYSID) holds off the GCS failsafe,
+        # whatever component or vehicle type it claims (GCS_MAVLINK::handle_heartbeat)
+        if msg.get_srcSystem() == self.gcs_sysid:
+            self.gcs_last_seen = now
+
+    def _on_pilot_input(self, msg: ml.Message, now: float) -> None:
+        # MANUAL_CONTROL / RC_CHANNELS_OVERRIDE from the GCS also count as its heartbeat
+        if msg.get_srcSystem() == self.gcs_sysid:
+            self.gcs_last_seen = now
+        self.counts["pilot_input_ignored"] += 1
 
     def _on_setpoint(self, msg: ml.Message, now: float) -> None:
         if not self._for_me(msg, allow_broadcast=False):
             return
-        if not (self.mode == "GUIDED" and self.armed):
+        if self.mode != "GUIDED":  # ArduSub takes targets in GUIDED, armed or not
             self.counts["setpoint_not_guided_armed"] += 1
             return
         try:
-            v = ml.parse_velocity_setpoint(msg)
+            target = ml.parse_velocity_target(msg)
         except ml.MavlinkError as exc:
             self.counts["setpoint_rejected"] += 1
             log.debug("setpoint rejected: %s", exc)
             return
-        self.setpoint = np.array(v)
+        self.setpoint = np.array(target.velocity_ned(self.yaw))
         if self.world.ndim == 2:
             self.setpoint[2] = 0.0
+        if target.yaw is not None:
+            self.yaw_target = _wrap(target.yaw + (self.yaw if target.yaw_relative else 0.0))
+        else:
+            self.yaw_target = None
+        self.yaw_rate_target = target.yaw_rate
         self.setpoint_time = now
         self.counts["setpoints"] += 1
+
+    def text(self, severity: int, text: str) -> None:
+        """STATUSTEXT to every listener (ArduPilot's gcs().send_text)."""
+        self.send(ml.statustext(severity, text))
+        self.counts["statustext"] += 1
 
     def _ack(self, msg: ml.Message, command: int, result: int) -> None:
         self.send(ml.command_ack(command, result, msg.get_srcSystem(), msg.get_srcComponent()))
         self.counts[f"ack_{ml.result_name(result)[len('MAV_RESULT_'):].lower()}"] += 1
 
-    def _set_mode(self, custom_mode: int) -> int:
+    def set_mode(self, name: str, now: float) -> bool:
+        """Change to mode ``name`` as ArduSub's Sub::set_mode does; False (with its STATUSTEXT)
+        when the mode needs a position estimate the vehicle does not have yet."""
+        if name == self.mode:
+            return True
+        if name in POSITION_MODES and not self.ekf_ready:
+            self.text(mav2.MAV_SEVERITY_WARNING, f"Mode change failed: {name} requires position")
+            return False
+        self.setpoint = np.zeros(3)  # a new mode starts from a standstill target
+        self.setpoint_time = -math.inf
+        self.yaw_target = self.yaw_rate_target = None
+        self.mode = name
+        self.next_heartbeat = now  # ArduSub sends its HEARTBEAT at once on a mode change
+        return True
+
+    def _set_mode(self, custom_mode: int, now: float) -> int:
         name = ml.MODE_NAMES.get(int(custom_mode))
         if name is None:
-            return int(mav2.MAV_RESULT_DENIED)
-        if name != self.mode:
-            self.setpoint = np.zeros(3)  # a new mode starts from a standstill target
-            self.setpoint_time = -math.inf
-        self.mode = name
-        return int(mav2.MAV_RESULT_ACCEPTED)
+            self.text(mav2.MAV_SEVERITY_WARNING, f"No such mode {int(custom_mode) & 0xFF}")
+            return int(mav2.MAV_RESULT_FAILED)
+        return int(mav2.MAV_RESULT_ACCEPTED if self.set_mode(name, now) else mav2.MAV_RESULT_FAILED)
+
+    def arm(self, now: float) -> None:
+        self.armed = True
+        self.text(mav2.MAV_SEVERITY_INFO, "Arming motors")
+        if self.ekf_ready:  # ArduSub resets home to where it arms
+            self._set_home(now)
+        self.next_heartbeat = now
+
+    def disarm(self, now: float) -> None:
+        self.armed = False
+        self.setpoint = np.zeros(3)
+        self.text(mav2.MAV_SEVERITY_INFO, "Disarming motors")
+        self.next_heartbeat = now
 
     def _on_command(self, msg: ml.Message, now: float) -> None:
         if not self._for_me(msg, allow_broadcast=True):
             return
         cmd = ml.parse_command(msg)
         p = cmd.params
-        if not all(math.isfinite(x) for x in p[:2]) and cmd.command != mav2.MAV_CMD_REQUEST_MESSAGE:
-            self._ack(msg, cmd.command, int(mav2.MAV_RESULT_DENIED))
+        c = cmd.command
+        if not all(math.isfinite(x) for x in p[:2]) and c != mav2.MAV_CMD_REQUEST_MESSAGE:
+            self._ack(msg, c, int(mav2.MAV_RESULT_DENIED))
             return
-        if cmd.command == mav2.MAV_CMD_DO_SET_MODE:
+        if c == mav2.MAV_CMD_DO_SET_MODE:
             ok = int(p[0]) & mav2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-            self._ack(msg, cmd.command, self._set_mode(int(p[1])) if ok else int(mav2.MAV_RESULT_DENIED))
-        elif cmd.command == mav2.MAV_CMD_COMPONENT_ARM_DISARM:
-            if p[0] not in (0.0, 1.0):
-                self._ack(msg, cmd.command, int(mav2.MAV_RESULT_DENIED))
+            self._ack(msg, c, self._set_mode(int(p[1]), now) if ok else int(mav2.MAV_RESULT_DENIED))
+        elif c == mav2.MAV_CMD_COMPONENT_ARM_DISARM:
+            if p[0] == 1.0:
+                if not self.armed:
+                    self.arm(now)
+            elif p[0] == 0.0:
+                if self.armed:
+                    self.disarm(now)
+            else:
+                self._ack(msg, c, int(mav2.MAV_RESULT_UNSUPPORTED))
                 return
-            self.armed = p[0] == 1.0
-            if not self.armed:
-                self.setpoint = np.zeros(3)
-            self._ack(msg, cmd.command, int(mav2.MAV_RESULT_ACCEPTED))
-            self.next_heartbeat = now  # report the new state at once, as ArduSub does
-        elif cmd.command == mav2.MAV_CMD_SET_MESSAGE_INTERVAL:
-            self._ack(msg, cmd.command, self._set_interval(int(p[0]), p[1], now))
-        elif cmd.command == mav2.MAV_CMD_REQUEST_MESSAGE:
-            mid = int(p[0]) if math.isfinite(p[0]) else -1
-            if mid in DEFAULT_INTERVALS or mid == mav2.MAVLINK_MSG_ID_HEARTBEAT:
-                self._ack(msg, cmd.command, int(mav2.MAV_RESULT_ACCEPTED))
+            self._ack(msg, c, int(mav2.MAV_RESULT_ACCEPTED))
+        elif c == mav2.MAV_CMD_SET_MESSAGE_INTERVAL:
+            self._ack(msg, c, self._set_interval(int(p[0]), p[1], now))
+        elif c == mav2.MAV_CMD_REQUEST_MESSAGE:
+            mid = int(p[0]) if math.isfinite(p[0]) and 0 <= p[0] < 2**24 else -1
+            if mid in DEFAULT_INTERVALS or mid in _ON_REQUEST:
+                self._ack(msg, c, int(mav2.MAV_RESULT_ACCEPTED))
                 self._send_stream(mid, now)
             else:
-                self._ack(msg, cmd.command, int(mav2.MAV_RESULT_DENIED))
+                self._ack(msg, c, int(mav2.MAV_RESULT_FAILED))
+        elif c == mav2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            self._ack(msg, c, int(mav2.MAV_RESULT_ACCEPTED))
+            self._send_stream(mav2.MAVLINK_MSG_ID_AUTOPILOT_VERSION, now)
+        elif c == mav2.MAV_CMD_GET_HOME_POSITION:
+            self._ack(msg, c, int(mav2.MAV_RESULT_ACCEPTED))
+            self._send_stream(mav2.MAVLINK_MSG_ID_HOME_POSITION, now)
+            self._send_stream(mav2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, now)
         else:
-            self._ack(msg, cmd.command, int(mav2.MAV_RESULT_UNSUPPORTED))
+            self._ack(msg, c, int(mav2.MAV_RESULT_UNSUPPORTED))
 
     def _set_interval(self, message_id: int, interval_us: float, now: float) -> int:
         if message_id not in DEFAULT_INTERVALS:
@@ -291,7 +476,7 @@ class ArduSub:
             self.counts["wrong_target"] += 1
             return
         ok = int(msg.base_mode) & mav2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        result = self._set_mode(int(msg.custom_mode)) if ok else int(mav2.MAV_RESULT_DENIED)
+        result = self._set_mode(int(msg.custom_mode), now) if ok else int(mav2.MAV_RESULT_DENIED)
         self._ack(msg, mav2.MAVLINK_MSG_ID_SET_MODE, result)
 
     def _on_request_data_stream(self, msg: ml.Message, now: float) -> None:
@@ -308,39 +493,92 @@ class ArduSub:
                 self.intervals[mid] = max(MIN_INTERVAL, 1.0 / rate)
                 self.next_due[mid] = now
 
-    def _send_param(self, name: str) -> None:
-        names = list(self.params)
-        self.send(ml.param_value(name, self.params[name], names.index(name), len(names)))
+    # ----------------------------------------------------------------- parameters
+    def _send_param(self, name: str, index: int | None = None) -> None:
+        """PARAM_VALUE of ``name``: with its index (a list or a read by index), or 65535 (a read
+        or set by name), as ArduPilot answers."""
+        self.send(ml.typed_param_value(name, self.params[name], self.param_types.get(name, ml.PARAM_REAL32),
+                                       ml.PARAM_INDEX_BY_NAME if index is None else index, len(self.params)))
 
     def _on_param_request_list(self, msg: ml.Message, now: float) -> None:
         if self._for_me(msg, allow_broadcast=True):
-            for name in self.params:
-                self._send_param(name)
+            for i, name in enumerate(self.params):
+                self._send_param(name, i)
 
     def _on_param_request_read(self, msg: ml.Message, now: float) -> None:
         if not self._for_me(msg, allow_broadcast=True):
             return
         names = list(self.params)
         idx = int(msg.param_index)
-        name = names[idx] if 0 <= idx < len(names) else ml.param_id(msg.param_id)
+        if idx != -1:  # by index (ArduPilot ignores the name then)
+            if 0 <= idx < len(names):
+                self._send_param(names[idx], idx)
+            else:
+                self.counts["unknown_param"] += 1
+            return
+        name = ml.param_id(msg.param_id)
         if name in self.params:
             self._send_param(name)
         else:
-            self.counts["unknown_param"] += 1
+            self.counts["unknown_param"] += 1  # ArduPilot does not answer
 
     def _on_param_set(self, msg: ml.Message, now: float) -> None:
         if not self._for_me(msg, allow_broadcast=False):
             return
         name = ml.param_id(msg.param_id)
-        if name in self.params and math.isfinite(msg.param_value) and name != "SYSID_THISMAV":
-            self.params[name] = float(msg.param_value)
-        if name in self.params:
-            self._send_param(name)  # ArduPilot answers with the value now in force
+        if name not in self.params:
+            self.counts["unknown_param"] += 1  # ArduPilot does not answer
+            return
+        value = float(msg.param_value)
+        if not math.isfinite(value):
+            self.counts["param_refused"] += 1  # ArduPilot ignores NaN and infinity silently
+            return
+        if name not in READ_ONLY_PARAMS:
+            rng = _INT_RANGE.get(self.param_types.get(name, ml.PARAM_REAL32))
+            if rng is not None:
+                value = float(min(max(round(value), rng[0]), rng[1]))
+            self.params[name] = float(np.float32(value))
+        self._send_param(name)  # ArduPilot answers with the value now in force
+
+    # ----------------------------------------------------------------- mission (home only)
+    def _on_mission_request_list(self, msg: ml.Message, now: float) -> None:
+        if not self._for_me(msg, allow_broadcast=True):
+            return
+        mtype = int(getattr(msg, "mission_type", 0))
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if mtype not in _MISSION_TYPES:
+            self.send(ml.mission_ack(*src, mav2.MAV_MISSION_UNSUPPORTED, mtype))
+            return
+        count = (1 if self.home is not None else 0) if mtype == mav2.MAV_MISSION_TYPE_MISSION else 0
+        self.send(ml.mission_count(*src, count, mtype))
+
+    def _on_mission_request(self, msg: ml.Message, now: float) -> None:
+        if not self._for_me(msg, allow_broadcast=True):
+            return
+        mtype = int(getattr(msg, "mission_type", 0))
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if mtype != mav2.MAV_MISSION_TYPE_MISSION or int(msg.seq) != 0:
+            self.send(ml.mission_ack(*src, mav2.MAV_MISSION_INVALID_SEQUENCE, mtype))
+            return
+        latlon, alt = self._home_global()
+        if msg.get_type() == "MISSION_REQUEST_INT":
+            self.send(ml.home_mission_item_int(*src, latlon, alt))
         else:
-            self.counts["unknown_param"] += 1
+            self.send(ml.home_mission_item(*src, latlon, alt))
+
+    def _on_mission_upload(self, msg: ml.Message, now: float) -> None:
+        if self._for_me(msg, allow_broadcast=True):
+            self.counts["mission_refused"] += 1  # no AUTO here: no missions to store
+            self.send(ml.mission_ack(msg.get_srcSystem(), msg.get_srcComponent(),
+                                     mav2.MAV_MISSION_UNSUPPORTED, int(getattr(msg, "mission_type", 0))))
+
+    def _on_mission_ack(self, msg: ml.Message, now: float) -> None:
+        self.counts["mission_ack"] += 1
 
     _handlers: dict[str, Callable[[ArduSub, ml.Message, float], None]] = {
         "HEARTBEAT": _on_heartbeat,
+        "MANUAL_CONTROL": _on_pilot_input,
+        "RC_CHANNELS_OVERRIDE": _on_pilot_input,
         "SET_POSITION_TARGET_LOCAL_NED": _on_setpoint,
         "COMMAND_LONG": _on_command,
         "SET_MODE": _on_set_mode,
@@ -348,16 +586,93 @@ class ArduSub:
         "PARAM_REQUEST_LIST": _on_param_request_list,
         "PARAM_REQUEST_READ": _on_param_request_read,
         "PARAM_SET": _on_param_set,
+        "MISSION_REQUEST_LIST": _on_mission_request_list,
+        "MISSION_REQUEST_INT": _on_mission_request,
+        "MISSION_REQUEST": _on_mission_request,
+        "MISSION_COUNT": _on_mission_upload,
+        "MISSION_CLEAR_ALL": _on_mission_upload,
+        "MISSION_ACK": _on_mission_ack,
     }
 
+    # ----------------------------------------------------------------- state over time
+    def update(self, now: float) -> None:
+        """Once per tick, before :meth:`send_due`: boot text, the EKF becoming ready, the GCS
+        failsafe and the heading."""
+        dt = 0.0 if self.last_update is None else max(0.0, now - self.last_update)
+        self.last_update = now
+        if not self.booted:
+            self.booted = True
+            self.text(mav2.MAV_SEVERITY_INFO, "ArduPilot Ready")
+        if not self.ekf_ready and now >= self.ekf_delay:
+            self.ekf_ready = True
+            self.text(mav2.MAV_SEVERITY_INFO, "EKF3 IMU0 origin set")
+            self._set_home(now)
+            self.text(mav2.MAV_SEVERITY_INFO, "EKF3 IMU0 is using GPS")
+        self._gcs_failsafe(now)
+        self._turn(now, dt)
+
+    def _gcs_failsafe(self, now: float) -> None:
+        """ArduSub's Sub::failsafe_gcs_check: acts only after a heartbeat from MAV_GCS_SYSID
+        was seen and then stopped for FS_GCS_TIMEOUT."""
+        action = int(self.params["FS_GCS_ENABLE"])
+        if action == FS_GCS_DISABLED or self.gcs_last_seen is None:
+            return
+        if now - self.gcs_last_seen < max(0.0, self.params["FS_GCS_TIMEOUT"]):
+            if self.failsafe_gcs:
+                self.text(mav2.MAV_SEVERITY_WARNING, "GCS Failsafe Cleared")
+            self.failsafe_gcs = False
+            return
+        if now - self.last_gcs_warn > GCS_WARN_PERIOD:
+            self.last_gcs_warn = now
+            self.text(mav2.MAV_SEVERITY_WARNING, f"MYGCS: {self.gcs_sysid}, heartbeat lost")
+        if self.failsafe_gcs or not self.armed:
+            return
+        self.failsafe_gcs = True
+        self.counts["failsafe_gcs"] += 1
+        if action == FS_GCS_DISARM:
+            self.disarm(now)
+        elif action == FS_GCS_HOLD:
+            if not self.set_mode("ALT_HOLD", now):
+                self.disarm(now)
+        elif action == FS_GCS_SURFACE:
+            if not self.set_mode("SURFACE", now):
+                self.disarm(now)
+
+    def _turn(self, now: float, dt: float) -> None:
+        """The heading follows a yaw target (at ATC_SLEW_YAW) or a yaw rate while the velocity
+        target is active; otherwise it is held (ArduSub's guided yaw: look at heading)."""
+        if dt <= 0.0 or not self._target_active(now):
+            return
+        if self.yaw_rate_target is not None and self.yaw_target is None:
+            self.yaw = _wrap(self.yaw + self.yaw_rate_target * dt)
+        elif self.yaw_target is not None:
+            slew = math.radians(max(0.0, self.params["ATC_SLEW_YAW"]) / 100.0) * dt
+            err = _wrap(self.yaw_target - self.yaw)
+            self.yaw = _wrap(self.yaw + max(-slew, min(slew, err)))
+
+    def _set_home(self, now: float) -> None:
+        pos, _vel = self.world.ned()
+        self.home = pos
+        self.params["MIS_TOTAL"] = 1.0
+        self._send_stream(mav2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, now)
+        self._send_stream(mav2.MAVLINK_MSG_ID_HOME_POSITION, now)
+
+    def _home_global(self) -> tuple[tuple[float, float], float]:
+        """Home's latitude, longitude [deg] and altitude [m]; zeros before home is set (as
+        ArduSub's mission item 0 then)."""
+        if self.home is None:
+            return (0.0, 0.0), 0.0
+        return ml.ned_to_latlon(self.origin, self.home[0], self.home[1]), self.origin_alt - self.home[2]
+
     # ----------------------------------------------------------------- control
+    def _target_active(self, now: float) -> bool:
+        return (self.mode == "GUIDED" and self.armed
+                and now - self.setpoint_time <= ml.GUIDED_VEL_TIMEOUT)
+
     def command(self, now: float) -> np.ndarray:
         """The velocity through the water [m/s] the vehicle is commanded now, in the map's
         dimension: the setpoint in GUIDED and armed within the 3 s timeout, else zero."""
-        v = self.setpoint
-        active = (self.mode == "GUIDED" and self.armed
-                  and now - self.setpoint_time <= ml.GUIDED_VEL_TIMEOUT)
-        out = v.copy() if active else np.zeros(3)
+        out = self.setpoint.copy() if self._target_active(now) else np.zeros(3)
         return out[: self.world.ndim]
 
     # ----------------------------------------------------------------- send
@@ -381,16 +696,33 @@ class ArduSub:
                 nxt = due + interval
                 self.next_due[mid] = nxt if nxt > now else now + interval
 
+    def sys_status(self) -> ml.Message:
+        enabled = SENSORS_ENABLED_ALWAYS
+        if self.mode in _Z_MODES:
+            enabled |= mav2.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+        if self.mode in _XY_MODES:
+            enabled |= mav2.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+        health = SENSORS_PRESENT if self.ekf_ready else SENSORS_PRESENT & ~_NEED_EKF
+        return ml.vehicle_sys_status(SENSORS_PRESENT, enabled, health)
+
     def _send_stream(self, mid: int, now: float) -> None:
         w = self.world
         t_ms = int(now * 1000)
         pos, vel = w.ned()
         wv = w.state.water_velocity
-        if float(np.linalg.norm(wv[:2])) > 0.05:
-            self.yaw = math.atan2(float(wv[1]), float(wv[0]))
         heading = math.degrees(self.yaw) % 360.0
         if mid == mav2.MAVLINK_MSG_ID_HEARTBEAT:
             self.send(ml.vehicle_heartbeat(self.mode, self.armed))
+        elif mid == mav2.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            self.send(ml.autopilot_version(CAPABILITIES, custom_version=b"uuvsim\0\0",
+                                           uid2=f"uuv-sim-{self.system_id}".encode()))
+        elif mid == mav2.MAVLINK_MSG_ID_HOME_POSITION:
+            if self.home is not None:  # ArduSub sends nothing (but acknowledges) before home is set
+                latlon, alt = self._home_global()
+                self.send(ml.home_position(latlon, alt, self.home, int(now * 1e6)))
+        elif mid == mav2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:
+            if self.ekf_ready:
+                self.send(ml.gps_global_origin(self.origin, self.origin_alt, int(now * 1e6)))
         elif mid == ml.TELEMETRY["LOCAL_POSITION_NED"]:
             self.send(ml.local_position_ned(t_ms, pos, vel))
         elif mid == ml.TELEMETRY["ATTITUDE"]:
@@ -399,7 +731,7 @@ class ArduSub:
             density = 1000.0 * self.params["BARO_SPEC_GRAV"]
             self.send(ml.scaled_pressure2(t_ms, pos[2], density))
         elif mid == ml.TELEMETRY["SYS_STATUS"]:
-            self.send(ml.sys_status())
+            self.send(self.sys_status())
         elif mid == ml.TELEMETRY["VFR_HUD"]:
             cmd = float(np.linalg.norm(self.command(now)))
             self.send(ml.vfr_hud(float(np.linalg.norm(wv)), math.hypot(vel[0], vel[1]), heading,
@@ -412,6 +744,11 @@ class ArduSub:
         if self.signed:
             out.update({f"signing_{k}": v for k, v in ml.signing_stats(self.conn).items()})
         return out
+
+
+def _wrap(a: float) -> float:
+    """An angle [rad] in [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 # --------------------------------------------------------------------------- loop
@@ -465,6 +802,7 @@ class SimLoop:
                                           now - self.t0)
                 dt = 0.0
             started = v.world.advance(dt, cmd) if dt > 0.0 else False
+            v.update(v.world.state.t)
             v.send_due(v.world.state.t)
         self.ticks += 1
         return Tick(v.world.state.t, started)

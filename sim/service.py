@@ -12,7 +12,9 @@ starts. Status (mode, armed, counters of refused / bad MAVLink input) on
 
 Optional scenario keys in ``[sim]``: ``depth`` [m] (constant depth of a 2D vehicle, default 2),
 ``origin`` = [lat, lon] [deg] for GLOBAL_POSITION_INT (default [47.0, 8.0]), ``water_density``
-[kg/m^3] (1000 fresh water, the default; 1024 sea water).
+[kg/m^3] (1000 fresh water, the default; 1024 sea water), ``ekf_delay_s`` [s] (how long after
+boot the vehicle has no position estimate and refuses GUIDED, default 2; the real ArduSub
+takes about 30-40 s).
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ from sim.physics import BodyState, Grid
 log = logging.getLogger("sim")
 SERVICE = "sim"
 DEFAULT_MAVLINK = "udpout:127.0.0.1:14550"
+DEFAULT_EKF_DELAY = 2.0  # [s] [sim] ekf_delay_s: GUIDED is refused this long after boot
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -50,6 +53,7 @@ class SimConfig:
     rate: float = 50.0  # [Hz] physics and MAVLink loop
     truth_hz: float = 20.0  # [Hz] Truth publication
     system_id: int = ml.VEHICLE_SYSTEM
+    ekf_delay: float | None = None  # [s] overrides the scenario's [sim] ekf_delay_s
 
 
 def _sim_table(sc: Scenario) -> dict[str, Any]:
@@ -65,6 +69,7 @@ def build_world(sc: Scenario) -> tuple[World, dict[str, Any]]:
     depth = t.get("depth", 2.0)
     origin = t.get("origin", [47.0, 8.0])
     density = t.get("water_density", ml.FRESH_WATER)
+    ekf_delay = t.get("ekf_delay_s", DEFAULT_EKF_DELAY)
     if isinstance(depth, bool) or not isinstance(depth, (int, float)) or not 0.0 <= depth <= 11000.0:
         raise ScenarioError(f"[sim] depth must be a number of metres in [0, 11000], got {depth!r}")
     if (not isinstance(origin, list) or len(origin) != 2
@@ -73,6 +78,9 @@ def build_world(sc: Scenario) -> tuple[World, dict[str, Any]]:
         raise ScenarioError("[sim] origin must be [latitude, longitude] in degrees")
     if isinstance(density, bool) or not isinstance(density, (int, float)) or not 900 <= density <= 1100:
         raise ScenarioError(f"[sim] water_density must lie in [900, 1100] kg/m^3, got {density!r}")
+    if (isinstance(ekf_delay, bool) or not isinstance(ekf_delay, (int, float))
+            or not 0.0 <= ekf_delay <= 600.0):
+        raise ScenarioError(f"[sim] ekf_delay_s must be a number of seconds in [0, 600], got {ekf_delay!r}")
     grid = Grid(sc.occupancy(), sc.cell_size)
     if not grid.free_at(sc.start):
         raise ScenarioError(f"[vehicle] start {list(sc.start)} is in an obstacle or outside the map")
@@ -82,7 +90,8 @@ def build_world(sc: Scenario) -> tuple[World, dict[str, Any]]:
         raise ScenarioError(str(exc)) from exc
     world = World(grid=grid, current=current, state=BodyState.at(sc.start), tau=sc.time_constant,
                   max_speed=sc.max_speed, depth=float(depth), ground_velocity=np.zeros(sc.ndim))
-    return world, {"origin": (float(origin[0]), float(origin[1])), "density": float(density)}
+    return world, {"origin": (float(origin[0]), float(origin[1])), "density": float(density),
+                   "ekf_delay": float(ekf_delay)}
 
 
 class SimService:
@@ -108,6 +117,7 @@ class SimService:
                 "scenario": self.scenario.name, "mode": v.mode, "armed": v.armed, "position": pos,
                 "sim_time": v.world.state.t, "collisions": v.world.collisions,
                 "mavlink": self.cfg.mavlink, "signing": v.signed, "mavlink_counts": v.stats(),
+                "ekf_ready": v.ekf_ready, "failsafe_gcs": v.failsafe_gcs,
                 "ticks": self.loop.ticks, "overruns": self.loop.overruns, "stalls": self.loop.stalls,
                 "truth_published": self.published, "publish_errors": self.publish_errors,
             }
@@ -156,7 +166,8 @@ def main(cfg: SimConfig, stop: threading.Event) -> int:
     conn = ml.connect(cfg.mavlink, source_system=cfg.system_id, source_component=ml.VEHICLE_COMPONENT,
                       signing_key=key, allow_unsigned=(ml.mav2.MAVLINK_MSG_ID_RADIO_STATUS,))
     try:
-        vehicle = ArduSub(conn, world, system_id=cfg.system_id, origin=opts["origin"], signed=key is not None)
+        vehicle = ArduSub(conn, world, system_id=cfg.system_id, origin=opts["origin"], signed=key is not None,
+                          ekf_delay=opts["ekf_delay"] if cfg.ekf_delay is None else cfg.ekf_delay)
         vehicle.params["BARO_SPEC_GRAV"] = opts["density"] / 1000.0
         loop = SimLoop(vehicle, rate_hz=cfg.rate)
         with open_session(cfg.bus) as session:

@@ -85,6 +85,7 @@ class SimRig:
         v.mode, v.armed = mode, armed
         v.setpoint = np.array([0.25, -0.5, 0.0])
         v.setpoint_time = 10.0
+        v.yaw = 0.7  # body-frame targets are rotated by it
 
     def send(self, data: bytes) -> None:
         self.tx.sendto(data, ("127.0.0.1", self.port))
@@ -133,7 +134,8 @@ def others() -> st.SearchStrategy[tuple[int, Any]]:
     return st.tuples(systems, st.one_of(
         st.builds(mav2.MAVLink_set_mode_message, targets, u8, st.integers(0, 2**32 - 1)),
         st.builds(mav2.MAVLink_param_set_message, targets, components,
-                  st.sampled_from([b"WPNAV_SPEED", b"SYSID_THISMAV", b"NOPE", b"\xff\xfe"]), f32,
+                  st.sampled_from([b"WPNAV_SPEED", b"MAV_SYSID", b"FS_GCS_ENABLE", b"NOPE", b"\xff\xfe"]),
+                  f32,
                   st.integers(1, 10)),
         st.builds(mav2.MAVLink_param_request_read_message, targets, components,
                   st.sampled_from([b"FRAME_CONFIG", b"X"]), st.integers(-32768, 32767)),
@@ -158,14 +160,21 @@ def test_sim_setpoints(sim: SimRig, sm: tuple[int, Any], guided_armed: bool) -> 
     sim.send(frame(sm))
     v, c = sim.vehicle, sim.vehicle.counts
     vel = (msg.vx, msg.vy, msg.vz)
+    yaw_used = [x for x, bit in ((msg.yaw, 1 << 10), (msg.yaw_rate, 1 << 11)) if not msg.type_mask & bit]
+    # ArduSub's rule (GCS_MAVLink_Sub.cpp): in GUIDED, one of its five frames, position and
+    # acceleration ignored (any of their bits), velocity used (none of its bits)
     valid = (msg.target_system == 1 and msg.target_component in (0, 1) and guided_armed
-             and msg.coordinate_frame == mav2.MAV_FRAME_LOCAL_NED
-             and ml.is_velocity_mask(msg.type_mask) and all(math.isfinite(x) for x in vel))
+             and msg.coordinate_frame in ml.VELOCITY_FRAMES
+             and msg.type_mask & 0b111 and not msg.type_mask & 0b111000 and msg.type_mask & 0b111000000
+             and all(math.isfinite(x) for x in (*vel, *yaw_used)))
+    heading = v.yaw
     assert c["handler_errors"] == 0 and c["receive_errors"] == 0
     if valid:
         assert c["setpoints"] == before.get("setpoints", 0) + 1
         assert v.setpoint_time == 11.0
-        assert np.allclose(v.setpoint[:2], vel[:2]) and v.setpoint[2] == 0.0
+        expect = ml.rotate_body_to_ned(vel, heading) if msg.coordinate_frame in ml.BODY_FRAMES else vel
+        assert np.allclose(v.setpoint[:2], expect[:2], rtol=1e-6, atol=1e-6 * max(1.0, *map(abs, vel)))
+        assert v.setpoint[2] == 0.0
     else:
         assert list(v.setpoint) == [0.25, -0.5, 0.0] and v.setpoint_time == 10.0
         refused = sum(c[k] - before.get(k, 0) for k in
@@ -209,7 +218,7 @@ def test_sim_garbage_and_other_messages(sim: SimRig, items: list[bytes]) -> None
     assert v.counts["handler_errors"] == 0 and v.counts["receive_errors"] == 0
     assert v.mode in ml.SUB_MODES and isinstance(v.armed, bool)
     assert all(math.isfinite(x) for x in v.setpoint) and all(math.isfinite(x) for x in v.params.values())
-    assert v.params["SYSID_THISMAV"] == 1.0
+    assert v.params["MAV_SYSID"] == 1.0 and v.system_id == 1
     sim.acks()
 
 

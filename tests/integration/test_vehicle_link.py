@@ -166,7 +166,7 @@ def test_garbage_and_foreign_systems_do_not_crash(rig: Rig) -> None:
     assert rig.link.engage(timeout=8.0)
     stranger = ml.Codec(42, 190)
     bad_frame = ml.mav2.MAVLink_set_position_target_local_ned_message(
-        0, 1, 1, ml.mav2.MAV_FRAME_BODY_NED, ml.VELOCITY_ONLY_MASK, 0, 0, 0, 1.0, 0, 0, 0, 0, 0, 0, 0)
+        0, 1, 1, ml.mav2.MAV_FRAME_GLOBAL, ml.VELOCITY_ONLY_MASK, 0, 0, 0, 1.0, 0, 0, 0, 0, 0, 0, 0)
     nan_sp = ml.mav2.MAVLink_set_position_target_local_ned_message(
         0, 1, 1, ml.mav2.MAV_FRAME_LOCAL_NED, ml.VELOCITY_ONLY_MASK, 0, 0, 0, math.nan, 0, 0, 0, 0, 0, 0, 0)
     pos_mask = ml.mav2.MAVLink_set_position_target_local_ned_message(
@@ -199,10 +199,11 @@ def test_garbage_and_foreign_systems_do_not_crash(rig: Rig) -> None:
 def test_params(rig: Rig) -> None:
     assert rig.link.wait_heartbeat(5.0)
     gcs = ml.Codec(255, 190)
-    udp_send(rig.sim_port, gcs.encode(ml.mav2.MAVLink_param_request_read_message(1, 1, b"SYSID_THISMAV", -1)))
+    udp_send(rig.sim_port, gcs.encode(ml.mav2.MAVLink_param_request_read_message(1, 1, b"MAV_SYSID", -1)))
     assert wait_until(lambda: "PARAM_VALUE" in rig.link.conn.messages, 3.0)
     pv = rig.link.conn.messages["PARAM_VALUE"]
-    assert ml.param_id(pv.param_id) == "SYSID_THISMAV" and pv.param_value == 1.0
+    assert ml.param_id(pv.param_id) == "MAV_SYSID" and pv.param_value == 1.0
+    assert pv.param_type == ml.PARAM_INT16 and pv.param_index == ml.PARAM_INDEX_BY_NAME
 
 
 def test_signing_refuses_unsigned_and_replayed(signed_rig: Rig) -> None:
