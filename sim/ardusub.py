@@ -21,8 +21,10 @@ tests/ardusub/test_conformance.py; the table is docs/conformance.md):
   SET_MESSAGE_INTERVAL, REQUEST_MESSAGE (streams, HEARTBEAT, AUTOPILOT_VERSION, HOME_POSITION
   and GPS_GLOBAL_ORIGIN once set; others FAILED), REQUEST_AUTOPILOT_CAPABILITIES,
   GET_HOME_POSITION; any other command MAV_RESULT_UNSUPPORTED. Commands are taken from any
-  system id that targets this vehicle (or broadcasts). SET_MODE is acknowledged like ArduPilot
-  does (COMMAND_ACK with command = 11). REQUEST_DATA_STREAM sets stream rates (no ack).
+  system id that targets this vehicle (or broadcasts); packets with the vehicle's own system
+  and component ids are dropped as loopback, as ArduPilot's routing does. SET_MODE is
+  acknowledged like ArduPilot does (COMMAND_ACK with command = 11). REQUEST_DATA_STREAM sets
+  stream rates (no ack).
 * Parameters (:data:`ARDUSUB_PARAMS`: ArduSub's names, defaults and types): PARAM_REQUEST_LIST,
   PARAM_REQUEST_READ (by index, or by name answered with index 65535), PARAM_SET answered with
   the value in force; unknown names and NaN values get no answer, as in ArduPilot.
@@ -33,8 +35,9 @@ tests/ardusub/test_conformance.py; the table is docs/conformance.md):
   for FS_GCS_TIMEOUT (5 s), while armed; "MYGCS: 255, heartbeat lost" at most every 30 s
   (not in the first 30 s after boot, as ArduSub), "GCS Failsafe Cleared" when it returns.
 * SET_POSITION_TARGET_LOCAL_NED is taken in GUIDED (armed or not; it moves the vehicle only
-  when armed) when addressed to this system, as a velocity target when ArduSub would read it
-  as one (:func:`protocol.mavlink.ardusub_velocity_mask`: 3527, 4039, 1479, 2503, ...) in
+  when armed) when addressed to this system or broadcast (target 0, as ArduPilot's routing),
+  as a velocity target when ArduSub would read it as one
+  (:func:`protocol.mavlink.ardusub_velocity_mask`: 3527, 4039, 1479, 2503, ...) in
   MAV_FRAME_LOCAL_NED, LOCAL_OFFSET_NED, BODY_NED, BODY_OFFSET_NED or BODY_FRD (body frames
   rotated by the heading when received), with finite values; yaw and yaw rate, when given,
   turn the vehicle (yaw at ATC_SLEW_YAW), otherwise the heading is held. Everything else is
@@ -317,6 +320,9 @@ class ArduSub:
             self.counts["refused_signature" if "signature" in reason.lower() else "bad_data"] += 1
             return
         self.counts["received"] += 1
+        if msg.get_srcSystem() == self.system_id and msg.get_srcComponent() == self.component_id:
+            self.counts["own_ids"] += 1  # our own packets looped back: ArduPilot's routing drops them
+            return
         handler = self._handlers.get(kind)
         if handler is None:
             self.counts["ignored"] += 1
@@ -349,7 +355,7 @@ class ArduSub:
         self.counts["pilot_input_ignored"] += 1
 
     def _on_setpoint(self, msg: ml.Message, now: float) -> None:
-        if not self._for_me(msg, allow_broadcast=False):
+        if not self._for_me(msg, allow_broadcast=True):  # ArduPilot's routing takes broadcasts
             return
         if self.mode != "GUIDED":  # ArduSub takes targets in GUIDED, armed or not
             self.counts["setpoint_not_guided_armed"] += 1
@@ -523,7 +529,7 @@ class ArduSub:
             self.counts["unknown_param"] += 1  # ArduPilot does not answer
 
     def _on_param_set(self, msg: ml.Message, now: float) -> None:
-        if not self._for_me(msg, allow_broadcast=False):
+        if not self._for_me(msg, allow_broadcast=True):
             return
         name = ml.param_id(msg.param_id)
         if name not in self.params:

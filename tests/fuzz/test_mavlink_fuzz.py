@@ -163,7 +163,7 @@ def test_sim_setpoints(sim: SimRig, sm: tuple[int, Any], guided_armed: bool) -> 
     yaw_used = [x for x, bit in ((msg.yaw, 1 << 10), (msg.yaw_rate, 1 << 11)) if not msg.type_mask & bit]
     # ArduSub's rule (GCS_MAVLink_Sub.cpp): in GUIDED, one of its five frames, position and
     # acceleration ignored (any of their bits), velocity used (none of its bits)
-    valid = (msg.target_system == 1 and msg.target_component in (0, 1) and guided_armed
+    valid = (msg.target_system in (0, 1) and msg.target_component in (0, 1) and guided_armed
              and msg.coordinate_frame in ml.VELOCITY_FRAMES
              and msg.type_mask & 0b111 and not msg.type_mask & 0b111000 and msg.type_mask & 0b111000000
              and all(math.isfinite(x) for x in (*vel, *yaw_used)))

@@ -225,10 +225,20 @@ def test_targets_that_are_not_velocity_targets_are_ignored(mask: int) -> None:
     deliver(v, COMPANION, target(mav2.MAV_FRAME_LOCAL_NED, mask, (0.5, 0.0, 0.0)), 1.0)
     deliver(v, COMPANION, target(mav2.MAV_FRAME_GLOBAL, 3527, (0.5, 0.0, 0.0)), 1.0)
     assert v.counts["setpoint_rejected"] == 2 and not v.command(1.0).any()
+    other = mav2.MAVLink_set_position_target_local_ned_message(0, 7, 1, 1, 3527, 0, 0, 0, 0.5, 0, 0, 0,
+                                                               0, 0, 0, 0)
+    deliver(v, COMPANION, other, 1.0)  # for another vehicle
+    assert v.counts["wrong_target"] == 1 and not v.command(1.0).any()
     broadcast = mav2.MAVLink_set_position_target_local_ned_message(0, 0, 0, 1, 3527, 0, 0, 0, 0.5, 0, 0, 0,
                                                                    0, 0, 0, 0)
-    deliver(v, COMPANION, broadcast, 1.0)  # ArduSub ignores a broadcast target too
-    assert v.counts["wrong_target"] == 1 and not v.command(1.0).any()
+    deliver(v, COMPANION, broadcast, 1.0)  # ArduPilot's routing hands broadcasts to the vehicle
+    assert v.counts["setpoints"] == 1 and v.command(1.0)[0] == 0.5
+
+
+def test_own_ids_are_dropped_as_loopback() -> None:
+    v, rec = vehicle()
+    deliver(v, ml.Codec(1, 1), ml.arm_command(1, 1, True), 0.0)
+    assert not v.armed and not acks(rec) and v.counts["own_ids"] == 1
 
 
 def test_yaw_and_yaw_rate_turn_the_vehicle_otherwise_heading_is_held() -> None:
