@@ -126,6 +126,7 @@ class Link:
         self.hb: Any = None
         self.sys_status: Any = None
         self.boot_ms = 0
+        self.log: list[Any] = []  # everything the vehicle sent
 
     def close(self) -> None:
         self.conn.close()
@@ -170,6 +171,7 @@ class Link:
             if hasattr(m, "time_boot_ms"):
                 self.boot_ms = int(m.time_boot_ms)
             out.append(m)
+            self.log.append(m)
             if until is not None and until(m):
                 break
         return out
@@ -287,16 +289,15 @@ def converse(link: Link, *, position_timeout: float) -> dict[str, Any]:
     a["unknown_command"] = {"ack": res}
 
     # ---- wait for a position: GUIDED once a second until accepted
-    seen: list[Any] = []
     guided = None
     deadline = time.monotonic() + position_timeout
     while time.monotonic() < deadline:
         res, got = link.command(mav2.MAV_CMD_DO_SET_MODE, mav2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4)
-        seen += got
         if res == mav2.MAV_RESULT_ACCEPTED:
             guided = res
             break
-        seen += link.pump(0.7)
+        link.pump(0.7)
+    seen = list(link.log)  # from boot until GUIDED was accepted
     assert guided is not None, f"GUIDED still refused after {position_timeout:g} s: {texts(seen)[-5:]}"
     got = link.pump(1.0, until=lambda m: m.get_type() == "HEARTBEAT")
     a["guided"] = {"ack": guided, "mode": link.hb.custom_mode}
@@ -363,16 +364,16 @@ def converse(link: Link, *, position_timeout: float) -> dict[str, Any]:
         return direction(*link.speed())
 
     def stop() -> None:
-        fly(LNED, 3527, (0.0, 0.0, 0.0), 0.0, 0.0, 1.5)
+        fly(LNED, 3527, (0.0, 0.0, 0.0), 0.0, 0.0, 1.2)
 
     for name, frame, mask, v, yaw, rate in VELOCITY_TARGETS:
-        a[f"velocity {name}"] = fly(frame, mask, v, yaw, rate, 2.0)
+        a[f"velocity {name}"] = fly(frame, mask, v, yaw, rate, 1.6)
     stop()
     fly(LNED, 2503, (0.0, 0.0, 0.0), math.pi / 2, 0.0, 3.0)
     a["turn east (2503 yaw 90 deg)"] = ("east-facing" if link.att is not None
                                         and abs(float(link.att.yaw) - math.pi / 2) < 0.2
                                         else f"yaw {getattr(link.att, 'yaw', None)}")
-    a["velocity 3527 BODY_FRD after the turn"] = fly(BFRD, 3527, NORTH, 0.0, 0.0, 2.0)
+    a["velocity 3527 BODY_FRD after the turn"] = fly(BFRD, 3527, NORTH, 0.0, 0.0, 1.6)
     stop()
     a["velocity frame GLOBAL ignored"] = fly(mav2.MAV_FRAME_GLOBAL, 3527, NORTH, 0.0, 0.0, 1.5)
     stop()
@@ -386,9 +387,12 @@ def converse(link: Link, *, position_timeout: float) -> dict[str, Any]:
     a["guided timeout"] = {"moving_at_2s": moving, "still_at_5s": direction(*link.speed()) == "still"}
 
     # ---- the GCS failsafe: the ground station's heartbeat stops, the companion's goes on
+    # (FS_GCS_TIMEOUT 2 s instead of 5 to keep this short: PARAM_SET takes effect at once)
+    link.send(mav2.MAVLink_param_set_message(1, 1, b"FS_GCS_TIMEOUT", 2.0, ml.PARAM_REAL32), as_gcs=True)
+    link.pump(0.5, until=lambda m: is_param(m, "FS_GCS_TIMEOUT"))
     link.gcs_heartbeat = False
     boot_s = link.boot_ms / 1000.0
-    got = link.pump(12.0, until=lambda m: is_text(m, "Disarming"))
+    got = link.pump(8.0, until=lambda m: is_text(m, "Disarming"))
     got += link.pump(1.2, until=lambda m: m.get_type() == "HEARTBEAT")
     disarmed = not (link.hb.base_mode & mav2.MAV_MODE_FLAG_SAFETY_ARMED)
     link.gcs_heartbeat = True
