@@ -641,3 +641,33 @@ def vehicle_sys_status(present: int, enabled: int, health: int, *, voltage_v: fl
     return mav2.MAVLink_sys_status_message(
         int(present), int(enabled), int(health), int(load_pct * 10), int(voltage_v * 1000), 0,
         int(battery_pct), 0, 0, 0, 0, 0, 0)
+
+
+# MAVLink FTP (FILE_TRANSFER_PROTOCOL): the simulator serves no files; it answers every request
+# at once (NAK, or ACK for TerminateSession/ResetSessions) so that a ground station that tries
+# FTP anyway (MAVProxy's parameter download) falls back to the parameter protocol at once.
+FTP_OP_TERMINATE_SESSION = 1
+FTP_OP_RESET_SESSIONS = 2
+FTP_OP_ACK = 128
+FTP_OP_NAK = 129
+FTP_ERR_UNKNOWN_COMMAND = 7
+_FTP_HEADER = 12  # seq u16, session, opcode, size, req_opcode, burst_complete, padding, offset u32
+
+
+def ftp_reply(msg: Message) -> Message | None:
+    """The answer of a vehicle without files to a FILE_TRANSFER_PROTOCOL request (None when the
+    payload is too short to be one)."""
+    payload = bytes(msg.payload)
+    if len(payload) < _FTP_HEADER:
+        return None
+    seq = payload[0] | (payload[1] << 8)
+    session, opcode = payload[2], payload[3]
+    if opcode in (FTP_OP_ACK, FTP_OP_NAK):  # a reply, not a request
+        return None
+    ack = opcode in (FTP_OP_TERMINATE_SESSION, FTP_OP_RESET_SESSIONS)
+    nxt = (seq + 1) & 0xFFFF
+    head = bytes([nxt & 0xFF, nxt >> 8, session, FTP_OP_ACK if ack else FTP_OP_NAK, 0 if ack else 1, opcode,
+                  0, 0, 0, 0, 0, 0])
+    body = head + (b"" if ack else bytes([FTP_ERR_UNKNOWN_COMMAND]))
+    return mav2.MAVLink_file_transfer_protocol_message(0, msg.get_srcSystem(), msg.get_srcComponent(),
+                                                       list(body.ljust(251, b"\0")))

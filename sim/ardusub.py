@@ -28,6 +28,8 @@ tests/ardusub/test_conformance.py; the table is docs/conformance.md):
 * Parameters (:data:`ARDUSUB_PARAMS`: ArduSub's names, defaults and types): PARAM_REQUEST_LIST,
   PARAM_REQUEST_READ (by index, or by name answered with index 65535), PARAM_SET answered with
   the value in force; unknown names and NaN values get no answer, as in ArduPilot.
+* MAVLink FTP: no files; every request is answered NAK (UnknownCommand) at once, so that a
+  ground station that tries it (MAVProxy's ``param fetch``) falls back to the parameter protocol.
 * Mission protocol, download only: MISSION_COUNT 1 once home is set (0 before), item 0 is home
   (MISSION_ITEM_INT or MISSION_ITEM); fence and rally lists are empty; uploads are refused.
 * GCS failsafe on FS_GCS_ENABLE (1 warn, 2 disarm, 3 ALT_HOLD, 4 SURFACE): after a HEARTBEAT
@@ -581,6 +583,15 @@ class ArduSub:
     def _on_mission_ack(self, msg: ml.Message, now: float) -> None:
         self.counts["mission_ack"] += 1
 
+    def _on_ftp(self, msg: ml.Message, now: float) -> None:
+        if int(msg.target_system) not in (0, self.system_id):
+            self.counts["wrong_target"] += 1
+            return
+        reply = ml.ftp_reply(msg)
+        if reply is not None:
+            self.counts["ftp_refused"] += 1
+            self.send(reply)
+
     _handlers: dict[str, Callable[[ArduSub, ml.Message, float], None]] = {
         "HEARTBEAT": _on_heartbeat,
         "MANUAL_CONTROL": _on_pilot_input,
@@ -598,6 +609,7 @@ class ArduSub:
         "MISSION_COUNT": _on_mission_upload,
         "MISSION_CLEAR_ALL": _on_mission_upload,
         "MISSION_ACK": _on_mission_ack,
+        "FILE_TRANSFER_PROTOCOL": _on_ftp,
     }
 
     # ----------------------------------------------------------------- state over time

@@ -278,3 +278,16 @@ def test_ardusub_velocity_mask() -> None:
     for m in (0, 3520, 3576, 0b110111000000, 0b110111001111, 0b110000000111):
         assert not ml.ardusub_velocity_mask(m), m
     assert ml.rotate_body_to_ned((1.0, 0.0, 0.2), math.pi / 2) == pytest.approx((0.0, 1.0, 0.2))
+
+
+def test_mavlink_ftp_is_refused_at_once() -> None:
+    v, rec = vehicle()
+    open_ro = bytes([7, 0, 3, 4, 5, 0, 0, 0, 0, 0, 0, 0]) + b"@PARAM/param.pck"
+    reset = bytes([8, 0, 3, 2, 0, 0, 0, 0, 0, 0, 0, 0])
+    for payload in (open_ro, reset):
+        ftp = mav2.MAVLink_file_transfer_protocol_message(0, 1, 1, list(payload.ljust(251, b"\0")))
+        deliver(v, GCS, ftp, 0.0)
+    nak, ack = (bytes(m.payload) for m in of(rec, "FILE_TRANSFER_PROTOCOL"))
+    assert nak[:6] == bytes([8, 0, 3, ml.FTP_OP_NAK, 1, 4]) and nak[12] == ml.FTP_ERR_UNKNOWN_COMMAND
+    assert ack[:6] == bytes([9, 0, 3, ml.FTP_OP_ACK, 0, 2])
+    assert of(rec, "FILE_TRANSFER_PROTOCOL")[0].target_system == 255
