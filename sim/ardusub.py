@@ -20,11 +20,12 @@ tests/ardusub/test_conformance.py; the table is docs/conformance.md):
   when armed or disarming when disarmed is ACCEPTED, param1 other than 0/1 UNSUPPORTED),
   SET_MESSAGE_INTERVAL, REQUEST_MESSAGE (streams, HEARTBEAT, AUTOPILOT_VERSION, HOME_POSITION
   and GPS_GLOBAL_ORIGIN once set; others FAILED), REQUEST_AUTOPILOT_CAPABILITIES,
-  GET_HOME_POSITION; any other command MAV_RESULT_UNSUPPORTED. Commands are taken from any
-  system id that targets this vehicle (or broadcasts); packets with the vehicle's own system
-  and component ids are dropped as loopback, as ArduPilot's routing does. SET_MODE is
-  acknowledged like ArduPilot does (COMMAND_ACK with command = 11). REQUEST_DATA_STREAM sets
-  stream rates (no ack).
+  GET_HOME_POSITION, DO_SEND_BANNER (the banner "ArduSub V4.7.0-dev (uuvsim)", "Frame:
+  VECTORED" is also sent on PARAM_REQUEST_LIST, as ArduPilot does); any other command
+  MAV_RESULT_UNSUPPORTED. Commands are taken from any system id that targets this vehicle
+  (or broadcasts); packets with the vehicle's own system and component ids are dropped as
+  loopback, as ArduPilot's routing does. SET_MODE is acknowledged like ArduPilot does
+  (COMMAND_ACK with command = 11). REQUEST_DATA_STREAM sets stream rates (no ack).
 * Parameters (:data:`ARDUSUB_PARAMS`: ArduSub's names, defaults and types): PARAM_REQUEST_LIST,
   PARAM_REQUEST_READ (by index, or by name answered with index 65535), PARAM_SET answered with
   the value in force; unknown names and NaN values get no answer, as in ArduPilot.
@@ -234,6 +235,8 @@ _NEED_EKF = _S.MAV_SYS_STATUS_AHRS | _S.MAV_SYS_STATUS_PREARM_CHECK
 #: (MAVLink FTP, compass calibration, flight termination).
 CAPABILITIES = 63975 & ~(_S.MAV_PROTOCOL_CAPABILITY_FTP | _S.MAV_PROTOCOL_CAPABILITY_COMPASS_CALIBRATION
                          | _S.MAV_PROTOCOL_CAPABILITY_FLIGHT_TERMINATION)
+#: The first line of ArduSub's banner, with the simulator's name where ArduSub has its git hash.
+BANNER = "ArduSub V4.7.0-dev (uuvsim)"
 #: Mission types answered: the mission (item 0 is home), and empty fence and rally lists.
 _MISSION_TYPES = (_S.MAV_MISSION_TYPE_MISSION, _S.MAV_MISSION_TYPE_FENCE, _S.MAV_MISSION_TYPE_RALLY)
 #: Messages MAV_CMD_REQUEST_MESSAGE can ask for besides the telemetry streams.
@@ -458,6 +461,9 @@ class ArduSub:
         elif c == mav2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             self._ack(msg, c, int(mav2.MAV_RESULT_ACCEPTED))
             self._send_stream(mav2.MAVLINK_MSG_ID_AUTOPILOT_VERSION, now)
+        elif c == mav2.MAV_CMD_DO_SEND_BANNER:
+            self._ack(msg, c, int(mav2.MAV_RESULT_ACCEPTED))
+            self.banner()
         elif c == mav2.MAV_CMD_GET_HOME_POSITION:
             self._ack(msg, c, int(mav2.MAV_RESULT_ACCEPTED))
             self._send_stream(mav2.MAVLINK_MSG_ID_HOME_POSITION, now)
@@ -508,8 +514,14 @@ class ArduSub:
         self.send(ml.typed_param_value(name, self.params[name], self.param_types.get(name, ml.PARAM_REAL32),
                                        ml.PARAM_INDEX_BY_NAME if index is None else index, len(self.params)))
 
+    def banner(self) -> None:
+        """ArduPilot's send_banner: firmware and frame (on PARAM_REQUEST_LIST, DO_SEND_BANNER)."""
+        self.text(mav2.MAV_SEVERITY_INFO, BANNER)
+        self.text(mav2.MAV_SEVERITY_INFO, "Frame: VECTORED")
+
     def _on_param_request_list(self, msg: ml.Message, now: float) -> None:
         if self._for_me(msg, allow_broadcast=True):
+            self.banner()
             for i, name in enumerate(self.params):
                 self._send_param(name, i)
 

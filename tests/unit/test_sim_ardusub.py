@@ -132,6 +132,7 @@ def test_parameters_have_ardusub_names_defaults_types_and_echo() -> None:
     v, rec = vehicle()
     deliver(v, GCS, mav2.MAVLink_param_request_list_message(1, 1), 0.0)
     values = {ml.param_id(m.param_id): m for m in of(rec, "PARAM_VALUE")}
+    assert texts(rec) == ["ArduSub V4.7.0-dev (uuvsim)", "Frame: VECTORED"]  # ArduPilot's banner
     named = ("FS_GCS_ENABLE", "FS_GCS_TIMEOUT", "FS_PILOT_INPUT", "MAV_GCS_SYSID", "MAV_SYSID", "WPNAV_SPEED",
              "FRAME_CONFIG", "ARMING_CHECK")
     assert {k: values[k].param_value for k in named} == {
