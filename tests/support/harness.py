@@ -241,7 +241,20 @@ class Stack:
             self.check_running()
             navs = self.rec.snapshot("nav")
             return navs[-1] if navs else None
-        return wait_for(got, timeout, "navigation from the controller")
+        nav = wait_for(got, timeout, "navigation from the controller")
+        if "sim" in self.procs:
+            self.wait_vehicle_ready(timeout)
+        return nav
+
+    def wait_vehicle_ready(self, timeout: float = 30.0) -> None:
+        """Until the simulated vehicle has a position estimate (its status ``ekf_ready``; GUIDED
+        is refused before, as ArduSub refuses it until its EKF has a position), as an operator
+        waits for the EKF before sending a goal."""
+        def ready() -> bool:
+            self.check_running()
+            st = self.query_status("sim", timeout=2.0)
+            return st is not None and bool(st.details.get("ekf_ready", True))
+        wait_for(ready, timeout, "the simulated vehicle's EKF (status ekf_ready)", period=0.2)
 
     def wait_event(self, kind: str, goal_id: str | None = None, timeout: float = 60.0,
                    since: int = 0) -> Event:

@@ -33,6 +33,7 @@ def restart_sim(st: Stack, scenario: Path) -> None:
     st.start("sim", "estimator")
     st.wait_alive()
     wait_for(lambda: len(st.rec.snapshot("truth")) > n_truth + 5, 30, "truth from the new simulator")
+    st.wait_vehicle_ready()  # GUIDED is refused until then ([sim] ekf_delay_s)
 
 
 def converged_current(st: Stack, tol: float = 0.05) -> bool:
