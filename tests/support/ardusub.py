@@ -28,6 +28,7 @@ from pathlib import Path
 
 ENV = "ARDUSUB_SITL"
 HOME = "47.0,8.0,0,0"  # lat, lon, alt, heading: the project's default [sim] origin
+MODEL = "vectored"  # BlueROV2-like frame (libraries/SITL/SIM_Submarine.cpp)
 MAX_INSTANCE = 90  # -I N uses TCP 5760 + 10 N ..; stay below 6700
 
 
@@ -92,16 +93,17 @@ class ArduSubSITL:
         return self.proc.returncode
 
 
-def start_ardusub(tmp_path: Path, *, serial0_udp_port: int, params: dict[str, float] | None = None,
-                  instance: int | None = None, binary: Path | None = None,
-                  model: str = "vectored", home: str = HOME, speedup: float = 1.0) -> ArduSubSITL:
-    """Start ArduSub SITL in a fresh directory under ``tmp_path``.
+def start_ardusub(tmp_path: Path, *, serial0_udp_port: int, params: dict[str, float],
+                  instance: int | None = None) -> ArduSubSITL:
+    """Start ArduSub SITL (``--model vectored --speedup 1 --home 47.0,8.0,0,0``) in a fresh
+    directory under ``tmp_path``, sending MAVLink 2 to ``udpclient:127.0.0.1:<serial0_udp_port>``.
 
     ``params`` are written to an extra defaults file after ``sub.parm``; ``instance`` is the
-    ``-I`` number (default: a free one, probed). Raises RuntimeError when the binary is missing
-    or exits at once (another process took the ports first: it then tries another instance).
+    ``-I`` number (default: a free one, probed). Raises RuntimeError when ``$ARDUSUB_SITL`` is
+    not set or SITL exits at once (if another process took the probed ports first, another
+    instance is tried).
     """
-    exe = binary if binary is not None else sitl_binary()
+    exe = sitl_binary()
     if exe is None:
         raise RuntimeError(skip_reason())
     defaults = [exe.parent / "sub.parm"] if (exe.parent / "sub.parm").is_file() else []
@@ -116,7 +118,7 @@ def start_ardusub(tmp_path: Path, *, serial0_udp_port: int, params: dict[str, fl
             extra = workdir / "extra.parm"
             extra.write_text("".join(f"{k} {float(v):g}\n" for k, v in params.items()))
             files.append(extra)
-        cmd = [str(exe), "--model", model, "--speedup", f"{speedup:g}", "-I", str(n), "--home", home,
+        cmd = [str(exe), "--model", MODEL, "--speedup", "1", "-I", str(n), "--home", HOME,
                "--serial0", f"udpclient:127.0.0.1:{int(serial0_udp_port)}"]
         if files:
             cmd += ["--defaults", ",".join(str(f) for f in files)]
