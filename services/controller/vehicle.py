@@ -11,12 +11,21 @@ mask 3527). All encoding and decoding is in :mod:`protocol.mavlink`.
 A receive thread keeps the latest :class:`VehicleState`; packets from other systems and
 unparsable bytes are ignored and counted (:meth:`VehicleLink.stats`). Times in this module are
 ``time.monotonic()`` [s] except ``VehicleState.stamp`` (UNIX time [s]).
+
+On a ``udpin:`` link the link owns the socket: pymavlink's ``mavudp`` would add every new
+sender to a set in the receive thread while a sending thread iterates over it (``RuntimeError:
+Set changed size during iteration``) and would send every setpoint to every address that ever
+sent a datagram. Here each datagram is read with its source address and parsed on its own
+(a garbage datagram cannot swallow the next one), the vehicle's address is the one its
+HEARTBEAT came from, and everything is sent to that address only. Parsing and packing share
+pymavlink's MAVLink object (sequence numbers, signing state), so both run under one lock.
 """
 
 from __future__ import annotations
 
 import logging
 import math
+import select
 import threading
 import time
 from collections import Counter
@@ -34,6 +43,8 @@ HEARTBEAT_PERIOD = 1.0  # [s] our own HEARTBEAT
 ACK_TIMEOUT = 0.5  # [s] per attempt
 MAX_ATTEMPTS = 5
 SLOW_TELEMETRY_HZ = 2.0  # [Hz] SYS_STATUS, VFR_HUD, GLOBAL_POSITION_INT
+UDP_MAX = 65535  # [bytes] largest datagram read
+MAX_DATAGRAMS = 256  # datagrams read per wake-up before the loop's own work runs again
 
 
 @dataclass(frozen=True, slots=True)
@@ -69,11 +80,17 @@ class VehicleLink:
         self.signed = signing_key is not None
         self.conn: Any = ml.connect(url, source_system=source_system, source_component=source_component,
                                     signing_key=signing_key)
+        self.conn.mav.robust_parsing = True  # bad bytes become BAD_DATA, never an exception
+        # udpin: this link owns the socket (see the module docstring)
+        self._udp_server = bool(getattr(self.conn, "udp_server", False)) and hasattr(self.conn, "port")
+        self.vehicle_address: tuple[str, int] | None = None  # where the vehicle's HEARTBEAT came from
+        if self._udp_server:
+            self.conn.write = self._udp_write
         self.target_system: int | None = None
         self.target_component: int = ml.VEHICLE_COMPONENT
         self._lock = threading.Lock()
         self._cond = threading.Condition(self._lock)
-        self._send_lock = threading.Lock()
+        self._io_lock = threading.Lock()  # the pymavlink MAVLink object and the socket
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._counts: Counter[str] = Counter()
@@ -125,25 +142,71 @@ class VehicleLink:
                 self._send(ml.gcs_heartbeat())
                 self._next_heartbeat = now + HEARTBEAT_PERIOD
             try:
-                msg = self.conn.recv_match(blocking=True, timeout=RECV_TIMEOUT)
+                batch = self._receive_udp() if self._udp_server else self._receive_stream()
             except (OSError, ml.MAVError) as exc:
                 self._count("receive_errors")
                 log.warning("MAVLink receive failed: %s", exc)
                 self._stop.wait(RECV_TIMEOUT)
                 continue
-            if msg is None:
-                continue
+            for msg, address in batch:
+                try:
+                    self._handle(msg, address)
+                except Exception:  # one bad packet must not end the link: count, log, go on
+                    self._count("handler_errors")
+                    log.exception("failed to handle %s", msg.get_type())
+
+    def _receive_stream(self) -> list[tuple[ml.Message, tuple[str, int] | None]]:
+        """One message of a TCP, serial or udpout link (one peer: no address bookkeeping)."""
+        msg = self.conn.recv_match(blocking=True, timeout=RECV_TIMEOUT)
+        return [] if msg is None else [(msg, None)]
+
+    def _receive_udp(self) -> list[tuple[ml.Message, tuple[str, int] | None]]:
+        """Every message of the datagrams waiting on a udpin socket, each with its sender."""
+        sock = self.conn.port
+        ready, _, _ = select.select([sock], [], [], RECV_TIMEOUT)
+        out: list[tuple[ml.Message, tuple[str, int] | None]] = []
+        if not ready:
+            return out
+        for _ in range(MAX_DATAGRAMS):
             try:
-                self._handle(msg)
-            except Exception:  # one bad packet must not end the link: count, log, go on
-                self._count("handler_errors")
-                log.exception("failed to handle %s", msg.get_type())
+                data, address = sock.recvfrom(UDP_MAX)
+            except (BlockingIOError, InterruptedError):
+                break
+            except ConnectionRefusedError:  # an ICMP error of an earlier send: not fatal
+                self._count("icmp_errors")
+                continue
+            self._count("datagrams")
+            with self._io_lock:
+                mav = self.conn.mav
+                mav.buf, mav.buf_index = bytearray(), 0  # a datagram holds whole packets
+                mav.expected_length = mav2.HEADER_LEN_V1 + 2
+                try:
+                    msgs = mav.parse_buffer(data) or []
+                except ml.MAVError:
+                    self._count("bad_data")
+                    continue
+                for m in msgs:
+                    self.conn.post_message(m)  # pymavlink's bookkeeping (conn.messages, ...)
+            out.extend((m, address) for m in msgs)
+        return out
+
+    def _udp_write(self, buf: bytes) -> None:
+        """``conn.write`` of a udpin link: to the vehicle's address only (called under _io_lock)."""
+        address = self.vehicle_address
+        if address is None:
+            self._count("unaddressed")
+            return
+        try:
+            self.conn.port.sendto(buf, address)
+        except OSError as exc:
+            self._count("send_errors")
+            log.debug("MAVLink send to %s failed: %s", address, exc)
 
     def _count(self, key: str) -> None:
         with self._lock:
             self._counts[key] += 1
 
-    def _handle(self, msg: ml.Message) -> None:
+    def _handle(self, msg: ml.Message, address: tuple[str, int] | None = None) -> None:
         kind = msg.get_type()
         if kind == "BAD_DATA":
             reason = str(getattr(msg, "reason", "")).lower()
@@ -155,7 +218,8 @@ class VehicleLink:
             if kind == "HEARTBEAT" and int(msg.type) == mav2.MAV_TYPE_SUBMARINE:
                 self.target_system = src
                 self.target_component = msg.get_srcComponent()
-                log.info("vehicle is system %d component %d", src, self.target_component)
+                log.info("vehicle is system %d component %d%s", src, self.target_component,
+                         f" at {address[0]}:{address[1]}" if address else "")
             else:
                 self._count("before_vehicle")
                 return
@@ -165,8 +229,14 @@ class VehicleLink:
         with self._cond:
             self._counts["received"] += 1
             if kind == "HEARTBEAT":
-                if msg.get_srcComponent() != self.target_component:
+                if msg.get_srcComponent() != self.target_component or \
+                        int(msg.type) != mav2.MAV_TYPE_SUBMARINE:
                     return
+                if address is not None and address != self.vehicle_address:
+                    if self.vehicle_address is not None:  # e.g. the vehicle restarted
+                        self._counts["address_changes"] += 1
+                        log.info("vehicle now at %s:%d", *address)
+                    self.vehicle_address = address
                 hb = ml.parse_heartbeat(msg)
                 self._armed, self._mode = hb.armed, hb.mode
                 self._hb_time = now
@@ -240,7 +310,7 @@ class VehicleLink:
 
     # ----------------------------------------------------------------- commands
     def _send(self, msg: ml.Message) -> None:
-        with self._send_lock:
+        with self._io_lock:
             try:
                 self.conn.mav.send(msg)
             except OSError as exc:
