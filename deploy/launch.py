@@ -81,7 +81,7 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
                           str(state_dir / "planner-state.json"), *z]),
         ("estimator", py + ["services.estimator", "--tau", str(sc.time_constant), *z]),
         ("controller", py + ["services.controller", "--mavlink", f"udpin:127.0.0.1:{mavlink_port}",
-                             "--speed", str(sc.speed), "--max-speed", str(sc.max_speed),
+                             "--max-speed", str(sc.max_speed),
                              *([] if sc.compensation else ["--no-compensation"]), *sign, *z]),
         ("sim", py + ["sim", "--scenario", scen, "--mavlink", f"udpout:127.0.0.1:{mavlink_port}",
                       *sign, *z]),

@@ -3,6 +3,12 @@
 Services are thin adapters: a Zenoh callback only copies the payload into a
 bounded inbox; the service's own loop decodes (``protocol.codec``) and acts. Nothing here
 knows about planning or control.
+
+Zenoh runs callbacks on its own threads (an exception there is only logged), so no service
+code runs there: subscribers and liveliness subscribers hand samples to :attr:`Bus.inbox`,
+and status queries wait in a ring channel (the zenoh-python channel handler, no callback)
+until the service loop answers them in :meth:`Bus.get`, :meth:`Bus.drain` or
+:meth:`Bus.serve` with its ``status()`` function, on its own thread.
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ CREDENTIALS_ENV = ("UUV_ZENOH_USER", "UUV_ZENOH_PASSWORD")
 CREDENTIALS_FILE_ENV = "UUV_ZENOH_CREDENTIALS"
 
 _ENCODING = zenoh.Encoding(ENCODING)
+QUERY_RING = 32  # status queries waiting for the service loop
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -160,7 +167,11 @@ class Bus:
         self._lock = threading.Lock()
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._subs: list[Any] = []
-        self._queryable = session.declare_queryable(keys.status(vehicle, service), self._on_query)
+        self.queries_answered = 0
+        # no callback: queries wait in a bounded ring (the oldest is dropped when it is full)
+        # until the service loop answers them (serve)
+        self._queryable = session.declare_queryable(keys.status(vehicle, service),
+                                                    zenoh.handlers.RingChannel(QUERY_RING))
         self._token: Any = None
         if announce:
             self.announce()
@@ -207,15 +218,36 @@ class Bus:
 
         self._subs.append(self.session.declare_subscriber(key, on_sample))
 
+    def subscribe_liveliness(self, key: str, tag: str | None = None) -> None:
+        """Deliver the appearance and disappearance of liveliness tokens matching ``key`` to
+        :attr:`inbox` tagged ``tag`` (default: key), payload ``b"1"`` when a token appears and
+        ``b""`` when it vanishes; tokens present already are delivered at once (history)."""
+        t = tag or key
+
+        def on_change(sample: zenoh.Sample) -> None:
+            flag = b"1" if sample.kind == zenoh.SampleKind.PUT else b""
+            try:
+                self.inbox.put_nowait(Inbound(t, flag, str(sample.key_expr), time.time()))
+            except queue.Full:
+                with self._lock:
+                    self.dropped += 1
+
+        self._subs.append(self.session.liveliness().declare_subscriber(key, on_change, history=True))
+
     def get(self, timeout: float) -> Inbound | None:
-        """The next inbound sample, or None after ``timeout`` [s]."""
+        """The next inbound sample, or None after ``timeout`` [s]; answers waiting status
+        queries first."""
+        self.serve()
         try:
             return self.inbox.get(timeout=max(0.0, timeout))
         except queue.Empty:
             return None
+        finally:
+            self.serve()
 
     def drain(self, limit: int) -> Iterable[Inbound]:
         """Up to ``limit`` samples already waiting, without blocking."""
+        self.serve()
         for _ in range(limit):
             try:
                 yield self.inbox.get_nowait()
@@ -223,13 +255,28 @@ class Bus:
                 return
 
     # ----------------------------------------------------------------- status
-    def _on_query(self, query: zenoh.Query) -> None:
-        try:
-            st = self._status() if self._status else Status(
-                stamp=time.time(), service=self.service, state="running")
-            query.reply(query.key_expr, encode(st), encoding=_ENCODING)
-        except Exception:  # a status callback must never take the service down
-            log.exception("status query failed")
+    def serve(self) -> int:
+        """Answer every waiting status query with ``status()``, on the caller's thread (the
+        service loop); returns how many were answered. A service whose loop does not call
+        :meth:`get` or :meth:`drain` calls this."""
+        n = 0
+        while True:
+            try:
+                query = self._queryable.try_recv()
+            except Exception:  # the queryable is closed
+                return n
+            if query is None:
+                return n
+            try:
+                st = self._status() if self._status else Status(
+                    stamp=time.time(), service=self.service, state="running")
+                query.reply(query.key_expr, encode(st), encoding=_ENCODING)
+                n += 1
+                self.queries_answered += 1
+            except Exception:  # a status function must never take the service down
+                log.exception("status query failed")
+            finally:
+                query.drop()
 
     def set_status(self, status: Callable[[], Status]) -> None:
         """Answer status queries with ``status()`` from now on."""

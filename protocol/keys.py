@@ -76,5 +76,6 @@ def alive_all(vehicle: str) -> str:
     return _k(vehicle, "alive", "*")
 
 
-def status_all(vehicle: str) -> str:
-    return _k(vehicle, "status", "*")
+def origin(vehicle: str) -> str:
+    """The vehicle's EKF origin (latitude, longitude, altitude of the local frame's 0, 0, 0)."""
+    return _k(vehicle, "origin")

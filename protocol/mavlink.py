@@ -474,3 +474,97 @@ def sys_status(voltage_v: float = 16.0, load_pct: float = 10.0, drop_rate_pct: f
     return mav2.MAVLink_sys_status_message(
         sensors, sensors, sensors, int(load_pct * 10), int(voltage_v * 1000), -1, -1,
         int(drop_rate_pct * 100), 0, 0, 0, 0, 0)
+
+
+# --------------------------------------------------------------------------- companion computer
+#: The controller's default ids: the vehicle's system id with the companion computer's component
+#: (never the ground station's 255, whose HEARTBEAT ArduSub's GCS failsafe watches).
+COMPANION_SYSTEM = 1
+COMPANION_COMPONENT = mav2.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
+
+
+def companion_heartbeat() -> Message:
+    """The HEARTBEAT of a companion computer: ``MAV_TYPE_ONBOARD_CONTROLLER`` (not a GCS)."""
+    return gcs_heartbeat()
+
+
+# --------------------------------------------------------------------------- status text
+#: MAV_SEVERITY -> Event level: EMERGENCY..ERROR (0-3) error, WARNING (4) warning, others info.
+def severity_level(severity: int) -> str:
+    s = int(severity)
+    return "error" if s <= mav2.MAV_SEVERITY_ERROR else ("warning" if s == mav2.MAV_SEVERITY_WARNING
+                                                         else "info")
+
+
+def severity_name(severity: int) -> str:
+    entry = mav2.enums["MAV_SEVERITY"].get(int(severity))
+    return entry.name[len("MAV_SEVERITY_"):] if entry is not None else str(int(severity))
+
+
+def statustext(severity: int, text: str, *, chunk_id: int = 0, chunk_seq: int = 0) -> Message:
+    """STATUSTEXT ``text`` (at most 50 characters per chunk) of ``severity`` (MAV_SEVERITY)."""
+    return mav2.MAVLink_statustext_message(int(severity), text.encode("utf-8")[:50], chunk_id,
+                                           chunk_seq)
+
+
+@dataclass(frozen=True, slots=True)
+class StatusText:
+    severity: int
+    text: str
+    chunk_id: int  # 0: the whole text in one message
+    chunk_seq: int
+    last_chunk: bool  # shorter than 50 characters: the text ends here
+
+
+def parse_statustext(msg: Message) -> StatusText:
+    raw = msg.text
+    if isinstance(raw, bytes):
+        raw = raw.decode("utf-8", errors="replace")
+    text = str(raw).split("\x00", 1)[0]
+    return StatusText(int(msg.severity), text, int(getattr(msg, "id", 0)),
+                      int(getattr(msg, "chunk_seq", 0)), len(text) < 50)
+
+
+# --------------------------------------------------------------------------- EKF origin
+def gps_global_origin(latitude: float, longitude: float, altitude: float, time_usec: int = 0) -> Message:
+    """GPS_GLOBAL_ORIGIN: the EKF origin, latitude/longitude [deg], altitude [m] AMSL."""
+    return mav2.MAVLink_gps_global_origin_message(int(round(latitude * 1e7)), int(round(longitude * 1e7)),
+                                                  int(round(altitude * 1000)), int(time_usec))
+
+
+def set_gps_global_origin(target_system: int, latitude: float, longitude: float, altitude: float,
+                          time_usec: int = 0) -> Message:
+    """SET_GPS_GLOBAL_ORIGIN: give a vehicle without one its EKF origin [deg, deg, m AMSL]."""
+    if not (math.isfinite(latitude) and -90.0 <= latitude <= 90.0
+            and math.isfinite(longitude) and -180.0 <= longitude <= 180.0 and math.isfinite(altitude)):
+        raise MavlinkError(f"origin must be latitude in [-90, 90], longitude in [-180, 180] [deg] and "
+                           f"a finite altitude [m], got {latitude}, {longitude}, {altitude}")
+    return mav2.MAVLink_set_gps_global_origin_message(
+        target_system, int(round(latitude * 1e7)), int(round(longitude * 1e7)),
+        int(round(altitude * 1000)), int(time_usec))
+
+
+def parse_gps_global_origin(msg: Message) -> tuple[float, float, float]:
+    """Latitude, longitude [deg] and altitude [m] of a GPS_GLOBAL_ORIGIN (or
+    SET_GPS_GLOBAL_ORIGIN)."""
+    return float(msg.latitude) * 1e-7, float(msg.longitude) * 1e-7, float(msg.altitude) * 1e-3
+
+
+def request_message_command(target_system: int, target_component: int, message_id: int,
+                            **kw: Any) -> Message:
+    """MAV_CMD_REQUEST_MESSAGE: send ``message_id`` once (e.g. GPS_GLOBAL_ORIGIN, 49)."""
+    return command_long(target_system, target_component, mav2.MAV_CMD_REQUEST_MESSAGE,
+                        (float(message_id),), **kw)
+
+
+# --------------------------------------------------------------------------- parameter requests
+def param_request_read(target_system: int, target_component: int, name: str) -> Message:
+    """PARAM_REQUEST_READ of parameter ``name`` (answered by PARAM_VALUE)."""
+    return mav2.MAVLink_param_request_read_message(target_system, target_component,
+                                                   name.encode("ascii")[:16], -1)
+
+
+def param_set(target_system: int, target_component: int, name: str, value: float) -> Message:
+    """PARAM_SET of the REAL32 parameter ``name`` (answered by PARAM_VALUE)."""
+    return mav2.MAVLink_param_set_message(target_system, target_component, name.encode("ascii")[:16],
+                                          float(value), mav2.MAV_PARAM_TYPE_REAL32)

@@ -27,6 +27,9 @@ MAX_MAP_CELLS = 100_000
 Vec = tuple[float, ...]
 
 LEVELS = ("info", "warning", "error")
+#: The event kinds of docs/ICD.md ("Event kinds"); tests/unit/test_protocol.py holds the ICD,
+#: this list and the kinds the services raise to each other. An Event of another kind is still
+#: decoded (a newer sender may know more kinds).
 EVENT_KINDS = (
     "goal_accepted",
     "goal_rejected",
@@ -34,13 +37,14 @@ EVENT_KINDS = (
     "no_path",
     "goal_reached",
     "goal_cancelled",
-    "replan",
     "map_updated",
     "map_rejected",
     "collision",
     "failsafe",
     "warning",
     "error",
+    "engaged",
+    "autopilot",
     "started",
     "stopped",
 )
@@ -374,6 +378,16 @@ class Notice:
     goal_id: str | None = None
     data: dict[str, Any] = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        check_str("kind", self.kind)
+        check_choice("level", self.level, LEVELS)
+        if not isinstance(self.message, str):
+            raise _fail("message", "expected a string")
+        if self.goal_id is not None:
+            check_str("goal_id", self.goal_id)
+        if not isinstance(self.data, dict):
+            raise _fail("data", "expected a map")
+
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Status(Message):
@@ -423,3 +437,25 @@ class Truth(Message):
         check_bool("armed", self.armed)
         check_str("mode", self.mode)
         object.__setattr__(self, "sim_time", check_float("sim_time", self.sim_time, lo=0.0))
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Origin(Message):
+    """The vehicle's EKF origin: the geodetic position of the local frame's (0, 0, 0).
+
+    ``latitude`` [deg] in [-90, 90], ``longitude`` [deg] in [-180, 180], ``altitude`` [m]
+    above mean sea level (WGS-84), in [-12000, 10000] (the deepest trench to the highest
+    mountain)."""
+
+    KIND: ClassVar[str] = "Origin"
+    latitude: float
+    longitude: float
+    altitude: float = 0.0
+
+    def __post_init__(self) -> None:
+        Message.__post_init__(self)
+        object.__setattr__(self, "latitude", check_float("latitude", self.latitude, lo=-90.0, hi=90.0))
+        object.__setattr__(self, "longitude",
+                           check_float("longitude", self.longitude, lo=-180.0, hi=180.0))
+        object.__setattr__(self, "altitude",
+                           check_float("altitude", self.altitude, lo=-12000.0, hi=10000.0))

@@ -128,6 +128,7 @@ class SimService:
         w = self.vehicle.world
         self.contact_since_truth = self.contact_since_truth or w.in_contact
         try:
+            self.bus.serve()  # status queries are answered on this thread (protocol.bus)
             if tick.collision_started:
                 pos = [round(float(x), 3) for x in w.state.position]
                 self.bus.event("collision", f"collision at {pos} m (collision {w.collisions})",

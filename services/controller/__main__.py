@@ -1,7 +1,119 @@
-"""``python -m services.controller``: see :mod:`services.controller.service`."""
+"""``python -m services.controller`` / ``uuv-controller``: the options of the controller
+service (:mod:`services.controller.service`), parsed into a typed configuration."""
 
+from __future__ import annotations
+
+import argparse
+import math
 import sys
+from collections.abc import Callable
+from pathlib import Path
 
-from services.controller.service import main
+from protocol import keys
+from protocol import mavlink as ml
+from protocol.bus import add_bus_arguments, bus_config_from_args, configure_logging, stop_on_signals
+from services.controller.core import ControllerSettings
+from services.controller.service import SERVICE, ControllerConfig, main
 
-raise SystemExit(main(sys.argv[1:]))
+
+def _number(lo: float, hi: float, unit: str, *, open_lo: bool = False) -> Callable[[str], float]:
+    def parse(text: str) -> float:
+        try:
+            x = float(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from exc
+        if not math.isfinite(x) or x < lo or x > hi or (open_lo and x == lo):
+            raise argparse.ArgumentTypeError(
+                f"must lie in {'(' if open_lo else '['}{lo:g}, {hi:g}] {unit}, got {text!r}")
+        return x
+    return parse
+
+
+def _mavlink_id(text: str) -> int:
+    try:
+        x = int(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from exc
+    if not 1 <= x <= 255:
+        raise argparse.ArgumentTypeError(f"must lie in 1..255, got {x}")
+    return x
+
+
+def _origin(text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected LAT,LON[,ALT] in degrees and metres, got {text!r}") \
+            from exc
+    if len(vals) not in (2, 3) or not all(math.isfinite(v) for v in vals) \
+            or not (-90 <= vals[0] <= 90 and -180 <= vals[1] <= 180):
+        raise argparse.ArgumentTypeError(
+            f"expected LAT,LON[,ALT]: latitude in [-90, 90], longitude in [-180, 180] [deg], "
+            f"altitude [m] above sea level; got {text!r}")
+    return vals[0], vals[1], vals[2] if len(vals) == 3 else 0.0
+
+
+def parse_args(argv: list[str]) -> tuple[ControllerConfig, str]:
+    d = ControllerSettings()
+    p = argparse.ArgumentParser(prog="python -m services.controller",
+                                description="current-compensating path follower, MAVLink to the vehicle")
+    p.add_argument("--mavlink", default="udpin:127.0.0.1:14550", help="pymavlink connection string")
+    p.add_argument("--source-system", type=_mavlink_id, default=ml.COMPANION_SYSTEM,
+                   help="MAVLink system id of the controller (default %(default)s; never the ground "
+                        "station's, 255 by default: ArduSub's GCS failsafe watches that id's HEARTBEAT)")
+    p.add_argument("--source-component", type=_mavlink_id, default=ml.COMPANION_COMPONENT,
+                   help="MAVLink component id (default %(default)s, MAV_COMP_ID_ONBOARD_COMPUTER)")
+    p.add_argument("--signing-key", type=Path, default=None, help="MAVLink 2 signing key file (32 bytes)")
+    p.add_argument("--rate", type=_number(1.0, 200.0, "Hz"), default=20.0,
+                   help="setpoint rate [Hz], 1 to 200 (default %(default)s)")
+    p.add_argument("--max-speed", type=_number(0.0, 20.0, "m/s", open_lo=True), default=d.max_speed,
+                   help="top speed through the water [m/s] (default %(default)s)")
+    p.add_argument("--no-compensation", action="store_true",
+                   help="send v_d as is (the paper's BNNP baseline)")
+    p.add_argument("--tolerance", type=_number(0.0, 100.0, "m", open_lo=True), default=d.tolerance,
+                   help="arrival radius [m] (default %(default)s)")
+    p.add_argument("--current-stale", type=_number(0.0, 3600.0, "s", open_lo=True),
+                   default=d.current_stale, help="estimate age that raises a warning [s]")
+    p.add_argument("--current-hold", type=_number(0.0, 3600.0, "s", open_lo=True),
+                   default=d.current_hold, help="after that, compensate for zero current [s]")
+    p.add_argument("--link-timeout", type=_number(0.0, 60.0, "s", open_lo=True), default=d.link_timeout,
+                   help="no vehicle HEARTBEAT for this long: link lost, no setpoints [s] "
+                        "(default %(default)s)")
+    p.add_argument("--ekf-origin", type=_origin, default=None, metavar="LAT,LON[,ALT]",
+                   help="when the vehicle has no EKF origin (no GPS), set this one by "
+                        "SET_GPS_GLOBAL_ORIGIN [deg, deg, m above sea level]")
+    p.add_argument("--fs-pilot-input", type=int, choices=(0, 1, 2), default=None,
+                   help="set ArduSub's FS_PILOT_INPUT (0 disabled, 1 warn only, 2 disarm) when the "
+                        "vehicle appears; default: leave it as it is (it is reported in the status)")
+    p.add_argument("--autopilot-text-period", type=_number(0.0, 3600.0, "s"), default=10.0,
+                   help="the same autopilot STATUSTEXT becomes an event at most once per this [s]")
+    p.add_argument("--log-level", default="INFO")
+    add_bus_arguments(p)
+    ns = p.parse_args(argv)
+    try:
+        key = ml.load_signing_key(ns.signing_key) if ns.signing_key else None
+        vehicle = keys.check_vehicle(ns.vehicle)
+    except (OSError, ValueError) as exc:
+        p.error(str(exc))
+    cfg = ControllerConfig(
+        bus=bus_config_from_args(ns), vehicle=vehicle, mavlink=ns.mavlink,
+        source_system=ns.source_system, source_component=ns.source_component, signing_key=key,
+        rate=ns.rate, ekf_origin=ns.ekf_origin, fs_pilot_input=ns.fs_pilot_input,
+        text_period=ns.autopilot_text_period,
+        settings=ControllerSettings(compensation=not ns.no_compensation, max_speed=ns.max_speed,
+                                    tolerance=ns.tolerance, current_stale=ns.current_stale,
+                                    current_hold=ns.current_hold, link_timeout=ns.link_timeout),
+    )
+    return cfg, ns.log_level
+
+
+def cli(argv: list[str] | None = None) -> int:
+    """The ``uuv-controller`` console script."""
+    config, level = parse_args(sys.argv[1:] if argv is None else argv)
+    configure_logging(SERVICE, level)
+    return main(config, stop_on_signals())
+
+
+if __name__ == "__main__":
+    sys.exit(cli())

@@ -13,15 +13,22 @@ Degraded inputs:
 * estimate older than ``current_stale`` [s] or estimator gone: ``warning`` event, keep the
   last estimate up to ``current_hold`` [s], then a ``failsafe`` event and v_cur = 0;
 * planner gone: nothing special, the current plan is finished, then the vehicle holds;
-* vehicle link lost (no HEARTBEAT for 3 s): ``failsafe`` event, nothing is sent; when the
-  link returns the adapter re-engages GUIDED/armed;
+* vehicle link lost (no HEARTBEAT for ``link_timeout`` [s], default 3): ``failsafe`` event,
+  nothing is sent; when the link returns the adapter re-engages GUIDED/armed;
 * no plan, or the goal reached: hold the last position (station keeping against the current).
+
+The link and current-estimate states are small state machines written as data (in the style
+of h11's ``_state.py``): :data:`LINK_TRANSITIONS` and :data:`CURRENT_TRANSITIONS` map
+(state, what was observed) to the next state and the name of the Notice that transition
+raises (:data:`NOTICES`); a pair absent from a table is no change and no Notice.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from enum import Enum
 
 from protocol.messages import CurrentEstimate, Notice, Plan, Setpoint
 from services.controller.compensation import compensate
@@ -40,6 +47,71 @@ class ControllerSettings:
     lookahead: float = 0.8  # [m]
     current_stale: float = 2.0  # [s] estimate age that raises a warning
     current_hold: float = 10.0  # [s] after that, v_cur falls back to zero
+    link_timeout: float = 3.0  # [s] without a vehicle HEARTBEAT: the link is lost
+
+
+class LinkState(Enum):
+    UNKNOWN = "unknown"  # no vehicle HEARTBEAT yet: nothing can be lost
+    OK = "ok"
+    LOST = "lost"
+
+
+class CurrentState(Enum):
+    NONE = "none"  # no estimate yet
+    FRESH = "fresh"
+    STALE = "stale"  # old, or the estimator is gone: the last estimate is kept
+    ZERO = "zero"  # older than current_hold: v_cur = 0
+
+
+#: (link state, HEARTBEAT within link_timeout) -> (next state, Notice name or None)
+LINK_TRANSITIONS: dict[tuple[LinkState, bool], tuple[LinkState, str | None]] = {
+    (LinkState.UNKNOWN, True): (LinkState.OK, None),
+    (LinkState.OK, False): (LinkState.LOST, "link_lost"),
+    (LinkState.LOST, True): (LinkState.OK, "link_back"),
+}
+
+#: (current state, the state the estimate's age and the estimator's presence call for)
+#: -> (next state, Notice name or None)
+CURRENT_TRANSITIONS: dict[tuple[CurrentState, CurrentState], tuple[CurrentState, str | None]] = {
+    (CurrentState.NONE, CurrentState.FRESH): (CurrentState.FRESH, None),
+    (CurrentState.NONE, CurrentState.STALE): (CurrentState.STALE, "current_stale"),
+    (CurrentState.NONE, CurrentState.ZERO): (CurrentState.ZERO, "current_zero"),
+    (CurrentState.FRESH, CurrentState.STALE): (CurrentState.STALE, "current_stale"),
+    (CurrentState.FRESH, CurrentState.ZERO): (CurrentState.ZERO, "current_zero"),
+    (CurrentState.STALE, CurrentState.FRESH): (CurrentState.FRESH, "current_back"),
+    (CurrentState.STALE, CurrentState.ZERO): (CurrentState.ZERO, "current_zero"),
+    (CurrentState.ZERO, CurrentState.FRESH): (CurrentState.FRESH, "current_back"),
+    (CurrentState.ZERO, CurrentState.STALE): (CurrentState.STALE, "current_stale"),
+}
+
+
+@dataclass(frozen=True, slots=True)
+class _Context:
+    """What a Notice's text may say."""
+
+    settings: ControllerSettings
+    age: float  # [s] of the last current estimate
+    estimator_alive: bool
+
+
+def _current_stale(c: _Context) -> Notice:
+    why = "gone" if not c.estimator_alive else f"silent for {c.age:.1f} s"
+    return Notice(kind="warning", level="warning",
+                  message=f"current estimator {why}: keeping the last estimate "
+                          f"for up to {c.settings.current_hold:g} s")
+
+
+#: The Notice of each named transition.
+NOTICES: dict[str, Callable[[_Context], Notice]] = {
+    "link_lost": lambda c: Notice(kind="failsafe", level="error",
+                                  message=f"vehicle link lost (no HEARTBEAT for "
+                                          f"{c.settings.link_timeout:g} s): stopped sending setpoints"),
+    "link_back": lambda c: Notice(kind="failsafe", level="info", message="vehicle link back"),
+    "current_stale": _current_stale,
+    "current_zero": lambda c: Notice(kind="failsafe", level="warning",
+                                     message="no current estimate: compensating for zero current"),
+    "current_back": lambda c: Notice(kind="warning", level="info", message="current estimates are back"),
+}
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -60,12 +132,12 @@ class ControllerCore:
         self.estimate: CurrentEstimate | None = None
         self.estimate_rx: float = -math.inf  # [s] when the last estimate arrived
         self.estimator_alive = False
-        self.current_state = "none"  # none | fresh | stale | zero
-        self.link_state = "unknown"  # unknown | ok | lost
+        self.current_state = CurrentState.NONE
+        self.link_state = LinkState.UNKNOWN
         self.reached: set[tuple[str, int, float]] = set()  # plans flown to the end
         self._stopped: tuple[str, int, float] | None = None  # the last stop plan obeyed
         self.last_command: Vec | None = None
-        self.engaged_wanted = False
+        self.want_engaged = False  # a plan was adopted: the vehicle should be GUIDED and armed
 
     # ----------------------------------------------------------------- inputs
     @staticmethod
@@ -98,13 +170,8 @@ class ControllerCore:
         self.follower = PathFollower(plan.waypoints, plan.speed, lookahead=self.s.lookahead,
                                      tolerance=self.s.tolerance)
         self.hold = None
-        self.engaged_wanted = True
+        self.want_engaged = True
         return True
-
-    def cancel(self, goal_id: str | None) -> None:
-        """The goal was cancelled or dropped: stop following, hold where we are."""
-        if self.plan is not None and (goal_id is None or goal_id == self.plan.goal_id):
-            self.plan, self.follower = None, None
 
     def on_current(self, est: CurrentEstimate, now: float) -> None:
         if est.valid:
@@ -115,32 +182,26 @@ class ControllerCore:
         self.estimator_alive = alive
 
     # ----------------------------------------------------------------- the current
+    def _context(self, now: float) -> _Context:
+        return _Context(self.s, now - self.estimate_rx, self.estimator_alive)
+
     def _current(self, ndim: int, now: float) -> tuple[Vec, list[Notice]]:
         notes: list[Notice] = []
         age = now - self.estimate_rx
         est = self.estimate
         if est is None:
-            state = "none"
+            observed = CurrentState.NONE
         elif age <= self.s.current_stale and self.estimator_alive:
-            state = "fresh"
+            observed = CurrentState.FRESH
         elif age <= self.s.current_hold:
-            state = "stale"
+            observed = CurrentState.STALE
         else:
-            state = "zero"
-        if state != self.current_state:
-            if state == "stale":
-                why = "gone" if not self.estimator_alive else f"silent for {age:.1f} s"
-                notes.append(Notice(kind="warning", level="warning",
-                                  message=f"current estimator {why}: keeping the last estimate "
-                                          f"for up to {self.s.current_hold:g} s"))
-            elif state == "zero":
-                notes.append(Notice(kind="failsafe", level="warning",
-                                  message="no current estimate: compensating for zero current"))
-            elif state == "fresh" and self.current_state in ("stale", "zero"):
-                notes.append(Notice(kind="warning", level="info",
-                                  message="current estimates are back"))
-            self.current_state = state
-        if est is None or state == "zero":
+            observed = CurrentState.ZERO
+        nxt, notice = CURRENT_TRANSITIONS.get((self.current_state, observed), (self.current_state, None))
+        self.current_state = nxt
+        if notice is not None:
+            notes.append(NOTICES[notice](self._context(now)))
+        if est is None or self.current_state is CurrentState.ZERO:
             return (0.0,) * ndim, notes
         v = tuple(est.velocity[:ndim]) + (0.0,) * max(0, ndim - len(est.velocity))
         return v, notes
@@ -149,22 +210,13 @@ class ControllerCore:
     def tick(self, now: float, position: Vec, link_ok: bool, engaged: bool) -> TickResult:
         """One control step at ``position`` (NED [m], 3 components)."""
         notes: list[Notice] = []
-        if not link_ok:
-            if self.link_state == "unknown":  # no vehicle yet: nothing was lost
-                return TickResult(command=None, setpoint=None, want_engaged=self.engaged_wanted)
-            if self.link_state != "lost":
-                notes.append(Notice(kind="failsafe", level="error",
-                                  message="vehicle link lost (no HEARTBEAT for 3 s): "
-                                          "stopped sending setpoints"))
-            self.link_state = "lost"
+        nxt, notice = LINK_TRANSITIONS.get((self.link_state, bool(link_ok)), (self.link_state, None))
+        self.link_state = nxt
+        if notice is not None:
+            notes.append(NOTICES[notice](self._context(now)))
+        if self.link_state is not LinkState.OK or not self.want_engaged or not engaged:
             return TickResult(command=None, setpoint=None, notes=tuple(notes),
-                              want_engaged=self.engaged_wanted)
-        if self.link_state == "lost":
-            notes.append(Notice(kind="failsafe", level="info", message="vehicle link back"))
-        self.link_state = "ok"
-        if not self.engaged_wanted or not engaged:
-            return TickResult(command=None, setpoint=None, notes=tuple(notes),
-                              want_engaged=self.engaged_wanted)
+                              want_engaged=self.want_engaged)
 
         follower, goal_id, speed = self.follower, None, self.s.hold_speed
         if follower is not None and self.plan is not None:

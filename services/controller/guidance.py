@@ -204,12 +204,9 @@ class PathFollower:
         return float(dist[k])
 
     # ----------------------------------------------------------------- the law
-    def command(self, position: Sequence[float], now: float | None = None) -> Guidance:
-        """The desired over-ground velocity v_d [m/s] at ``position`` [m].
-
-        ``now`` [s] is accepted for symmetry with the other cores and not used: the law is
-        static in the position.
-        """
+    def command(self, position: Sequence[float]) -> Guidance:
+        """The desired over-ground velocity v_d [m/s] at ``position`` [m] (the law is static in
+        the position: no time argument)."""
         p = np.asarray(position, dtype=np.float64)
         if p.shape != (self.ndim,) or not np.all(np.isfinite(p)):
             raise GuidanceError(f"position must be {self.ndim} finite coordinates, got {position!r}")

@@ -1,48 +1,47 @@
 """The controller service: MAVLink vehicle link + Zenoh, around :class:`ControllerCore`.
 
-    python -m services.controller --mavlink URL [--speed M/S] [--max-speed M/S]
-                                  [--no-compensation] [--rate HZ] [zenoh options]
+    python -m services.controller --mavlink URL [--max-speed M/S] [--no-compensation]
+                                  [--rate HZ] [--ekf-origin LAT,LON[,ALT]] [zenoh options]
 
-Data flow per control tick (fixed rate, default 20 Hz): vehicle telemetry (VehicleLink's
-receive thread) -> NavState on ``uuv/{v}/nav``; Plan (``uuv/{v}/plan``) and CurrentEstimate
-(``uuv/{v}/current``) from the inbox -> ControllerCore -> SET_POSITION_TARGET_LOCAL_NED to
-the vehicle and the Setpoint with its parts on ``uuv/{v}/setpoint``. A new plan is acted on
-at once (one extra setpoint), not at the next tick.
+(options: :mod:`services.controller.__main__`). Threads:
+
+* the service loop (the caller of :func:`main`) owns the bus and the core: per control tick
+  (fixed rate, default 20 Hz) vehicle telemetry -> NavState on ``uuv/{v}/nav``; Plan
+  (``uuv/{v}/plan``), CurrentEstimate (``uuv/{v}/current``) and the estimator's presence
+  from the inbox -> ControllerCore -> SET_POSITION_TARGET_LOCAL_NED to the vehicle and the
+  Setpoint on ``uuv/{v}/setpoint``; the vehicle's STATUSTEXTs -> ``autopilot`` events; its
+  EKF origin -> ``uuv/{v}/origin``; status queries are answered here (protocol.bus). A new
+  plan is acted on at once (one extra setpoint), not at the next tick;
+* VehicleLink's receive thread (services.controller.vehicle);
+* one vehicle worker (:class:`VehicleWorker`) for everything that waits for the vehicle's
+  answers: telemetry rates, EKF origin and failsafe parameters when a vehicle (re)appears,
+  and GUIDED + arming when the loop asks. Its outcomes go back to the loop by a queue; it
+  never touches the bus. It is joined at shutdown.
 """
 
 from __future__ import annotations
 
-import argparse
-import contextlib
 import logging
 import queue
 import threading
 import time
-from dataclasses import dataclass
-from pathlib import Path
-
-import zenoh
+from dataclasses import dataclass, field
+from typing import Any
 
 from protocol import keys
-from protocol.bus import (
-    Bus,
-    BusConfig,
-    Inbound,
-    add_bus_arguments,
-    bus_config_from_args,
-    configure_logging,
-    open_session,
-    stop_on_signals,
-)
+from protocol.bus import Bus, BusConfig, Inbound, open_session
 from protocol.codec import decode
 from protocol.errors import ProtocolError
-from protocol.mavlink import load_signing_key
-from protocol.messages import CurrentEstimate, NavState, Notice, Plan, Status
+from protocol.messages import CurrentEstimate, NavState, Notice, Origin, Plan, Status
+from services.controller.autopilot import RETRY_FIRST, RefusalLog, TextFilter
 from services.controller.core import ControllerCore, ControllerSettings, TickResult
-from services.controller.vehicle import VehicleLink
+from services.controller.vehicle import Engagement, VehicleLink
 
 log = logging.getLogger("services.controller")
 SERVICE = "controller"
+ENGAGE_TIMEOUT = 5.0  # [s] one attempt at GUIDED + arming
+ORIGIN_PERIOD = 5.0  # [s] Origin re-published (and a missing EKF origin asked for / set again)
+FAILSAFE_PARAMS = ("FS_GCS_ENABLE", "FS_PILOT_INPUT", "MAV_GCS_SYSID", "SYSID_MYGCS")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -55,41 +54,98 @@ class ControllerConfig:
     signing_key: bytes | None
     rate: float  # [Hz]
     settings: ControllerSettings
+    ekf_origin: tuple[float, float, float] | None = None  # [deg, deg, m]: set if the vehicle has none
+    fs_pilot_input: int | None = None  # set ArduSub's FS_PILOT_INPUT to this (None: leave it)
+    text_period: float = 10.0  # [s] between two events of the same STATUSTEXT
+    telemetry_hz: float = 20.0
 
 
-def parse_args(argv: list[str]) -> ControllerConfig:
-    p = argparse.ArgumentParser(prog="python -m services.controller",
-                                description="current-compensating path follower, MAVLink to the vehicle")
-    p.add_argument("--mavlink", default="udpin:127.0.0.1:14550", help="pymavlink connection string")
-    p.add_argument("--source-system", type=int, default=255)
-    p.add_argument("--source-component", type=int, default=191)
-    p.add_argument("--signing-key", type=Path, default=None, help="MAVLink 2 signing key file (32 bytes)")
-    p.add_argument("--rate", type=float, default=20.0, help="setpoint rate [Hz] (>= 20)")
-    p.add_argument("--speed", type=float, default=1.0, help="unused unless a plan lacks one [m/s]")
-    p.add_argument("--max-speed", type=float, default=2.0, help="top speed through the water [m/s]")
-    p.add_argument("--no-compensation", action="store_true",
-                   help="send v_d as is (the paper's BNNP baseline)")
-    p.add_argument("--tolerance", type=float, default=0.25, help="arrival radius [m]")
-    p.add_argument("--current-stale", type=float, default=2.0, help="[s]")
-    p.add_argument("--current-hold", type=float, default=10.0, help="[s]")
-    p.add_argument("--log-level", default="INFO")
-    add_bus_arguments(p)
-    ns = p.parse_args(argv)
-    configure_logging(SERVICE, ns.log_level)
-    if not 1.0 <= ns.rate <= 200.0:
-        p.error("--rate must be within [1, 200] Hz")
-    try:
-        key = load_signing_key(ns.signing_key) if ns.signing_key else None
-    except (OSError, ValueError) as exc:
-        p.error(str(exc))
-    return ControllerConfig(
-        bus=bus_config_from_args(ns), vehicle=keys.check_vehicle(ns.vehicle), mavlink=ns.mavlink,
-        source_system=ns.source_system, source_component=ns.source_component, signing_key=key,
-        rate=ns.rate,
-        settings=ControllerSettings(compensation=not ns.no_compensation, max_speed=ns.max_speed,
-                                    tolerance=ns.tolerance, current_stale=ns.current_stale,
-                                    current_hold=ns.current_hold),
-    )
+@dataclass
+class VehicleWorker:
+    """The one thread that waits for the vehicle (see the module docstring)."""
+
+    link: VehicleLink
+    cfg: ControllerConfig
+    results: queue.Queue[tuple[str, Any]] = field(default_factory=queue.Queue)
+    _wanted: threading.Event = field(default_factory=threading.Event)
+    _stop: threading.Event = field(default_factory=threading.Event)
+    _thread: threading.Thread | None = None
+    busy: bool = False  # an engagement was asked for and its outcome is not back yet
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="vehicle-worker", daemon=True)
+        self._thread.start()
+
+    def request_engage(self) -> None:
+        self.busy = True
+        self._wanted.set()
+
+    def close(self, timeout: float = ENGAGE_TIMEOUT + 1.0) -> None:
+        self._stop.set()
+        self._wanted.set()
+        if self._thread is not None:
+            self._thread.join(timeout=timeout)
+            if self._thread.is_alive():
+                log.warning("vehicle worker did not stop within %.1f s", timeout)
+            self._thread = None
+
+    def _run(self) -> None:
+        prepared, checked = -1, -1  # link epochs
+        next_origin = 0.0
+        while not self._stop.is_set():
+            try:
+                link = self.link
+                if link.target_system is None or not link.link_ok():
+                    self._stop.wait(0.1)
+                    continue
+                if link.epoch != prepared:
+                    prepared = link.epoch
+                    self._prepare()
+                    next_origin = time.monotonic() + 2.0
+                if self._wanted.is_set():
+                    self._wanted.clear()
+                    if self._stop.is_set():
+                        break
+                    outcome = link.engage(timeout=ENGAGE_TIMEOUT)
+                    self.busy = False
+                    self.results.put(("engagement", outcome))
+                    continue
+                if link.epoch != checked:  # after the first engagement chance: the parameters
+                    checked = link.epoch
+                    self._check_params()
+                if link.origin() is None and time.monotonic() >= next_origin:
+                    next_origin = time.monotonic() + ORIGIN_PERIOD
+                    self._origin()
+                self._wanted.wait(0.1)
+            except Exception:  # the worker must not die: log, report, go on
+                log.exception("vehicle worker")
+                self.busy = False
+                self.results.put(("error", "vehicle worker failed; see the controller's log"))
+                self._stop.wait(1.0)
+
+    def _prepare(self) -> None:
+        refused = self.link.request_telemetry(time.monotonic() + 3.0)
+        self.link.request_origin()
+        self.results.put(("prepared", {"telemetry_refused": refused}))
+
+    def _origin(self) -> None:
+        if self.cfg.ekf_origin is not None:
+            lat, lon, alt = self.cfg.ekf_origin
+            self.link.set_origin(lat, lon, alt)
+            self.results.put(("origin_set", self.cfg.ekf_origin))
+        self.link.request_origin()
+
+    def _check_params(self) -> None:
+        names = FAILSAFE_PARAMS[:2] + ((FAILSAFE_PARAMS[2],) if self.link.param("SYSID_MYGCS") is None
+                                       else ())
+        params = self.link.read_params(names, time.monotonic() + 1.5)
+        if "MAV_GCS_SYSID" not in params:
+            params.update(self.link.read_params(("SYSID_MYGCS",), time.monotonic() + 1.0))
+        if self.cfg.fs_pilot_input is not None and params.get("FS_PILOT_INPUT") != self.cfg.fs_pilot_input:
+            ok = self.link.set_param("FS_PILOT_INPUT", float(self.cfg.fs_pilot_input),
+                                     time.monotonic() + 2.0)
+            self.results.put(("fs_pilot_input", ok))
+        self.results.put(("params", params))
 
 
 class ControllerService:
@@ -97,34 +153,44 @@ class ControllerService:
         self.bus, self.link, self.cfg = bus, link, cfg
         self.v = cfg.vehicle
         self.core = ControllerCore(cfg.settings)
+        self.worker: VehicleWorker | None = None
+        self.texts = TextFilter(period=cfg.text_period)
+        self.refusals = RefusalLog()
         self.sent = 0
         self.errors = 0
         self._engage_after = 0.0
         self._last_nav_stamp = -1.0
+        self._origin: tuple[float, float, float] | None = None
+        self._origin_next = 0.0
+        self._gcs_warned = False
 
     def status(self) -> Status:
+        """Runs on the service loop's thread (the bus answers queries there)."""
         c = self.core
         return Status(stamp=time.time(), service=SERVICE,
                       state="following" if c.follower else ("holding" if c.hold else "idle"),
                       uptime_s=self.bus.uptime(),
                       details={"goal_id": c.plan.goal_id if c.plan else None,
                                "plan_seq": c.plan.seq if c.plan else None,
-                               "setpoints_sent": self.sent, "link": c.link_state,
-                               "current": c.current_state, "errors": self.errors,
+                               "setpoints_sent": self.sent, "link": c.link_state.value,
+                               "current": c.current_state.value, "errors": self.errors,
                                "compensation": self.cfg.settings.compensation,
-                               "mavlink": self.link.stats()})
+                               "preflight": self.link.preflight() if self.link else None,
+                               "engage": self.refusals.last,
+                               "autopilot_texts": {"passed": self.texts.passed, "held": self.texts.held},
+                               "mavlink": self.link.stats() if self.link else None})
 
-    def start(self, session: zenoh.Session) -> None:
+    def start(self) -> None:
         self.bus.subscribe(keys.plan(self.v), "plan")
         self.bus.subscribe(keys.current(self.v), "current")
+        self.bus.subscribe_liveliness(keys.alive(self.v, "estimator"), "alive")
+        self.worker = VehicleWorker(self.link, self.cfg)
+        self.worker.start()
 
-        def on_alive(sample: zenoh.Sample) -> None:
-            flag = b"1" if sample.kind == zenoh.SampleKind.PUT else b""
-            with contextlib.suppress(queue.Full):
-                self.bus.inbox.put_nowait(Inbound("alive", flag, str(sample.key_expr), time.time()))
-
-        self._alive_sub = session.liveliness().declare_subscriber(
-            keys.alive(self.v, "estimator"), on_alive, history=True)
+    def close(self) -> None:
+        if self.worker is not None:
+            self.worker.close()
+            self.worker = None
 
     def handle(self, item: Inbound) -> bool:
         """Handle one inbound sample; True when a new plan was adopted."""
@@ -150,6 +216,7 @@ class ControllerService:
 
     def step(self) -> None:
         now = time.time()
+        self._vehicle_news(now)
         st = self.link.state()
         link_ok = self.link.link_ok()
         if st.have_position and st.stamp != self._last_nav_stamp:
@@ -173,31 +240,97 @@ class ControllerService:
                 return
             if res.setpoint is not None:
                 self.bus.publish(keys.setpoint(self.v), res.setpoint)
-        if res.want_engaged and link_ok and not engaged and now >= self._engage_after:
-            self._engage_after = now + 2.0
-            threading.Thread(target=self._engage, name="engage", daemon=True).start()
+        w = self.worker
+        if (res.want_engaged and link_ok and not engaged and now >= self._engage_after
+                and w is not None and not w.busy):
+            self._engage_after = now + RETRY_FIRST
+            w.request_engage()
 
-    def _engage(self) -> None:
-        ok = self.link.engage(timeout=5.0)
-        if ok:
-            self.bus.event("engaged", "vehicle in GUIDED and armed")
-        else:
-            self.bus.event("warning", "could not set GUIDED / arm the vehicle; retrying", level="warning")
+    # ----------------------------------------------------------------- the vehicle's news
+    def _vehicle_news(self, now: float) -> None:
+        """Outcomes of the worker, the autopilot's texts and its EKF origin -> events / Origin."""
+        mono = time.monotonic()
+        texts = self.link.take_texts()
+        for _t, severity, text in texts:
+            n = self.texts.offer(severity, text, mono)
+            if n is not None:
+                self._note(n)
+        w = self.worker
+        while w is not None:
+            try:
+                what, value = w.results.get_nowait()
+            except queue.Empty:
+                break
+            self._outcome(what, value, now, mono)
+        origin = self.link.origin()
+        if origin is not None and (origin != self._origin or now >= self._origin_next):
+            if origin != self._origin:
+                self.bus.event("autopilot", f"vehicle EKF origin {origin[0]:.7f}, {origin[1]:.7f}, "
+                               f"{origin[2]:.1f} m", latitude=origin[0], longitude=origin[1],
+                               altitude=origin[2])
+            self._origin, self._origin_next = origin, now + ORIGIN_PERIOD
+            try:
+                self.bus.publish(keys.origin(self.v), Origin(stamp=now, latitude=origin[0],
+                                                             longitude=origin[1], altitude=origin[2]),
+                                 reliable=True)
+            except ProtocolError as exc:
+                self.errors += 1
+                log.warning("vehicle origin not published: %s", exc)
+
+    def _outcome(self, what: str, value: Any, now: float, mono: float) -> None:
+        if what == "engagement":
+            e: Engagement = value
+            if e.ok:
+                self.refusals.engaged()
+                self.bus.event("engaged", "vehicle in GUIDED and armed")
+                return
+            delay, notice = self.refusals.refused(e.step, e.result, e.reason, now)
+            self._engage_after = now + delay
+            if notice is not None:
+                self._note(notice)
+            if e.reason:
+                sev = next((s for _t, s, t in reversed(self.link.recent_texts()) if t == e.reason), 4)
+                again = self.texts.explain(sev, e.reason, mono)
+                if again is not None:
+                    self._note(again)
+        elif what == "params":
+            gcs = value.get("MAV_GCS_SYSID", value.get("SYSID_MYGCS"))
+            log.info("vehicle failsafe parameters: %s", value)
+            if gcs is not None and int(gcs) == self.cfg.source_system and not self._gcs_warned:
+                self._gcs_warned = True
+                self.bus.event("warning", f"the controller uses system id {self.cfg.source_system}, the "
+                               "vehicle's ground station id: its HEARTBEAT keeps ArduSub's GCS failsafe "
+                               "from seeing the ground station go; use another --source-system",
+                               level="warning", gcs_sysid=int(gcs))
+        elif what == "fs_pilot_input":
+            self.bus.event("autopilot" if value else "warning",
+                           f"FS_PILOT_INPUT {'set to' if value else 'could not be set to'} "
+                           f"{self.cfg.fs_pilot_input}", level="info" if value else "warning")
+        elif what == "origin_set":
+            lat, lon, alt = value
+            log.info("vehicle has no EKF origin: sent SET_GPS_GLOBAL_ORIGIN %.7f, %.7f, %.1f m",
+                     lat, lon, alt)
+        elif what == "error":
+            self.errors += 1
+            self.bus.event("error", str(value), level="error")
 
     def _note(self, n: Notice) -> None:
         self.bus.event(n.kind, n.message, level=n.level, goal_id=n.goal_id, **n.data)
 
 
-def run(cfg: ControllerConfig, stop: threading.Event) -> int:
+def main(cfg: ControllerConfig, stop: threading.Event) -> int:
+    """Run the controller until ``stop`` is set; 0 on a clean shutdown."""
     link = VehicleLink(cfg.mavlink, source_system=cfg.source_system,
-                       source_component=cfg.source_component, signing_key=cfg.signing_key)
+                       source_component=cfg.source_component, signing_key=cfg.signing_key,
+                       telemetry_hz=cfg.telemetry_hz, link_timeout=cfg.settings.link_timeout)
     link.start()
+    svc: ControllerService | None = None
     try:
         with open_session(cfg.bus) as session:
             bus = Bus(session, cfg.vehicle, SERVICE)
             svc = ControllerService(bus, link, cfg)
             bus.set_status(svc.status)
-            svc.start(session)
+            svc.start()
             period = 1.0 / cfg.rate
             next_tick = time.monotonic()
             try:
@@ -211,14 +344,9 @@ def run(cfg: ControllerConfig, stop: threading.Event) -> int:
                         if time.monotonic() - next_tick > period:  # fell behind: resync
                             next_tick = time.monotonic() + period
             finally:
-                svc._alive_sub.undeclare()
+                link.close()  # ends the worker's waits at once
+                svc.close()
                 bus.close()
     finally:
         link.close()
     return 0
-
-
-def main(argv: list[str]) -> int:
-    cfg = parse_args(argv)
-    stop = stop_on_signals()
-    return run(cfg, stop)

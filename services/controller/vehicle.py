@@ -28,7 +28,7 @@ import math
 import select
 import threading
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -43,8 +43,27 @@ HEARTBEAT_PERIOD = 1.0  # [s] our own HEARTBEAT
 ACK_TIMEOUT = 0.5  # [s] per attempt
 MAX_ATTEMPTS = 5
 SLOW_TELEMETRY_HZ = 2.0  # [Hz] SYS_STATUS, VFR_HUD, GLOBAL_POSITION_INT
+REASON_WAIT = 0.3  # [s] after a refusing COMMAND_ACK, for the STATUSTEXT that explains it
+POSITION_FRESH = 1.0  # [s] a LOCAL_POSITION_NED this recent: the vehicle has a position estimate
 UDP_MAX = 65535  # [bytes] largest datagram read
 MAX_DATAGRAMS = 256  # datagrams read per wake-up before the loop's own work runs again
+
+
+@dataclass(frozen=True, slots=True)
+class Engagement:
+    """The outcome of :meth:`VehicleLink.engage`; true when the vehicle is GUIDED and armed.
+
+    ``step`` is where it stopped (``heartbeat``, ``GUIDED``, ``arm``, ``confirm`` or ``done``),
+    ``result`` the MAV_RESULT name of a refusal (``no ack`` when none came) and ``reason`` the
+    autopilot's STATUSTEXT that came with the refusal, when there was one."""
+
+    ok: bool
+    step: str
+    result: str | None = None
+    reason: str | None = None
+
+    def __bool__(self) -> bool:
+        return self.ok
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,8 +84,8 @@ class VehicleState:
 class VehicleLink:
     """MAVLink client of one vehicle over the pymavlink connection string ``url``."""
 
-    def __init__(self, url: str, *, source_system: int = ml.GCS_SYSTEM,
-                 source_component: int = ml.GCS_COMPONENT, signing_key: bytes | None = None,
+    def __init__(self, url: str, *, source_system: int = ml.COMPANION_SYSTEM,
+                 source_component: int = ml.COMPANION_COMPONENT, signing_key: bytes | None = None,
                  telemetry_hz: float = 20.0, link_timeout: float = 3.0,
                  water_density: float = ml.FRESH_WATER) -> None:
         if not (math.isfinite(telemetry_hz) and 0.1 <= telemetry_hz <= 100.0):
@@ -74,6 +93,7 @@ class VehicleLink:
         if not (math.isfinite(link_timeout) and link_timeout > 0.0):
             raise ValueError(f"link_timeout must be a positive number of seconds, got {link_timeout}")
         self.url = url
+        self.source_system, self.source_component = source_system, source_component
         self.telemetry_hz = telemetry_hz
         self.link_timeout = link_timeout
         self.water_density = water_density
@@ -92,6 +112,7 @@ class VehicleLink:
         self._cond = threading.Condition(self._lock)
         self._io_lock = threading.Lock()  # the pymavlink MAVLink object and the socket
         self._stop = threading.Event()
+        self._closed = False
         self._thread: threading.Thread | None = None
         self._counts: Counter[str] = Counter()
         self._acks: dict[int, tuple[int, float]] = {}  # command -> (result, monotonic time)
@@ -107,6 +128,14 @@ class VehicleLink:
         self._stamp = 0.0
         self._next_heartbeat = 0.0
         self._boot = time.monotonic()
+        self._pos_time = -math.inf  # [s] monotonic, last LOCAL_POSITION_NED
+        self._texts: deque[tuple[float, int, str]] = deque(maxlen=64)  # (monotonic, severity, text)
+        self._new_texts: deque[tuple[float, int, str]] = deque(maxlen=256)  # not taken yet
+        self._chunks: dict[int, list[str]] = {}  # STATUSTEXT id -> chunks so far
+        self._origin: tuple[float, float, float] | None = None  # EKF origin [deg, deg, m]
+        self._params: dict[str, float] = {}
+        self._guided_accepted: bool | None = None  # the last DO_SET_MODE GUIDED answer
+        self.epoch = 0  # +1 each time the vehicle (re)appears: first HEARTBEAT, after a loss, new address
 
     # ----------------------------------------------------------------- lifecycle
     def start(self) -> None:
@@ -118,6 +147,9 @@ class VehicleLink:
 
     def close(self) -> None:
         """Stop the receive thread and close the connection."""
+        if self._closed:
+            return
+        self._closed = True
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
@@ -139,7 +171,7 @@ class VehicleLink:
         while not self._stop.is_set():  # bounded by close(); each receive times out
             now = time.monotonic()
             if now >= self._next_heartbeat and self.target_system is not None:
-                self._send(ml.gcs_heartbeat())
+                self._send(ml.companion_heartbeat())
                 self._next_heartbeat = now + HEARTBEAT_PERIOD
             try:
                 batch = self._receive_udp() if self._udp_server else self._receive_stream()
@@ -236,7 +268,10 @@ class VehicleLink:
                     if self.vehicle_address is not None:  # e.g. the vehicle restarted
                         self._counts["address_changes"] += 1
                         log.info("vehicle now at %s:%d", *address)
+                        self.epoch += 1
                     self.vehicle_address = address
+                if now - self._hb_time > self.link_timeout:  # the first, or back after a loss
+                    self.epoch += 1
                 hb = ml.parse_heartbeat(msg)
                 self._armed, self._mode = hb.armed, hb.mode
                 self._hb_time = now
@@ -249,6 +284,7 @@ class VehicleLink:
                 self._pos = (float(msg.x), float(msg.y), float(msg.z))
                 self._vel = (float(msg.vx), float(msg.vy), float(msg.vz))
                 self._have_position = True
+                self._pos_time = now
             elif kind == "ATTITUDE":
                 att = (float(msg.roll), float(msg.pitch), float(msg.yaw))
                 if all(math.isfinite(v) for v in att):
@@ -259,10 +295,82 @@ class VehicleLink:
                     self._depth = d
             elif kind == "COMMAND_ACK":
                 self._acks[int(msg.command)] = (int(msg.result), now)
+            elif kind == "STATUSTEXT":
+                self._on_statustext(ml.parse_statustext(msg), now)
+            elif kind == "GPS_GLOBAL_ORIGIN":
+                origin = ml.parse_gps_global_origin(msg)
+                if all(math.isfinite(v) for v in origin) and abs(origin[0]) <= 90 and abs(origin[1]) <= 180:
+                    if origin != self._origin:
+                        log.info("EKF origin %.7f, %.7f, %.2f m", *origin)
+                    self._origin = origin
+            elif kind == "PARAM_VALUE":
+                value = float(msg.param_value)
+                if math.isfinite(value):
+                    self._params[ml.param_id(msg.param_id)] = value
             else:
                 return
             self._stamp = time.time()
             self._cond.notify_all()
+
+    def _on_statustext(self, st: ml.StatusText, now: float) -> None:
+        """Collect a STATUSTEXT (chunks joined by their id); under ``_cond``."""
+        if st.chunk_id == 0:
+            text = st.text
+        else:
+            parts = self._chunks.setdefault(st.chunk_id, [])
+            parts.append(st.text)
+            if not st.last_chunk and len(parts) < 8:
+                return
+            text = "".join(self._chunks.pop(st.chunk_id))
+        if len(self._chunks) > 16:  # chunks whose end never came
+            self._chunks.clear()
+        text = text.strip()
+        if not text:
+            return
+        entry = (now, st.severity, text)
+        self._texts.append(entry)
+        self._new_texts.append(entry)
+        self._counts["statustext"] += 1
+
+    def take_texts(self) -> list[tuple[float, int, str]]:
+        """The STATUSTEXTs of the vehicle since the last call: (monotonic [s], MAV_SEVERITY, text)."""
+        with self._lock:
+            out = list(self._new_texts)
+            self._new_texts.clear()
+        return out
+
+    def recent_texts(self) -> list[tuple[float, int, str]]:
+        """The last STATUSTEXTs (up to 64), oldest first."""
+        with self._lock:
+            return list(self._texts)
+
+    def origin(self) -> tuple[float, float, float] | None:
+        """The vehicle's EKF origin (latitude, longitude [deg], altitude [m]) once it sent one."""
+        with self._lock:
+            return self._origin
+
+    def param(self, name: str) -> float | None:
+        with self._lock:
+            return self._params.get(name)
+
+    def preflight(self) -> dict[str, Any]:
+        """What stands between the vehicle and GUIDED flight, for the Status."""
+        now = time.monotonic()
+        with self._lock:
+            origin = self._origin
+            gcs_sysid = self._params.get("MAV_GCS_SYSID", self._params.get("SYSID_MYGCS"))
+            return {
+                "heartbeat": now - self._hb_time <= self.link_timeout,
+                "position_valid": now - self._pos_time <= POSITION_FRESH,
+                "ekf_origin": None if origin is None else
+                {"latitude": origin[0], "longitude": origin[1], "altitude": origin[2]},
+                "guided_accepted": self._guided_accepted,
+                "armed": self._armed,
+                "fs_gcs_enable": self._params.get("FS_GCS_ENABLE"),
+                "fs_pilot_input": self._params.get("FS_PILOT_INPUT"),
+                "gcs_sysid": gcs_sysid,
+                "source": [self.source_system, self.source_component],
+            }
 
     # ----------------------------------------------------------------- state
     def state(self) -> VehicleState:
@@ -294,7 +402,7 @@ class VehicleLink:
         with self._cond:
             while time.monotonic() - self._hb_time > self.link_timeout:
                 left = deadline - time.monotonic()
-                if left <= 0.0:
+                if left <= 0.0 or self._stop.is_set():
                     return False
                 self._cond.wait(min(left, RECV_TIMEOUT))
             return True
@@ -303,7 +411,7 @@ class VehicleLink:
         with self._cond:
             while not pred():
                 left = deadline - time.monotonic()
-                if left <= 0.0:
+                if left <= 0.0 or self._stop.is_set():
                     return False
                 self._cond.wait(min(left, RECV_TIMEOUT))
             return True
@@ -321,7 +429,7 @@ class VehicleLink:
         """Send the COMMAND_LONG ``build(confirmation)`` until acknowledged (at most
         :data:`MAX_ATTEMPTS` times, before ``deadline``); the MAV_RESULT or None."""
         for attempt in range(MAX_ATTEMPTS):
-            if time.monotonic() >= deadline or self.target_system is None:
+            if time.monotonic() >= deadline or self.target_system is None or self._stop.is_set():
                 return None
             sent = time.monotonic()
             self._send(build(attempt))
@@ -339,39 +447,114 @@ class VehicleLink:
         assert self.target_system is not None
         return self.target_system, self.target_component
 
-    def engage(self, timeout: float = 5.0) -> bool:
-        """GUIDED, armed and telemetry requested; True once the HEARTBEAT shows GUIDED+armed."""
-        deadline = time.monotonic() + timeout
-        if not self.wait_heartbeat(max(0.0, deadline - time.monotonic())):
-            log.warning("engage: no vehicle HEARTBEAT")
-            return False
+    def _reason(self, since: float, command: int) -> str | None:
+        """The autopilot's STATUSTEXT about a refused ``command`` sent at ``since`` (monotonic):
+        the most severe text between the command and shortly after its COMMAND_ACK (ArduSub
+        sends it just before the ACK); it waits up to :data:`REASON_WAIT` for a late one."""
+        with self._lock:
+            ack_time = self._acks.get(command, (0, time.monotonic()))[1]
+        until = ack_time + REASON_WAIT
+
+        def texts() -> list[tuple[float, int, str]]:
+            return [t for t in self._texts if since - 0.05 <= t[0] <= until]
+
+        self._wait_for(lambda: bool(texts()), until)
+        with self._lock:
+            found = texts()
+        if not found:
+            return None
+        return min(found, key=lambda t: (t[1], -t[0]))[2]  # most severe, then latest
+
+    def _refused(self, step: str, res: int | None, since: float, command: int) -> Engagement:
+        reason = self._reason(since, command) if res is not None else None
+        result = "no ack" if res is None else ml.result_name(res)
+        log.warning("engage: %s refused (%s)%s", step, result, f": {reason}" if reason else "")
+        return Engagement(False, step, result, reason)
+
+    def request_telemetry(self, deadline: float) -> int:
+        """Ask for the telemetry the controller uses at its rates; how many were refused."""
         ts, tc = self._ts()
-        res = self._command(lambda c: ml.set_mode_command(ts, tc, "GUIDED", confirmation=c),
-                            mav2.MAV_CMD_DO_SET_MODE, deadline)
-        if res != mav2.MAV_RESULT_ACCEPTED:
-            log.warning("engage: GUIDED refused (%s)", "no ack" if res is None else ml.result_name(res))
-            return False
-        res = self._command(lambda c: ml.arm_command(ts, tc, True, confirmation=c),
-                            mav2.MAV_CMD_COMPONENT_ARM_DISARM, deadline)
-        if res != mav2.MAV_RESULT_ACCEPTED:
-            log.warning("engage: arming refused (%s)", "no ack" if res is None else ml.result_name(res))
-            return False
         fast = 1.0 / self.telemetry_hz
         slow = max(fast, 1.0 / SLOW_TELEMETRY_HZ)
         plan = {"LOCAL_POSITION_NED": fast, "ATTITUDE": fast, "SCALED_PRESSURE2": fast,
                 "SYS_STATUS": slow, "VFR_HUD": slow, "GLOBAL_POSITION_INT": slow}
+        refused = 0
         for name, interval in plan.items():
             mid = ml.TELEMETRY[name]
             res = self._command(
                 lambda c, m=mid, i=interval: ml.message_interval_command(ts, tc, m, i, confirmation=c),
                 mav2.MAV_CMD_SET_MESSAGE_INTERVAL, deadline)
             if res != mav2.MAV_RESULT_ACCEPTED:
+                refused += 1
                 self._count("interval_refused")
-                log.warning("engage: %s interval not set (%s)", name,
+                log.warning("%s interval not set (%s)", name,
                             "no ack" if res is None else ml.result_name(res))
+        return refused
+
+    def engage(self, timeout: float = 5.0) -> Engagement:
+        """GUIDED, then armed (each checked by its COMMAND_ACK); true once the HEARTBEAT shows
+        GUIDED+armed. A refusal carries the autopilot's reason (its STATUSTEXT)."""
+        deadline = time.monotonic() + timeout
+        if not self.wait_heartbeat(max(0.0, deadline - time.monotonic())):
+            log.warning("engage: no vehicle HEARTBEAT")
+            return Engagement(False, "heartbeat", "no heartbeat")
+        ts, tc = self._ts()
+        sent = time.monotonic()
+        res = self._command(lambda c: ml.set_mode_command(ts, tc, "GUIDED", confirmation=c),
+                            mav2.MAV_CMD_DO_SET_MODE, deadline)
+        if res is not None:
+            with self._lock:
+                self._guided_accepted = res == mav2.MAV_RESULT_ACCEPTED
+        if res != mav2.MAV_RESULT_ACCEPTED:
+            return self._refused("GUIDED", res, sent, mav2.MAV_CMD_DO_SET_MODE)
+        sent = time.monotonic()
+        res = self._command(lambda c: ml.arm_command(ts, tc, True, confirmation=c),
+                            mav2.MAV_CMD_COMPONENT_ARM_DISARM, deadline)
+        if res != mav2.MAV_RESULT_ACCEPTED:
+            return self._refused("arm", res, sent, mav2.MAV_CMD_COMPONENT_ARM_DISARM)
         confirmed_after = time.monotonic()
-        return self._wait_for(lambda: self._hb_time >= confirmed_after and self._armed
-                              and self._mode == "GUIDED", deadline)
+        ok = self._wait_for(lambda: self._hb_time >= confirmed_after and self._armed
+                            and self._mode == "GUIDED", deadline)
+        return Engagement(True, "done") if ok else Engagement(False, "confirm", "HEARTBEAT not GUIDED+armed")
+
+    # ----------------------------------------------------------------- preparation
+    def request_origin(self) -> None:
+        """Ask for GPS_GLOBAL_ORIGIN (MAV_CMD_REQUEST_MESSAGE); the answer lands in :meth:`origin`."""
+        ts, tc = self._ts()
+        self._send(ml.request_message_command(ts, tc, mav2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN))
+
+    def set_origin(self, latitude: float, longitude: float, altitude: float) -> None:
+        """SET_GPS_GLOBAL_ORIGIN: give a vehicle without an EKF origin this one [deg, deg, m]."""
+        ts, _ = self._ts()
+        self._send(ml.set_gps_global_origin(ts, latitude, longitude, altitude,
+                                            int(time.time() * 1e6)))
+        self._count("origin_set")
+
+    def read_params(self, names: Sequence[str], deadline: float) -> dict[str, float]:
+        """PARAM_REQUEST_READ each of ``names`` (a few attempts); the values that came back."""
+        ts, tc = self._ts()
+        for _ in range(MAX_ATTEMPTS):
+            missing = [n for n in names if self.param(n) is None]
+            if not missing or time.monotonic() >= deadline or self._stop.is_set():
+                break
+            for n in missing:
+                self._send(ml.param_request_read(ts, tc, n))
+            self._wait_for(lambda m=missing: all(n in self._params for n in m),
+                           min(deadline, time.monotonic() + ACK_TIMEOUT))
+        with self._lock:
+            return {n: self._params[n] for n in names if n in self._params}
+
+    def set_param(self, name: str, value: float, deadline: float) -> bool:
+        """PARAM_SET ``name`` to ``value``; True once a PARAM_VALUE shows the new value."""
+        ts, tc = self._ts()
+        for _ in range(MAX_ATTEMPTS):
+            if time.monotonic() >= deadline or self._stop.is_set():
+                return False
+            self._send(ml.param_set(ts, tc, name, value))
+            if self._wait_for(lambda: self._params.get(name) == float(value),
+                              min(deadline, time.monotonic() + ACK_TIMEOUT)):
+                return True
+        return False
 
     def send_velocity(self, v_ned: Sequence[float]) -> None:
         """Send a velocity setpoint ``v_ned`` [m/s] (north, east, down; a 2-vector means z = 0).

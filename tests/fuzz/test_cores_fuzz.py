@@ -110,8 +110,7 @@ def controller_inputs(n: int) -> st.SearchStrategy[list[tuple[str, object]]]:
     one = st.one_of(st.tuples(st.just("plan"), plans(n)), st.tuples(st.just("current"), estimates(n)),
                     st.tuples(st.just("tick"), st.tuples(coords(3, -1e6, 1e6) | coords(3),
                                                          st.booleans(), st.booleans())),
-                    st.tuples(st.just("alive"), st.booleans()),
-                    st.tuples(st.just("cancel"), st.sampled_from([None, "g1", "dup"])))
+                    st.tuples(st.just("alive"), st.booleans()))
     return st.lists(one, min_size=1, max_size=12)
 
 
@@ -129,8 +128,6 @@ def test_controller_core(compensation: bool, inputs: list[tuple[str, object]]) -
             c.on_current(arg, now)  # type: ignore[arg-type]
         elif kind == "alive":
             c.on_estimator_presence(bool(arg))
-        elif kind == "cancel":
-            c.cancel(arg)  # type: ignore[arg-type]
         else:
             pos, link_ok, engaged = arg  # type: ignore[misc]
             res = c.tick(now, pos, link_ok, engaged)

@@ -162,7 +162,7 @@ def test_planner_service(no_internal_errors: list[str], items: list[tuple[str, b
 # --------------------------------------------------------------------------- controller
 def controller() -> ControllerService:
     cfg = ControllerConfig(bus=BusConfig(), vehicle="uuv1", mavlink="udpin:127.0.0.1:0",
-                           source_system=255, source_component=191, signing_key=None, rate=20.0,
+                           source_system=1, source_component=191, signing_key=None, rate=20.0,
                            settings=ControllerSettings())
     return ControllerService(FakeBus(service="controller"), None, cfg)  # type: ignore[arg-type]
 

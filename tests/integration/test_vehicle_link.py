@@ -124,6 +124,8 @@ def test_setpoint_ignored_before_guided(rig: Rig) -> None:
 
 def test_engage_telemetry_motion_and_timeout(rig: Rig) -> None:
     link = rig.link
+    assert link.wait_heartbeat(5.0)
+    assert link.request_telemetry(time.monotonic() + 5.0) == 0  # what the worker does first
     assert link.engage(timeout=8.0)
     st = link.state()
     assert st.mode == "GUIDED" and st.armed
