@@ -61,7 +61,12 @@ def parse_args(argv: list[str]) -> tuple[EstimatorConfig, str]:
     return cfg, ns.log_level
 
 
-if __name__ == "__main__":
-    config, level = parse_args(sys.argv[1:])
+def cli(argv: list[str] | None = None) -> int:
+    """The ``uuv-estimator`` console script."""
+    config, level = parse_args(sys.argv[1:] if argv is None else argv)
     configure_logging(SERVICE, level)
-    sys.exit(main(config, stop_on_signals()))
+    return main(config, stop_on_signals())
+
+
+if __name__ == "__main__":
+    sys.exit(cli())

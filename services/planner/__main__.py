@@ -10,11 +10,17 @@ def _dispatch(argv: list[str]) -> int:
         from services.planner import cli
 
         return cli.main(argv[1:])
+    from protocol.bus import stop_on_signals
     from services.planner import service  # the Zenoh service adapter
 
-    code = service.main(argv)
-    return int(code) if isinstance(code, int) else 0
+    config = service.parse_args(argv)
+    return service.main(config, stop_on_signals())
+
+
+def cli(argv: list[str] | None = None) -> int:
+    """The ``uuv-planner`` console script."""
+    return _dispatch(sys.argv[1:] if argv is None else argv)
 
 
 if __name__ == "__main__":
-    sys.exit(_dispatch(sys.argv[1:]))
+    sys.exit(cli())

@@ -32,7 +32,6 @@ from protocol.bus import (
     bus_config_from_args,
     configure_logging,
     open_session,
-    stop_on_signals,
 )
 from protocol.codec import MAX_PAYLOAD, decode
 from protocol.errors import ProtocolError
@@ -282,7 +281,7 @@ def run(cfg: PlannerConfig, stop: object) -> int:
     return 0
 
 
-def main(argv: list[str]) -> int:
-    cfg = parse_args(argv)
-    stop = stop_on_signals()
+def main(cfg: PlannerConfig, stop: object) -> int:
+    """Run the planner service until ``stop`` is set (options: :func:`parse_args`, called by
+    ``services.planner.__main__``)."""
     return run(cfg, stop)

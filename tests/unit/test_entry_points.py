@@ -1,0 +1,55 @@
+"""Console scripts ([project.scripts]) and ``python -m`` entry points: each resolves, takes
+``--help`` and exits 0 without starting anything."""
+
+from __future__ import annotations
+
+import importlib
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib  # type: ignore[no-redef]
+
+ROOT = Path(__file__).resolve().parents[2]
+SCRIPTS = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
+
+
+def test_every_process_has_a_console_script():
+    assert set(SCRIPTS) == {"uuv-planner", "uuv-estimator", "uuv-controller", "uuv-sim", "uuv-router",
+                            "uuv-launch"}
+
+
+@pytest.mark.parametrize("name", sorted(SCRIPTS))
+def test_console_script_help(name, capsys):
+    module, func = SCRIPTS[name].split(":")
+    fn = getattr(importlib.import_module(module), func)
+    with pytest.raises(SystemExit) as exc:
+        fn(["--help"])
+    assert exc.value.code == 0
+    assert "usage" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("module", ["services.planner", "services.estimator", "services.controller", "sim"])
+def test_python_m_help(module):
+    r = subprocess.run([sys.executable, "-m", module, "--help"], cwd=ROOT, capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "usage" in r.stdout
+
+
+def test_controller_options_are_typed():
+    from services.controller.__main__ import parse_args
+
+    cfg, level = parse_args(["--ekf-origin", "47.5,8.25", "--rate", "1", "--fs-pilot-input", "0"])
+    assert cfg.ekf_origin == (47.5, 8.25, 0.0) and cfg.rate == 1.0 and cfg.fs_pilot_input == 0
+    assert (cfg.source_system, cfg.source_component) == (1, 191)  # a companion computer, not a GCS
+    assert cfg.settings.link_timeout == 3.0 and level == "INFO"
+    for bad in (["--rate", "0.5"], ["--rate", "201"], ["--ekf-origin", "91,0"], ["--ekf-origin", "x"],
+                ["--source-system", "0"], ["--link-timeout", "0"]):
+        with pytest.raises(SystemExit):
+            parse_args(bad)
