@@ -294,6 +294,10 @@ class VehicleLink:
                 if math.isfinite(d):
                     self._depth = d
             elif kind == "COMMAND_ACK":
+                to = (int(getattr(msg, "target_system", 0)), int(getattr(msg, "target_component", 0)))
+                if to[0] not in (0, self.source_system) or to[1] not in (0, self.source_component):
+                    self._counts["acks_for_others"] += 1  # e.g. the ground station's command
+                    return
                 self._acks[int(msg.command)] = (int(msg.result), now)
             elif kind == "STATUSTEXT":
                 self._on_statustext(ml.parse_statustext(msg), now)
