@@ -4,7 +4,8 @@
   MAV_SEVERITY mapped to a level (EMERGENCY..ERROR -> error, WARNING -> warning, others info).
   The same text is passed at most once per ``period`` [s]; the next one that passes says how
   many were held back. A text that explains a refusal is never lost: :meth:`TextFilter.explain`
-  passes it even when the limit held it back.
+  passes it even when the limit held it back (so such a text goes out once per refused attempt,
+  which the retry back-off spaces 2 to 10 s apart).
 * :class:`RefusalLog`: a refused GUIDED or arming becomes a ``warning`` Notice that says the
   autopilot's reason, once per distinct (step, reason); the controller keeps retrying with a
   growing back-off (:func:`retry_delay`) and says so in that warning.
@@ -61,7 +62,7 @@ class TextFilter:
         if explains:
             data["explains_refusal"] = True
         more = f" (and {held} more time{'s' if held != 1 else ''} since)" if held else ""
-        return Notice(kind="autopilot", level=level_of(severity), message=f"autopilot: {text}{more}",
+        return Notice(kind="autopilot", level=level_of(severity), message=f"{text}{more}",
                       data=data)
 
     def offer(self, severity: int, text: str, now: float) -> Notice | None:
@@ -119,3 +120,5 @@ class RefusalLog:
         """Engaged: the back-off starts again and a reason may be said again after a new refusal."""
         self.in_a_row = 0
         self.said.clear()
+        if self.last is not None:
+            self.last = {**self.last, "resolved": True}
