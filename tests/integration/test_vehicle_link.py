@@ -229,3 +229,30 @@ def test_signing_refuses_unsigned_and_replayed(signed_rig: Rig) -> None:
     # the signed controller still drives the vehicle
     assert wait_until(lambda: rig.truth()[0] - p0[0] > 0.3, 5.0,
                       every=lambda: rig.link.send_velocity((1.0, 0.0, 0.0)))
+
+
+def test_statustext_chunks_joined_and_acks_for_others_ignored() -> None:
+    link = VehicleLink(f"udpin:127.0.0.1:{free_udp_port()}")  # not started: messages fed directly
+    try:
+        codec = ml.Codec(1, 1)
+
+        def feed(msg: ml.Message) -> None:
+            for m in codec.decode(codec.encode(msg)):
+                link._handle(m, ("127.0.0.1", 9))
+
+        feed(ml.vehicle_heartbeat("MANUAL", False))
+        first = "PreArm: this text is longer than fifty characters,"
+        assert len(first) >= 50
+        feed(ml.statustext(4, first[:50], chunk_id=7, chunk_seq=0))
+        assert link.take_texts() == []
+        feed(ml.statustext(4, " so it came in two chunks", chunk_id=7, chunk_seq=1))
+        feed(ml.statustext(6, "ArduPilot Ready"))
+        texts = [(sev, text) for _, sev, text in link.take_texts()]
+        assert texts == [(4, first[:50] + " so it came in two chunks"), (6, "ArduPilot Ready")]
+        feed(ml.command_ack(176, 0, 255, 190))  # the ground station's
+        assert link.stats().get("acks_for_others") == 1
+        feed(ml.command_ack(176, 4, 1, 191))
+        with link._lock:
+            assert link._acks[176][0] == 4
+    finally:
+        link.close()

@@ -1,0 +1,58 @@
+"""protocol.bus on real Zenoh sessions (two peers on a free loopback port): status queries are
+answered by the service loop's thread, liveliness changes reach the inbox."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+from protocol import keys
+from protocol.bus import Bus, BusConfig, open_session
+from protocol.codec import decode
+from protocol.messages import Status
+from tests.support.harness import free_port, wait_for
+
+
+def test_status_answered_on_the_service_thread_and_liveliness_in_the_inbox():
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    a = open_session(BusConfig(mode="peer", connect=(), listen=(ep,)))
+    b = open_session(BusConfig(mode="peer", connect=(ep,)))
+    bus = Bus(a, "uuv1", "controller")
+    calls: list[str] = []
+
+    def status() -> Status:
+        calls.append(threading.current_thread().name)
+        return Status(stamp=time.time(), service="controller", state="ok", details={"n": len(calls)})
+
+    bus.set_status(status)
+    bus.subscribe_liveliness(keys.alive("uuv1", "estimator"), "alive")
+    stop = threading.Event()
+    items = []
+
+    def loop() -> None:
+        while not stop.is_set():
+            item = bus.get(timeout=0.05)
+            if item is not None:
+                items.append(item)
+
+    th = threading.Thread(target=loop, name="service-loop")
+    th.start()
+    token = None
+    try:
+        replies = [r for r in b.get(keys.status("uuv1", "controller"), timeout=5) if r.ok is not None]
+        assert replies, "no status reply"
+        assert decode(Status, replies[0].ok.payload.to_bytes()).state == "ok"
+        assert calls == ["service-loop"]
+        token = b.liveliness().declare_token(keys.alive("uuv1", "estimator"))
+        wait_for(lambda: any(i.tag == "alive" and i.payload == b"1" for i in items), 5, "the token")
+        token.undeclare()
+        token = None
+        wait_for(lambda: any(i.tag == "alive" and i.payload == b"" for i in items), 5, "the token gone")
+    finally:
+        stop.set()
+        th.join(timeout=5)
+        if token is not None:
+            token.undeclare()
+        bus.close()
+        b.close()
+        a.close()
