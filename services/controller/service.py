@@ -42,6 +42,7 @@ SERVICE = "controller"
 ENGAGE_TIMEOUT = 5.0  # [s] one attempt at GUIDED + arming
 ORIGIN_PERIOD = 5.0  # [s] Origin re-published (and a missing EKF origin asked for / set again)
 FAILSAFE_PARAMS = ("FS_GCS_ENABLE", "FS_PILOT_INPUT", "MAV_GCS_SYSID", "SYSID_MYGCS")
+PARAM_ATTEMPTS = 3  # PARAM_REQUEST_READ / PARAM_SET rounds, one second apart
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -71,6 +72,7 @@ class VehicleWorker:
     _stop: threading.Event = field(default_factory=threading.Event)
     _thread: threading.Thread | None = None
     busy: bool = False  # an engagement was asked for and its outcome is not back yet
+    _params: _ParamReads | None = None
 
     def start(self) -> None:
         self._thread = threading.Thread(target=self._run, name="vehicle-worker", daemon=True)
@@ -90,7 +92,7 @@ class VehicleWorker:
             self._thread = None
 
     def _run(self) -> None:
-        prepared, checked = -1, -1  # link epochs
+        prepared = -1  # link epoch
         next_origin = 0.0
         while not self._stop.is_set():
             try:
@@ -101,8 +103,9 @@ class VehicleWorker:
                 if link.epoch != prepared:
                     prepared = link.epoch
                     self._prepare()
+                    self._params = _ParamReads(epoch=prepared)
                     next_origin = time.monotonic() + 2.0
-                if self._wanted.is_set():
+                if self._wanted.is_set():  # an engagement comes first: nothing else blocks it
                     self._wanted.clear()
                     if self._stop.is_set():
                         break
@@ -110,9 +113,7 @@ class VehicleWorker:
                     self.busy = False
                     self.results.put(("engagement", outcome))
                     continue
-                if link.epoch != checked:  # after the first engagement chance: the parameters
-                    checked = link.epoch
-                    self._check_params()
+                self._step_params(time.monotonic())
                 if link.origin() is None and time.monotonic() >= next_origin:
                     next_origin = time.monotonic() + ORIGIN_PERIOD
                     self._origin()
@@ -135,17 +136,49 @@ class VehicleWorker:
             self.results.put(("origin_set", self.cfg.ekf_origin))
         self.link.request_origin()
 
-    def _check_params(self) -> None:
-        names = FAILSAFE_PARAMS[:2] + ((FAILSAFE_PARAMS[2],) if self.link.param("SYSID_MYGCS") is None
-                                       else ())
-        params = self.link.read_params(names, time.monotonic() + 1.5)
-        if "MAV_GCS_SYSID" not in params:
-            params.update(self.link.read_params(("SYSID_MYGCS",), time.monotonic() + 1.0))
-        if self.cfg.fs_pilot_input is not None and params.get("FS_PILOT_INPUT") != self.cfg.fs_pilot_input:
-            ok = self.link.set_param("FS_PILOT_INPUT", float(self.cfg.fs_pilot_input),
-                                     time.monotonic() + 2.0)
-            self.results.put(("fs_pilot_input", ok))
-        self.results.put(("params", params))
+    def _step_params(self, now: float) -> None:
+        """The failsafe parameters, without waiting: PARAM_REQUEST_READ (and PARAM_SET of
+        FS_PILOT_INPUT when configured) re-sent every second, a few times; the receive thread
+        collects the PARAM_VALUEs. A vehicle does not answer for a parameter it does not have
+        (MAV_GCS_SYSID is SYSID_MYGCS in older firmware)."""
+        pr, link = self._params, self.link
+        if pr is None:
+            return
+        have = {n: v for n in FAILSAFE_PARAMS if (v := link.param(n)) is not None}
+        complete = {"FS_GCS_ENABLE", "FS_PILOT_INPUT"} <= set(have) and (
+            "MAV_GCS_SYSID" in have or "SYSID_MYGCS" in have)
+        if not pr.reported:
+            if complete or pr.reads >= PARAM_ATTEMPTS:
+                pr.reported = True
+                self.results.put(("params", have))
+            elif now >= pr.next_read:
+                pr.reads += 1
+                pr.next_read = now + 1.0
+                link.request_params([n for n in FAILSAFE_PARAMS if n not in have])
+        want = self.cfg.fs_pilot_input
+        if want is not None and not pr.set_reported and "FS_PILOT_INPUT" in have:
+            if have["FS_PILOT_INPUT"] == float(want):
+                pr.set_reported = True
+                if pr.sets:
+                    self.results.put(("fs_pilot_input", True))
+            elif pr.sets >= PARAM_ATTEMPTS:
+                pr.set_reported = True
+                self.results.put(("fs_pilot_input", False))
+            elif now >= pr.next_set:
+                pr.sets += 1
+                pr.next_set = now + 1.0
+                link.send_param("FS_PILOT_INPUT", float(want))
+
+
+@dataclass
+class _ParamReads:
+    epoch: int
+    reads: int = 0
+    next_read: float = 0.0
+    reported: bool = False
+    sets: int = 0
+    next_set: float = 0.0
+    set_reported: bool = False
 
 
 class ControllerService:

@@ -534,6 +534,17 @@ class VehicleLink:
                                             int(time.time() * 1e6)))
         self._count("origin_set")
 
+    def request_params(self, names: Sequence[str]) -> None:
+        """PARAM_REQUEST_READ each of ``names`` once, without waiting (see :meth:`param`)."""
+        ts, tc = self._ts()
+        for n in names:
+            self._send(ml.param_request_read(ts, tc, n))
+
+    def send_param(self, name: str, value: float) -> None:
+        """PARAM_SET once, without waiting; the PARAM_VALUE answer lands in :meth:`param`."""
+        ts, tc = self._ts()
+        self._send(ml.param_set(ts, tc, name, value))
+
     def read_params(self, names: Sequence[str], deadline: float) -> dict[str, float]:
         """PARAM_REQUEST_READ each of ``names`` (a few attempts); the values that came back."""
         ts, tc = self._ts()

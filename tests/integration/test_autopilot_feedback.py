@@ -47,6 +47,7 @@ class RecordedArduSub:
     armed: bool = False
     origin: tuple[float, float, float] | None = None
     seen: list[Any] = field(default_factory=list)
+    params: dict[str, float] = field(default_factory=lambda: dict(PARAMS))
     stop: threading.Event = field(default_factory=threading.Event)
 
     def start(self) -> None:
@@ -102,8 +103,13 @@ class RecordedArduSub:
             self.send(ml.command_ack(cmd, mav2.MAV_RESULT_ACCEPTED, 1, 191))
         elif kind == "PARAM_REQUEST_READ":
             name = ml.param_id(msg.param_id)
-            if name in PARAMS:
-                self.send(ml.param_value(name, PARAMS[name], 0, len(PARAMS)))
+            if name in self.params:
+                self.send(ml.param_value(name, self.params[name], 0, len(self.params)))
+        elif kind == "PARAM_SET":
+            name = ml.param_id(msg.param_id)
+            if name in self.params:
+                self.params[name] = float(msg.param_value)
+                self.send(ml.param_value(name, self.params[name], 0, len(self.params)))
         elif kind == "SET_GPS_GLOBAL_ORIGIN":
             self.origin = ml.parse_gps_global_origin(msg)
             self.send(ml.gps_global_origin(*self.origin))
@@ -144,12 +150,13 @@ def free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
-@pytest.fixture
-def rig():
+@pytest.fixture(params=[None, 0], ids=["leave-fs-pilot-input", "fs-pilot-input-0"])
+def rig(request):
     port = free_udp_port()
     cfg = ControllerConfig(bus=BusConfig(), vehicle="uuv1", mavlink=f"udpin:127.0.0.1:{port}",
                            source_system=ml.COMPANION_SYSTEM, source_component=ml.COMPANION_COMPONENT,
-                           signing_key=None, rate=20.0, settings=ControllerSettings(), ekf_origin=ORIGIN)
+                           signing_key=None, rate=20.0, settings=ControllerSettings(), ekf_origin=ORIGIN,
+                           fs_pilot_input=request.param)
     link = VehicleLink(cfg.mavlink, source_system=cfg.source_system, source_component=cfg.source_component)
     link.start()
     vehicle = RecordedArduSub(port)
@@ -200,12 +207,20 @@ def test_refusal_reason_origin_preflight_and_engagement(rig):
     assert refused >= 2
     assert sum(1 for e in bus.events if e.kind == "warning" and REFUSAL in e.message) == 1
     # pre-flight summary
+    want = svc.cfg.fs_pilot_input
     run_until(svc, lambda: svc.link.preflight()["fs_gcs_enable"] is not None, 5, "the failsafe parameters")
+    if want is not None:  # an explicit setting: PARAM_SET, confirmed by PARAM_VALUE, said in an event
+        run_until(svc, lambda: any("FS_PILOT_INPUT set to 0" in e.message for e in bus.events), 5,
+                  "FS_PILOT_INPUT set")
+        assert vehicle.params["FS_PILOT_INPUT"] == 0.0
+    else:  # left alone
+        assert not [m for m in vehicle.seen if m.get_type() == "PARAM_SET"]
     pre = svc.status().details["preflight"]
     assert pre["heartbeat"] and pre["position_valid"] and pre["guided_accepted"] is True
     assert pre["ekf_origin"] == pytest.approx({"latitude": ORIGIN[0], "longitude": ORIGIN[1],
                                                "altitude": ORIGIN[2]})
-    assert pre["fs_gcs_enable"] == 2.0 and pre["fs_pilot_input"] == 2.0 and pre["gcs_sysid"] == 255.0
+    assert pre["fs_gcs_enable"] == 2.0 and pre["gcs_sysid"] == 255.0
+    assert pre["fs_pilot_input"] == (2.0 if want is None else float(want))
     assert pre["source"] == [1, 191]
     # a companion computer, not a ground station: its ids and HEARTBEAT type
     ours = [m for m in vehicle.seen if m.get_type() != "BAD_DATA"]
