@@ -545,32 +545,6 @@ class VehicleLink:
         ts, tc = self._ts()
         self._send(ml.param_set(ts, tc, name, value))
 
-    def read_params(self, names: Sequence[str], deadline: float) -> dict[str, float]:
-        """PARAM_REQUEST_READ each of ``names`` (a few attempts); the values that came back."""
-        ts, tc = self._ts()
-        for _ in range(MAX_ATTEMPTS):
-            missing = [n for n in names if self.param(n) is None]
-            if not missing or time.monotonic() >= deadline or self._stop.is_set():
-                break
-            for n in missing:
-                self._send(ml.param_request_read(ts, tc, n))
-            self._wait_for(lambda m=missing: all(n in self._params for n in m),
-                           min(deadline, time.monotonic() + ACK_TIMEOUT))
-        with self._lock:
-            return {n: self._params[n] for n in names if n in self._params}
-
-    def set_param(self, name: str, value: float, deadline: float) -> bool:
-        """PARAM_SET ``name`` to ``value``; True once a PARAM_VALUE shows the new value."""
-        ts, tc = self._ts()
-        for _ in range(MAX_ATTEMPTS):
-            if time.monotonic() >= deadline or self._stop.is_set():
-                return False
-            self._send(ml.param_set(ts, tc, name, value))
-            if self._wait_for(lambda: self._params.get(name) == float(value),
-                              min(deadline, time.monotonic() + ACK_TIMEOUT)):
-                return True
-        return False
-
     def send_velocity(self, v_ned: Sequence[float]) -> None:
         """Send a velocity setpoint ``v_ned`` [m/s] (north, east, down; a 2-vector means z = 0).
         Raises ValueError for NaN/inf or a wrong length; nothing is sent then."""
