@@ -114,7 +114,8 @@ class VehicleWorker:
                     self.results.put(("engagement", outcome))
                     continue
                 self._step_params(time.monotonic())
-                if link.origin() is None and time.monotonic() >= next_origin:
+                if (self.cfg.ekf_origin is not None and link.origin() is None
+                        and time.monotonic() >= next_origin):
                     next_origin = time.monotonic() + ORIGIN_PERIOD
                     self._origin()
                 self._wanted.wait(0.1)
@@ -130,10 +131,13 @@ class VehicleWorker:
         self.results.put(("prepared", {"telemetry_refused": refused}))
 
     def _origin(self) -> None:
-        if self.cfg.ekf_origin is not None:
-            lat, lon, alt = self.cfg.ekf_origin
-            self.link.set_origin(lat, lon, alt)
-            self.results.put(("origin_set", self.cfg.ekf_origin))
+        """The vehicle still has no EKF origin: give it the configured one. (Without one
+        configured nothing is asked again: ArduPilot sends GPS_GLOBAL_ORIGIN by itself when its
+        EKF sets an origin, and the request when the vehicle appeared covers one set before.)"""
+        assert self.cfg.ekf_origin is not None
+        lat, lon, alt = self.cfg.ekf_origin
+        self.link.set_origin(lat, lon, alt)
+        self.results.put(("origin_set", self.cfg.ekf_origin))
         self.link.request_origin()
 
     def _step_params(self, now: float) -> None:
