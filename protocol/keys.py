@@ -82,4 +82,5 @@ def alive_all(vehicle: str) -> str:
 
 
 def status_all(vehicle: str) -> str:
+    """Key expression matching every service's status queryable of one vehicle."""
     return _k(vehicle, "status", "*")

@@ -27,6 +27,9 @@ MAX_MAP_CELLS = 100_000
 Vec = tuple[float, ...]
 
 LEVELS = ("info", "warning", "error")
+#: The event kinds of docs/ICD.md ("Event kinds"); tests/unit/test_protocol.py holds the ICD,
+#: this list and the kinds the services raise to each other. An Event of another kind is still
+#: decoded (a newer sender may know more kinds).
 EVENT_KINDS = (
     "goal_accepted",
     "goal_rejected",
@@ -34,13 +37,14 @@ EVENT_KINDS = (
     "no_path",
     "goal_reached",
     "goal_cancelled",
-    "replan",
     "map_updated",
     "map_rejected",
     "collision",
     "failsafe",
     "warning",
     "error",
+    "engaged",
+    "autopilot",
     "started",
     "stopped",
 )
@@ -395,6 +399,16 @@ class Notice:
     level: str = "info"
     goal_id: str | None = None
     data: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        check_str("kind", self.kind)
+        check_choice("level", self.level, LEVELS)
+        if not isinstance(self.message, str):
+            raise _fail("message", "expected a string")
+        if self.goal_id is not None:
+            check_str("goal_id", self.goal_id)
+        if not isinstance(self.data, dict):
+            raise _fail("data", "expected a map")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
