@@ -71,7 +71,9 @@ def test_mission_in_the_local_frame_arrives_without_collision(stack: Stack) -> N
     assert math.dist(first.position[:2], START) < 0.3 + drift, (first.position, first.sim_time)
     outcome, plan, track, collided = fly(stack, "local-1", goal=GOAL, timeout=60)
     assert outcome == "reached" and not collided
-    assert math.dist(plan.waypoints[0], START) < 0.5 and plan.waypoints[-1] == tuple(GOAL)
+    at_plan = [n for n in stack.rec.snapshot("nav") if n.stamp <= plan.stamp][-1]
+    assert math.dist(plan.waypoints[0], at_plan.position[:2]) < 0.5  # planned from where the vehicle is
+    assert math.dist(plan.waypoints[0], START) < 0.5 + drift + 1.0 and plan.waypoints[-1] == tuple(GOAL)
     # the plan goes around the block, which lies at local x 105..106, y -47..-44
     assert all(not (104.5 <= x <= 106.5 and -47.5 <= y <= -43.5) for x, y in plan.waypoints)
     assert math.dist(stack.rec.snapshot("truth")[-1].position[:2], GOAL) <= 0.5
