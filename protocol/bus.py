@@ -319,3 +319,14 @@ def stop_on_signals() -> threading.Event:
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
     return stop
+
+
+def run_cli(service: str, parse_args: Callable[[list[str]], tuple[Any, str]],
+            main: Callable[[Any, threading.Event], int], argv: list[str] | None = None) -> int:
+    """A service's console script: parse ``argv`` (default: the command line) into its typed
+    config and log level, configure logging, run ``main(config, stop)`` until SIGINT/SIGTERM."""
+    import sys
+
+    config, level = parse_args(sys.argv[1:] if argv is None else argv)
+    configure_logging(service, level)
+    return main(config, stop_on_signals())

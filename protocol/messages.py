@@ -379,14 +379,19 @@ class Event(Message):
     def __post_init__(self) -> None:
         Message.__post_init__(self)
         check_str("source", self.source)
-        check_str("kind", self.kind)
-        check_choice("level", self.level, LEVELS)
-        if not isinstance(self.message, str):
-            raise _fail("message", "expected a string")
-        if self.goal_id is not None:
-            check_str("goal_id", self.goal_id)
-        if not isinstance(self.data, dict):
-            raise _fail("data", "expected a map")
+        _check_event_fields(self)
+
+
+def _check_event_fields(e: Event | Notice) -> None:
+    """The fields an Event shares with the Notice it is made from."""
+    check_str("kind", e.kind)
+    check_choice("level", e.level, LEVELS)
+    if not isinstance(e.message, str):
+        raise _fail("message", "expected a string")
+    if e.goal_id is not None:
+        check_str("goal_id", e.goal_id)
+    if not isinstance(e.data, dict):
+        raise _fail("data", "expected a map")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -401,14 +406,7 @@ class Notice:
     data: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        check_str("kind", self.kind)
-        check_choice("level", self.level, LEVELS)
-        if not isinstance(self.message, str):
-            raise _fail("message", "expected a string")
-        if self.goal_id is not None:
-            check_str("goal_id", self.goal_id)
-        if not isinstance(self.data, dict):
-            raise _fail("data", "expected a map")
+        _check_event_fields(self)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from protocol import keys
-from protocol.bus import add_bus_arguments, bus_config_from_args, configure_logging, stop_on_signals
+from protocol.bus import add_bus_arguments, bus_config_from_args, run_cli
 from sim.service import DEFAULT_MAVLINK, SERVICE, SimConfig, main
 
 
@@ -56,9 +56,7 @@ def parse_args(argv: list[str]) -> tuple[SimConfig, str]:
 
 def cli(argv: list[str] | None = None) -> int:
     """The ``uuv-sim`` console script."""
-    config, level = parse_args(sys.argv[1:] if argv is None else argv)
-    configure_logging(SERVICE, level)
-    return main(config, stop_on_signals())
+    return run_cli(SERVICE, parse_args, main, argv)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from protocol import keys
 from protocol import mavlink as ml
-from protocol.bus import add_bus_arguments, bus_config_from_args, configure_logging, stop_on_signals
+from protocol.bus import add_bus_arguments, bus_config_from_args, run_cli
 from services.controller.core import ControllerSettings
 from services.controller.service import SERVICE, ControllerConfig, main
 
@@ -110,9 +110,7 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, str]:
 
 def cli(argv: list[str] | None = None) -> int:
     """The ``uuv-controller`` console script."""
-    config, level = parse_args(sys.argv[1:] if argv is None else argv)
-    configure_logging(SERVICE, level)
-    return main(config, stop_on_signals())
+    return run_cli(SERVICE, parse_args, main, argv)
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ import math
 import sys
 
 from protocol import keys
-from protocol.bus import add_bus_arguments, bus_config_from_args, configure_logging, stop_on_signals
+from protocol.bus import add_bus_arguments, bus_config_from_args, run_cli
 from services.estimator.service import SERVICE, EstimatorConfig, main
 
 
@@ -63,9 +63,7 @@ def parse_args(argv: list[str]) -> tuple[EstimatorConfig, str]:
 
 def cli(argv: list[str] | None = None) -> int:
     """The ``uuv-estimator`` console script."""
-    config, level = parse_args(sys.argv[1:] if argv is None else argv)
-    configure_logging(SERVICE, level)
-    return main(config, stop_on_signals())
+    return run_cli(SERVICE, parse_args, main, argv)
 
 
 if __name__ == "__main__":
