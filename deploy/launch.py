@@ -1,6 +1,7 @@
 """The whole stack on one machine: router, planner, estimator, controller and simulator.
 
     python -m deploy.launch [--scenario FILE] [--connect ENDPOINT] [--exit-on-arrival]
+                            [--sitl sim|ardusub] [--ardusub PATH]
 
 Starts a router (unless ``--connect``), the three services and the simulator with the
 scenario's settings as child processes, waits until every service holds its liveliness
@@ -8,6 +9,14 @@ token and the vehicle's navigation flows, sends the scenario's goal (if it has o
 progress and, on arrival, a summary: planned length, travelled length, largest cross-track
 error, time. Stops every child on SIGINT/SIGTERM; exits non-zero if a child died.
 Children's logs go to ``--log-dir`` (default: a fresh temporary folder, printed).
+
+``--sitl ardusub`` flies ArduPilot's ArduSub SITL firmware (``--ardusub PATH`` or
+``$ARDUSUB_SITL``) instead of ``python -m sim``: the SITL runs in its own folder with the
+scenario's current as ``SIM_WIND_*`` (deploy/ardusub.py), ``python -m sim.sitl_truth`` publishes its
+ground truth as the ``sim`` service, and the stack sees the scenario shifted so that the start is
+local (0, 0) where the vehicle boots (:func:`deploy.ardusub.shift_scenario`). The launcher first
+sends a hold goal at the start, so that the vehicle is engaged (GUIDED is refused for ~30 s
+after boot) and the current is on before the scenario's goal is sent.
 """
 
 from __future__ import annotations
@@ -28,6 +37,7 @@ from typing import IO
 
 import zenoh
 
+from deploy import ardusub as asub
 from deploy.make_secrets import CREDENTIALS_SUFFIX, DICTIONARY, SIGNING_KEY
 from protocol import keys
 from protocol.bus import CREDENTIALS_FILE_ENV, BusConfig, configure_logging, open_session, stop_on_signals
@@ -57,10 +67,26 @@ class Child:
     log: IO[bytes]
 
 
+@dataclass(frozen=True, slots=True)
+class ArdusubRun:
+    """How to run the ArduSub SITL vehicle: the binary and what :func:`deploy.ardusub.prepare` wrote."""
+
+    binary: Path
+    setup: asub.Setup
+    speedup: float = 1.0
+
+
 def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: int,
                    listen: str | None, state_dir: Path,
-                   secrets: Path | None = None) -> list[tuple[str, list[str]]]:
+                   secrets: Path | None = None,
+                   ardusub: ArdusubRun | None = None) -> list[tuple[str, list[str]]]:
     """The command line of every process of the stack (router first when ``listen``).
+
+    With ``ardusub`` the vehicle is the ArduSub SITL binary (child ``ardusub``, to be run in
+    ``ardusub.setup.work_dir``) plus its truth bridge (child ``sim``); the planner reads the
+    derived scenario, and the controller sends the plan's over-ground velocity as is
+    (``--no-compensation``: ArduSub's GUIDED velocity loop is over ground and absorbs the current
+    itself; subtracting the estimate as well would compensate twice).
 
     With ``secrets`` (a folder made by ``python -m deploy.make_secrets``) the router
     authenticates and enforces access control (deploy/zenohd-secure.json5) and the vehicle link
@@ -71,6 +97,11 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
     z = ["--vehicle", vehicle, "--connect", endpoint]
     assert sc.path is not None
     scen = str(sc.path)
+    if ardusub is not None:
+        if secrets is not None:
+            raise ValueError("--secrets with --sitl ardusub: MAVLink signing of the SITL is not set up "
+                             "by the launcher")
+        scen = str(ardusub.setup.scenario)
     cmds: list[tuple[str, list[str]]] = []
     if listen:
         secure = (["--config", str(SECURE_CONFIG), "--usrpwd-dictionary", str(secrets / DICTIONARY)]
@@ -82,11 +113,26 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
         ("estimator", py + ["services.estimator", "--tau", str(sc.time_constant), *z]),
         ("controller", py + ["services.controller", "--mavlink", f"udpin:127.0.0.1:{mavlink_port}",
                              "--speed", str(sc.speed), "--max-speed", str(sc.max_speed),
-                             *([] if sc.compensation else ["--no-compensation"]), *sign, *z]),
-        ("sim", py + ["sim", "--scenario", scen, "--mavlink", f"udpout:127.0.0.1:{mavlink_port}",
-                      *sign, *z]),
+                             *([] if sc.compensation and ardusub is None else ["--no-compensation"]),
+                             *sign, *z]),
     ]
+    if ardusub is None:
+        cmds.append(("sim", py + ["sim", "--scenario", scen, "--mavlink", f"udpout:127.0.0.1:{mavlink_port}",
+                                  *sign, *z]))
+        return cmds
+    su = ardusub.setup
+    sub_parm = asub.vehicle_defaults(ardusub.binary)
+    cmds.append(("ardusub", asub.sitl_command(ardusub.binary, instance=su.instance, home=su.home,
+                                              defaults=[*([sub_parm] if sub_parm else []), su.defaults],
+                                              serial0_udp_port=mavlink_port, speedup=ardusub.speedup)))
+    cmds.append(("sim", py + ["sim.sitl_truth", "--scenario", scen, "--sitl", f"tcp:127.0.0.1:{su.serial1}",
+                              "--home", f"{su.home[0]},{su.home[1]}", *z]))
     return cmds
+
+
+def child_cwd(name: str, ardusub: ArdusubRun | None) -> Path:
+    """Where child ``name`` runs: the SITL in its own folder (eeprom.bin, logs/), the rest in ROOT."""
+    return ardusub.setup.work_dir if ardusub is not None and name == "ardusub" else ROOT
 
 
 def child_env(name: str, secrets: Path | None) -> dict[str, str]:
@@ -201,6 +247,12 @@ def main(argv: list[str] | None = None) -> int:
                         "DIR from python -m deploy.make_secrets (the launcher uses the operator account)")
     p.add_argument("--current-sigma", type=float, default=0.05,
                    help="send the goal once the current estimate's sigma is below this [m/s]")
+    p.add_argument("--sitl", choices=("sim", "ardusub"), default="sim",
+                   help="the vehicle: the project's simulator (python -m sim, default) or the ArduSub "
+                        "SITL firmware")
+    p.add_argument("--ardusub", type=Path, default=None, metavar="PATH",
+                   help=f"ArduSub SITL binary for --sitl ardusub (default ${asub.ARDUSUB_ENV})")
+    p.add_argument("--speedup", type=float, default=1.0, help="ArduSub SITL --speedup (1 = real time)")
     ns = p.parse_args(argv)
     configure_logging("launch", "WARNING")
     try:
@@ -209,6 +261,18 @@ def main(argv: list[str] | None = None) -> int:
     except (ScenarioError, ValueError) as exc:
         print(f"launch: {exc}", file=sys.stderr)
         return 2
+    run: ArdusubRun | None = None
+    if ns.sitl == "ardusub":
+        try:
+            binary = asub.resolve_binary(ns.ardusub)
+            if ns.secrets is not None:
+                raise asub.ArdusubError("--secrets is not supported with --sitl ardusub (the SITL's "
+                                        "MAVLink signing is not set up by the launcher)")
+            asub.wind_params(sc.current.model, sc.current.speed, sc.current.direction_deg,
+                             sc.current.elevation_deg, sc.ndim)
+        except asub.ArdusubError as exc:
+            print(f"launch: {exc}", file=sys.stderr)
+            return 2
     vehicle = keys.check_vehicle(ns.vehicle)
     listen = None
     if ns.connect:
@@ -218,36 +282,67 @@ def main(argv: list[str] | None = None) -> int:
         endpoint = listen = f"tcp/127.0.0.1:{port}"
     log_dir = ns.log_dir or Path(tempfile.mkdtemp(prefix="uuv-launch-"))
     log_dir.mkdir(parents=True, exist_ok=True)
+    if ns.sitl == "ardusub":
+        try:
+            setup = asub.prepare(sc.raw, sc.path.parent if sc.path else None,
+                                 Path(tempfile.mkdtemp(prefix="ardusub-", dir=log_dir)),
+                                 instance=asub.free_instance(), name=sc.name)
+            sc = load_scenario(setup.scenario)
+        except (asub.ArdusubError, ScenarioError, OSError) as exc:
+            print(f"launch: {exc}", file=sys.stderr)
+            return 2
+        run = ArdusubRun(binary=binary, setup=setup, speedup=ns.speedup)
     stop = stop_on_signals()
     children: list[Child] = []
     rc = 0
     print(f"launch: scenario {sc.name} ({sc.ndim}D, current {sc.current.model} "
           f"{sc.current.speed:g} m/s, compensation {'on' if sc.compensation else 'off'}); "
           f"router {endpoint}; logs in {log_dir}", flush=True)
+    if run is not None:
+        print(f"launch: vehicle ArduSub SITL {run.binary} (instance {run.setup.instance}, SITL folder "
+              f"{run.setup.work_dir}); map shifted so that the start is local (0, 0): {run.setup.scenario}; "
+              "the controller sends over-ground velocities uncompensated (ArduSub absorbs the current)",
+              flush=True)
     try:
         for name, cmd in child_commands(sc, endpoint=endpoint, vehicle=vehicle,
                                         mavlink_port=ns.mavlink_port or free_port(socket.SOCK_DGRAM),
-                                        listen=listen, state_dir=log_dir, secrets=ns.secrets):
+                                        listen=listen, state_dir=log_dir, secrets=ns.secrets,
+                                        ardusub=run):
             log = open(log_dir / f"{name}.log", "wb")  # noqa: SIM115 - closed in finally
             children.append(Child(name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
-                                                         cwd=ROOT, env=child_env(name, ns.secrets)),
+                                                         cwd=child_cwd(name, run),
+                                                         env=child_env(name, ns.secrets)),
                                   log))
             print(f"launch: started {name} (pid {children[-1].proc.pid})", flush=True)
         operator = ns.secrets / f"operator{CREDENTIALS_SUFFIX}" if ns.secrets else None
         with open_session(BusConfig(connect=(endpoint,), credentials_file=operator)) as session:
-            rc = supervise(session, sc, vehicle, children, stop, ns)
+            rc = supervise(session, sc, vehicle, children, stop, ns, hold_first=run is not None)
     finally:
         stop_children(children)
     return rc
 
 
+HOLD_GOAL = "launch-hold"
+
+
 def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list[Child],
-              stop: threading.Event, ns: argparse.Namespace) -> int:
+              stop: threading.Event, ns: argparse.Namespace, hold_first: bool = False) -> int:
+    """Watch the stack and send the scenario's goal once it is ready. ``hold_first`` (ArduSub
+    SITL): first a goal at the start, so that the controller engages the vehicle (it engages on
+    its first plan; ArduSub refuses GUIDED for ~30 s after boot) and the truth bridge turns the
+    current on; the scenario's goal follows once the vehicle is GUIDED and armed, the true
+    current is on and the estimate has settled."""
     m = Monitor()
     subs = watch(session, vehicle, m)
     t_start = time.monotonic()
     deadline = t_start + ns.timeout if ns.timeout > 0 else math.inf
     goal_sent = sc.goal is None
+    hold_sent = not hold_first
+    truth_now: list[Truth] = []
+    if hold_first:
+        subs.append(session.declare_subscriber(keys.truth(vehicle), lambda smp: truth_now.__setitem__(
+            slice(None), [_decode_or_none(Truth, smp)])))
+    want_current = sc.current.vector(sc.ndim)
     t_goal = 0.0
     last_progress = 0.0
     announced: set[str] = set()
@@ -270,6 +365,19 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
                 print(f"launch: {name} up", flush=True)
             announced |= alive
             settled = cur is not None and cur.valid and max(cur.sigma) <= ns.current_sigma
+            if not hold_sent and set(SERVICES) <= alive and nav is not None:
+                hold = Goal(stamp=time.time(), position=tuple(nav.position[: sc.ndim]), id=HOLD_GOAL,
+                            speed=sc.speed)
+                session.put(keys.goal(vehicle), encode(hold), encoding=zenoh.Encoding(ENCODING),
+                            congestion_control=zenoh.CongestionControl.BLOCK)
+                hold_sent = True
+                print("launch: hold goal at the start sent (engages the vehicle; ArduSub refuses GUIDED "
+                      "until its EKF has a position, ~30 s after boot)", flush=True)
+            if hold_first:
+                t = truth_now[0] if truth_now else None
+                ready = (nav is not None and nav.armed and nav.mode == "GUIDED" and t is not None
+                         and math.dist(t.current, want_current) < 0.02)
+                settled = settled and ready
             if not goal_sent and set(SERVICES) <= alive and nav is not None and settled:
                 assert sc.goal is not None and cur is not None
                 print("launch: current estimate " + ", ".join(f"{c:+.3f}" for c in cur.velocity)
@@ -285,7 +393,7 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
                 if e.kind in ("goal_accepted", "goal_rejected", "plan_ready", "no_path", "goal_reached",
                               "collision", "failsafe", "error"):
                     print(f"launch: [{e.source}] {e.kind}: {e.message}", flush=True)
-                if e.kind == "goal_reached":
+                if e.kind == "goal_reached" and e.goal_id != HOLD_GOAL:
                     print(summary(m, t_goal, time.monotonic()), flush=True)
                     if ns.exit_on_arrival:
                         return 0
@@ -302,6 +410,13 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
         for s in subs:
             s.undeclare()  # type: ignore[attr-defined]
     return rc
+
+
+def _decode_or_none(cls, sample: zenoh.Sample):  # type: ignore[no-untyped-def]
+    try:
+        return decode(cls, sample.payload.to_bytes())
+    except ProtocolError:
+        return None
 
 
 def stop_children(children: list[Child], grace: float = 5.0) -> None:

@@ -1,0 +1,124 @@
+"""deploy.ardusub: the scenario as the stack sees it on ArduSub SITL, the current as SIM_WIND_*,
+SIM_STATE positions in the local frame, and the truth bridge's core."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from deploy import ardusub as asub
+from protocol.scenario import parse_scenario
+from sim.physics import Grid
+from sim.sitl_truth import TruthCore
+
+RAW = {
+    "map": {"size": [10, 8], "obstacles": [[4, 1]], "cell_size": 1.0},
+    "vehicle": {"start": [2.0, 1.5], "speed": 1.0},
+    "current": {"model": "uniform", "speed": 0.3, "direction_deg": 90.0},
+    "goal": {"position": [8.0, 6.0]},
+}
+
+
+def test_shift_puts_the_start_at_local_zero_and_moves_origin_and_goal():
+    out = asub.shift_scenario(RAW)
+    assert out["vehicle"]["start"] == [0.0, 0.0]
+    assert out["map"]["origin"] == [-2.0, -1.5]
+    assert out["goal"]["position"] == [6.0, 4.5]
+    assert RAW["vehicle"]["start"] == [2.0, 1.5] and "origin" not in RAW["map"]  # pure
+    # a point keeps its cell: map position = local - origin'
+    local_goal = np.array(out["goal"]["position"])
+    assert list(local_goal - np.array(out["map"]["origin"])) == RAW["goal"]["position"]
+
+
+def test_shift_keeps_an_existing_origin_and_3d():
+    raw = {"map": {"size": [4, 4, 4], "origin": [10.0, -5.0, 1.0]}, "vehicle": {"start": [1.0, 2.0, 3.0]},
+           "goal": {"position": [3.0, 3.0, 2.0]}}
+    out = asub.shift_scenario(raw)
+    assert out["map"]["origin"] == [9.0, -7.0, -2.0]
+    assert out["vehicle"]["start"] == [0.0, 0.0, 0.0]
+    assert out["goal"]["position"] == [2.0, 1.0, -1.0]
+
+
+def test_shift_makes_a_relative_map_file_absolute(tmp_path: Path):
+    raw = {"map": {"file": "../maps/demo.npy"}, "vehicle": {"start": [3.0, 3.0]}}
+    out = asub.shift_scenario(raw, base=tmp_path / "scenarios")
+    assert Path(out["map"]["file"]).is_absolute()
+    assert Path(out["map"]["file"]) == (tmp_path / "maps" / "demo.npy").resolve()
+
+
+def test_derived_scenario_round_trips_through_toml(tmp_path: Path):
+    setup = asub.prepare(RAW, None, tmp_path, instance=7, name="t")
+    from protocol.scenario import tomllib
+
+    doc = tomllib.loads(setup.scenario.read_text())
+    sc = parse_scenario(doc)
+    assert sc.start == (0.0, 0.0) and sc.goal == (6.0, 4.5)
+    assert doc["map"]["origin"] == [-2.0, -1.5]
+    assert sc.occupancy()[4, 1]
+    text = setup.defaults.read_text()
+    assert "SIM_WIND_SPD 0\n" in text and "SIM_WIND_T 1\n" in text and "SIM_WIND_DIR 270\n" in text
+    assert setup.wind["SIM_WIND_SPD"] == 0.3
+    assert setup.serial1 == 5762 + 70 and setup.serial2 == 5763 + 70
+
+
+@pytest.mark.parametrize("direction", [0.0, 45.0, 90.0, 135.0, 180.0, 270.0, 350.0])
+def test_wind_parameters_invert(direction: float):
+    p = asub.wind_params("uniform", 0.5, direction)
+    assert p["SIM_WIND_T"] == 1.0 and p["SIM_WIND_TURB"] == 0.0
+    flow = asub.current_from_wind(p["SIM_WIND_SPD"], p["SIM_WIND_DIR"], p["SIM_WIND_DIR_Z"])
+    want = (0.5 * math.cos(math.radians(direction)), 0.5 * math.sin(math.radians(direction)), 0.0)
+    assert flow == pytest.approx(want, abs=1e-9)
+
+
+def test_wind_from_north_flows_south_and_3d_elevation():
+    # measured on the SITL: SIM_WIND_DIR 0 (from the north) drifts the vehicle south
+    assert asub.current_from_wind(0.5, 0.0) == pytest.approx((-0.5, 0.0, 0.0))
+    p = asub.wind_params("uniform", 0.4, 0.0, elevation_deg=30.0, ndim=3)
+    flow = asub.current_from_wind(p["SIM_WIND_SPD"], p["SIM_WIND_DIR"], p["SIM_WIND_DIR_Z"])
+    assert flow == pytest.approx((0.4 * math.cos(math.radians(30)), 0.0, 0.4 * math.sin(math.radians(30))))
+
+
+def test_other_current_models_are_refused_clearly():
+    with pytest.raises(asub.ArdusubError, match="uniform current only"):
+        asub.wind_params("tidal", 0.5, 0.0)
+
+
+def test_local_ned_matches_ardupilot_constants():
+    ref = (470000000, 80000000, 0.0)
+    n, e, d = asub.local_ned(470000000 + 898, 80000000, -2.0, ref)  # 898e-7 deg of latitude
+    assert n == pytest.approx(898 * asub.LATLON_TO_M) and abs(n - 10.0) < 0.01
+    assert e == 0.0 and d == 2.0
+    _, e, _ = asub.local_ned(470000000, 80000000 + 1000, 0.0, ref)
+    assert e == pytest.approx(1000 * asub.LATLON_TO_M * math.cos(math.radians(47.0)), rel=1e-9)
+
+
+def test_resolve_binary_says_how_to_build_one(monkeypatch: pytest.MonkeyPatch, tmp_path: Path):
+    monkeypatch.delenv(asub.ARDUSUB_ENV, raising=False)
+    with pytest.raises(asub.ArdusubError) as exc:
+        asub.resolve_binary(None)
+    msg = str(exc.value)
+    assert "--ardusub" in msg and "ARDUSUB_SITL" in msg and "./waf configure --board sitl && ./waf sub" in msg
+    assert "\n" not in msg
+    with pytest.raises(asub.ArdusubError, match="not an executable"):
+        asub.resolve_binary(tmp_path / "nope")
+
+
+def test_truth_core_frame_collisions_and_current():
+    occ = np.zeros((10, 8), dtype=bool)
+    occ[4, 1] = True
+    core = TruthCore(grid=Grid(occ), origin=(-2.0, -1.5), ndim=2, home=(470000000, 80000000, 0.0))
+    core.params = {"SIM_WIND_T": 1.0, **{k: v for k, v in asub.wind_params("uniform", 0.3, 90.0).items()}}
+    per_m = 1.0 / asub.LATLON_TO_M
+    assert not core.on_sim_state(470000000, 80000000, -0.1, 1.0, 0.0, 0.0)  # start: cell (2, 1.5)
+    t = core.truth(1.0)
+    assert t.position == pytest.approx((0.0, 0.0)) and not t.collided
+    assert t.current == pytest.approx((0.0, 0.3), abs=1e-9)
+    assert t.water_velocity == pytest.approx((1.0, -0.3), abs=1e-9)
+    # local (2, 0) is map (4, 1.5) -> cell (4, 2): free; local (2, -0.5) is map (4, 1): obstacle
+    assert not core.on_sim_state(470000000 + round(2 * per_m), 80000000, 0.0, 0.0, 0.0, 0.0)
+    assert core.on_sim_state(470000000 + round(2 * per_m), 80000000 - round(0.5 * per_m / math.cos(
+        math.radians(47))), 0.0, 0.0, 0.0, 0.0)
+    assert core.truth(2.0).collided and core.collisions == 1
