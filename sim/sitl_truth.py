@@ -284,7 +284,7 @@ class Bridge:
         if self.conn is not None:
             try:
                 self.conn.close()
-            except OSError:
+            except (OSError, AttributeError):  # pymavlink's tcp close after a lost socket
                 pass
 
 
