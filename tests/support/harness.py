@@ -20,7 +20,8 @@ from typing import Any, TypeVar
 
 import zenoh
 
-from deploy.launch import child_commands
+from deploy import ardusub as asub
+from deploy.launch import ArdusubRun, child_commands, child_cwd
 from protocol import keys
 from protocol.bus import BusConfig, open_session
 from protocol.codec import ENCODING, decode, encode
@@ -94,13 +95,38 @@ class Record:
             return list(getattr(self, name))
 
 
-class Stack:
-    """Router, services and simulator of one vehicle, as child processes."""
+def ardusub_binary() -> Path | None:
+    """``$ARDUSUB_SITL`` when it names an executable, else None (the tests skip)."""
+    try:
+        return asub.resolve_binary(None)
+    except asub.ArdusubError:
+        return None
 
-    def __init__(self, tmp: Path, scenario: Path, *, vehicle: str = "uuv1") -> None:
+
+class Stack:
+    """Router, services and simulator of one vehicle, as child processes.
+
+    ``sitl="ardusub"``: the vehicle is the ArduSub SITL binary (``ardusub``, default
+    ``$ARDUSUB_SITL``) plus its truth bridge (process ``sim``), started the way ``deploy.launch
+    --sitl ardusub`` starts them; positions on the bus are then in the vehicle's local frame, where
+    the scenario's start is (0, 0) (:meth:`to_local`).
+    """
+
+    def __init__(self, tmp: Path, scenario: Path, *, vehicle: str = "uuv1", sitl: str = "sim",
+                 ardusub: Path | None = None, speedup: float = 1.0) -> None:
         self.tmp = tmp
         self.scenario = scenario
         self.vehicle = vehicle
+        self.sitl = sitl
+        self.ardusub: ArdusubRun | None = None
+        if sitl == "ardusub":
+            sc = load_scenario(scenario)
+            setup = asub.prepare(sc.raw, scenario.parent, tmp / "ardusub", instance=asub.free_instance(),
+                                 name=sc.name)
+            self.ardusub = ArdusubRun(binary=asub.resolve_binary(ardusub), setup=setup, speedup=speedup)
+            self.start_position = sc.start
+        elif sitl != "sim":
+            raise ValueError(f"sitl must be 'sim' or 'ardusub', got {sitl!r}")
         self.port = free_port()
         self.mavlink_port = free_port(socket.SOCK_DGRAM)
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
@@ -117,7 +143,7 @@ class Stack:
         """The same command line ``deploy.launch`` uses for ``name``, plus ``extra[name]``."""
         cmds = dict(child_commands(load_scenario(self.scenario), endpoint=self.endpoint,
                                    vehicle=self.vehicle, mavlink_port=self.mavlink_port,
-                                   listen=self.endpoint, state_dir=self.tmp))
+                                   listen=self.endpoint, state_dir=self.tmp, ardusub=self.ardusub))
         if name not in cmds:
             raise ValueError(name)
         return cmds[name] + self.extra.get(name, [])
@@ -129,10 +155,11 @@ class Stack:
             log = open(self.tmp / f"{name}.log", "ab")  # noqa: SIM115 - closed in stop()
             self.logs[name] = log
             self.procs[name] = subprocess.Popen(self.command(name), stdout=log, stderr=subprocess.STDOUT,
-                                                cwd=ROOT, env=env)
+                                                cwd=child_cwd(name, self.ardusub), env=env)
 
     def start_all(self) -> None:
-        self.start("router", "planner", "estimator", "controller", "sim")
+        vehicle = ("ardusub", "sim") if self.ardusub else ("sim",)
+        self.start("router", "planner", "estimator", "controller", *vehicle)
 
     def stop(self, name: str, sig: int = signal.SIGINT, grace: float = 10.0) -> int | None:
         p = self.procs.get(name)
@@ -167,7 +194,7 @@ class Stack:
             p.send_signal(signal.SIGCONT)
 
     def stop_all(self) -> None:
-        for name in ("sim", "controller", "estimator", "planner", "router"):
+        for name in ("sim", "ardusub", "controller", "estimator", "planner", "router"):
             self.stop(name)
 
     def log_text(self, name: str) -> str:
@@ -273,3 +300,93 @@ class Stack:
 
 def track_length(track: list[tuple[float, ...]]) -> float:
     return sum(math.dist(a, b) for a, b in zip(track, track[1:], strict=False))
+
+
+# ------------------------------------------------------------------ ArduSub SITL helpers
+def to_local(st: Stack, position: list[float] | tuple[float, ...]) -> list[float]:
+    """A scenario position in the vehicle's local frame (ArduSub: minus the start; sim: as is)."""
+    if st.ardusub is None:
+        return list(position)
+    return [float(p) - s for p, s in zip(position, st.start_position, strict=True)]
+
+
+class SitlLink:
+    """A MAVLink connection to a spare serial port of the ArduSub SITL (SERIAL2, TCP 5763+10N),
+    as system ``sysid``: PARAM_SET of the simulator's parameters, or a ground station's
+    heartbeat (sysid 255 = ArduSub's MAV_GCS_SYSID)."""
+
+    def __init__(self, st: Stack, *, sysid: int = 253, timeout: float = 10.0) -> None:
+        from protocol import mavlink as ml
+
+        assert st.ardusub is not None
+        self.ml = ml
+        port = st.ardusub.setup.serial2
+        self.conn = ml.connect(f"tcp:127.0.0.1:{port}", source_system=sysid, source_component=190)
+        hb = self.conn.wait_heartbeat(timeout=timeout)
+        if hb is None:
+            raise AssertionError(f"no HEARTBEAT from the SITL on TCP {port}")
+        self.target = (hb.get_srcSystem(), hb.get_srcComponent())
+
+    def heartbeat(self) -> None:
+        mav2 = self.ml.mav2
+        self.conn.mav.heartbeat_send(mav2.MAV_TYPE_GCS, mav2.MAV_AUTOPILOT_INVALID, 0, 0,
+                                     mav2.MAV_STATE_ACTIVE)
+
+    def set_params(self, params: dict[str, float], timeout: float = 10.0) -> None:
+        """PARAM_SET each of ``params`` until the SITL echoes the value."""
+        pending = dict(params)
+        deadline = time.monotonic() + timeout
+        while pending:
+            for name, value in pending.items():
+                self.conn.mav.param_set_send(self.target[0], self.target[1], name.encode(), float(value),
+                                             self.ml.mav2.MAV_PARAM_TYPE_REAL32)
+            until = time.monotonic() + 1.0
+            while pending and time.monotonic() < until:
+                msg = self.conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
+                if msg is not None:
+                    name = str(msg.param_id).rstrip("\x00")
+                    if name in pending and abs(float(msg.param_value) - pending[name]) < 1e-4:
+                        del pending[name]
+            if time.monotonic() > deadline:
+                raise AssertionError(f"SITL did not take {pending}")
+
+    def drain(self) -> None:
+        while self.conn.recv_match(blocking=False) is not None:
+            pass
+
+    def close(self) -> None:
+        try:
+            self.conn.close()
+        except (OSError, AttributeError):
+            pass
+
+
+def set_current(st: Stack, speed: float, direction_deg: float, timeout: float = 15.0) -> None:
+    """The ArduSub SITL's water current by PARAM_SET (SIM_WIND_*), at run time; waits until the
+    truth bridge reports it."""
+    link = SitlLink(st)
+    try:
+        link.set_params({k: v for k, v in asub.wind_params("uniform", speed, direction_deg).items()
+                         if k in ("SIM_WIND_SPD", "SIM_WIND_DIR")})
+    finally:
+        link.close()
+    want = (speed * math.cos(math.radians(direction_deg)), speed * math.sin(math.radians(direction_deg)))
+
+    def on() -> bool:
+        truth = st.rec.snapshot("truth")
+        return bool(truth) and math.dist(truth[-1].current[:2], want) < 0.01
+    wait_for(on, timeout, f"the truth bridge to report the current {speed} m/s towards {direction_deg} deg")
+
+
+def engage_at_start(st: Stack, goal_id: str = "hold", timeout: float = 120.0) -> None:
+    """ArduSub SITL: a goal where the vehicle is, so that the controller engages it (GUIDED is
+    refused for ~30-40 s after boot), then wait for GUIDED + armed and for the truth bridge's
+    current."""
+    nav = st.wait_nav(timeout=timeout)
+    st.send_goal(list(nav.position[:2]), goal_id)
+
+    def engaged() -> bool:
+        st.check_running()
+        navs = st.rec.snapshot("nav")
+        return bool(navs) and navs[-1].armed and navs[-1].mode == "GUIDED"
+    wait_for(engaged, timeout, "the vehicle GUIDED and armed")

@@ -1,0 +1,187 @@
+"""The stack flying ArduPilot's own ArduSub SITL firmware (``$ARDUSUB_SITL``): one SITL and one
+stack for the whole module; the water current is changed at run time by PARAM_SET of
+SIM_WIND_SPD/DIR. In order: the GUIDED refusal before the EKF is ready, the truth bridge,
+missions around a block in still water, 0.3 and 0.5 m/s, the controller killed and restarted
+mid-mission, and a ground station that comes and goes (ArduSub's GCS failsafe).
+
+Positions on the bus are in the vehicle's local frame, where the scenario's start is (0, 0)."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import pytest
+
+from protocol import mavlink as ml
+from tests.support import missions
+from tests.support.harness import (
+    SitlLink,
+    Stack,
+    ardusub_binary,
+    engage_at_start,
+    set_current,
+    to_local,
+    wait_for,
+)
+from tests.support.vehicle_missions import fly_measured
+
+BINARY = ardusub_binary()
+pytestmark = [
+    pytest.mark.sitl, pytest.mark.ardusub,
+    pytest.mark.skipif(BINARY is None, reason="$ARDUSUB_SITL is not set (an ArduSub SITL binary; "
+                                              "./waf configure --board sitl && ./waf sub)"),
+]
+MAX_XTRACK = 0.3  # [m] largest distance of the true track from the plan
+GUIDED_REFUSED = "GUIDED requires position"
+
+
+@pytest.fixture(scope="module")
+def stack(tmp_path_factory: pytest.TempPathFactory):
+    tmp: Path = tmp_path_factory.mktemp("ardusub")
+    scen = missions.write_scenario(tmp, "ardusub", current_speed=0.0)
+    st = Stack(tmp, scen, sitl="ardusub", ardusub=BINARY)
+    st.refusal = None  # type: ignore[attr-defined]
+    try:
+        st.start_all()
+        st.connect()
+        st.wait_alive(timeout=60)
+        st.refusal = ask_guided_too_early(st)  # type: ignore[attr-defined]
+        engage_at_start(st)
+        yield st
+    finally:
+        st.close()
+        st.stop_all()
+
+
+def ask_guided_too_early(st: Stack) -> tuple[int | None, list[str]]:
+    """DO_SET_MODE GUIDED from another system right after boot: ArduSub's answer (MAV_RESULT)
+    and the STATUSTEXTs it sent."""
+    link = SitlLink(st)
+    texts: list[str] = []
+    result = None
+    try:
+        ts, tc = link.target
+        link.conn.mav.send(ml.set_mode_command(ts, tc, "GUIDED"))
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and (result is None or not texts):
+            msg = link.conn.recv_match(type=["COMMAND_ACK", "STATUSTEXT"], blocking=True, timeout=0.2)
+            if msg is None:
+                continue
+            if msg.get_type() == "STATUSTEXT":
+                texts.append(str(msg.text))
+            elif int(msg.command) == ml.mav2.MAV_CMD_DO_SET_MODE:
+                result = int(msg.result)
+    finally:
+        link.close()
+    return result, texts
+
+
+def test_guided_refused_before_the_ekf_is_ready_and_the_reason_is_an_event(stack: Stack):
+    result, texts = stack.refusal  # type: ignore[attr-defined]
+    assert result == ml.mav2.MAV_RESULT_FAILED, (result, texts)
+    assert any(GUIDED_REFUSED in t for t in texts), texts
+    # the controller turns the vehicle's STATUSTEXT into an event of kind "autopilot"
+    stack.wait_event("autopilot", timeout=5)
+    evs = [e for e in stack.rec.snapshot("events") if e.kind == "autopilot"]
+    assert any(GUIDED_REFUSED in e.message for e in evs), [e.message for e in evs]
+
+
+def test_truth_bridge_publishes_sitl_truth_in_the_local_frame(stack: Stack):
+    status = stack.query_status("sim")
+    assert status is not None and status.details["connected"] and status.details["sim_state_samples"] > 0
+    truth, nav = stack.rec.snapshot("truth")[-1], stack.rec.snapshot("nav")[-1]
+    assert truth.armed and truth.mode == "GUIDED" and not truth.collided
+    assert math.hypot(*truth.position[:2]) < 0.5  # boots at the EKF origin = the scenario's start
+    assert math.dist(truth.position[:2], nav.position[:2]) < 0.3  # EKF vs truth
+    rate = len([t for t in stack.rec.snapshot("truth") if t.stamp > time.time() - 2.0]) / 2.0
+    assert rate >= 15.0
+
+
+# still water, then 0.3 m/s across the path, then 0.5 m/s; there and back again
+CASES = [(0.0, 0.0, missions.GOAL), (0.3, 90.0, missions.START), (0.5, 135.0, missions.GOAL)]
+
+
+@pytest.mark.parametrize(("speed", "direction", "goal"), CASES, ids=["still", "0.3", "0.5"])
+def test_mission_around_the_block(stack: Stack, speed: float, direction: float, goal: list[float],
+                                  record_property):
+    set_current(stack, speed, direction)
+    f = fly_measured(stack, f"mission-{speed}", to_local(stack, goal), timeout=90)
+    record_property("flight", repr(f))
+    print(f"\nArduSub SITL, current {speed} m/s towards {direction} deg: {f}")
+    assert f.outcome == "reached", f
+    assert not f.collided, f
+    assert f.max_xtrack_m <= MAX_XTRACK, f
+
+
+def test_killed_controller_lets_ardusub_stop_and_a_new_one_resumes(stack: Stack, record_property):
+    goal_id = "kill-resume"
+    n_ev = len(stack.rec.snapshot("events"))
+    stack.send_goal(to_local(stack, missions.START), goal_id)
+    stack.wait_event("plan_ready", goal_id, timeout=10, since=n_ev)
+
+    def cruising() -> bool:
+        t = stack.rec.snapshot("truth")
+        return bool(t) and math.hypot(*t[-1].velocity[:2]) > 0.7
+    wait_for(cruising, 20, "the vehicle at cruise speed")
+    stack.kill("controller")
+    t_kill = time.time()
+    try:
+        def speeds() -> list[tuple[float, float]]:
+            return [(t.stamp - t_kill, math.hypot(*t.velocity[:2])) for t in stack.rec.snapshot("truth")
+                    if t.stamp > t_kill]
+
+        def stopped() -> float | None:
+            return next((dt for dt, v in speeds() if v < 0.1), None)
+        t_stop = wait_for(stopped, 10, "the vehicle to stop (ArduSub's guided timeout)")
+        prof = speeds()
+        v0 = prof[0][1]
+        t_brake = next(dt for dt, v in prof if v < 0.8 * v0)  # ArduSub zeroes the target here
+        record_property("brake_after_kill_s", t_brake)
+        record_property("stop_after_kill_s", t_stop)
+        print(f"\ncontroller killed at {v0:.2f} m/s: braking {t_brake:.2f} s, below 0.1 m/s {t_stop:.2f} s "
+              "after; profile " + " ".join(f"{dt:.1f}:{v:.2f}" for dt, v in prof[::5]))
+        # ArduSub flies the last setpoint until its 3 s guided timeout, then sets zero velocity
+        # (the kill is up to one 50 ms setpoint period after the last setpoint)
+        assert 2.6 <= t_brake <= 3.6, prof
+        assert t_stop <= t_brake + 3.0, prof
+    finally:
+        stack.start("controller")
+    t_restart = time.time()
+    stack.wait_event("goal_reached", goal_id, timeout=60, since=n_ev)
+    record_property("resume_s", time.time() - t_restart)
+    assert not any(t.collided for t in stack.rec.snapshot("truth") if t.stamp > t_kill)
+
+
+def test_a_ground_station_that_goes_away_triggers_the_gcs_failsafe(stack: Stack, record_property):
+    wait_for(lambda: stack.rec.snapshot("truth")[-1].armed, 15, "the vehicle armed")
+    gcs = SitlLink(stack, sysid=255)  # ArduSub's MAV_GCS_SYSID
+    next_hb = 0.0
+    t_end = time.monotonic() + 3.0
+
+    def beat() -> bool:
+        nonlocal next_hb
+        if time.monotonic() >= next_hb:
+            gcs.heartbeat()
+            next_hb = time.monotonic() + 1.0
+        gcs.drain()
+        return time.monotonic() >= t_end
+    try:
+        wait_for(beat, 10, "three seconds of GCS heartbeats")
+    finally:
+        gcs.close()
+    t_gone = time.time()
+
+    def disarmed() -> float | None:
+        for t in stack.rec.snapshot("truth"):
+            if t.stamp > t_gone and not t.armed:
+                return t.stamp - t_gone
+        return None
+    dt = wait_for(disarmed, 15, "ArduSub's GCS failsafe to disarm the vehicle")
+    record_property("failsafe_after_s", dt)
+    print(f"\nGCS failsafe disarmed {dt:.2f} s after the last GCS heartbeat")
+    assert stack.procs["controller"].poll() is None  # the controller kept running (and sending)
+    assert dt >= 4.0  # FS_GCS_TIMEOUT (5 s) from the last heartbeat, not before
+    evs = [e for e in stack.rec.snapshot("events") if e.kind == "autopilot" and e.stamp > t_gone]
+    assert any("heartbeat lost" in e.message for e in evs), [e.message for e in evs]
