@@ -118,7 +118,10 @@ def test_mission_around_the_block(stack: Stack, speed: float, direction: float, 
 def test_killed_controller_lets_ardusub_stop_and_a_new_one_resumes(stack: Stack, record_property):
     goal_id = "kill-resume"
     n_ev = len(stack.rec.snapshot("events"))
-    stack.send_goal(to_local(stack, missions.START), goal_id)
+    here = stack.rec.snapshot("truth")[-1].position[:2]
+    goal = max((to_local(stack, g) for g in (missions.START, missions.GOAL)),
+               key=lambda g: math.dist(g, here))
+    stack.send_goal(goal, goal_id)
     stack.wait_event("plan_ready", goal_id, timeout=10, since=n_ev)
 
     def cruising() -> bool:
@@ -132,20 +135,20 @@ def test_killed_controller_lets_ardusub_stop_and_a_new_one_resumes(stack: Stack,
             return [(t.stamp - t_kill, math.hypot(*t.velocity[:2])) for t in stack.rec.snapshot("truth")
                     if t.stamp > t_kill]
 
-        def stopped() -> float | None:
-            return next((dt for dt, v in speeds() if v < 0.1), None)
-        t_stop = wait_for(stopped, 10, "the vehicle to stop (ArduSub's guided timeout)")
+        wait_for(lambda: time.time() > t_kill + 5.0, 10, "5 s after the kill")
         prof = speeds()
         v0 = prof[0][1]
-        t_brake = next(dt for dt, v in prof if v < 0.8 * v0)  # ArduSub zeroes the target here
+        t_brake = next((dt for dt, v in prof if v < 0.8 * v0), math.inf)  # ArduSub zeroes the target here
+        v_after = max((v for dt, v in prof if dt >= t_brake + 1.0), default=math.inf)
         record_property("brake_after_kill_s", t_brake)
-        record_property("stop_after_kill_s", t_stop)
-        print(f"\ncontroller killed at {v0:.2f} m/s: braking {t_brake:.2f} s, below 0.1 m/s {t_stop:.2f} s "
-              "after; profile " + " ".join(f"{dt:.1f}:{v:.2f}" for dt, v in prof[::5]))
+        record_property("speed_1s_after_brake", v_after)
+        print(f"\ncontroller killed at {v0:.2f} m/s: braking {t_brake:.2f} s after, then at most "
+              f"{v_after:.2f} m/s; profile " + " ".join(f"{dt:.1f}:{v:.2f}" for dt, v in prof[::5]))
         # ArduSub flies the last setpoint until its 3 s guided timeout, then sets zero velocity
-        # (the kill is up to one 50 ms setpoint period after the last setpoint)
+        # (the kill is up to one 50 ms setpoint period after the last setpoint). Without position
+        # hold the true speed then creeps (0.17 -> 0.11 m/s over 7 s, measured in still water).
         assert 2.6 <= t_brake <= 3.6, prof
-        assert t_stop <= t_brake + 3.0, prof
+        assert v_after <= 0.3, prof
     finally:
         stack.start("controller")
     t_restart = time.time()
