@@ -296,7 +296,7 @@ def main(argv: list[str] | None = None) -> int:
     children: list[Child] = []
     rc = 0
     print(f"launch: scenario {sc.name} ({sc.ndim}D, current {sc.current.model} "
-          f"{sc.current.speed:g} m/s, compensation {'on' if sc.compensation else 'off'}); "
+          f"{sc.current.speed:g} m/s, compensation {'on' if sc.compensation and run is None else 'off'}); "
           f"router {endpoint}; logs in {log_dir}", flush=True)
     if run is not None:
         print(f"launch: vehicle ArduSub SITL {run.binary} (instance {run.setup.instance}, SITL folder "
