@@ -37,6 +37,7 @@ from tests.support.vehicle_missions import Flight, fly_measured  # noqa: E402
 
 def bench_sim(tmp: Path, cases: list[tuple[float, float]]) -> list[Flight]:
     out = []
+    tmp.mkdir(parents=True, exist_ok=True)
     st = Stack(tmp, write_scenario(tmp, "sim-base", current_speed=0.0))
     try:
         st.start_all()
@@ -56,6 +57,7 @@ def bench_sim(tmp: Path, cases: list[tuple[float, float]]) -> list[Flight]:
 
 def bench_ardusub(tmp: Path, cases: list[tuple[float, float]], binary: Path) -> list[Flight]:
     out = []
+    tmp.mkdir(parents=True, exist_ok=True)
     st = Stack(tmp, write_scenario(tmp, "ardusub-base", current_speed=0.0), sitl="ardusub", ardusub=binary)
     try:
         st.start_all()

@@ -157,6 +157,7 @@ class Monitor:
     events: list[Event] = field(default_factory=list)
     track: list[tuple[float, ...]] = field(default_factory=list)
     collided: bool = False
+    truth: Truth | None = None  # the latest
     recording: bool = False  # the track is kept from the goal on
     new_events: list[Event] = field(default_factory=list)
 
@@ -191,6 +192,7 @@ def watch(session: zenoh.Session, vehicle: str, m: Monitor) -> list[object]:
         m.new_events.append(e)
 
     def on_truth(t: Truth) -> None:
+        m.truth = t
         if m.recording:
             m.track.append(t.position)
             m.collided = m.collided or t.collided
@@ -338,10 +340,6 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
     deadline = t_start + ns.timeout if ns.timeout > 0 else math.inf
     goal_sent = sc.goal is None
     hold_sent = not hold_first
-    truth_now: list[Truth] = []
-    if hold_first:
-        subs.append(session.declare_subscriber(keys.truth(vehicle), lambda smp: truth_now.__setitem__(
-            slice(None), [_decode_or_none(Truth, smp)])))
     want_current = sc.current.vector(sc.ndim)
     t_goal = 0.0
     last_progress = 0.0
@@ -359,7 +357,7 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
                 print("launch: timeout", file=sys.stderr, flush=True)
                 return 1
             with m.lock:
-                alive, nav, cur, sp = set(m.alive), m.nav, m.current, m.setpoint
+                alive, nav, cur, sp, truth = set(m.alive), m.nav, m.current, m.setpoint, m.truth
                 evs, m.new_events = m.new_events, []
             for name in sorted(alive - announced):
                 print(f"launch: {name} up", flush=True)
@@ -374,9 +372,8 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
                 print("launch: hold goal at the start sent (engages the vehicle; ArduSub refuses GUIDED "
                       "until its EKF has a position, ~30 s after boot)", flush=True)
             if hold_first:
-                t = truth_now[0] if truth_now else None
-                ready = (nav is not None and nav.armed and nav.mode == "GUIDED" and t is not None
-                         and math.dist(t.current, want_current) < 0.02)
+                ready = (nav is not None and nav.armed and nav.mode == "GUIDED" and truth is not None
+                         and math.dist(truth.current, want_current) < 0.02)
                 settled = settled and ready
             if not goal_sent and set(SERVICES) <= alive and nav is not None and settled:
                 assert sc.goal is not None and cur is not None
@@ -410,13 +407,6 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
         for s in subs:
             s.undeclare()  # type: ignore[attr-defined]
     return rc
-
-
-def _decode_or_none(cls, sample: zenoh.Sample):  # type: ignore[no-untyped-def]
-    try:
-        return decode(cls, sample.payload.to_bytes())
-    except ProtocolError:
-        return None
 
 
 def stop_children(children: list[Child], grace: float = 5.0) -> None:

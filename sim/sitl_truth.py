@@ -99,7 +99,8 @@ class TruthCore:
         vals = (alt, vn, ve, vd)
         if not all(math.isfinite(v) for v in vals):
             return False
-        self.position = local_ned(lat_e7, lon_e7, alt, self.ref or self.home)
+        n, e, d = local_ned(lat_e7, lon_e7, alt, self.ref or self.home)
+        self.position = (n, e, d)
         self.velocity = (float(vn), float(ve), float(vd))
         self.samples += 1
         p_map = np.asarray(self.position[: self.ndim]) - np.asarray(self.origin)
@@ -113,8 +114,7 @@ class TruthCore:
 
     def truth(self, stamp: float) -> Truth:
         n = self.ndim
-        cur = self.current()
-        cur = tuple(0.0 if not math.isfinite(c) else c for c in cur)
+        cur = tuple(0.0 if not math.isfinite(c) else c for c in self.current())
         vel = self.velocity
         t = Truth(stamp=stamp, position=self.position[:n], velocity=vel[:n], current=cur[:n],
                   water_velocity=tuple(v - c for v, c in zip(vel[:n], cur[:n], strict=True)),
@@ -176,6 +176,7 @@ class Bridge:
         self.conn.mav.command_long_send(self.target[0], self.target[1], cmd, 0, *p)
 
     def _request_streams(self) -> None:
+        assert self.target is not None
         self._command(mav2.MAV_CMD_SET_MESSAGE_INTERVAL, MSG_SIM_STATE, 1e6 / self.cfg.truth_hz)
         if self.core.ref is None:
             self._command(mav2.MAV_CMD_REQUEST_MESSAGE, MSG_GPS_GLOBAL_ORIGIN)
@@ -218,8 +219,10 @@ class Bridge:
                 if name in WIND_PARAMS:
                     self.core.params[name] = float(msg.param_value)
             elif kind == "GPS_GLOBAL_ORIGIN":
-                self.core.ref = (int(msg.latitude), int(msg.longitude), msg.altitude / 1000.0)
-                log.info("EKF origin %s", self.core.ref)
+                ref = (int(msg.latitude), int(msg.longitude), msg.altitude / 1000.0)
+                if ref != self.core.ref:
+                    log.info("EKF origin %s", ref)
+                self.core.ref = ref
             elif kind == "SIM_STATE":
                 self.last_sim_state = time.monotonic()
                 started = self.core.on_sim_state(int(msg.lat_int), int(msg.lon_int), float(msg.alt),
@@ -273,7 +276,7 @@ class Bridge:
                         if self._current_matches():
                             self.current_applied = True
                             self.bus.event("current", "water current set: SIM_WIND " + ", ".join(
-                                f"{k}={v:g}" for k, v in self.wind.items()), **self.wind)
+                                f"{k}={v:g}" for k, v in self.wind.items()), params=dict(self.wind))
                         else:
                             self._apply_current()
                     # SIM_STATE rate, EKF origin and SIM_WIND_* again every second: cheap, and it

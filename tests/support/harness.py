@@ -383,7 +383,7 @@ def engage_at_start(st: Stack, goal_id: str = "hold", timeout: float = 120.0) ->
     refused for ~30-40 s after boot), then wait for GUIDED + armed and for the truth bridge's
     current."""
     nav = st.wait_nav(timeout=timeout)
-    st.send_goal(list(nav.position[:2]), goal_id)
+    st.send_goal(list(nav.position[: load_scenario(st.scenario).ndim]), goal_id)
 
     def engaged() -> bool:
         st.check_running()
