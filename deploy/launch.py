@@ -303,8 +303,9 @@ def main(argv: list[str] | None = None) -> int:
     if run is not None:
         print(f"launch: vehicle ArduSub SITL {run.binary} (instance {run.setup.instance}, SITL folder "
               f"{run.setup.work_dir}); map shifted so that the start is local (0, 0): {run.setup.scenario}; "
-              "the controller sends over-ground velocities uncompensated (ArduSub absorbs the current)",
-              flush=True)
+              "the controller sends over-ground velocities uncompensated (ArduSub absorbs the current)"
+              + ("; 2D: the vehicle flies at the surface where it boots ([sim] depth is not used)"
+                 if sc.ndim == 2 else ""), flush=True)
     try:
         for name, cmd in child_commands(sc, endpoint=endpoint, vehicle=vehicle,
                                         mavlink_port=ns.mavlink_port or free_port(socket.SOCK_DGRAM),
