@@ -169,7 +169,10 @@ def tcp_ports(instance: int) -> tuple[int, int, int, int]:
 
 def sitl_command(binary: Path | str, *, instance: int, home: tuple[float, float], defaults: Sequence[Path],
                  serial0_udp_port: int, speedup: float = 1.0, model: str = "vectored") -> list[str]:
-    return [str(binary), "--model", model, "--speedup", f"{speedup:g}", "-I", str(instance),
+    # --wipe: parameters from the defaults files only; an eeprom.bin left in the folder would
+    # otherwise keep e.g. a SIM_WIND_SPD set by PARAM_SET in an earlier run (and the vehicle
+    # would drift with it before its EKF accepts GUIDED)
+    return [str(binary), "--wipe", "--model", model, "--speedup", f"{speedup:g}", "-I", str(instance),
             "--home", f"{home[0]:.7f},{home[1]:.7f},0,0", "--defaults", ",".join(str(d) for d in defaults),
             "--serial0", f"udpclient:127.0.0.1:{serial0_udp_port}"]
 

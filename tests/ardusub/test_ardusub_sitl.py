@@ -97,6 +97,10 @@ def test_truth_bridge_publishes_sitl_truth_in_the_local_frame(stack: Stack):
     assert math.dist(truth.position[:2], nav.position[:2]) < 0.3  # EKF vs truth
     rate = len([t for t in stack.rec.snapshot("truth") if t.stamp > time.time() - 2.0]) / 2.0
     assert rate >= 15.0
+    # a 2D mission flies where the vehicle boots: at the surface (the controller sends vz = 0)
+    z = status.details["position"][2]
+    print(f"\ntruth z {z:+.3f} m (NED, EKF origin), nav depth {nav.depth:+.3f} m, truth rate {rate:.1f} Hz")
+    assert abs(z) < 0.5
 
 
 # still water, then 0.3 m/s across the path, then 0.5 m/s; there and back again
@@ -152,8 +156,10 @@ def test_killed_controller_lets_ardusub_stop_and_a_new_one_resumes(stack: Stack,
     finally:
         stack.start("controller")
     t_restart = time.time()
-    stack.wait_event("goal_reached", goal_id, timeout=60, since=n_ev)
+    ev = stack.wait_event("goal_reached", goal_id, timeout=60, since=n_ev)
     record_property("resume_s", time.time() - t_restart)
+    at = [t for t in stack.rec.snapshot("truth") if t.stamp <= ev.stamp][-1]
+    assert math.dist(at.position[:2], goal) < 0.6, (at.position, goal)  # really there
     assert not any(t.collided for t in stack.rec.snapshot("truth") if t.stamp > t_kill)
 
 
