@@ -159,7 +159,9 @@ class ControllerService:
             self.bus.publish(keys.nav(self.v), NavState(
                 stamp=st.stamp, position=st.position, velocity=st.velocity, attitude=st.attitude,
                 depth=st.depth, armed=st.armed, mode=st.mode, commanded=cmd, link_ok=link_ok))
-        engaged = st.armed and st.mode == "GUIDED"
+        # no position yet (e.g. a restarted controller, the vehicle still GUIDED): st.position is
+        # a placeholder (0, 0, 0), which must not be followed or taken as arrival at (0, 0)
+        engaged = st.armed and st.mode == "GUIDED" and st.have_position
         res: TickResult = self.core.tick(now, st.position, link_ok, engaged)
         for n in res.notes:
             self._note(n)
