@@ -122,3 +122,29 @@ def test_truth_core_frame_collisions_and_current():
     assert core.on_sim_state(470000000 + round(2 * per_m), 80000000 - round(0.5 * per_m / math.cos(
         math.radians(47))), 0.0, 0.0, 0.0, 0.0)
     assert core.truth(2.0).collided and core.collisions == 1
+
+
+def test_child_commands_for_ardusub(tmp_path: Path):
+    from deploy.launch import ArdusubRun, child_commands, child_cwd
+    from protocol.scenario import load_scenario
+
+    scen = tmp_path / "s.toml"
+    scen.write_text(asub.to_toml(RAW))
+    sc = load_scenario(scen)
+    setup = asub.prepare(sc.raw, tmp_path, tmp_path / "sitl", instance=12, name="s")
+    run = ArdusubRun(binary=Path("/opt/ardusub"), setup=setup)
+    cmds = dict(child_commands(sc, endpoint="tcp/127.0.0.1:7447", vehicle="uuv1", mavlink_port=14555,
+                               listen=None, state_dir=tmp_path, ardusub=run))
+    assert list(cmds) == ["planner", "estimator", "controller", "ardusub", "sim"]
+    sitl = cmds["ardusub"]
+    assert sitl[:2] == ["/opt/ardusub", "--wipe"] and "-I" in sitl and sitl[sitl.index("-I") + 1] == "12"
+    assert sitl[sitl.index("--serial0") + 1] == "udpclient:127.0.0.1:14555"
+    assert str(setup.defaults) in sitl[sitl.index("--defaults") + 1]
+    assert "udpin:127.0.0.1:14555" in cmds["controller"] and "--no-compensation" in cmds["controller"]
+    assert cmds["sim"][2] == "sim.sitl_truth" and f"tcp:127.0.0.1:{5762 + 120}" in cmds["sim"]
+    assert str(setup.scenario) in cmds["planner"] and str(setup.scenario) in cmds["sim"]
+    assert child_cwd("ardusub", run) == setup.work_dir and child_cwd("planner", run) != setup.work_dir
+    # the default vehicle is unchanged
+    plain = dict(child_commands(sc, endpoint="tcp/127.0.0.1:7447", vehicle="uuv1", mavlink_port=14555,
+                                listen=None, state_dir=tmp_path))
+    assert list(plain) == ["planner", "estimator", "controller", "sim"] and plain["sim"][2] == "sim"
