@@ -167,20 +167,24 @@ def test_a_ground_station_that_goes_away_triggers_the_gcs_failsafe(stack: Stack,
     wait_for(lambda: stack.rec.snapshot("truth")[-1].armed, 15, "the vehicle armed")
     gcs = SitlLink(stack, sysid=255)  # ArduSub's MAV_GCS_SYSID
     next_hb = 0.0
+    last_hb = 0.0  # UNIX time of the last GCS heartbeat sent
     t_end = time.monotonic() + 3.0
 
     def beat() -> bool:
-        nonlocal next_hb
+        nonlocal next_hb, last_hb
+        if time.monotonic() >= t_end:
+            return True
         if time.monotonic() >= next_hb:
             gcs.heartbeat()
+            last_hb = time.time()
             next_hb = time.monotonic() + 1.0
         gcs.drain()
-        return time.monotonic() >= t_end
+        return False
     try:
         wait_for(beat, 10, "three seconds of GCS heartbeats")
     finally:
         gcs.close()
-    t_gone = time.time()
+    t_gone = last_hb
 
     def disarmed() -> float | None:
         for t in stack.rec.snapshot("truth"):
@@ -191,6 +195,6 @@ def test_a_ground_station_that_goes_away_triggers_the_gcs_failsafe(stack: Stack,
     record_property("failsafe_after_s", dt)
     print(f"\nGCS failsafe disarmed {dt:.2f} s after the last GCS heartbeat")
     assert stack.procs["controller"].poll() is None  # the controller kept running (and sending)
-    assert dt >= 4.0  # FS_GCS_TIMEOUT (5 s) from the last heartbeat, not before
+    assert dt >= 4.9  # FS_GCS_TIMEOUT (5 s) after the last heartbeat, not before
     evs = [e for e in stack.rec.snapshot("events") if e.kind == "autopilot" and e.stamp > t_gone]
     assert any("heartbeat lost" in e.message for e in evs), [e.message for e in evs]
