@@ -47,6 +47,7 @@ EVENT_KINDS = (
     "autopilot",
     "started",
     "stopped",
+    "current_set",
 )
 
 T = TypeVar("T", bound="Message")

@@ -275,7 +275,7 @@ class Bridge:
                     if engaged and self.wind and not self.current_applied:
                         if self._current_matches():
                             self.current_applied = True
-                            self.bus.event("current", "water current set: SIM_WIND " + ", ".join(
+                            self.bus.event("current_set", "water current set: SIM_WIND " + ", ".join(
                                 f"{k}={v:g}" for k, v in self.wind.items()), params=dict(self.wind))
                         else:
                             self._apply_current()
