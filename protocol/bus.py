@@ -170,6 +170,7 @@ class Bus:
         self.queries_answered = 0
         # no callback: queries wait in a bounded ring (the oldest is dropped when it is full)
         # until the service loop answers them (serve)
+        self._status_key = keys.status(vehicle, service)
         self._queryable = session.declare_queryable(keys.status(vehicle, service),
                                                     zenoh.handlers.RingChannel(QUERY_RING))
         self._token: Any = None
@@ -270,7 +271,7 @@ class Bus:
             try:
                 st = self._status() if self._status else Status(
                     stamp=time.time(), service=self.service, state="running")
-                query.reply(query.key_expr, encode(st), encoding=_ENCODING)
+                query.reply(self._status_key, encode(st), encoding=_ENCODING)  # its own key, not the query's
                 n += 1
                 self.queries_answered += 1
             except Exception:  # a status function must never take the service down

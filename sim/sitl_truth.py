@@ -246,6 +246,7 @@ class Bridge:
     def run(self, stop: threading.Event) -> None:
         next_poll = 0.0
         while not stop.is_set():
+            self.bus.serve()  # status queries are answered on this thread
             if self.conn is None:
                 try:
                     self.conn = ml.connect(self.cfg.sitl, source_system=SYSTEM_ID,
