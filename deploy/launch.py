@@ -319,7 +319,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"launch: started {name} (pid {children[-1].proc.pid})", flush=True)
         operator = ns.secrets / f"operator{CREDENTIALS_SUFFIX}" if ns.secrets else None
         with open_session(BusConfig(connect=(endpoint,), credentials_file=operator)) as session:
-            rc = supervise(session, sc, vehicle, children, stop, ns, hold_first=run is not None)
+            rc = supervise(session, sc, vehicle, children, stop, ns, hold_first=True,
+                           match_current=run is not None)
     finally:
         stop_children(children)
     return rc
@@ -329,12 +330,14 @@ HOLD_GOAL = "launch-hold"
 
 
 def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list[Child],
-              stop: threading.Event, ns: argparse.Namespace, hold_first: bool = False) -> int:
-    """Watch the stack and send the scenario's goal once it is ready. ``hold_first`` (ArduSub
-    SITL): first a goal at the start, so that the controller engages the vehicle (it engages on
-    its first plan; ArduSub refuses GUIDED for ~30 s after boot) and the truth bridge turns the
-    current on; the scenario's goal follows once the vehicle is GUIDED and armed, the true
-    current is on and the estimate has settled."""
+              stop: threading.Event, ns: argparse.Namespace, hold_first: bool = False,
+              match_current: bool = False) -> int:
+    """Watch the stack and send the scenario's goal once it is ready. ``hold_first``: first a
+    goal at the start, so that the controller engages the vehicle (it engages on its first plan;
+    a vehicle refuses GUIDED until its EKF has a position: ~40 s for ArduSub SITL, ``[sim]
+    ekf_delay_s`` for the simulator) and the vehicle holds there instead of drifting; the
+    scenario's goal follows once the vehicle is GUIDED and armed and the estimate has settled
+    (``match_current``, ArduSub SITL: and the truth bridge has turned the scenario's current on)."""
     m = Monitor()
     subs = watch(session, vehicle, m)
     t_start = time.monotonic()
@@ -370,11 +373,11 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
                 session.put(keys.goal(vehicle), encode(hold), encoding=zenoh.Encoding(ENCODING),
                             congestion_control=zenoh.CongestionControl.BLOCK)
                 hold_sent = True
-                print("launch: hold goal at the start sent (engages the vehicle; ArduSub refuses GUIDED "
-                      "until its EKF has a position, ~30 s after boot)", flush=True)
+                print("launch: hold goal at the start sent (engages the vehicle once its EKF has a "
+                      "position)", flush=True)
             if hold_first:
                 ready = (nav is not None and nav.armed and nav.mode == "GUIDED" and truth is not None
-                         and math.dist(truth.current, want_current) < 0.02)
+                         and (not match_current or math.dist(truth.current, want_current) < 0.02))
                 settled = settled and ready
             if not goal_sent and set(SERVICES) <= alive and nav is not None and settled:
                 assert sc.goal is not None and cur is not None
