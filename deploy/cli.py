@@ -1,6 +1,7 @@
 """``uuv``: the operator's command-line tool (also ``python -m deploy.cli``).
 
     uuv goal X Y [Z] [--id ID] [--speed S] [--wait]   send a goal; --wait follows it to its end
+    uuv cancel [--id GOAL]                             stop pursuing the current goal (the vehicle holds)
     uuv map add|remove X,Y[,Z] ...                     add or remove obstacles (positions [m])
     uuv status                                         every service's Status and presence, one table
     uuv watch                                          a live view of the vehicle (plain lines when piped)
@@ -37,6 +38,7 @@ from protocol.bus import DEFAULT_CONNECT, BusConfig, zenoh_config
 from protocol.codec import ENCODING, decode, encode
 from protocol.errors import ProtocolError
 from protocol.messages import (
+    Cancel,
     CurrentEstimate,
     Event,
     Goal,
@@ -150,6 +152,37 @@ def cmd_goal(ns: argparse.Namespace) -> int:
             return follow(events, str(goal.id), time.monotonic() + ns.wait_timeout, print)
         finally:
             sub.undeclare()
+
+
+# --------------------------------------------------------------------------- cancel
+def cmd_cancel(ns: argparse.Namespace) -> int:
+    """Exit 0 when the planner confirms (``goal_cancelled``), 3 when it says there was nothing to
+    cancel, 1 when it does not answer within ``--timeout``."""
+    try:
+        msg = Cancel(stamp=time.time(), goal_id=ns.id, reason=ns.reason)
+    except ProtocolError as exc:
+        raise CliError(f"bad cancel: {exc}", EXIT_USAGE) from exc
+    with open_bounded(ns) as s:
+        events: queue.Queue[Event] = queue.Queue(maxsize=10_000)
+        sub = subscribe(s, keys.event(ns.vehicle), Event, lambda e: events.put_nowait(e))
+        try:
+            put(s, keys.cancel(ns.vehicle), msg)
+            deadline = time.monotonic() + ns.timeout
+            while (left := deadline - time.monotonic()) > 0:
+                try:
+                    ev = events.get(timeout=min(left, 0.5))
+                except queue.Empty:
+                    continue
+                if ev.source == "planner" and ev.kind == "goal_cancelled":
+                    print(f"[planner] goal_cancelled: {ev.message}")
+                    return 0
+                if ev.source == "planner" and ev.kind == "warning" and ev.message.startswith("cancel "):
+                    print(f"[planner] {ev.message}")
+                    return EXIT_NO_PATH
+        finally:
+            sub.undeclare()
+    print(f"uuv: the planner did not answer the cancel within {ns.timeout:g} s", file=sys.stderr)
+    return EXIT_NO_ANSWER
 
 
 # --------------------------------------------------------------------------- map
@@ -391,6 +424,10 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--wait", action="store_true", help="follow the goal's events to its end")
     g.add_argument("--wait-timeout", type=float, default=600.0, help="give up waiting after [s]")
     g.set_defaults(run=cmd_goal)
+    c = sub.add_parser("cancel", parents=[common], help="stop pursuing the current goal")
+    c.add_argument("--id", help="cancel only if this is the current goal")
+    c.add_argument("--reason", help="said in the goal_cancelled event")
+    c.set_defaults(run=cmd_cancel)
     m = sub.add_parser("map", parents=[common], help="add or remove obstacles")
     m.add_argument("action", choices=("add", "remove"))
     m.add_argument("points", nargs="+", metavar="X,Y[,Z]", help="positions [m]: X,Y tokens or X Y pairs")

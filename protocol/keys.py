@@ -35,6 +35,11 @@ def goal(vehicle: str) -> str:
     return _k(vehicle, "goal")
 
 
+def cancel(vehicle: str) -> str:
+    """Operator: stop pursuing the current goal (Cancel)."""
+    return _k(vehicle, "cancel")
+
+
 def map_update(vehicle: str) -> str:
     return _k(vehicle, "map")
 

@@ -220,6 +220,23 @@ class MapUpdate(Message):
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
+class Cancel(Message):
+    """Stop pursuing the current goal (the vehicle holds where it is). With ``goal_id``, only if
+    that is the current goal, so a late cancel never ends a newer goal."""
+
+    KIND: ClassVar[str] = "Cancel"
+    goal_id: str | None = None
+    reason: str | None = None
+
+    def __post_init__(self) -> None:
+        Message.__post_init__(self)
+        if self.goal_id is not None:
+            check_str("goal_id", self.goal_id)
+        if self.reason is not None:
+            check_str("reason", self.reason, max_len=200)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
 class Plan(Message):
     """The path the vehicle should follow now. Waypoints [m], length [m]."""
 

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from protocol.frames import map_origin_local
-from protocol.messages import Goal, MapUpdate, NavState, Notice, Origin, Plan
+from protocol.messages import Cancel, Goal, MapUpdate, NavState, Notice, Origin, Plan
 from services.geometry import polyline_distance, remaining_length
 from services.planner.field import BufferPool, NeuralField
 from services.planner.result import PlanResult
@@ -235,6 +235,18 @@ class MissionPlanner:
         fld = message.split("'")[1] if message.startswith("field '") else None
         return [Notice(kind="goal_rejected", level="warning", message=message, goal_id=gid,
                     data={"field": fld} if fld else {})]
+
+    def handle_cancel(self, msg: Cancel, now: float) -> list[Notice | Plan]:
+        """An operator's Cancel: end the current goal (``goal_cancelled`` and a stop plan), or say
+        why nothing was cancelled."""
+        a = self.active
+        if a is None:
+            return [Notice(kind="warning", level="warning", goal_id=msg.goal_id,
+                           message="cancel ignored: there is no goal to cancel")]
+        if msg.goal_id is not None and msg.goal_id != a.goal_id:
+            return [Notice(kind="warning", level="warning", goal_id=msg.goal_id,
+                           message=f"cancel of goal {msg.goal_id} ignored: the current goal is {a.goal_id}")]
+        return self.cancel(f"by the operator{': ' + msg.reason if msg.reason else ''}", now)
 
     def cancel(self, reason: str, now: float) -> list[Notice | Plan]:
         """Drop the current goal: a ``goal_cancelled`` event and a stop plan."""

@@ -41,7 +41,17 @@ from protocol.bus import (
 from protocol.codec import MAX_PAYLOAD, decode
 from protocol.errors import ProtocolError
 from protocol.mapfile import MapFileError, load_map
-from protocol.messages import Goal, MapUpdate, NavState, Notice, Origin, Plan, Status, unknown_fields
+from protocol.messages import (
+    Cancel,
+    Goal,
+    MapUpdate,
+    NavState,
+    Notice,
+    Origin,
+    Plan,
+    Status,
+    unknown_fields,
+)
 from protocol.scenario import ScenarioError, load_scenario
 from services.planner.mission import ARRIVAL_TOLERANCE, MissionPlanner, PlannerSettings
 
@@ -179,7 +189,8 @@ class PlannerService:
 
     def start(self) -> None:
         for key, tag in ((keys.goal(self.v), "goal"), (keys.map_update(self.v), "map"),
-                         (keys.nav(self.v), "nav"), (keys.origin(self.v), "origin")):
+                         (keys.cancel(self.v), "cancel"), (keys.nav(self.v), "nav"),
+                         (keys.origin(self.v), "origin")):
             self.bus.subscribe(key, tag)
         self._recover()
 
@@ -191,6 +202,8 @@ class PlannerService:
                 self._on_goal(item, now)
             elif item.tag == "map":
                 self._on_map(item, now)
+            elif item.tag == "cancel":
+                self._on_cancel(item, now)
             elif item.tag == "nav":
                 self._emit(self.core.handle_nav(decode(NavState, item.payload), now))
             elif item.tag == "origin":
@@ -219,6 +232,15 @@ class PlannerService:
             self.bus.event("goal_cancelled", f"recovered goal {old.id} replaced by a new goal",
                            goal_id=old.id)
         self._emit(self.core.handle_goal(goal, now))
+        self._persist()
+
+    def _on_cancel(self, item: Inbound, now: float) -> None:
+        try:
+            msg = decode(Cancel, item.payload, now=now, max_bytes=self.cfg.max_payload)
+        except ProtocolError as exc:
+            self.bus.event("warning", f"cancel ignored: {exc}", level="warning", field=exc.field)
+            return
+        self._emit(self.core.handle_cancel(msg, now))
         self._persist()
 
     def _on_map(self, item: Inbound, now: float) -> None:

@@ -96,6 +96,18 @@ def test_goal_wait_status_watch_map_against_the_stack(tmp_path):
         r = uuv("goal", "6", "5", "--id", "in-block", "--wait", *ep)  # inside the obstacle block
         assert r.returncode == EXIT_NO_PATH and "goal_rejected" in r.stdout, r.stdout + r.stderr
 
+        # a goal in flight, cancelled: the planner confirms and sends a stop plan; the vehicle holds
+        r = uuv("cancel", *ep)
+        assert r.returncode == EXIT_NO_PATH and "no goal to cancel" in r.stdout, r.stdout + r.stderr
+        st.send_goal([11.0, 2.0], "to-cancel")
+        st.wait_event("plan_ready", "to-cancel", timeout=15)
+        r = uuv("cancel", "--id", "someone-else", *ep)
+        assert r.returncode == EXIT_NO_PATH and "current goal is to-cancel" in r.stdout, r.stdout
+        r = uuv("cancel", "--id", "to-cancel", "--reason", "test", *ep)
+        assert r.returncode == 0 and "to-cancel cancelled: by the operator: test" in r.stdout, r.stdout
+        wait_for(lambda: any(p.goal_id == "to-cancel" and p.reason == "stop"
+                             for p in st.rec.snapshot("plans")), 10, "the stop plan")
+
         r = uuv("status", *ep)
         assert r.returncode == 0, r.stderr
         rows = {line.split()[0]: line.split() for line in r.stdout.splitlines()[1:]}

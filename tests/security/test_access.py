@@ -120,7 +120,8 @@ def test_service_without_credentials_never_joins(router: Router, sec: Secrets, t
 
 
 KEYS = {
-    "goal": keys.goal(V), "map": keys.map_update(V), "plan": keys.plan(V), "nav": keys.nav(V),
+    "goal": keys.goal(V), "map": keys.map_update(V), "cancel": keys.cancel(V), "plan": keys.plan(V),
+    "nav": keys.nav(V),
     "setpoint": keys.setpoint(V), "current": keys.current(V), "truth": keys.truth(V),
     "origin": keys.origin(V), "event": keys.event(V), "status": keys.status(V, "planner"),
     "alive": keys.alive(V, "planner"),
@@ -130,7 +131,7 @@ ALLOWED = {
     "controller": {"nav", "setpoint", "origin", "event"},
     "estimator": {"current", "event"},
     "sim": {"truth", "event"},
-    "operator": {"goal", "map"},
+    "operator": {"goal", "map", "cancel"},
     "viewer": set(),
 }
 

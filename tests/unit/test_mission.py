@@ -170,3 +170,22 @@ def test_arrival_tolerance_is_the_controllers():
 def test_planner_has_no_event_entry_point(mp):
     """No event (which any service account may forge) ends a goal: there is no way to give one."""
     assert not any("reached" in name for name in dir(mp) if name.startswith("handle"))
+
+
+def test_operator_cancel():
+    from protocol.messages import Cancel
+
+    m = MissionPlanner(np.zeros((10, 10), dtype=bool), PlannerSettings())
+    (n,) = m.handle_cancel(Cancel(stamp=1.0), 1.0)
+    assert n.kind == "warning" and "no goal to cancel" in n.message
+    m.handle_nav(NavState(stamp=1.0, position=(1.0, 1.0, 0.0), velocity=(0.0, 0.0, 0.0)), 1.0)
+    m.handle_goal(Goal(stamp=1.0, position=(8.0, 8.0), id="g"), 1.0)
+    assert m.active is not None
+    (n,) = m.handle_cancel(Cancel(stamp=2.0, goal_id="other"), 2.0)
+    assert n.kind == "warning" and m.active is not None and m.active.goal_id == "g"
+    outs = m.handle_cancel(Cancel(stamp=3.0, goal_id="g", reason="surfacing"), 3.0)
+    assert m.active is None
+    assert [o.kind for o in outs if isinstance(o, Notice)] == ["goal_cancelled"]
+    assert "by the operator: surfacing" in outs[0].message
+    (stop,) = [o for o in outs if isinstance(o, Plan)]
+    assert stop.reason == "stop" and len(stop.waypoints) == 1
