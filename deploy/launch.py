@@ -139,7 +139,8 @@ def child_env(name: str, secrets: Path | None) -> dict[str, str]:
     """A child's environment: its own credentials file, never a password on the command line."""
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     if secrets is not None and name != "router":
-        env[CREDENTIALS_FILE_ENV] = str(secrets / f"{name}{CREDENTIALS_SUFFIX}")
+        account = "viewer" if name == "record" else name  # the recorder only watches
+        env[CREDENTIALS_FILE_ENV] = str(secrets / f"{account}{CREDENTIALS_SUFFIX}")
     return env
 
 
@@ -247,6 +248,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--secrets", type=Path, default=None, metavar="DIR",
                    help="secure stack: authenticating router with access control, signed MAVLink; "
                         "DIR from python -m deploy.make_secrets (the launcher uses the operator account)")
+    p.add_argument("--record", type=Path, default=None, metavar="FILE.mcap",
+                   help="record every key of the vehicle to this MCAP file (uuv record)")
     p.add_argument("--current-sigma", type=float, default=0.05,
                    help="send the goal once the current estimate's sigma is below this [m/s]")
     p.add_argument("--sitl", choices=("sim", "ardusub"), default="sim",
@@ -306,11 +309,16 @@ def main(argv: list[str] | None = None) -> int:
               "the controller sends over-ground velocities uncompensated (ArduSub absorbs the current)"
               + ("; 2D: the vehicle flies at the surface where it boots ([sim] depth is not used)"
                  if sc.ndim == 2 else ""), flush=True)
+    cmds = child_commands(sc, endpoint=endpoint, vehicle=vehicle,
+                          mavlink_port=ns.mavlink_port or free_port(socket.SOCK_DGRAM),
+                          listen=listen, state_dir=log_dir, secrets=ns.secrets, ardusub=run)
+    if ns.record is not None:  # right after the router, so it records from the first message on
+        rec = ("record", [sys.executable, "-m", "deploy.cli", "record", str(ns.record.resolve()),
+                          "--connect", endpoint, "--vehicle", vehicle, "--timeout", "60",
+                          "--scenario", str(run.setup.scenario if run is not None else sc.path)])
+        cmds.insert(1 if listen else 0, rec)
     try:
-        for name, cmd in child_commands(sc, endpoint=endpoint, vehicle=vehicle,
-                                        mavlink_port=ns.mavlink_port or free_port(socket.SOCK_DGRAM),
-                                        listen=listen, state_dir=log_dir, secrets=ns.secrets,
-                                        ardusub=run):
+        for name, cmd in cmds:
             log = open(log_dir / f"{name}.log", "wb")  # noqa: SIM115 - closed in finally
             children.append(Child(name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
                                                          cwd=child_cwd(name, run),

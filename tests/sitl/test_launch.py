@@ -74,8 +74,9 @@ def gone(pid: int) -> bool:
 
 
 def test_launch_flies_the_scenario_goal_and_prints_a_summary(tmp_path):
+    rec = tmp_path / "mission.mcap"
     la = Launcher("--scenario", str(scenario(tmp_path, [8.0, 1.0])), "--exit-on-arrival", "--timeout", "120",
-                  "--log-dir", str(tmp_path / "logs"))
+                  "--log-dir", str(tmp_path / "logs"), "--record", str(rec))
     try:
         rc = la.proc.wait(timeout=150)
     finally:
@@ -90,8 +91,14 @@ def test_launch_flies_the_scenario_goal_and_prints_a_summary(tmp_path):
     assert planned > 7.0 + 1.0  # around the wall at x = 4
     assert travelled < planned * 1.15 and xt <= 0.3
     assert "collision          no" in out
-    assert set(la.pids()) == {"router", "planner", "estimator", "controller", "sim"}
+    assert set(la.pids()) == {"router", "record", "planner", "estimator", "controller", "sim"}
     assert all(gone(pid) for pid in la.pids().values())
+    from deploy.record import read_recording  # --record: the whole mission, from its first plan on
+
+    got = list(read_recording(rec))
+    assert any(r.key.endswith("/plan") and r.message.goal_id == "scenario-goal" for r in got)
+    assert any(r.key.endswith("/event") and r.message.kind == "goal_reached"
+               and r.message.goal_id == "scenario-goal" for r in got)
 
 
 def test_sigint_stops_every_child_and_a_dead_child_fails_the_launch(tmp_path):
