@@ -67,7 +67,7 @@ class Sitl:
                f"-I{self.instance}", "--home", "47.0,8.0,0,0",
                "--defaults", f"{ARDUSUB / 'sub.parm'},{extra}",
                "--serial0", f"udpclient:127.0.0.1:{self.udp_port}"]
-        log = open(self.dir / "sitl.log", "wb")  # noqa: SIM115 (closed with the process)
+        log = open(self.dir / "sitl.log", "wb")
         self.proc = subprocess.Popen(cmd, cwd=self.dir, stdout=log, stderr=subprocess.STDOUT,
                                      start_new_session=True)
         log.close()

@@ -27,8 +27,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from services.planner import plan  # noqa: E402
-from tests.support.harness import Stack, wait_for  # noqa: E402
+from services.planner import plan
+from tests.support.harness import Stack, wait_for
 
 
 def make_map(n: int, seed: int, path: Path) -> np.ndarray:

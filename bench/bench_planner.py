@@ -25,8 +25,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from services.planner import NeuralField, plan  # noqa: E402
-from services.planner.field import BufferPool  # noqa: E402
+from services.planner import NeuralField, plan
+from services.planner.field import BufferPool
 
 
 def make_map(shape: tuple[int, ...], seed: int) -> tuple[np.ndarray, tuple[int, ...], tuple[int, ...]]:

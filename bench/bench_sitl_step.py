@@ -21,10 +21,10 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from ardusub_sitl import Sitl, free_udp_port  # noqa: E402
+from ardusub_sitl import Sitl, free_udp_port
 
-from protocol import mavlink as mv  # noqa: E402
-from services.estimator.calibrate import Link  # noqa: E402
+from protocol import mavlink as mv
+from services.estimator.calibrate import Link
 
 PARAMS = ["PSC_VELXY_P", "PSC_VELXY_I", "PSC_VELXY_D", "PSC_VELXY_IMAX", "PSC_VELXY_FLTE",
           "PSC_VELXY_FLTD", "PSC_VELXY_FF", "PSC_POSXY_P", "PSC_ANGLE_MAX", "ANGLE_MAX",

@@ -30,12 +30,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from ardusub_sitl import Sitl, free_udp_port  # noqa: E402
-from bench_sitl_step import SimState  # noqa: E402
+from ardusub_sitl import Sitl, free_udp_port
+from bench_sitl_step import SimState
 
-from protocol import mavlink as mv  # noqa: E402
-from services.estimator import thrust_model as tm  # noqa: E402
-from services.estimator.calibrate import Link  # noqa: E402
+from protocol import mavlink as mv
+from services.estimator import thrust_model as tm
+from services.estimator.calibrate import Link
 
 ROOT = Path(__file__).resolve().parents[1]
 PHASES = (("hold", (0.0, 0.0, 0.0)), ("north 0.5", (0.5, 0.0, 0.0)))

@@ -19,9 +19,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from services.controller.guidance import max_cross_track  # noqa: E402
-from tests.support.harness import Stack, track_length, wait_for  # noqa: E402
-from tests.support.missions import GOAL, converged_current, fly, restart_sim, write_scenario  # noqa: E402
+from services.controller.guidance import max_cross_track
+from tests.support.harness import Stack, track_length, wait_for
+from tests.support.missions import GOAL, converged_current, fly, restart_sim, write_scenario
 
 
 def main() -> int:

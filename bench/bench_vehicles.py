@@ -29,10 +29,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from deploy import ardusub as asub  # noqa: E402
-from tests.support.harness import Stack, engage_at_start, set_current, to_local, wait_for  # noqa: E402
-from tests.support.missions import GOAL, START, converged_current, restart_sim, write_scenario  # noqa: E402
-from tests.support.vehicle_missions import Flight, fly_measured  # noqa: E402
+from deploy import ardusub as asub
+from tests.support.harness import Stack, engage_at_start, set_current, to_local, wait_for
+from tests.support.missions import GOAL, START, converged_current, restart_sim, write_scenario
+from tests.support.vehicle_missions import Flight, fly_measured
 
 
 def bench_sim(tmp: Path, cases: list[tuple[float, float]]) -> list[Flight]:

@@ -319,7 +319,7 @@ def main(argv: list[str] | None = None) -> int:
         cmds.insert(1 if listen else 0, rec)
     try:
         for name, cmd in cmds:
-            log = open(log_dir / f"{name}.log", "wb")  # noqa: SIM115 - closed in finally
+            log = open(log_dir / f"{name}.log", "wb")
             children.append(Child(name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
                                                          cwd=child_cwd(name, run),
                                                          env=child_env(name, ns.secrets)),

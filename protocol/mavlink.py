@@ -31,11 +31,11 @@ from typing import Any
 
 os.environ["MAVLINK20"] = "1"  # before pymavlink is imported: MAVLink 2 framing
 
-from pymavlink import mavutil  # noqa: E402
-from pymavlink.dialects.v20 import ardupilotmega as mav2  # noqa: E402
-from pymavlink.dialects.v20.ardupilotmega import MAVError, MAVLink_message  # noqa: E402, F401 (re-exported)
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+from pymavlink.dialects.v20.ardupilotmega import MAVError, MAVLink_message  # noqa: F401 (re-exported)
 
-from protocol.frames import ned_to_geodetic  # noqa: E402
+from protocol.frames import ned_to_geodetic
 
 DIALECT = "ardupilotmega"
 #: A pymavlink MAVLink_message; its fields are dynamic attributes, so typed loosely.

@@ -14,10 +14,10 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from sim import plotstyle as ps  # noqa: E402
+from sim import plotstyle as ps
 
 FIGURE = {1: 7, 2: 8, 3: 11, 4: 12}
 

@@ -74,7 +74,7 @@ def as_occupancy(occupancy: object) -> np.ndarray:
     """Validate an occupancy grid and return it as a C-contiguous bool array (True = obstacle)."""
     try:
         arr = np.asarray(occupancy)
-    except Exception as exc:  # noqa: BLE001 - anything unconvertible is bad input
+    except Exception as exc:
         raise PlanningError(f"occupancy is not an array ({exc}); pass a 2D or 3D numpy array") from None
     if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
         raise PlanningError(

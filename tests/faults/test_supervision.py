@@ -61,7 +61,7 @@ def test_supervisord_restarts_a_killed_planner_and_stops_everything(tmp_path):
         "UUV_STATE_DIR": str(tmp_path / "state"), "UUV_LOG_DIR": str(tmp_path / "log"),
         "UUV_RUN_DIR": str(tmp_path / "run"),
     })
-    log = open(tmp_path / "supervisord.out", "wb")  # noqa: SIM115 - closed below
+    log = open(tmp_path / "supervisord.out", "wb")
     sup = subprocess.Popen([sys.executable, "-m", "supervisor.supervisord", "-n", "-c", str(CONF)],
                            env=env, stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path)
     children: dict[str, int] = {}

@@ -68,7 +68,7 @@ def peer() -> Iterator[tuple[zenoh.Session, str]]:
 @pytest.fixture()
 def estimator(peer: tuple[zenoh.Session, str], tmp_path: Path) -> Iterator[subprocess.Popen[bytes]]:
     _, endpoint = peer
-    log = open(tmp_path / "estimator.log", "wb")  # noqa: SIM115 - closed below
+    log = open(tmp_path / "estimator.log", "wb")
     proc = subprocess.Popen(
         [sys.executable, "-m", "services.estimator", "--mode", "peer", "--connect", endpoint,
          "--vehicle", VEHICLE, "--rate", "10", "--stale", "1.0"],

@@ -58,7 +58,7 @@ class Router:
         if dictionary is not None:
             cmd += ["--usrpwd-dictionary", str(dictionary)]
         self.log_path = log
-        self._log = open(log, "wb")  # noqa: SIM115 - closed in stop()
+        self._log = open(log, "wb")
         self.proc = subprocess.Popen(cmd, cwd=ROOT, stdout=self._log, stderr=subprocess.STDOUT,
                                      env=clean_env())
         wait_for(lambda: self._ready(), 30, "the router to be ready")

@@ -92,7 +92,7 @@ def test_service_without_credentials_never_joins(router: Router, sec: Secrets, t
             for vehicle, env in (("nocreds", clean_env()), ("withcreds", with_creds)):
                 c = list(cmd)
                 c[c.index("--vehicle") + 1] = vehicle
-                log = open(tmp_path / f"{vehicle}.log", "wb")  # noqa: SIM115
+                log = open(tmp_path / f"{vehicle}.log", "wb")
                 procs.append(subprocess.Popen(c, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT))
                 log.close()
             joined = f"{zenoh.SampleKind.PUT}:{keys.alive('withcreds', 'estimator')}"

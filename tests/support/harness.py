@@ -153,7 +153,7 @@ class Stack:
         for name in names:
             env = {**os.environ, "PYTHONUNBUFFERED": "1", **self.env.get(name, {})}
             assert name not in self.procs or self.procs[name].poll() is not None, f"{name} running"
-            log = open(self.tmp / f"{name}.log", "ab")  # noqa: SIM115 - closed in stop()
+            log = open(self.tmp / f"{name}.log", "ab")
             self.logs[name] = log
             self.procs[name] = subprocess.Popen(self.command(name), stdout=log, stderr=subprocess.STDOUT,
                                                 cwd=child_cwd(name, self.ardusub), env=env)
