@@ -25,6 +25,8 @@ MAX_WAYPOINTS = 1_000_000
 MAX_MAP_CELLS = 100_000
 
 Vec = tuple[float, ...]
+#: CurrentEstimate.source values: the through-water velocity behind the estimate.
+ESTIMATE_SOURCES = ("dvl", "thrust_model", "command", "none")
 
 LEVELS = ("info", "warning", "error")
 EVENT_KINDS = (
@@ -91,6 +93,33 @@ def check_bool(name: str, value: Any) -> bool:
     if not isinstance(value, bool):
         raise _fail(name, f"expected true or false, got {type(value).__name__}")
     return value
+
+
+def check_pwm(name: str, value: Any) -> tuple[int, ...]:
+    """1 to 16 PWMs [us], integers in [0, 65535] (MAVLink SERVO_OUTPUT_RAW's uint16 fields)."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
+        raise _fail(name, f"expected a list of 1 to 16 integer PWMs [us] such as [1500, 1500], "
+                          f"got {type(value).__name__} {value!r:.40}")
+    if not 1 <= len(value) <= 16:
+        raise _fail(name, f"expected 1 to 16 PWMs, got {len(value)}")
+    for i, x in enumerate(value):
+        if isinstance(x, bool) or not isinstance(x, int) or not 0 <= x <= 65535:
+            raise _fail(f"{name}[{i}]", f"expected an integer PWM in [0, 65535] us, got {x!r:.40}")
+    return tuple(int(x) for x in value)
+
+
+def check_matrix(name: str, value: Any, n: int) -> tuple[tuple[float, ...], ...]:
+    """A symmetric ``n`` x ``n`` matrix (list of rows) of finite numbers with a non-negative diagonal."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)) or len(value) != n:
+        raise _fail(name, f"expected {n} rows of {n} numbers, got {value!r:.60}")
+    rows = tuple(check_vec(f"{name}[{i}]", r, (n,)) for i, r in enumerate(value))
+    for i in range(n):
+        if rows[i][i] < 0.0:
+            raise _fail(name, f"diagonal entry [{i}][{i}] is a variance and must be >= 0, got {rows[i][i]:g}")
+        for j in range(i):
+            if abs(rows[i][j] - rows[j][i]) > 1e-9 * max(1.0, abs(rows[i][j])):
+                raise _fail(name, f"must be symmetric: [{i}][{j}] = {rows[i][j]:g} but [{j}][{i}] = {rows[j][i]:g}")
+    return rows
 
 
 def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
@@ -252,6 +281,13 @@ class NavState(Message):
     reports it, else None; ``commanded`` is the velocity setpoint (through the water,
     [m/s]) the vehicle has been obeying since the previous NavState (zero while it is not
     engaged), or None.
+
+    Optional, for the current estimator on an autopilot with an over-ground velocity loop
+    (ArduSub GUIDED): ``motor_pwm`` the thruster PWMs [us] in servo order (SERVO_OUTPUT_RAW
+    servo1.., the motors of the frame first; 1 to 16 integers in [0, 65535]), and
+    ``dvl_water_velocity`` a DVL water-track velocity through the water [m/s] in the local NED
+    frame (rotated from the instrument's body frame by the attitude), only while the DVL has
+    water lock (None otherwise).
     """
 
     KIND: ClassVar[str] = "NavState"
@@ -264,6 +300,8 @@ class NavState(Message):
     water_velocity: Vec | None = None
     commanded: Vec | None = None
     link_ok: bool = True
+    motor_pwm: tuple[int, ...] | None = None
+    dvl_water_velocity: Vec | None = None
 
     def __post_init__(self) -> None:
         Message.__post_init__(self)
@@ -274,11 +312,13 @@ class NavState(Message):
         object.__setattr__(self, "depth", check_float("depth", self.depth))
         check_bool("armed", self.armed)
         check_str("mode", self.mode)
-        for name in ("water_velocity", "commanded"):
+        for name in ("water_velocity", "commanded", "dvl_water_velocity"):
             v = getattr(self, name)
             if v is not None:
                 object.__setattr__(self, name, check_vec(name, v, (len(pos),)))
         check_bool("link_ok", self.link_ok)
+        if self.motor_pwm is not None:
+            object.__setattr__(self, "motor_pwm", check_pwm("motor_pwm", self.motor_pwm))
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -305,13 +345,22 @@ class Origin(Message):
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class CurrentEstimate(Message):
-    """Estimated water current at the vehicle [m/s] with its 1-sigma uncertainty [m/s]."""
+    """Estimated water current at the vehicle [m/s] with its 1-sigma uncertainty [m/s].
+
+    ``source``: where the through-water velocity of the latest fused sample came from
+    (:data:`ESTIMATE_SOURCES`: a DVL water track, the thrust-drag model from the motor PWMs, the
+    commanded velocity of a water-relative vehicle, or ``none``: nothing fused recently; a
+    sender that predates the field is read as ``none``); ``covariance`` [m^2/s^2] the full
+    covariance of ``velocity`` (rows; its diagonal is ``sigma`` squared), or None.
+    """
 
     KIND: ClassVar[str] = "CurrentEstimate"
     velocity: Vec
     sigma: Vec
     samples: int = 0
     valid: bool = True
+    source: str = "none"
+    covariance: tuple[tuple[float, ...], ...] | None = None
 
     def __post_init__(self) -> None:
         Message.__post_init__(self)
@@ -324,6 +373,9 @@ class CurrentEstimate(Message):
         if isinstance(self.samples, bool) or not isinstance(self.samples, int) or self.samples < 0:
             raise _fail("samples", "must be a non-negative integer")
         check_bool("valid", self.valid)
+        check_choice("source", self.source, ESTIMATE_SOURCES)
+        if self.covariance is not None:
+            object.__setattr__(self, "covariance", check_matrix("covariance", self.covariance, len(v)))
 
     @property
     def speed(self) -> float:

@@ -26,6 +26,12 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 CURRENT_MODELS = ("uniform", "tidal", "vortex", "shear")
+#: ``[vehicle] velocity_semantics``: how the simulated vehicle reads a velocity setpoint.
+#: ``water_relative``: a velocity through the water, first-order response (the paper's idealised
+#: vehicle, sim.physics); ``over_ground``: ArduSub GUIDED's over-ground target, tracked by its PI
+#: loop on the vectored SITL body (sim.autopilot + sim.hydro).
+VELOCITY_SEMANTICS = ("water_relative", "over_ground")
+DEFAULT_VELOCITY_SEMANTICS = "water_relative"
 SIM_ORIGIN = (47.0, 8.0)  # [deg] default [sim] origin: the simulated vehicle's EKF origin
 
 
@@ -74,6 +80,8 @@ class Scenario:
     #: ``[map] origin_geo``: (lat, lon[, depth]) [deg, deg, m] of cell (0, 0(, 0)), or None
     origin_geo: tuple[float, ...] | None = None
     sim_origin: tuple[float, float] = SIM_ORIGIN  # [deg] ``[sim] origin``
+    #: ``[vehicle] velocity_semantics`` (:data:`VELOCITY_SEMANTICS`)
+    velocity_semantics: str = DEFAULT_VELOCITY_SEMANTICS
 
     def __post_init__(self) -> None:
         if not self.origin:
@@ -183,6 +191,10 @@ def parse_scenario(data: dict[str, Any], *, base: Path | None = None, name: str 
     for k in cur:
         if k not in known:
             params[k] = _num("current", cur, k)
+    semantics = veh.get("velocity_semantics", DEFAULT_VELOCITY_SEMANTICS)
+    if semantics not in VELOCITY_SEMANTICS:
+        raise ScenarioError(f"[vehicle] velocity_semantics must be one of {', '.join(VELOCITY_SEMANTICS)}, "
+                            f"got {semantics!r}")
     comp = ctl.get("compensation", True)
     if not isinstance(comp, bool):
         raise ScenarioError("[controller] compensation must be true or false")
@@ -234,6 +246,7 @@ def parse_scenario(data: dict[str, Any], *, base: Path | None = None, name: str 
         origin=origin,
         origin_geo=origin_geo,
         sim_origin=sim_origin,
+        velocity_semantics=str(semantics),
     )
 
 
