@@ -669,3 +669,44 @@ def ftp_reply(msg: Message) -> Message | None:
     body = head + (b"" if ack else bytes([FTP_ERR_UNKNOWN_COMMAND]))
     return mav2.MAVLink_file_transfer_protocol_message(0, msg.get_srcSystem(), msg.get_srcComponent(),
                                                        list(body.ljust(251, b"\0")))
+
+
+# --------------------------------------------------------------------------- motor outputs and DVL
+# SERVO_OUTPUT_RAW is what ArduSub reports of its thrusters (servo1..6 on the vectored frame);
+# the current estimator's thrust model reads it. A DVL's water track has no MAVLink message that
+# ArduSub forwards (a DVL driver gives ArduSub VISION_POSITION_DELTA / its bottom track only), so
+# the project's convention is a DEBUG_VECT named DVL_WATER_TRACK_NAME: x, y, z the velocity through
+# the water [m/s] in the body frame (forward, right, down), sent only while the DVL has water lock.
+SERVO_OUTPUT_RAW = mav2.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW
+DEBUG_VECT = mav2.MAVLINK_MSG_ID_DEBUG_VECT
+DVL_WATER_TRACK_NAME = "DVL_WATER"
+
+
+def servo_output_raw(time_usec: int, pwm: Sequence[int], port: int = 0) -> Message:
+    """SERVO_OUTPUT_RAW of up to 16 PWMs [us] (missing channels 0)."""
+    if len(pwm) > 16:
+        raise MavlinkError(f"SERVO_OUTPUT_RAW has 16 channels, got {len(pwm)} PWMs")
+    ch = [max(0, min(65535, int(p))) for p in pwm] + [0] * (16 - len(pwm))
+    return mav2.MAVLink_servo_output_raw_message(int(time_usec) & 0xFFFFFFFF, int(port), *ch)
+
+
+def parse_servo_output_raw(msg: Message, count: int = 8) -> tuple[int, ...]:
+    """The first ``count`` PWMs [us] of a SERVO_OUTPUT_RAW (servo1..)."""
+    if msg.get_type() != "SERVO_OUTPUT_RAW":
+        raise MavlinkError(f"not a SERVO_OUTPUT_RAW: {msg.get_type()}")
+    return tuple(int(getattr(msg, f"servo{i}_raw", 0) or 0) for i in range(1, count + 1))
+
+
+def dvl_water_track(time_usec: int, v_body: Sequence[float]) -> Message:
+    """The project's DVL water-track message (DEBUG_VECT ``DVL_WATER``): the velocity through the
+    water [m/s] in the body frame (forward, right, down)."""
+    x, y, z = _finite3("water track", v_body)
+    return mav2.MAVLink_debug_vect_message(DVL_WATER_TRACK_NAME.encode(), int(time_usec), x, y, z)
+
+
+def parse_dvl_water_track(msg: Message) -> tuple[float, float, float] | None:
+    """The body-frame water velocity [m/s] of a DEBUG_VECT ``DVL_WATER``; None for another
+    DEBUG_VECT; MavlinkError if it is not finite."""
+    if msg.get_type() != "DEBUG_VECT" or param_id(msg.name) != DVL_WATER_TRACK_NAME:
+        return None
+    return _finite3("water track", (msg.x, msg.y, msg.z))

@@ -46,8 +46,16 @@ tests/ardusub/test_conformance.py; the table is docs/conformance.md):
   turn the vehicle (yaw at ATC_SLEW_YAW), otherwise the heading is held. Everything else is
   counted and ignored. After :data:`protocol.mavlink.GUIDED_VEL_TIMEOUT` (3 s) without a
   setpoint the commanded velocity is zero.
-* The setpoint is a velocity **through the water** [m/s] (the simulated vehicle has no
-  over-ground velocity loop: rejecting the current is the controller's job, paper eqs. 4-5).
+* What the setpoint means is the scenario's ``[vehicle] velocity_semantics`` (:class:`World`):
+  ``water_relative`` (default), a velocity **through the water** [m/s] (no over-ground velocity
+  loop: rejecting the current is the controller's job, paper eqs. 4-5), or ``over_ground``,
+  ArduSub GUIDED's over-ground target tracked by its PI loop (sim.autopilot, sim.hydro).
+* SERVO_OUTPUT_RAW: the 6 thruster PWMs of the vectored frame (servo1..6, the rest 0), by
+  default at 2 Hz (ArduSub's SR0_RC_CHAN stream, MAV_DATA_STREAM_RC_CHANNELS), faster on
+  SET_MESSAGE_INTERVAL.
+* With a simulated DVL (``[sim] dvl_rate_hz`` > 0) its water track as the project's DEBUG_VECT
+  ``DVL_WATER`` (:func:`protocol.mavlink.dvl_water_track`: body frame, [m/s]) at that rate,
+  only while it has water lock.
 * SYS_STATUS with the sensors this vehicle has, present/enabled/healthy as ArduSub reports them
   (geofence healthy: no breach; AHRS and pre-arm healthy once the EKF is ready).
 * With a signing key, unsigned or wrongly signed packets (setpoints and commands alike) are
@@ -71,6 +79,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from protocol import mavlink as ml
+from sim import hydro
 from sim.currents import CurrentField
 from sim.physics import BodyState, Grid, StepResult, step
 
@@ -86,6 +95,7 @@ DEFAULT_INTERVALS: dict[int, float] = {
     ml.TELEMETRY["SYS_STATUS"]: 1.0,
     ml.TELEMETRY["VFR_HUD"]: 0.25,
     ml.TELEMETRY["GLOBAL_POSITION_INT"]: 0.2,
+    ml.SERVO_OUTPUT_RAW: 0.5,
 }
 #: REQUEST_DATA_STREAM stream id -> messages (ArduPilot's grouping).
 DATA_STREAMS: dict[int, tuple[int, ...]] = {
@@ -94,6 +104,7 @@ DATA_STREAMS: dict[int, tuple[int, ...]] = {
     mav2.MAV_DATA_STREAM_POSITION: (ml.TELEMETRY["LOCAL_POSITION_NED"], ml.TELEMETRY["GLOBAL_POSITION_INT"]),
     mav2.MAV_DATA_STREAM_EXTRA1: (ml.TELEMETRY["ATTITUDE"],),
     mav2.MAV_DATA_STREAM_EXTRA2: (ml.TELEMETRY["VFR_HUD"],),
+    mav2.MAV_DATA_STREAM_RC_CHANNELS: (ml.SERVO_OUTPUT_RAW,),
 }
 MIN_INTERVAL = 0.01  # [s] fastest stream (the loop runs at 50 Hz, so 20 ms in practice)
 HEARTBEAT_PERIOD = 1.0  # [s]
@@ -103,12 +114,45 @@ MAX_CATCH_UP = 2.0  # [s] a longer stall is skipped (counted), not integrated
 
 
 # --------------------------------------------------------------------------- physics side
+WATER_RELATIVE = "water_relative"
+OVER_GROUND = "over_ground"
+
+
+@dataclass(frozen=True, slots=True)
+class DvlSpec:
+    """A simulated DVL's water track: ``rate_hz`` (0: no DVL), white noise of 1-sigma ``noise``
+    [m/s] per body axis, and the sim-time windows ``lock_loss`` [(start, end)] [s] without water
+    lock (nothing is sent then)."""
+
+    rate_hz: float = 0.0
+    noise: float = 0.01
+    lock_loss: tuple[tuple[float, float], ...] = ()
+
+    def locked(self, t: float) -> bool:
+        return not any(a <= t < b for a, b in self.lock_loss)
+
+
 @dataclass(slots=True)
 class World:
-    """The vehicle in its water: kinematics (sim.physics), the current and the map.
+    """The vehicle in its water: kinematics, the current and the map.
 
     Positions [m] in the map frame of the scenario's dimension; ``depth`` [m] is the constant
     depth of a 2D scenario.
+
+    ``semantics`` says what a velocity setpoint is (scenario ``[vehicle] velocity_semantics``):
+
+    * ``water_relative``: a velocity through the water followed with the first-order response of
+      :mod:`sim.physics` (``tau``, ``max_speed``); the current is added (the paper's vehicle);
+    * ``over_ground``: ArduSub GUIDED's over-ground target, tracked by :class:`sim.hydro.ArduSubVehicle`
+      (ArduSub's PI velocity loop on the vectored SITL body: bounded thrust, quadratic drag on the
+      water-relative velocity); a current is a disturbance that the loop's integrator absorbs with
+      a lag, and one stronger than the thrust can hold pushes the vehicle away. ``tau`` and
+      ``max_speed`` do not apply. While not engaged (disarmed, or not in GUIDED) the thrusters are
+      neutral and the vehicle drifts with the water.
+
+    ``pwm`` are the thruster PWMs [us] of the vectored frame (servo1..6): the autopilot's outputs
+    (``over_ground``), or for ``water_relative`` the PWMs whose thrust balances the drag on the
+    present water velocity (:func:`sim.hydro.pwm_for_force`, the thrust model inverted).
     """
 
     grid: Grid
@@ -120,6 +164,24 @@ class World:
     ground_velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
     collisions: int = 0
     in_contact: bool = False
+    semantics: str = WATER_RELATIVE
+    yaw: float = 0.0  # [rad] heading (set by the autopilot side)
+    dvl: DvlSpec = field(default_factory=DvlSpec)
+    seed: int = 0
+    engaged: bool = False  # the autopilot flies the setpoint (the last advance said so)
+    vehicle: hydro.ArduSubVehicle | None = None
+    rng: np.random.Generator = field(init=False)
+
+    def __post_init__(self) -> None:
+        if self.semantics not in (WATER_RELATIVE, OVER_GROUND):
+            raise ValueError(f"semantics must be {WATER_RELATIVE!r} or {OVER_GROUND!r}, got {self.semantics!r}")
+        self.rng = np.random.default_rng(self.seed)
+        if self.semantics == OVER_GROUND and self.vehicle is None:
+            p = np.zeros(3)
+            p[: self.ndim] = self.state.position
+            if self.ndim == 2:
+                p[2] = self.depth
+            self.vehicle = hydro.ArduSubVehicle(hydro.HydroState.at(p, yaw=self.yaw))
 
     @property
     def ndim(self) -> int:
@@ -128,21 +190,80 @@ class World:
     def current_now(self) -> np.ndarray:
         return self.current.current_at(self.state.position, self.state.t)
 
-    def advance(self, dt: float, v_cmd_water: np.ndarray) -> bool:
-        """Integrate ``dt`` [s] in substeps of at most :data:`MAX_SUBSTEP`; True if a
-        collision started during it."""
+    def advance(self, dt: float, v_cmd: np.ndarray, engaged: bool = True) -> bool:
+        """Integrate ``dt`` [s] in substeps of at most :data:`MAX_SUBSTEP` under the setpoint
+        ``v_cmd`` [m/s] (read as ``semantics`` says; ``engaged``: the autopilot is flying it,
+        over_ground only); True if a collision started during it."""
         n = max(1, math.ceil(dt / MAX_SUBSTEP - 1e-9))
         h = dt / n
         started = False
+        self.engaged = bool(engaged)
         for _ in range(n):
-            r: StepResult = step(self.state, h, v_cmd_water, self.current_now(), tau=self.tau,
-                                 max_speed=self.max_speed, grid=self.grid)
+            if self.vehicle is not None:
+                r = self._step_over_ground(h, v_cmd, engaged)
+            else:
+                r = step(self.state, h, v_cmd, self.current_now(), tau=self.tau,
+                         max_speed=self.max_speed, grid=self.grid)
             self.state, self.ground_velocity = r.state, r.ground_velocity
             if r.collided and not self.in_contact:
                 self.collisions += 1
                 started = True
             self.in_contact = r.collided
         return started
+
+    def _step_over_ground(self, h: float, v_cmd: np.ndarray, engaged: bool) -> StepResult:
+        veh = self.vehicle
+        assert veh is not None
+        c = np.zeros(3)
+        c[: self.ndim] = self.current_now()
+        veh.state = hydro.HydroState(veh.state.position, veh.state.velocity, self.yaw, veh.state.t)
+        if engaged:
+            target = np.zeros(3)
+            target[: self.ndim] = np.asarray(v_cmd, dtype=float)[: self.ndim]
+            veh.update(target, c, h)
+        else:
+            veh.autopilot.reset()
+            veh.pwm = (veh.hydro.pwm_neutral,) * 6
+            veh.state = hydro.step(veh.state, h, veh.pwm, c, veh.hydro)
+        hs = veh.state
+        if self.ndim == 2:  # a 2D vehicle stays at its depth
+            hs = hydro.HydroState(np.array([hs.position[0], hs.position[1], self.depth]),
+                                  np.array([hs.velocity[0], hs.velocity[1], 0.0]), hs.yaw, hs.t)
+        p0 = self.state.position
+        p1 = hs.position[: self.ndim].copy()
+        v = hs.velocity[: self.ndim].copy()
+        hit, p_stop = self.grid.trace(p0, p1)
+        if hit:
+            p1 = p_stop
+            v = np.zeros(self.ndim)
+            pos = hs.position.copy()
+            pos[: self.ndim] = p1
+            hs = hydro.HydroState(pos, np.zeros(3), hs.yaw, hs.t)
+        veh.state = hs
+        water = v - c[: self.ndim]
+        return StepResult(BodyState(position=p1, water_velocity=water, t=self.state.t + h), v, hit)
+
+    @property
+    def pwm(self) -> tuple[int, ...]:
+        """The thruster PWMs [us] servo1..6 now (class docstring)."""
+        if self.vehicle is not None:
+            return tuple(self.vehicle.pwm)
+        if not self.engaged:  # disarmed or not flying: ArduSub's motors sit at neutral
+            return (1500,) * 6
+        w = np.zeros(3)
+        w[: self.ndim] = self.state.water_velocity
+        u = hydro.rotation(self.yaw).T @ w  # body forward, right, down
+        return hydro.pwm_for_force(hydro.drag_force(u) + hydro.rest_force())
+
+    def dvl_water_track(self) -> tuple[float, float, float] | None:
+        """A DVL water-track sample now: the body-frame velocity through the water [m/s] with the
+        DVL's noise, or None without water lock."""
+        if not self.dvl.locked(self.state.t):
+            return None
+        w = np.zeros(3)
+        w[: self.ndim] = self.state.water_velocity
+        u = hydro.rotation(self.yaw).T @ w + self.rng.normal(0.0, self.dvl.noise, 3)
+        return (float(u[0]), float(u[1]), float(u[2]))
 
     def ned(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         """Position [m] and velocity over ground [m/s] as 3D NED (2D: constant depth)."""
@@ -286,7 +407,10 @@ class ArduSub:
         self.yaw_rate_target: float | None = None  # [rad/s]
         self.params = default_params(system_id)
         self.param_types = {k: t for k, (_v, t) in ARDUSUB_PARAMS.items()}
-        self.intervals: dict[int, float] = dict(DEFAULT_INTERVALS)
+        self.streams: dict[int, float] = dict(DEFAULT_INTERVALS)  # what can stream, default interval [s]
+        if world.dvl.rate_hz > 0.0:
+            self.streams[ml.DEBUG_VECT] = 1.0 / world.dvl.rate_hz
+        self.intervals: dict[int, float] = dict(self.streams)
         self.next_due: dict[int, float] = {}
         self.next_heartbeat = 0.0
         self.counts: Counter[str] = Counter()
@@ -453,7 +577,7 @@ class ArduSub:
             self._ack(msg, c, self._set_interval(int(p[0]), p[1], now))
         elif c == mav2.MAV_CMD_REQUEST_MESSAGE:
             mid = int(p[0]) if math.isfinite(p[0]) and 0 <= p[0] < 2**24 else -1
-            if mid in DEFAULT_INTERVALS or mid in _ON_REQUEST:
+            if mid in self.streams or mid in _ON_REQUEST:
                 self._ack(msg, c, int(mav2.MAV_RESULT_ACCEPTED))
                 self._send_stream(mid, now)
             else:
@@ -472,12 +596,12 @@ class ArduSub:
             self._ack(msg, c, int(mav2.MAV_RESULT_UNSUPPORTED))
 
     def _set_interval(self, message_id: int, interval_us: float, now: float) -> int:
-        if message_id not in DEFAULT_INTERVALS:
+        if message_id not in self.streams:
             return int(mav2.MAV_RESULT_DENIED)
         if interval_us == -1:
             self.intervals.pop(message_id, None)
         elif interval_us == 0:
-            self.intervals[message_id] = DEFAULT_INTERVALS[message_id]
+            self.intervals[message_id] = self.streams[message_id]
         elif interval_us > 0:
             self.intervals[message_id] = max(MIN_INTERVAL, interval_us * 1e-6)
         else:
@@ -497,7 +621,7 @@ class ArduSub:
         if not self._for_me(msg, allow_broadcast=True):
             return
         sid = int(msg.req_stream_id)
-        ids = (tuple(DEFAULT_INTERVALS) if sid == mav2.MAV_DATA_STREAM_ALL
+        ids = (tuple(self.streams) if sid == mav2.MAV_DATA_STREAM_ALL
                else DATA_STREAMS.get(sid, ()))
         rate = int(msg.req_message_rate)
         for mid in ids:
@@ -699,9 +823,15 @@ class ArduSub:
         return (self.mode == "GUIDED" and self.armed
                 and now - self.setpoint_time <= ml.GUIDED_VEL_TIMEOUT)
 
+    def engaged(self) -> bool:
+        """The autopilot flies the velocity target (GUIDED and armed); otherwise, on an
+        over-ground vehicle, the thrusters are neutral."""
+        return self.mode == "GUIDED" and self.armed
+
     def command(self, now: float) -> np.ndarray:
-        """The velocity through the water [m/s] the vehicle is commanded now, in the map's
-        dimension: the setpoint in GUIDED and armed within the 3 s timeout, else zero."""
+        """The velocity [m/s] the vehicle is commanded now (through the water or over ground, as
+        ``world.semantics`` says), in the map's dimension: the setpoint in GUIDED and armed within
+        the 3 s timeout, else zero."""
         out = self.setpoint.copy() if self._target_active(now) else np.zeros(3)
         return out[: self.world.ndim]
 
@@ -768,6 +898,12 @@ class ArduSub:
                                  100.0 * cmd / w.max_speed, -pos[2], -vel[2]))
         elif mid == ml.TELEMETRY["GLOBAL_POSITION_INT"]:
             self.send(ml.global_position_int(t_ms, self.origin, pos, vel, heading))
+        elif mid == ml.SERVO_OUTPUT_RAW:
+            self.send(ml.servo_output_raw(int(now * 1e6), w.pwm))
+        elif mid == ml.DEBUG_VECT:
+            track = w.dvl_water_track()
+            if track is not None:
+                self.send(ml.dvl_water_track(int(now * 1e6), track))
 
     def stats(self) -> dict[str, int]:
         out = dict(self.counts)
@@ -831,7 +967,8 @@ class SimLoop:
                 v.world.state = BodyState(v.world.state.position, v.world.state.water_velocity,
                                           now - self.t0)
                 dt = 0.0
-            started = v.world.advance(dt, cmd) if dt > 0.0 else False
+            v.world.yaw = v.yaw
+            started = v.world.advance(dt, cmd, v.engaged()) if dt > 0.0 else False
             v.update(v.world.state.t)
             v.send_due(v.world.state.t)
         self.ticks += 1

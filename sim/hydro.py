@@ -144,6 +144,29 @@ def body_force(pwm: tuple[int, ...] | list[int], params: HydroParams | None = No
     return f
 
 
+def rest_force(params: HydroParams | None = None) -> Array:
+    """The body force [N] (forward, right, down) that holds the vehicle still below the surface:
+    the net buoyancy ``weight * SIM_BUOYANCY / mass`` pushed down (SITL divides forces by
+    ``weight``); 0.63 N with the defaults (the shipped model's vertical bias, 0.62 N)."""
+    p = params or HydroParams()
+    return np.array([0.0, 0.0, p.weight * p.buoyancy / p.mass])
+
+
+def pwm_for_force(force_body: Array | tuple[float, ...], params: HydroParams | None = None) -> tuple[int, ...]:
+    """Motor PWMs [us] 1..6 of the vectored frame whose thrust sums to ``force_body`` [N] (forward,
+    right, down): the minimum-norm thrusts of :data:`VECTORED_LINEAR`, inverted through
+    SIM_Submarine's ``T = o |o| thrust`` and AP_Motors6DOF's ``int(1500 + o * 400)``, outputs
+    clipped to [-1, 1]. A thrust inside the ESC deadzone gives none, as on the vehicle."""
+    p = params or HydroParams()
+    f = np.asarray(force_body, dtype=float)
+    if f.shape != (3,) or not np.all(np.isfinite(f)):
+        raise ValueError(f"force must be 3 finite components [N], got {force_body!r}")
+    d = np.asarray(VECTORED_LINEAR, dtype=float)  # (6, 3): F = d^T T
+    thrusts = np.linalg.pinv(d.T) @ f
+    o = np.clip(np.sign(thrusts) * np.sqrt(np.abs(thrusts) / p.thrust), -1.0, 1.0)
+    return pwm_from_outputs(o, p)
+
+
 def rotation(yaw: float) -> Array:
     """Body (FRD, level) to NED rotation by ``yaw`` [rad]."""
     c, s = math.cos(yaw), math.sin(yaw)

@@ -14,12 +14,20 @@ Optional scenario keys in ``[sim]``: ``depth`` [m] (constant depth of a 2D vehic
 ``origin`` = [lat, lon] [deg] for GLOBAL_POSITION_INT (default [47.0, 8.0]), ``water_density``
 [kg/m^3] (1000 fresh water, the default; 1024 sea water), ``ekf_delay_s`` [s] (how long after
 boot the vehicle has no position estimate and refuses GUIDED, default 2; the real ArduSub
-takes about 30-40 s).
+takes about 30-40 s), ``seed`` (integer, default 0: the simulated sensors' noise), and a
+simulated DVL's water track: ``dvl_rate_hz`` [Hz] (0, the default: no DVL; else in (0, 50]),
+``dvl_noise`` [m/s] (1-sigma per body axis, default 0.01) and ``dvl_lock_loss`` = [[start, end],
+...] [s of sim time] (windows without water lock).
+
+``[vehicle] velocity_semantics`` (protocol.scenario) chooses the vehicle: ``water_relative``
+(sim.physics, the paper's first-order vehicle) or ``over_ground`` (ArduSub GUIDED: sim.autopilot
+on sim.hydro's vectored SITL body); see sim.ardusub.World.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from dataclasses import dataclass
@@ -33,7 +41,7 @@ from protocol import mavlink as ml
 from protocol.bus import Bus, BusConfig, open_session
 from protocol.messages import Status, Truth
 from protocol.scenario import Scenario, ScenarioError, load_scenario
-from sim.ardusub import ArduSub, SimLoop, Tick, World
+from sim.ardusub import ArduSub, DvlSpec, SimLoop, Tick, World
 from sim.currents import make_current
 from sim.physics import BodyState, Grid
 
@@ -81,6 +89,10 @@ def build_world(sc: Scenario) -> tuple[World, dict[str, Any]]:
     if (isinstance(ekf_delay, bool) or not isinstance(ekf_delay, (int, float))
             or not 0.0 <= ekf_delay <= 600.0):
         raise ScenarioError(f"[sim] ekf_delay_s must be a number of seconds in [0, 600], got {ekf_delay!r}")
+    dvl = _dvl_spec(t)
+    seed = t.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**32:
+        raise ScenarioError(f"[sim] seed must be an integer in [0, 2^32), got {seed!r}")
     grid = Grid(sc.occupancy(), sc.cell_size, sc.origin)
     if not grid.free_at(sc.start):
         raise ScenarioError(f"[vehicle] start {list(sc.start)} is in an obstacle or outside the map")
@@ -89,9 +101,35 @@ def build_world(sc: Scenario) -> tuple[World, dict[str, Any]]:
     except ValueError as exc:
         raise ScenarioError(str(exc)) from exc
     world = World(grid=grid, current=current, state=BodyState.at(sc.start), tau=sc.time_constant,
-                  max_speed=sc.max_speed, depth=float(depth), ground_velocity=np.zeros(sc.ndim))
+                  max_speed=sc.max_speed, depth=float(depth), ground_velocity=np.zeros(sc.ndim),
+                  semantics=sc.velocity_semantics, dvl=dvl, seed=seed)
     return world, {"origin": (float(origin[0]), float(origin[1])), "density": float(density),
                    "ekf_delay": float(ekf_delay)}
+
+
+def _dvl_spec(t: dict[str, Any]) -> DvlSpec:
+    """The ``[sim] dvl_*`` keys, validated."""
+    def num(key: str, default: float, lo: float, hi: float, lo_open: bool = False) -> float:
+        x = t.get(key, default)
+        if (isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x)
+                or not (lo < x if lo_open else lo <= x) or not x <= hi):
+            raise ScenarioError(f"[sim] {key} must be a number in {'(' if lo_open else '['}{lo:g}, {hi:g}], "
+                                f"got {x!r}")
+        return float(x)
+    rate = num("dvl_rate_hz", 0.0, 0.0, 50.0)
+    noise = num("dvl_noise", 0.01, 0.0, 1.0)
+    windows = t.get("dvl_lock_loss", [])
+    if not isinstance(windows, list):
+        raise ScenarioError("[sim] dvl_lock_loss must be a list of [start, end] windows [s]")
+    out = []
+    for i, w in enumerate(windows):
+        if (not isinstance(w, list) or len(w) != 2
+                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in w)
+                or not 0.0 <= w[0] < w[1]):
+            raise ScenarioError(f"[sim] dvl_lock_loss[{i}] must be [start, end] with 0 <= start < end [s], "
+                                f"got {w!r}")
+        out.append((float(w[0]), float(w[1])))
+    return DvlSpec(rate_hz=rate, noise=noise, lock_loss=tuple(out))
 
 
 class SimService:
@@ -175,7 +213,8 @@ def main(cfg: SimConfig, stop: threading.Event) -> int:
             svc = SimService(bus, cfg, loop, scenario)
             bus.set_status(svc.status)
             try:
-                bus.event("started", f"simulating {scenario.name} ({scenario.ndim}D, current "
+                bus.event("started", f"simulating {scenario.name} ({scenario.ndim}D, "
+                          f"{scenario.velocity_semantics} vehicle, current "
                           f"{scenario.current.model} {scenario.current.speed:g} m/s) on {cfg.mavlink}"
                           + (" with MAVLink signing" if key else ""))
                 loop.run(stop, on_tick=svc.on_tick)

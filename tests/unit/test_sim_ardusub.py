@@ -124,8 +124,11 @@ def test_autopilot_version_on_request_and_capabilities() -> None:
     assert len(avs) == 2 and avs[0].capabilities == CAPABILITIES and avs[0].flight_sw_version == 0x04070000
     assert avs[0].capabilities & mav2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     assert not avs[0].capabilities & mav2.MAV_PROTOCOL_CAPABILITY_FTP  # no FTP server here
-    deliver(v, GCS, request(mav2.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW), 0.0)
+    deliver(v, GCS, request(mav2.MAVLINK_MSG_ID_RC_CHANNELS), 0.0)
     assert acks(rec)[-1][1] == mav2.MAV_RESULT_FAILED
+    deliver(v, GCS, request(mav2.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW), 0.0)  # a stream, as on ArduSub
+    assert acks(rec)[-1][1] == mav2.MAV_RESULT_ACCEPTED
+    assert ml.parse_servo_output_raw(of(rec, "SERVO_OUTPUT_RAW")[-1]) == (1500,) * 6 + (0, 0)
 
 
 def test_parameters_have_ardusub_names_defaults_types_and_echo() -> None:
