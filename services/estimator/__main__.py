@@ -1,4 +1,7 @@
-"""``python -m services.estimator``: the current estimator service (see services.estimator.service)."""
+"""``python -m services.estimator``: the current estimator service (see services.estimator.service).
+
+``python -m services.estimator calibrate ...`` runs the thrust-model calibration instead
+(services.estimator.calibrate, same arguments as ``python -m services.estimator.calibrate``)."""
 
 from __future__ import annotations
 
@@ -8,6 +11,7 @@ import sys
 
 from protocol import keys
 from protocol.bus import add_bus_arguments, bus_config_from_args, configure_logging, stop_on_signals
+from services.estimator import sources
 from services.estimator.service import SERVICE, EstimatorConfig, main
 
 
@@ -49,6 +53,18 @@ def parse_args(argv: list[str]) -> tuple[EstimatorConfig, str]:
                    help="estimate invalid after this long without navigation [s] (default %(default)s)")
     p.add_argument("--ndim", type=int, choices=(2, 3), default=d["ndim"].default,
                    help="dimension published before the first NavState (default %(default)s)")
+    p.add_argument("--semantics", choices=sources.SEMANTICS, default=d["semantics"].default,
+                   help="what the vehicle's velocity setpoint is: through the water (the command then "
+                        "measures the water velocity) or over ground (ArduSub GUIDED: it does not) "
+                        "(default %(default)s)")
+    p.add_argument("--model", default=d["model"].default, metavar="FILE",
+                   help="thrust model file (default: the shipped ArduSub vectored model)")
+    p.add_argument("--dvl-sigma", type=_positive, default=d["dvl_sigma"].default,
+                   help="DVL water-track noise, 1-sigma per axis [m/s] (default %(default)s)")
+    p.add_argument("--thrust-sigma", type=_positive, default=d["thrust_sigma"].default,
+                   help="thrust model error, 1-sigma per axis [m/s] (default %(default)s)")
+    p.add_argument("--mass", type=_non_negative, default=d["mass"].default,
+                   help="mass [kg] of the thrust model's acceleration correction, 0 = off (default %(default)s)")
     p.add_argument("--log-level", default="INFO")
     add_bus_arguments(p)
     ns = p.parse_args(argv)
@@ -57,11 +73,16 @@ def parse_args(argv: list[str]) -> tuple[EstimatorConfig, str]:
     except ValueError as exc:
         p.error(str(exc))
     cfg = EstimatorConfig(bus=bus_config_from_args(ns), vehicle=vehicle, rate=ns.rate, tau=ns.tau,
-                          q=ns.q, r=ns.r, max_speed=ns.max_speed, stale=ns.stale, ndim=ns.ndim)
+                          q=ns.q, r=ns.r, max_speed=ns.max_speed, stale=ns.stale, ndim=ns.ndim,
+                          semantics=ns.semantics, model=ns.model, dvl_sigma=ns.dvl_sigma,
+                          thrust_sigma=ns.thrust_sigma, mass=ns.mass)
     return cfg, ns.log_level
 
 
 if __name__ == "__main__":
+    if sys.argv[1:2] == ["calibrate"]:
+        from services.estimator import calibrate
+        sys.exit(calibrate.main(sys.argv[2:]))
     config, level = parse_args(sys.argv[1:])
     configure_logging(SERVICE, level)
     sys.exit(main(config, stop_on_signals()))

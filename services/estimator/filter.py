@@ -10,9 +10,10 @@ Model (state c in R^2 or R^3, [m/s]):
 
 * process: random walk, ``c(t + dt) = c(t) + w`` with ``Cov(w) = q * dt * I``; ``q`` is the
   process noise density [m^2/s^3] (how fast the current may wander);
-* measurement: ``z = c + e`` with ``Cov(e) = (r + p_w) * I``; ``r`` is the measurement noise
-  variance [m^2/s^2] and ``p_w`` [m^2/s^2] the variance of the through-water velocity when it is
-  modelled rather than reported (below).
+* measurement: ``z = c + e`` with ``Cov(e) = (r + p_w) * I (+ R_w)``; ``r`` is the measurement
+  noise variance [m^2/s^2], ``p_w`` [m^2/s^2] the variance of the through-water velocity when it
+  is modelled from the command rather than reported (below), and ``R_w`` the covariance of a
+  reported one (``water_cov``: a DVL's noise, the thrust model's error; services.estimator.sources).
 
 ``v_ground`` is NavState.velocity. ``v_water`` is NavState.water_velocity when the vehicle
 reports it; otherwise it is modelled from the commanded through-water velocity u
@@ -165,6 +166,19 @@ class CurrentFilter:
             raise FilterInputError(f"{name} must be finite, got {a.tolist()}")
         return a
 
+    def _cov(self, name: str, m: Sequence[Sequence[float]] | None) -> Array | None:
+        if m is None:
+            return None
+        try:
+            a = np.asarray(m, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise FilterInputError(f"{name} must be a {self.ndim} x {self.ndim} matrix, got {m!r:.60}") from exc
+        if a.shape != (self.ndim, self.ndim) or not np.all(np.isfinite(a)):
+            raise FilterInputError(f"{name} must be a finite {self.ndim} x {self.ndim} matrix, got shape {a.shape}")
+        if not np.allclose(a, a.T, atol=1e-12) or float(np.linalg.eigvalsh(a).min()) < -1e-12:
+            raise FilterInputError(f"{name} must be symmetric positive semi-definite")
+        return a
+
     def _hold(self, u_new: Array | None) -> None:
         """Hold ``u_new`` from now on. A change of command adds model variance
         ``(|du| * min(1, timing / tau))^2``: the velocity error of a step ``du`` applied
@@ -205,13 +219,15 @@ class CurrentFilter:
 
     def update(self, now: float, nav_velocity: Sequence[float],
                water_velocity: Sequence[float] | None = None,
-               commanded: Sequence[float] | None = None) -> Outcome:
+               commanded: Sequence[float] | None = None,
+               water_cov: Sequence[Sequence[float]] | None = None) -> Outcome:
         """Fuse one navigation sample taken at ``now`` [s].
 
         ``nav_velocity``: over ground [m/s]; ``water_velocity``: through the water as reported
         by the vehicle [m/s] or None; ``commanded``: the velocity setpoint through the water
-        [m/s] in force from now on, or None. Raises :class:`FilterInputError` (state unchanged)
-        for non-finite or wrongly sized inputs.
+        [m/s] in force from now on, or None; ``water_cov``: the covariance [m^2/s^2] of
+        ``water_velocity`` (ndim x ndim; default 0: exact). Raises :class:`FilterInputError`
+        (state unchanged) for non-finite or wrongly sized inputs.
         """
         if isinstance(now, bool) or not isinstance(now, (int, float)) or not math.isfinite(now):
             raise FilterInputError(f"now must be a finite time [s], got {now!r}")
@@ -219,6 +235,7 @@ class CurrentFilter:
         v_g = self._vec("nav_velocity", nav_velocity)
         v_rep = self._vec("water_velocity", water_velocity)
         u_new = self._vec("commanded", commanded)
+        r_w = self._cov("water_cov", water_cov)
         if v_g is None:
             raise FilterInputError("nav_velocity (over ground [m/s]) is required")
         if self.last_sample is not None and now <= self.last_sample:
@@ -246,7 +263,10 @@ class CurrentFilter:
         # Kalman update with H = I, gated on the innovation
         z = v_g - v_w
         y = z - self.x
-        S = self.P + (self.r + p_w) * self._eye
+        R = (self.r + p_w) * self._eye
+        if v_rep is not None and r_w is not None:
+            R = R + r_w
+        S = self.P + R
         d2 = float(y @ np.linalg.solve(S, y))
         outcome = Outcome.ACCEPTED
         if not d2 <= self.gate:
@@ -256,13 +276,12 @@ class CurrentFilter:
                 return Outcome.REJECTED
             self.P = self.p_max * self._eye  # reset: trust the data again
             self.resets += 1
-            S = self.P + (self.r + p_w) * self._eye
+            S = self.P + R
             outcome = Outcome.RESET
         self.consecutive_rejections = 0
         K = self.P @ np.linalg.inv(S)
         self.x = self.x + K @ y
         ikh = self._eye - K
-        R = (self.r + p_w) * self._eye
         self.P = self._bound(ikh @ self.P @ ikh.T + K @ R @ K.T)  # Joseph form
         self.samples += 1
         self.last_accepted = now
@@ -298,6 +317,14 @@ class CurrentFilter:
         P = self._predicted_cov(now)
         sigma = np.sqrt(np.clip(np.diag(P), 0.0, self.p_max))
         return Estimate(tuple(float(v) for v in self.x), tuple(float(s) for s in sigma), self.samples)
+
+    def covariance(self, now: float) -> Array:
+        """The covariance of the estimate at ``now`` [s] [m^2/s^2] (grown by the random walk,
+        bounded as :meth:`estimate`'s sigma). Does not change the state."""
+        now = float(now)
+        if not math.isfinite(now):
+            raise FilterInputError(f"now must be finite, got {now!r}")
+        return self._predicted_cov(now)
 
     def age(self, now: float) -> float:
         """Seconds [s] since the last accepted measurement (inf if none)."""

@@ -1,11 +1,16 @@
 """The estimator service: NavState in, :class:`CurrentFilter`, CurrentEstimate out.
 
     python -m services.estimator [--rate HZ] [--tau S] [--q Q] [--r R] [--max-speed M/S]
-                                 [--stale S] [zenoh options]
+                                 [--stale S] [--semantics water_relative|over_ground]
+                                 [--model FILE] [--dvl-sigma M/S] [--thrust-sigma M/S]
+                                 [--mass KG] [zenoh options]
+    python -m services.estimator calibrate ...   (services.estimator.calibrate)
 
 Data flow: ``uuv/{v}/nav`` samples land in the Bus inbox; the loop decodes each one
-(``protocol.codec``) and feeds the filter (over-ground velocity against the through-water
-velocity the vehicle reports, or the one it was commanded). At a fixed rate against
+(``protocol.codec``), :class:`services.estimator.sources.SourceSelector` picks its through-water
+velocity (a DVL water track, the thrust model on the motor PWMs, or for a water-relative vehicle
+the command) and the filter fuses the over-ground velocity against it. The estimate says which
+source it used and carries its covariance. At a fixed rate against
 ``time.monotonic`` it publishes the estimate on ``uuv/{v}/current``; with no accepted sample for
 more than ``--stale`` seconds the estimate is published with ``valid=False`` and its sigma keeps
 growing (the filter's random walk). A bad message never stops the service: decode errors are
@@ -24,6 +29,8 @@ from protocol.bus import Bus, BusConfig, Inbound, open_session
 from protocol.codec import decode
 from protocol.errors import ProtocolError
 from protocol.messages import CurrentEstimate, NavState, Status
+from services.estimator import sources as src
+from services.estimator import thrust_model as tm
 from services.estimator.filter import CurrentFilter, FilterInputError, Outcome
 
 log = logging.getLogger("services.estimator")
@@ -44,14 +51,25 @@ class EstimatorConfig:
     sigma0: float = 1.0  # [m/s] prior 1-sigma of the current
     stale: float = 2.0  # [s] without accepted samples -> valid=False
     ndim: int = 2  # dimension published before the first NavState
+    semantics: str = src.WATER_RELATIVE  # what the vehicle's setpoint is (sources.SEMANTICS)
+    model: str = str(tm.DEFAULT_MODEL)  # thrust model file (services.estimator.thrust_model)
+    dvl_sigma: float = 0.02  # [m/s] DVL water-track noise, 1-sigma per axis
+    thrust_sigma: float = 0.02  # [m/s] steady thrust model, 1-sigma per axis
+    mass: float = 10.5  # [kg] acceleration correction of the thrust model (0: off)
 
 
 class EstimatorService:
     """The adapter: one Bus, one CurrentFilter (created on the first NavState, in its dimension)."""
 
-    def __init__(self, bus: Bus, cfg: EstimatorConfig) -> None:
+    def __init__(self, bus: Bus, cfg: EstimatorConfig, model: tm.VehicleModel | None = None) -> None:
         self.bus = bus
         self.cfg = cfg
+        self.model = model or tm.VehicleModel()
+        self.selector = src.SourceSelector(src.SourceConfig(
+            semantics=cfg.semantics, model=self.model, dvl_sigma=cfg.dvl_sigma,
+            thrust_sigma=cfg.thrust_sigma, mass=cfg.mass))
+        self.source = src.NONE  # of the last fused measurement
+        self.sources = {s: 0 for s in src.SOURCES}
         self.filter: CurrentFilter | None = None
         self.last_nav: float | None = None  # [s] UNIX time of the last NavState received
         self.bad = 0  # malformed or unusable NavState messages
@@ -72,7 +90,9 @@ class EstimatorService:
                                "velocity": list(est.velocity) if est else None,
                                "sigma": list(est.sigma) if est else None,
                                "bad_messages": self.bad, "dropped": self.bus.dropped,
-                               "outcomes": dict(self.outcomes)})
+                               "outcomes": dict(self.outcomes), "source": self.source,
+                               "sources": dict(self.sources), "semantics": self.cfg.semantics,
+                               "model": self.model.name})
 
     # ----------------------------------------------------------------- input
     def handle(self, item: Inbound) -> None:
@@ -90,16 +110,21 @@ class EstimatorService:
             c = self.cfg
             self.filter = CurrentFilter(ndim, c.q, c.r, c.tau, c.max_speed, sigma0=c.sigma0,
                                         command_since_previous=True)
-        commanded = nav.commanded
-        if commanded is None and nav.water_velocity is None and not nav.armed:
-            commanded = (0.0,) * ndim  # disarmed: no thrust, the vehicle drifts with the water
+            self.selector.reset()
         try:
-            out = self.filter.update(nav.stamp, nav.velocity, nav.water_velocity, commanded)
-        except FilterInputError as exc:  # NavState validation makes this unlikely
+            m = self.selector.select(nav.stamp, nav.velocity, attitude=nav.attitude, motor_pwm=nav.motor_pwm,
+                                     dvl_water_velocity=nav.dvl_water_velocity,
+                                     water_velocity=nav.water_velocity, commanded=nav.commanded,
+                                     armed=nav.armed)
+            out = self.filter.update(nav.stamp, nav.velocity, m.velocity, m.commanded, water_cov=m.covariance)
+        except (FilterInputError, src.SourceError) as exc:  # NavState validation makes this unlikely
             self.bad += 1
             self._warn("bad-input", f"ignoring an unusable NavState: {exc}")
             return
+        self.sources[m.source] += 1
         self.outcomes[out.value] += 1
+        if out in (Outcome.ACCEPTED, Outcome.RESET):
+            self.source = m.source
         if out is Outcome.RESET:
             self._warn("reset", f"current estimate reset after {self.filter.max_rejections} "
                                 "rejected samples in a row (the current changed or navigation jumped)")
@@ -110,11 +135,13 @@ class EstimatorService:
         if f is None:
             n = self.cfg.ndim
             return CurrentEstimate(stamp=now, velocity=(0.0,) * n, sigma=(self.cfg.sigma0,) * n,
-                                   samples=0, valid=False)
+                                   samples=0, valid=False, source=src.NONE)
         est = f.estimate(now)
         valid = f.samples > 0 and f.age(now) <= self.cfg.stale
+        cov = f.covariance(now)
         return CurrentEstimate(stamp=now, velocity=est.velocity, sigma=est.sigma,
-                               samples=est.samples, valid=valid)
+                               samples=est.samples, valid=valid, source=self.source if valid else src.NONE,
+                               covariance=tuple(tuple(float(x) for x in row) for row in cov))
 
     def _warn(self, key: str, message: str) -> None:
         """A warning event, at most one per ``key`` every WARN_EVERY seconds (others counted)."""
@@ -149,13 +176,20 @@ class EstimatorService:
 
 
 def main(cfg: EstimatorConfig, stop: threading.Event) -> int:
-    """Run the service until ``stop`` is set; 0 on a clean shutdown."""
+    """Run the service until ``stop`` is set; 0 on a clean shutdown, 2 when the thrust model
+    file cannot be used."""
+    try:
+        model = tm.load(cfg.model)
+    except (OSError, tm.ModelError) as exc:
+        log.error("thrust model %s: %s", cfg.model, exc)
+        return 2
     with open_session(cfg.bus) as session:
         bus = Bus(session, cfg.vehicle, SERVICE)
-        svc = EstimatorService(bus, cfg)
+        svc = EstimatorService(bus, cfg, model)
         bus.set_status(svc.status)
         try:
-            bus.event("started", f"estimating the current at {cfg.rate:g} Hz (tau {cfg.tau:g} s)")
+            bus.event("started", f"estimating the current at {cfg.rate:g} Hz (tau {cfg.tau:g} s, "
+                                 f"{cfg.semantics} vehicle, thrust model {model.name})")
             svc.run(stop)
             bus.event("stopped", "estimator stopped")
         finally:

@@ -1,0 +1,197 @@
+"""Where the estimator's through-water velocity comes from (pure: numpy + stdlib, no clock, no IO).
+
+The current filter (:mod:`services.estimator.filter`) measures ``c = v_ground - v_water``. The
+over-ground velocity is the navigation's; ``v_water`` comes, in order of preference, from:
+
+1. ``dvl``: a DVL water track (NavState ``dvl_water_velocity``, NED [m/s]; or the older
+   NavState ``water_velocity``, a through-water velocity the vehicle reports), with the DVL's
+   noise ``dvl_sigma`` [m/s] per axis;
+2. ``thrust_model``: the motor PWMs (NavState ``motor_pwm``, SERVO_OUTPUT_RAW) and the attitude
+   through the thrust-drag model (:mod:`services.estimator.thrust_model`): the steady
+   water-relative velocity whose drag balances the thrust. The model is steady-state; here it is
+   corrected for the vehicle's acceleration (``mass`` [kg] times the finite difference of the
+   over-ground velocity between samples is not drag: ``F_drag = F_thrust - mass * a``, body frame)
+   and its variance per body axis ``j`` is
+
+       thrust_sigma^2 + (accel_share * du_j)^2 + dz_j
+
+   with ``du_j = min(mass |a_j| / (2 k_j |u_j|), sqrt(mass |a_j| / k_j))`` [m/s] the size of the
+   acceleration correction and ``dz_j = u_dz_j^2 / 3`` when a thruster that pushes along axis ``j``
+   sits inside its ESC deadzone but off neutral (the thrust is then unknown between 0 and the
+   deadzone's edge: ``u_dz_j`` is the water speed whose drag the deadzone's edge balances),
+   rotated to NED by the attitude;
+3. ``command``: the commanded velocity, modelled by the filter's first-order response, only for
+   a vehicle whose setpoint is a velocity through the water (``water_relative``); on an
+   over-ground vehicle (ArduSub GUIDED) the command says nothing about the water;
+4. ``none``: no measurement (the filter only predicts).
+
+A disarmed vehicle's thrusters are off: with no PWMs, a water-relative vehicle is taken as
+commanded zero (it drifts with the water).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from services.estimator import thrust_model as tm
+
+Array = NDArray[np.float64]
+
+DVL, THRUST_MODEL, COMMAND, NONE = "dvl", "thrust_model", "command", "none"
+SOURCES = (DVL, THRUST_MODEL, COMMAND, NONE)
+WATER_RELATIVE, OVER_GROUND = "water_relative", "over_ground"
+SEMANTICS = (WATER_RELATIVE, OVER_GROUND)
+
+
+class SourceError(ValueError):
+    """A parameter or input the source selection cannot use."""
+
+
+class Measurement(NamedTuple):
+    """The through-water velocity of one sample: ``source``; ``velocity`` NED [m/s] and its
+    covariance [m^2/s^2] (``dvl`` and ``thrust_model``), or ``commanded`` [m/s] for the filter's
+    command model (``command``); all None for ``none``."""
+
+    source: str
+    velocity: Array | None = None
+    covariance: Array | None = None
+    commanded: Array | None = None
+
+
+def _nonneg(name: str, x: float) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or x < 0:
+        raise SourceError(f"{name} must be a finite number >= 0, got {x!r}")
+    return float(x)
+
+
+@dataclass(frozen=True, slots=True)
+class SourceConfig:
+    """``semantics``: what the vehicle's setpoint is (:data:`SEMANTICS`); ``model``: the thrust
+    model; ``dvl_sigma``, ``thrust_sigma`` [m/s]: 1-sigma per axis of the DVL and of the steady
+    thrust model; ``mass`` [kg]: the force per unit acceleration in the thrust model's balance
+    (SITL divides forces by its ``weight``, 10.5 kg; 0 turns the correction off);
+    ``accel_share``: the fraction of the acceleration correction taken as its 1-sigma error."""
+
+    semantics: str = WATER_RELATIVE
+    model: tm.VehicleModel = field(default_factory=tm.VehicleModel)
+    dvl_sigma: float = 0.02
+    thrust_sigma: float = 0.02
+    mass: float = 10.5
+    accel_share: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.semantics not in SEMANTICS:
+            raise SourceError(f"semantics must be one of {', '.join(SEMANTICS)}, got {self.semantics!r}")
+        for name in ("dvl_sigma", "thrust_sigma", "mass", "accel_share"):
+            _nonneg(name, getattr(self, name))
+
+
+def deadzone_speed(model: tm.VehicleModel) -> Array:
+    """Per body axis [m/s]: the water speed whose drag balances the thrust at the deadzone's edge
+    of every thruster pushing along that axis."""
+    t = model.thrust
+    edge = max(abs(t.deadzone[1] - t.neutral), abs(t.neutral - t.deadzone[0])) / t.range
+    force = edge * edge * t.max * np.abs(model.frame.directions).sum(axis=0)
+    return np.asarray(np.sqrt(force / np.asarray(model.drag)))
+
+
+class SourceSelector:
+    """Picks each NavState's through-water velocity (module docstring). Keeps the previous
+    over-ground velocity for the acceleration; :meth:`reset` forgets it."""
+
+    def __init__(self, cfg: SourceConfig | None = None) -> None:
+        self.cfg = cfg or SourceConfig()
+        self._dz = deadzone_speed(self.cfg.model)
+        self._k = np.asarray(self.cfg.model.drag, dtype=float)
+        self.reset()
+
+    def reset(self) -> None:
+        self._last: tuple[float, Array] | None = None  # (time [s], over-ground velocity NED [m/s])
+
+    def _accel(self, now: float, v_g: Array) -> Array:
+        """Finite difference of the over-ground velocity [m/s^2] NED since the previous sample
+        (zero for the first, after a gap of more than 1 s, or for a repeated stamp)."""
+        prev, self._last = self._last, (now, v_g.copy())
+        if prev is None or prev[1].shape != v_g.shape:
+            return np.zeros_like(v_g)
+        dt = now - prev[0]
+        if not 0.0 < dt <= 1.0:
+            return np.zeros_like(v_g)
+        return (v_g - prev[1]) / dt
+
+    def select(self, now: float, velocity: Sequence[float], *, attitude: Sequence[float] = (0.0, 0.0, 0.0),
+               motor_pwm: Sequence[int] | None = None, dvl_water_velocity: Sequence[float] | None = None,
+               water_velocity: Sequence[float] | None = None, commanded: Sequence[float] | None = None,
+               armed: bool = True) -> Measurement:
+        """The measurement of one navigation sample at ``now`` [s]: ``velocity`` over ground
+        [m/s] NED (2 or 3), the attitude (roll, pitch, yaw) [rad] and what the vehicle reports.
+        Raises :class:`SourceError` for a non-finite or wrongly sized input (state unchanged)."""
+        v_g = _vec("velocity", velocity, None)
+        n = v_g.shape[0]
+        att = _vec("attitude", attitude, 3)
+        if not (isinstance(now, (int, float)) and not isinstance(now, bool) and math.isfinite(now)):
+            raise SourceError(f"now must be a finite time [s], got {now!r}")
+        dvl = _vec("dvl_water_velocity", dvl_water_velocity, n) if dvl_water_velocity is not None else None
+        rep = _vec("water_velocity", water_velocity, n) if water_velocity is not None else None
+        cmd = _vec("commanded", commanded, n) if commanded is not None else None
+        pwm = None
+        if motor_pwm is not None:
+            need = len(self.cfg.model.frame.factors)
+            if len(motor_pwm) < need:
+                raise SourceError(f"motor_pwm needs {need} PWMs for frame {self.cfg.model.frame.name}, "
+                                  f"got {len(motor_pwm)}")
+            pwm = [float(p) for p in motor_pwm[:need]]
+            if not all(math.isfinite(p) for p in pwm):
+                raise SourceError("motor_pwm must be finite")
+        a = self._accel(float(now), v_g)
+        c = self.cfg
+        if dvl is not None or rep is not None:
+            v = dvl if dvl is not None else rep
+            assert v is not None
+            return Measurement(DVL, v, c.dvl_sigma ** 2 * np.eye(n))
+        if pwm is not None:
+            v, cov = self._thrust(pwm, att, a)
+            return Measurement(THRUST_MODEL, v[:n].copy(), cov[:n, :n].copy())
+        if c.semantics == WATER_RELATIVE:
+            if cmd is None and not armed:
+                cmd = np.zeros(n)  # disarmed: no thrust, the vehicle drifts with the water
+            if cmd is not None:
+                return Measurement(COMMAND, commanded=cmd)
+        return Measurement(NONE)
+
+    def _thrust(self, pwm: list[float], att: Array, a_ned: Array) -> tuple[Array, Array]:
+        """Thrust-model velocity NED [m/s] (3) and its covariance (3 x 3)."""
+        model, c = self.cfg.model, self.cfg
+        rot = tm.rotation(float(att[0]), float(att[1]), float(att[2]))
+        a3 = np.zeros(3)
+        a3[: a_ned.shape[0]] = a_ned
+        a_body = rot.T @ a3
+        f = tm.body_force(pwm, model) - np.asarray(model.bias) - c.mass * a_body
+        u = np.sign(f) * np.sqrt(np.abs(f) / self._k)
+        du = np.minimum(c.mass * np.abs(a_body) / (2.0 * self._k * np.maximum(np.abs(u), 1e-9)),
+                        np.sqrt(c.mass * np.abs(a_body) / self._k))
+        var = c.thrust_sigma ** 2 + (c.accel_share * du) ** 2
+        t = model.thrust
+        in_dz = np.array([(t.deadzone[0] <= p <= t.deadzone[1]) and p != t.neutral for p in pwm])
+        if in_dz.any():
+            pushes = np.abs(model.frame.directions[in_dz]).sum(axis=0) > 0.0
+            var = var + np.where(pushes, self._dz ** 2 / 3.0, 0.0)
+        return rot @ u, rot @ np.diag(var) @ rot.T
+
+
+def _vec(name: str, v: Sequence[float], n: int | None) -> Array:
+    try:
+        a = np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise SourceError(f"{name} must be numbers, got {v!r:.60}") from exc
+    if a.ndim != 1 or (n is None and a.shape[0] not in (2, 3)) or (n is not None and a.shape[0] != n):
+        raise SourceError(f"{name} must have {n if n is not None else '2 or 3'} components, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise SourceError(f"{name} must be finite, got {a.tolist()}")
+    return a
