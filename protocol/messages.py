@@ -118,7 +118,8 @@ def check_matrix(name: str, value: Any, n: int) -> tuple[tuple[float, ...], ...]
             raise _fail(name, f"diagonal entry [{i}][{i}] is a variance and must be >= 0, got {rows[i][i]:g}")
         for j in range(i):
             if abs(rows[i][j] - rows[j][i]) > 1e-9 * max(1.0, abs(rows[i][j])):
-                raise _fail(name, f"must be symmetric: [{i}][{j}] = {rows[i][j]:g} but [{j}][{i}] = {rows[j][i]:g}")
+                raise _fail(name, f"must be symmetric: [{i}][{j}] = {rows[i][j]:g} "
+                                  f"but [{j}][{i}] = {rows[j][i]:g}")
     return rows
 
 

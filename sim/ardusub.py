@@ -174,7 +174,8 @@ class World:
 
     def __post_init__(self) -> None:
         if self.semantics not in (WATER_RELATIVE, OVER_GROUND):
-            raise ValueError(f"semantics must be {WATER_RELATIVE!r} or {OVER_GROUND!r}, got {self.semantics!r}")
+            raise ValueError(f"semantics must be {WATER_RELATIVE!r} or {OVER_GROUND!r}, "
+                             f"got {self.semantics!r}")
         self.rng = np.random.default_rng(self.seed)
         if self.semantics == OVER_GROUND and self.vehicle is None:
             p = np.zeros(3)

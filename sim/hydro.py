@@ -152,7 +152,8 @@ def rest_force(params: HydroParams | None = None) -> Array:
     return np.array([0.0, 0.0, p.weight * p.buoyancy / p.mass])
 
 
-def pwm_for_force(force_body: Array | tuple[float, ...], params: HydroParams | None = None) -> tuple[int, ...]:
+def pwm_for_force(force_body: Array | tuple[float, ...],
+                  params: HydroParams | None = None) -> tuple[int, ...]:
     """Motor PWMs [us] 1..6 of the vectored frame whose thrust sums to ``force_body`` [N] (forward,
     right, down): the minimum-norm thrusts of :data:`VECTORED_LINEAR`, inverted through
     SIM_Submarine's ``T = o |o| thrust`` and AP_Motors6DOF's ``int(1500 + o * 400)``, outputs

@@ -123,9 +123,9 @@ def _dvl_spec(t: dict[str, Any]) -> DvlSpec:
         raise ScenarioError("[sim] dvl_lock_loss must be a list of [start, end] windows [s]")
     out = []
     for i, w in enumerate(windows):
-        if (not isinstance(w, list) or len(w) != 2
-                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in w)
-                or not 0.0 <= w[0] < w[1]):
+        numbers = isinstance(w, list) and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in w)
+        if not numbers or len(w) != 2 or not 0.0 <= w[0] < w[1]:
             raise ScenarioError(f"[sim] dvl_lock_loss[{i}] must be [start, end] with 0 <= start < end [s], "
                                 f"got {w!r}")
         out.append((float(w[0]), float(w[1])))

@@ -13,7 +13,7 @@ TYPED = [
     "services/planner/paper.py", "services/planner/smooth.py", "services/planner/mission.py",
     "services/planner/result.py", "services/geometry.py",
     "services/controller/core.py", "services/controller/compensation.py", "services/controller/guidance.py",
-    "services/estimator/filter.py", "services/estimator/thrust_model.py",
+    "services/estimator/filter.py", "services/estimator/thrust_model.py", "services/estimator/sources.py",
     "sim/physics.py", "sim/currents.py", "sim/autopilot.py", "sim/hydro.py",
 ]
 

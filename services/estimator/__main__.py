@@ -64,7 +64,8 @@ def parse_args(argv: list[str]) -> tuple[EstimatorConfig, str]:
     p.add_argument("--thrust-sigma", type=_positive, default=d["thrust_sigma"].default,
                    help="thrust model error, 1-sigma per axis [m/s] (default %(default)s)")
     p.add_argument("--mass", type=_non_negative, default=d["mass"].default,
-                   help="mass [kg] of the thrust model's acceleration correction, 0 = off (default %(default)s)")
+                   help="mass [kg] of the thrust model's acceleration correction, 0 = off "
+                        "(default %(default)s)")
     p.add_argument("--log-level", default="INFO")
     add_bus_arguments(p)
     ns = p.parse_args(argv)

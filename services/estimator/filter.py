@@ -172,9 +172,11 @@ class CurrentFilter:
         try:
             a = np.asarray(m, dtype=np.float64)
         except (TypeError, ValueError) as exc:
-            raise FilterInputError(f"{name} must be a {self.ndim} x {self.ndim} matrix, got {m!r:.60}") from exc
+            raise FilterInputError(f"{name} must be a {self.ndim} x {self.ndim} matrix, "
+                                   f"got {m!r:.60}") from exc
         if a.shape != (self.ndim, self.ndim) or not np.all(np.isfinite(a)):
-            raise FilterInputError(f"{name} must be a finite {self.ndim} x {self.ndim} matrix, got shape {a.shape}")
+            raise FilterInputError(f"{name} must be a finite {self.ndim} x {self.ndim} matrix, "
+                                   f"got shape {a.shape}")
         if not np.allclose(a, a.T, atol=1e-12) or float(np.linalg.eigvalsh(a).min()) < -1e-12:
             raise FilterInputError(f"{name} must be symmetric positive semi-definite")
         return a

@@ -191,7 +191,8 @@ def _vec(name: str, v: Sequence[float], n: int | None) -> Array:
     except (TypeError, ValueError) as exc:
         raise SourceError(f"{name} must be numbers, got {v!r:.60}") from exc
     if a.ndim != 1 or (n is None and a.shape[0] not in (2, 3)) or (n is not None and a.shape[0] != n):
-        raise SourceError(f"{name} must have {n if n is not None else '2 or 3'} components, got shape {a.shape}")
+        want = n if n is not None else "2 or 3"
+        raise SourceError(f"{name} must have {want} components, got shape {a.shape}")
     if not np.all(np.isfinite(a)):
         raise SourceError(f"{name} must be finite, got {a.tolist()}")
     return a
