@@ -141,7 +141,8 @@ def test_current_estimate_source_and_covariance() -> None:
     with pytest.raises(ProtocolError, match="source"):
         CurrentEstimate(stamp=1.0, velocity=(0.1, 0.2), sigma=(0.1, 0.1), source="guess")
     with pytest.raises(ProtocolError, match="symmetric"):
-        CurrentEstimate(stamp=1.0, velocity=(0.1, 0.2), sigma=(0.1, 0.1), covariance=[[0.01, 0.5], [0.0, 0.01]])
+        CurrentEstimate(stamp=1.0, velocity=(0.1, 0.2), sigma=(0.1, 0.1),
+                        covariance=[[0.01, 0.5], [0.0, 0.01]])
     with pytest.raises(ProtocolError, match="covariance"):
         CurrentEstimate(stamp=1.0, velocity=(0.1, 0.2), sigma=(0.1, 0.1), covariance=[[0.01, 0.0, 0.0]])
 
@@ -158,9 +159,10 @@ def test_velocity_semantics_is_parsed_and_checked() -> None:
         parse_scenario(_scenario(velocity_semantics="ground"))
 
 
-@pytest.mark.parametrize("sim, what", [({"dvl_rate_hz": -1}, "dvl_rate_hz"), ({"dvl_noise": "x"}, "dvl_noise"),
-                                        ({"dvl_lock_loss": [[5, 2]]}, r"dvl_lock_loss\[0\]"),
-                                        ({"seed": 1.5}, "seed")])
+@pytest.mark.parametrize("sim, what", [({"dvl_rate_hz": -1}, "dvl_rate_hz"),
+                                       ({"dvl_noise": "x"}, "dvl_noise"),
+                                       ({"dvl_lock_loss": [[5, 2]]}, r"dvl_lock_loss\[0\]"),
+                                       ({"seed": 1.5}, "seed")])
 def test_sim_dvl_options_are_checked(sim, what) -> None:
     with pytest.raises(ScenarioError, match=what):
         build_world(parse_scenario({**_scenario(), "sim": sim}))
