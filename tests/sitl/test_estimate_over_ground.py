@@ -1,0 +1,69 @@
+"""SITL: the current estimate on an over-ground (ArduSub GUIDED) vehicle, from what the autopilot
+reports. The real simulator (``[vehicle] velocity_semantics = "over_ground"``) and the real
+estimator (``--semantics over_ground``) run as processes; NavStates with the new fields
+(``motor_pwm`` from SERVO_OUTPUT_RAW, ``dvl_water_velocity`` from the DVL water track) are built
+from the simulator's MAVLink telemetry by tests/support/navbridge.py, as the controller should
+(until it does). The estimator sees nothing before the vehicle is armed; after 20 s of flight at
+1 m/s over ground its estimate must be within 0.1 m/s of the true current (it is within ~0.01).
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from tests.support.harness import Stack, wait_for
+from tests.support.navbridge import fly_and_estimate, over_ground_scenario
+
+pytestmark = pytest.mark.sitl
+
+TOLERANCE = 0.1  # [m/s] the target (aim 0.05)
+
+
+def _run(tmp_path, name: str, speed: float, direction: float, sim: str = ""):
+    path = over_ground_scenario(str(tmp_path / f"{name}.toml"), current_speed=speed, direction_deg=direction,
+                                sim=sim)
+    st = Stack(tmp_path, path)
+    st.extra["estimator"] = ["--semantics", "over_ground", "--rate", "5"]
+    try:
+        st.start("router", "sim", "estimator")
+        st.connect()
+        st.wait_alive(("sim", "estimator"))
+        wait_for(lambda: st.rec.snapshot("truth"), 30, "truth from the simulator")
+        st.wait_vehicle_ready()
+        return fly_and_estimate(st)
+    finally:
+        st.close()
+        st.stop_all()
+
+
+def _error(sample) -> float:
+    _, est, true = sample
+    return math.dist(est.velocity[: len(true)], true)
+
+
+@pytest.mark.parametrize("speed, direction", [(0.5, 90.0), (0.3, 180.0)])
+def test_thrust_model_estimate_on_an_over_ground_vehicle(tmp_path, speed, direction):
+    flight = _run(tmp_path, f"tm{int(direction)}", speed, direction)
+    assert flight.navs and all(n.motor_pwm is not None and n.dvl_water_velocity is None for n in flight.navs)
+    late = [s for s in flight.samples if s[0] >= 19.0]
+    assert late, "no estimate after 19 s of flight"
+    for s in late:
+        assert s[1].valid and s[1].source == "thrust_model"
+        assert _error(s) <= TOLERANCE, f"estimate {s[1].velocity} vs true {s[2]} at {s[0]:.1f} s"
+        assert s[1].covariance is not None and abs(s[1].velocity[2]) <= TOLERANCE
+    print(f"current {speed} m/s from {direction:g} deg: error at 20 s {_error(late[-1]):.3f} m/s")
+
+
+def test_dvl_water_track_first_and_thrust_model_while_it_has_no_lock(tmp_path):
+    # lock is lost for 4 s in the middle of the flight: the sim's clock starts at its boot, so the
+    # window is placed generously after the EKF delay and arming (both ~1-3 s)
+    sim = "dvl_rate_hz = 5.0\ndvl_noise = 0.01\ndvl_lock_loss = [[12.0, 16.0]]\n"
+    flight = _run(tmp_path, "dvl", 0.5, 45.0, sim=sim)
+    sources = [s[1].source for s in flight.samples if s[0] >= 2.0]
+    assert "dvl" in sources and "thrust_model" in sources, sources
+    assert any(n.dvl_water_velocity is not None for n in flight.navs)
+    assert any(n.dvl_water_velocity is None for n in flight.navs)  # the lock loss
+    late = [s for s in flight.samples if s[0] >= 19.0]
+    assert late and all(s[1].source == "dvl" and _error(s) <= TOLERANCE for s in late)

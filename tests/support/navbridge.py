@@ -1,0 +1,126 @@
+"""A stand-in for the controller's NavState publisher with the new fields, built from the
+simulator's MAVLink telemetry, until the controller fills them (docs/ICD.md, NavState).
+
+:class:`NavBridge` is a GCS-side MAVLink session (services.estimator.calibrate.Link: HEARTBEAT,
+COMMAND_ACKs, GUIDED, arming, velocity targets) that, on every LOCAL_POSITION_NED, publishes a
+NavState on ``uuv/{v}/nav`` with ``motor_pwm`` (the latest SERVO_OUTPUT_RAW, servo1..8) and
+``dvl_water_velocity`` (the latest DEBUG_VECT ``DVL_WATER`` water track rotated to NED by the
+attitude, while fresher than :data:`DVL_FRESH`), as the controller should.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from protocol import mavlink as ml
+from protocol.messages import NavState
+from services.estimator import thrust_model as tm
+from services.estimator.calibrate import Link
+
+DVL_FRESH = 0.5  # [s] a water track older than this is not forwarded (the DVL lost lock)
+RATE_HZ = 20.0  # [Hz] LOCAL_POSITION_NED, ATTITUDE, SERVO_OUTPUT_RAW requested at this rate
+
+
+@dataclass
+class NavBridge(Link):
+    publish: Callable[[NavState], None] | None = None
+    armed: bool = False
+    mode: str = "MANUAL"
+    dvl: tuple[float, float, float] | None = None  # body frame [m/s]
+    dvl_at: float = -math.inf  # [s] monotonic time of the last water track
+    published: list[NavState] = field(default_factory=list)
+
+    def _dispatch(self, msg: object) -> None:
+        kind = msg.get_type()  # type: ignore[attr-defined]
+        if msg.get_srcSystem() == self.target:  # type: ignore[attr-defined]
+            if kind == "DEBUG_VECT":
+                track = ml.parse_dvl_water_track(msg)  # type: ignore[arg-type]
+                if track is not None:
+                    self.dvl, self.dvl_at = track, self.clock()
+            elif kind == "HEARTBEAT":
+                hb = ml.parse_heartbeat(msg)  # type: ignore[arg-type]
+                self.armed, self.mode = hb.armed, hb.mode
+        super()._dispatch(msg)
+
+    def start(self, dvl: bool = False) -> None:
+        """Ask for the telemetry (and the water track) at :data:`RATE_HZ`; publish from now on."""
+        for mid in (ml.TELEMETRY["LOCAL_POSITION_NED"], ml.TELEMETRY["ATTITUDE"], ml.SERVO_OUTPUT_RAW):
+            self.request(mid, RATE_HZ)
+        self.on_sample = self._on_sample
+
+    def _on_sample(self, link: Link) -> None:
+        if self.publish is None or self.position is None or self.velocity is None:
+            return
+        att = self.attitude or (0.0, 0.0, 0.0)
+        dvl = None
+        if self.dvl is not None and self.clock() - self.dvl_at <= DVL_FRESH:
+            r = tm.rotation(*att)
+            dvl = tuple(float(x) for x in r @ self.dvl)
+        nav = NavState(stamp=time.time(), position=self.position, velocity=self.velocity, attitude=att,
+                       depth=self.position[2], armed=self.armed, mode=self.mode,
+                       motor_pwm=self.pwm, dvl_water_velocity=dvl)
+        self.published.append(nav)
+        self.publish(nav)
+
+
+def over_ground_scenario(path: str, *, current_speed: float, direction_deg: float, sim: str = "",
+                         semantics: str = "over_ground") -> str:
+    """A 60 x 60 m open 2D scenario for one straight flight from (10, 30) m, written to ``path``."""
+    text = "\n".join([
+        "[map]", "size = [60, 60]", "obstacles = []", "cell_size = 1.0", "",
+        "[vehicle]", "start = [10.0, 30.0]", "speed = 1.0", "max_speed = 2.0",
+        f'velocity_semantics = "{semantics}"', "",
+        "[current]", 'model = "uniform"', f"speed = {current_speed}", f"direction_deg = {direction_deg}", "",
+        "[sim]", "ekf_delay_s = 1.0", sim, ""])
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(text)
+    return path
+
+
+@dataclass
+class Flight:
+    """What :func:`fly_and_estimate` saw: (seconds since engaging, estimate, true current) at
+    each CurrentEstimate, and the NavStates published."""
+
+    samples: list[tuple[float, object, tuple[float, ...]]]
+    navs: list[NavState]
+
+
+def fly_and_estimate(stack: object, *, velocity: tuple[float, float, float] = (1.0, 0.0, 0.0),
+                     duration: float = 20.0) -> Flight:
+    """With ``stack`` (tests.support.harness.Stack: router, sim and estimator running, observer
+    connected, vehicle ready): GUIDED, arm, then fly ``velocity`` [m/s] over ground for
+    ``duration`` [s] while publishing NavStates built from the telemetry (from arming on: the
+    estimator sees only the flight). Disarms at the end."""
+    from protocol import keys
+    from protocol.codec import encode
+
+    st = stack
+    bridge = NavBridge(url=f"udpin:127.0.0.1:{st.mavlink_port}")  # type: ignore[attr-defined]
+    try:
+        bridge.open(timeout=30.0)
+        bridge.start()
+        bridge.on_sample = None
+        bridge.guided_and_arm(timeout=30.0)
+        key = keys.nav(st.vehicle)  # type: ignore[attr-defined]
+        bridge.publish = lambda nav: st.put(key, encode(nav))  # type: ignore[attr-defined]
+        bridge.on_sample = bridge._on_sample
+        n_cur = len(st.rec.snapshot("current"))  # type: ignore[attr-defined]
+        t0 = time.time()
+        bridge.fly(velocity, duration, rate_hz=20.0)
+        bridge.on_sample = None
+        bridge.pump(0.5)  # the last estimates
+        bridge.disarm()
+    finally:
+        bridge.close()
+    truth = st.rec.snapshot("truth")  # type: ignore[attr-defined]
+    out = []
+    for est in st.rec.snapshot("current")[n_cur:]:  # type: ignore[attr-defined]
+        if est.stamp < t0:
+            continue
+        true = min(truth, key=lambda t: abs(t.stamp - est.stamp)).current if truth else ()
+        out.append((est.stamp - t0, est, tuple(true)))
+    return Flight(out, list(bridge.published))
