@@ -1,6 +1,7 @@
 """Benchmark of path tracking in the current: CBNNP (compensated) against BNNP (v_d as is).
 
     python bench/bench_tracking.py [--directions 0,90,135,180,270] [--speed 0.5]
+                                   [--semantics water_relative|over_ground] [--no-bnnp]
 
 Runs the SITL stack (router, services, simulator as processes on loopback) on the 2D map of
 tests/sitl/test_closed_loop.py: 14 x 12 m with a block, (2, 2) -> (11, 9) at 1 m/s. For every
@@ -28,23 +29,29 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--directions", default="0,90,135,180,270")
     ap.add_argument("--speed", type=float, default=0.5, help="current speed [m/s]")
+    ap.add_argument("--semantics", choices=("water_relative", "over_ground"), default=None,
+                    help="the simulated vehicle's [vehicle] velocity_semantics "
+                         "(default: the scenario default)")
+    ap.add_argument("--no-bnnp", action="store_true", help="only the compensated runs")
     ns = ap.parse_args()
+    sem = {} if ns.semantics is None else {"velocity_semantics": ns.semantics}
     dirs = [float(d) for d in ns.directions.split(",")]
     tmp = Path(tempfile.mkdtemp(prefix="bench-tracking-"))
-    st = Stack(tmp, write_scenario(tmp, "base", current_speed=ns.speed))
+    st = Stack(tmp, write_scenario(tmp, "base", current_speed=ns.speed, **sem))
     try:
         st.start_all()
         st.connect()
         st.wait_alive()
         st.wait_nav()
-        for comp in (True, False):
+        for comp in (True,) if ns.no_bnnp else (True, False):
             if not comp:
                 st.stop("controller")
                 st.extra["controller"] = ["--no-compensation"]
                 st.start("controller")
                 st.wait_alive()
             for d in dirs:
-                restart_sim(st, write_scenario(tmp, f"d{d:g}{comp}", direction_deg=d, current_speed=ns.speed))
+                restart_sim(st, write_scenario(tmp, f"d{d:g}{comp}", direction_deg=d, current_speed=ns.speed,
+                                               **sem))
                 wait_for(lambda: converged_current(st), 30, "the current estimate to settle")
                 out, plan, track, collided = fly(st, f"{'cbnnp' if comp else 'bnnp'}-{d:g}", timeout=45,
                                                  must_end=False)

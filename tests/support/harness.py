@@ -64,10 +64,12 @@ def wait_for(pred: Callable[[], T], timeout: float, what: str, period: float = 0
 def scenario_toml(*, size: list[int], obstacles: list[list[int]], start: list[float],
                   current_speed: float, direction_deg: float, elevation_deg: float = 0.0,
                   model: str = "uniform", compensation: bool = True, speed: float = 1.0,
-                  goal: list[float] | None = None, extra: str = "") -> str:
+                  goal: list[float] | None = None, extra: str = "",
+                  velocity_semantics: str | None = None) -> str:
+    semantics = [] if velocity_semantics is None else [f'velocity_semantics = "{velocity_semantics}"']
     lines = [
         "[map]", f"size = {size}", f"obstacles = {obstacles}", "cell_size = 1.0", "",
-        "[vehicle]", f"start = {start}", f"speed = {speed}", "max_speed = 2.0", "",
+        "[vehicle]", f"start = {start}", f"speed = {speed}", "max_speed = 2.0", *semantics, "",
         "[current]", f'model = "{model}"', f"speed = {current_speed}",
         f"direction_deg = {direction_deg}", f"elevation_deg = {elevation_deg}", "",
         "[controller]", f"compensation = {'true' if compensation else 'false'}", "",

@@ -32,6 +32,8 @@ class NavBridge(Link):
     dvl: tuple[float, float, float] | None = None  # body frame [m/s]
     dvl_at: float = -math.inf  # [s] monotonic time of the last water track
     published: list[NavState] = field(default_factory=list)
+    send_pwm: bool = True  # motor_pwm in the NavStates
+    commanded: tuple[float, float, float] | None = None  # NavState.commanded (today's controller's field)
 
     def _dispatch(self, msg: object) -> None:
         kind = msg.get_type()  # type: ignore[attr-defined]
@@ -61,7 +63,8 @@ class NavBridge(Link):
             dvl = tuple(float(x) for x in r @ self.dvl)
         nav = NavState(stamp=time.time(), position=self.position, velocity=self.velocity, attitude=att,
                        depth=self.position[2], armed=self.armed, mode=self.mode,
-                       motor_pwm=self.pwm, dvl_water_velocity=dvl)
+                       motor_pwm=self.pwm if self.send_pwm else None, dvl_water_velocity=dvl,
+                       commanded=self.commanded)
         self.published.append(nav)
         self.publish(nav)
 
@@ -90,16 +93,18 @@ class Flight:
 
 
 def fly_and_estimate(stack: object, *, velocity: tuple[float, float, float] = (1.0, 0.0, 0.0),
-                     duration: float = 20.0) -> Flight:
+                     duration: float = 20.0, send_pwm: bool = True, send_command: bool = False) -> Flight:
     """With ``stack`` (tests.support.harness.Stack: router, sim and estimator running, observer
     connected, vehicle ready): GUIDED, arm, then fly ``velocity`` [m/s] over ground for
     ``duration`` [s] while publishing NavStates built from the telemetry (from arming on: the
-    estimator sees only the flight). Disarms at the end."""
+    estimator sees only the flight). ``send_pwm``, ``send_command``: put ``motor_pwm`` / today's
+    ``commanded`` (the setpoint) in the NavStates. Disarms at the end."""
     from protocol import keys
     from protocol.codec import encode
 
     st = stack
-    bridge = NavBridge(url=f"udpin:127.0.0.1:{st.mavlink_port}")  # type: ignore[attr-defined]
+    bridge = NavBridge(url=f"udpin:127.0.0.1:{st.mavlink_port}", send_pwm=send_pwm,  # type: ignore[attr-defined]
+                       commanded=velocity if send_command else None)
     try:
         bridge.open(timeout=30.0)
         bridge.start()
