@@ -52,7 +52,12 @@ def main() -> int:
             for d in dirs:
                 restart_sim(st, write_scenario(tmp, f"d{d:g}{comp}", direction_deg=d, current_speed=ns.speed,
                                                **sem))
-                wait_for(lambda: converged_current(st), 30, "the current estimate to settle")
+                try:
+                    wait_for(lambda: converged_current(st), 30, "the current estimate to settle")
+                except AssertionError:  # e.g. an over-ground vehicle holding station hides the current
+                    cur, tru = st.rec.snapshot("current")[-1], st.rec.snapshot("truth")[-1]
+                    print(f"  the estimate {[round(x, 3) for x in cur.velocity]} did not settle on the "
+                          f"true {[round(x, 3) for x in tru.current]} in 30 s; flying anyway", flush=True)
                 out, plan, track, collided = fly(st, f"{'cbnnp' if comp else 'bnnp'}-{d:g}", timeout=45,
                                                  must_end=False)
                 xt = max_cross_track([p[:2] for p in track], plan.waypoints)

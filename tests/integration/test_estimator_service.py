@@ -122,6 +122,8 @@ def test_estimator_service_end_to_end(peer: tuple[zenoh.Session, str],
                      lambda e: e.valid and e.samples > 20 and math.dist(e.velocity, CURRENT) < 0.05,
                      20.0, "a valid estimate within 0.05 m/s of the true current")
         assert max(good.sigma) < 0.1
+        assert good.source == "dvl"  # a vehicle-reported water velocity counts as the DVL's
+        assert good.covariance is not None and math.isclose(good.covariance[0][0], good.sigma[0] ** 2)
 
         # 3. a malformed message does not stop it; it says so in a warning event
         nav_pub.put(b"\xc1 not msgpack")
@@ -141,7 +143,7 @@ def test_estimator_service_end_to_end(peer: tuple[zenoh.Session, str],
     # 5. without navigation: invalid after --stale, sigma grows
     last_valid = _wait(estimates, lambda e: e.valid, 5.0, "one more valid estimate")
     stale = _wait(estimates, lambda e: not e.valid, 10.0, "an invalid estimate after 1 s without data")
-    assert stale.samples >= last_valid.samples
+    assert stale.samples >= last_valid.samples and stale.source == "none"
     later = _wait(estimates, lambda e: e.stamp > stale.stamp + 0.5, 5.0, "a later estimate")
     assert later.sigma[0] > stale.sigma[0] > last_valid.sigma[0]
     assert estimator.poll() is None  # still running
@@ -149,3 +151,23 @@ def test_estimator_service_end_to_end(peer: tuple[zenoh.Session, str],
     # 6. SIGINT stops it cleanly
     estimator.send_signal(signal.SIGINT)
     assert estimator.wait(timeout=10) == 0
+
+
+def test_calibrate_subcommand_and_bad_options(tmp_path: Path) -> None:
+    """``python -m services.estimator calibrate`` is the calibration tool; a bad option or model
+    file is refused with a clear message."""
+    out = tmp_path / "model.toml"
+    samples = ROOT / "tests" / "data" / "ardusub" / "calibration_samples.jsonl"
+    r = subprocess.run([sys.executable, "-m", "services.estimator", "calibrate", "--refit", str(samples),
+                        "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    from services.estimator import thrust_model as tm
+    assert tm.load(str(out)).fitted[:2] == (True, True)
+    r = subprocess.run([sys.executable, "-m", "services.estimator", "--semantics", "sideways"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "--semantics" in r.stderr
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[thrust]\nmax = -1\n")
+    r = subprocess.run([sys.executable, "-m", "services.estimator", "--model", str(bad), "--connect",
+                        "tcp/127.0.0.1:9"], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "thrust model" in (r.stderr + r.stdout)
