@@ -69,3 +69,20 @@ def map_origin_local(origin_geo: tuple[float, ...], ndim: int, lat0: float, lon0
     depth = origin_geo[2] if len(origin_geo) > 2 else 0.0
     n, e, d = geodetic_to_ned(origin_geo[0], origin_geo[1], -depth, lat0, lon0, alt0)
     return (n, e) if ndim == 2 else (n, e, d)
+
+
+def body_to_ned(v: tuple[float, ...] | list[float], roll: float, pitch: float,
+                yaw: float) -> tuple[float, float, float]:
+    """A body-frame vector (forward, right, down) rotated to the local NED frame by the attitude
+    (ZYX Euler angles [rad], MAVLink ATTITUDE): e.g. a DVL water track (DEBUG_VECT DVL_WATER) to
+    NavState ``dvl_water_velocity``."""
+    if len(v) != 3 or not all(math.isfinite(float(x)) for x in (*v, roll, pitch, yaw)):
+        raise ValueError(f"need 3 finite body components and finite angles, "
+                         f"got {v!r}, {roll}, {pitch}, {yaw}")
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    x, y, z = (float(c) for c in v)
+    return (cy * cp * x + (cy * sp * sr - sy * cr) * y + (cy * sp * cr + sy * sr) * z,
+            sy * cp * x + (sy * sp * sr + cy * cr) * y + (sy * sp * cr - cy * sr) * z,
+            -sp * x + cp * sr * y + cp * cr * z)

@@ -16,8 +16,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from protocol import mavlink as ml
+from protocol.frames import body_to_ned
 from protocol.messages import NavState
-from services.estimator import thrust_model as tm
 from services.estimator.calibrate import Link
 
 DVL_FRESH = 0.5  # [s] a water track older than this is not forwarded (the DVL lost lock)
@@ -59,8 +59,7 @@ class NavBridge(Link):
         att = self.attitude or (0.0, 0.0, 0.0)
         dvl = None
         if self.dvl is not None and self.clock() - self.dvl_at <= DVL_FRESH:
-            r = tm.rotation(*att)
-            dvl = tuple(float(x) for x in r @ self.dvl)
+            dvl = body_to_ned(self.dvl, *att)
         nav = NavState(stamp=time.time(), position=self.position, velocity=self.velocity, attitude=att,
                        depth=self.position[2], armed=self.armed, mode=self.mode,
                        motor_pwm=self.pwm if self.send_pwm else None, dvl_water_velocity=dvl,

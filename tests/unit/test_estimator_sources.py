@@ -205,3 +205,11 @@ def test_dvl_water_track_noise_and_lock_loss() -> None:
     assert 0.003 < float(err.std()) < 0.02
     msg = ml.dvl_water_track(1, locked[-1][1])
     assert ml.parse_dvl_water_track(msg) == pytest.approx(locked[-1][1], abs=1e-6)
+
+
+def test_body_to_ned_matches_the_thrust_model_rotation() -> None:
+    from protocol.frames import body_to_ned
+    v, att = (0.7, -0.2, 0.1), (0.1, -0.2, 2.5)
+    assert np.allclose(body_to_ned(v, *att), tm.rotation(*att) @ np.asarray(v))
+    with pytest.raises(ValueError, match="3 finite"):
+        body_to_ned((1.0, 0.0), 0.0, 0.0, 0.0)
