@@ -51,7 +51,8 @@ tests/ardusub/test_conformance.py; the table is docs/conformance.md):
   loop: rejecting the current is the controller's job, paper eqs. 4-5), or ``over_ground``,
   ArduSub GUIDED's over-ground target tracked by its PI loop (sim.autopilot, sim.hydro).
 * SERVO_OUTPUT_RAW: the 6 thruster PWMs of the vectored frame (servo1..6, the rest 0), by
-  default at 2 Hz (ArduSub's SR0_RC_CHAN stream, MAV_DATA_STREAM_RC_CHANNELS), faster on
+  default at 2 Hz (in ArduPilot's RC_CHANNELS stream group, SRx_RC_CHAN / MAV_DATA_STREAM_RC_CHANNELS;
+  the 2 Hz default is this simulator's, not checked against ArduSub SITL's), faster on
   SET_MESSAGE_INTERVAL.
 * With a simulated DVL (``[sim] dvl_rate_hz`` > 0) its water track as the project's DEBUG_VECT
   ``DVL_WATER`` (:func:`protocol.mavlink.dvl_water_track`: body frame, [m/s]) at that rate,
