@@ -35,6 +35,11 @@ def goal(vehicle: str) -> str:
     return _k(vehicle, "goal")
 
 
+def cancel(vehicle: str) -> str:
+    """Operator: stop pursuing the current goal (Cancel)."""
+    return _k(vehicle, "cancel")
+
+
 def map_update(vehicle: str) -> str:
     return _k(vehicle, "map")
 
@@ -82,4 +87,5 @@ def alive_all(vehicle: str) -> str:
 
 
 def status_all(vehicle: str) -> str:
+    """Key expression matching every service's status queryable of one vehicle."""
     return _k(vehicle, "status", "*")

@@ -29,6 +29,9 @@ Vec = tuple[float, ...]
 ESTIMATE_SOURCES = ("dvl", "thrust_model", "command", "none")
 
 LEVELS = ("info", "warning", "error")
+#: The event kinds of docs/ICD.md ("Event kinds"); tests/unit/test_protocol.py holds the ICD,
+#: this list and the kinds the services raise to each other. An Event of another kind is still
+#: decoded (a newer sender may know more kinds).
 EVENT_KINDS = (
     "goal_accepted",
     "goal_rejected",
@@ -36,15 +39,17 @@ EVENT_KINDS = (
     "no_path",
     "goal_reached",
     "goal_cancelled",
-    "replan",
     "map_updated",
     "map_rejected",
     "collision",
     "failsafe",
     "warning",
     "error",
+    "engaged",
+    "autopilot",
     "started",
     "stopped",
+    "current_set",
 )
 
 T = TypeVar("T", bound="Message")
@@ -245,6 +250,23 @@ class MapUpdate(Message):
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
+class Cancel(Message):
+    """Stop pursuing the current goal (the vehicle holds where it is). With ``goal_id``, only if
+    that is the current goal, so a late cancel never ends a newer goal."""
+
+    KIND: ClassVar[str] = "Cancel"
+    goal_id: str | None = None
+    reason: str | None = None
+
+    def __post_init__(self) -> None:
+        Message.__post_init__(self)
+        if self.goal_id is not None:
+            check_str("goal_id", self.goal_id)
+        if self.reason is not None:
+            check_str("reason", self.reason, max_len=200)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
 class Plan(Message):
     """The path the vehicle should follow now. Waypoints [m], length [m]."""
 
@@ -428,14 +450,19 @@ class Event(Message):
     def __post_init__(self) -> None:
         Message.__post_init__(self)
         check_str("source", self.source)
-        check_str("kind", self.kind)
-        check_choice("level", self.level, LEVELS)
-        if not isinstance(self.message, str):
-            raise _fail("message", "expected a string")
-        if self.goal_id is not None:
-            check_str("goal_id", self.goal_id)
-        if not isinstance(self.data, dict):
-            raise _fail("data", "expected a map")
+        _check_event_fields(self)
+
+
+def _check_event_fields(e: Event | Notice) -> None:
+    """The fields an Event shares with the Notice it is made from."""
+    check_str("kind", e.kind)
+    check_choice("level", e.level, LEVELS)
+    if not isinstance(e.message, str):
+        raise _fail("message", "expected a string")
+    if e.goal_id is not None:
+        check_str("goal_id", e.goal_id)
+    if not isinstance(e.data, dict):
+        raise _fail("data", "expected a map")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -448,6 +475,9 @@ class Notice:
     level: str = "info"
     goal_id: str | None = None
     data: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        _check_event_fields(self)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from protocol import keys
-from protocol.bus import add_bus_arguments, bus_config_from_args, configure_logging, stop_on_signals
+from protocol.bus import add_bus_arguments, bus_config_from_args, run_cli
 from sim.service import DEFAULT_MAVLINK, SERVICE, SimConfig, main
 
 
@@ -54,7 +54,10 @@ def parse_args(argv: list[str]) -> tuple[SimConfig, str]:
     return cfg, ns.log_level
 
 
+def cli(argv: list[str] | None = None) -> int:
+    """The ``uuv-sim`` console script."""
+    return run_cli(SERVICE, parse_args, main, argv)
+
+
 if __name__ == "__main__":
-    config, level = parse_args(sys.argv[1:])
-    configure_logging(SERVICE, level)
-    sys.exit(main(config, stop_on_signals()))
+    sys.exit(cli())

@@ -884,7 +884,7 @@ class ArduSub:
                 self.send(ml.home_position(latlon, alt, self.home, int(now * 1e6)))
         elif mid == mav2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:
             if self.ekf_ready:
-                self.send(ml.gps_global_origin(self.origin, self.origin_alt, int(now * 1e6)))
+                self.send(ml.gps_global_origin(*self.origin, self.origin_alt, int(now * 1e6)))
         elif mid == ml.TELEMETRY["LOCAL_POSITION_NED"]:
             self.send(ml.local_position_ned(t_ms, pos, vel))
         elif mid == ml.TELEMETRY["ATTITUDE"]:

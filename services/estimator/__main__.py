@@ -10,7 +10,7 @@ import math
 import sys
 
 from protocol import keys
-from protocol.bus import add_bus_arguments, bus_config_from_args, configure_logging, stop_on_signals
+from protocol.bus import add_bus_arguments, bus_config_from_args, run_cli
 from services.estimator import sources
 from services.estimator.service import SERVICE, EstimatorConfig, main
 
@@ -80,10 +80,14 @@ def parse_args(argv: list[str]) -> tuple[EstimatorConfig, str]:
     return cfg, ns.log_level
 
 
-if __name__ == "__main__":
-    if sys.argv[1:2] == ["calibrate"]:
+def cli(argv: list[str] | None = None) -> int:
+    """The ``uuv-estimator`` console script; ``calibrate ...`` runs services.estimator.calibrate."""
+    args = sys.argv[1:] if argv is None else list(argv)
+    if args[:1] == ["calibrate"]:
         from services.estimator import calibrate
-        sys.exit(calibrate.main(sys.argv[2:]))
-    config, level = parse_args(sys.argv[1:])
-    configure_logging(SERVICE, level)
-    sys.exit(main(config, stop_on_signals()))
+        return calibrate.main(args[1:])
+    return run_cli(SERVICE, parse_args, main, args)
+
+
+if __name__ == "__main__":
+    sys.exit(cli())

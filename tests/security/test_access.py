@@ -92,7 +92,7 @@ def test_service_without_credentials_never_joins(router: Router, sec: Secrets, t
             for vehicle, env in (("nocreds", clean_env()), ("withcreds", with_creds)):
                 c = list(cmd)
                 c[c.index("--vehicle") + 1] = vehicle
-                log = open(tmp_path / f"{vehicle}.log", "wb")  # noqa: SIM115
+                log = open(tmp_path / f"{vehicle}.log", "wb")
                 procs.append(subprocess.Popen(c, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT))
                 log.close()
             joined = f"{zenoh.SampleKind.PUT}:{keys.alive('withcreds', 'estimator')}"
@@ -120,7 +120,8 @@ def test_service_without_credentials_never_joins(router: Router, sec: Secrets, t
 
 
 KEYS = {
-    "goal": keys.goal(V), "map": keys.map_update(V), "plan": keys.plan(V), "nav": keys.nav(V),
+    "goal": keys.goal(V), "map": keys.map_update(V), "cancel": keys.cancel(V), "plan": keys.plan(V),
+    "nav": keys.nav(V),
     "setpoint": keys.setpoint(V), "current": keys.current(V), "truth": keys.truth(V),
     "origin": keys.origin(V), "event": keys.event(V), "status": keys.status(V, "planner"),
     "alive": keys.alive(V, "planner"),
@@ -130,7 +131,7 @@ ALLOWED = {
     "controller": {"nav", "setpoint", "origin", "event"},
     "estimator": {"current", "event"},
     "sim": {"truth", "event"},
-    "operator": {"goal", "map"},
+    "operator": {"goal", "map", "cancel"},
     "viewer": set(),
 }
 
