@@ -74,6 +74,7 @@ TELEMETRY: dict[str, int] = {
     "SCALED_PRESSURE2": mav2.MAVLINK_MSG_ID_SCALED_PRESSURE2,
     "VFR_HUD": mav2.MAVLINK_MSG_ID_VFR_HUD,
     "GLOBAL_POSITION_INT": mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+    "SERVO_OUTPUT_RAW": mav2.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,  # thruster PWMs, for the current estimate
 }
 
 # Depth from pressure: ArduSub's depth = (p - p_surface) / (rho g), rho = 1000 * BARO_SPEC_GRAV.
