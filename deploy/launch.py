@@ -76,6 +76,14 @@ class ArdusubRun:
     speedup: float = 1.0
 
 
+#: What the estimator is told about ArduSub SITL's setpoints. ArduSub GUIDED tracks them over ground,
+#: but the estimator can then only measure the current from the motor outputs (NavState.motor_pwm),
+#: which the controller does not forward yet; until it does, the estimator keeps today's
+#: command-based model there (its estimate is wrong by ~0.3 m/s on ArduSub, README) and the
+#: controller flies ArduSub uncompensated.
+ESTIMATOR_ON_ARDUSUB = "water_relative"
+
+
 def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: int,
                    listen: str | None, state_dir: Path,
                    secrets: Path | None = None,
@@ -110,7 +118,9 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
     cmds += [
         ("planner", py + ["services.planner", "--scenario", scen, "--state-file",
                           str(state_dir / "planner-state.json"), *z]),
-        ("estimator", py + ["services.estimator", "--tau", str(sc.time_constant), *z]),
+        # the estimator must know what the simulated vehicle's setpoint means
+        ("estimator", py + ["services.estimator", "--tau", str(sc.time_constant), "--semantics",
+                            sc.velocity_semantics if ardusub is None else ESTIMATOR_ON_ARDUSUB, *z]),
         ("controller", py + ["services.controller", "--mavlink", f"udpin:127.0.0.1:{mavlink_port}",
                              "--max-speed", str(sc.max_speed),
                              *([] if sc.compensation and ardusub is None else ["--no-compensation"]),
