@@ -82,7 +82,7 @@ import numpy as np
 from protocol import mavlink as ml
 from sim import hydro
 from sim.currents import CurrentField
-from sim.physics import BodyState, Grid, StepResult, step
+from sim.physics import BodyState, ObstacleMap, StepResult, step
 
 log = logging.getLogger(__name__)
 
@@ -156,7 +156,7 @@ class World:
     present water velocity (:func:`sim.hydro.pwm_for_force`, the thrust model inverted).
     """
 
-    grid: Grid
+    grid: ObstacleMap
     current: CurrentField
     state: BodyState
     tau: float = 0.5  # [s]

@@ -66,7 +66,7 @@ def saturate(v: np.ndarray, limit: float) -> np.ndarray:
 
 def step(state: BodyState, dt: float, v_cmd_water: np.ndarray | tuple[float, ...],
          current: np.ndarray | tuple[float, ...], *, tau: float = 0.5, max_speed: float = 2.0,
-         grid: Grid | None = None) -> StepResult:
+         grid: ObstacleMap | None = None) -> StepResult:
     """Advance ``state`` by ``dt`` [s] under a command through the water ``v_cmd_water`` [m/s]
     and a water current ``current`` [m/s] (module docstring). With ``grid`` the move is checked
     for collisions."""
@@ -100,7 +100,7 @@ def step(state: BodyState, dt: float, v_cmd_water: np.ndarray | tuple[float, ...
     return StepResult(BodyState(position=p1, water_velocity=w1, t=state.t + dt), v_ground, collided)
 
 
-class Grid:
+class ObstacleMap:
     """An occupancy grid ``occ[x, y(, z)]`` (nonzero = obstacle) with cells of ``cell_size`` [m]."""
 
     def __init__(self, occupancy: np.ndarray, cell_size: float = 1.0,

@@ -43,7 +43,7 @@ from protocol.messages import Status, Truth
 from protocol.scenario import Scenario, ScenarioError, load_scenario
 from sim.ardusub import ArduSub, DvlSpec, SimLoop, Tick, World
 from sim.currents import make_current
-from sim.physics import BodyState, Grid
+from sim.physics import BodyState, ObstacleMap
 
 log = logging.getLogger("sim")
 SERVICE = "sim"
@@ -93,7 +93,7 @@ def build_world(sc: Scenario) -> tuple[World, dict[str, Any]]:
     seed = t.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**32:
         raise ScenarioError(f"[sim] seed must be an integer in [0, 2^32), got {seed!r}")
-    grid = Grid(sc.occupancy(), sc.cell_size, sc.origin)
+    grid = ObstacleMap(sc.occupancy(), sc.cell_size, sc.origin)
     if not grid.free_at(sc.start):
         raise ScenarioError(f"[vehicle] start {list(sc.start)} is in an obstacle or outside the map")
     try:

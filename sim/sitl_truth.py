@@ -55,7 +55,7 @@ from protocol.bus import (
 )
 from protocol.messages import Status, Truth
 from protocol.scenario import Scenario, ScenarioError, load_scenario
-from sim.physics import Grid
+from sim.physics import ObstacleMap
 
 log = logging.getLogger("sim.sitl_truth")
 SERVICE = "sim"
@@ -72,7 +72,7 @@ MSG_GPS_GLOBAL_ORIGIN = 49
 class TruthCore:
     """What the bridge knows of the SITL's truth (no IO; positions in the local frame)."""
 
-    grid: Grid
+    grid: ObstacleMap
     origin: tuple[float, ...]  # local position of cell (0, 0(, 0)) [m]
     ndim: int
     home: tuple[int, int, float]  # (lat, lon [1e-7 deg], alt [m]) until the EKF origin is known
@@ -125,7 +125,7 @@ class TruthCore:
 
 
 def core_for(sc: Scenario, home: tuple[float, float]) -> TruthCore:
-    return TruthCore(grid=Grid(sc.occupancy(), sc.cell_size), origin=map_origin(sc.raw, sc.ndim),
+    return TruthCore(grid=ObstacleMap(sc.occupancy(), sc.cell_size), origin=map_origin(sc.raw, sc.ndim),
                      ndim=sc.ndim, home=(round(home[0] * 1e7), round(home[1] * 1e7), 0.0))
 
 

@@ -26,7 +26,7 @@ from protocol.scenario import CurrentSpec
 from services.controller.vehicle import VehicleLink
 from sim.ardusub import ArduSub, World
 from sim.currents import make_current
-from sim.physics import BodyState, Grid
+from sim.physics import BodyState, ObstacleMap
 from tests.fuzz.strategies import COUNT
 
 mav2 = ml.mav2
@@ -72,7 +72,7 @@ def garbage(frames: st.SearchStrategy[bytes]) -> st.SearchStrategy[bytes]:
 # --------------------------------------------------------------------------- the simulator
 class SimRig:
     def __init__(self) -> None:
-        world = World(grid=Grid(np.zeros((20, 20), dtype=bool)), state=BodyState.at((5.0, 5.0)),
+        world = World(grid=ObstacleMap(np.zeros((20, 20), dtype=bool)), state=BodyState.at((5.0, 5.0)),
                       current=make_current(CurrentSpec(), 2), tau=0.3, max_speed=2.0, depth=2.0)
         self.conn = ml.connect("udpin:127.0.0.1:0", source_system=1, source_component=1)
         self.port = self.conn.port.getsockname()[1]

@@ -21,7 +21,7 @@ from protocol.scenario import CurrentSpec
 from services.controller.vehicle import VehicleLink
 from sim.ardusub import ArduSub, SimLoop, World
 from sim.currents import make_current
-from sim.physics import BodyState, Grid
+from sim.physics import BodyState, ObstacleMap
 
 KEY = bytes(range(1, 33))
 pace = threading.Event()  # never set: its wait() paces loops that send at a fixed rate
@@ -67,7 +67,7 @@ def make_rig(key: bytes | None) -> Iterator[Rig]:
     port = free_udp_port()
     link = VehicleLink(f"udpin:127.0.0.1:{port}", signing_key=key, telemetry_hz=20.0)
     link.start()
-    world = World(grid=Grid(np.zeros((30, 30), dtype=bool)), state=BodyState.at((10.0, 10.0)),
+    world = World(grid=ObstacleMap(np.zeros((30, 30), dtype=bool)), state=BodyState.at((10.0, 10.0)),
                   current=make_current(CurrentSpec(), 2), tau=0.3, max_speed=2.0, depth=2.0)
     conn = ml.connect(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1,
                       signing_key=key)

@@ -11,7 +11,7 @@ import pytest
 
 from deploy import ardusub as asub
 from protocol.scenario import parse_scenario
-from sim.physics import Grid
+from sim.physics import ObstacleMap
 from sim.sitl_truth import TruthCore
 
 RAW = {
@@ -109,7 +109,7 @@ def test_resolve_binary_says_how_to_build_one(monkeypatch: pytest.MonkeyPatch, t
 def test_truth_core_frame_collisions_and_current():
     occ = np.zeros((10, 8), dtype=bool)
     occ[4, 1] = True
-    core = TruthCore(grid=Grid(occ), origin=(-2.0, -1.5), ndim=2, home=(470000000, 80000000, 0.0))
+    core = TruthCore(grid=ObstacleMap(occ), origin=(-2.0, -1.5), ndim=2, home=(470000000, 80000000, 0.0))
     core.params = {"SIM_WIND_T": 1.0, **{k: v for k, v in asub.wind_params("uniform", 0.3, 90.0).items()}}
     per_m = 1.0 / asub.LATLON_TO_M
     assert not core.on_sim_state(470000000, 80000000, -0.1, 1.0, 0.0, 0.0)  # start: cell (2, 1.5)

@@ -222,16 +222,16 @@ def test_bad_origin_settings() -> None:
 
 
 def test_simulator_collision_map_uses_the_scenario_origin() -> None:
-    from sim.physics import Grid
+    from sim.physics import ObstacleMap
 
     occ = np.zeros((4, 3), dtype=bool)
     occ[2, 1] = True
-    g = Grid(occ, 2.0, (100.0, -50.0))
+    g = ObstacleMap(occ, 2.0, (100.0, -50.0))
     assert g.cell_of((104.9, -47.1)) == (2, 1) and not g.free_at((104.0, -48.0))
     assert g.free_at((100.0, -50.0)) and not g.free_at((0.0, 0.0))
     hit, stop = g.trace(np.array([100.0, -48.0]), np.array([106.0, -48.0]))
     assert hit and stop[0] == pytest.approx(103.0, abs=0.05)  # the cell's boundary at 103 m
-    assert Grid(occ, 2.0).cell_of((4.0, 2.0)) == (2, 1)  # no origin: map and local frames coincide
+    assert ObstacleMap(occ, 2.0).cell_of((4.0, 2.0)) == (2, 1)  # no origin: map and local frames coincide
 
 
 def test_planner_service_origin_options(tmp_path) -> None:

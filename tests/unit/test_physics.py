@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from sim.physics import STANDOFF, BodyState, Grid, saturate, step
+from sim.physics import STANDOFF, BodyState, ObstacleMap, saturate, step
 
 
 def test_first_order_response_exact():
@@ -61,10 +61,10 @@ def test_rejects_bad_input():
         step(s, 0.1, (0.0, 0.0, 0.0), (0.0, 0.0))
 
 
-def wall_grid() -> Grid:
+def wall_grid() -> ObstacleMap:
     occ = np.zeros((10, 10), dtype=bool)
     occ[5, :] = True  # a wall of cells x = 5 spanning x in [4.5, 5.5) m
-    return Grid(occ, 1.0)
+    return ObstacleMap(occ, 1.0)
 
 
 def test_collision_stops_at_literal_wall():
@@ -100,7 +100,7 @@ def test_no_collision_in_free_space_and_leaving_map_counts():
 def test_3d_collision_from_above():
     occ = np.zeros((4, 4, 6), dtype=bool)
     occ[:, :, 4] = True  # a floor at z cells 4 (z in [3.5, 4.5) m)
-    g = Grid(occ, 1.0)
+    g = ObstacleMap(occ, 1.0)
     r = step(BodyState.at((1.0, 1.0, 3.0)), 1.0, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), tau=0.0, grid=g)
     assert r.collided
     assert r.state.position[2] == pytest.approx(3.5 - STANDOFF, abs=1e-12)
@@ -109,7 +109,7 @@ def test_3d_collision_from_above():
 def test_cell_size_scales_cells():
     occ = np.zeros((5, 5), dtype=bool)
     occ[2, 2] = True
-    g = Grid(occ, 2.0)  # obstacle spans [3, 5) x [3, 5) m
+    g = ObstacleMap(occ, 2.0)  # obstacle spans [3, 5) x [3, 5) m
     assert g.cell_of((4.9, 3.0)) == (2, 2)
     assert not g.free_at((4.0, 4.0))
     assert g.free_at((2.9, 4.0))

@@ -14,7 +14,7 @@ from protocol import mavlink as ml
 from protocol.scenario import CurrentSpec
 from sim.ardusub import CAPABILITIES, SENSORS_PRESENT, ArduSub, World
 from sim.currents import make_current
-from sim.physics import BodyState, Grid
+from sim.physics import BodyState, ObstacleMap
 
 mav2 = ml.mav2
 GCS = ml.Codec(255, 190)  # a ground station
@@ -36,7 +36,7 @@ class Recorder:
 
 
 def vehicle(ekf_delay: float = 0.0) -> tuple[ArduSub, Recorder]:
-    world = World(grid=Grid(np.zeros((20, 20), dtype=bool)), state=BodyState.at((5.0, 5.0)),
+    world = World(grid=ObstacleMap(np.zeros((20, 20), dtype=bool)), state=BodyState.at((5.0, 5.0)),
                   current=make_current(CurrentSpec(), 2), tau=0.3, max_speed=2.0, depth=2.0)
     rec = Recorder()
     return ArduSub(rec, world, ekf_delay=ekf_delay), rec
