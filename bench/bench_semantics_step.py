@@ -20,8 +20,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from protocol.scenario import parse_scenario  # noqa: E402
-from sim.service import build_world  # noqa: E402
+from protocol.scenario import parse_scenario
+from sim.service import build_world
 
 
 def response(semantics: str, speed: float, direction: float, duration: float) -> np.ndarray:

@@ -428,7 +428,7 @@ class ArduSub:
     def poll(self, now: float, limit: int = MAX_MESSAGES_PER_POLL) -> int:
         """Handle up to ``limit`` waiting messages; returns how many were read."""
         n = 0
-        for n in range(1, limit + 1):  # noqa: B007 (n is the count read)
+        for n in range(1, limit + 1):
             try:
                 msg = self.conn.recv_match(blocking=False, timeout=0.01)  # type: ignore[attr-defined]
             except (OSError, ml.MAVError) as exc:
