@@ -76,6 +76,14 @@ class ArdusubRun:
     speedup: float = 1.0
 
 
+def velocity_semantics(sc: Scenario, ardusub: ArdusubRun | None) -> str:
+    """What the vehicle's velocity setpoints mean: ArduSub's GUIDED velocities are over ground;
+    the project's simulator follows the scenario's ``[vehicle] velocity_semantics``."""
+    if ardusub is not None:
+        return "over_ground"
+    return str(getattr(sc, "velocity_semantics", "water_relative"))
+
+
 def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: int,
                    listen: str | None, state_dir: Path,
                    secrets: Path | None = None,
@@ -84,9 +92,10 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
 
     With ``ardusub`` the vehicle is the ArduSub SITL binary (child ``ardusub``, to be run in
     ``ardusub.setup.work_dir``) plus its truth bridge (child ``sim``); the planner reads the
-    derived scenario, and the controller sends the plan's over-ground velocity as is
-    (``--no-compensation``: ArduSub's GUIDED velocity loop is over ground and absorbs the current
-    itself; subtracting the estimate as well would compensate twice).
+    derived scenario, and the controller runs ``--velocity-semantics over_ground``: ArduSub's
+    GUIDED velocity loop is over ground and absorbs the current itself, so the controller sends
+    the feasible over-ground velocity along the path (not v_d - v_cur, which would compensate
+    twice) and keeps the paper's v_plan for feasibility and the Setpoint record.
 
     With ``secrets`` (a folder made by ``python -m deploy.make_secrets``) the router
     authenticates and enforces access control (deploy/zenohd-secure.json5) and the vehicle link
@@ -113,7 +122,8 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
         ("estimator", py + ["services.estimator", "--tau", str(sc.time_constant), *z]),
         ("controller", py + ["services.controller", "--mavlink", f"udpin:127.0.0.1:{mavlink_port}",
                              "--max-speed", str(sc.max_speed),
-                             *([] if sc.compensation and ardusub is None else ["--no-compensation"]),
+                             "--velocity-semantics", velocity_semantics(sc, ardusub),
+                             *([] if sc.compensation else ["--no-compensation"]),
                              *sign, *z]),
     ]
     if ardusub is None:
@@ -301,12 +311,13 @@ def main(argv: list[str] | None = None) -> int:
     children: list[Child] = []
     rc = 0
     print(f"launch: scenario {sc.name} ({sc.ndim}D, current {sc.current.model} "
-          f"{sc.current.speed:g} m/s, compensation {'on' if sc.compensation and run is None else 'off'}); "
+          f"{sc.current.speed:g} m/s, compensation {'on' if sc.compensation else 'off'}, "
+          f"velocity semantics {velocity_semantics(sc, run)}); "
           f"router {endpoint}; logs in {log_dir}", flush=True)
     if run is not None:
         print(f"launch: vehicle ArduSub SITL {run.binary} (instance {run.setup.instance}, SITL folder "
               f"{run.setup.work_dir}); map shifted so that the start is local (0, 0): {run.setup.scenario}; "
-              "the controller sends over-ground velocities uncompensated (ArduSub absorbs the current)"
+              "the controller sends feasible over-ground velocities (ArduSub's loop absorbs the current)"
               + ("; 2D: the vehicle flies at the surface where it boots ([sim] depth is not used)"
                  if sc.ndim == 2 else ""), flush=True)
     cmds = child_commands(sc, endpoint=endpoint, vehicle=vehicle,

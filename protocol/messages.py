@@ -354,8 +354,14 @@ class CurrentEstimate(Message):
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Setpoint(Message):
-    """A setpoint just sent to the vehicle, with its parts (paper eqs. 4-5):
-    ``v_plan = v_desired - v_current`` (or ``v_desired`` when compensation is off) [m/s]."""
+    """A setpoint just sent to the vehicle, with its parts (paper eqs. 4-5) [m/s]:
+    ``v_plan = v_desired - v_current`` (the paper's v_plan, the velocity through the water that
+    makes good v_d; saturated at the top speed through the water), ``v_sent`` what was sent
+    (``v_plan`` for a ``water_relative`` vehicle, the feasible over-ground velocity along the
+    path for an ``over_ground`` one, ``v_desired`` with compensation off), ``semantics`` what the
+    vehicle takes its velocity setpoints to mean and ``feasible`` whether a positive speed over
+    ground along the path is reachable in the current. An old sender's Setpoint has
+    ``v_sent = v_plan``, ``semantics = "water_relative"``, ``feasible = True``."""
 
     KIND: ClassVar[str] = "Setpoint"
     goal_id: str | None
@@ -366,6 +372,9 @@ class Setpoint(Message):
     saturated: bool = False
     cross_track: float = 0.0  # [m]
     distance_to_go: float = 0.0  # [m]
+    v_sent: Vec | None = None  # None: the same as v_plan
+    semantics: str = "water_relative"
+    feasible: bool = True
 
     def __post_init__(self) -> None:
         Message.__post_init__(self)
@@ -375,11 +384,22 @@ class Setpoint(Message):
         object.__setattr__(self, "v_desired", vd)
         object.__setattr__(self, "v_current", check_vec("v_current", self.v_current, (len(vd),)))
         object.__setattr__(self, "v_plan", check_vec("v_plan", self.v_plan, (len(vd),)))
+        sent = self.v_plan if self.v_sent is None else self.v_sent
+        object.__setattr__(self, "v_sent", check_vec("v_sent", sent, (len(vd),)))
         check_bool("compensation", self.compensation)
         check_bool("saturated", self.saturated)
+        check_bool("feasible", self.feasible)
+        if self.semantics not in VELOCITY_SEMANTICS:
+            raise _fail("semantics", f"must be one of {', '.join(VELOCITY_SEMANTICS)}, "
+                                    f"got {self.semantics!r}")
         object.__setattr__(self, "cross_track", check_float("cross_track", self.cross_track, lo=0.0))
         object.__setattr__(self, "distance_to_go",
                            check_float("distance_to_go", self.distance_to_go, lo=0.0))
+
+
+#: What a vehicle takes a velocity setpoint to mean (Setpoint.semantics, controller
+#: --velocity-semantics): over ground (ArduSub's GUIDED), or through the water.
+VELOCITY_SEMANTICS: tuple[str, ...] = ("over_ground", "water_relative")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

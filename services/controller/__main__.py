@@ -12,7 +12,7 @@ from pathlib import Path
 from protocol import keys
 from protocol import mavlink as ml
 from protocol.bus import add_bus_arguments, bus_config_from_args, run_cli
-from services.controller.core import ControllerSettings
+from services.controller.core import INFEASIBLE_ACTIONS, SEMANTICS, ControllerSettings
 from services.controller.service import SERVICE, ControllerConfig, main
 
 
@@ -71,6 +71,15 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, str]:
                    help="top speed through the water [m/s] (default %(default)s)")
     p.add_argument("--no-compensation", action="store_true",
                    help="send v_d as is (the paper's BNNP baseline)")
+    p.add_argument("--velocity-semantics", choices=SEMANTICS, default=d.semantics,
+                   help="what the vehicle takes a velocity setpoint to mean: water_relative (the "
+                        "project's simulator: v_plan = v_d - v_cur is sent) or over_ground (ArduSub "
+                        "GUIDED: the feasible over-ground velocity along the path is sent); default "
+                        "%(default)s")
+    p.add_argument("--infeasible", choices=INFEASIBLE_ACTIONS, default=d.infeasible,
+                   help="when no positive speed along the path is reachable in the current: hold "
+                        "(default), continue at full speed along the path, or abort (a failsafe "
+                        "event and hold for the rest of the plan)")
     p.add_argument("--tolerance", type=_number(0.0, 100.0, "m", open_lo=True), default=d.tolerance,
                    help="arrival radius [m] (default %(default)s)")
     p.add_argument("--current-stale", type=_number(0.0, 3600.0, "s", open_lo=True),
@@ -103,7 +112,8 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, str]:
         text_period=ns.autopilot_text_period,
         settings=ControllerSettings(compensation=not ns.no_compensation, max_speed=ns.max_speed,
                                     tolerance=ns.tolerance, current_stale=ns.current_stale,
-                                    current_hold=ns.current_hold, link_timeout=ns.link_timeout),
+                                    current_hold=ns.current_hold, link_timeout=ns.link_timeout,
+                                    semantics=ns.velocity_semantics, infeasible=ns.infeasible),
     )
     return cfg, ns.log_level
 

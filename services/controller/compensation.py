@@ -152,3 +152,73 @@ def compensate(v_desired: Sequence[float], v_current: Sequence[float], *, max_sp
     v_plan = tuple(-m * c / nc for c in vc)
     return Compensation(v_desired=vd, v_current=vc, v_plan=v_plan, saturated=True, scale=0.0,
                         feasible=False)
+
+
+# ----------------------------------------------------------------------------- feasibility
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Feasibility:
+    """Can the vehicle make good a positive speed over ground along ``v_d``'s direction ``u``?
+
+    With the current split into ``along = v_cur . u`` and ``cross = |v_cur - along u|`` [m/s],
+    an over-ground velocity ``g u`` needs the through-water velocity ``g u - v_cur``, of length
+    ``sqrt((g - along)^2 + cross^2)``; it is reachable iff ``|g - along| <= r`` with
+    ``r = sqrt(max_speed^2 - cross^2)``. A positive ``g`` is reachable iff ``cross < max_speed``
+    and ``along + r > 0`` (the current neither crosses the path faster than the vehicle can go
+    nor pushes back harder than it can go). ``scale`` is ``g / |v_d|`` for the reachable ``g``
+    nearest ``|v_d|`` (1.0 when ``v_d`` itself is reachable, 0.0 when nothing is). With
+    ``v_d = 0`` (holding) the direction is undefined: feasible iff ``|v_cur| <= max_speed``,
+    ``along = 0``, ``cross = |v_cur|``.
+    """
+
+    feasible: bool
+    along: float  # [m/s] current component along v_d (negative: pushes back)
+    cross: float  # [m/s] current component across v_d
+    scale: float  # over-ground speed factor on v_d
+    max_speed: float  # [m/s] the vehicle's top speed through the water
+
+
+def feasibility(v_desired: Sequence[float], v_current: Sequence[float], *, max_speed: float,
+                margin: float = 0.0) -> Feasibility:
+    """See :class:`Feasibility`. ``margin`` in [0, 1): the verdict is taken against
+    ``max_speed * (1 - margin)`` (a hysteresis band for the caller); ``scale`` always against
+    ``max_speed``. Raises :class:`CompensationError` on bad input."""
+    vd = _vec("v_desired", v_desired)
+    vc = _vec("v_current", v_current)
+    if len(vd) != len(vc):
+        raise CompensationError(f"v_desired has {len(vd)} components but v_current has {len(vc)}")
+    if isinstance(max_speed, bool) or not isinstance(max_speed, (int, float)) \
+            or not math.isfinite(max_speed) or max_speed <= 0.0:
+        raise CompensationError(f"max_speed must be a finite number > 0 [m/s], got {max_speed!r}")
+    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0.0 <= margin < 1.0:
+        raise CompensationError(f"margin must be a number in [0, 1), got {margin!r}")
+    m = float(max_speed)
+    mv = m * (1.0 - float(margin))
+    nd = _norm(vd)
+    if nd < _EPS:
+        nc = _norm(vc)
+        return Feasibility(feasible=nc <= mv, along=0.0, cross=nc, scale=1.0, max_speed=m)
+    u = tuple(x / nd for x in vd)
+    along = _dot(vc, u)
+    cross = _norm(tuple(c - along * x for c, x in zip(vc, u, strict=True)))
+    ok = cross < mv and along + math.sqrt(max(0.0, mv * mv - cross * cross)) > _EPS
+    if not ok:
+        return Feasibility(feasible=False, along=along, cross=cross, scale=0.0, max_speed=m)
+    r = math.sqrt(max(0.0, m * m - cross * cross))
+    g = min(max(nd, along - r, 0.0), along + r)
+    return Feasibility(feasible=True, along=along, cross=cross, scale=g / nd, max_speed=m)
+
+
+def best_reachable(v_desired: Sequence[float], v_current: Sequence[float], *,
+                   max_speed: float) -> tuple[Vec, Vec]:
+    """The most progress along ``v_d``'s direction ``u`` when nothing positive is feasible:
+    full speed through the water along ``u``. Returns (through-water ``max_speed * u``,
+    over-ground ``max_speed * u + v_cur``) [m/s]; with ``v_d = 0`` (no direction) the
+    through-water velocity is zero."""
+    vd = _vec("v_desired", v_desired)
+    vc = _vec("v_current", v_current)
+    nd = _norm(vd)
+    if nd < _EPS:
+        w = (0.0,) * len(vd)
+    else:
+        w = tuple(float(max_speed) * x / nd for x in vd)
+    return w, tuple(a + c for a, c in zip(w, vc, strict=True))

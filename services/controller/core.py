@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from enum import Enum
 
 from protocol.messages import CurrentEstimate, Notice, Plan, Setpoint
-from services.controller.compensation import compensate
+from services.controller.compensation import Feasibility, best_reachable, compensate, feasibility
 from services.controller.guidance import PathFollower
 
 Vec = tuple[float, ...]
@@ -48,6 +48,25 @@ class ControllerSettings:
     current_stale: float = 2.0  # [s] estimate age that raises a warning
     current_hold: float = 10.0  # [s] after that, v_cur falls back to zero
     link_timeout: float = 3.0  # [s] without a vehicle HEARTBEAT: the link is lost
+    # what the vehicle takes a velocity setpoint to mean: "water_relative" (the project's
+    # simulator; the controller sends v_plan = v_d - v_cur) or "over_ground" (ArduSub's GUIDED:
+    # the controller sends the feasible over-ground velocity along the path)
+    semantics: str = "water_relative"
+    infeasible: str = "hold"  # no positive speed along the path: hold | continue | abort
+    feasible_margin: float = 0.05  # feasibility returns only within max_speed * (1 - this)
+
+    def __post_init__(self) -> None:
+        if self.semantics not in SEMANTICS:
+            raise ValueError(f"semantics must be one of {', '.join(SEMANTICS)}, got {self.semantics!r}")
+        if self.infeasible not in INFEASIBLE_ACTIONS:
+            raise ValueError(f"infeasible must be one of {', '.join(INFEASIBLE_ACTIONS)}, "
+                             f"got {self.infeasible!r}")
+        if not 0.0 <= self.feasible_margin < 1.0:
+            raise ValueError(f"feasible_margin must lie in [0, 1), got {self.feasible_margin!r}")
+
+
+SEMANTICS = ("over_ground", "water_relative")
+INFEASIBLE_ACTIONS = ("hold", "continue", "abort")
 
 
 class LinkState(Enum):
@@ -138,6 +157,8 @@ class ControllerCore:
         self._stopped: tuple[str, int, float] | None = None  # the last stop plan obeyed
         self.last_command: Vec | None = None
         self.want_engaged = False  # a plan was adopted: the vehicle should be GUIDED and armed
+        self.feasible = True  # a positive speed along the path is reachable in the current
+        self._aborted: tuple[str, int, float] | None = None  # plan held for infeasibility (abort)
 
     # ----------------------------------------------------------------- inputs
     @staticmethod
@@ -233,8 +254,9 @@ class ControllerCore:
         g = follower.command(pos)
         v_cur, cn = self._current(ndim, now)
         notes += cn
-        c = compensate(g.v_desired, v_cur, max_speed=self.s.max_speed,
-                       compensation=self.s.compensation)
+        c = compensate(g.v_desired, v_cur, max_speed=self.s.max_speed)  # the paper's v_plan
+        sent, saturated, fn = self._choose(g.v_desired, v_cur, c.v_plan, c.saturated, goal_id)
+        notes += fn
         if follower is self.follower and g.arrived and self.plan is not None:
             self.reached.add(self._identity(self.plan))
             notes.append(Notice(kind="goal_reached", goal_id=self.plan.goal_id,
@@ -245,12 +267,68 @@ class ControllerCore:
             self.hold_point = tuple(self._goal_point(follower))
             self.hold = PathFollower([self.hold_point], self.s.hold_speed,
                                      lookahead=self.s.lookahead, tolerance=self.s.tolerance)
-        cmd = tuple(c.v_plan) + (0.0,) * (3 - ndim)
+        cmd = tuple(sent) + (0.0,) * (3 - ndim)
         self.last_command = cmd
         sp = Setpoint(stamp=now, goal_id=goal_id, v_desired=c.v_desired, v_current=c.v_current,
-                      v_plan=c.v_plan, compensation=self.s.compensation, saturated=c.saturated,
-                      cross_track=g.cross_track, distance_to_go=g.distance_to_go)
+                      v_plan=c.v_plan, compensation=self.s.compensation, saturated=saturated,
+                      cross_track=g.cross_track, distance_to_go=g.distance_to_go, v_sent=tuple(sent),
+                      semantics=self.s.semantics, feasible=self.feasible)
         return TickResult(command=cmd, setpoint=sp, notes=tuple(notes), want_engaged=True)
+
+    # ----------------------------------------------------------------- what to send
+    def _choose(self, v_d: Vec, v_cur: Vec, v_plan: Vec, saturated: bool,
+                goal_id: str | None) -> tuple[Vec, bool, list[Notice]]:
+        """(the velocity to send, saturated, notices) for the vehicle's semantics.
+
+        BNNP (compensation off): v_d as is (shortened to max_speed). Else feasible:
+        ``water_relative`` v_plan, ``over_ground`` s * v_d (s from :func:`feasibility`);
+        infeasible: the configured action (hold: zero over ground / -v_cur clipped through the
+        water; continue: full speed through the water along v_d's direction; abort: hold for
+        the rest of this plan).
+        """
+        m = self.s.max_speed
+        f = feasibility(v_d, v_cur, max_speed=m,
+                        margin=0.0 if self.feasible else self.s.feasible_margin)
+        notes = self._feasibility_notes(f, goal_id)
+        if not self.s.compensation:
+            b = compensate(v_d, v_cur, max_speed=m, compensation=False)
+            return b.v_plan, b.saturated, notes
+        over_ground = self.s.semantics == "over_ground"
+        ident = self._identity(self.plan) if self.plan is not None else None
+        aborted = ident is not None and ident == self._aborted
+        if f.feasible and not aborted:
+            if over_ground:
+                return tuple(f.scale * x for x in v_d), f.scale < 1.0, notes
+            return v_plan, saturated, notes
+        if self.s.infeasible == "continue" and not aborted:
+            w, ground = best_reachable(v_d, v_cur, max_speed=m)
+            return (ground if over_ground else w), True, notes
+        if self.s.infeasible == "abort" and ident is not None:
+            self._aborted = ident
+        if over_ground:
+            return (0.0,) * len(v_d), True, notes
+        nc = math.sqrt(sum(x * x for x in v_cur))
+        k = 1.0 if nc <= m else m / nc
+        return tuple(-k * x for x in v_cur), nc > m, notes
+
+    def _feasibility_notes(self, f: Feasibility, goal_id: str | None) -> list[Notice]:
+        if f.feasible == self.feasible:
+            return []
+        self.feasible = f.feasible
+        data = {"cross": round(f.cross, 4), "along": round(f.along, 4), "max_speed": f.max_speed,
+                "action": self.s.infeasible, "semantics": self.s.semantics,
+                "compensation": self.s.compensation}
+        if f.feasible:
+            return [Notice(kind="failsafe", level="info", goal_id=goal_id, data=data,
+                           message=f"current feasible again: cross {f.cross:.2f} m/s, along "
+                                   f"{f.along:+.2f} m/s with max speed {f.max_speed:g} m/s")]
+        what = {"hold": "holding", "continue": "continuing at full speed along the path",
+                "abort": "goal aborted: holding (cancel the goal, e.g. `uuv cancel`)"}
+        action = what[self.s.infeasible] if self.s.compensation else "BNNP: sending v_d as is"
+        return [Notice(kind="failsafe", level="error", goal_id=goal_id, data=data,
+                       message=f"current too strong: no positive speed along the path is reachable "
+                               f"(current across the path {f.cross:.2f} m/s, along it {f.along:+.2f} "
+                               f"m/s, max speed through the water {f.max_speed:g} m/s): {action}")]
 
     @staticmethod
     def _goal_point(f: PathFollower) -> Vec:

@@ -57,7 +57,7 @@ def test_without_compensation_drifts_farther(stack, tmp_path):
         assert xt > 0.6, f"BNNP stayed within {xt:.3f} m of its first plan"
         setpoints = [sp for _, sp in stack.rec.snapshot("setpoints") if sp.goal_id == "bnnp-315"]
         assert setpoints and all(not sp.compensation for sp in setpoints)
-        assert all(sp.v_plan == sp.v_desired for sp in setpoints)
+        assert all(sp.v_sent == sp.v_desired for sp in setpoints)  # BNNP: v_d as is
     finally:
         stack.stop("controller")
         stack.extra.pop("controller")

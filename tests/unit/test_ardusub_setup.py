@@ -140,7 +140,9 @@ def test_child_commands_for_ardusub(tmp_path: Path):
     assert sitl[:2] == ["/opt/ardusub", "--wipe"] and "-I" in sitl and sitl[sitl.index("-I") + 1] == "12"
     assert sitl[sitl.index("--serial0") + 1] == "udpclient:127.0.0.1:14555"
     assert str(setup.defaults) in sitl[sitl.index("--defaults") + 1]
-    assert "udpin:127.0.0.1:14555" in cmds["controller"] and "--no-compensation" in cmds["controller"]
+    ctl = cmds["controller"]
+    assert "udpin:127.0.0.1:14555" in ctl and "--no-compensation" not in ctl
+    assert ctl[ctl.index("--velocity-semantics") + 1] == "over_ground"  # ArduSub GUIDED: over ground
     assert cmds["sim"][2] == "sim.sitl_truth" and f"tcp:127.0.0.1:{5762 + 120}" in cmds["sim"]
     assert str(setup.scenario) in cmds["planner"] and str(setup.scenario) in cmds["sim"]
     assert child_cwd("ardusub", run) == setup.work_dir and child_cwd("planner", run) != setup.work_dir
@@ -148,3 +150,5 @@ def test_child_commands_for_ardusub(tmp_path: Path):
     plain = dict(child_commands(sc, endpoint="tcp/127.0.0.1:7447", vehicle="uuv1", mavlink_port=14555,
                                 listen=None, state_dir=tmp_path))
     assert list(plain) == ["planner", "estimator", "controller", "sim"] and plain["sim"][2] == "sim"
+    ctl = plain["controller"]
+    assert ctl[ctl.index("--velocity-semantics") + 1] == "water_relative"  # the scenario's default
