@@ -85,7 +85,14 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, str]:
     p.add_argument("--current-stale", type=_number(0.0, 3600.0, "s", open_lo=True),
                    default=d.current_stale, help="estimate age that raises a warning [s]")
     p.add_argument("--current-hold", type=_number(0.0, 3600.0, "s", open_lo=True),
-                   default=d.current_hold, help="after that, compensate for zero current [s]")
+                   default=d.current_hold,
+                   help="after that the current is unknown: hold position until estimates return [s]")
+    p.add_argument("--uncertainty-gain", type=_number(0.0, 100.0, ""), default=d.uncertainty_gain,
+                   help="slow down for an uncertain current: the plan's v_d is scaled by "
+                        "max(0, 1 - K sigma / speed) (0 = off; default %(default)s)")
+    p.add_argument("--sigma-growth", type=_number(0.0, 10.0, "m/s per s"), default=d.sigma_growth,
+                   help="the estimate's sigma grows this much per second of its age [m/s per s] "
+                        "(default %(default)s)")
     p.add_argument("--link-timeout", type=_number(0.0, 60.0, "s", open_lo=True), default=d.link_timeout,
                    help="no vehicle HEARTBEAT for this long: link lost, no setpoints [s] "
                         "(default %(default)s)")
@@ -113,7 +120,9 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, str]:
         settings=ControllerSettings(compensation=not ns.no_compensation, max_speed=ns.max_speed,
                                     tolerance=ns.tolerance, current_stale=ns.current_stale,
                                     current_hold=ns.current_hold, link_timeout=ns.link_timeout,
-                                    semantics=ns.velocity_semantics, infeasible=ns.infeasible),
+                                    semantics=ns.velocity_semantics, infeasible=ns.infeasible,
+                                    uncertainty_gain=ns.uncertainty_gain,
+                                    sigma_growth=ns.sigma_growth),
     )
     return cfg, ns.log_level
 

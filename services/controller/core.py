@@ -7,11 +7,17 @@ any events. The adapter (``services.controller.service``) does the MAVLink and Z
 
 Per tick (paper Sec. II-C): v_d from the path follower (``guidance``), v_cur from the
 latest estimate, v_plan = v_d - v_cur (``compensation``, eqs. 4-5); with compensation off
-the paper's BNNP baseline v_plan = v_d.
+the paper's BNNP baseline sends v_d.
 
 Degraded inputs:
 * estimate older than ``current_stale`` [s] or estimator gone: ``warning`` event, keep the
-  last estimate up to ``current_hold`` [s], then a ``failsafe`` event and v_cur = 0;
+  last estimate up to ``current_hold`` [s], then a ``failsafe`` event and the vehicle holds where
+  it is (the current is unknown: v_cur = 0 is not compensated for) until estimates return;
+* an uncertain estimate: the plan's v_d is scaled by ``max(0, 1 - k sigma / v)`` (sigma the
+  estimate's 1-sigma magnitude grown by ``sigma_growth`` per second of age, v the plan's speed);
+* what is sent depends on the vehicle's velocity semantics (``over_ground``: the feasible
+  over-ground velocity ``s v_d``; ``water_relative``: v_plan) and, when no positive speed along
+  the path is reachable, on ``infeasible`` (hold / continue / abort; docs/ICD.md);
 * planner gone: nothing special, the current plan is finished, then the vehicle holds;
 * vehicle link lost (no HEARTBEAT for ``link_timeout`` [s], default 3): ``failsafe`` event,
   nothing is sent; when the link returns the adapter re-engages GUIDED/armed;
@@ -54,6 +60,11 @@ class ControllerSettings:
     semantics: str = "water_relative"
     infeasible: str = "hold"  # no positive speed along the path: hold | continue | abort
     feasible_margin: float = 0.05  # feasibility returns only within max_speed * (1 - this)
+    # slow down for an uncertain current: the plan's v_d is scaled by max(0, 1 - k sigma / v)
+    # (v the plan's speed, sigma the estimate's 1-sigma magnitude grown by sigma_growth per
+    # second of its age); k = 0 turns it off
+    uncertainty_gain: float = 1.0
+    sigma_growth: float = 0.05  # [m/s per s]
 
     def __post_init__(self) -> None:
         if self.semantics not in SEMANTICS:
@@ -61,6 +72,10 @@ class ControllerSettings:
         if self.infeasible not in INFEASIBLE_ACTIONS:
             raise ValueError(f"infeasible must be one of {', '.join(INFEASIBLE_ACTIONS)}, "
                              f"got {self.infeasible!r}")
+        for name in ("uncertainty_gain", "sigma_growth"):
+            x = getattr(self, name)
+            if not (isinstance(x, (int, float)) and math.isfinite(x) and x >= 0.0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {x!r}")
         if not 0.0 <= self.feasible_margin < 1.0:
             raise ValueError(f"feasible_margin must lie in [0, 1), got {self.feasible_margin!r}")
 
@@ -128,7 +143,8 @@ NOTICES: dict[str, Callable[[_Context], Notice]] = {
     "link_back": lambda c: Notice(kind="failsafe", level="info", message="vehicle link back"),
     "current_stale": _current_stale,
     "current_zero": lambda c: Notice(kind="failsafe", level="warning",
-                                     message="no current estimate: compensating for zero current"),
+                                     message="no current estimate: holding position until estimates "
+                                             "return (the current is unknown; not compensated)"),
     "current_back": lambda c: Notice(kind="warning", level="info", message="current estimates are back"),
 }
 
@@ -157,6 +173,7 @@ class ControllerCore:
         self._stopped: tuple[str, int, float] | None = None  # the last stop plan obeyed
         self.last_command: Vec | None = None
         self.want_engaged = False  # a plan was adopted: the vehicle should be GUIDED and armed
+        self._blind_hold: PathFollower | None = None  # holding while the current is unknown
         self.feasible = True  # a positive speed along the path is reachable in the current
         self._aborted: tuple[str, int, float] | None = None  # plan held for infeasibility (abort)
 
@@ -227,6 +244,25 @@ class ControllerCore:
         v = tuple(est.velocity[:ndim]) + (0.0,) * max(0, ndim - len(est.velocity))
         return v, notes
 
+    def sigma(self, now: float) -> float | None:
+        """The current estimate's uncertainty at ``now``: the magnitude of its 1-sigma [m/s]
+        plus ``sigma_growth`` per second since it arrived; None while the current is unknown
+        (no estimate, or older than ``current_hold``)."""
+        est = self.estimate
+        if est is None or self.current_state is CurrentState.ZERO:
+            return None
+        base = math.sqrt(sum(x * x for x in est.sigma))
+        return base + self.s.sigma_growth * max(0.0, now - self.estimate_rx)
+
+    def uncertainty_scale(self, now: float) -> float:
+        """``max(0, 1 - k sigma / v)`` (k ``uncertainty_gain``, v the plan's speed): the factor
+        on the plan's v_d for an uncertain current; 1.0 before any estimate (unchanged from the
+        paper: v_cur = 0 until the estimator first reports)."""
+        sig = self.sigma(now)
+        if sig is None or self.plan is None:
+            return 1.0
+        return max(0.0, 1.0 - self.s.uncertainty_gain * sig / self.plan.speed)
+
     # ----------------------------------------------------------------- a tick
     def tick(self, now: float, position: Vec, link_ok: bool, engaged: bool) -> TickResult:
         """One control step at ``position`` (NED [m], 3 components)."""
@@ -251,11 +287,21 @@ class ControllerCore:
                 self.hold = PathFollower([pos], speed, lookahead=self.s.lookahead,
                                          tolerance=self.s.tolerance)
             follower = self.hold
-        g = follower.command(pos)
         v_cur, cn = self._current(ndim, now)
         notes += cn
-        c = compensate(g.v_desired, v_cur, max_speed=self.s.max_speed)  # the paper's v_plan
-        sent, saturated, fn = self._choose(g.v_desired, v_cur, c.v_plan, c.saturated, goal_id)
+        if follower is self.follower and self.current_state is CurrentState.ZERO:
+            if self._blind_hold is None:  # the current is unknown: hold here, resume when known
+                self._blind_hold = PathFollower([pos], self.s.hold_speed, lookahead=self.s.lookahead,
+                                                tolerance=self.s.tolerance)
+            follower = self._blind_hold
+        else:
+            self._blind_hold = None
+        g = follower.command(pos)
+        v_d = g.v_desired
+        if follower is self.follower and self.s.compensation:  # BNNP ignores the current
+            v_d = tuple(self.uncertainty_scale(now) * x for x in v_d)
+        c = compensate(v_d, v_cur, max_speed=self.s.max_speed)  # the paper's v_plan
+        sent, saturated, fn = self._choose(v_d, v_cur, c.v_plan, c.saturated, goal_id)
         notes += fn
         if follower is self.follower and g.arrived and self.plan is not None:
             self.reached.add(self._identity(self.plan))

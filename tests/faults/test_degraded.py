@@ -1,8 +1,9 @@
 """Faults the controller rides out on its own: a silent estimator, a dead planner.
 
 * Estimator SIGSTOPped (alive token stays, nothing published): ``warning`` event, the last
-  estimate is used for at most ``--current-hold`` [s], then a ``failsafe`` event and zero
-  current; no Setpoint ever carries NaN. On SIGCONT the estimates are used again.
+  estimate is used for at most ``--current-hold`` [s], then a ``failsafe`` event and the
+  vehicle holds position (the current is unknown; v_cur = 0 in the Setpoint); no Setpoint
+  ever carries NaN. On SIGCONT the estimates are used again and the mission resumes.
 * Planner SIGKILLed mid-mission: the controller finishes the plan it holds (goal_reached) and
   then holds the goal point, setpoints still flowing.
 """
@@ -52,9 +53,9 @@ def test_estimator_silent_warning_then_failsafe_zero_current(tmp_path):
         assert "silent" in warn.message
         fs = wait_for(lambda: events_since(st, n, "failsafe", "controller"), 10, "the failsafe")[0]
         t_fs = time.monotonic() - t_stop
-        assert "zero current" in fs.message
+        assert "holding position" in fs.message  # was "compensating for zero current" (ctl9: hold)
         measured("estimator SIGSTOP -> controller warning", t_warn)
-        measured("estimator SIGSTOP -> failsafe (zero current)", t_fs)
+        measured("estimator SIGSTOP -> failsafe (hold, current unknown)", t_fs)
         assert t_warn <= STALE + 0.5
         assert HOLD - 0.5 <= t_fs <= HOLD + 0.5
         # between warning and failsafe: the last estimate; after: zero

@@ -21,7 +21,7 @@ def plan(goal_id="g", seq=0, wps=((0.0, 0.0), (10.0, 0.0)), speed=1.0) -> Plan:
 
 
 def est(v, t=1.0) -> CurrentEstimate:
-    return CurrentEstimate(stamp=t, velocity=v, sigma=(0.01,) * len(v), samples=10)
+    return CurrentEstimate(stamp=t, velocity=v, sigma=(0.0,) * len(v), samples=10)
 
 
 def core(**kw) -> ControllerCore:
@@ -185,3 +185,37 @@ def test_setpoint_refuses_bad_fields(bad):
           "v_plan": (1.0, 0.0), **bad}
     with pytest.raises(ProtocolError):
         Setpoint(**kw)
+
+
+# ------------------------------------------------------------------ an uncertain or unknown current
+def test_slows_down_in_proportion_to_the_uncertainty():
+    c = ControllerCore(ControllerSettings(max_speed=2.0, semantics="over_ground"))  # k = 1, 0.05 m/s/s
+    c.on_estimator_presence(True)
+    c.on_plan(plan(wps=((0.0, 0.0), (100.0, 0.0))), 0.0)
+    c.on_current(CurrentEstimate(stamp=0.0, velocity=(0.0, 0.0), sigma=(0.3, 0.4), samples=5), 0.0)
+    r = c.tick(0.0, (0.0, 0.0, 0.0), link_ok=True, engaged=True)
+    assert r.command == pytest.approx((0.5, 0.0, 0.0))  # 1 m/s * (1 - 0.5 / 1)
+    r = c.tick(2.0, (0.0, 0.0, 0.0), link_ok=True, engaged=True)  # 2 s old: sigma 0.5 + 0.1
+    assert r.command == pytest.approx((0.4, 0.0, 0.0))
+    c.on_current(CurrentEstimate(stamp=2.0, velocity=(0.0, 0.0), sigma=(0.6, 0.8), samples=9), 2.0)
+    r = c.tick(2.0, (0.0, 0.0, 0.0), link_ok=True, engaged=True)  # sigma 1 m/s >= the speed: stop
+    assert r.command == pytest.approx((0.0, 0.0, 0.0))
+    off = ControllerCore(ControllerSettings(max_speed=2.0, uncertainty_gain=0.0))
+    off.on_estimator_presence(True)
+    off.on_plan(plan(wps=((0.0, 0.0), (100.0, 0.0))), 0.0)
+    off.on_current(CurrentEstimate(stamp=0.0, velocity=(0.0, 0.0), sigma=(0.3, 0.4), samples=5), 0.0)
+    assert off.tick(0.0, (0.0, 0.0, 0.0), True, True).command == pytest.approx((1.0, 0.0, 0.0))
+
+
+def test_holds_while_the_current_is_unknown_then_resumes():
+    c = core(semantics="over_ground")  # current_hold 10 s
+    c.on_current(est((0.3, 0.0, 0.0), t=0.0), 0.0)
+    r = c.tick(11.0, (2.0, 0.0, 0.0), link_ok=True, engaged=True)  # beyond the hold: unknown
+    (fs,) = [n for n in r.notes if n.kind == "failsafe"]
+    assert "holding position" in fs.message and r.setpoint.v_current == (0.0, 0.0)
+    assert r.command == pytest.approx((0.0, 0.0, 0.0))  # at the hold point
+    r = c.tick(11.5, (3.0, 0.0, 0.0), link_ok=True, engaged=True)  # pushed 1 m on: back to (2, 0)
+    assert r.command[0] < 0.0 and r.setpoint.goal_id == "g"
+    c.on_current(est((0.3, 0.0, 0.0), t=12.0), 12.0)
+    r = c.tick(12.0, (3.0, 0.0, 0.0), link_ok=True, engaged=True)  # known again: the plan resumes
+    assert r.command == pytest.approx((1.0, 0.0, 0.0))
