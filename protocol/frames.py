@@ -69,3 +69,24 @@ def map_origin_local(origin_geo: tuple[float, ...], ndim: int, lat0: float, lon0
     depth = origin_geo[2] if len(origin_geo) > 2 else 0.0
     n, e, d = geodetic_to_ned(origin_geo[0], origin_geo[1], -depth, lat0, lon0, alt0)
     return (n, e) if ndim == 2 else (n, e, d)
+
+
+def body_to_ned(v_body: tuple[float, ...] | list[float], roll: float, pitch: float,
+                yaw: float) -> tuple[float, float, float]:
+    """A body-frame vector (x forward, y right, z down) in local NED, for the vehicle's attitude
+    (MAVLink ATTITUDE: roll, pitch, yaw [rad], the aerospace Z-Y-X sequence):
+    ``v_ned = Rz(yaw) Ry(pitch) Rx(roll) v_body``. Raises ValueError for anything but three finite
+    components and finite angles."""
+    if len(v_body) != 3:
+        raise ValueError(f"v_body must have 3 components (x forward, y right, z down), got {len(v_body)}")
+    x, y, z = (float(c) for c in v_body)
+    if not all(math.isfinite(c) for c in (x, y, z, roll, pitch, yaw)):
+        raise ValueError(f"body_to_ned needs finite numbers, got v_body={v_body!r}, "
+                         f"attitude=({roll!r}, {pitch!r}, {yaw!r})")
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    n = cy * cp * x + (cy * sp * sr - sy * cr) * y + (cy * sp * cr + sy * sr) * z
+    e = sy * cp * x + (sy * sp * sr + cy * cr) * y + (sy * sp * cr - cy * sr) * z
+    d = -sp * x + cp * sr * y + cp * cr * z
+    return (n, e, d)

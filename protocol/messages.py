@@ -286,6 +286,8 @@ class NavState(Message):
     water_velocity: Vec | None = None
     commanded: Vec | None = None
     link_ok: bool = True
+    motor_pwm: tuple[int, ...] | None = None  # SERVO_OUTPUT_RAW servo1.. [us]
+    dvl_water_velocity: Vec | None = None  # DVL water track in local NED [m/s], while locked
 
     def __post_init__(self) -> None:
         Message.__post_init__(self)
@@ -301,6 +303,18 @@ class NavState(Message):
             if v is not None:
                 object.__setattr__(self, name, check_vec(name, v, (len(pos),)))
         check_bool("link_ok", self.link_ok)
+        if self.dvl_water_velocity is not None:
+            object.__setattr__(self, "dvl_water_velocity",
+                               check_vec("dvl_water_velocity", self.dvl_water_velocity, (len(pos),)))
+        if self.motor_pwm is not None:
+            pwm = self.motor_pwm
+            if isinstance(pwm, (str, bytes)) or not isinstance(pwm, (list, tuple)) \
+                    or not 1 <= len(pwm) <= 16:
+                raise _fail("motor_pwm", f"expected a list of 1 to 16 PWM values [us], got {pwm!r:.60}")
+            for i, x in enumerate(pwm):
+                if isinstance(x, bool) or not isinstance(x, int) or not 0 <= x <= 65535:
+                    raise _fail(f"motor_pwm[{i}]", f"expected an integer in [0, 65535] [us], got {x!r:.40}")
+            object.__setattr__(self, "motor_pwm", tuple(pwm))
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

@@ -262,7 +262,8 @@ class ControllerService:
             cmd = self.core.last_command if (st.armed and st.mode == "GUIDED") else (0.0, 0.0, 0.0)
             self.bus.publish(keys.nav(self.v), NavState(
                 stamp=st.stamp, position=st.position, velocity=st.velocity, attitude=st.attitude,
-                depth=st.depth, armed=st.armed, mode=st.mode, commanded=cmd, link_ok=link_ok))
+                depth=st.depth, armed=st.armed, mode=st.mode, commanded=cmd, link_ok=link_ok,
+                motor_pwm=st.motor_pwm, dvl_water_velocity=st.dvl_water_velocity))
         # no position yet (e.g. a restarted controller, the vehicle still GUIDED): st.position is
         # a placeholder (0, 0, 0), which must not be followed or taken as arrival at (0, 0)
         engaged = st.armed and st.mode == "GUIDED" and st.have_position

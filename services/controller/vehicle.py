@@ -34,6 +34,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from protocol import mavlink as ml
+from services.controller import telemetry as tm
 
 log = logging.getLogger(__name__)
 mav2 = ml.mav2
@@ -43,6 +44,7 @@ HEARTBEAT_PERIOD = 1.0  # [s] our own HEARTBEAT
 ACK_TIMEOUT = 0.5  # [s] per attempt
 MAX_ATTEMPTS = 5
 SLOW_TELEMETRY_HZ = 2.0  # [Hz] SYS_STATUS, VFR_HUD, GLOBAL_POSITION_INT
+SERVO_HZ = 10.0  # [Hz] SERVO_OUTPUT_RAW (NavState.motor_pwm)
 REASON_WAIT = 0.3  # [s] after a refusing COMMAND_ACK, for the STATUSTEXT that explains it
 POSITION_FRESH = 1.0  # [s] a LOCAL_POSITION_NED this recent: the vehicle has a position estimate
 UDP_MAX = 65535  # [bytes] largest datagram read
@@ -79,6 +81,8 @@ class VehicleState:
     mode: str
     heartbeat_age: float  # [s] since the last vehicle HEARTBEAT (inf before the first)
     have_position: bool
+    motor_pwm: tuple[int, ...] | None = None  # SERVO_OUTPUT_RAW [us]
+    dvl_water_velocity: tuple[float, float, float] | None = None  # NED [m/s], at most 0.5 s old
 
 
 class VehicleLink:
@@ -122,6 +126,9 @@ class VehicleLink:
         self._vel = (0.0, 0.0, 0.0)
         self._att = (0.0, 0.0, 0.0)
         self._depth: float | None = None
+        self._pwm: tuple[int, ...] | None = None
+        self._dvl: tuple[float, float, float] | None = None
+        self._dvl_time = -math.inf  # [s] monotonic, when the last DVL_WATER arrived
         self._armed = False
         self._mode = "UNKNOWN"
         self._have_position = False
@@ -289,6 +296,15 @@ class VehicleLink:
                 att = (float(msg.roll), float(msg.pitch), float(msg.yaw))
                 if all(math.isfinite(v) for v in att):
                     self._att = att
+            elif kind == "SERVO_OUTPUT_RAW":
+                pwm = tm.servo_pwm(msg)
+                if pwm is not None:
+                    self._pwm = pwm
+            elif kind == "DEBUG_VECT":
+                w = tm.dvl_water_ned(msg, self._att)
+                if w is None:
+                    return
+                self._dvl, self._dvl_time = w, now
             elif kind == "SCALED_PRESSURE2":
                 d = ml.depth_from_pressure(float(msg.press_abs), self.water_density)
                 if math.isfinite(d):
@@ -384,7 +400,9 @@ class VehicleLink:
             return VehicleState(stamp=self._stamp, position=self._pos, velocity=self._vel,
                                 attitude=self._att, depth=depth, armed=self._armed, mode=self._mode,
                                 heartbeat_age=time.monotonic() - self._hb_time,
-                                have_position=self._have_position)
+                                have_position=self._have_position, motor_pwm=self._pwm,
+                                dvl_water_velocity=tm.fresh(self._dvl, self._dvl_time,
+                                                            time.monotonic()))
 
     def stats(self) -> dict[str, int]:
         with self._lock:
@@ -476,23 +494,33 @@ class VehicleLink:
         return Engagement(False, step, result, reason)
 
     def request_telemetry(self, deadline: float) -> int:
-        """Ask for the telemetry the controller uses at its rates; how many were refused."""
+        """Ask for the telemetry the controller uses at its rates; how many were refused.
+
+        SERVO_OUTPUT_RAW (NavState.motor_pwm) is optional: a vehicle that refuses it (the
+        project's simulator does not stream it) is counted in ``optional_interval_refused``,
+        not in the result."""
         ts, tc = self._ts()
         fast = 1.0 / self.telemetry_hz
         slow = max(fast, 1.0 / SLOW_TELEMETRY_HZ)
         plan = {"LOCAL_POSITION_NED": fast, "ATTITUDE": fast, "SCALED_PRESSURE2": fast,
-                "SYS_STATUS": slow, "VFR_HUD": slow, "GLOBAL_POSITION_INT": slow}
+                "SYS_STATUS": slow, "VFR_HUD": slow, "GLOBAL_POSITION_INT": slow,
+                "SERVO_OUTPUT_RAW": 1.0 / SERVO_HZ}
+        optional = {"SERVO_OUTPUT_RAW"}
         refused = 0
         for name, interval in plan.items():
-            mid = ml.TELEMETRY[name]
+            mid = ml.TELEMETRY.get(name) or getattr(mav2, f"MAVLINK_MSG_ID_{name}")
             res = self._command(
                 lambda c, m=mid, i=interval: ml.message_interval_command(ts, tc, m, i, confirmation=c),
                 mav2.MAV_CMD_SET_MESSAGE_INTERVAL, deadline)
             if res != mav2.MAV_RESULT_ACCEPTED:
+                why = "no ack" if res is None else ml.result_name(res)
+                if name in optional:
+                    self._count("optional_interval_refused")
+                    log.info("optional %s interval not set (%s)", name, why)
+                    continue
                 refused += 1
                 self._count("interval_refused")
-                log.warning("%s interval not set (%s)", name,
-                            "no ack" if res is None else ml.result_name(res))
+                log.warning("%s interval not set (%s)", name, why)
         return refused
 
     def engage(self, timeout: float = 5.0) -> Engagement:

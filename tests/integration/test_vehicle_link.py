@@ -257,3 +257,27 @@ def test_statustext_chunks_joined_and_acks_for_others_ignored() -> None:
             assert link._acks[176][0] == 4
     finally:
         link.close()
+
+
+def test_servo_outputs_and_dvl_water_track_reach_the_state() -> None:
+    link = VehicleLink(f"udpin:127.0.0.1:{free_udp_port()}")  # not started: messages fed directly
+    try:
+        codec = ml.Codec(1, 1)
+
+        def feed(msg: ml.Message) -> None:
+            for m in codec.decode(codec.encode(msg)):
+                link._handle(m, ("127.0.0.1", 9))
+
+        feed(ml.vehicle_heartbeat("GUIDED", True))
+        assert link.state().motor_pwm is None and link.state().dvl_water_velocity is None
+        feed(ml.attitude(0, 0.0, 0.0, math.pi / 2))  # heading east
+        feed(ml.mav2.MAVLink_servo_output_raw_message(1, 0, *([1500, 1620] + [1500] * 6 + [0] * 8)))
+        feed(ml.mav2.MAVLink_debug_vect_message(b"DVL_WATER", 0, 0.8, 0.0, 0.0))
+        st = link.state()
+        assert st.motor_pwm == (1500, 1620, 1500, 1500, 1500, 1500, 1500, 1500)
+        assert st.dvl_water_velocity == pytest.approx((0.0, 0.8, 0.0), abs=1e-6)  # float32 on the wire
+        with link._lock:
+            link._dvl_time -= 0.6  # older than 0.5 s: the DVL lost water lock
+        assert link.state().dvl_water_velocity is None
+    finally:
+        link.close()
