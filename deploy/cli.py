@@ -274,9 +274,11 @@ class View:
                        f"{len(pl.waypoints)} waypoints, {pl.length:.1f} m")
         if sp is not None:
             out.append(f"to go        {sp.distance_to_go:7.2f} m   cross-track {sp.cross_track:5.2f} m"
-                       f"{'   SATURATED' if sp.saturated else ''}")
+                       f"{'   SATURATED' if sp.saturated else ''}"
+                       f"{'' if sp.feasible else '   INFEASIBLE (current too strong)'}")
             out.append(f"setpoint     v_d {_vec(sp.v_desired)}  v_cur {_vec(sp.v_current)}  "
                        f"v_plan {_vec(sp.v_plan)} m/s")
+            out.append(f"sent         {_vec(sp.v_sent)} m/s ({sp.semantics.replace('_', ' ')})")
         if cur is not None:
             out.append(f"current      {_vec(cur.velocity)} m/s ± {_vec(cur.sigma)} "
                        f"{'' if cur.valid else '(not valid yet)'}")

@@ -425,7 +425,9 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
                 last_progress = time.monotonic()
                 print(f"launch: distance to go {sp.distance_to_go:6.2f} m, cross-track "
                       f"{sp.cross_track:4.2f} m, v_plan "
-                      + ", ".join(f"{v:+.2f}" for v in sp.v_plan) + " m/s", flush=True)
+                      + ", ".join(f"{v:+.2f}" for v in sp.v_plan) + " m/s, sent "
+                      + ", ".join(f"{v:+.2f}" for v in sp.v_sent)
+                      + f" m/s ({sp.semantics.replace('_', ' ')})", flush=True)
     finally:
         for s in subs:
             s.undeclare()  # type: ignore[attr-defined]
