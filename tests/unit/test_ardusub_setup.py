@@ -152,3 +152,12 @@ def test_child_commands_for_ardusub(tmp_path: Path):
     assert list(plain) == ["planner", "estimator", "controller", "sim"] and plain["sim"][2] == "sim"
     ctl = plain["controller"]
     assert ctl[ctl.index("--velocity-semantics") + 1] == "water_relative"  # the scenario's default
+
+
+def test_velocity_semantics_from_the_scenario_or_ardusub():
+    from types import SimpleNamespace
+
+    from deploy.launch import velocity_semantics
+    assert velocity_semantics(SimpleNamespace(), None) == "water_relative"  # a scenario without the key
+    assert velocity_semantics(SimpleNamespace(velocity_semantics="over_ground"), None) == "over_ground"
+    assert velocity_semantics(SimpleNamespace(velocity_semantics="water_relative"), object()) == "over_ground"
