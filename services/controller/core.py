@@ -175,7 +175,7 @@ class ControllerCore:
         self.want_engaged = False  # a plan was adopted: the vehicle should be GUIDED and armed
         self._blind_hold: PathFollower | None = None  # holding while the current is unknown
         self.feasible = True  # a positive speed along the path is reachable in the current
-        self._aborted: tuple[str, int, float] | None = None  # plan held for infeasibility (abort)
+        self._aborted: str | None = None  # goal id held for infeasibility (--infeasible abort)
 
     # ----------------------------------------------------------------- inputs
     @staticmethod
@@ -330,7 +330,7 @@ class ControllerCore:
         ``water_relative`` v_plan, ``over_ground`` s * v_d (s from :func:`feasibility`);
         infeasible: the configured action (hold: zero over ground / -v_cur clipped through the
         water; continue: full speed through the water along v_d's direction; abort: hold for
-        the rest of this plan).
+        the rest of this goal, re-plans included).
         """
         m = self.s.max_speed
         f = feasibility(v_d, v_cur, max_speed=m,
@@ -340,7 +340,7 @@ class ControllerCore:
             b = compensate(v_d, v_cur, max_speed=m, compensation=False)
             return b.v_plan, b.saturated, notes
         over_ground = self.s.semantics == "over_ground"
-        ident = self._identity(self.plan) if self.plan is not None else None
+        ident = self.plan.goal_id if self.plan is not None else None
         aborted = ident is not None and ident == self._aborted
         if f.feasible and not aborted:
             if over_ground:

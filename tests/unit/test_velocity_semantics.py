@@ -151,13 +151,15 @@ def test_continue_goes_full_speed_along_the_path():
     assert r.command == pytest.approx((2.0, 2.3, 0.0))  # over ground: 2 m/s along + the current
 
 
-def test_abort_holds_for_the_rest_of_the_plan():
+def test_abort_holds_for_the_rest_of_the_goal():
     c = core(semantics="over_ground", infeasible="abort")
     r = tick(c, (0.0, 2.3, 0.0))
     assert "aborted" in failsafes(r)[0].message and r.command == pytest.approx((0.0, 0.0, 0.0))
     r = tick(c, (0.0, 0.1, 0.0), t=1.5)  # feasible again, but the goal stays aborted
     assert r.command == pytest.approx((0.0, 0.0, 0.0))
-    c.on_plan(plan(seq=1), 2.0)  # a new plan flies again
+    c.on_plan(plan(seq=1), 1.6)  # a re-plan of the same goal (e.g. deviation): still held
+    assert tick(c, (0.0, 0.1, 0.0), t=1.7).command == pytest.approx((0.0, 0.0, 0.0))
+    c.on_plan(plan(goal_id="g2"), 2.0)  # a new goal flies again
     r = tick(c, (0.0, 0.1, 0.0), t=2.0)
     assert r.command == pytest.approx((1.0, 0.0, 0.0))
 
