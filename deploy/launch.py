@@ -76,12 +76,12 @@ class ArdusubRun:
     speedup: float = 1.0
 
 
-#: What the estimator is told about ArduSub SITL's setpoints. ArduSub GUIDED tracks them over ground,
-#: but the estimator can then only measure the current from the motor outputs (NavState.motor_pwm),
-#: which the controller does not forward yet; until it does, the estimator keeps today's
-#: command-based model there (its estimate is wrong by ~0.3 m/s on ArduSub, README) and the
-#: controller flies ArduSub uncompensated.
-ESTIMATOR_ON_ARDUSUB = "water_relative"
+def velocity_semantics(sc: Scenario, ardusub: ArdusubRun | None) -> str:
+    """What the vehicle's velocity setpoints mean: ArduSub's GUIDED velocities are over ground;
+    the project's simulator follows the scenario's ``[vehicle] velocity_semantics``."""
+    if ardusub is not None:
+        return "over_ground"
+    return str(getattr(sc, "velocity_semantics", "water_relative"))
 
 
 def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: int,
@@ -92,9 +92,10 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
 
     With ``ardusub`` the vehicle is the ArduSub SITL binary (child ``ardusub``, to be run in
     ``ardusub.setup.work_dir``) plus its truth bridge (child ``sim``); the planner reads the
-    derived scenario, and the controller sends the plan's over-ground velocity as is
-    (``--no-compensation``: ArduSub's GUIDED velocity loop is over ground and absorbs the current
-    itself; subtracting the estimate as well would compensate twice).
+    derived scenario, and the controller runs ``--velocity-semantics over_ground``: ArduSub's
+    GUIDED velocity loop is over ground and absorbs the current itself, so the controller sends
+    the feasible over-ground velocity along the path (not v_d - v_cur, which would compensate
+    twice) and keeps the paper's v_plan for feasibility and the Setpoint record.
 
     With ``secrets`` (a folder made by ``python -m deploy.make_secrets``) the router
     authenticates and enforces access control (deploy/zenohd-secure.json5) and the vehicle link
@@ -118,12 +119,14 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
     cmds += [
         ("planner", py + ["services.planner", "--scenario", scen, "--state-file",
                           str(state_dir / "planner-state.json"), *z]),
-        # the estimator must know what the simulated vehicle's setpoint means
+        # the estimator must know what the vehicle's setpoint means (over ground: the command says
+        # nothing about the water; the current comes from the DVL or the motor outputs)
         ("estimator", py + ["services.estimator", "--tau", str(sc.time_constant), "--semantics",
-                            sc.velocity_semantics if ardusub is None else ESTIMATOR_ON_ARDUSUB, *z]),
+                            velocity_semantics(sc, ardusub), *z]),
         ("controller", py + ["services.controller", "--mavlink", f"udpin:127.0.0.1:{mavlink_port}",
                              "--max-speed", str(sc.max_speed),
-                             *([] if sc.compensation and ardusub is None else ["--no-compensation"]),
+                             "--velocity-semantics", velocity_semantics(sc, ardusub),
+                             *([] if sc.compensation else ["--no-compensation"]),
                              *sign, *z]),
     ]
     if ardusub is None:
@@ -311,12 +314,13 @@ def main(argv: list[str] | None = None) -> int:
     children: list[Child] = []
     rc = 0
     print(f"launch: scenario {sc.name} ({sc.ndim}D, current {sc.current.model} "
-          f"{sc.current.speed:g} m/s, compensation {'on' if sc.compensation and run is None else 'off'}); "
+          f"{sc.current.speed:g} m/s, compensation {'on' if sc.compensation else 'off'}, "
+          f"velocity semantics {velocity_semantics(sc, run)}); "
           f"router {endpoint}; logs in {log_dir}", flush=True)
     if run is not None:
         print(f"launch: vehicle ArduSub SITL {run.binary} (instance {run.setup.instance}, SITL folder "
               f"{run.setup.work_dir}); map shifted so that the start is local (0, 0): {run.setup.scenario}; "
-              "the controller sends over-ground velocities uncompensated (ArduSub absorbs the current)"
+              "the controller sends feasible over-ground velocities (ArduSub's loop absorbs the current)"
               + ("; 2D: the vehicle flies at the surface where it boots ([sim] depth is not used)"
                  if sc.ndim == 2 else ""), flush=True)
     cmds = child_commands(sc, endpoint=endpoint, vehicle=vehicle,
@@ -424,7 +428,9 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
                 last_progress = time.monotonic()
                 print(f"launch: distance to go {sp.distance_to_go:6.2f} m, cross-track "
                       f"{sp.cross_track:4.2f} m, v_plan "
-                      + ", ".join(f"{v:+.2f}" for v in sp.v_plan) + " m/s", flush=True)
+                      + ", ".join(f"{v:+.2f}" for v in sp.v_plan) + " m/s, sent "
+                      + ", ".join(f"{v:+.2f}" for v in sp.v_sent)
+                      + f" m/s ({sp.semantics.replace('_', ' ')})", flush=True)
     finally:
         for s in subs:
             s.undeclare()  # type: ignore[attr-defined]

@@ -7,11 +7,17 @@ any events. The adapter (``services.controller.service``) does the MAVLink and Z
 
 Per tick (paper Sec. II-C): v_d from the path follower (``guidance``), v_cur from the
 latest estimate, v_plan = v_d - v_cur (``compensation``, eqs. 4-5); with compensation off
-the paper's BNNP baseline v_plan = v_d.
+the paper's BNNP baseline sends v_d.
 
 Degraded inputs:
 * estimate older than ``current_stale`` [s] or estimator gone: ``warning`` event, keep the
-  last estimate up to ``current_hold`` [s], then a ``failsafe`` event and v_cur = 0;
+  last estimate up to ``current_hold`` [s], then a ``failsafe`` event and the vehicle holds where
+  it is (the current is unknown: v_cur = 0 is not compensated for) until estimates return;
+* an uncertain estimate: the plan's v_d is scaled by ``max(0, 1 - k sigma / v)`` (sigma the
+  estimate's 1-sigma magnitude grown by ``sigma_growth`` per second of age, v the plan's speed);
+* what is sent depends on the vehicle's velocity semantics (``over_ground``: the feasible
+  over-ground velocity ``s v_d``; ``water_relative``: v_plan) and, when no positive speed along
+  the path is reachable, on ``infeasible`` (hold / continue / abort; docs/ICD.md);
 * planner gone: nothing special, the current plan is finished, then the vehicle holds;
 * vehicle link lost (no HEARTBEAT for ``link_timeout`` [s], default 3): ``failsafe`` event,
   nothing is sent; when the link returns the adapter re-engages GUIDED/armed;
@@ -31,7 +37,7 @@ from dataclasses import dataclass
 from enum import Enum
 
 from protocol.messages import CurrentEstimate, Notice, Plan, Setpoint
-from services.controller.compensation import compensate
+from services.controller.compensation import Feasibility, best_reachable, compensate, feasibility
 from services.controller.guidance import PathFollower
 
 Vec = tuple[float, ...]
@@ -48,6 +54,34 @@ class ControllerSettings:
     current_stale: float = 2.0  # [s] estimate age that raises a warning
     current_hold: float = 10.0  # [s] after that, v_cur falls back to zero
     link_timeout: float = 3.0  # [s] without a vehicle HEARTBEAT: the link is lost
+    # what the vehicle takes a velocity setpoint to mean: "water_relative" (the project's
+    # simulator; the controller sends v_plan = v_d - v_cur) or "over_ground" (ArduSub's GUIDED:
+    # the controller sends the feasible over-ground velocity along the path)
+    semantics: str = "water_relative"
+    infeasible: str = "hold"  # no positive speed along the path: hold | continue | abort
+    feasible_margin: float = 0.05  # feasibility returns only within max_speed * (1 - this)
+    # slow down for an uncertain current: the plan's v_d is scaled by max(0, 1 - k sigma / v)
+    # (v the plan's speed, sigma the estimate's 1-sigma magnitude grown by sigma_growth per
+    # second of its age); k = 0 turns it off
+    uncertainty_gain: float = 1.0
+    sigma_growth: float = 0.05  # [m/s per s]
+
+    def __post_init__(self) -> None:
+        if self.semantics not in SEMANTICS:
+            raise ValueError(f"semantics must be one of {', '.join(SEMANTICS)}, got {self.semantics!r}")
+        if self.infeasible not in INFEASIBLE_ACTIONS:
+            raise ValueError(f"infeasible must be one of {', '.join(INFEASIBLE_ACTIONS)}, "
+                             f"got {self.infeasible!r}")
+        for name in ("uncertainty_gain", "sigma_growth"):
+            x = getattr(self, name)
+            if not (isinstance(x, (int, float)) and math.isfinite(x) and x >= 0.0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {x!r}")
+        if not 0.0 <= self.feasible_margin < 1.0:
+            raise ValueError(f"feasible_margin must lie in [0, 1), got {self.feasible_margin!r}")
+
+
+SEMANTICS = ("over_ground", "water_relative")
+INFEASIBLE_ACTIONS = ("hold", "continue", "abort")
 
 
 class LinkState(Enum):
@@ -109,7 +143,8 @@ NOTICES: dict[str, Callable[[_Context], Notice]] = {
     "link_back": lambda c: Notice(kind="failsafe", level="info", message="vehicle link back"),
     "current_stale": _current_stale,
     "current_zero": lambda c: Notice(kind="failsafe", level="warning",
-                                     message="no current estimate: compensating for zero current"),
+                                     message="no current estimate: holding position until estimates "
+                                             "return (the current is unknown; not compensated)"),
     "current_back": lambda c: Notice(kind="warning", level="info", message="current estimates are back"),
 }
 
@@ -138,6 +173,9 @@ class ControllerCore:
         self._stopped: tuple[str, int, float] | None = None  # the last stop plan obeyed
         self.last_command: Vec | None = None
         self.want_engaged = False  # a plan was adopted: the vehicle should be GUIDED and armed
+        self._blind_hold: PathFollower | None = None  # holding while the current is unknown
+        self.feasible = True  # a positive speed along the path is reachable in the current
+        self._aborted: str | None = None  # goal id held for infeasibility (--infeasible abort)
 
     # ----------------------------------------------------------------- inputs
     @staticmethod
@@ -206,6 +244,25 @@ class ControllerCore:
         v = tuple(est.velocity[:ndim]) + (0.0,) * max(0, ndim - len(est.velocity))
         return v, notes
 
+    def sigma(self, now: float) -> float | None:
+        """The current estimate's uncertainty at ``now``: the magnitude of its 1-sigma [m/s]
+        plus ``sigma_growth`` per second since it arrived; None while the current is unknown
+        (no estimate, or older than ``current_hold``)."""
+        est = self.estimate
+        if est is None or self.current_state is CurrentState.ZERO:
+            return None
+        base = math.sqrt(sum(x * x for x in est.sigma))
+        return base + self.s.sigma_growth * max(0.0, now - self.estimate_rx)
+
+    def uncertainty_scale(self, now: float) -> float:
+        """``max(0, 1 - k sigma / v)`` (k ``uncertainty_gain``, v the plan's speed): the factor
+        on the plan's v_d for an uncertain current; 1.0 before any estimate (unchanged from the
+        paper: v_cur = 0 until the estimator first reports)."""
+        sig = self.sigma(now)
+        if sig is None or self.plan is None:
+            return 1.0
+        return max(0.0, 1.0 - self.s.uncertainty_gain * sig / self.plan.speed)
+
     # ----------------------------------------------------------------- a tick
     def tick(self, now: float, position: Vec, link_ok: bool, engaged: bool) -> TickResult:
         """One control step at ``position`` (NED [m], 3 components)."""
@@ -230,11 +287,22 @@ class ControllerCore:
                 self.hold = PathFollower([pos], speed, lookahead=self.s.lookahead,
                                          tolerance=self.s.tolerance)
             follower = self.hold
-        g = follower.command(pos)
         v_cur, cn = self._current(ndim, now)
         notes += cn
-        c = compensate(g.v_desired, v_cur, max_speed=self.s.max_speed,
-                       compensation=self.s.compensation)
+        if follower is self.follower and self.current_state is CurrentState.ZERO:
+            if self._blind_hold is None:  # the current is unknown: hold here, resume when known
+                self._blind_hold = PathFollower([pos], self.s.hold_speed, lookahead=self.s.lookahead,
+                                                tolerance=self.s.tolerance)
+            follower = self._blind_hold
+        else:
+            self._blind_hold = None
+        g = follower.command(pos)
+        v_d = g.v_desired
+        if follower is self.follower and self.s.compensation:  # BNNP ignores the current
+            v_d = tuple(self.uncertainty_scale(now) * x for x in v_d)
+        c = compensate(v_d, v_cur, max_speed=self.s.max_speed)  # the paper's v_plan
+        sent, saturated, fn = self._choose(v_d, v_cur, c.v_plan, c.saturated, goal_id)
+        notes += fn
         if follower is self.follower and g.arrived and self.plan is not None:
             self.reached.add(self._identity(self.plan))
             notes.append(Notice(kind="goal_reached", goal_id=self.plan.goal_id,
@@ -245,12 +313,68 @@ class ControllerCore:
             self.hold_point = tuple(self._goal_point(follower))
             self.hold = PathFollower([self.hold_point], self.s.hold_speed,
                                      lookahead=self.s.lookahead, tolerance=self.s.tolerance)
-        cmd = tuple(c.v_plan) + (0.0,) * (3 - ndim)
+        cmd = tuple(sent) + (0.0,) * (3 - ndim)
         self.last_command = cmd
         sp = Setpoint(stamp=now, goal_id=goal_id, v_desired=c.v_desired, v_current=c.v_current,
-                      v_plan=c.v_plan, compensation=self.s.compensation, saturated=c.saturated,
-                      cross_track=g.cross_track, distance_to_go=g.distance_to_go)
+                      v_plan=c.v_plan, compensation=self.s.compensation, saturated=saturated,
+                      cross_track=g.cross_track, distance_to_go=g.distance_to_go, v_sent=tuple(sent),
+                      semantics=self.s.semantics, feasible=self.feasible)
         return TickResult(command=cmd, setpoint=sp, notes=tuple(notes), want_engaged=True)
+
+    # ----------------------------------------------------------------- what to send
+    def _choose(self, v_d: Vec, v_cur: Vec, v_plan: Vec, saturated: bool,
+                goal_id: str | None) -> tuple[Vec, bool, list[Notice]]:
+        """(the velocity to send, saturated, notices) for the vehicle's semantics.
+
+        BNNP (compensation off): v_d as is (shortened to max_speed). Else feasible:
+        ``water_relative`` v_plan, ``over_ground`` s * v_d (s from :func:`feasibility`);
+        infeasible: the configured action (hold: zero over ground / -v_cur clipped through the
+        water; continue: full speed through the water along v_d's direction; abort: hold for
+        the rest of this goal, re-plans included).
+        """
+        m = self.s.max_speed
+        f = feasibility(v_d, v_cur, max_speed=m,
+                        margin=0.0 if self.feasible else self.s.feasible_margin)
+        notes = self._feasibility_notes(f, goal_id)
+        if not self.s.compensation:
+            b = compensate(v_d, v_cur, max_speed=m, compensation=False)
+            return b.v_plan, b.saturated, notes
+        over_ground = self.s.semantics == "over_ground"
+        ident = self.plan.goal_id if self.plan is not None else None
+        aborted = ident is not None and ident == self._aborted
+        if f.feasible and not aborted:
+            if over_ground:
+                return tuple(f.scale * x for x in v_d), f.scale < 1.0, notes
+            return v_plan, saturated, notes
+        if self.s.infeasible == "continue" and not aborted:
+            w, ground = best_reachable(v_d, v_cur, max_speed=m)
+            return (ground if over_ground else w), True, notes
+        if self.s.infeasible == "abort" and ident is not None:
+            self._aborted = ident
+        if over_ground:
+            return (0.0,) * len(v_d), True, notes
+        nc = math.sqrt(sum(x * x for x in v_cur))
+        k = 1.0 if nc <= m else m / nc
+        return tuple(-k * x for x in v_cur), nc > m, notes
+
+    def _feasibility_notes(self, f: Feasibility, goal_id: str | None) -> list[Notice]:
+        if f.feasible == self.feasible:
+            return []
+        self.feasible = f.feasible
+        data = {"cross": round(f.cross, 4), "along": round(f.along, 4), "max_speed": f.max_speed,
+                "action": self.s.infeasible, "semantics": self.s.semantics,
+                "compensation": self.s.compensation}
+        if f.feasible:
+            return [Notice(kind="failsafe", level="info", goal_id=goal_id, data=data,
+                           message=f"current feasible again: cross {f.cross:.2f} m/s, along "
+                                   f"{f.along:+.2f} m/s with max speed {f.max_speed:g} m/s")]
+        what = {"hold": "holding", "continue": "continuing at full speed along the path",
+                "abort": "goal aborted: holding (cancel the goal, e.g. `uuv cancel`)"}
+        action = what[self.s.infeasible] if self.s.compensation else "BNNP: sending v_d as is"
+        return [Notice(kind="failsafe", level="error", goal_id=goal_id, data=data,
+                       message=f"current too strong: no positive speed along the path is reachable "
+                               f"(current across the path {f.cross:.2f} m/s, along it {f.along:+.2f} "
+                               f"m/s, max speed through the water {f.max_speed:g} m/s): {action}")]
 
     @staticmethod
     def _goal_point(f: PathFollower) -> Vec:
