@@ -211,5 +211,5 @@ def test_body_to_ned_matches_the_thrust_model_rotation() -> None:
     from protocol.frames import body_to_ned
     v, att = (0.7, -0.2, 0.1), (0.1, -0.2, 2.5)
     assert np.allclose(body_to_ned(v, *att), tm.rotation(*att) @ np.asarray(v))
-    with pytest.raises(ValueError, match="3 finite"):
+    with pytest.raises(ValueError, match="3 components"):
         body_to_ned((1.0, 0.0), 0.0, 0.0, 0.0)
