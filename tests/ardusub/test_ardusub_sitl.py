@@ -69,7 +69,7 @@ def ask_guided_too_early(st: Stack) -> tuple[int | None, list[str]]:
     try:
         ts, tc = link.target
         link.conn.mav.send(ml.set_mode_command(ts, tc, "GUIDED"))
-        deadline = time.monotonic() + 5.0
+        deadline = time.monotonic() + 15.0  # the boot messages queued before it come first
         while time.monotonic() < deadline and (result is None or not any("GUIDED" in t for t in texts)):
             msg = link.conn.recv_match(type=["COMMAND_ACK", "STATUSTEXT"], blocking=True, timeout=0.2)
             if msg is None:
