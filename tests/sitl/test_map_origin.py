@@ -11,7 +11,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from tests.support.harness import Stack, wait_for
+from tests.support.harness import Stack, running, wait_for
 from tests.support.missions import fly
 
 pytestmark = pytest.mark.sitl
@@ -46,16 +46,8 @@ def stack(tmp_path_factory) -> Iterator[Stack]:
     tmp = tmp_path_factory.mktemp("origin")
     path = tmp / "origin.toml"
     path.write_text(SCENARIO)
-    st = Stack(tmp, path)
-    try:
-        st.start_all()
-        st.connect()
-        st.wait_alive()
-        st.wait_nav()
+    with running(tmp, path) as st:
         yield st
-    finally:
-        st.close()
-        st.stop_all()
 
 
 def test_a_goal_in_cell_coordinates_is_outside_the_placed_map(stack: Stack) -> None:
