@@ -1,7 +1,9 @@
 """Where the estimator's through-water velocity comes from (pure: numpy + stdlib, no clock, no IO).
 
 The current filter (:mod:`services.estimator.filter`) measures ``c = v_ground - v_water``. The
-over-ground velocity is the navigation's; ``v_water`` comes, in order of preference, from:
+over-ground velocity is the navigation's; ``v_water`` comes, in order of preference, from (for a
+``water_relative`` vehicle the command, 3., comes before the thrust model, 2.: its own loop
+tracks the command through the water):
 
 1. ``dvl``: a DVL water track (NavState ``dvl_water_velocity``, NED [m/s]; or the older
    NavState ``water_velocity``, a through-water velocity the vehicle reports), with the DVL's
@@ -155,14 +157,16 @@ class SourceSelector:
             v = dvl if dvl is not None else rep
             assert v is not None
             return Measurement(DVL, v, c.dvl_sigma ** 2 * np.eye(n))
-        if pwm is not None:
-            v, cov = self._thrust(pwm, att, a)
-            return Measurement(THRUST_MODEL, v[:n].copy(), cov[:n, :n].copy())
         if c.semantics == WATER_RELATIVE:
+            # the vehicle's own loop tracks the command through the water: the command, through
+            # the vehicle's response, is the better measurement; the thrust model is a fallback
             if cmd is None and not armed:
                 cmd = np.zeros(n)  # disarmed: no thrust, the vehicle drifts with the water
             if cmd is not None:
                 return Measurement(COMMAND, commanded=cmd)
+        if pwm is not None:
+            v, cov = self._thrust(pwm, att, a)
+            return Measurement(THRUST_MODEL, v[:n].copy(), cov[:n, :n].copy())
         return Measurement(NONE)
 
     def _thrust(self, pwm: list[float], att: Array, a_ned: Array) -> tuple[Array, Array]:

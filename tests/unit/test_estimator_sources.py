@@ -36,15 +36,20 @@ def pwm_for_water(u_body: tuple[float, float, float]) -> tuple[int, ...]:
 # ------------------------------------------------------------------ source selection
 def test_dvl_comes_first_then_thrust_model_then_command() -> None:
     pwm = pwm_for_water((0.8, 0.0, 0.0))
-    s = selector(src.WATER_RELATIVE)
+    s = selector(src.OVER_GROUND)
     m = s.select(1.0, (1.0, 0.3, 0.0), motor_pwm=pwm, dvl_water_velocity=(0.7, 0.1, 0.0),
                  commanded=(1.0, 0.0, 0.0))
     assert m.source == "dvl" and m.velocity.tolist() == [0.7, 0.1, 0.0]
     assert np.allclose(m.covariance, 0.02 ** 2 * np.eye(3))
     m = s.select(1.1, (1.0, 0.3, 0.0), motor_pwm=pwm, commanded=(1.0, 0.0, 0.0))
     assert m.source == "thrust_model" and m.commanded is None
-    m = s.select(1.2, (1.0, 0.3, 0.0), commanded=(1.0, 0.0, 0.0))
+    # a water-relative vehicle's own loop tracks the command through the water: the command comes
+    # before the thrust model there, the thrust model only without a command
+    w = selector(src.WATER_RELATIVE)
+    m = w.select(1.2, (1.0, 0.3, 0.0), motor_pwm=pwm, commanded=(1.0, 0.0, 0.0))
     assert m.source == "command" and m.commanded.tolist() == [1.0, 0.0, 0.0] and m.velocity is None
+    assert w.select(1.25, (1.0, 0.3, 0.0), motor_pwm=pwm).source == "thrust_model"
+    s = w
     # a vehicle-reported water velocity (NavState.water_velocity) counts as the DVL's
     assert s.select(1.3, (1.0, 0.3, 0.0), water_velocity=(0.5, 0.0, 0.0)).source == "dvl"
 
