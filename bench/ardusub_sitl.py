@@ -1,4 +1,5 @@
-"""Start and stop one ArduSub SITL instance (``/work/shared/ardusub/ardusub``) for the bench scripts.
+"""Start and stop one ArduSub SITL instance (the binary named by ``$ARDUSUB_SITL``, with the ``sub.parm``
+beside it) for the bench scripts.
 
 Each instance runs in a fresh temporary directory (it writes ``eeprom.bin`` and ``logs/`` there)
 with ``--model vectored --speedup 1 --home 47.0,8.0,0,0``, ArduPilot's ``sub.parm`` and an extra
@@ -17,7 +18,8 @@ import tempfile
 import time
 from pathlib import Path
 
-ARDUSUB = Path(os.environ.get("ARDUSUB_DIR", "/work/shared/ardusub"))
+#: the folder of the ArduSub SITL binary ($ARDUSUB_SITL) and its sub.parm
+ARDUSUB = Path(os.environ.get("ARDUSUB_SITL", "ardusub")).resolve().parent
 
 
 def _port_free(port: int) -> bool:

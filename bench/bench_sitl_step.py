@@ -2,7 +2,7 @@
 
     python bench/bench_sitl_step.py [--speed 1.0] [--duration 10] [--json OUT]
 
-Starts ``/work/shared/ardusub/ardusub --model vectored`` (bench/ardusub_sitl.py), reads the
+Starts ArduSub SITL (``$ARDUSUB_SITL --model vectored`` (bench/ardusub_sitl.py), reads the
 parameters the GUIDED velocity loop uses (PARAM_REQUEST_READ), dives 2 m, then commands the
 velocity and records the true velocity (SIM_STATE on SERIAL1) and the EKF's (LOCAL_POSITION_NED)
 and the motor PWMs (SERVO_OUTPUT_RAW). Prints the rise times and the top of the response, and the

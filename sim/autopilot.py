@@ -1,6 +1,6 @@
 """ArduSub's GUIDED over-ground velocity loop as a pure class (numpy + stdlib, no clock, no IO).
 
-Source: ArduPilot master 90700977 (2025-05-02, the SITL binary in /work/shared/ardusub):
+Source: ArduPilot master 90700977 (2025-05-02, the ArduSub SITL build the tests run, ``$ARDUSUB_SITL``):
 ``ArduSub/mode_guided.cpp`` ``ModeGuided::guided_vel_control_run``,
 ``libraries/AC_AttitudeControl/AC_PosControl.cpp`` ``update_NE_controller`` / ``update_U_controller``
 / ``accel_NE_mss_to_lean_angles_rad``, ``libraries/AC_PID/AC_PID_2D.cpp`` ``update_all`` /

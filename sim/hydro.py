@@ -1,6 +1,6 @@
 """ArduSub SITL's submarine physics for the vectored frame, as a pure model (numpy + stdlib).
 
-Source: ArduPilot master 90700977 (2025-05-02, the SITL binary in /work/shared/ardusub):
+Source: ArduPilot master 90700977 (2025-05-02, the ArduSub SITL build the tests run, ``$ARDUSUB_SITL``):
 ``libraries/SITL/SIM_Submarine.cpp`` / ``.h`` (``Submarine::calculate_forces``,
 ``calculate_drag_force``, ``calculate_buoyancy_acceleration``, ``frame_property``),
 ``libraries/SITL/SIM_Aircraft.cpp`` (``update_dynamics``, ``update_wind``) and

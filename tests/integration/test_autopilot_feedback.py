@@ -1,5 +1,5 @@
 """The controller service against a vehicle that answers like ArduSub SITL did (recorded with
-``/work/shared/ardusub/ardusub``, V4.7.0-dev, 2026-12-15): GUIDED refused by a COMMAND_ACK
+ArduSub SITL (``$ARDUSUB_SITL``), V4.7.0-dev, 2026-12-15): GUIDED refused by a COMMAND_ACK
 ``MAV_RESULT_FAILED`` followed 2 ms later by STATUSTEXT WARNING ``Mode change failed: GUIDED
 requires position``; PARAM_VALUE for FS_GCS_ENABLE 2, FS_PILOT_INPUT 2, MAV_GCS_SYSID 255 (and
 no answer for a parameter it does not have); GPS_GLOBAL_ORIGIN once it has an origin.

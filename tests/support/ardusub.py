@@ -42,7 +42,8 @@ def sitl_binary() -> Path | None:
 
 
 def skip_reason() -> str:
-    return f"${ENV} is not set to an ArduSub SITL binary (CI sets it; e.g. ../shared/ardusub/ardusub)"
+    return (f"${ENV} is not set to an ArduSub SITL binary (CI sets it; build one with "
+            "./waf configure --board sitl && ./waf sub)")
 
 
 def _tcp_free(port: int) -> bool:

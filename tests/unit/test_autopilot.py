@@ -11,7 +11,7 @@ from sim.autopilot import GRAVITY, GuidedParams, GuidedVelocity, _alpha, limit_a
 
 
 def test_defaults_are_the_sitl_parameters():
-    # PARAM_REQUEST_READ on /work/shared/ardusub/ardusub with sub.parm (bench/bench_sitl_step.py)
+    # PARAM_REQUEST_READ on ArduSub SITL ($ARDUSUB_SITL) with sub.parm (bench/bench_sitl_step.py)
     p = GuidedParams()
     assert (p.vel_xy_p, p.vel_xy_i, p.vel_xy_d, p.vel_xy_imax) == (5.0, 0.5, 0.8, 1000.0)
     assert (p.vel_xy_filt_e, p.vel_xy_filt_d, p.vel_xy_ff) == (5.0, 5.0, 0.0)

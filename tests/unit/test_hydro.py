@@ -1,6 +1,6 @@
 """sim/hydro.py: SIM_Submarine's vectored-frame physics and the closed loop with ArduSub's GUIDED loop.
 
-The SITL fixtures were measured with bench/bench_sitl_step.py on /work/shared/ardusub/ardusub
+The SITL fixtures were measured with bench/bench_sitl_step.py on ArduSub SITL ($ARDUSUB_SITL)
 (``--model vectored``, sub.parm, still water, 2 m deep, heading north): after a step of the GUIDED
 over-ground target to 1 m/s north (and to 3 m/s for the top speed), the true velocity (SIM_STATE)
 and the EKF's (LOCAL_POSITION_NED), north component [m/s]. ArduSub closes its loop on the EKF's
