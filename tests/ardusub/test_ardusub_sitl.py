@@ -6,10 +6,10 @@ mid-mission, and a ground station that comes and goes (ArduSub's GCS failsafe).
 
 Positions on the bus are in the vehicle's local frame, where the scenario's start is (0, 0).
 
-Written against the merged behaviour of the other branches: the planner's ``[map] origin`` (the
-missions and the demo plan in the shifted frame), the controller's STATUSTEXT -> ``autopilot``
-events (GUIDED refusal, GCS failsafe) and its onboard-computer MAVLink identity (a controller that
-heartbeats as system 255 is a GCS to ArduSub and keeps the GCS failsafe from firing)."""
+They rely on the planner's ``[map] origin`` (the missions and the demo plan in the shifted frame),
+the controller's STATUSTEXT -> ``autopilot`` events (GUIDED refusal, GCS failsafe) and its
+onboard-computer MAVLink identity (a controller that heartbeats as system 255 is a GCS to ArduSub
+and keeps the GCS failsafe from firing)."""
 
 from __future__ import annotations
 

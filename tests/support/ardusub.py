@@ -141,7 +141,7 @@ def start_ardusub(tmp_path: Path, *, serial0_udp_port: int, params: dict[str, fl
 
 def _pick_instance() -> int:
     candidates = list(range(1, MAX_INSTANCE))
-    random.shuffle(candidates)  # engineers and CI jobs running side by side rarely pick the same
+    random.shuffle(candidates)  # test runs side by side rarely pick the same
     for n in candidates:
         if instance_free(n):
             return n
