@@ -61,6 +61,19 @@ class Compensation:
         return tuple(p + c for p, c in zip(self.v_plan, self.v_current, strict=True))
 
 
+def _checked(v_desired: Sequence[float], v_current: Sequence[float],
+             max_speed: float) -> tuple[Vec, Vec]:
+    """The two velocities, checked finite and of one length, and ``max_speed`` > 0 [m/s]."""
+    vd = _vec("v_desired", v_desired)
+    vc = _vec("v_current", v_current)
+    if len(vd) != len(vc):
+        raise CompensationError(f"v_desired has {len(vd)} components but v_current has {len(vc)}")
+    if isinstance(max_speed, bool) or not isinstance(max_speed, (int, float)) \
+            or not math.isfinite(max_speed) or max_speed <= 0.0:
+        raise CompensationError(f"max_speed must be a finite number > 0 [m/s], got {max_speed!r}")
+    return vd, vc
+
+
 def _vec(name: str, v: Sequence[float]) -> Vec:
     try:
         out = tuple(float(x) for x in v)
@@ -120,13 +133,7 @@ def compensate(v_desired: Sequence[float], v_current: Sequence[float], *, max_sp
     With ``compensation=False`` (BNNP baseline) ``v_plan = v_d``, only shortened to
     ``max_speed`` if it is longer. Raises :class:`CompensationError` on bad input.
     """
-    vd = _vec("v_desired", v_desired)
-    vc = _vec("v_current", v_current)
-    if len(vd) != len(vc):
-        raise CompensationError(f"v_desired has {len(vd)} components but v_current has {len(vc)}")
-    if isinstance(max_speed, bool) or not isinstance(max_speed, (int, float)) \
-            or not math.isfinite(max_speed) or max_speed <= 0.0:
-        raise CompensationError(f"max_speed must be a finite number > 0 [m/s], got {max_speed!r}")
+    vd, vc = _checked(v_desired, v_current, max_speed)
     m = float(max_speed)
 
     if not compensation:
@@ -182,13 +189,7 @@ def feasibility(v_desired: Sequence[float], v_current: Sequence[float], *, max_s
     """See :class:`Feasibility`. ``margin`` in [0, 1): the verdict is taken against
     ``max_speed * (1 - margin)`` (a hysteresis band for the caller); ``scale`` always against
     ``max_speed``. Raises :class:`CompensationError` on bad input."""
-    vd = _vec("v_desired", v_desired)
-    vc = _vec("v_current", v_current)
-    if len(vd) != len(vc):
-        raise CompensationError(f"v_desired has {len(vd)} components but v_current has {len(vc)}")
-    if isinstance(max_speed, bool) or not isinstance(max_speed, (int, float)) \
-            or not math.isfinite(max_speed) or max_speed <= 0.0:
-        raise CompensationError(f"max_speed must be a finite number > 0 [m/s], got {max_speed!r}")
+    vd, vc = _checked(v_desired, v_current, max_speed)
     if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0.0 <= margin < 1.0:
         raise CompensationError(f"margin must be a number in [0, 1), got {margin!r}")
     m = float(max_speed)
