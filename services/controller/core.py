@@ -65,6 +65,12 @@ class ControllerSettings:
     # second of its age); k = 0 turns it off
     uncertainty_gain: float = 1.0
     sigma_growth: float = 0.05  # [m/s per s]
+    # cross-track feedback of the path follower [1/s] (services.controller.guidance, item 5),
+    # horizontal and vertical: None = by the semantics, CROSS_GAIN (3 /s, 1 /s vertically) for
+    # over_ground (a slow velocity loop) and 0 for water_relative; at most cross_max [m/s]
+    cross_gain: float | None = None
+    cross_gain_z: float | None = None
+    cross_max: float = 1.0
 
     def __post_init__(self) -> None:
         if self.semantics not in SEMANTICS:
@@ -72,6 +78,15 @@ class ControllerSettings:
         if self.infeasible not in INFEASIBLE_ACTIONS:
             raise ValueError(f"infeasible must be one of {', '.join(INFEASIBLE_ACTIONS)}, "
                              f"got {self.infeasible!r}")
+        for name in ("cross_gain", "cross_gain_z"):
+            x = getattr(self, name)
+            if x is not None and (isinstance(x, bool) or not isinstance(x, (int, float))
+                                  or not math.isfinite(x) or x < 0.0):
+                raise ValueError(f"{name} must be a finite number >= 0 [1/s] (or None: by the "
+                                 f"semantics), got {x!r}")
+        if not (isinstance(self.cross_max, (int, float)) and math.isfinite(self.cross_max)
+                and self.cross_max > 0.0):
+            raise ValueError(f"cross_max must be a finite number > 0 [m/s], got {self.cross_max!r}")
         for name in ("uncertainty_gain", "sigma_growth"):
             x = getattr(self, name)
             if not (isinstance(x, (int, float)) and math.isfinite(x) and x >= 0.0):
@@ -81,6 +96,9 @@ class ControllerSettings:
 
 
 SEMANTICS = ("over_ground", "water_relative")
+#: [1/s] the path follower's cross-track feedback on an over-ground vehicle (ArduSub GUIDED); see
+#: services.controller.guidance, item 5, for the measurements
+CROSS_GAIN = (3.0, 1.0)  # (horizontal, vertical)
 INFEASIBLE_ACTIONS = ("hold", "continue", "abort")
 
 
@@ -177,6 +195,17 @@ class ControllerCore:
         self.feasible = True  # a positive speed along the path is reachable in the current
         self._aborted: str | None = None  # goal id held for infeasibility (--infeasible abort)
 
+    @property
+    def cross_gain(self) -> tuple[float, float]:
+        """The path follower's cross-track feedback (horizontal, vertical) [1/s]: the settings'
+        ``cross_gain`` / ``cross_gain_z``, or by the semantics (:data:`CROSS_GAIN` over ground, 0
+        through the water); ``cross_gain_z`` defaults to ``cross_gain`` when only that is given."""
+        og = self.s.semantics == "over_ground"
+        h = self.s.cross_gain if self.s.cross_gain is not None else (CROSS_GAIN[0] if og else 0.0)
+        z = self.s.cross_gain_z if self.s.cross_gain_z is not None else (
+            self.s.cross_gain if self.s.cross_gain is not None else (CROSS_GAIN[1] if og else 0.0))
+        return float(h), float(z)
+
     # ----------------------------------------------------------------- inputs
     @staticmethod
     def _identity(plan: Plan) -> tuple[str, int, float]:
@@ -206,7 +235,8 @@ class ControllerCore:
             return True
         self.plan = plan
         self.follower = PathFollower(plan.waypoints, plan.speed, lookahead=self.s.lookahead,
-                                     tolerance=self.s.tolerance)
+                                     tolerance=self.s.tolerance, cross_gain=self.cross_gain[0],
+                                     cross_gain_z=self.cross_gain[1], cross_max=self.s.cross_max)
         self.hold = None
         self.want_engaged = True
         return True

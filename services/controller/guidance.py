@@ -16,6 +16,31 @@ turns a position into that v_d with a carrot-chasing (line-of-sight) law:
    so the vehicle with its lagging velocity response stops at the goal without overshoot
    (for a first-order response with time constant tau a ramp of ``slowdown_radius >=
    4 * tau * speed`` is critically damped or slower).
+5. *Cross-track feedback* (``cross_gain`` k [1/s] horizontally, ``cross_gain_z`` on the third
+   (vertical) axis; default 0 = off): ``v_d += k * (foot - p)`` per axis, ``foot`` the progress
+   point on the path, the correction at most ``cross_max`` [m/s] long. The carrot alone turns
+   the vehicle back with a gain of only about ``speed / lookahead`` (1.25 /s at 1 m/s and 0.8 m);
+   a vehicle whose own velocity loop is slow (ArduSub GUIDED: a 1 m/s target makes 0.61 m/s after
+   0.5 s and 0.77 m/s after 10 s, the rest comes from its integrator) leaves the path at every
+   corner and whenever the current's share of its thrust changes, and the carrot pulls it back
+   slowly. The feedback makes the command grow with the offset, so the autopilot's P term sees
+   the offset too. Measured with bench/bench_guidance_offline.py (the simulator's ArduSub model,
+   the 2D mission of tests/sitl/test_closed_loop.py in a 0.5 m/s current from 0/90/135/180/270
+   deg, 0.1 s telemetry delay), largest cross-track: k = 0: 0.34 m, 1: 0.20 m, 2: 0.17 m, 3:
+   0.14 m; the 3D mission of tests/sitl/test_closed_loop_3d.py 0.37 -> 0.24 m with k = 3 and
+   k_z = 1. ArduSub's vertical channel holds a depth target itself (PSC_POSZ_P 3 /s on the
+   integrated climb rate), so a strong vertical feedback doubles that loop: with k_z = 3 and a
+   0.3 s delay the 3D mission leaves its path by 0.48 m, with k_z = 1 by 0.23 m. On the paper's
+   first-order vehicle (tau 0.5 s) it gains little (0.16 -> 0.12 m) and with a 0.3 s delay
+   k >= 2 makes it oscillate (0.38-0.61 m), so the controller uses it for over-ground vehicles
+   only (services.controller.core.ControllerSettings).
+
+   Evaluated and not kept (same bench): slowing before corners by the turn angle, ``speed / (1 +
+   g * angle)`` over 1.5 m before a vertex, made the over-ground vehicle worse (0.33 m at g = 0,
+   0.37 m at g = 2, 0.44 m at g = 4: at low speed the loop's lag in absorbing the current
+   weighs more); steering from the position predicted 0.3-1 s ahead with the measured velocity,
+   worse (0.37-0.53 m); an outer velocity loop on the measured velocity, faster flights but no
+   smaller cross-track (0.16-0.19 m with k = 2).
 
 ``arrived`` latches once the vehicle is within ``tolerance`` [m] of the last waypoint.
 
@@ -119,6 +144,9 @@ class PathFollower:
     linear speed ramp before the goal [m] (0 = none); ``window``: how far ahead of the previous
     progress the closest point is searched [m] (default ``2 * lookahead``).
 
+    ``cross_gain``, ``cross_gain_z`` (default ``cross_gain``) [1/s] and ``cross_max`` [m/s]: the
+    cross-track feedback (module docstring, item 5; 0 = off).
+
     The defaults (lookahead 0.8 m, slowdown radius 2 m) keep a vehicle with a 0.5 s first-order
     velocity response at 1 m/s within 0.3 m of the path at 45 and 90 degree corners (about
     0.16 m with an exact current estimate; see tests/unit/test_guidance.py). On a straight line
@@ -128,7 +156,8 @@ class PathFollower:
 
     def __init__(self, waypoints: Points, speed: float, *,
                  lookahead: float = 0.8, tolerance: float = 0.25, slowdown_radius: float = 2.0,
-                 window: float | None = None) -> None:
+                 window: float | None = None, cross_gain: float = 0.0, cross_gain_z: float | None = None,
+                 cross_max: float = 1.0) -> None:
         self.points = as_polyline(waypoints)
         self.ndim = int(self.points.shape[1])
         self.speed = _check_positive("speed", speed)
@@ -136,6 +165,10 @@ class PathFollower:
         self.tolerance = _check_positive("tolerance", tolerance)
         self.slowdown_radius = _check_positive("slowdown_radius", slowdown_radius, allow_zero=True)
         self.window = _check_positive("window", 2.0 * self.lookahead if window is None else window)
+        self.cross_gain = _check_positive("cross_gain", cross_gain, allow_zero=True)
+        self.cross_gain_z = _check_positive("cross_gain_z", self.cross_gain if cross_gain_z is None
+                                            else cross_gain_z, allow_zero=True)
+        self.cross_max = _check_positive("cross_max", cross_max)
 
         seg = np.diff(self.points, axis=0)
         self._seg_len = np.linalg.norm(seg, axis=1)
@@ -215,6 +248,16 @@ class PathFollower:
         v = self.speed
         if self.slowdown_radius > 0.0:
             v = min(v, self.speed * dist_to_go / self.slowdown_radius)
-        v_d = tuple(float(x) for x in (v / nd) * d)
+        vec = (v / nd) * d
+        if self.cross_gain > 0.0 or self.cross_gain_z > 0.0:
+            fix = self.point_at(self._s) - p
+            fix[:2] *= self.cross_gain
+            if self.ndim == 3:
+                fix[2] *= self.cross_gain_z
+            nf = float(np.linalg.norm(fix))
+            if nf > self.cross_max:
+                fix *= self.cross_max / nf
+            vec = vec + fix
+        v_d = tuple(float(x) for x in vec)
         return Guidance(v_desired=v_d, cross_track=cross, distance_to_go=dist_to_go,
                         segment_index=self._seg, progress=self._s, arrived=self._arrived)
