@@ -44,7 +44,7 @@ from protocol.bus import CREDENTIALS_FILE_ENV, BusConfig, configure_logging, ope
 from protocol.codec import ENCODING, decode, encode
 from protocol.errors import ProtocolError
 from protocol.messages import CurrentEstimate, Event, Goal, NavState, Plan, Setpoint, Truth
-from protocol.scenario import Scenario, ScenarioError, load_scenario
+from protocol.scenario import DEFAULT_VELOCITY_SEMANTICS, Scenario, ScenarioError, load_scenario
 from services.controller.guidance import cross_track_distance
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -78,10 +78,11 @@ class ArdusubRun:
 
 def velocity_semantics(sc: Scenario, ardusub: ArdusubRun | None) -> str:
     """What the vehicle's velocity setpoints mean: ArduSub's GUIDED velocities are over ground;
-    the project's simulator follows the scenario's ``[vehicle] velocity_semantics``."""
+    the project's simulator follows the scenario's ``[vehicle] velocity_semantics`` (default
+    ``over_ground``, :data:`protocol.scenario.DEFAULT_VELOCITY_SEMANTICS`)."""
     if ardusub is not None:
         return "over_ground"
-    return str(getattr(sc, "velocity_semantics", "water_relative"))
+    return str(getattr(sc, "velocity_semantics", DEFAULT_VELOCITY_SEMANTICS))
 
 
 def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: int,

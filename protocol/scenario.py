@@ -27,11 +27,11 @@ else:  # pragma: no cover
 
 CURRENT_MODELS = ("uniform", "tidal", "vortex", "shear")
 #: ``[vehicle] velocity_semantics``: how the simulated vehicle reads a velocity setpoint.
-#: ``water_relative``: a velocity through the water, first-order response (the paper's idealised
-#: vehicle, sim.physics); ``over_ground``: ArduSub GUIDED's over-ground target, tracked by its PI
-#: loop on the vectored SITL body (sim.autopilot + sim.hydro).
+#: ``over_ground`` (default): ArduSub GUIDED's over-ground target, tracked by its PI loop on the
+#: vectored SITL body (sim.autopilot + sim.hydro); ``water_relative``: a velocity through the
+#: water, first-order response (the paper's idealised vehicle, sim.physics).
 VELOCITY_SEMANTICS = ("water_relative", "over_ground")
-DEFAULT_VELOCITY_SEMANTICS = "water_relative"
+DEFAULT_VELOCITY_SEMANTICS = "over_ground"
 SIM_ORIGIN = (47.0, 8.0)  # [deg] default [sim] origin: the simulated vehicle's EKF origin
 
 

@@ -54,10 +54,10 @@ class ControllerSettings:
     current_stale: float = 2.0  # [s] estimate age that raises a warning
     current_hold: float = 10.0  # [s] after that, v_cur falls back to zero
     link_timeout: float = 3.0  # [s] without a vehicle HEARTBEAT: the link is lost
-    # what the vehicle takes a velocity setpoint to mean: "water_relative" (the project's
-    # simulator; the controller sends v_plan = v_d - v_cur) or "over_ground" (ArduSub's GUIDED:
-    # the controller sends the feasible over-ground velocity along the path)
-    semantics: str = "water_relative"
+    # what the vehicle takes a velocity setpoint to mean: "over_ground" (ArduSub's GUIDED, and the
+    # default for MAVLink autopilots: the controller sends the feasible over-ground velocity along
+    # the path) or "water_relative" (the paper's idealised vehicle: it sends v_plan = v_d - v_cur)
+    semantics: str = "over_ground"
     infeasible: str = "hold"  # no positive speed along the path: hold | continue | abort
     feasible_margin: float = 0.05  # feasibility returns only within max_speed * (1 - this)
     # slow down for an uncertain current: the plan's v_d is scaled by max(0, 1 - k sigma / v)

@@ -51,7 +51,7 @@ class EstimatorConfig:
     sigma0: float = 1.0  # [m/s] prior 1-sigma of the current
     stale: float = 2.0  # [s] without accepted samples -> valid=False
     ndim: int = 2  # dimension published before the first NavState
-    semantics: str = src.WATER_RELATIVE  # what the vehicle's setpoint is (sources.SEMANTICS)
+    semantics: str = src.OVER_GROUND  # what the vehicle's setpoint is (sources.SEMANTICS)
     model: str = str(tm.DEFAULT_MODEL)  # thrust model file (services.estimator.thrust_model)
     dvl_sigma: float = 0.02  # [m/s] DVL water-track noise, 1-sigma per axis
     thrust_sigma: float = 0.02  # [m/s] steady thrust model, 1-sigma per axis

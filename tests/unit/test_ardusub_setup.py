@@ -151,13 +151,16 @@ def test_child_commands_for_ardusub(tmp_path: Path):
                                 listen=None, state_dir=tmp_path))
     assert list(plain) == ["planner", "estimator", "controller", "sim"] and plain["sim"][2] == "sim"
     ctl = plain["controller"]
-    assert ctl[ctl.index("--velocity-semantics") + 1] == "water_relative"  # the scenario's default
+    assert ctl[ctl.index("--velocity-semantics") + 1] == "over_ground"  # the scenario's default
+    est = plain["estimator"]
+    assert est[est.index("--semantics") + 1] == "over_ground"
 
 
 def test_velocity_semantics_from_the_scenario_or_ardusub():
     from types import SimpleNamespace
 
     from deploy.launch import velocity_semantics
-    assert velocity_semantics(SimpleNamespace(), None) == "water_relative"  # a scenario without the key
+    assert velocity_semantics(SimpleNamespace(), None) == "over_ground"  # a scenario without the key
+    assert velocity_semantics(SimpleNamespace(velocity_semantics="water_relative"), None) == "water_relative"
     assert velocity_semantics(SimpleNamespace(velocity_semantics="over_ground"), None) == "over_ground"
     assert velocity_semantics(SimpleNamespace(velocity_semantics="water_relative"), object()) == "over_ground"

@@ -22,7 +22,8 @@ def est(v, t=1.0) -> CurrentEstimate:
 
 @pytest.fixture
 def core() -> ControllerCore:
-    c = ControllerCore(ControllerSettings(compensation=True, max_speed=2.0))
+    # the paper's water-relative vehicle: the compensation (eqs. 4-5) is what is sent
+    c = ControllerCore(ControllerSettings(compensation=True, max_speed=2.0, semantics="water_relative"))
     c.on_estimator_presence(True)
     return c
 
@@ -45,6 +46,23 @@ def test_compensated_setpoint_is_v_d_minus_v_cur(core):
     assert sp.v_current == pytest.approx((0.0, 0.5))
     assert sp.v_plan == pytest.approx((1.0, -0.5))  # eqs. (4)-(5)
     assert r.command == pytest.approx((1.0, -0.5, 0.0))
+
+
+def test_default_vehicle_is_over_ground_and_gets_s_v_d():
+    c = ControllerCore(ControllerSettings())
+    assert c.s.semantics == "over_ground" and c.cross_gain == (3.0, 1.0)
+    c.on_estimator_presence(True)
+    c.on_plan(plan(), 1.0)
+    c.on_current(est((0.0, 0.5, 0.0)), 1.0)
+    r = c.tick(1.0, (0.0, 0.0, 0.0), link_ok=True, engaged=True)
+    # on the path: the over-ground v_d itself (the autopilot absorbs the current), v_plan recorded
+    assert r.command == pytest.approx((1.0, 0.0, 0.0)) and r.setpoint.semantics == "over_ground"
+    assert r.setpoint.v_plan == pytest.approx((1.0, -0.5))
+    # 0.1 m off the path: the carrot's turn plus the cross-track feedback 3 /s * 0.1 m back
+    c.on_current(est((0.0, 0.5, 0.0), 1.1), 1.1)  # fresh: no slow-down for its age
+    r = c.tick(1.1, (1.0, 0.1, 0.0), link_ok=True, engaged=True)
+    n = math.hypot(0.8, 0.1)
+    assert r.command == pytest.approx((0.8 / n, -0.1 / n - 0.3, 0.0), abs=1e-9)
 
 
 def test_bnnp_baseline_sends_v_d():

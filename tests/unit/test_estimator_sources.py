@@ -158,7 +158,9 @@ def _scenario(**vehicle) -> dict:
 
 
 def test_velocity_semantics_is_parsed_and_checked() -> None:
-    assert parse_scenario(_scenario()).velocity_semantics == "water_relative"
+    assert parse_scenario(_scenario()).velocity_semantics == "over_ground"  # the default: ArduSub GUIDED
+    paper = _scenario(velocity_semantics="water_relative")
+    assert parse_scenario(paper).velocity_semantics == "water_relative"
     assert parse_scenario(_scenario(velocity_semantics="over_ground")).velocity_semantics == "over_ground"
     with pytest.raises(ScenarioError, match=r"\[vehicle\] velocity_semantics must be one of"):
         parse_scenario(_scenario(velocity_semantics="ground"))
@@ -188,7 +190,7 @@ def test_over_ground_vehicle_rejects_a_cross_current_and_reports_its_thrusters()
 
 
 def test_water_relative_pwms_invert_the_thrust_model() -> None:
-    world, _ = build_world(parse_scenario(_scenario()))
+    world, _ = build_world(parse_scenario(_scenario(velocity_semantics="water_relative")))
     assert world.pwm == (1500,) * 6  # not engaged
     for _ in range(200):
         world.advance(0.02, np.array([0.6, -0.6]), True)

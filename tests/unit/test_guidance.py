@@ -125,6 +125,41 @@ def test_bad_parameters_raise(kwargs: dict) -> None:
         PathFollower(**kwargs)
 
 
+def test_cross_track_feedback_literal() -> None:
+    pf = PathFollower([(0.0, 0.0), (10.0, 0.0)], 1.0, lookahead=0.8, cross_gain=2.0)
+    g = pf.command((2.0, 0.1))
+    # the carrot's unit(0.8, -0.1) at 1 m/s plus 2 /s * 0.1 m back towards the foot (2, 0)
+    n = math.hypot(0.8, 0.1)
+    assert g.v_desired == pytest.approx((0.8 / n, -0.1 / n - 0.2), abs=1e-12)
+    assert g.cross_track == pytest.approx(0.1)
+    assert pf.command((3.0, 0.0)).v_desired == (1.0, 0.0)  # on the path: nothing added
+
+
+def test_cross_track_feedback_is_bounded_by_cross_max() -> None:
+    pf = PathFollower([(0.0, 0.0), (10.0, 0.0)], 1.0, lookahead=0.8, cross_gain=2.0, cross_max=0.5)
+    g = pf.command((2.0, 1.0))  # 2 /s * 1 m = 2 m/s, shortened to 0.5 m/s
+    n = math.hypot(0.8, 1.0)
+    assert g.v_desired == pytest.approx((0.8 / n, -1.0 / n - 0.5), abs=1e-12)
+
+
+def test_cross_track_feedback_vertical_gain_3d() -> None:
+    pf = PathFollower([(0.0, 0.0, 0.0), (10.0, 0.0, 0.0)], 1.0, lookahead=0.8, cross_gain=3.0,
+                      cross_gain_z=1.0)
+    g = pf.command((2.0, 0.1, 0.2))
+    d = np.array([0.8, -0.1, -0.2])
+    want = d / np.linalg.norm(d) + np.array([0.0, -0.3, -0.2])  # 3 /s across, 1 /s vertically
+    assert g.v_desired == pytest.approx(tuple(want), abs=1e-12)
+    same = PathFollower([(0.0, 0.0, 0.0), (10.0, 0.0, 0.0)], 1.0, lookahead=0.8, cross_gain=3.0)
+    assert same.cross_gain_z == 3.0  # the vertical gain defaults to the horizontal one
+
+
+@pytest.mark.parametrize("kwargs", [{"cross_gain": -1.0}, {"cross_gain_z": math.nan},
+                                    {"cross_max": 0.0}, {"cross_gain": True}])
+def test_bad_cross_track_feedback_raises(kwargs: dict) -> None:
+    with pytest.raises(GuidanceError, match=next(iter(kwargs))):
+        PathFollower(L_PATH, 1.0, **kwargs)
+
+
 def test_bad_position_raises() -> None:
     pf = PathFollower(L_PATH, 1.0)
     with pytest.raises(GuidanceError):
@@ -234,3 +269,39 @@ def fly_estimated(waypoints: list[tuple[float, ...]], direction_deg: float, seed
 @pytest.mark.parametrize("direction_deg", [0.0, 90.0, 135.0, 180.0])
 def test_closed_loop_with_estimated_current(path: list, direction_deg: float) -> None:
     assert fly_estimated(path, direction_deg) <= 0.3
+
+
+# --------------------------------------------------------------------------- over ground
+def fly_over_ground(waypoints: list[tuple[float, float]], direction_deg: float, cross_gain: float,
+                    t_max: float = 60.0) -> tuple[float, bool]:
+    """Fly the 2D path on ArduSub GUIDED's over-ground velocity loop and SITL body (the simulator's
+    ``over_ground`` vehicle, sim.hydro.ArduSubVehicle) in a 0.5 m/s current, from rest at the first
+    waypoint with an empty integrator: the follower's v_d is the over-ground target, held for 50 ms.
+    Returns (max cross-track [m], arrived)."""
+    from sim import hydro
+
+    a = math.radians(direction_deg)
+    cur = np.array([CURRENT * math.cos(a), CURRENT * math.sin(a), 0.0])
+    veh = hydro.ArduSubVehicle(hydro.HydroState.at((*waypoints[0], 2.0)))
+    pf = PathFollower(waypoints, SPEED, cross_gain=cross_gain)
+    track = []
+    for _ in range(int(t_max / DT)):
+        g = pf.command(tuple(veh.state.position[:2]))
+        if g.arrived:
+            break
+        veh.update((*g.v_desired, 0.0), cur, DT)
+        track.append(tuple(veh.state.position[:2]))
+    return max_cross_track(track, waypoints), pf.arrived
+
+
+@pytest.mark.parametrize(("path", "direction_deg"), [(L_PATH, 0.0), (ZIGZAG, 135.0), (STAIRS, 270.0)],
+                         ids=["L-0", "zigzag90-135", "stairs-270"])
+def test_cross_track_feedback_keeps_an_over_ground_vehicle_on_the_path(path: list,
+                                                                       direction_deg: float) -> None:
+    """The carrot alone leaves the path by 0.43-0.58 m here (the slow loop overshoots the corners);
+    with 3 /s cross-track feedback (the controller's over-ground default) 0.15-0.22 m."""
+    alone, arrived_alone = fly_over_ground(path, direction_deg, 0.0)
+    with_fb, arrived = fly_over_ground(path, direction_deg, 3.0)
+    assert arrived and arrived_alone
+    assert with_fb <= 0.25
+    assert alone >= 0.4  # and without it, the over-ground vehicle leaves the 0.3 m band
