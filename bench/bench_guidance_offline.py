@@ -48,6 +48,7 @@ SIZE_3D = [10, 10, 6]
 BLOCK_3D = [[x, y, z] for x in range(3, 7) for y in range(3, 7) for z in range(1, 5)]
 START_3D = [1.0, 1.0, 2.0]
 GOAL_3D = [8.0, 8.0, 3.0]
+MAP_ORIGIN_3D = [0.0, 0.0, 1.0]  # [m] the volume 1 m below the surface, as in the 3D SITL test
 
 
 def fly(semantics: str, direction: float, speed: float, *, rate: float, delay: float, sigma: float,
@@ -57,6 +58,7 @@ def fly(semantics: str, direction: float, speed: float, *, rate: float, delay: f
     if three_d:
         text = scenario_toml(size=SIZE_3D, obstacles=BLOCK_3D, start=START_3D, current_speed=speed,
                              direction_deg=direction, elevation_deg=25.0, velocity_semantics=semantics)
+        text = text.replace("[map]", f"[map]\norigin = {MAP_ORIGIN_3D}", 1)
         goal = GOAL_3D
     else:
         text = scenario_toml(size=SIZE, obstacles=BLOCK, start=START, current_speed=speed,
@@ -68,7 +70,8 @@ def fly(semantics: str, direction: float, speed: float, *, rate: float, delay: f
         world.advance(1.0 / rate, np.zeros(sc.ndim), engaged=False)
     for _ in range(round(hold * rate)):  # engaged, holding still over ground (ArduSub: zero velocity)
         world.advance(1.0 / rate, np.zeros(sc.ndim), engaged=True)
-    planner = MissionPlanner(sc.occupancy(), PlannerSettings(cell_size=sc.cell_size, speed=sc.speed))
+    planner = MissionPlanner(sc.occupancy(), PlannerSettings(cell_size=sc.cell_size, speed=sc.speed,
+                                                                 origin=sc.origin))
     pos, _vel = world.ned()
     nd = sc.ndim
     planner.handle_nav(NavState(stamp=0.0, position=pos, velocity=(0.0, 0.0, 0.0),

@@ -2,8 +2,10 @@
 loopback, driven only through Zenoh (and the simulator's MAVLink link), as a user would.
 
 2D map 14 x 12 m with a block in the middle; the vehicle goes from (2, 2) to (11, 9) at
-1 m/s in a 0.5 m/s current from several directions. With compensation (CBNNP) it arrives
-without collision and its track stays within 0.3 m of the plan; without (BNNP) it drifts
+1 m/s in a 0.5 m/s current from several directions. The vehicle is the default one
+(``over_ground``: ArduSub GUIDED's velocity loop); with compensation (CBNNP) it arrives without
+collision and its track stays within 0.3 m of the plan. Without compensation (BNNP) the paper's
+water-relative vehicle (pinned: on an over-ground vehicle BNNP and CBNNP are the same) drifts
 measurably farther.
 """
 
@@ -44,12 +46,14 @@ def test_compensated_mission_arrives_on_the_plan(stack, tmp_path, direction):
 
 
 def test_without_compensation_drifts_farther(stack, tmp_path):
-    """The paper's BNNP baseline: v_d sent as is; in a cross current it leaves the plan."""
+    """The paper's BNNP baseline on the paper's water-relative vehicle: v_d sent as is; in a cross
+    current it leaves the plan."""
     stack.stop("controller")
-    stack.extra["controller"] = ["--no-compensation"]
+    stack.extra["controller"] = ["--no-compensation", "--velocity-semantics", "water_relative"]
     try:
         stack.start("controller")
-        restart_sim(stack, write_scenario(tmp_path, "bnnp", direction_deg=315.0))
+        restart_sim(stack, write_scenario(tmp_path, "bnnp", direction_deg=315.0,
+                                          velocity_semantics="water_relative"))
         wait_for(lambda: converged_current(stack), 30, "the current estimate to converge")
         # BNNP may never arrive: near the goal v_d ramps down below the current
         outcome, plan, track, collided = fly(stack, "bnnp-315", timeout=40, must_end=False)

@@ -66,10 +66,13 @@ def scenario_toml(*, size: list[int], obstacles: list[list[int]], start: list[fl
                   current_speed: float, direction_deg: float, elevation_deg: float = 0.0,
                   model: str = "uniform", compensation: bool = True, speed: float = 1.0,
                   goal: list[float] | None = None, extra: str = "",
-                  velocity_semantics: str | None = None) -> str:
+                  velocity_semantics: str | None = None, map_origin: list[float] | None = None) -> str:
+    """A scenario file's text; ``velocity_semantics`` None = the default vehicle (over_ground),
+    ``map_origin`` [m] the local position of cell 0 (None: all 0)."""
     semantics = [] if velocity_semantics is None else [f'velocity_semantics = "{velocity_semantics}"']
+    origin = [] if map_origin is None else [f"origin = {map_origin}"]
     lines = [
-        "[map]", f"size = {size}", f"obstacles = {obstacles}", "cell_size = 1.0", "",
+        "[map]", f"size = {size}", f"obstacles = {obstacles}", "cell_size = 1.0", *origin, "",
         "[vehicle]", f"start = {start}", f"speed = {speed}", "max_speed = 2.0", *semantics, "",
         "[current]", f'model = "{model}"', f"speed = {current_speed}",
         f"direction_deg = {direction_deg}", f"elevation_deg = {elevation_deg}", "",
