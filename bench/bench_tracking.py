@@ -7,7 +7,8 @@ Runs the SITL stack (router, services, simulator as processes on loopback) on th
 tests/sitl/test_closed_loop.py: 14 x 12 m with a block, (2, 2) -> (11, 9) at 1 m/s. For every
 current direction the simulator (a fresh vehicle at the start) and the estimator restart, the
 goal is sent once the current estimate has settled, and the largest distance of the true track
-from the plan is printed, with compensation and then with ``--no-compensation``.
+from the plan and the flight time (goal sent to goal_reached) are printed, with compensation and
+then with ``--no-compensation``.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import argparse
 import math
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -58,11 +60,14 @@ def main() -> int:
                     cur, tru = st.rec.snapshot("current")[-1], st.rec.snapshot("truth")[-1]
                     print(f"  the estimate {[round(x, 3) for x in cur.velocity]} did not settle on the "
                           f"true {[round(x, 3) for x in tru.current]} in 30 s; flying anyway", flush=True)
+                t_sent = time.monotonic()
                 out, plan, track, collided = fly(st, f"{'cbnnp' if comp else 'bnnp'}-{d:g}", timeout=45,
                                                  must_end=False)
+                flight = time.monotonic() - t_sent
                 xt = max_cross_track([p[:2] for p in track], plan.waypoints)
                 print(f"{'CBNNP' if comp else 'BNNP '} current {ns.speed:g} m/s at {d:5.1f} deg: "
-                      f"max cross-track {xt:.3f} m, {'arrived' if out == 'reached' else 'did not arrive'}, "
+                      f"max cross-track {xt:.3f} m, "
+                      f"{f'arrived in {flight:.1f} s' if out == 'reached' else 'did not arrive'}, "
                       f"travelled {track_length(track):.2f} m of {plan.length:.2f} m planned, "
                       f"{'collision' if collided else 'no collision'}, "
                       f"ends {math.dist(track[-1][:2], GOAL):.2f} m from the goal", flush=True)
