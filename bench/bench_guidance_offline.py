@@ -15,7 +15,8 @@ the true current as its estimate (1-sigma ``--sigma`` [m/s] per axis), and the s
 ``World`` (``sim.ardusub``: for ``over_ground`` ArduSub's GUIDED loop on the SITL body,
 ``sim.autopilot`` + ``sim.hydro``) integrates the setpoint held between ticks. Printed per current
 direction: the largest distance of the true track from the plan, the flight time (first command
-to ``goal_reached``), the travelled length.
+to ``goal_reached``), the travelled length, and the farthest from the goal while holding there for
+5 s after the arrival.
 
 It is a tuning aid: the real stack (bench/bench_tracking.py, tests/sitl) adds the estimator's
 convergence and the processes' latencies.
@@ -52,7 +53,7 @@ MAP_ORIGIN_3D = [0.0, 0.0, 1.0]  # [m] the volume 1 m below the surface, as in t
 
 
 def fly(semantics: str, direction: float, speed: float, *, rate: float, delay: float, sigma: float,
-        three_d: bool, drift: float = 0.0, hold: float = 0.0, timeout: float = 90.0,
+        three_d: bool, drift: float = 0.0, hold: float = 0.0, timeout: float = 90.0, hold_after: float = 5.0,
         settings: dict | None = None) -> dict:
     """One mission; returns its numbers (module docstring)."""
     if three_d:
@@ -88,7 +89,8 @@ def fly(semantics: str, direction: float, speed: float, *, rate: float, delay: f
     track: list[tuple[float, ...]] = []
     t = 0.0
     arrived_at = None
-    while t < timeout:
+    held = 0.0  # [m] farthest from the goal while holding there after the arrival
+    while t < timeout and (arrived_at is None or t < arrived_at + hold_after):
         c = tuple(float(x) for x in world.current_now())
         core.on_current(CurrentEstimate(stamp=t, velocity=c, sigma=(sigma,) * nd, samples=100), t)
         p, _ = world.ned()
@@ -96,15 +98,17 @@ def fly(semantics: str, direction: float, speed: float, *, rate: float, delay: f
         r = core.tick(t, seen[0], True, True)
         if any(n.kind == "goal_reached" for n in r.notes):
             arrived_at = t
-            break
+        if arrived_at is not None:
+            held = max(held, math.dist(p[:nd], goal))
         cmd = r.command or (0.0, 0.0, 0.0)
         world.advance(dt, np.asarray(cmd[:nd]), engaged=True)
-        track.append(tuple(float(x) for x in world.state.position))
+        if arrived_at is None:
+            track.append(tuple(float(x) for x in world.state.position))
         t += dt
     xt = max_cross_track(track, plan.waypoints)
     length = sum(math.dist(a, b) for a, b in zip(track, track[1:], strict=False))
     return {"xtrack": xt, "time": arrived_at, "length": length, "plan_length": plan.length,
-            "collisions": world.collisions}
+            "collisions": world.collisions, "held": held}
 
 
 def main() -> int:
@@ -136,7 +140,8 @@ def main() -> int:
         print(f"{ns.semantics} current {ns.speed:g} m/s at {d:5.1f} deg: "
               f"max cross-track {r['xtrack']:.3f} m, "
               f"{tm}, travelled {r['length']:.2f} m of {r['plan_length']:.2f} m, "
-              f"{r['collisions']} collisions", flush=True)
+              f"{r['collisions']} collisions, then at most {r['held']:.2f} m from the goal holding "
+              f"there 5 s", flush=True)
     print(f"worst {worst:.3f} m")
     return 0
 

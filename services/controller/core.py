@@ -206,6 +206,14 @@ class ControllerCore:
             self.s.cross_gain if self.s.cross_gain is not None else (CROSS_GAIN[1] if og else 0.0))
         return float(h), float(z)
 
+    def _follower(self, waypoints: object, speed: float) -> PathFollower:
+        """A path follower (a plan, or a one-point hold) with the settings' lookahead, tolerance and
+        the cross-track feedback of the semantics (for a hold point: a position gain towards it)."""
+        h, z = self.cross_gain
+        return PathFollower(waypoints, speed, lookahead=self.s.lookahead,  # type: ignore[arg-type]
+                            tolerance=self.s.tolerance, cross_gain=h, cross_gain_z=z,
+                            cross_max=self.s.cross_max)
+
     # ----------------------------------------------------------------- inputs
     @staticmethod
     def _identity(plan: Plan) -> tuple[str, int, float]:
@@ -230,13 +238,10 @@ class ControllerCore:
             self._stopped = ident
             self.plan, self.follower = None, None
             self.hold_point = tuple(plan.waypoints[0])
-            self.hold = PathFollower([self.hold_point], self.s.hold_speed, lookahead=self.s.lookahead,
-                                     tolerance=self.s.tolerance)
+            self.hold = self._follower([self.hold_point], self.s.hold_speed)
             return True
         self.plan = plan
-        self.follower = PathFollower(plan.waypoints, plan.speed, lookahead=self.s.lookahead,
-                                     tolerance=self.s.tolerance, cross_gain=self.cross_gain[0],
-                                     cross_gain_z=self.cross_gain[1], cross_max=self.s.cross_max)
+        self.follower = self._follower(plan.waypoints, plan.speed)
         self.hold = None
         self.want_engaged = True
         return True
@@ -314,15 +319,13 @@ class ControllerCore:
         if follower is None:
             if self.hold is None:
                 self.hold_point = pos
-                self.hold = PathFollower([pos], speed, lookahead=self.s.lookahead,
-                                         tolerance=self.s.tolerance)
+                self.hold = self._follower([pos], speed)
             follower = self.hold
         v_cur, cn = self._current(ndim, now)
         notes += cn
         if follower is self.follower and self.current_state is CurrentState.ZERO:
             if self._blind_hold is None:  # the current is unknown: hold here, resume when known
-                self._blind_hold = PathFollower([pos], self.s.hold_speed, lookahead=self.s.lookahead,
-                                                tolerance=self.s.tolerance)
+                self._blind_hold = self._follower([pos], self.s.hold_speed)
             follower = self._blind_hold
         else:
             self._blind_hold = None
@@ -341,8 +344,7 @@ class ControllerCore:
                               data={"position": list(pos)}))
             self.plan, self.follower = None, None
             self.hold_point = tuple(self._goal_point(follower))
-            self.hold = PathFollower([self.hold_point], self.s.hold_speed,
-                                     lookahead=self.s.lookahead, tolerance=self.s.tolerance)
+            self.hold = self._follower([self.hold_point], self.s.hold_speed)
         cmd = tuple(sent) + (0.0,) * (3 - ndim)
         self.last_command = cmd
         sp = Setpoint(stamp=now, goal_id=goal_id, v_desired=c.v_desired, v_current=c.v_current,

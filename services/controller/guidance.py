@@ -33,7 +33,9 @@ turns a position into that v_d with a carrot-chasing (line-of-sight) law:
    0.3 s delay the 3D mission leaves its path by 0.48 m, with k_z = 1 by 0.23 m. On the paper's
    first-order vehicle (tau 0.5 s) it gains little (0.16 -> 0.12 m) and with a 0.3 s delay
    k >= 2 makes it oscillate (0.38-0.61 m), so the controller uses it for over-ground vehicles
-   only (services.controller.core.ControllerSettings).
+   only (services.controller.core.ControllerSettings). For a one-point path (holding a position)
+   it is a position gain towards the point: holding the goal for 5 s after the arrival, the
+   over-ground vehicle stays within 0.20-0.22 m of it with k = 3 against 0.30-0.83 m without.
 
    Evaluated and not kept (same bench): slowing before corners by the turn angle, ``speed / (1 +
    g * angle)`` over 1.5 m before a vertex, made the over-ground vehicle worse (0.33 m at g = 0,
