@@ -9,7 +9,7 @@ No processes and no clock: the planner core (``MissionPlanner``) plans the missi
 tests/sitl/test_closed_loop.py (14 x 12 m with a block, (2, 2) -> (11, 9) at 1 m/s) or, with
 ``--3d``, of tests/sitl/test_closed_loop_3d.py; the controller core (``ControllerCore``) ticks at
 ``--rate`` [Hz] (after the idle vehicle drifted ``--drift`` [s] with the water and then held
-still engaged for ``--hold`` [s]) on the vehicle position ``--delay`` [s] old (the MAVLink
+the start under the controller for ``--hold`` [s]) on the vehicle position ``--delay`` [s] old (the MAVLink
 telemetry's age), with
 the true current as its estimate (1-sigma ``--sigma`` [m/s] per axis), and the simulator's
 ``World`` (``sim.ardusub``: for ``over_ground`` ArduSub's GUIDED loop on the SITL body,
@@ -69,8 +69,6 @@ def fly(semantics: str, direction: float, speed: float, *, rate: float, delay: f
     world, _ = build_world(sc)
     for _ in range(round(drift * rate)):  # not engaged yet: the thrusters idle, the water carries it
         world.advance(1.0 / rate, np.zeros(sc.ndim), engaged=False)
-    for _ in range(round(hold * rate)):  # engaged, holding still over ground (ArduSub: zero velocity)
-        world.advance(1.0 / rate, np.zeros(sc.ndim), engaged=True)
     planner = MissionPlanner(sc.occupancy(), PlannerSettings(cell_size=sc.cell_size, speed=sc.speed,
                                                                  origin=sc.origin))
     pos, _vel = world.ned()
@@ -82,20 +80,39 @@ def fly(semantics: str, direction: float, speed: float, *, rate: float, delay: f
     core = ControllerCore(ControllerSettings(semantics=semantics, max_speed=sc.max_speed,
                                              **(settings or {})))
     core.on_estimator_presence(True)
-    core.on_plan(plan, 0.0)
     dt = 1.0 / rate
     lag = max(0, round(delay / dt))
     seen: deque[tuple[float, ...]] = deque(maxlen=lag + 1)
+    t = -hold
+    base = hold + 1.0  # [s] message stamps are >= 0
+    if hold > 0.0:  # engaged, the controller holding the start (its goal there reached at once)
+        core.on_plan(Plan(stamp=base + t, goal_id="hold", waypoints=(tuple(sc.start),), length=0.0,
+                          method="field", speed=sc.speed), base + t)
+        while t < 0.0:
+            c0 = tuple(float(x) for x in world.current_now())
+            core.on_current(CurrentEstimate(stamp=base + t, velocity=c0, sigma=(sigma,) * nd, samples=100),
+                            base + t)
+            seen.append(world.ned()[0])
+            r0 = core.tick(base + t, seen[0], True, True)
+            world.advance(dt, np.asarray((r0.command or (0.0, 0.0, 0.0))[:nd]), engaged=True)
+            t += dt
+        pos = world.ned()[0]
+        planner.handle_nav(NavState(stamp=0.0, position=pos, velocity=(0.0, 0.0, 0.0),
+                                    attitude=(0.0, 0.0, 0.0), depth=pos[2], armed=True, mode="GUIDED"), 0.0)
+        out = planner.handle_goal(Goal(stamp=0.0, position=tuple(goal), id="g2"), 0.0)
+        plan = next(m for m in out if isinstance(m, Plan))
+    core.on_plan(plan, base)
     track: list[tuple[float, ...]] = []
     t = 0.0
     arrived_at = None
     held = 0.0  # [m] farthest from the goal while holding there after the arrival
     while t < timeout and (arrived_at is None or t < arrived_at + hold_after):
         c = tuple(float(x) for x in world.current_now())
-        core.on_current(CurrentEstimate(stamp=t, velocity=c, sigma=(sigma,) * nd, samples=100), t)
+        core.on_current(CurrentEstimate(stamp=base + t, velocity=c, sigma=(sigma,) * nd, samples=100),
+                        base + t)
         p, _ = world.ned()
         seen.append(p)
-        r = core.tick(t, seen[0], True, True)
+        r = core.tick(base + t, seen[0], True, True)
         if any(n.kind == "goal_reached" for n in r.notes):
             arrived_at = t
         if arrived_at is not None:
@@ -123,8 +140,9 @@ def main() -> int:
                     help="seconds the idle vehicle drifts with the water before the goal (as in the SITL "
                          "tests, where the goal comes once the estimate has settled)")
     ap.add_argument("--hold", type=float, default=0.0,
-                    help="then seconds the engaged vehicle holds still (as in tests/ardusub, where it "
-                         "holds at the start in the current before the goal)")
+                    help="then seconds the engaged vehicle holds the start under the controller (as in "
+                         "tests/ardusub and bench/bench_vehicles.py, where it holds there in the current "
+                         "before the goal)")
     ap.add_argument("--cross-gain", type=float, default=None,
                     help="the follower's cross-track feedback [1/s] (default: by the semantics)")
     ap.add_argument("--cross-gain-z", type=float, default=None, help="its vertical gain [1/s]")
