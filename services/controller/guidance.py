@@ -27,10 +27,10 @@ turns a position into that v_d with a carrot-chasing (line-of-sight) law:
    the offset too. Measured with bench/bench_guidance_offline.py (the simulator's ArduSub model,
    the 2D mission of tests/sitl/test_closed_loop.py in a 0.5 m/s current from 0/90/135/180/270
    deg, 0.1 s telemetry delay), largest cross-track: k = 0: 0.34 m, 1: 0.20 m, 2: 0.17 m, 3:
-   0.14 m; the 3D mission of tests/sitl/test_closed_loop_3d.py 0.37 -> 0.24 m with k = 3 and
+   0.14 m; the 3D mission of tests/sitl/test_closed_loop_3d.py 0.36 -> 0.18 m with k = 3 and
    k_z = 1. ArduSub's vertical channel holds a depth target itself (PSC_POSZ_P 3 /s on the
    integrated climb rate), so a strong vertical feedback doubles that loop: with k_z = 3 and a
-   0.3 s delay the 3D mission leaves its path by 0.48 m, with k_z = 1 by 0.23 m. On the paper's
+   0.3 s delay the 3D mission leaves its path by 0.37 m, with k_z = 1 by 0.23 m. On the paper's
    first-order vehicle (tau 0.5 s) it gains little (0.16 -> 0.12 m) and with a 0.3 s delay
    k >= 2 makes it oscillate (0.38-0.61 m), so the controller uses it for over-ground vehicles
    only (services.controller.core.ControllerSettings). For a one-point path (holding a position)
