@@ -225,7 +225,22 @@ def status_table(alive: set[str], status: dict[str, Status]) -> list[str]:
         rows.append(f"{name:<11} {'yes' if name in alive else 'no':<5} "
                     f"{st.state if st else '—':<12} {f'{st.uptime_s:.0f} s' if st else '—':>8}  "
                     f"{details[:120]}")
+        if st is not None and isinstance(st.details.get("inputs"), dict):
+            rows.append(f"{'':<11} inputs: {input_ages(st.details['inputs'])}")
     return rows
+
+
+def input_ages(inputs: dict[str, Any]) -> str:
+    """``nav 0.05 s ago (1203), goal never, ...``: how fresh each subscribed input of a
+    service is (its Status ``details["inputs"]``, protocol.bus)."""
+    parts = []
+    for tag, d in sorted(inputs.items()):
+        if not isinstance(d, dict):
+            continue
+        age, n = d.get("age_s"), d.get("samples", 0)
+        parts.append(f"{tag} never" if not isinstance(age, (int, float))
+                     else f"{tag} {age:.2f} s ago ({n})")
+    return ", ".join(parts) or "none"
 
 
 def _brief(d: dict[str, Any]) -> dict[str, Any]:

@@ -8,7 +8,10 @@ Zenoh runs callbacks on its own threads (an exception there is only logged), so 
 code runs there: subscribers and liveliness subscribers hand samples to :attr:`Bus.inbox`,
 and status queries wait in a ring channel (the zenoh-python channel handler, no callback)
 until the service loop answers them in :meth:`Bus.get`, :meth:`Bus.drain` or
-:meth:`Bus.serve` with its ``status()`` function, on its own thread.
+:meth:`Bus.serve` with its ``status()`` function, on its own thread. Every status reply also
+says how fresh each subscribed input is (``details["inputs"]``: samples received and the age of
+the latest, per subscription), so an operator sees which topic went quiet, not only that a
+service is alive.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import queue
 import threading
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -167,6 +170,7 @@ class Bus:
         self._lock = threading.Lock()
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._subs: list[Any] = []
+        self._inputs: dict[str, list[Any]] = {}  # tag -> [key expression, samples, last reception [s]]
         self.queries_answered = 0
         # no callback: queries wait in a bounded ring (the oldest is dropped when it is full)
         # until the service loop answers them (serve)
@@ -208,9 +212,13 @@ class Bus:
     def subscribe(self, key: str, tag: str | None = None) -> None:
         """Deliver every sample on ``key`` to :attr:`inbox` tagged ``tag`` (default: key)."""
         t = tag or key
+        seen = self._inputs.setdefault(t, [key, 0, None])
 
         def on_sample(sample: zenoh.Sample) -> None:
             item = Inbound(t, bytes(sample.payload.to_bytes()), str(sample.key_expr), time.time())
+            with self._lock:
+                seen[1] += 1
+                seen[2] = item.received
             try:
                 self.inbox.put_nowait(item)
             except queue.Full:
@@ -256,6 +264,14 @@ class Bus:
                 return
 
     # ----------------------------------------------------------------- status
+    def inputs(self, now: float) -> dict[str, dict[str, Any]]:
+        """Per subscription (by tag): its key expression, the samples received and the age [s]
+        of the latest at ``now`` (None before the first)."""
+        with self._lock:
+            return {tag: {"key": key, "samples": n,
+                          "age_s": None if last is None else round(max(0.0, now - last), 3)}
+                    for tag, (key, n, last) in self._inputs.items()}
+
     def serve(self) -> int:
         """Answer every waiting status query with ``status()``, on the caller's thread (the
         service loop); returns how many were answered. A service whose loop does not call
@@ -271,6 +287,8 @@ class Bus:
             try:
                 st = self._status() if self._status else Status(
                     stamp=time.time(), service=self.service, state="running")
+                if self._inputs and "inputs" not in st.details:
+                    st = replace(st, details={**st.details, "inputs": self.inputs(time.time())})
                 query.reply(self._status_key, encode(st), encoding=_ENCODING)  # its own key, not the query's
                 n += 1
                 self.queries_answered += 1

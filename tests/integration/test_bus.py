@@ -1,5 +1,6 @@
 """protocol.bus on real Zenoh sessions (two peers on a free loopback port): status queries are
-answered by the service loop's thread, liveliness changes reach the inbox."""
+answered by the service loop's thread and say how fresh each input is, liveliness changes reach
+the inbox."""
 
 from __future__ import annotations
 
@@ -43,6 +44,21 @@ def test_status_answered_on_the_service_thread_and_liveliness_in_the_inbox():
         assert replies, "no status reply"
         assert decode(Status, replies[0].ok.payload.to_bytes()).state == "ok"
         assert calls == ["service-loop"]
+        # per-subscription freshness in every status reply
+        bus.subscribe(keys.nav("uuv1"), "nav")
+        bus.subscribe(keys.goal("uuv1"), "goal")
+
+        def nav_arrived() -> bool:  # put until the new subscription has reached the other peer
+            b.put(keys.nav("uuv1"), b"x")
+            return any(i.tag == "nav" for i in items)
+
+        wait_for(nav_arrived, 5, "a nav sample")
+        sent = sum(i.tag == "nav" for i in items)
+        replies = [r for r in b.get(keys.status("uuv1", "controller"), timeout=5) if r.ok is not None]
+        inputs = decode(Status, replies[0].ok.payload.to_bytes()).details["inputs"]
+        assert inputs["goal"] == {"key": "uuv/uuv1/goal", "samples": 0, "age_s": None}
+        assert inputs["nav"]["key"] == "uuv/uuv1/nav" and inputs["nav"]["samples"] >= sent
+        assert 0.0 <= inputs["nav"]["age_s"] < 5.0
         token = b.liveliness().declare_token(keys.alive("uuv1", "estimator"))
         wait_for(lambda: any(i.tag == "alive" and i.payload == b"1" for i in items), 5, "the token")
         token.undeclare()

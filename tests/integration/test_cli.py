@@ -65,6 +65,15 @@ def test_status_table_lists_every_service():
     assert by_name["controller"][1] == "no"
 
 
+def test_status_table_says_how_fresh_each_input_is():
+    inputs = {"nav": {"key": "uuv/uuv1/nav", "samples": 1203, "age_s": 0.05},
+              "goal": {"key": "uuv/uuv1/goal", "samples": 0, "age_s": None}}
+    rows = status_table({"estimator"}, {"estimator": Status(stamp=1.0, service="estimator", state="ok",
+                                                            details={"inputs": inputs})})
+    i = next(n for n, r in enumerate(rows) if r.startswith("estimator"))
+    assert rows[i + 1].split() == ["inputs:", "goal", "never,", "nav", "0.05", "s", "ago", "(1203)"]
+
+
 def uuv(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "deploy.cli", *args], cwd=ROOT, capture_output=True,
                           text=True, timeout=timeout)
@@ -113,6 +122,12 @@ def test_goal_wait_status_watch_map_against_the_stack(tmp_path):
         rows = {line.split()[0]: line.split() for line in r.stdout.splitlines()[1:]}
         assert all(rows[s][1] == "yes" and rows[s][2] != "—" for s in ("planner", "estimator",
                                                                        "controller", "sim")), r.stdout
+        # per-topic staleness: the estimator's nav input is fresh (20 Hz), the controller has had a plan
+        lines = r.stdout.splitlines()
+        after = {lines[i].split()[0]: lines[i + 1] for i in range(1, len(lines) - 1)}
+        nav_age = float(after["estimator"].split("nav ")[1].split()[0])
+        assert after["estimator"].lstrip().startswith("inputs:") and nav_age < 2.0, r.stdout
+        assert "plan never" not in after["controller"] and "plan " in after["controller"], r.stdout
 
         n = len(st.rec.snapshot("events"))
         r = uuv("map", "add", "2,9", "3,9", *ep)
