@@ -2,7 +2,7 @@
 
     uuv goal X Y [Z] [--id ID] [--speed S] [--wait]   send a goal; --wait follows it to its end
     uuv cancel [--id GOAL]                             stop pursuing the current goal (the vehicle holds)
-    uuv map add|remove X,Y[,Z] ...                     add or remove obstacles (positions [m])
+    uuv map add|remove X,Y[,Z] ... [--file F] [--wait]  add or remove obstacles (positions [m]), any number
     uuv status                                         every service's Status and presence, one table
     uuv watch                                          a live view of the vehicle (plain lines when piped)
     uuv record FILE.mcap [--duration S]                record every key of the vehicle to MCAP
@@ -38,16 +38,17 @@ from protocol.bus import DEFAULT_CONNECT, BusConfig, zenoh_config
 from protocol.codec import ENCODING, decode, encode
 from protocol.errors import ProtocolError
 from protocol.messages import (
+    MAP_UPDATE_CHUNK,
     Cancel,
     CurrentEstimate,
     Event,
     Goal,
-    MapUpdate,
     Message,
     NavState,
     Plan,
     Setpoint,
     Status,
+    split_map_update,
 )
 
 EXIT_REACHED, EXIT_NO_ANSWER, EXIT_USAGE, EXIT_NO_PATH, EXIT_FAILSAFE, EXIT_CANCELLED = 0, 1, 2, 3, 4, 5
@@ -186,15 +187,78 @@ def cmd_cancel(ns: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------- map
-def cmd_map(ns: argparse.Namespace) -> int:
-    pts = parse_points(ns.points, 3 if ns.three_d else 2)
+def read_positions(path: Path, dims: int | None) -> list[tuple[float, ...]]:
+    """Positions [m] from ``path``: a ``.npy`` array of shape (N, 2|3), or text with one
+    ``x,y[,z]`` (or whitespace-separated) position per line, ``#`` comments allowed."""
+    import numpy as np
+
     try:
-        upd = MapUpdate(stamp=time.time(), **{ns.action: tuple(pts)})
+        if path.suffix == ".npy":
+            arr = np.load(path, allow_pickle=False)
+        else:
+            text = path.read_text(encoding="utf-8").replace(",", " ")
+            rows = [ln.split("#", 1)[0].split() for ln in text.splitlines()]
+            arr = np.array([[float(c) for c in r] for r in rows if r], dtype=float)
+    except (OSError, ValueError) as exc:
+        raise CliError(f"cannot read positions from {path}: {exc}", EXIT_USAGE) from exc
+    if arr.ndim != 2 or arr.shape[1] not in (2, 3) or (dims is not None and arr.shape[1] != dims):
+        raise CliError(f"{path}: expected one position of {dims or '2 or 3'} coordinates [m] per row, "
+                       f"got an array of shape {arr.shape}", EXIT_USAGE)
+    return [tuple(float(c) for c in row) for row in arr]
+
+
+def cmd_map(ns: argparse.Namespace) -> int:
+    """Send the change as MapUpdates of at most ``--chunk`` positions (any size fits the planner's
+    input limit); with ``--wait``, exit 0 once the planner confirmed every one (``map_updated``), 3
+    when it refused one (``map_rejected``), 1 when it did not answer within ``--wait-timeout``."""
+    pts = parse_points(ns.points, 3 if ns.three_d else 2) if ns.points else []
+    if ns.file is not None:
+        pts += read_positions(Path(ns.file), len(pts[0]) if pts else (3 if ns.three_d else None))
+    if not pts:
+        raise CliError("give positions (X,Y tokens) or --file FILE", EXIT_USAGE)
+    change_id = ns.id or f"cli-map-{int(time.time() * 1000) % 10**9}"
+    try:
+        updates = split_map_update(stamp=time.time(), id=change_id, chunk=ns.chunk, **{ns.action: pts})
     except ProtocolError as exc:
         raise CliError(f"bad map update: {exc}", EXIT_USAGE) from exc
     with open_bounded(ns) as s:
-        put(s, keys.map_update(ns.vehicle), upd)
-    print(f"map update sent: {ns.action} {len(pts)} position(s)")
+        events: queue.Queue[Event] = queue.Queue(maxsize=10_000)
+        sub = subscribe(s, keys.event(ns.vehicle), Event, lambda e: events.put_nowait(e)) if ns.wait else None
+        try:
+            for upd in updates:
+                put(s, keys.map_update(ns.vehicle), upd)
+            print(f"map update {change_id} sent: {ns.action} {len(pts)} position(s) in {len(updates)} "
+                  "update(s)")
+            if sub is None:
+                return 0
+            return _confirm_map(events, {str(u.id) for u in updates}, time.monotonic() + ns.wait_timeout)
+        finally:
+            if sub is not None:
+                sub.undeclare()
+
+
+def _confirm_map(events: queue.Queue[Event], ids: set[str], deadline: float) -> int:
+    """Wait for the planner's answer to each MapUpdate id in ``ids``. A rejection carries no id,
+    so any ``map_rejected`` while waiting counts as a refusal of this change."""
+    changed, pending = 0, set(ids)
+    while pending and (left := deadline - time.monotonic()) > 0:
+        try:
+            ev = events.get(timeout=min(left, 0.5))
+        except queue.Empty:
+            continue
+        if ev.source != "planner":
+            continue
+        if ev.kind == "map_rejected":
+            print(f"[planner] map_rejected: {ev.message}")
+            return EXIT_NO_PATH
+        if ev.kind == "map_updated" and ev.data.get("id") in pending:
+            pending.discard(ev.data["id"])
+            changed += int(ev.data.get("changed", 0))
+    if pending:
+        print(f"uuv: the planner confirmed {len(ids) - len(pending)} of {len(ids)} map update(s) in time",
+              file=sys.stderr)
+        return EXIT_NO_ANSWER
+    print(f"[planner] map_updated: {len(ids)} update(s), {changed} cell(s) changed")
     return 0
 
 
@@ -447,8 +511,15 @@ def parser() -> argparse.ArgumentParser:
     c.set_defaults(run=cmd_cancel)
     m = sub.add_parser("map", parents=[common], help="add or remove obstacles")
     m.add_argument("action", choices=("add", "remove"))
-    m.add_argument("points", nargs="+", metavar="X,Y[,Z]", help="positions [m]: X,Y tokens or X Y pairs")
+    m.add_argument("points", nargs="*", metavar="X,Y[,Z]", help="positions [m]: X,Y tokens or X Y pairs")
     m.add_argument("--3d", dest="three_d", action="store_true", help="flat numbers are X Y Z triples")
+    m.add_argument("--file", metavar="FILE",
+                   help="more positions: .npy (N x 2|3) or text, one x,y[,z] a line")
+    m.add_argument("--id", help="id of the change (its updates are ID#k/n; default: generated)")
+    m.add_argument("--chunk", type=int, default=MAP_UPDATE_CHUNK,
+                   help="positions per MapUpdate (default %(default)s: well inside the 1 MiB input limit)")
+    m.add_argument("--wait", action="store_true", help="wait until the planner confirmed every update")
+    m.add_argument("--wait-timeout", type=float, default=60.0, help="give up waiting after [s]")
     m.set_defaults(run=cmd_map)
     st = sub.add_parser("status", parents=[common], help="every service's status and presence")
     st.set_defaults(run=cmd_status)

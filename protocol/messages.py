@@ -23,6 +23,10 @@ MAX_SPEED = 20.0  # [m/s] anything faster is not a UUV command
 MAX_ID_LEN = 128
 MAX_WAYPOINTS = 1_000_000
 MAX_MAP_CELLS = 100_000
+#: positions per MapUpdate in :func:`split_map_update`: 20,000 3D positions are about 0.56 MB of
+#: msgpack (2D: 0.38 MB), well inside the default 1 MiB input limit (protocol.codec.MAX_PAYLOAD),
+#: which holds about 37,000 3D or 55,000 2D positions
+MAP_UPDATE_CHUNK = 20_000
 
 Vec = tuple[float, ...]
 #: CurrentEstimate.source values: the through-water velocity behind the estimate.
@@ -247,6 +251,23 @@ class MapUpdate(Message):
                                 field="add")
         if self.id is not None:
             check_str("id", self.id)
+
+
+def split_map_update(*, stamp: float, add: Any = (), remove: Any = (), id: str,
+                     chunk: int = MAP_UPDATE_CHUNK) -> list[MapUpdate]:
+    """One change of any size as MapUpdates of at most ``chunk`` positions each, the additions
+    first, then the removals (the order one MapUpdate applies them in), with ids
+    ``{id}#{k}/{n}`` (k from 1) so each one's ``map_updated`` event can be matched."""
+    if not isinstance(chunk, int) or not 1 <= chunk <= MAX_MAP_CELLS:
+        raise _fail("chunk", f"must be an integer in 1..{MAX_MAP_CELLS}, got {chunk!r}")
+    add, remove = _vec_list("add", add, max_len=10**8), _vec_list("remove", remove, max_len=10**8)
+    parts = [("add", add[i:i + chunk]) for i in range(0, len(add), chunk)]
+    parts += [("remove", remove[i:i + chunk]) for i in range(0, len(remove), chunk)]
+    if not parts:
+        raise ProtocolError("a map change needs at least one position to add or remove", field="add")
+    check_str("id", id)
+    return [MapUpdate(stamp=stamp, id=f"{id}#{k}/{len(parts)}", **{name: pts})
+            for k, (name, pts) in enumerate(parts, 1)]
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

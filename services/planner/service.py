@@ -42,6 +42,7 @@ from protocol.codec import MAX_PAYLOAD, decode
 from protocol.errors import ProtocolError
 from protocol.mapfile import MapFileError, load_map
 from protocol.messages import (
+    MAP_UPDATE_CHUNK,
     Cancel,
     Goal,
     MapUpdate,
@@ -181,6 +182,7 @@ class PlannerService:
                                "goal": list(a.goal.position) if a else None,
                                "plan_seq": a.seq if a else None,
                                "map_shape": list(self.core.occ.shape),
+                               "obstacles": int(np.count_nonzero(self.core.occ)),
                                "cell_size": self.cfg.settings.cell_size,
                                "origin": list(self.core.origin) if self.core.origin is not None else None,
                                "origin_geo": (list(self.cfg.settings.origin_geo)
@@ -247,7 +249,9 @@ class PlannerService:
         try:
             upd = decode(MapUpdate, item.payload, now=now, max_bytes=self.cfg.max_payload)
         except ProtocolError as exc:
-            self.bus.event("map_rejected", f"{exc}", level="warning", field=exc.field)
+            hint = (f"; split the change into MapUpdates of at most {MAP_UPDATE_CHUNK} positions "
+                    "(uuv map add --file does)" if len(item.payload) > self.cfg.max_payload else "")
+            self.bus.event("map_rejected", f"{exc}{hint}", level="warning", field=exc.field)
             return
         self._emit(self.core.handle_map(upd, now))
 

@@ -145,3 +145,22 @@ def test_vectors_must_agree_in_dimension():
         NavState(stamp=1.0, position=(1.0, 2.0), velocity=(0.0, 0.0, 0.0))
     with pytest.raises(ProtocolError, match="level"):
         Event(stamp=1.0, source="x", kind="k", level="fatal")
+
+
+def test_split_map_update_keeps_order_and_names_each_part():
+    from protocol.messages import MAP_UPDATE_CHUNK, split_map_update
+
+    add = [(float(i), 0.0) for i in range(5)]
+    parts = split_map_update(stamp=1.0, add=add, remove=[(9.0, 9.0)], id="c", chunk=2)
+    assert [(u.id, u.add, u.remove) for u in parts] == [
+        ("c#1/4", ((0.0, 0.0), (1.0, 0.0)), ()), ("c#2/4", ((2.0, 0.0), (3.0, 0.0)), ()),
+        ("c#3/4", ((4.0, 0.0),), ()), ("c#4/4", (), ((9.0, 9.0),))]
+    # the default chunk of 3D positions fits the default 1 MiB input limit
+    from protocol.codec import MAX_PAYLOAD, encode
+    far = [(-999_999.5 + i * 1e-3, -999_999.5, 999.5) for i in range(MAP_UPDATE_CHUNK)]
+    big = split_map_update(stamp=1.0, add=far, id="b")
+    assert len(big) == 1 and len(encode(big[0])) < MAX_PAYLOAD
+    with pytest.raises(ProtocolError, match="at least one position"):
+        split_map_update(stamp=1.0, id="x")
+    with pytest.raises(ProtocolError, match="chunk"):
+        split_map_update(stamp=1.0, add=add, id="x", chunk=0)
