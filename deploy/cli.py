@@ -1,6 +1,6 @@
 """``uuv``: the operator's command-line tool (also ``python -m deploy.cli``).
 
-    uuv goal X Y [Z] [--id ID] [--speed S] [--wait]   send a goal; --wait follows it to its end
+    uuv goal X Y [Z] [--speed S] [--heading DEG] [--wait]  send a goal; --wait follows it to its end
     uuv cancel [--id GOAL]                             stop pursuing the current goal (the vehicle holds)
     uuv map add|remove X,Y[,Z] ... [--file F] [--wait]  add or remove obstacles (positions [m]), any number
     uuv status                                         every service's Status and presence, one table
@@ -113,9 +113,10 @@ def parse_points(tokens: Sequence[str], dims: int) -> list[tuple[float, ...]]:
     return pts
 
 
-def build_goal(position: Sequence[float], goal_id: str | None, speed: float | None, now: float) -> Goal:
+def build_goal(position: Sequence[float], goal_id: str | None, speed: float | None, now: float,
+               heading: float | None = None) -> Goal:
     try:
-        return Goal(stamp=now, position=tuple(position), id=goal_id, speed=speed)
+        return Goal(stamp=now, position=tuple(position), id=goal_id, speed=speed, heading=heading)
     except ProtocolError as exc:
         raise CliError(f"bad goal: {exc}", EXIT_USAGE) from exc
 
@@ -141,7 +142,8 @@ def follow(events: queue.Queue[Event], goal_id: str, deadline: float,
 
 
 def cmd_goal(ns: argparse.Namespace) -> int:
-    goal = build_goal(ns.position, ns.id or f"cli-{int(time.time() * 1000) % 10**9}", ns.speed, time.time())
+    goal = build_goal(ns.position, ns.id or f"cli-{int(time.time() * 1000) % 10**9}", ns.speed, time.time(),
+                      ns.heading)
     with open_bounded(ns) as s:
         events: queue.Queue[Event] = queue.Queue(maxsize=10_000)
         sub = subscribe(s, keys.event(ns.vehicle), Event, lambda e: events.put_nowait(e)) if ns.wait else None
@@ -502,6 +504,8 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("position", type=float, nargs="+", metavar="X Y [Z]", help="goal position [m], local NED")
     g.add_argument("--id", help="goal id (default: generated)")
     g.add_argument("--speed", type=float, help="desired speed over ground [m/s]")
+    g.add_argument("--heading", type=float,
+                   help="heading to hold on the way and at the goal [deg from north]")
     g.add_argument("--wait", action="store_true", help="follow the goal's events to its end")
     g.add_argument("--wait-timeout", type=float, default=600.0, help="give up waiting after [s]")
     g.set_defaults(run=cmd_goal)

@@ -91,3 +91,17 @@ def body_to_ned(v_body: tuple[float, ...] | list[float], roll: float, pitch: flo
     e = sy * cp * x + (sy * sp * sr + cy * cr) * y + (sy * sp * cr - cy * sr) * z
     d = -sp * x + cp * sr * y + cp * cr * z
     return (n, e, d)
+
+
+def ned_to_heading_frame(v_ned: tuple[float, ...] | list[float], yaw: float) -> tuple[float, float, float]:
+    """A local NED vector in the frame ArduSub reads MAV_FRAME_BODY_FRD (and BODY_NED) velocity
+    targets in: x forward and y right along the vehicle's heading ``yaw`` [rad], z down (ArduSub
+    rotates x/y by the heading alone, ``rotate_body_frame_to_NE``). Inverse of that rotation:
+    ``x = n cos(yaw) + e sin(yaw)``, ``y = -n sin(yaw) + e cos(yaw)``."""
+    if len(v_ned) != 3:
+        raise ValueError(f"v_ned must have 3 components (north, east, down), got {len(v_ned)}")
+    n, e, d = (float(c) for c in v_ned)
+    if not all(math.isfinite(c) for c in (n, e, d, yaw)):
+        raise ValueError(f"ned_to_heading_frame needs finite numbers, got v_ned={v_ned!r}, yaw={yaw!r}")
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return (cy * n + sy * e, -sy * n + cy * e, d)

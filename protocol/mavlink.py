@@ -35,7 +35,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 from pymavlink.dialects.v20.ardupilotmega import MAVError, MAVLink_message  # noqa: F401 (re-exported)
 
-from protocol.frames import ned_to_geodetic
+from protocol.frames import ned_to_geodetic, ned_to_heading_frame
 
 DIALECT = "ardupilotmega"
 #: A pymavlink MAVLink_message; its fields are dynamic attributes, so typed loosely.
@@ -282,13 +282,35 @@ def is_velocity_mask(type_mask: int) -> bool:
             and m & _VEL_IGNORE == 0 and not m & _FORCE_SET)
 
 
+#: Velocity frames the controller can send in (``--frame``): ``local_ned`` (MAV_FRAME_LOCAL_NED,
+#: north/east/down) or ``body_frd`` (MAV_FRAME_BODY_FRD, forward/right/down along the heading,
+#: ArduSub 4.5+; ArduPilot PR #24426).
+SETPOINT_FRAMES = {"local_ned": mav2.MAV_FRAME_LOCAL_NED, "body_frd": mav2.MAV_FRAME_BODY_FRD}
+
+
 def velocity_setpoint(target_system: int, target_component: int, v_ned: Sequence[float], *,
-                      time_boot_ms: int = 0) -> Message:
-    """SET_POSITION_TARGET_LOCAL_NED commanding velocity ``v_ned`` [m/s] (north, east, down)."""
-    vx, vy, vz = _finite3("velocity", v_ned)
+                      time_boot_ms: int = 0, yaw: float | None = None, frame: str = "local_ned",
+                      vehicle_yaw: float | None = None) -> Message:
+    """SET_POSITION_TARGET_LOCAL_NED commanding velocity ``v_ned`` [m/s] (north, east, down).
+
+    ``yaw`` [rad]: a heading target as well (type mask 2503 instead of 3527; None: the vehicle
+    keeps its own heading). ``frame`` ``body_frd`` sends the velocity along the vehicle's heading
+    ``vehicle_yaw`` [rad] (required then; :func:`protocol.frames.ned_to_heading_frame`)."""
+    if frame not in SETPOINT_FRAMES:
+        raise MavlinkError(f"frame must be one of {', '.join(SETPOINT_FRAMES)}, got {frame!r}")
+    v = _finite3("velocity", v_ned)
+    if frame == "body_frd":
+        if vehicle_yaw is None or not math.isfinite(vehicle_yaw):
+            raise MavlinkError("a body_frd setpoint needs the vehicle's heading (ATTITUDE yaw)")
+        v = ned_to_heading_frame(v, vehicle_yaw)
+    mask = VELOCITY_ONLY_MASK
+    if yaw is not None:
+        if not math.isfinite(yaw):
+            raise MavlinkError(f"yaw must be finite [rad], got {yaw!r}")
+        mask &= ~_YAW_IGNORE
     return mav2.MAVLink_set_position_target_local_ned_message(
-        int(time_boot_ms) & 0xFFFFFFFF, target_system, target_component, mav2.MAV_FRAME_LOCAL_NED,
-        VELOCITY_ONLY_MASK, 0.0, 0.0, 0.0, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, 0.0)
+        int(time_boot_ms) & 0xFFFFFFFF, target_system, target_component, SETPOINT_FRAMES[frame],
+        mask, 0.0, 0.0, 0.0, v[0], v[1], v[2], 0.0, 0.0, 0.0, 0.0 if yaw is None else float(yaw), 0.0)
 
 
 def parse_velocity_setpoint(msg: Message) -> tuple[float, float, float]:

@@ -138,6 +138,11 @@ def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
     return str(value)
 
 
+def check_heading(name: str, value: Any) -> float:
+    """A heading [deg] clockwise from north, given in [-360, 360], as [0, 360)."""
+    return check_float(name, value, lo=-360.0, hi=360.0) % 360.0
+
+
 def _vec_list(name: str, value: Any, *, max_len: int) -> tuple[Vec, ...]:
     if not isinstance(value, (list, tuple)):
         raise _fail(name, "expected a list of positions such as [[1.0, 2.0], [3.0, 4.0]]")
@@ -222,6 +227,7 @@ class Goal(Message):
     position: Vec
     id: str | None = None
     speed: float | None = None  # desired speed over ground |v_d| [m/s]
+    heading: float | None = None  # [deg] from north, clockwise: held on the way and at the goal
 
     def __post_init__(self) -> None:
         Message.__post_init__(self)
@@ -230,6 +236,8 @@ class Goal(Message):
             check_str("id", self.id)
         if self.speed is not None:
             object.__setattr__(self, "speed", check_float("speed", self.speed, lo=1e-3, hi=MAX_SPEED))
+        if self.heading is not None:
+            object.__setattr__(self, "heading", check_heading("heading", self.heading))
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -300,9 +308,12 @@ class Plan(Message):
     seq: int = 0  # plan revision for this goal, 0 = first
     reason: str = "goal"  # goal | deviation | map
     planning_ms: float = 0.0
+    heading: float | None = None  # [deg] the goal's heading, None: the vehicle keeps its own
 
     def __post_init__(self) -> None:
         Message.__post_init__(self)
+        if self.heading is not None:
+            object.__setattr__(self, "heading", check_heading("heading", self.heading))
         check_str("goal_id", self.goal_id)
         wps = _vec_list("waypoints", self.waypoints, max_len=MAX_WAYPOINTS)
         if not wps:
@@ -449,11 +460,14 @@ class Setpoint(Message):
     v_sent: Vec | None = None  # None: the same as v_plan
     semantics: str = "water_relative"
     feasible: bool = True
+    heading: float | None = None  # [deg] heading commanded with it; None: left to the vehicle
 
     def __post_init__(self) -> None:
         Message.__post_init__(self)
         if self.goal_id is not None:
             check_str("goal_id", self.goal_id)
+        if self.heading is not None:
+            object.__setattr__(self, "heading", check_heading("heading", self.heading))
         vd = check_vec("v_desired", self.v_desired, bound=MAX_SPEED)
         object.__setattr__(self, "v_desired", vd)
         object.__setattr__(self, "v_current", check_vec("v_current", self.v_current, (len(vd),)))

@@ -12,7 +12,7 @@ from pathlib import Path
 from protocol import keys
 from protocol import mavlink as ml
 from protocol.bus import add_bus_arguments, bus_config_from_args, run_cli
-from services.controller.core import INFEASIBLE_ACTIONS, SEMANTICS, ControllerSettings
+from services.controller.core import HEADING_MODES, INFEASIBLE_ACTIONS, SEMANTICS, ControllerSettings
 from services.controller.service import SERVICE, ControllerConfig, main
 
 
@@ -80,6 +80,12 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, str]:
                    help="when no positive speed along the path is reachable in the current: hold "
                         "(default), continue at full speed along the path, or abort (a failsafe "
                         "event and hold for the rest of the plan)")
+    p.add_argument("--heading", choices=HEADING_MODES, default=d.heading,
+                   help="heading commanded when the goal gives none: free (the vehicle keeps its own) "
+                        "or path (face along the path); default %(default)s")
+    p.add_argument("--frame", choices=tuple(ml.SETPOINT_FRAMES), default="local_ned",
+                   help="frame of the velocity setpoints: local_ned, or body_frd (along the vehicle's "
+                        "heading, ArduSub 4.5+); default %(default)s")
     p.add_argument("--tolerance", type=_number(0.0, 100.0, "m", open_lo=True), default=d.tolerance,
                    help="arrival radius [m] (default %(default)s)")
     p.add_argument("--current-stale", type=_number(0.0, 3600.0, "s", open_lo=True),
@@ -89,7 +95,9 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, str]:
                    help="after that the current is unknown: hold position until estimates return [s]")
     p.add_argument("--uncertainty-gain", type=_number(0.0, 100.0, ""), default=d.uncertainty_gain,
                    help="slow down for an uncertain current: the plan's v_d is scaled by "
-                        "max(0, 1 - K sigma / speed) (0 = off; default %(default)s)")
+                        "max(0, 1 - K max(0, sigma - floor) / speed) (0 = off; default %(default)s)")
+    p.add_argument("--uncertainty-floor", type=_number(0.0, 10.0, "m/s"), default=d.uncertainty_floor,
+                   help="sigma of a settled estimate, which costs no speed [m/s] (default %(default)s)")
     p.add_argument("--sigma-growth", type=_number(0.0, 10.0, "m/s per s"), default=d.sigma_growth,
                    help="the estimate's sigma grows this much per second of its age [m/s per s] "
                         "(default %(default)s)")
@@ -122,7 +130,9 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, str]:
                                     current_hold=ns.current_hold, link_timeout=ns.link_timeout,
                                     semantics=ns.velocity_semantics, infeasible=ns.infeasible,
                                     uncertainty_gain=ns.uncertainty_gain,
-                                    sigma_growth=ns.sigma_growth),
+                                    sigma_growth=ns.sigma_growth, heading=ns.heading,
+                                    uncertainty_floor=ns.uncertainty_floor),
+        frame=ns.frame,
     )
     return cfg, ns.log_level
 

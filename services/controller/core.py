@@ -60,11 +60,17 @@ class ControllerSettings:
     semantics: str = "water_relative"
     infeasible: str = "hold"  # no positive speed along the path: hold | continue | abort
     feasible_margin: float = 0.05  # feasibility returns only within max_speed * (1 - this)
-    # slow down for an uncertain current: the plan's v_d is scaled by max(0, 1 - k sigma / v)
-    # (v the plan's speed, sigma the estimate's 1-sigma magnitude grown by sigma_growth per
-    # second of its age); k = 0 turns it off
+    # slow down for an uncertain current: the plan's v_d is scaled by
+    # max(0, 1 - k max(0, sigma - floor) / v) (v the plan's speed, sigma the estimate's 1-sigma
+    # magnitude grown by sigma_growth per second of its age, floor the uncertainty of a settled
+    # estimate, which costs no speed: a 0.1 m/s survey is not slowed by sigma 0.03); k = 0 turns
+    # it off
     uncertainty_gain: float = 1.0
     sigma_growth: float = 0.05  # [m/s per s]
+    uncertainty_floor: float = 0.05  # [m/s]
+    # the heading commanded with each setpoint when the goal gives none: "free" (none: the
+    # vehicle keeps its own, ArduSub holds it) or "path" (face along v_d); a goal's heading wins
+    heading: str = "free"
 
     def __post_init__(self) -> None:
         if self.semantics not in SEMANTICS:
@@ -72,15 +78,19 @@ class ControllerSettings:
         if self.infeasible not in INFEASIBLE_ACTIONS:
             raise ValueError(f"infeasible must be one of {', '.join(INFEASIBLE_ACTIONS)}, "
                              f"got {self.infeasible!r}")
-        for name in ("uncertainty_gain", "sigma_growth"):
+        for name in ("uncertainty_gain", "sigma_growth", "uncertainty_floor"):
             x = getattr(self, name)
             if not (isinstance(x, (int, float)) and math.isfinite(x) and x >= 0.0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {x!r}")
         if not 0.0 <= self.feasible_margin < 1.0:
             raise ValueError(f"feasible_margin must lie in [0, 1), got {self.feasible_margin!r}")
+        if self.heading not in HEADING_MODES:
+            raise ValueError(f"heading must be one of {', '.join(HEADING_MODES)}, got {self.heading!r}")
 
 
 SEMANTICS = ("over_ground", "water_relative")
+HEADING_MODES = ("free", "path")
+PATH_HEADING_MIN_SPEED = 0.05  # [m/s] slower than this, "path" keeps the last heading
 INFEASIBLE_ACTIONS = ("hold", "continue", "abort")
 
 
@@ -155,6 +165,7 @@ class TickResult:
     setpoint: Setpoint | None
     notes: tuple[Notice, ...] = ()
     want_engaged: bool = False
+    heading: float | None = None  # [deg] heading to command with it; None: the vehicle keeps its own
 
 
 class ControllerCore:
@@ -176,6 +187,7 @@ class ControllerCore:
         self._blind_hold: PathFollower | None = None  # holding while the current is unknown
         self.feasible = True  # a positive speed along the path is reachable in the current
         self._aborted: str | None = None  # goal id held for infeasibility (--infeasible abort)
+        self.heading: float | None = None  # [deg] the last heading commanded (kept while holding)
 
     # ----------------------------------------------------------------- inputs
     @staticmethod
@@ -255,13 +267,15 @@ class ControllerCore:
         return base + self.s.sigma_growth * max(0.0, now - self.estimate_rx)
 
     def uncertainty_scale(self, now: float) -> float:
-        """``max(0, 1 - k sigma / v)`` (k ``uncertainty_gain``, v the plan's speed): the factor
-        on the plan's v_d for an uncertain current; 1.0 before any estimate (unchanged from the
-        paper: v_cur = 0 until the estimator first reports)."""
+        """``max(0, 1 - k max(0, sigma - floor) / v)`` (k ``uncertainty_gain``, floor
+        ``uncertainty_floor``, v the plan's speed): the factor on the plan's v_d for an uncertain
+        current; 1.0 before any estimate (unchanged from the paper: v_cur = 0 until the estimator
+        first reports)."""
         sig = self.sigma(now)
         if sig is None or self.plan is None:
             return 1.0
-        return max(0.0, 1.0 - self.s.uncertainty_gain * sig / self.plan.speed)
+        excess = max(0.0, sig - self.s.uncertainty_floor)
+        return max(0.0, 1.0 - self.s.uncertainty_gain * excess / self.plan.speed)
 
     # ----------------------------------------------------------------- a tick
     def tick(self, now: float, position: Vec, link_ok: bool, engaged: bool) -> TickResult:
@@ -276,6 +290,7 @@ class ControllerCore:
                               want_engaged=self.want_engaged)
 
         follower, goal_id, speed = self.follower, None, self.s.hold_speed
+        goal_heading = self.plan.heading if self.plan is not None else None
         if follower is not None and self.plan is not None:
             goal_id = self.plan.goal_id
         ndim = follower.ndim if follower is not None else (
@@ -315,11 +330,23 @@ class ControllerCore:
                                      lookahead=self.s.lookahead, tolerance=self.s.tolerance)
         cmd = tuple(sent) + (0.0,) * (3 - ndim)
         self.last_command = cmd
+        heading = self._heading(v_d, goal_heading)
         sp = Setpoint(stamp=now, goal_id=goal_id, v_desired=c.v_desired, v_current=c.v_current,
                       v_plan=c.v_plan, compensation=self.s.compensation, saturated=saturated,
                       cross_track=g.cross_track, distance_to_go=g.distance_to_go, v_sent=tuple(sent),
-                      semantics=self.s.semantics, feasible=self.feasible)
-        return TickResult(command=cmd, setpoint=sp, notes=tuple(notes), want_engaged=True)
+                      semantics=self.s.semantics, feasible=self.feasible, heading=heading)
+        return TickResult(command=cmd, setpoint=sp, notes=tuple(notes), want_engaged=True, heading=heading)
+
+    def _heading(self, v_d: Vec, goal_heading: float | None) -> float | None:
+        """The heading [deg] to command: the goal's; else with ``heading = "path"`` the direction
+        of v_d over ground (the last one while slower than PATH_HEADING_MIN_SPEED, e.g. holding);
+        else the last commanded one, so a vehicle that reached a goal with a heading keeps it
+        while it holds there; None before any."""
+        if goal_heading is not None:
+            self.heading = goal_heading
+        elif self.s.heading == "path" and math.hypot(v_d[0], v_d[1]) >= PATH_HEADING_MIN_SPEED:
+            self.heading = math.degrees(math.atan2(v_d[1], v_d[0])) % 360.0
+        return self.heading
 
     # ----------------------------------------------------------------- what to send
     def _choose(self, v_d: Vec, v_cur: Vec, v_plan: Vec, saturated: bool,

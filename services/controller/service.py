@@ -59,6 +59,7 @@ class ControllerConfig:
     fs_pilot_input: int | None = None  # set ArduSub's FS_PILOT_INPUT to this (None: leave it)
     text_period: float = 10.0  # [s] between two events of the same STATUSTEXT
     telemetry_hz: float = 20.0
+    frame: str = "local_ned"  # velocity setpoints in MAV_FRAME_LOCAL_NED or MAV_FRAME_BODY_FRD
 
 
 @dataclass
@@ -272,7 +273,7 @@ class ControllerService:
             self._note(n)
         if res.command is not None:
             try:
-                self.link.send_velocity(res.command)
+                self.link.send_velocity(res.command, heading=res.heading, frame=self.cfg.frame)
                 self.sent += 1
             except (ValueError, OSError) as exc:
                 self.errors += 1

@@ -125,6 +125,7 @@ class VehicleLink:
         self._pos = (0.0, 0.0, 0.0)
         self._vel = (0.0, 0.0, 0.0)
         self._att = (0.0, 0.0, 0.0)
+        self._have_attitude = False  # an ATTITUDE arrived (body_frd setpoints need its yaw)
         self._depth: float | None = None
         self._pwm: tuple[int, ...] | None = None
         self._dvl: tuple[float, float, float] | None = None
@@ -296,6 +297,7 @@ class VehicleLink:
                 att = (float(msg.roll), float(msg.pitch), float(msg.yaw))
                 if all(math.isfinite(v) for v in att):
                     self._att = att
+                    self._have_attitude = True
             elif kind == "SERVO_OUTPUT_RAW":
                 pwm = tm.servo_pwm(msg)
                 if pwm is not None:
@@ -573,9 +575,13 @@ class VehicleLink:
         ts, tc = self._ts()
         self._send(ml.param_set(ts, tc, name, value))
 
-    def send_velocity(self, v_ned: Sequence[float]) -> None:
-        """Send a velocity setpoint ``v_ned`` [m/s] (north, east, down; a 2-vector means z = 0).
-        Raises ValueError for NaN/inf or a wrong length; nothing is sent then."""
+    def send_velocity(self, v_ned: Sequence[float], *, heading: float | None = None,
+                      frame: str = "local_ned") -> None:
+        """Send a velocity setpoint ``v_ned`` [m/s] (north, east, down; a 2-vector means z = 0),
+        with a heading target ``heading`` [deg from north] when given, in ``frame``
+        (``local_ned``, or ``body_frd`` rotated by the vehicle's last ATTITUDE yaw).
+        Raises ValueError for NaN/inf, a wrong length or a body_frd setpoint before any ATTITUDE;
+        nothing is sent then."""
         v = tuple(float(x) for x in v_ned)
         if len(v) == 2:
             v = (v[0], v[1], 0.0)
@@ -587,7 +593,14 @@ class VehicleLink:
             return
         ts, tc = self._ts()
         t_ms = int((time.monotonic() - self._boot) * 1000)
-        self._send(ml.velocity_setpoint(ts, tc, v, time_boot_ms=t_ms))
+        yaw = None if heading is None else math.radians(heading)
+        try:
+            msg = ml.velocity_setpoint(ts, tc, v, time_boot_ms=t_ms, yaw=yaw, frame=frame,
+                                       vehicle_yaw=self._att[2] if self._have_attitude else None)
+        except ml.MavlinkError as exc:
+            self._count("setpoints_refused")
+            raise ValueError(str(exc)) from exc
+        self._send(msg)
         self._count("setpoints_sent")
 
     def disarm(self, timeout: float = 3.0) -> bool:

@@ -266,7 +266,7 @@ class MissionPlanner:
         hold = tuple(float(x) for x in pos) if pos is not None else a.plan.waypoints[0]
         a.seq += 1
         return [Plan(stamp=now, goal_id=a.goal_id, waypoints=(hold,), length=0.0, method=a.plan.method,
-                     speed=a.plan.speed, seq=a.seq, reason="stop")]
+                     speed=a.plan.speed, seq=a.seq, reason="stop", heading=a.goal.heading)]
 
     def _arrived(self, pos: tuple[float, ...]) -> bool:
         """The vehicle is within ``tolerance`` of the current plan's end (the controller's rule)."""
@@ -318,7 +318,7 @@ class MissionPlanner:
         speed = a.goal.speed if a.goal.speed is not None else self.s.speed
         a.plan = Plan(stamp=now, goal_id=a.goal_id, waypoints=tuple(wps), length=length,
                       method="field+smooth" if self.s.smooth else "field", speed=speed, seq=a.seq,
-                      reason=reason, planning_ms=ms)
+                      reason=reason, planning_ms=ms, heading=a.goal.heading)
         a.last_replan = now
         self.stats["plans"] += 1
         return [a.plan, Notice(kind="plan_ready", goal_id=a.goal_id,

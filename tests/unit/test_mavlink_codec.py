@@ -57,6 +57,21 @@ def test_velocity_setpoint_round_trip():
     assert ml.parse_velocity_setpoint(msg) == (0.5, -0.25, 0.125)
 
 
+def test_velocity_setpoint_with_a_heading_in_body_frd_reads_back_as_ardusub_reads_it():
+    yaw = math.radians(30.0)  # the vehicle's heading
+    msg = one(SUB, GCS.encode(ml.velocity_setpoint(1, 1, (0.0, 1.0, 0.2), yaw=math.radians(90.0),
+                                                   frame="body_frd", vehicle_yaw=yaw)))
+    assert msg.type_mask == 2503 and msg.coordinate_frame == mav2.MAV_FRAME_BODY_FRD == 12
+    assert (msg.vx, msg.vy, msg.vz) == pytest.approx((math.sin(yaw), math.cos(yaw), 0.2), abs=1e-6)
+    target = ml.parse_velocity_target(msg)  # the simulator's reading (ArduSub's rules)
+    assert target.yaw == pytest.approx(math.pi / 2) and target.yaw_rate is None
+    assert target.velocity_ned(yaw) == pytest.approx((0.0, 1.0, 0.2), abs=1e-6)
+    with pytest.raises(ml.MavlinkError, match="heading"):
+        ml.velocity_setpoint(1, 1, (1.0, 0.0, 0.0), frame="body_frd")
+    with pytest.raises(ml.MavlinkError, match="frame"):
+        ml.velocity_setpoint(1, 1, (1.0, 0.0, 0.0), frame="body_flu")
+
+
 def test_velocity_setpoint_refuses_nan_and_wrong_length():
     with pytest.raises(ml.MavlinkError, match="finite"):
         ml.velocity_setpoint(1, 1, (math.nan, 0.0, 0.0))

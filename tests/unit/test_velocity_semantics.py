@@ -196,17 +196,27 @@ def test_slows_down_in_proportion_to_the_uncertainty():
     c.on_plan(plan(wps=((0.0, 0.0), (100.0, 0.0))), 0.0)
     c.on_current(CurrentEstimate(stamp=0.0, velocity=(0.0, 0.0), sigma=(0.3, 0.4), samples=5), 0.0)
     r = c.tick(0.0, (0.0, 0.0, 0.0), link_ok=True, engaged=True)
-    assert r.command == pytest.approx((0.5, 0.0, 0.0))  # 1 m/s * (1 - 0.5 / 1)
+    assert r.command == pytest.approx((0.55, 0.0, 0.0))  # 1 m/s * (1 - (0.5 - 0.05) / 1)
     r = c.tick(2.0, (0.0, 0.0, 0.0), link_ok=True, engaged=True)  # 2 s old: sigma 0.5 + 0.1
-    assert r.command == pytest.approx((0.4, 0.0, 0.0))
-    c.on_current(CurrentEstimate(stamp=2.0, velocity=(0.0, 0.0), sigma=(0.6, 0.8), samples=9), 2.0)
-    r = c.tick(2.0, (0.0, 0.0, 0.0), link_ok=True, engaged=True)  # sigma 1 m/s >= the speed: stop
+    assert r.command == pytest.approx((0.45, 0.0, 0.0))
+    c.on_current(CurrentEstimate(stamp=2.0, velocity=(0.0, 0.0), sigma=(0.63, 0.84), samples=9), 2.0)
+    r = c.tick(2.0, (0.0, 0.0, 0.0), link_ok=True, engaged=True)  # sigma - floor 1 m/s >= the speed
     assert r.command == pytest.approx((0.0, 0.0, 0.0))
     off = ControllerCore(ControllerSettings(max_speed=2.0, uncertainty_gain=0.0))
     off.on_estimator_presence(True)
     off.on_plan(plan(wps=((0.0, 0.0), (100.0, 0.0))), 0.0)
     off.on_current(CurrentEstimate(stamp=0.0, velocity=(0.0, 0.0), sigma=(0.3, 0.4), samples=5), 0.0)
     assert off.tick(0.0, (0.0, 0.0, 0.0), True, True).command == pytest.approx((1.0, 0.0, 0.0))
+
+
+def test_a_settled_estimate_does_not_slow_a_slow_survey():
+    c = ControllerCore(ControllerSettings(semantics="over_ground"))
+    c.on_estimator_presence(True)
+    c.on_plan(plan(wps=((0.0, 0.0), (100.0, 0.0)), speed=0.1), 0.0)
+    c.on_current(CurrentEstimate(stamp=0.0, velocity=(0.0, 0.0), sigma=(0.02, 0.02), samples=50), 0.0)
+    assert c.tick(0.1, (0.0, 0.0, 0.0), True, True).command == pytest.approx((0.1, 0.0, 0.0))
+    # the estimate stops: 1 s later sigma is 0.0283 + 0.05, 0.0283 over the floor: 28 % slower
+    assert c.tick(1.0, (0.0, 0.0, 0.0), True, True).command[0] == pytest.approx(0.1 * (1 - 0.28284), abs=1e-5)
 
 
 def test_holds_while_the_current_is_unknown_then_resumes():
@@ -221,3 +231,34 @@ def test_holds_while_the_current_is_unknown_then_resumes():
     c.on_current(est((0.3, 0.0, 0.0), t=12.0), 12.0)
     r = c.tick(12.0, (3.0, 0.0, 0.0), link_ok=True, engaged=True)  # known again: the plan resumes
     assert r.command == pytest.approx((1.0, 0.0, 0.0))
+
+
+# ------------------------------------------------------------------ heading
+def _plan_heading(heading):
+    return Plan(stamp=1.0, goal_id="h", waypoints=((0.0, 0.0), (0.0, 10.0)), length=10.0, method="field",
+                speed=1.0, heading=heading)
+
+
+def test_a_goal_heading_is_commanded_on_the_way_and_kept_while_holding_at_the_goal():
+    c = core(semantics="over_ground")
+    c.on_plan(_plan_heading(-90.0), 0.0)  # given as -90: west, 270 deg
+    r = c.tick(0.0, (0.0, 0.0, 0.0), link_ok=True, engaged=True)
+    assert r.heading == 270.0 and r.setpoint.heading == 270.0
+    r = c.tick(1.0, (0.0, 10.0, 0.0), link_ok=True, engaged=True)  # arrived
+    assert any(n.kind == "goal_reached" for n in r.notes) and r.heading == 270.0
+    assert c.tick(2.0, (0.0, 10.0, 0.0), True, True).heading == 270.0  # holding there
+
+
+def test_free_heading_leaves_it_to_the_vehicle_and_path_faces_along_v_d():
+    free = core(semantics="over_ground")
+    free.on_plan(_plan_heading(None), 0.0)
+    assert free.tick(0.0, (0.0, 0.0, 0.0), True, True).heading is None
+    path = ControllerCore(ControllerSettings(semantics="over_ground", heading="path"))
+    path.on_estimator_presence(True)
+    path.on_current(est((0.0, 0.0, 0.0), t=0.0), 0.0)
+    path.on_plan(_plan_heading(None), 0.0)
+    assert path.tick(0.0, (0.0, 0.0, 0.0), True, True).heading == pytest.approx(90.0)  # east
+    with pytest.raises(ValueError, match="heading"):
+        ControllerSettings(heading="north")
+    with pytest.raises(ProtocolError, match="heading"):
+        _plan_heading(400.0)
