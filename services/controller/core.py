@@ -51,6 +51,7 @@ class ControllerSettings:
     hold_speed: float = 0.5  # speed used to return to a hold point [m/s]
     tolerance: float = 0.25  # arrival radius [m]
     lookahead: float = 0.8  # [m]
+    slowdown_time: float = 2.0  # [s] the goal ramp is this many seconds of the plan's speed long
     current_stale: float = 2.0  # [s] estimate age that raises a warning
     current_hold: float = 10.0  # [s] after that, v_cur falls back to zero
     link_timeout: float = 3.0  # [s] without a vehicle HEARTBEAT: the link is lost
@@ -91,6 +92,7 @@ class ControllerSettings:
 SEMANTICS = ("over_ground", "water_relative")
 HEADING_MODES = ("free", "path")
 PATH_HEADING_MIN_SPEED = 0.05  # [m/s] slower than this, "path" keeps the last heading
+MIN_LOOKAHEAD = 0.2  # [m] the shortest carrot distance (slow plans; see ControllerCore.lookahead)
 INFEASIBLE_ACTIONS = ("hold", "continue", "abort")
 
 
@@ -217,11 +219,26 @@ class ControllerCore:
                                      tolerance=self.s.tolerance)
             return True
         self.plan = plan
-        self.follower = PathFollower(plan.waypoints, plan.speed, lookahead=self.s.lookahead,
-                                     tolerance=self.s.tolerance)
+        self.follower = PathFollower(plan.waypoints, plan.speed, lookahead=self.lookahead(plan.speed),
+                                     tolerance=self.s.tolerance,
+                                     slowdown_radius=self.slowdown_radius(plan.speed))
         self.hold = None
         self.want_engaged = True
         return True
+
+    def lookahead(self, speed: float) -> float:
+        """The carrot distance [m] for a plan at ``speed`` [m/s]: ``lookahead`` at 1 m/s and
+        faster; slower plans shorten it in proportion down to MIN_LOOKAHEAD, so the carrot law's
+        rate ``speed / lookahead`` (how fast a cross-track error closes, and how far a corner is
+        cut) stays what it is at 1 m/s: at 0.1 m/s a 0.8 m carrot would cut a 45 degree corner by
+        0.2 m."""
+        return min(self.s.lookahead, max(MIN_LOOKAHEAD, self.s.lookahead * speed / 1.0))
+
+    def slowdown_radius(self, speed: float) -> float:
+        """The goal ramp [m] for a plan at ``speed`` [m/s]: ``slowdown_time * speed`` (a stopping
+        distance grows with the speed: 2 m at 1 m/s), at least twice the arrival tolerance, so a
+        0.1 m/s survey ramps over 0.5 m, not the 2 m that would take it 40 s."""
+        return max(2.0 * self.s.tolerance, self.s.slowdown_time * speed)
 
     def on_current(self, est: CurrentEstimate, now: float) -> None:
         if est.valid:

@@ -26,7 +26,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -180,8 +180,7 @@ class MissionPlanner:
         pos = self._vehicle_position(now)
         if pos is None:
             # plan as soon as the vehicle's position arrives (start order must not matter)
-            self.pending = (Goal(stamp=goal.stamp, position=goal.position, id=gid, speed=goal.speed),
-                            now + self.s.nav_wait)
+            self.pending = (replace(goal, id=gid), now + self.s.nav_wait)
             return []
         self.pending = None
         start = self._start_cell(pos)
@@ -197,8 +196,7 @@ class MissionPlanner:
             return [Notice(kind="no_path", level="warning", message=msg, goal_id=gid),
                     Notice(kind="goal_rejected", level="warning", message=msg, goal_id=gid,
                         data={"field": "position"})]
-        goal = Goal(stamp=goal.stamp, position=goal.position, id=gid,
-                    speed=goal.speed if goal.speed is not None else self.s.speed)
+        goal = replace(goal, id=gid, speed=goal.speed if goal.speed is not None else self.s.speed)
         old = self.active
         self.active = _Active(goal=goal, goal_id=gid, cell=cell, field=fld)
         outs: list[Notice | Plan] = []

@@ -189,3 +189,14 @@ def test_operator_cancel():
     assert "by the operator: surfacing" in outs[0].message
     (stop,) = [o for o in outs if isinstance(o, Plan)]
     assert stop.reason == "stop" and len(stop.waypoints) == 1
+
+
+
+def test_the_goal_heading_reaches_every_plan():
+    m = MissionPlanner(np.zeros((6, 6), dtype=bool), PlannerSettings(nav_wait=10.0))
+    assert m.handle_goal(Goal(stamp=1.0, position=(4.0, 4.0), id="h", heading=-90.0), 1.0) == []  # waits
+    first = plans(m.handle_nav(nav(0.0, 0.0, 2.0), 2.0))[0]
+    again = plans(m.handle_nav(nav(0.0, 3.0, 3.0), 3.0))[0]  # 2 m off: re-planned
+    stop = plans(m.cancel("test", 4.0))[0]
+    assert [p.heading for p in (first, again, stop)] == [270.0, 270.0, 270.0]
+    assert again.reason == "deviation" and stop.reason == "stop"

@@ -262,3 +262,11 @@ def test_free_heading_leaves_it_to_the_vehicle_and_path_faces_along_v_d():
         ControllerSettings(heading="north")
     with pytest.raises(ProtocolError, match="heading"):
         _plan_heading(400.0)
+
+
+def test_a_slow_plan_shortens_the_carrot_and_the_goal_ramp():
+    c = ControllerCore(ControllerSettings())  # lookahead 0.8 m, tolerance 0.25 m, slowdown 2 s
+    assert [c.lookahead(v) for v in (2.0, 1.0, 0.5, 0.1)] == pytest.approx([0.8, 0.8, 0.4, 0.2])
+    assert [c.slowdown_radius(v) for v in (2.0, 1.0, 0.5, 0.1)] == pytest.approx([4.0, 2.0, 1.0, 0.5])
+    c.on_plan(plan(speed=0.1), 0.0)
+    assert (c.follower.lookahead, c.follower.slowdown_radius) == pytest.approx((0.2, 0.5))
