@@ -10,7 +10,8 @@
     uuv plot FILE.mcap -o mission.png [--scenario F]   a picture of a recorded mission (needs .[plot])
     uuv foxglove [--port 8765] [--scenario F]          live view in Foxglove (needs .[foxglove])
 
-Every subcommand takes ``--vehicle``, ``--connect`` and ``--credentials`` (docs/ICD.md) and fails
+Every subcommand takes ``--vehicle``, ``--connect`` and ``--credentials`` (docs/ICD.md), or reads
+them from ``--config FILE`` (the vehicle file, ``deploy/vehicle.toml``; options win), and fails
 with one line when no router answers within ``--timeout`` seconds. Exit codes of ``goal --wait``:
 0 reached, 3 no path or rejected, 4 failsafe (an ``error``-level failsafe event while the goal was
 active), 5 cancelled or replaced by another goal, 1 no answer in time.
@@ -33,8 +34,8 @@ from typing import Any
 
 import zenoh
 
-from protocol import keys
-from protocol.bus import DEFAULT_CONNECT, BusConfig, zenoh_config
+from protocol import config, keys
+from protocol.bus import DEFAULT_CONNECT, BusConfig, configure_logging, zenoh_config
 from protocol.codec import ENCODING, decode, encode
 from protocol.errors import ProtocolError
 from protocol.messages import (
@@ -498,6 +499,7 @@ def parser() -> argparse.ArgumentParser:
                         help=f"router endpoint (default {DEFAULT_CONNECT}); repeatable")
     common.add_argument("--credentials", metavar="FILE", help="'user:password' file for a secured router")
     common.add_argument("--timeout", type=float, default=3.0, help="seconds to wait for the router [s]")
+    config.add_arguments(common, log_level="WARNING")
     p = argparse.ArgumentParser(prog="uuv", description="Operate a UUV running the CBNNP autonomy stack.")
     sub = p.add_subparsers(dest="command", required=True)
     g = sub.add_parser("goal", parents=[common], help="send a goal")
@@ -558,7 +560,9 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ns = parser().parse_args(argv)
+    ns = config.parse(parser(), "cli", sys.argv[1:] if argv is None else list(argv))
+    configure_logging("uuv", getattr(ns, "log_level", "WARNING"), json=bool(getattr(ns, "log_json", False)),
+                      vehicle=ns.vehicle)
     try:
         keys.check_vehicle(ns.vehicle)
         if ns.command == "goal" and len(ns.position) not in (2, 3):

@@ -1,7 +1,7 @@
 """The whole stack on one machine: router, planner, estimator, controller and simulator.
 
-    python -m deploy.launch [--scenario FILE] [--connect ENDPOINT] [--exit-on-arrival]
-                            [--sitl sim|ardusub] [--ardusub PATH]
+    python -m deploy.launch [--scenario FILE] [--config VEHICLE.toml] [--connect ENDPOINT]
+                            [--exit-on-arrival] [--sitl sim|ardusub] [--ardusub PATH]
 
 Starts a router (unless ``--connect``), the three services and the simulator with the
 scenario's settings as child processes, waits until every service holds its liveliness
@@ -9,6 +9,9 @@ token and the vehicle's navigation flows, sends the scenario's goal (if it has o
 progress and, on arrival, a summary: planned length, travelled length, largest cross-track
 error, time. Stops every child on SIGINT/SIGTERM; exits non-zero if a child died.
 Children's logs go to ``--log-dir`` (default: a fresh temporary folder, printed).
+``--config`` (the vehicle file, ``deploy/vehicle.toml``) is passed to every service and the
+simulator; what the launcher wires itself (router endpoint, vehicle id, MAVLink link, the
+scenario's speed, compensation and semantics) is on their command lines and wins over the file.
 
 ``--sitl ardusub`` flies ArduPilot's ArduSub SITL firmware (``--ardusub PATH`` or
 ``$ARDUSUB_SITL``) instead of ``python -m sim``: the SITL runs in its own folder with the
@@ -39,7 +42,7 @@ import zenoh
 
 from deploy import ardusub as asub
 from deploy.make_secrets import CREDENTIALS_SUFFIX, DICTIONARY, SIGNING_KEY
-from protocol import keys
+from protocol import config, keys
 from protocol.bus import CREDENTIALS_FILE_ENV, BusConfig, configure_logging, open_session, stop_on_signals
 from protocol.codec import ENCODING, decode, encode
 from protocol.errors import ProtocolError
@@ -87,7 +90,8 @@ def velocity_semantics(sc: Scenario, ardusub: ArdusubRun | None) -> str:
 def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: int,
                    listen: str | None, state_dir: Path,
                    secrets: Path | None = None,
-                   ardusub: ArdusubRun | None = None) -> list[tuple[str, list[str]]]:
+                   ardusub: ArdusubRun | None = None,
+                   vehicle_config: Path | None = None) -> list[tuple[str, list[str]]]:
     """The command line of every process of the stack (router first when ``listen``).
 
     With ``ardusub`` the vehicle is the ArduSub SITL binary (child ``ardusub``, to be run in
@@ -100,10 +104,14 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
     With ``secrets`` (a folder made by ``python -m deploy.make_secrets``) the router
     authenticates and enforces access control (deploy/zenohd-secure.json5) and the vehicle link
     is signed; each child's credentials are passed in its environment (:func:`child_env`).
+
+    With ``vehicle_config`` every service and the simulator also get ``--config FILE``; the
+    options given here come after it on their command lines and win.
     """
     py = [sys.executable, "-m"]
     sign = ["--signing-key", str(secrets / SIGNING_KEY)] if secrets else []
-    z = ["--vehicle", vehicle, "--connect", endpoint]
+    z = [*(["--config", str(vehicle_config)] if vehicle_config is not None else []),
+         "--vehicle", vehicle, "--connect", endpoint]
     assert sc.path is not None
     scen = str(sc.path)
     if ardusub is not None:
@@ -139,7 +147,8 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
                                               defaults=[*([sub_parm] if sub_parm else []), su.defaults],
                                               serial0_udp_port=mavlink_port, speedup=ardusub.speedup)))
     cmds.append(("sim", py + ["sim.sitl_truth", "--scenario", scen, "--sitl", f"tcp:127.0.0.1:{su.serial1}",
-                              "--home", f"{su.home[0]},{su.home[1]}", *z]))
+                              "--home", f"{su.home[0]},{su.home[1]}", "--vehicle", vehicle,
+                              "--connect", endpoint]))
     return cmds
 
 
@@ -251,6 +260,8 @@ def summary(m: Monitor, t0: float, t1: float) -> str:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m deploy.launch", description=__doc__.split("\n")[0])
     p.add_argument("--scenario", type=Path, default=DEFAULT_SCENARIO)
+    p.add_argument("--config", type=Path, default=None, metavar="FILE",
+                   help="vehicle configuration file (deploy/vehicle.toml), passed to every service")
     p.add_argument("--connect", metavar="ENDPOINT", help="use this router instead of starting one")
     p.add_argument("--port", type=int, default=7447, help="router port on 127.0.0.1 (0 = any free)")
     p.add_argument("--mavlink-port", type=int, default=0, help="UDP port of the vehicle link (0 = free)")
@@ -271,8 +282,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--ardusub", type=Path, default=None, metavar="PATH",
                    help=f"ArduSub SITL binary for --sitl ardusub (default ${asub.ARDUSUB_ENV})")
     p.add_argument("--speedup", type=float, default=1.0, help="ArduSub SITL --speedup (1 = real time)")
-    ns = p.parse_args(argv)
+    ns = config.parse(p, "launch", sys.argv[1:] if argv is None else argv)
     configure_logging("launch", "WARNING")
+    if ns.config is not None:
+        vc = config.load(ns.config)  # checked by config.parse already
+        if ns.secrets is not None and vc.get("zenoh", "credentials") is not None:
+            print(f"launch: {ns.config}: [zenoh] credentials: --secrets gives every process its own "
+                  "credentials; remove the key or drop --secrets", file=sys.stderr)
+            return 2
     try:
         sc = load_scenario(ns.scenario)
         sc.occupancy()
@@ -325,9 +342,11 @@ def main(argv: list[str] | None = None) -> int:
                  if sc.ndim == 2 else ""), flush=True)
     cmds = child_commands(sc, endpoint=endpoint, vehicle=vehicle,
                           mavlink_port=ns.mavlink_port or free_port(socket.SOCK_DGRAM),
-                          listen=listen, state_dir=log_dir, secrets=ns.secrets, ardusub=run)
+                          listen=listen, state_dir=log_dir, secrets=ns.secrets, ardusub=run,
+                          vehicle_config=ns.config.resolve() if ns.config is not None else None)
     if ns.record is not None:  # right after the router, so it records from the first message on
         rec = ("record", [sys.executable, "-m", "deploy.cli", "record", str(ns.record.resolve()),
+                          *(["--config", str(ns.config.resolve())] if ns.config is not None else []),
                           "--connect", endpoint, "--vehicle", vehicle, "--timeout", "60",
                           "--scenario", str(run.setup.scenario if run is not None else sc.path)])
         cmds.insert(1 if listen else 0, rec)

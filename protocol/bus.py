@@ -30,8 +30,10 @@ from typing import Any
 
 import zenoh
 
-from protocol import keys
+from protocol import config, keys
 from protocol.codec import ENCODING, encode
+from protocol.logs import LogOptions
+from protocol.logs import configure_logging as configure_logging  # where every process finds it
 from protocol.messages import Event, Message, Status
 
 log = logging.getLogger(__name__)
@@ -43,6 +45,7 @@ CREDENTIALS_FILE_ENV = "UUV_ZENOH_CREDENTIALS"
 
 _ENCODING = zenoh.Encoding(ENCODING)
 QUERY_RING = 32  # status queries waiting for the service loop
+NO_ROUTER_WARNING_S = 5.0  # [s] waiting for the router this long: one warning (and keep waiting)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -70,6 +73,24 @@ def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--credentials", type=Path, default=None, metavar="FILE",
                    help="file with 'user:password' for an authenticating router "
                         f"(or set {CREDENTIALS_ENV[0]} / {CREDENTIALS_ENV[1]})")
+
+
+def add_service_arguments(parser: argparse.ArgumentParser) -> None:
+    """A service's shared options: ``--config``, ``--log-level``, ``--log-json`` and the zenoh
+    options (:func:`add_bus_arguments`)."""
+    config.add_arguments(parser)
+    add_bus_arguments(parser)
+
+
+def parse_service_args(parser: argparse.ArgumentParser, service: str, argv: list[str]) -> argparse.Namespace:
+    """``parser.parse_args(argv)`` over the ``--config`` file's values for ``service``
+    (built-in default < file < command line; see :mod:`protocol.config`)."""
+    return config.parse(parser, service, argv)
+
+
+def log_options(ns: argparse.Namespace) -> LogOptions:
+    """The logging options of a namespace parsed with :func:`add_service_arguments`."""
+    return LogOptions(level=ns.log_level, json=bool(ns.log_json))
 
 
 def bus_config_from_args(ns: argparse.Namespace) -> BusConfig:
@@ -126,19 +147,29 @@ def open_session(bc: BusConfig) -> zenoh.Session:
     session is open: a service waiting for its router can always be stopped.
     """
     conf = zenoh_config(bc)
-    log.info("connecting to %s (%s mode)", ", ".join(bc.connect) or "-", bc.mode)
-    if threading.current_thread() is not threading.main_thread():
-        return zenoh.open(conf)
-    import signal
-
-    saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
-    for sig in saved:
-        signal.signal(sig, signal.SIG_DFL)
+    where = ", ".join(bc.connect) or "-"
+    log.info("connecting to %s (%s mode)", where, bc.mode)
+    warn = threading.Timer(NO_ROUTER_WARNING_S, lambda: log.warning(
+        "no Zenoh router or peer reachable at %s after %g s; still waiting (start one with "
+        "'python -m deploy.router', or give the right --connect or [zenoh] connect)",
+        where, NO_ROUTER_WARNING_S))
+    warn.daemon = True
+    warn.start()
     try:
-        return zenoh.open(conf)
+        if threading.current_thread() is not threading.main_thread():
+            return zenoh.open(conf)
+        import signal
+
+        saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+        for sig in saved:
+            signal.signal(sig, signal.SIG_DFL)
+        try:
+            return zenoh.open(conf)
+        finally:
+            for sig, handler in saved.items():
+                signal.signal(sig, handler)
     finally:
-        for sig, handler in saved.items():
-            signal.signal(sig, handler)
+        warn.cancel()
 
 
 @dataclass(frozen=True, slots=True)
@@ -317,15 +348,6 @@ class Bus:
             self._token = None
 
 
-def configure_logging(service: str, level: str = "INFO") -> None:
-    """Log to stderr, including zenoh callback errors (logger ``zenoh.handlers``)."""
-    logging.basicConfig(
-        level=getattr(logging, level.upper(), logging.INFO),
-        format=f"%(asctime)s {service} %(levelname)s %(name)s: %(message)s",
-    )
-    logging.getLogger("zenoh.handlers").setLevel(logging.WARNING)
-
-
 def stop_on_signals() -> threading.Event:
     """A threading.Event set by SIGINT or SIGTERM (call from the main thread)."""
     import signal
@@ -340,12 +362,23 @@ def stop_on_signals() -> threading.Event:
     return stop
 
 
-def run_cli(service: str, parse_args: Callable[[list[str]], tuple[Any, str]],
+def run_cli(service: str, parse_args: Callable[[list[str]], tuple[Any, LogOptions | str]],
             main: Callable[[Any, threading.Event], int], argv: list[str] | None = None) -> int:
     """A service's console script: parse ``argv`` (default: the command line) into its typed
-    config and log level, configure logging, run ``main(config, stop)`` until SIGINT/SIGTERM."""
+    config and logging options, configure logging, run ``main(config, stop)`` until SIGINT or
+    SIGTERM, and log ``stopped`` as its last line."""
     import sys
 
-    config, level = parse_args(sys.argv[1:] if argv is None else argv)
-    configure_logging(service, level)
-    return main(config, stop_on_signals())
+    config, opts = parse_args(sys.argv[1:] if argv is None else argv)
+    if not isinstance(opts, LogOptions):
+        opts = LogOptions(level=str(opts))
+    configure_logging(service, opts.level, json=opts.json, vehicle=getattr(config, "vehicle", None))
+    slog = logging.getLogger(service)
+    stop = stop_on_signals()
+    try:
+        rc = main(config, stop)
+    except Exception:  # one log line (JSON when asked), not a bare traceback on stderr
+        slog.exception("%s failed", service)
+        rc = 1
+    slog.info("%s stopped (exit code %d)", service, rc)
+    return rc

@@ -8,7 +8,14 @@ import sys
 from pathlib import Path
 
 from protocol import keys
-from protocol.bus import add_bus_arguments, bus_config_from_args, run_cli
+from protocol.bus import (
+    LogOptions,
+    add_service_arguments,
+    bus_config_from_args,
+    log_options,
+    parse_service_args,
+    run_cli,
+)
 from sim.service import DEFAULT_MAVLINK, SERVICE, SimConfig, main
 
 
@@ -22,7 +29,7 @@ def _rate(text: str) -> float:
     return x
 
 
-def parse_args(argv: list[str]) -> tuple[SimConfig, str]:
+def parse_args(argv: list[str]) -> tuple[SimConfig, LogOptions]:
     p = argparse.ArgumentParser(prog="python -m sim",
                                 description="SITL UUV simulator that looks like ArduSub over MAVLink 2")
     p.add_argument("--scenario", type=Path, required=True, help="scenario TOML file")
@@ -37,9 +44,8 @@ def parse_args(argv: list[str]) -> tuple[SimConfig, str]:
                         "default: the scenario's [sim] ekf_delay_s, else 2")
     p.add_argument("--rate", type=_rate, default=50.0, help="physics/MAVLink loop rate [Hz]")
     p.add_argument("--truth-hz", type=_rate, default=20.0, help="Truth publication rate [Hz]")
-    p.add_argument("--log-level", default="INFO")
-    add_bus_arguments(p)
-    ns = p.parse_args(argv)
+    add_service_arguments(p)
+    ns = parse_service_args(p, SERVICE, argv)
     if not 1 <= ns.system_id <= 255:
         p.error("--system-id must lie in 1..255")
     if ns.ekf_delay is not None and not (math.isfinite(ns.ekf_delay) and 0.0 <= ns.ekf_delay <= 600.0):
@@ -51,7 +57,7 @@ def parse_args(argv: list[str]) -> tuple[SimConfig, str]:
     cfg = SimConfig(bus=bus_config_from_args(ns), vehicle=vehicle, scenario=ns.scenario,
                     mavlink=ns.mavlink, signing_key=ns.signing_key, rate=ns.rate,
                     truth_hz=ns.truth_hz, system_id=ns.system_id, ekf_delay=ns.ekf_delay)
-    return cfg, ns.log_level
+    return cfg, log_options(ns)
 
 
 def cli(argv: list[str] | None = None) -> int:

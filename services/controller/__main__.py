@@ -11,7 +11,14 @@ from pathlib import Path
 
 from protocol import keys
 from protocol import mavlink as ml
-from protocol.bus import add_bus_arguments, bus_config_from_args, run_cli
+from protocol.bus import (
+    LogOptions,
+    add_service_arguments,
+    bus_config_from_args,
+    log_options,
+    parse_service_args,
+    run_cli,
+)
 from services.controller.core import HEADING_MODES, INFEASIBLE_ACTIONS, SEMANTICS, ControllerSettings
 from services.controller.service import SERVICE, ControllerConfig, main
 
@@ -54,7 +61,7 @@ def _origin(text: str) -> tuple[float, float, float]:
     return vals[0], vals[1], vals[2] if len(vals) == 3 else 0.0
 
 
-def parse_args(argv: list[str]) -> tuple[ControllerConfig, str]:
+def parse_args(argv: list[str]) -> tuple[ControllerConfig, LogOptions]:
     d = ControllerSettings()
     p = argparse.ArgumentParser(prog="python -m services.controller",
                                 description="current-compensating path follower, MAVLink to the vehicle")
@@ -112,9 +119,8 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, str]:
                         "vehicle appears; default: leave it as it is (it is reported in the status)")
     p.add_argument("--autopilot-text-period", type=_number(0.0, 3600.0, "s"), default=10.0,
                    help="the same autopilot STATUSTEXT becomes an event at most once per this [s]")
-    p.add_argument("--log-level", default="INFO")
-    add_bus_arguments(p)
-    ns = p.parse_args(argv)
+    add_service_arguments(p)
+    ns = parse_service_args(p, SERVICE, argv)
     try:
         key = ml.load_signing_key(ns.signing_key) if ns.signing_key else None
         vehicle = keys.check_vehicle(ns.vehicle)
@@ -134,7 +140,7 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, str]:
                                     uncertainty_floor=ns.uncertainty_floor),
         frame=ns.frame,
     )
-    return cfg, ns.log_level
+    return cfg, log_options(ns)
 
 
 def cli(argv: list[str] | None = None) -> int:

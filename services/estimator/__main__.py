@@ -10,7 +10,14 @@ import math
 import sys
 
 from protocol import keys
-from protocol.bus import add_bus_arguments, bus_config_from_args, run_cli
+from protocol.bus import (
+    LogOptions,
+    add_service_arguments,
+    bus_config_from_args,
+    log_options,
+    parse_service_args,
+    run_cli,
+)
 from services.estimator import sources
 from services.estimator.service import SERVICE, EstimatorConfig, main
 
@@ -35,7 +42,7 @@ def _non_negative(text: str) -> float:
     return x
 
 
-def parse_args(argv: list[str]) -> tuple[EstimatorConfig, str]:
+def parse_args(argv: list[str]) -> tuple[EstimatorConfig, LogOptions]:
     d = EstimatorConfig.__dataclass_fields__
     p = argparse.ArgumentParser(prog="python -m services.estimator",
                                 description="water current estimator: NavState in, CurrentEstimate out")
@@ -66,9 +73,8 @@ def parse_args(argv: list[str]) -> tuple[EstimatorConfig, str]:
     p.add_argument("--mass", type=_non_negative, default=d["mass"].default,
                    help="mass [kg] of the thrust model's acceleration correction, 0 = off "
                         "(default %(default)s)")
-    p.add_argument("--log-level", default="INFO")
-    add_bus_arguments(p)
-    ns = p.parse_args(argv)
+    add_service_arguments(p)
+    ns = parse_service_args(p, SERVICE, argv)
     try:
         vehicle = keys.check_vehicle(ns.vehicle)
     except ValueError as exc:
@@ -77,7 +83,7 @@ def parse_args(argv: list[str]) -> tuple[EstimatorConfig, str]:
                           q=ns.q, r=ns.r, max_speed=ns.max_speed, stale=ns.stale, ndim=ns.ndim,
                           semantics=ns.semantics, model=ns.model, dvl_sigma=ns.dvl_sigma,
                           thrust_sigma=ns.thrust_sigma, mass=ns.mass)
-    return cfg, ns.log_level
+    return cfg, log_options(ns)
 
 
 def cli(argv: list[str] | None = None) -> int:

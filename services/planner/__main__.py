@@ -10,11 +10,10 @@ def _dispatch(argv: list[str]) -> int:
         from services.planner import cli
 
         return cli.main(argv[1:])
-    from protocol.bus import stop_on_signals
+    from protocol.bus import run_cli
     from services.planner import service  # the Zenoh service adapter
 
-    config = service.parse_args(argv)
-    return service.main(config, stop_on_signals())
+    return run_cli(service.SERVICE, service.parse_cli, service.main, argv)
 
 
 def cli(argv: list[str] | None = None) -> int:

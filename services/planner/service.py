@@ -33,10 +33,13 @@ from protocol.bus import (
     Bus,
     BusConfig,
     Inbound,
-    add_bus_arguments,
+    LogOptions,
+    add_service_arguments,
     bus_config_from_args,
     configure_logging,
+    log_options,
     open_session,
+    parse_service_args,
 )
 from protocol.codec import MAX_PAYLOAD, decode
 from protocol.errors import ProtocolError
@@ -73,6 +76,13 @@ class PlannerConfig:
 
 
 def parse_args(argv: list[str]) -> PlannerConfig:
+    """The planner's options (and ``--config`` file) as a typed configuration."""
+    return parse_cli(argv)[0]
+
+
+def parse_cli(argv: list[str]) -> tuple[PlannerConfig, LogOptions]:
+    """:func:`parse_args` and the logging options; logging is configured (the map is loaded
+    while parsing)."""
     p = argparse.ArgumentParser(prog="python -m services.planner",
                                 description="CBNNP planner service (see also: plan --help)")
     src = p.add_mutually_exclusive_group()
@@ -97,10 +107,9 @@ def parse_args(argv: list[str]) -> PlannerConfig:
     p.add_argument("--state-file", type=Path, default=None, help="persist the current goal here")
     p.add_argument("--republish", type=float, default=1.0, help="re-send the plan every S seconds")
     p.add_argument("--max-payload", type=int, default=MAX_PAYLOAD, help="input size limit [bytes]")
-    p.add_argument("--log-level", default="INFO")
-    add_bus_arguments(p)
-    ns = p.parse_args(_join_vectors(argv))
-    configure_logging(SERVICE, ns.log_level)
+    add_service_arguments(p)
+    ns = parse_service_args(p, SERVICE, _join_vectors(argv))
+    configure_logging(SERVICE, ns.log_level, json=ns.log_json, vehicle=ns.vehicle)
     cell, speed, vmax = 1.0, 1.0, 2.0
     origin: tuple[float, ...] | None = None
     origin_geo: tuple[float, ...] | None = None
@@ -134,9 +143,10 @@ def parse_args(argv: list[str]) -> PlannerConfig:
         smooth=ns.smooth, deviation=ns.deviation, tolerance=ns.tolerance, origin=origin,
         origin_geo=origin_geo,
     )
-    return PlannerConfig(bus=bus_config_from_args(ns), vehicle=keys.check_vehicle(ns.vehicle),
-                         occupancy=occ, settings=settings, state_file=ns.state_file,
-                         republish=ns.republish, max_payload=ns.max_payload)
+    cfg = PlannerConfig(bus=bus_config_from_args(ns), vehicle=keys.check_vehicle(ns.vehicle),
+                        occupancy=occ, settings=settings, state_file=ns.state_file,
+                        republish=ns.republish, max_payload=ns.max_payload)
+    return cfg, log_options(ns)
 
 
 def _join_vectors(argv: list[str]) -> list[str]:

@@ -45,10 +45,10 @@ def test_python_m_help(module):
 def test_controller_options_are_typed():
     from services.controller.__main__ import parse_args
 
-    cfg, level = parse_args(["--ekf-origin", "47.5,8.25", "--rate", "1", "--fs-pilot-input", "0"])
+    cfg, logs = parse_args(["--ekf-origin", "47.5,8.25", "--rate", "1", "--fs-pilot-input", "0"])
     assert cfg.ekf_origin == (47.5, 8.25, 0.0) and cfg.rate == 1.0 and cfg.fs_pilot_input == 0
     assert (cfg.source_system, cfg.source_component) == (1, 191)  # a companion computer, not a GCS
-    assert cfg.settings.link_timeout == 3.0 and level == "INFO"
+    assert cfg.settings.link_timeout == 3.0 and (logs.level, logs.json) == ("INFO", False)
     for bad in (["--rate", "0.5"], ["--rate", "201"], ["--ekf-origin", "91,0"], ["--ekf-origin", "x"],
                 ["--source-system", "0"], ["--link-timeout", "0"]):
         with pytest.raises(SystemExit):
