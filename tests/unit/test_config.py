@@ -243,7 +243,7 @@ def test_text_lines_are_one_per_event(captured_stderr):
     assert "RuntimeError: boom" in lines[0]
 
 
-# --------------------------------------------------------------------------- helpers
+# --------------------------------------------------------------------------- the parsers of the processes
 def _parser_of(process: str):
     """The argparse parser a process builds (captured from config.parse)."""
     seen = {}
