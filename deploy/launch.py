@@ -147,8 +147,7 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
                                               defaults=[*([sub_parm] if sub_parm else []), su.defaults],
                                               serial0_udp_port=mavlink_port, speedup=ardusub.speedup)))
     cmds.append(("sim", py + ["sim.sitl_truth", "--scenario", scen, "--sitl", f"tcp:127.0.0.1:{su.serial1}",
-                              "--home", f"{su.home[0]},{su.home[1]}", "--vehicle", vehicle,
-                              "--connect", endpoint]))
+                              "--home", f"{su.home[0]},{su.home[1]}", *z]))
     return cmds
 
 

@@ -47,11 +47,13 @@ from protocol import mavlink as ml
 from protocol.bus import (
     Bus,
     BusConfig,
-    add_bus_arguments,
+    LogOptions,
+    add_service_arguments,
     bus_config_from_args,
-    configure_logging,
+    log_options,
     open_session,
-    stop_on_signals,
+    parse_service_args,
+    run_cli,
 )
 from protocol.messages import Status, Truth
 from protocol.scenario import Scenario, ScenarioError, load_scenario
@@ -315,7 +317,7 @@ def main(cfg: BridgeConfig, stop: threading.Event) -> int:
     return 0
 
 
-def parse_args(argv: list[str]) -> tuple[BridgeConfig, str]:
+def parse_args(argv: list[str]) -> tuple[BridgeConfig, LogOptions]:
     p = argparse.ArgumentParser(prog="python -m sim.sitl_truth", description=__doc__.split("\n")[0])
     p.add_argument("--scenario", type=Path, required=True, help="the scenario as the stack sees it")
     p.add_argument("--sitl", required=True, help="connection string of a spare SITL port, e.g. "
@@ -323,9 +325,8 @@ def parse_args(argv: list[str]) -> tuple[BridgeConfig, str]:
     p.add_argument("--home", default="47.0,8.0", help="LAT,LON of the SITL's --home [deg]")
     p.add_argument("--truth-hz", type=float, default=20.0)
     p.add_argument("--no-current", action="store_true", help="do not PARAM_SET the scenario's current")
-    p.add_argument("--log-level", default="INFO")
-    add_bus_arguments(p)
-    ns = p.parse_args(argv)
+    add_service_arguments(p)
+    ns = parse_service_args(p, SERVICE, argv)  # the vehicle file's [vehicle], [zenoh], [logging]
     try:
         lat, lon = (float(x) for x in ns.home.split(","))
         vehicle = keys.check_vehicle(ns.vehicle)
@@ -334,10 +335,9 @@ def parse_args(argv: list[str]) -> tuple[BridgeConfig, str]:
     if not (math.isfinite(ns.truth_hz) and 1.0 <= ns.truth_hz <= 100.0):
         p.error("--truth-hz must lie in [1, 100]")
     return BridgeConfig(bus=bus_config_from_args(ns), vehicle=vehicle, scenario=ns.scenario, sitl=ns.sitl,
-                        home=(lat, lon), truth_hz=ns.truth_hz, apply_current=not ns.no_current), ns.log_level
+                        home=(lat, lon), truth_hz=ns.truth_hz, apply_current=not ns.no_current), \
+        log_options(ns)
 
 
 if __name__ == "__main__":
-    config, level = parse_args(sys.argv[1:])
-    configure_logging(SERVICE, level)
-    sys.exit(main(config, stop_on_signals()))
+    sys.exit(run_cli(SERVICE, parse_args, main))

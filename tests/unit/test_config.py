@@ -286,3 +286,18 @@ def _cli_parser():
     from deploy.cli import parser
 
     return parser()
+
+
+def test_the_launcher_refuses_a_bad_file_in_one_line(tmp_path, capsys):
+    from deploy.launch import main
+
+    bad = write(tmp_path, "[controller]\nmax_sped = 1.0\n")
+    with pytest.raises(SystemExit) as exc:
+        main(["--config", str(bad)])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (f"python -m deploy.launch: {bad}: [controller] max_sped: unknown key (known: "
+                   + ", ".join(config.SECTIONS["controller"]) + ")")
+    creds = write(tmp_path, '[zenoh]\ncredentials = "planner.cred"\n', "creds.toml")
+    assert main(["--config", str(creds), "--secrets", str(tmp_path)]) == 2
+    assert "[zenoh] credentials: --secrets gives every process its own credentials" in capsys.readouterr().err
