@@ -76,8 +76,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--usrpwd-dictionary", type=Path, default=None, metavar="FILE",
                    help=f"user:password dictionary of an authenticating router (or set {DICTIONARY_ENV})")
     p.add_argument("--log-level", default="INFO")
+    p.add_argument("--log-json", action="store_true", help="log one JSON object per line on stderr")
     ns = p.parse_args(argv)
-    configure_logging("router", ns.log_level)
+    configure_logging("router", ns.log_level, json=ns.log_json)
     if not ns.config.is_file():
         print(f"router: config file {ns.config} does not exist", file=sys.stderr)
         return 2
