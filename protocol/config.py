@@ -22,10 +22,12 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from protocol import keys
 
 try:
     import tomllib
@@ -62,6 +64,7 @@ class Key:
     positive: bool = False  # > 0
     invert: bool = False  # a bool key that sets a store_true option to its negation
     length: tuple[int, ...] = ()  # allowed list lengths (floats)
+    check: Callable[[Any], Any] | None = None  # raises ValueError with the reason
 
     @property
     def label(self) -> str:
@@ -79,7 +82,7 @@ def _one(service: str, dest: str) -> dict[str, str]:
 KEYS: tuple[Key, ...] = (
     # ------------------------------------------------------------------ vehicle
     Key("vehicle", "id", "str", "vehicle id: the {v} of every key uuv/{v}/...",
-        _all("vehicle", "cli", "launch")),
+        _all("vehicle", "cli", "launch"), check=keys.check_vehicle),
     # ------------------------------------------------------------------ zenoh
     Key("zenoh", "mode", "str", "zenoh session mode", _all("mode"), choices=("client", "peer")),
     Key("zenoh", "connect", "strings", "router endpoints to connect to", _all("connect", "cli")),
@@ -224,6 +227,11 @@ def _check_value(key: Key, value: Any, where: str, base: Path | None) -> Any:
         if kind == "path":
             p = Path(value).expanduser()
             return p if p.is_absolute() or base is None else base / p
+        if key.check is not None:
+            try:
+                key.check(value)
+            except ValueError as exc:
+                raise bad(str(exc)) from exc
         return value
     if kind == "strings":
         if not isinstance(value, list) or not all(isinstance(v, str) and v for v in value):

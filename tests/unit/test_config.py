@@ -55,6 +55,7 @@ def test_unknown_section_names_it_and_the_file(tmp_path):
     ('[zenoh]\nmode = "router"\n', "[zenoh] mode", "must be one of client, peer"),
     ("[controller]\nekf_origin = [47.5]\n", "[controller] ekf_origin", "expected 2 or 3 numbers"),
     ("[vehicle]\nid = 7\n", "[vehicle] id", "expected a non-empty string"),
+    ('[vehicle]\nid = "uuv/1"\n', "[vehicle] id", "is not one key segment"),
     ("[logging]\nlevel = \"loud\"\n", "[logging] level", "must be one of DEBUG"),
     ("controller = 3\n", "controller", "must be a table"),
 ])
