@@ -545,6 +545,7 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument("--as-vehicle", help="replay under this vehicle id instead of the recorded one")
     rp.set_defaults(run=cmd_replay)
     pl = argparse.ArgumentParser(add_help=False)
+    config.add_arguments(pl, log_level="WARNING")  # plot reads nothing of the file, but takes it too
     pp = sub.add_parser("plot", parents=[pl], help="a picture of a recorded mission")
     pp.add_argument("file", metavar="FILE.mcap")
     pp.add_argument("-o", "--output", default="mission.png", metavar="PNG")

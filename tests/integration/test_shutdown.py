@@ -103,11 +103,12 @@ def test_running_service_exits_0_on_sigterm_with_a_stopped_line(service, tmp_pat
         st.stop_all()
 
 
-def test_log_json_from_the_config_file_every_line_parses(tmp_path):
+@pytest.mark.parametrize("how", ["--log-json", "[logging] json = true"])
+def test_log_json_every_line_parses(tmp_path, how):
     cfg = tmp_path / "vehicle.toml"
     cfg.write_text("[logging]\njson = true\n")
     st = Stack(tmp_path, SCENARIO, vehicle="auvjson")
-    st.extra["estimator"] = ["--config", str(cfg)]
+    st.extra["estimator"] = ["--log-json"] if how == "--log-json" else ["--config", str(cfg)]
     try:
         st.start("router", "estimator")
         st.connect()
