@@ -150,13 +150,19 @@ KEYS: tuple[Key, ...] = (
         _one("controller", "velocity_semantics")),
     Key("controller", "infeasible", "str", "when no positive speed along the path is reachable",
         _one("controller", "infeasible")),
+    Key("controller", "heading", "str", "heading commanded when the goal gives none: free (the vehicle "
+        "keeps its own) or path (face along the path)", _one("controller", "heading")),
+    Key("controller", "frame", "str", "frame of the velocity setpoints: local_ned, or body_frd (ArduSub "
+        "4.5+)", _one("controller", "frame")),
     Key("controller", "tolerance", "float", "arrival radius", _one("controller", "tolerance"), unit="m"),
     Key("controller", "current_stale", "float", "estimate age that raises a warning",
         _one("controller", "current_stale"), unit="s"),
     Key("controller", "current_hold", "float", "estimate age after which the current is unknown (hold)",
         _one("controller", "current_hold"), unit="s"),
     Key("controller", "uncertainty_gain", "float", "slow down for an uncertain current: v_d scaled by "
-        "max(0, 1 - K sigma / speed), 0 = off", _one("controller", "uncertainty_gain")),
+        "max(0, 1 - K max(0, sigma - floor) / speed), 0 = off", _one("controller", "uncertainty_gain")),
+    Key("controller", "uncertainty_floor", "float", "sigma of a settled estimate, which costs no speed",
+        _one("controller", "uncertainty_floor"), unit="m/s"),
     Key("controller", "sigma_growth", "float", "the estimate's sigma grows this much per second of its age",
         _one("controller", "sigma_growth"), unit="m/s per s"),
     Key("controller", "link_timeout", "float", "no vehicle HEARTBEAT for this long: link lost",

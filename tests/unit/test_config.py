@@ -302,3 +302,13 @@ def test_the_launcher_refuses_a_bad_file_in_one_line(tmp_path, capsys):
     creds = write(tmp_path, '[zenoh]\ncredentials = "planner.cred"\n', "creds.toml")
     assert main(["--config", str(creds), "--secrets", str(tmp_path)]) == 2
     assert "[zenoh] credentials: --secrets gives every process its own credentials" in capsys.readouterr().err
+
+
+def test_every_option_of_a_service_is_a_key_or_not_vehicle_config():
+    """A new option of a service either gets a key in the file or is listed here as belonging to the
+    scenario or the map (not the vehicle)."""
+    not_vehicle = {"config", "help", "scenario", "map", "cell_size", "map_origin", "map_origin_geo"}
+    for process in config.SERVICES:
+        mapped = {k.targets[process] for k in config.KEYS if process in k.targets}
+        dests = {a.dest for _, a in config._actions(_parser_of(process))}
+        assert dests - mapped - not_vehicle == set(), f"{process}: options without a key in the vehicle file"
