@@ -395,7 +395,7 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
             if dead:
                 for c in dead:
                     print(f"launch: {c.name} exited with code {c.proc.returncode} "
-                          f"(see {c.log.name})", file=sys.stderr, flush=True)
+                          f"(see {c.log.name}){last_line(Path(c.log.name))}", file=sys.stderr, flush=True)
                 return 1
             if time.monotonic() > deadline:
                 print("launch: timeout", file=sys.stderr, flush=True)
@@ -453,6 +453,16 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
         for s in subs:
             s.undeclare()  # type: ignore[attr-defined]
     return rc
+
+
+def last_line(log: Path) -> str:
+    """``": LINE"``, the last line a child wrote (its one-line reason for a usage or configuration
+    error), or ``""``."""
+    try:
+        lines = [ln for ln in log.read_text(errors="replace").splitlines() if ln.strip()]
+    except OSError:
+        return ""
+    return f": {lines[-1].strip()}" if lines else ""
 
 
 def stop_children(children: list[Child], grace: float = 5.0) -> None:
