@@ -256,9 +256,9 @@ def _check_value(key: Key, value: Any, where: str, base: Path | None) -> Any:
         x: float = value
     else:  # float
         x = number(value)
-    if key.positive and not x > 0:
-        raise bad(f"must be > 0{f' {key.unit}' if key.unit else ''}, got {value!r}")
     unit = f" {key.unit}" if key.unit else ""
+    if key.positive and not x > 0:
+        raise bad(f"must be > 0{unit}, got {value!r}")
     if key.lo is not None and x < key.lo:
         raise bad(f"must be >= {key.lo:g}{unit}, got {value!r}")
     if key.hi is not None and x > key.hi:
