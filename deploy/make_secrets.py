@@ -1,6 +1,8 @@
-"""Generate the secrets of one vehicle into a folder (docs/security.md).
+"""Generate the secrets of one vehicle, or of a fleet, into a folder (docs/security.md).
 
     python -m deploy.make_secrets DIR [--operator NAME ...] [--viewer NAME ...] [--force]
+    python -m deploy.make_secrets DIR --vehicle uuv1 --vehicle uuv2 ... [--acl FILE]
+                                  [--viewer NAME ...] [--fleet-operator NAME ...] [--force]
 
 Writes, each file mode 0600 in a folder of mode 0700:
 
@@ -14,6 +16,13 @@ Writes, each file mode 0600 in a folder of mode 0700:
 
 Passwords are 32 random URL-safe characters from :mod:`secrets`. Existing files are kept
 unless ``--force``. The account names must match the subjects of deploy/zenohd-secure.json5.
+
+With ``--vehicle V`` (repeatable) the folder holds a fleet sharing one router: the accounts are
+per vehicle, ``V-planner``, ``V-estimator``, ``V-controller``, ``V-sim`` and ``V-operator``
+(:func:`deploy.acl.account`), each vehicle has its own signing key ``V-mavlink-signing.key``,
+viewers (``--viewer``, default ``viewer``) and fleet operators (``--fleet-operator``) are
+fleet-wide, and ``--acl FILE`` writes the router's configuration with access control for
+exactly those accounts (:func:`deploy.acl.fleet_access_control`).
 """
 
 from __future__ import annotations
@@ -27,7 +36,9 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-from protocol.keys import SERVICES
+from deploy.acl import account, dumps, fleet_access_control, fleet_router_config
+from protocol.errors import ProtocolError
+from protocol.keys import SERVICES, check_vehicle
 
 DICTIONARY = "zenoh-dictionary.txt"
 SIGNING_KEY = "mavlink-signing.key"
@@ -41,6 +52,7 @@ class Secrets:
 
     folder: Path
     passwords: dict[str, str]
+    vehicles: tuple[str, ...] = ()  # a fleet's vehicle ids (per-vehicle accounts), else ()
 
     @property
     def dictionary(self) -> Path:
@@ -49,6 +61,10 @@ class Secrets:
     @property
     def signing_key(self) -> Path:
         return self.folder / SIGNING_KEY
+
+    def vehicle_signing_key(self, vehicle: str) -> Path:
+        """The MAVLink signing key of one vehicle of a fleet."""
+        return self.folder / f"{vehicle}-{SIGNING_KEY}"
 
     def credentials(self, account: str) -> Path:
         return self.folder / f"{account}{CREDENTIALS_SUFFIX}"
@@ -67,11 +83,26 @@ def _write_private(path: Path, data: bytes, force: bool) -> None:
 
 
 def make_secrets(folder: Path, *, operators: Iterable[str] = ("operator",),
-                 viewers: Iterable[str] = ("viewer",), force: bool = False) -> Secrets:
+                 viewers: Iterable[str] = ("viewer",), force: bool = False,
+                 vehicles: Iterable[str] = (), fleet_operators: Iterable[str] = ()) -> Secrets:
     """Generate passwords for the services and ``operators``/``viewers``, the dictionary, the
     credential files and a signing key in ``folder``. Raises FileExistsError for a file that
-    exists (unless ``force``), ValueError for a bad account name."""
-    accounts = [*SERVICES, *operators, *viewers]
+    exists (unless ``force``), ValueError for a bad account name.
+
+    With ``vehicles``: per-vehicle service and operator accounts (``uuv1-planner``, ...,
+    ``uuv1-operator``; ``operators`` is then not used) and one signing key per vehicle;
+    ``viewers`` and ``fleet_operators`` are fleet-wide."""
+    try:
+        fleet = tuple(check_vehicle(v) for v in vehicles)
+    except ProtocolError as exc:
+        raise ValueError(str(exc)) from exc
+    if len(set(fleet)) != len(fleet):
+        raise ValueError(f"vehicle ids must be distinct, got {list(fleet)}")
+    if fleet:
+        accounts = [*(account(v, r) for v in fleet for r in (*SERVICES, "operator")), *viewers,
+                    *fleet_operators]
+    else:
+        accounts = [*SERVICES, *operators, *viewers, *fleet_operators]
     for name in accounts:
         if not _NAME.match(name):
             raise ValueError(f"account name {name!r}: use 1-64 letters, digits, '_' or '-'")
@@ -80,9 +111,10 @@ def make_secrets(folder: Path, *, operators: Iterable[str] = ("operator",),
     folder.mkdir(parents=True, exist_ok=True, mode=0o700)
     os.chmod(folder, 0o700)
     passwords = {name: secrets.token_urlsafe(24) for name in accounts}
-    out = Secrets(folder, passwords)
+    out = Secrets(folder, passwords, fleet)
+    keys_out = [out.vehicle_signing_key(v) for v in fleet] if fleet else [out.signing_key]
     if not force:
-        targets = [out.dictionary, out.signing_key, *(out.credentials(a) for a in accounts)]
+        targets = [out.dictionary, *keys_out, *(out.credentials(a) for a in accounts)]
         existing = [str(p) for p in targets if p.exists()]
         if existing:
             raise FileExistsError(f"would overwrite {', '.join(existing)} (use --force)")
@@ -90,8 +122,23 @@ def make_secrets(folder: Path, *, operators: Iterable[str] = ("operator",),
     _write_private(out.dictionary, lines.encode("ascii"), force)
     for user, pw in passwords.items():
         _write_private(out.credentials(user), f"{user}:{pw}\n".encode("ascii"), force)
-    _write_private(out.signing_key, (secrets.token_bytes(32).hex() + "\n").encode("ascii"), force)
+    for path in keys_out:
+        _write_private(path, (secrets.token_bytes(32).hex() + "\n").encode("ascii"), force)
     return out
+
+
+def write_fleet_router_config(out: Secrets, path: Path, *, viewers: Iterable[str] = ("viewer",),
+                              fleet_operators: Iterable[str] = (),
+                              listen: Iterable[str] = ("tcp/127.0.0.1:7447",)) -> Path:
+    """The router configuration (json5) of the fleet ``out`` was made for, at ``path``; its
+    dictionary_file is ``out``'s, relative to ``path``'s folder."""
+    if not out.vehicles:
+        raise ValueError("--acl needs the fleet's vehicles: give --vehicle ID (repeatable)")
+    acl = fleet_access_control(out.vehicles, viewers=viewers, fleet_operators=fleet_operators)
+    dictionary = os.path.relpath(out.dictionary.resolve(), path.resolve().parent)
+    conf = fleet_router_config(acl, dictionary_file=dictionary, listen=list(listen))
+    path.write_text(dumps(conf, out.vehicles))
+    return path
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -101,16 +148,41 @@ def main(argv: list[str] | None = None) -> int:
                    help="operator account (may send goals and map updates); default: operator")
     p.add_argument("--viewer", action="append", default=None, metavar="NAME",
                    help="read-only account; default: viewer")
+    p.add_argument("--vehicle", action="append", default=None, metavar="ID",
+                   help="a fleet: per-vehicle accounts ID-planner, ..., ID-operator and signing keys "
+                        "(repeatable)")
+    p.add_argument("--fleet-operator", action="append", default=None, metavar="NAME",
+                   help="with --vehicle: an operator account that may steer every vehicle")
+    p.add_argument("--acl", type=Path, default=None, metavar="FILE",
+                   help="with --vehicle: write the router configuration with per-vehicle access control")
     p.add_argument("--force", action="store_true", help="overwrite existing files")
     ns = p.parse_args(argv)
+    viewers = ns.viewer or ["viewer"]
+    if not ns.vehicle and (ns.acl is not None or ns.fleet_operator):
+        print("make_secrets: --acl and --fleet-operator need --vehicle ID (the fleet's vehicles)",
+              file=sys.stderr)
+        return 2
+    if ns.vehicle and ns.operator:
+        print("make_secrets: --operator is for one vehicle; with --vehicle each vehicle has ID-operator "
+              "(use --fleet-operator NAME for an account that steers every vehicle)", file=sys.stderr)
+        return 2
+    if ns.acl is not None and not ns.acl.resolve().parent.is_dir():
+        print(f"make_secrets: --acl {ns.acl}: its folder does not exist; create it or give another path",
+              file=sys.stderr)
+        return 2
     try:
-        out = make_secrets(ns.folder, operators=ns.operator or ["operator"],
-                           viewers=ns.viewer or ["viewer"], force=ns.force)
+        out = make_secrets(ns.folder, operators=ns.operator or ["operator"], viewers=viewers,
+                           force=ns.force, vehicles=ns.vehicle or (),
+                           fleet_operators=ns.fleet_operator or ())
+        if ns.acl is not None:
+            write_fleet_router_config(out, ns.acl, viewers=viewers, fleet_operators=ns.fleet_operator or ())
     except (FileExistsError, ValueError, OSError) as exc:
         print(f"make_secrets: {exc}", file=sys.stderr)
         return 2
-    print(f"wrote {out.dictionary}, {out.signing_key} and credentials for "
-          f"{', '.join(out.passwords)} in {out.folder}")
+    keys_written = [out.vehicle_signing_key(v) for v in out.vehicles] or [out.signing_key]
+    print(f"wrote {out.dictionary}, {', '.join(map(str, keys_written))} and credentials for "
+          f"{', '.join(out.passwords)} in {out.folder}"
+          + (f"; router configuration {ns.acl}" if ns.acl is not None else ""))
     return 0
 
 

@@ -89,3 +89,13 @@ def alive_all(vehicle: str) -> str:
 def status_all(vehicle: str) -> str:
     """Key expression matching every service's status queryable of one vehicle."""
     return _k(vehicle, "status", "*")
+
+
+def vehicle_all(vehicle: str) -> str:
+    """Key expression matching every key of one vehicle (``uuv/{v}/**``)."""
+    return _k(vehicle, "**")
+
+
+def fleet_all() -> str:
+    """Key expression matching every key of every vehicle (``uuv/**``)."""
+    return f"{ROOT}/**"

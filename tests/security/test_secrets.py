@@ -105,3 +105,43 @@ def test_secrets_folder_commits_no_secret() -> None:
     folder = SECURE_CONFIG.parent / "secrets"
     ignore = (folder / ".gitignore").read_text().split()
     assert "*" in ignore and "!*.example" in ignore
+
+
+def test_fleet_secrets_accounts_keys_and_router_config(tmp_path: Path) -> None:
+    assert ms.main([str(tmp_path / "s"), "--vehicle", "uuv1", "--vehicle", "uuv2", "--viewer", "eve",
+                    "--acl", str(tmp_path / "fleet.json5")]) == 0
+    users = [ln.split(":")[0] for ln in (tmp_path / "s" / ms.DICTIONARY).read_text().splitlines()]
+    assert users == [f"{v}-{r}" for v in ("uuv1", "uuv2")
+                     for r in ("planner", "estimator", "controller", "sim", "operator")] + ["eve"]
+    for v in ("uuv1", "uuv2"):
+        assert len(load_signing_key(tmp_path / "s" / f"{v}-{ms.SIGNING_KEY}")) == SIGNING_KEY_LEN
+    assert not (tmp_path / "s" / ms.SIGNING_KEY).exists()
+    conf = router_config(tmp_path / "fleet.json5", None)  # zenoh parses it; the dictionary resolves
+    assert _dictionary(conf) == str(tmp_path / "s" / ms.DICTIONARY)
+    acl = json.loads(conf.get_json("access_control"))
+    assert acl["default_permission"] == "deny"
+    subjects = {s["id"]: s["usernames"] for s in acl["subjects"]}
+    assert subjects["uuv1-controller"] == ["uuv1-controller"] and subjects["viewers"] == ["eve"]
+    rules = {r["id"]: r for r in acl["rules"]}
+    assert rules["uuv1-controller-out"]["key_exprs"] == ["uuv/uuv1/nav", "uuv/uuv1/setpoint",
+                                                         "uuv/uuv1/origin"]
+    assert rules["uuv2-operator-out"]["key_exprs"] == ["uuv/uuv2/goal", "uuv/uuv2/map", "uuv/uuv2/cancel"]
+    for r in acl["rules"]:  # every per-vehicle rule names its own vehicle, none matches uuv/*/...
+        v = r["id"].split("-")[0]
+        if v != "fleet":
+            assert all(k.startswith(f"uuv/{v}/") for k in r["key_exprs"]), r
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["--vehicle", "uuv/1"], "vehicle id 'uuv/1'"),
+    (["--vehicle", "uuv1", "--vehicle", "uuv1"], "distinct"),
+    (["--acl", "fleet.json5"], "need --vehicle"),
+    (["--vehicle", "uuv1", "--operator", "alice"], "--fleet-operator"),
+    (["--vehicle", "uuv1", "--acl", "no/such/dir/fleet.json5"], "does not exist"),
+])
+def test_fleet_secrets_bad_input_writes_nothing(tmp_path: Path, monkeypatch, capsys, argv, message) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert ms.main([str(tmp_path / "s"), *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("make_secrets: ") and message in err and err.count("\n") == 1, err
+    assert not (tmp_path / "s").exists() and not (tmp_path / "fleet.json5").exists()
