@@ -91,7 +91,8 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
                    listen: str | None, state_dir: Path,
                    secrets: Path | None = None,
                    ardusub: ArdusubRun | None = None,
-                   vehicle_config: Path | None = None) -> list[tuple[str, list[str]]]:
+                   vehicle_config: Path | None = None,
+                   tlog: Path | None = None) -> list[tuple[str, list[str]]]:
     """The command line of every process of the stack (router first when ``listen``).
 
     With ``ardusub`` the vehicle is the ArduSub SITL binary (child ``ardusub``, to be run in
@@ -107,6 +108,8 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
 
     With ``vehicle_config`` every service and the simulator also get ``--config FILE``; the
     options given here come after it on their command lines and win.
+
+    With ``tlog`` the controller keeps the MAVLink link in that ``.tlog`` file (``--tlog``).
     """
     py = [sys.executable, "-m"]
     sign = ["--signing-key", str(secrets / SIGNING_KEY)] if secrets else []
@@ -135,6 +138,7 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
                              "--max-speed", str(sc.max_speed),
                              "--velocity-semantics", velocity_semantics(sc, ardusub),
                              *([] if sc.compensation else ["--no-compensation"]),
+                             *(["--tlog", str(tlog)] if tlog is not None else []),
                              *sign, *z]),
     ]
     if ardusub is None:
@@ -149,6 +153,11 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
     cmds.append(("sim", py + ["sim.sitl_truth", "--scenario", scen, "--sitl", f"tcp:127.0.0.1:{su.serial1}",
                               "--home", f"{su.home[0]},{su.home[1]}", *z]))
     return cmds
+
+
+def tlog_beside(record: Path | None) -> Path | None:
+    """Where ``--record FILE.mcap`` keeps the MAVLink link: ``FILE.tlog`` beside it."""
+    return None if record is None else record.resolve().with_suffix(".tlog")
 
 
 def child_cwd(name: str, ardusub: ArdusubRun | None) -> Path:
@@ -272,7 +281,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="secure stack: authenticating router with access control, signed MAVLink; "
                         "DIR from python -m deploy.make_secrets (the launcher uses the operator account)")
     p.add_argument("--record", type=Path, default=None, metavar="FILE.mcap",
-                   help="record every key of the vehicle to this MCAP file (uuv record)")
+                   help="record every key of the vehicle to this MCAP file (uuv record), and the "
+                        "controller's MAVLink link beside it as FILE.tlog")
     p.add_argument("--current-sigma", type=float, default=0.05,
                    help="send the goal once the current estimate's sigma is below this [m/s]")
     p.add_argument("--sitl", choices=("sim", "ardusub"), default="sim",
@@ -342,7 +352,8 @@ def main(argv: list[str] | None = None) -> int:
     cmds = child_commands(sc, endpoint=endpoint, vehicle=vehicle,
                           mavlink_port=ns.mavlink_port or free_port(socket.SOCK_DGRAM),
                           listen=listen, state_dir=log_dir, secrets=ns.secrets, ardusub=run,
-                          vehicle_config=ns.config.resolve() if ns.config is not None else None)
+                          vehicle_config=ns.config.resolve() if ns.config is not None else None,
+                          tlog=tlog_beside(ns.record))
     if ns.record is not None:  # right after the router, so it records from the first message on
         rec = ("record", [sys.executable, "-m", "deploy.cli", "record", str(ns.record.resolve()),
                           *(["--config", str(ns.config.resolve())] if ns.config is not None else []),

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import os
+import struct
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -107,6 +108,25 @@ def connect(url: str, *, source_system: int, source_component: int,
     if signing_key is not None:
         setup_signing(conn, signing_key, allow_unsigned=allow_unsigned)
     return conn
+
+
+# --------------------------------------------------------------------------- telemetry logs
+#: A .tlog record: the time the packet was sent or received, big-endian uint64 microseconds since
+#: the UNIX epoch, then the MAVLink packet as on the wire (what MAVProxy and QGroundControl write
+#: and ``mavutil.mavlink_connection(FILE.tlog)`` reads).
+_TLOG_STAMP = struct.Struct(">Q")
+
+
+def tlog_record(usec: int, packet: bytes) -> bytes:
+    """One .tlog record of ``packet`` (a whole MAVLink packet) at ``usec`` [us since the epoch]."""
+    if not 0 <= usec < 1 << 64:
+        raise ValueError(f"tlog time must be microseconds since the UNIX epoch, got {usec}")
+    return _TLOG_STAMP.pack(usec) + bytes(packet)
+
+
+def packet_bytes(msg: Message) -> bytes:
+    """The wire bytes of a packed or parsed message (signature included when signed)."""
+    return bytes(msg.get_msgbuf())
 
 
 def load_signing_key(path: str | Path) -> bytes:

@@ -119,18 +119,22 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, LogOptions]:
                         "vehicle appears; default: leave it as it is (it is reported in the status)")
     p.add_argument("--autopilot-text-period", type=_number(0.0, 3600.0, "s"), default=10.0,
                    help="the same autopilot STATUSTEXT becomes an event at most once per this [s]")
+    p.add_argument("--tlog", type=Path, default=None, metavar="FILE",
+                   help="keep every MAVLink packet sent and received in this .tlog file")
     add_service_arguments(p)
     ns = parse_service_args(p, SERVICE, argv)
     try:
         key = ml.load_signing_key(ns.signing_key) if ns.signing_key else None
         vehicle = keys.check_vehicle(ns.vehicle)
+        if ns.tlog is not None and not ns.tlog.resolve().parent.is_dir():
+            raise ValueError(f"--tlog {ns.tlog}: its folder does not exist; create it or give another path")
     except (OSError, ValueError) as exc:
         p.error(str(exc))
     cfg = ControllerConfig(
         bus=bus_config_from_args(ns), vehicle=vehicle, mavlink=ns.mavlink,
         source_system=ns.source_system, source_component=ns.source_component, signing_key=key,
         rate=ns.rate, ekf_origin=ns.ekf_origin, fs_pilot_input=ns.fs_pilot_input,
-        text_period=ns.autopilot_text_period,
+        text_period=ns.autopilot_text_period, tlog=ns.tlog,
         settings=ControllerSettings(compensation=not ns.no_compensation, max_speed=ns.max_speed,
                                     tolerance=ns.tolerance, current_stale=ns.current_stale,
                                     current_hold=ns.current_hold, link_timeout=ns.link_timeout,

@@ -26,6 +26,7 @@ import queue
 import threading
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from protocol import keys
@@ -56,6 +57,7 @@ class ControllerConfig:
     rate: float  # [Hz]
     settings: ControllerSettings
     ekf_origin: tuple[float, float, float] | None = None  # [deg, deg, m]: set if the vehicle has none
+    tlog: Path | None = None  # keep every MAVLink packet sent and received in this .tlog file
     fs_pilot_input: int | None = None  # set ArduSub's FS_PILOT_INPUT to this (None: leave it)
     text_period: float = 10.0  # [s] between two events of the same STATUSTEXT
     telemetry_hz: float = 20.0
@@ -363,7 +365,8 @@ def main(cfg: ControllerConfig, stop: threading.Event) -> int:
     """Run the controller until ``stop`` is set; 0 on a clean shutdown."""
     link = VehicleLink(cfg.mavlink, source_system=cfg.source_system,
                        source_component=cfg.source_component, signing_key=cfg.signing_key,
-                       telemetry_hz=cfg.telemetry_hz, link_timeout=cfg.settings.link_timeout)
+                       telemetry_hz=cfg.telemetry_hz, link_timeout=cfg.settings.link_timeout,
+                       tlog=cfg.tlog)
     link.start()
     svc: ControllerService | None = None
     try:

@@ -19,6 +19,10 @@ sent a datagram. Here each datagram is read with its source address and parsed o
 (a garbage datagram cannot swallow the next one), the vehicle's address is the one its
 HEARTBEAT came from, and everything is sent to that address only. Parsing and packing share
 pymavlink's MAVLink object (sequence numbers, signing state), so both run under one lock.
+
+With ``tlog`` every packet sent and every message received (of any system; not unparsable
+bytes) is kept in a ``.tlog`` file (:mod:`services.controller.tlog`), written by the receive
+thread, flushed every second and closed by :meth:`VehicleLink.close`.
 """
 
 from __future__ import annotations
@@ -31,10 +35,12 @@ import time
 from collections import Counter, deque
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from protocol import mavlink as ml
 from services.controller import telemetry as tm
+from services.controller.tlog import TlogWriter
 
 log = logging.getLogger(__name__)
 mav2 = ml.mav2
@@ -91,7 +97,7 @@ class VehicleLink:
     def __init__(self, url: str, *, source_system: int = ml.COMPANION_SYSTEM,
                  source_component: int = ml.COMPANION_COMPONENT, signing_key: bytes | None = None,
                  telemetry_hz: float = 20.0, link_timeout: float = 3.0,
-                 water_density: float = ml.FRESH_WATER) -> None:
+                 water_density: float = ml.FRESH_WATER, tlog: Path | None = None) -> None:
         if not (math.isfinite(telemetry_hz) and 0.1 <= telemetry_hz <= 100.0):
             raise ValueError(f"telemetry_hz must lie in [0.1, 100], got {telemetry_hz}")
         if not (math.isfinite(link_timeout) and link_timeout > 0.0):
@@ -102,6 +108,7 @@ class VehicleLink:
         self.link_timeout = link_timeout
         self.water_density = water_density
         self.signed = signing_key is not None
+        self.tlog = TlogWriter(tlog) if tlog is not None else None  # OSError: cannot create it
         self.conn: Any = ml.connect(url, source_system=source_system, source_component=source_component,
                                     signing_key=signing_key)
         self.conn.mav.robust_parsing = True  # bad bytes become BAD_DATA, never an exception
@@ -166,6 +173,11 @@ class VehicleLink:
             self.conn.close()
         except OSError as exc:
             log.debug("closing MAVLink connection: %s", exc)
+        if self.tlog is not None:  # the receive thread has ended: this thread owns the file now
+            try:
+                self.tlog.close()
+            except OSError as exc:
+                log.warning("closing the tlog %s: %s", self.tlog.path, exc)
 
     def __enter__(self) -> VehicleLink:
         self.start()
@@ -189,11 +201,28 @@ class VehicleLink:
                 self._stop.wait(RECV_TIMEOUT)
                 continue
             for msg, address in batch:
+                if self.tlog is not None and msg.get_type() != "BAD_DATA":
+                    self.tlog.add(ml.packet_bytes(msg))
                 try:
                     self._handle(msg, address)
                 except Exception:  # one bad packet must not end the link: count, log, go on
                     self._count("handler_errors")
                     log.exception("failed to handle %s", msg.get_type())
+            if self.tlog is not None:
+                self._write_tlog()
+
+    def _write_tlog(self) -> None:
+        assert self.tlog is not None
+        try:
+            self.tlog.write_pending()
+        except OSError as exc:  # e.g. the disk is full: stop logging, keep flying
+            self._count("tlog_errors")
+            log.error("tlog %s: %s; no longer written", self.tlog.path, exc)
+            tlog, self.tlog = self.tlog, None
+            try:
+                tlog.close()
+            except OSError:
+                pass
 
     def _receive_stream(self) -> list[tuple[ml.Message, tuple[str, int] | None]]:
         """One message of a TCP, serial or udpout link (one peer: no address bookkeeping)."""
@@ -448,6 +477,10 @@ class VehicleLink:
             except OSError as exc:
                 self._count("send_errors")
                 log.warning("MAVLink send failed: %s", exc)
+                return
+            tlog = self.tlog
+            if tlog is not None:
+                tlog.add(ml.packet_bytes(msg))
 
     def _command(self, build: Any, command: int, deadline: float) -> int | None:
         """Send the COMMAND_LONG ``build(confirmation)`` until acknowledged (at most

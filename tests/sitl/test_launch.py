@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -75,6 +76,7 @@ def gone(pid: int) -> bool:
 
 def test_launch_flies_the_scenario_goal_and_prints_a_summary(tmp_path):
     rec = tmp_path / "mission.mcap"
+    t_start = time.time()
     la = Launcher("--scenario", str(scenario(tmp_path, [8.0, 1.0])), "--exit-on-arrival", "--timeout", "120",
                   "--log-dir", str(tmp_path / "logs"), "--record", str(rec))
     try:
@@ -99,6 +101,29 @@ def test_launch_flies_the_scenario_goal_and_prints_a_summary(tmp_path):
     assert any(r.key.endswith("/plan") and r.message.goal_id == "scenario-goal" for r in got)
     assert any(r.key.endswith("/event") and r.message.kind == "goal_reached"
                and r.message.goal_id == "scenario-goal" for r in got)
+    # and the controller's MAVLink link beside it, a .tlog that pymavlink reads back
+    assert_tlog(rec.with_suffix(".tlog"), t_start)
+
+
+def assert_tlog(path, t_start: float) -> None:
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    msgs = []
+    while (msg := conn.recv_match()) is not None:
+        msgs.append(msg)
+    conn.close()
+    stamps = [m._timestamp for m in msgs]
+    assert stamps == sorted(stamps) and t_start <= stamps[0] and stamps[-1] <= time.time()
+    heartbeats = [m for m in msgs if m.get_type() == "HEARTBEAT"]
+    vehicle = [m for m in heartbeats if m.type == 12]  # MAV_TYPE_SUBMARINE, received
+    ours = [m for m in heartbeats if m.get_srcComponent() == 191]  # the controller's, sent
+    setpoints = [m for m in msgs if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
+    assert vehicle and ours and len(setpoints) > 20
+    assert vehicle[0]._timestamp <= setpoints[0]._timestamp  # it sends only once the vehicle is known
+    assert all(sp.type_mask == 3527 for sp in setpoints)
+    assert any(m.get_type() == "LOCAL_POSITION_NED" for m in msgs)
 
 
 def test_sigint_stops_every_child_and_a_dead_child_fails_the_launch(tmp_path):
