@@ -1,10 +1,12 @@
 """A Zenoh router opened through the eclipse-zenoh wheel, for machines without ``zenohd``.
 
     python -m deploy.router [--config deploy/zenohd.json5] [--listen ENDPOINT]
-                            [--usrpwd-dictionary FILE]
+                            [--connect ENDPOINT] [--usrpwd-dictionary FILE]
 
 The configuration is a zenohd-style json5 file (the same file works for ``zenohd -c``);
-``--listen`` replaces its listen endpoints (tests use it to pick a free port). The user/password
+``--listen`` replaces its listen endpoints (tests use it to pick a free port), ``--connect``
+its connect endpoints (another router to dial: a vehicle's router dials the shore router,
+docs/deployment.md). The user/password
 dictionary of an authenticating router (``transport/auth/usrpwd/dictionary_file``) is taken from
 ``--usrpwd-dictionary``, else from the environment variable ``UUV_ZENOH_DICTIONARY``, else from
 the file. Relative file paths in the config (the dictionary; TLS ``root_ca_certificate``,
@@ -45,11 +47,13 @@ def _configured_path(conf: zenoh.Config, key: str) -> str | None:
 
 
 def router_config(config: Path, listen: list[str] | None,
-                  dictionary: Path | None = None) -> zenoh.Config:
+                  dictionary: Path | None = None, connect: list[str] | None = None) -> zenoh.Config:
     conf = zenoh.Config.from_file(str(config))
     conf.insert_json5("mode", json.dumps("router"))
     if listen:
         conf.insert_json5("listen/endpoints", json.dumps(listen))
+    if connect:
+        conf.insert_json5("connect/endpoints", json.dumps(connect))
     if dictionary is None and os.environ.get(DICTIONARY_ENV):
         dictionary = Path(os.environ[DICTIONARY_ENV])
     for key in _PATH_KEYS:
@@ -73,6 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="zenohd json5 file")
     p.add_argument("--listen", action="append", metavar="ENDPOINT",
                    help="listen endpoint, replaces the file's (repeatable)")
+    p.add_argument("--connect", action="append", metavar="ENDPOINT",
+                   help="router to dial, replaces the file's connect endpoints (repeatable)")
     p.add_argument("--usrpwd-dictionary", type=Path, default=None, metavar="FILE",
                    help=f"user:password dictionary of an authenticating router (or set {DICTIONARY_ENV})")
     p.add_argument("--log-level", default="INFO")
@@ -83,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"router: config file {ns.config} does not exist", file=sys.stderr)
         return 2
     try:
-        conf = router_config(ns.config, ns.listen, ns.usrpwd_dictionary)
+        conf = router_config(ns.config, ns.listen, ns.usrpwd_dictionary, ns.connect)
     except (zenoh.ZError, ValueError) as exc:
         print(f"router: bad config {ns.config}: {exc}", file=sys.stderr)
         return 2
@@ -94,8 +100,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"router: cannot open: {exc}", file=sys.stderr)
         return 1
     with session:
-        log.info("router %s listening on %s", session.zid(),
-                 conf.get_json("listen/endpoints"))
+        log.info("router %s listening on %s%s", session.zid(), conf.get_json("listen/endpoints"),
+                 f", dialing {ns.connect}" if ns.connect else "")
         print("router ready", flush=True)
         while not stop.wait(0.5):
             pass
