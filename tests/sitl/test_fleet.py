@@ -1,6 +1,12 @@
 """Three vehicles (``uuv1`` … ``uuv3``, each with its own planner, estimator, controller and
 simulator) share one router and fly to three goals at once without crosstalk: each vehicle's
-plan, setpoints and track belong to its own goal only."""
+plan, setpoints and track belong to its own goal only.
+
+The router is the secure one for a fleet (``python -m deploy.make_secrets DIR --vehicle uuv1
+... --acl FILE``): every process runs with its own vehicle's account (``uuv1-planner``, ...),
+each vehicle's MAVLink link is signed with its own key, and each vehicle's operator also tries
+to send the next vehicle a goal, which the router drops (that vehicle's events and plans show
+only its own goal)."""
 
 from __future__ import annotations
 
@@ -10,6 +16,9 @@ from pathlib import Path
 
 import pytest
 
+from deploy import make_secrets as ms
+from protocol import keys
+from protocol.keys import SERVICES
 from tests.support.harness import Stack, scenario_toml, wait_for
 
 pytestmark = pytest.mark.sitl
@@ -24,6 +33,8 @@ FLEET = {  # vehicle: (start, goal) [m], three crossing missions on one map
 
 
 def test_three_vehicles_one_router_no_crosstalk(tmp_path: Path) -> None:
+    sec = ms.make_secrets(tmp_path / "secrets", vehicles=list(FLEET))
+    router_config = ms.write_fleet_router_config(sec, tmp_path / "fleet.json5")
     stacks: dict[str, Stack] = {}
     try:
         for v, (start, _) in FLEET.items():
@@ -33,6 +44,12 @@ def test_three_vehicles_one_router_no_crosstalk(tmp_path: Path) -> None:
             path.write_text(scenario_toml(size=SIZE, obstacles=BLOCK, start=start, current_speed=0.2,
                                           direction_deg=45.0))
             st = Stack(d, path, vehicle=v)
+            st.extra["router"] = ["--config", str(router_config)]
+            for name in SERVICES:
+                st.env[name] = {"UUV_ZENOH_CREDENTIALS": str(sec.credentials(f"{v}-{name}")),
+                                "UUV_ZENOH_USER": "", "UUV_ZENOH_PASSWORD": ""}
+            key = ["--signing-key", str(sec.vehicle_signing_key(v))]
+            st.extra["controller"], st.extra["sim"] = key, key
             if stacks:  # the first vehicle's router serves the fleet
                 first = next(iter(stacks.values()))
                 st.port, st.endpoint = first.port, first.endpoint
@@ -40,14 +57,17 @@ def test_three_vehicles_one_router_no_crosstalk(tmp_path: Path) -> None:
                 st.start("router")
             st.start("planner", "estimator", "controller", "sim")
             stacks[v] = st
-        for st in stacks.values():
-            st.connect()
+        for v, st in stacks.items():
+            st.connect(credentials=sec.credentials(f"{v}-operator"))
         for st in stacks.values():
             st.wait_alive(timeout=180)
             st.wait_nav(timeout=60)  # and the vehicle's EKF
         t0 = time.time()
         for v, st in stacks.items():
             st.send_goal(FLEET[v][1], f"goal-{v}")
+        names = list(FLEET)
+        for v, other in zip(names, names[1:] + names[:1], strict=True):  # each operator at the next vehicle
+            stacks[v].put(keys.goal(other), b'{"position": [2.0, 2.0], "id": "forged"}')
 
         def arrived(v: str) -> bool:
             stacks[v].check_running()
