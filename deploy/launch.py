@@ -41,7 +41,15 @@ from typing import IO
 import zenoh
 
 from deploy import ardusub as asub
-from deploy.make_secrets import CREDENTIALS_SUFFIX, DICTIONARY, SIGNING_KEY
+from deploy.make_secrets import (
+    CREDENTIALS_SUFFIX,
+    DICTIONARY,
+    Secrets,
+    account_for,
+    fleet_vehicles,
+    signing_key_for,
+    write_fleet_router_config,
+)
 from protocol import config, keys
 from protocol.bus import CREDENTIALS_FILE_ENV, BusConfig, configure_logging, open_session, stop_on_signals
 from protocol.codec import ENCODING, decode, encode
@@ -105,6 +113,9 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
     With ``secrets`` (a folder made by ``python -m deploy.make_secrets``) the router
     authenticates and enforces access control (deploy/zenohd-secure.json5) and the vehicle link
     is signed; each child's credentials are passed in its environment (:func:`child_env`).
+    A fleet folder (``make_secrets --vehicle ID ...``) gives the router the fleet's
+    per-vehicle access control (:func:`fleet_router_file`, written in ``state_dir``), and this
+    vehicle's accounts (``ID-planner``, ...) and signing key to its processes.
 
     With ``vehicle_config`` every service and the simulator also get ``--config FILE``; the
     options given here come after it on their command lines and win.
@@ -112,7 +123,7 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
     With ``tlog`` the controller keeps the MAVLink link in that ``.tlog`` file (``--tlog``).
     """
     py = [sys.executable, "-m"]
-    sign = ["--signing-key", str(secrets / SIGNING_KEY)] if secrets else []
+    sign = ["--signing-key", str(signing_key_for(secrets, vehicle))] if secrets else []
     z = [*(["--config", str(vehicle_config)] if vehicle_config is not None else []),
          "--vehicle", vehicle, "--connect", endpoint]
     assert sc.path is not None
@@ -124,8 +135,12 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
         scen = str(ardusub.setup.scenario)
     cmds: list[tuple[str, list[str]]] = []
     if listen:
-        secure = (["--config", str(SECURE_CONFIG), "--usrpwd-dictionary", str(secrets / DICTIONARY)]
-                  if secrets else [])
+        if secrets is None:
+            secure = []
+        elif fleet_vehicles(secrets):
+            secure = ["--config", str(fleet_router_file(state_dir))]
+        else:
+            secure = ["--config", str(SECURE_CONFIG), "--usrpwd-dictionary", str(secrets / DICTIONARY)]
         cmds.append(("router", py + ["deploy.router", "--listen", listen, *secure]))
     cmds += [
         ("planner", py + ["services.planner", "--scenario", scen, "--state-file",
@@ -165,13 +180,36 @@ def child_cwd(name: str, ardusub: ArdusubRun | None) -> Path:
     return ardusub.setup.work_dir if ardusub is not None and name == "ardusub" else ROOT
 
 
-def child_env(name: str, secrets: Path | None) -> dict[str, str]:
+def fleet_router_file(state_dir: Path) -> Path:
+    """Where the launcher writes the router configuration of a fleet secrets folder."""
+    return state_dir / "zenohd-fleet.json5"
+
+
+def child_env(name: str, secrets: Path | None, vehicle: str = keys.DEFAULT_VEHICLE) -> dict[str, str]:
     """A child's environment: its own credentials file, never a password on the command line."""
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     if secrets is not None and name != "router":
-        account = "viewer" if name == "record" else name  # the recorder only watches
+        role = "viewer" if name == "record" else name  # the recorder only watches
+        account = account_for(secrets, vehicle, role)
         env[CREDENTIALS_FILE_ENV] = str(secrets / f"{account}{CREDENTIALS_SUFFIX}")
     return env
+
+
+def check_secrets(secrets: Path, vehicle: str) -> None:
+    """Raise ValueError unless ``secrets`` holds this vehicle's accounts."""
+    fleet = fleet_vehicles(secrets)
+    if fleet and vehicle not in fleet:
+        raise ValueError(f"--secrets {secrets} holds the accounts of {', '.join(fleet)}, not of --vehicle "
+                         f"{vehicle}; add it with python -m deploy.make_secrets DIR --vehicle {vehicle} ...")
+    missing = [a for a in (*SERVICES, "operator") if not
+               (secrets / f"{account_for(secrets, vehicle, a)}{CREDENTIALS_SUFFIX}").is_file()]
+    if missing:
+        raise ValueError(f"--secrets {secrets}: no credentials for {', '.join(missing)}; "
+                         "make the folder with python -m deploy.make_secrets DIR")
+    key = signing_key_for(secrets, vehicle)
+    if not key.is_file():
+        raise ValueError(f"--secrets {secrets}: no MAVLink signing key {key.name}; "
+                         "make the folder with python -m deploy.make_secrets DIR")
 
 
 @dataclass(slots=True)
@@ -318,6 +356,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"launch: {exc}", file=sys.stderr)
             return 2
     vehicle = keys.check_vehicle(ns.vehicle)
+    if ns.secrets is not None:
+        try:
+            check_secrets(ns.secrets, vehicle)
+        except ValueError as exc:
+            print(f"launch: {exc}", file=sys.stderr)
+            return 2
     listen = None
     if ns.connect:
         endpoint = ns.connect
@@ -354,6 +398,9 @@ def main(argv: list[str] | None = None) -> int:
                           listen=listen, state_dir=log_dir, secrets=ns.secrets, ardusub=run,
                           vehicle_config=ns.config.resolve() if ns.config is not None else None,
                           tlog=tlog_beside(ns.record))
+    if ns.secrets is not None and listen and fleet_vehicles(ns.secrets):
+        fleet = Secrets(ns.secrets, {}, fleet_vehicles(ns.secrets))
+        write_fleet_router_config(fleet, fleet_router_file(log_dir))
     if ns.record is not None:  # right after the router, so it records from the first message on
         rec = ("record", [sys.executable, "-m", "deploy.cli", "record", str(ns.record.resolve()),
                           *(["--config", str(ns.config.resolve())] if ns.config is not None else []),
@@ -365,10 +412,11 @@ def main(argv: list[str] | None = None) -> int:
             log = open(log_dir / f"{name}.log", "wb")
             children.append(Child(name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
                                                          cwd=child_cwd(name, run),
-                                                         env=child_env(name, ns.secrets)),
+                                                         env=child_env(name, ns.secrets, vehicle)),
                                   log))
             print(f"launch: started {name} (pid {children[-1].proc.pid})", flush=True)
-        operator = ns.secrets / f"operator{CREDENTIALS_SUFFIX}" if ns.secrets else None
+        operator = (ns.secrets / f"{account_for(ns.secrets, vehicle, 'operator')}{CREDENTIALS_SUFFIX}"
+                    if ns.secrets else None)
         with open_session(BusConfig(connect=(endpoint,), credentials_file=operator)) as session:
             rc = supervise(session, sc, vehicle, children, stop, ns, hold_first=True,
                            match_current=run is not None)

@@ -127,6 +127,24 @@ def make_secrets(folder: Path, *, operators: Iterable[str] = ("operator",),
     return out
 
 
+def fleet_vehicles(folder: Path) -> tuple[str, ...]:
+    """The vehicles of a fleet folder (those with an ``ID-planner`` account), else ()."""
+    suffix = f"-planner{CREDENTIALS_SUFFIX}"
+    return tuple(sorted(p.name[: -len(suffix)] for p in folder.glob(f"*{suffix}")))
+
+
+def account_for(folder: Path, vehicle: str, role: str) -> str:
+    """The account of ``role`` (a service, ``operator``, ``viewer``) for ``vehicle`` in the
+    secrets ``folder``: ``uuv1-planner`` in a fleet folder, ``planner`` in a one-vehicle folder;
+    viewers are fleet-wide."""
+    return account(vehicle, role) if role != "viewer" and fleet_vehicles(folder) else role
+
+
+def signing_key_for(folder: Path, vehicle: str) -> Path:
+    """The MAVLink signing key of ``vehicle`` in the secrets ``folder``."""
+    return folder / (f"{vehicle}-{SIGNING_KEY}" if fleet_vehicles(folder) else SIGNING_KEY)
+
+
 def write_fleet_router_config(out: Secrets, path: Path, *, viewers: Iterable[str] = ("viewer",),
                               fleet_operators: Iterable[str] = (),
                               listen: Iterable[str] = ("tcp/127.0.0.1:7447",)) -> Path:
