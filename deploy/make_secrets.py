@@ -1,7 +1,7 @@
 """Generate the secrets of one vehicle, or of a fleet, into a folder (docs/security.md).
 
     python -m deploy.make_secrets DIR [--operator NAME ...] [--viewer NAME ...] [--force]
-    python -m deploy.make_secrets DIR --vehicle uuv1 --vehicle uuv2 ... [--acl FILE]
+    python -m deploy.make_secrets DIR --vehicle uuv1 --vehicle uuv2 ... [--acl FILE [--tls CERT_DIR]]
                                   [--viewer NAME ...] [--fleet-operator NAME ...] [--force]
 
 Writes, each file mode 0600 in a folder of mode 0700:
@@ -146,15 +146,17 @@ def signing_key_for(folder: Path, vehicle: str) -> Path:
 
 
 def write_fleet_router_config(out: Secrets, path: Path, *, viewers: Iterable[str] = ("viewer",),
-                              fleet_operators: Iterable[str] = (),
-                              listen: Iterable[str] = ("tcp/127.0.0.1:7447",)) -> Path:
+                              fleet_operators: Iterable[str] = (), tls_dir: Path | None = None) -> Path:
     """The router configuration (json5) of the fleet ``out`` was made for, at ``path``; its
-    dictionary_file is ``out``'s, relative to ``path``'s folder."""
+    dictionary_file is ``out``'s (and the TLS files are in ``tls_dir``'s), relative to ``path``'s
+    folder."""
     if not out.vehicles:
         raise ValueError("--acl needs the fleet's vehicles: give --vehicle ID (repeatable)")
     acl = fleet_access_control(out.vehicles, viewers=viewers, fleet_operators=fleet_operators)
-    dictionary = os.path.relpath(out.dictionary.resolve(), path.resolve().parent)
-    conf = fleet_router_config(acl, dictionary_file=dictionary, listen=list(listen))
+    here = path.resolve().parent
+    dictionary = os.path.relpath(out.dictionary.resolve(), here)
+    tls = os.path.relpath(tls_dir.resolve(), here) if tls_dir is not None else None
+    conf = fleet_router_config(acl, dictionary_file=dictionary, tls_dir=tls)
     path.write_text(dumps(conf, out.vehicles))
     return path
 
@@ -173,12 +175,18 @@ def main(argv: list[str] | None = None) -> int:
                    help="with --vehicle: an operator account that may steer every vehicle")
     p.add_argument("--acl", type=Path, default=None, metavar="FILE",
                    help="with --vehicle: write the router configuration with per-vehicle access control")
+    p.add_argument("--tls", type=Path, default=None, metavar="CERT_DIR",
+                   help="with --acl: the router listens on TLS only, with ca.pem, router.key and "
+                        "router.pem from CERT_DIR (docs/security.md, TLS)")
     p.add_argument("--force", action="store_true", help="overwrite existing files")
     ns = p.parse_args(argv)
     viewers = ns.viewer or ["viewer"]
     if not ns.vehicle and (ns.acl is not None or ns.fleet_operator):
         print("make_secrets: --acl and --fleet-operator need --vehicle ID (the fleet's vehicles)",
               file=sys.stderr)
+        return 2
+    if ns.tls is not None and ns.acl is None:
+        print("make_secrets: --tls is for the router configuration: give --acl FILE too", file=sys.stderr)
         return 2
     if ns.vehicle and ns.operator:
         print("make_secrets: --operator is for one vehicle; with --vehicle each vehicle has ID-operator "
@@ -193,7 +201,8 @@ def main(argv: list[str] | None = None) -> int:
                            force=ns.force, vehicles=ns.vehicle or (),
                            fleet_operators=ns.fleet_operator or ())
         if ns.acl is not None:
-            write_fleet_router_config(out, ns.acl, viewers=viewers, fleet_operators=ns.fleet_operator or ())
+            write_fleet_router_config(out, ns.acl, viewers=viewers, fleet_operators=ns.fleet_operator or (),
+                                      tls_dir=ns.tls)
     except (FileExistsError, ValueError, OSError) as exc:
         print(f"make_secrets: {exc}", file=sys.stderr)
         return 2

@@ -5,6 +5,7 @@ put never reaches a subscriber), and a real estimator with its vehicle's account
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import threading
@@ -200,3 +201,58 @@ def test_real_service_joins_only_as_its_vehicle(fleet, tmp_path: Path) -> None:
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait(timeout=10)
+
+
+SAMPLES = {"zenohd-fleet.json5": None, "zenohd-fleet-tls.json5": "secrets/tls"}
+
+
+@pytest.mark.parametrize("name", list(SAMPLES))
+def test_committed_fleet_samples_are_what_make_secrets_writes(name: str, tmp_path: Path) -> None:
+    """deploy/zenohd-fleet*.json5 are the output of ``make_secrets deploy/secrets --vehicle uuv1
+    --vehicle uuv2 --vehicle uuv3 --acl deploy/NAME [--tls deploy/secrets/tls]`` (so they never
+    drift from the generator)."""
+    deploy = tmp_path / "deploy"
+    deploy.mkdir()
+    tls = ["--tls", str(deploy / SAMPLES[name])] if SAMPLES[name] else []
+    argv = [str(deploy / "secrets"), "--vehicle", "uuv1", "--vehicle", "uuv2", "--vehicle", "uuv3",
+            "--acl", str(deploy / name), *tls]
+    assert ms.main(argv) == 0
+    assert (deploy / name).read_text() == (ROOT / "deploy" / name).read_text()
+
+
+@pytest.mark.skipif(shutil.which("openssl") is None, reason="needs the openssl command")
+def test_fleet_tls_sample_with_the_real_router(tmp_path: Path) -> None:
+    """deploy/zenohd-fleet-tls.json5 copied unchanged next to a fleet's secrets and certificates:
+    over TLS, uuv1's controller reaches uuv1's keys and not uuv2's; plain tcp/ is refused."""
+    from tests.security.test_tls import make_ca, make_router_cert
+
+    sec = ms.make_secrets(tmp_path / "secrets", vehicles=["uuv1", "uuv2", "uuv3"])
+    certs = tmp_path / "secrets" / "tls"
+    certs.mkdir()
+    make_ca(certs, "ca")
+    make_router_cert(certs)
+    config = tmp_path / "zenohd-fleet-tls.json5"
+    shutil.copyfile(ROOT / "deploy" / config.name, config)
+    router = Router(tmp_path / "router.log", config, scheme="tls")
+    try:
+        ca = certs / "ca.pem"
+
+        def session(user: str) -> zenoh.Session:
+            return zenoh.open(client_config(router.endpoint, user, sec.passwords[user], tls_ca=ca))
+
+        got: list[str] = []
+        with session("viewer") as viewer, session("uuv1-controller") as ctl:
+            sub = viewer.declare_subscriber(keys.fleet_all(), lambda s: got.append(str(s.key_expr)))
+
+            def through() -> bool:
+                ctl.put(keys.nav("uuv2"), b"x", congestion_control=zenoh.CongestionControl.BLOCK)
+                ctl.put(keys.nav("uuv1"), b"x", congestion_control=zenoh.CongestionControl.BLOCK)
+                return keys.nav("uuv1") in got
+            wait_for(through, 15, "uuv1's nav over TLS", period=0.2)
+            sub.undeclare()
+        assert keys.nav("uuv2") not in got, got
+        plain = router.endpoint.replace("tls/", "tcp/")
+        with pytest.raises(zenoh.ZError):
+            zenoh.open(client_config(plain, "viewer", sec.passwords["viewer"], timeout_ms=1000))
+    finally:
+        router.stop()
