@@ -1,6 +1,6 @@
 """Per-vehicle access control of a fleet sharing one router: the real router process with the
 configuration ``python -m deploy.make_secrets DIR --vehicle uuv1 --vehicle uuv2 --acl FILE``
-writes, real client sessions in this process (denial is observed as in test_access.py: a denied
+writes, real Zenoh clients in this process (denial is observed as in test_access.py: a denied
 put never reaches a subscriber), and a real estimator with its vehicle's account."""
 
 from __future__ import annotations
@@ -156,7 +156,7 @@ def test_presence_only_on_the_own_vehicle(fleet) -> None:
 
 def test_real_service_joins_only_as_its_vehicle(fleet, tmp_path: Path) -> None:
     """The estimator with uuv1's estimator account: as vehicle uuv1 it announces itself and answers
-    its status; the same account run as vehicle uuv2 gets a session but can announce nothing."""
+    its status; the same account run as vehicle uuv2 connects but can announce nothing."""
     sec, router = fleet
     seen: set[str] = set()
     lock = threading.Lock()
@@ -181,10 +181,10 @@ def test_real_service_joins_only_as_its_vehicle(fleet, tmp_path: Path) -> None:
             wait_for(lambda: keys.alive("uuv1", "estimator") in seen, 60, "uuv1's estimator to announce")
             replies = list(obs.get(keys.status("uuv1", "estimator"), timeout=5.0))
             assert len(replies) == 1 and replies[0].ok is not None
-            # the other one runs (it has a session: it logs "started") but its announcement and
+            # the other one runs (it is connected: it logs "started") but its announcement and
             # status never appear, watched for 2 s more
             wait_for(lambda: "started:" in (tmp_path / "uuv2.log").read_text(), 30,
-                     "uuv2's estimator session")
+                     "uuv2's estimator to connect")
             t_started = time.monotonic()
             wait_for(lambda: time.monotonic() - t_started > 2.0, 5, "2 s of watching")
             assert procs[1].poll() is None

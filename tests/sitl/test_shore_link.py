@@ -43,7 +43,7 @@ V = "uuv1"
 UPLINK = "tether0"  # the vehicle's uplink interface, as named in deploy/zenohd-vehicle.json5
 PORT = 7447  # inside fresh namespaces every port is free
 START, GOAL = [2.0, 4.0], [18.0, 4.0]
-CUT_S = 4.0  # [s] longer than the 2 s lease: both routers drop the session and the vehicle redials
+CUT_S = 4.0  # [s] longer than the 2 s lease: both routers drop the link and the vehicle redials
 
 
 def ip(*args: str) -> subprocess.CompletedProcess[str]:

@@ -7,7 +7,7 @@ liveliness change (``{"t": monotonic [s], "kind": ...}``; CLOCK_MONOTONIC is sha
 network namespace, so the test compares these times with its own), and reads commands on stdin:
 ``goal X Y ID`` puts a Goal (CongestionControl.BLOCK) and answers ``{"kind": "sent"}``;
 ``put KEY`` puts :data:`MARKER` on KEY (a sample of it on the plan or goal key is printed with
-``marker: true``); ``quit`` (or end of input, SIGINT, SIGTERM) closes the session and exits 0.
+``marker: true``); ``quit`` (or end of input, SIGINT, SIGTERM) closes its Zenoh connection and exits 0.
 """
 
 from __future__ import annotations
