@@ -80,7 +80,9 @@ def net() -> Iterator[Net]:
             if r.returncode != 0:
                 pytest.skip(f"cannot make a network namespace here: {r.stderr.strip()}")
             made.append(ns)
-        must("link", "add", f"v{tag}", "type", "veth", "peer", "name", f"s{tag}")
+        r = ip("link", "add", f"v{tag}", "type", "veth", "peer", "name", f"s{tag}")
+        if r.returncode != 0:
+            pytest.skip(f"cannot make a veth pair here: {r.stderr.strip()}")
         must("link", "set", f"v{tag}", "netns", n.vehicle_ns)
         must("link", "set", f"s{tag}", "netns", n.shore_ns)
         must("-n", n.vehicle_ns, "link", "set", f"v{tag}", "name", UPLINK)
