@@ -96,6 +96,8 @@ def net() -> Iterator[Net]:
     finally:
         for ns in made:  # deleting a namespace deletes its end of the veth pair, and so the pair
             ip("netns", "del", ns)
+        if ip("link", "show", f"v{tag}").returncode == 0:  # made, but never moved into its namespace
+            ip("link", "del", f"v{tag}")
 
 
 class Procs:
