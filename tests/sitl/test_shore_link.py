@@ -266,6 +266,16 @@ def test_goal_from_shore_cut_uplink_and_telemetry_back(net: Net, tmp_path: Path,
         cut_nav = [s for s in onboard.of("nav") if t_down <= s["t"] <= t_restore]
         assert len(cut_nav) >= 0.7 * 20 * CUT_S, len(cut_nav)
         assert pos_restore[0] - pos_down[0] >= 2.0, (pos_down, pos_restore)
+        # the shore saw the vehicle's services go (after the 2 s lease) and come back
+        ctl = [a for a in shore.of("alive", since=t_down) if a["name"] == "controller"]
+        gone_t = [a["t"] for a in ctl if not a["up"]]
+        back_t = [a["t"] for a in ctl if a["up"] and a["t"] > t_restore]
+        assert gone_t and t_down + 1.0 <= gone_t[0] <= t_restore, (t_down, gone_t, t_restore)
+        record_property("shore_sees_services_gone_s", round(gone_t[0] - t_down, 3))
+        assert back_t, "the controller's token did not come back on the shore side"
+        # setpoints of the shore's goal seen on the shore side, before and after the cut
+        sps = [sp["t"] for sp in shore.of("setpoint") if sp["goal_id"] == "shore-goal"]
+        assert any(t < t_down for t in sps) and any(t > t_restore for t in sps)
         # telemetry back within 2 s of the restore
         assert resume_s < 2.0, resume_s
         # downsampling on the uplink (5 Hz), none onboard (20 Hz)
