@@ -100,6 +100,8 @@ KEYS: tuple[Key, ...] = (
         "station's)", _one("controller", "source_system"), lo=1, hi=255),
     Key("mavlink", "source_component", "int", "MAVLink component id of the controller",
         _one("controller", "source_component"), lo=1, hi=255),
+    Key("mavlink", "tlog", "path", "keep every MAVLink packet the controller sends and receives in this "
+        ".tlog file", _one("controller", "tlog")),
     # ------------------------------------------------------------------ planner
     Key("planner", "speed", "float", "default desired speed |v_d| of a goal without one",
         _one("planner", "speed"), unit="m/s", positive=True),

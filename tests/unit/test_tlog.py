@@ -72,6 +72,9 @@ def test_controller_tlog_option(tmp_path: Path, capsys) -> None:
     cfg, _ = parse_args(["--tlog", str(tmp_path / "link.tlog")])
     assert cfg.tlog == tmp_path / "link.tlog"
     assert parse_args([])[0].tlog is None
+    vehicle_file = tmp_path / "vehicle.toml"  # or [mavlink] tlog in the vehicle file, relative to it
+    vehicle_file.write_text('[mavlink]\ntlog = "logs.tlog"\n')
+    assert parse_args(["--config", str(vehicle_file)])[0].tlog == tmp_path / "logs.tlog"
     with pytest.raises(SystemExit):
         parse_args(["--tlog", str(tmp_path / "no" / "such" / "link.tlog")])
     err = capsys.readouterr().err
