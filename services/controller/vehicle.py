@@ -479,7 +479,8 @@ class VehicleLink:
                 log.warning("MAVLink send failed: %s", exc)
                 return
             tlog = self.tlog
-            if tlog is not None:
+            # a udpin link drops what it sends before the vehicle's address is known: not sent, not kept
+            if tlog is not None and not (self._udp_server and self.vehicle_address is None):
                 tlog.add(ml.packet_bytes(msg))
 
     def _command(self, build: Any, command: int, deadline: float) -> int | None:
