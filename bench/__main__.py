@@ -1,0 +1,156 @@
+"""Every benchmark of the project in one run, one table.
+
+    python -m bench [--quick] [--only NAME[,NAME]] [--markdown] [--json FILE] [--list]
+
+Benchmarks (``--only`` names; ``--list`` prints them):
+
+- planner: plan() against skimage MCP_Geometric and python-tcod, 2D 1000^2 and 3D 100^3 (bench_planner.py)
+- step:    1 m/s step response of the simulated vehicle, both velocity semantics (bench_semantics_step.py)
+- zenoh:   round trip of a small msgpack message through a real router, two sessions (bench_zenoh.py)
+- loop:    setpoint rate and jitter, goal-to-setpoint latency, CPU and memory of every process during a
+           mission of the running stack (bench_loop.py)
+- matrix:  the estimate's error, the largest cross-track, the flight time and arrival, per vehicle (the
+           simulator water_relative and over_ground, ArduSub SITL from $ARDUSUB_SITL) x what the controller
+           sends (compensation on / off, right / compensating twice) x current (matrix.py)
+
+Prints the machine (CPU model and count, RAM, Python and library versions, date), the one table of every
+measured number (benchmark, what, target where there is one, measured) and the matrix. ``--quick`` is a
+subset of a few minutes (fewer repeats and samples, the matrix on the simulator in one current, flights
+bounded at 30 s). Benchmarks are timed on a shared machine: the numbers are medians where it makes sense and
+noisy all the same. A benchmark that fails is reported in the table and the exit code is 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.report import Row, format_table, machine, machine_line, rows_table
+
+
+@dataclass
+class Results:
+    rows: list[Row]
+    matrix: list[dict[str, object]]
+    matrix_tables: dict[str, str]
+    notes: list[str]
+
+
+def log(msg: str) -> None:
+    print(f"  [{time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
+
+
+def b_planner(quick: bool, res: Results) -> None:
+    from bench import bench_planner
+    res.rows += bench_planner.run(repeats=3 if quick else 7, log=log)
+
+
+def b_step(quick: bool, res: Results) -> None:
+    from bench import bench_semantics_step
+    res.rows += bench_semantics_step.rows()
+
+
+def b_zenoh(quick: bool, res: Results) -> None:
+    from bench import bench_zenoh
+    res.rows += bench_zenoh.run(samples=300 if quick else 2000, log=log)
+
+
+def b_loop(quick: bool, res: Results) -> None:
+    from bench import bench_loop
+    res.rows += bench_loop.run(goals=5 if quick else 10, rate_s=10.0 if quick else 30.0, log=log)
+
+
+def b_matrix(quick: bool, res: Results) -> None:
+    from bench import matrix
+    vehicles = [v for v in matrix.VEHICLES if not quick or v.startswith("sim/")]
+    flights, notes = matrix.run(vehicles, matrix.QUICK_CURRENTS if quick else matrix.CURRENTS, log=log,
+                                timeout=30.0 if quick else matrix.TIMEOUT_S)
+    if quick:
+        notes.append("--quick: the matrix on the simulator only, in one current, flights bounded at 30 s")
+    res.matrix += [m.as_dict() for m in flights]
+    res.matrix_tables["text"] = matrix.table(flights)
+    res.matrix_tables["markdown"] = matrix.table(flights, markdown=True)
+    res.rows += matrix.summary_rows(flights)
+    res.notes += notes
+
+
+BENCHES: dict[str, tuple[str, Callable[[bool, Results], None]]] = {
+    "planner": ("plan() vs skimage MCP_Geometric and python-tcod, 2D and 3D", b_planner),
+    "step": ("1 m/s step response of the simulator, both velocity semantics", b_step),
+    "zenoh": ("Zenoh round trip through a router, put/subscribe and get/queryable", b_zenoh),
+    "loop": ("setpoint rate, jitter, goal->setpoint latency, CPU and RSS per process", b_loop),
+    "matrix": ("estimate error, cross-track, flight time: vehicle x controller x current", b_matrix),
+}
+
+
+def versions() -> dict[str, str]:
+    out = {}
+    for dist in ("numpy", "eclipse-zenoh", "numba", "scikit-image", "tcod"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "not installed"
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bench", description=(__doc__ or "").split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="a subset of a few minutes")
+    ap.add_argument("--only", default="", help=f"comma-separated benchmarks among {', '.join(BENCHES)}")
+    ap.add_argument("--markdown", action="store_true", help="Markdown tables (for the README)")
+    ap.add_argument("--json", type=Path, help="also write every result to this JSON file")
+    ap.add_argument("--list", action="store_true", help="list the benchmarks and exit")
+    ns = ap.parse_args(argv)
+    if ns.list:
+        for name, (what, _) in BENCHES.items():
+            print(f"{name:8} {what}")
+        return 0
+    names = [n.strip() for n in ns.only.split(",") if n.strip()] or list(BENCHES)
+    unknown = [n for n in names if n not in BENCHES]
+    if unknown:
+        ap.error(f"unknown benchmark(s) {', '.join(unknown)}; known: {', '.join(BENCHES)}")
+    m = machine(versions())
+    res = Results([], [], {}, [])
+    failed = []
+    t_all = time.monotonic()
+    for name in names:
+        log(f"{name}: {BENCHES[name][0]}")
+        t0 = time.monotonic()
+        try:
+            BENCHES[name][1](ns.quick, res)
+        except Exception as exc:  # one failing benchmark must not lose the others' numbers
+            traceback.print_exc()
+            failed.append(name)
+            res.rows.append(Row(name, "FAILED", f"{type(exc).__name__}: {str(exc).splitlines()[0][:120]}"
+                                if str(exc) else type(exc).__name__))
+        log(f"{name}: {time.monotonic() - t0:.0f} s")
+    wall = time.monotonic() - t_all
+    cmd = "python -m bench" + (" --quick" if ns.quick else "") + (f" --only {ns.only}" if ns.only else "")
+    print(f"Machine: {machine_line(m)}")
+    print(f"Command: {cmd} ({wall / 60:.1f} min)\n")
+    print(rows_table(res.rows, ns.markdown))
+    if res.matrix_tables:
+        print("\nCurrent-compensation matrix (2D mission 14 x 12 m, a block, (2, 2) -> (11, 9) at 1 m/s):\n")
+        print(res.matrix_tables["markdown" if ns.markdown else "text"])
+    for n in res.notes:
+        print(f"\nnote: {n}")
+    if ns.json:
+        ns.json.write_text(json.dumps({"machine": m, "command": cmd, "wall_s": wall, "failed": failed,
+                                       "rows": [r.as_dict() for r in res.rows], "matrix": res.matrix,
+                                       "notes": res.notes}, indent=1))
+    if failed:
+        print(format_table(("failed",), [(f,) for f in failed], ns.markdown), file=sys.stderr)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
