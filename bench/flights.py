@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +38,11 @@ CONTROLLERS: dict[str, tuple[list[str], str]] = {
     "over_ground": (["--velocity-semantics", "over_ground"],
                     "s*v_d over ground (--velocity-semantics over_ground)"),
 }
+
+#: what the Setpoints of each controller say: (semantics, compensation)
+SETPOINTS: dict[str, tuple[str, bool]] = {
+    "v_plan": ("water_relative", True), "v_d": ("water_relative", False),
+    "over_ground": ("over_ground", True)}
 
 #: the vehicles: name -> (stack kind, the vehicle's velocity semantics)
 VEHICLES: dict[str, tuple[str, str]] = {
@@ -61,6 +66,9 @@ class Measured:
     settled: bool  # the estimate had settled (0.05 m/s) before the goal (always True on ArduSub: held)
     est_err_at: float  # |estimate - true current| at EST_AT_S into the flight [m/s]
     est_err_end: float  # ... at the end of the flight [m/s]
+    v_cur_used: float = math.nan  # mean |v_current| of the flight's Setpoints [m/s]
+    v_sent_minus_vd: float = math.nan  # mean |v_sent - v_desired|: what the controller added [m/s]
+    mismatch: str = ""  # what the flight's Setpoints said when it is not what the controller was pinned to
 
     @property
     def arrived(self) -> bool:
@@ -72,7 +80,14 @@ class Measured:
                 "current_direction_deg": self.direction, "outcome": f.outcome, "arrived": self.arrived,
                 "time_s": f.time_s, "max_xtrack_m": f.max_xtrack_m, "travelled_m": f.travelled_m,
                 "planned_m": f.planned_m, "collided": f.collided, "est_err_mean": f.current_error,
-                "est_err_at_20s": self.est_err_at, "est_err_end": self.est_err_end, "settled": self.settled}
+                "est_err_at_20s": self.est_err_at, "est_err_end": self.est_err_end, "settled": self.settled,
+                "v_cur_used": self.v_cur_used, "v_sent_minus_vd": self.v_sent_minus_vd,
+                "setpoint_mismatch": self.mismatch}
+
+
+def mean(xs: Iterable[float]) -> float:
+    v = list(xs)
+    return sum(v) / len(v) if v else math.nan
 
 
 def current_label(speed: float, direction: float) -> str:
@@ -128,9 +143,12 @@ class VehicleRun:
         self.st.extra["controller"] = list(CONTROLLERS[name][0])
         self.controller = name
         if restart:
-            self.st.stop("controller")
-            self.st.start("controller")
-            self.st.wait_alive(timeout=60)
+            st = self.st
+            st.stop("controller")
+            n_nav = len(st.rec.snapshot("nav"))
+            st.start("controller")
+            st.wait_alive(timeout=60)
+            wait_for(lambda: len(st.rec.snapshot("nav")) > n_nav + 2, 30, "navigation from the controller")
 
     # ----------------------------------------------------------------- flights
     def prepare(self, semantics: str, controller: str, speed: float, direction: float) -> bool:
@@ -157,12 +175,14 @@ class VehicleRun:
             raise ValueError("ArduSub's GUIDED velocities are over ground")
         set_current(st, speed, direction)
         here = st.rec.snapshot("truth")[-1].position[:2]
+        # back and holding with the controller that arrives and holds (v_plan on this vehicle would
+        # drift off the start while it holds), then the one to measure
+        self.set_controller("over_ground")
         if math.dist(here, to_local(st, START)) > 0.5:
-            self.set_controller("over_ground")  # back with the controller that arrives
             fly_measured(st, f"back-{self.n}", to_local(st, START), timeout=60)
-        self.set_controller(controller)
         t_hold = time.monotonic() + self.hold_s
         wait_for(lambda: time.monotonic() > t_hold, self.hold_s + 5, "holding in the current")
+        self.set_controller(controller)
         return True
 
     def flight(self, vehicle: str, controller: str, speed: float, direction: float,
@@ -178,14 +198,20 @@ class VehicleRun:
         f = fly_measured(st, f"{controller}-{self.n}", to_local(st, GOAL), timeout=timeout)
         # the estimate EST_AT_S into the flight, holding at the goal for the rest if it arrived sooner
         wait_for(lambda: time.time() > t0 + EST_AT_S + 0.3, EST_AT_S + 5, "the estimate 20 s into the flight")
+        sps = [sp for _, sp in st.rec.snapshot("setpoints") if sp.goal_id == f.goal_id]
+        seen = {(sp.semantics, sp.compensation) for sp in sps}
+        mismatch = "" if seen == {SETPOINTS[controller]} else f"setpoints said {sorted(seen)}"
         m = Measured(vehicle=vehicle, controller=controller, speed=speed, direction=direction, flight=f,
                      settled=settled, est_err_at=estimate_error_at(st, t0 + EST_AT_S),
-                     est_err_end=estimate_error_at(st, t0 + f.time_s))
+                     est_err_end=estimate_error_at(st, t0 + f.time_s), mismatch=mismatch,
+                     v_cur_used=mean(math.hypot(*sp.v_current) for sp in sps),
+                     v_sent_minus_vd=mean(math.dist(sp.v_sent, sp.v_desired) for sp in sps))
         self.log(f"{vehicle:18} {controller:11} {current_label(speed, direction):18}: "
                  f"{'arrived' if m.arrived else 'not arrived'} in {f.time_s:.1f} s, max cross-track "
                  f"{f.max_xtrack_m:.3f} m, travelled {f.travelled_m:.2f} of {f.planned_m:.2f} m planned, "
-                 f"estimate error {m.est_err_at:.3f} m/s at {EST_AT_S:g} s, {m.est_err_end:.3f} at the end"
-                 f"{', collision' if f.collided else ''}")
+                 f"estimate error {m.est_err_at:.3f} m/s at {EST_AT_S:g} s, {m.est_err_end:.3f} at the end, "
+                 f"mean |v_cur| {m.v_cur_used:.3f}, |v_sent - v_d| {m.v_sent_minus_vd:.3f} m/s"
+                 f"{', collision' if f.collided else ''}{', ' + mismatch if mismatch else ''}")
         return m
 
 

@@ -64,37 +64,56 @@ def run(vehicles: Sequence[str] = tuple(VEHICLES), currents: Sequence[tuple[floa
     tmp = Path(tempfile.mkdtemp(prefix="bench-matrix-"))
     sims = [v for v in vehicles if VEHICLES[v][0] == "sim"]
     if sims:
-        with vehicle_run(tmp / "sim", "sim", log=log) as vr:
-            for v in sims:
-                for ctl in PAIRS[v]:
-                    for speed, d in currents:
-                        out.append(vr.flight(v, ctl, speed, d, timeout=timeout))
+        try:
+            with vehicle_run(tmp / "sim", "sim", log=log) as vr:
+                for v in sims:
+                    for ctl in PAIRS[v]:
+                        for speed, d in currents:
+                            out.append(vr.flight(v, ctl, speed, d, timeout=timeout))
+        except Exception as exc:  # keep the flights flown so far
+            notes.append(f"the simulator's stack failed after {len(out)} flights: {one_line(exc)} "
+                         f"(logs in {tmp / 'sim'})")
+            log(notes[-1])
     if "ardusub" in vehicles:
         binary = ardusub_binary()
         if binary is None:
             notes.append("ArduSub SITL column skipped: $ARDUSUB_SITL is not set to an executable")
             log(notes[-1])
         else:
-            with vehicle_run(tmp / "ardusub", "ardusub", ardusub=binary, log=log) as vr:
-                for speed, d in currents:  # the current outer: one PARAM_SET per current
-                    for ctl in PAIRS["ardusub"]:
-                        out.append(vr.flight("ardusub", ctl, speed, d, timeout=timeout))
+            n0 = len(out)
+            try:
+                with vehicle_run(tmp / "ardusub", "ardusub", ardusub=binary, log=log) as vr:
+                    for speed, d in currents:  # the current outer: one PARAM_SET per current
+                        for ctl in PAIRS["ardusub"]:
+                            out.append(vr.flight("ardusub", ctl, speed, d, timeout=timeout))
+            except Exception as exc:
+                notes.append(f"the ArduSub SITL stack failed after {len(out) - n0} flights: {one_line(exc)} "
+                             f"(logs in {tmp / 'ardusub'})")
+                log(notes[-1])
     return out, notes
+
+
+def one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0][:160]}" if text else type(exc).__name__
 
 
 def table(results: Sequence[Measured], markdown: bool = False) -> str:
     head = ("vehicle", "controller sends", "meaning", "current", "arrived", "flight [s]", "max xtrack [m]",
+            "planned [m]",
             "est. err @20 s [m/s]", "est. err end [m/s]")
     order = {v: i for i, v in enumerate(VEHICLES)}
     body = []
     for m in sorted(results, key=lambda m: (order[m.vehicle], PAIRS[m.vehicle].index(m.controller),
                                             m.speed, m.direction)):
         f = m.flight
-        body.append((m.vehicle, m.controller, meaning(m.vehicle, m.controller),
+        body.append((m.vehicle, m.controller, meaning(m.vehicle, m.controller) + (f" ({m.mismatch}!)"
+                                                                                  if m.mismatch else ""),
                      current_label(m.speed, m.direction),
                      "yes" if m.arrived else f"no ({f.outcome}, bound {f.time_s:.0f} s)"
                      if f.outcome == "timeout" else f"no ({f.outcome})",
-                     f"{f.time_s:.1f}" if m.arrived else "-", fmt(f.max_xtrack_m), fmt(m.est_err_at),
+                     f"{f.time_s:.1f}" if m.arrived else "-", fmt(f.max_xtrack_m), f"{f.planned_m:.2f}",
+                     fmt(m.est_err_at),
                      fmt(m.est_err_end) + ("" if m.settled else " (unsettled at start)")))
     return format_table(head, body, markdown)
 
@@ -115,7 +134,8 @@ def summary_rows(results: Sequence[Measured]) -> list[Row]:
             arrived = sum(m.arrived for m in sel)
             xt = max(m.flight.max_xtrack_m for m in (cur or sel))
             target = "<= 0.3 m" if (v, ctl) == ("sim/water_relative", "v_plan") else ""
-            rows.append(Row(NAME, f"{v}, {ctl} ({meaning(v, ctl)}): largest cross-track in a current",
+            rows.append(Row(NAME, f"{v} vehicle, controller sends {ctl} ({meaning(v, ctl)}): "
+                            "largest cross-track in a current",
                             xt, "m", target, note=f"arrived {arrived}/{len(sel)}"))
             errs = [m.est_err_at for m in sel if not math.isnan(m.est_err_at)]
             if errs:

@@ -40,7 +40,9 @@ def fmt_value(v: float | str, unit: str = "") -> str:
     if math.isnan(v):
         return "-"
     a = abs(v)
-    if a == 0 or float(v).is_integer():
+    if a < 0.0005:
+        return f"0.000 {unit}".rstrip()
+    if float(v).is_integer():
         s = f"{v:.0f}"
     elif a >= 100:
         s = f"{v:.1f}"

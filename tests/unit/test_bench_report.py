@@ -85,6 +85,7 @@ def test_values_keep_three_significant_digits():
     assert fmt_value(1595.222, "cells") == "1595.2 cells"
     assert fmt_value(4.2) == "4.20"
     assert fmt_value(0.00123, "ms") == "0.0012 ms"
+    assert fmt_value(3e-13, "m/s") == "0.000 m/s"
     assert fmt_value(math.nan, "m") == "-"
     assert fmt_value("0.52 s / 1.18 s") == "0.52 s / 1.18 s"
 
