@@ -10,7 +10,8 @@ estimator, controller and a vehicle) whose vehicle is either
   a fresh simulator at the start in that current and a fresh estimator, the goal sent once the current
   estimate has settled (or after ``settle_s`` anyway);
 - ArduSub SITL (``$ARDUSUB_SITL``): one SITL for all flights, engaged at the start; the current set by
-  PARAM_SET of SIM_WIND_SPD/DIR; before each flight the vehicle flies back to the start (not measured,
+  PARAM_SET of SIM_WIND_SPD/DIR (the truth bridge runs ``--no-current``, so that it leaves them alone);
+  before each flight the vehicle flies back to the start (not measured,
   with the over-ground controller) and holds there for ``hold_s`` in the new current.
 
 Every flight pins what the controller sends (``--velocity-semantics`` and ``--no-compensation``, see
@@ -123,6 +124,10 @@ class VehicleRun:
         st = self.st
         self.set_controller("v_plan" if self.kind == "sim" else "over_ground", restart=False)
         st.extra["estimator"] = ["--semantics", self.semantics]
+        if self.kind == "ardusub":
+            # the current is this benchmark's to set (PARAM_SET per flight): the truth bridge must not
+            # PARAM_SET the scenario's (it re-sends it while SIM_WIND_* differ from it, which undoes ours)
+            st.extra["sim"] = ["--no-current"]
         st.start_all()
         st.connect()
         if self.kind == "sim":
