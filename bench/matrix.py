@@ -100,7 +100,7 @@ def one_line(exc: BaseException) -> str:
 
 def table(results: Sequence[Measured], markdown: bool = False) -> str:
     head = ("vehicle", "controller sends", "meaning", "current", "arrived", "flight [s]", "max xtrack [m]",
-            "planned [m]",
+            "planned [m]", "mean abs(v_sent - v_d) [m/s]",
             "est. err @20 s [m/s]", "est. err end [m/s]")
     order = {v: i for i, v in enumerate(VEHICLES)}
     body = []
@@ -113,7 +113,7 @@ def table(results: Sequence[Measured], markdown: bool = False) -> str:
                      "yes" if m.arrived else f"no ({f.outcome}, bound {f.time_s:.0f} s)"
                      if f.outcome == "timeout" else f"no ({f.outcome})",
                      f"{f.time_s:.1f}" if m.arrived else "-", fmt(f.max_xtrack_m), f"{f.planned_m:.2f}",
-                     fmt(m.est_err_at),
+                     fmt(m.v_sent_minus_vd), fmt(m.est_err_at),
                      fmt(m.est_err_end) + ("" if m.settled else " (unsettled at start)")))
     return format_table(head, body, markdown)
 
