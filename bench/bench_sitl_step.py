@@ -67,6 +67,26 @@ class SimState(threading.Thread):
         conn.close()
 
 
+def connect(sitl: Sitl, port: int) -> tuple[Link, SimState]:
+    """The GUIDED link on SERIAL0 (motor outputs, EKF velocity and attitude at 20 Hz) and the true
+    velocity from SERIAL1."""
+    link = Link(f"udpin:127.0.0.1:{port}").open()
+    truth = SimState(sitl.sim_state_url)
+    truth.start()
+    for name in ("SERVO_OUTPUT_RAW", "LOCAL_POSITION_NED", "ATTITUDE"):
+        link.request(getattr(mv.mav2, f"MAVLINK_MSG_ID_{name}"), 20.0)
+    return link, truth
+
+
+def finish(link: Link, truth: SimState) -> None:
+    """Stop, disarm, close both links."""
+    link.on_sample = None
+    link.fly((0.0, 0.0, 0.0), 1.0)
+    link.disarm()
+    truth.stop.set()
+    link.close()
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--speed", type=float, default=1.0)
@@ -75,11 +95,7 @@ def main() -> int:
     ns = ap.parse_args()
     port = free_udp_port()
     with Sitl(port, {"FS_PILOT_INPUT": 0}) as sitl:
-        link = Link(f"udpin:127.0.0.1:{port}").open()
-        truth = SimState(sitl.sim_state_url)
-        truth.start()
-        for name in ("SERVO_OUTPUT_RAW", "LOCAL_POSITION_NED", "ATTITUDE"):
-            link.request(getattr(mv.mav2, f"MAVLINK_MSG_ID_{name}"), 20.0)
+        link, truth = connect(sitl, port)
         params = {n: link.get_param(n) for n in PARAMS}
         print(json.dumps(params))
         link.guided_and_arm()
@@ -98,11 +114,7 @@ def main() -> int:
 
         link.on_sample = sample
         link.fly((ns.speed, 0.0, 0.0), ns.duration)
-        link.on_sample = None
-        link.fly((0.0, 0.0, 0.0), 1.0)
-        link.disarm()
-        truth.stop.set()
-        link.close()
+        finish(link, truth)
     for r in rows[::10]:
         print(r)
     vn = [(r["t"], r["true"][0]) for r in rows]  # type: ignore[index]

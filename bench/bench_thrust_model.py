@@ -31,9 +31,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from ardusub_sitl import Sitl, free_udp_port
-from bench_sitl_step import SimState
+from bench_sitl_step import connect, finish
 
-from protocol import mavlink as mv
 from services.estimator import thrust_model as tm
 from services.estimator.calibrate import Link
 
@@ -99,11 +98,7 @@ def main() -> int:
     # clipped at 0 (AP_HAL_SITL/SITL_State.cpp): no current at all below the surface.
     with Sitl(port, {"FS_PILOT_INPUT": 0, "SIM_WIND_SPD": 0, "SIM_WIND_DIR": 0, "SIM_WIND_TURB": 0,
                      "SIM_WIND_T": 1}) as sitl:
-        link = Link(f"udpin:127.0.0.1:{port}").open()
-        truth = SimState(sitl.sim_state_url)
-        truth.start()
-        for name in ("SERVO_OUTPUT_RAW", "LOCAL_POSITION_NED", "ATTITUDE"):
-            link.request(getattr(mv.mav2, f"MAVLINK_MSG_ID_{name}"), 20.0)
+        link, truth = connect(sitl, port)
         link.guided_and_arm()
         link.fly((0.0, 0.0, 0.5), 4.0)
         link.fly((0.0, 0.0, 0.0), 3.0)
@@ -131,11 +126,7 @@ def main() -> int:
                 results.extend(evaluate(rows[first:], ns.at))
                 if results:
                     print(json.dumps(results[-1]), flush=True)
-        link.on_sample = None
-        link.fly((0.0, 0.0, 0.0), 1.0)
-        link.disarm()
-        truth.stop.set()
-        link.close()
+        finish(link, truth)
     report(results)
     if ns.json:
         ns.json.write_text(json.dumps({"results": results, "rows": rows}))
