@@ -16,8 +16,9 @@ Benchmarks (``--only`` names; ``--list`` prints them):
 Prints the machine (CPU model and count, RAM, Python and library versions, date), the one table of every
 measured number (benchmark, what, target where there is one, measured) and the matrix. ``--quick`` is a
 subset of a few minutes (fewer repeats and samples, the matrix on the simulator in one current, flights
-bounded at 30 s). Benchmarks are timed on a shared machine: the numbers are medians where it makes sense and
-noisy all the same. A benchmark that fails is reported in the table and the exit code is 1.
+bounded at 30 s); ``--from-json FILE`` prints the tables of an earlier ``--json`` run again. Benchmarks are
+timed on a shared machine: the numbers are medians where it makes sense and noisy all the same. A benchmark
+that fails is reported in the table and the exit code is 1.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -40,8 +42,7 @@ from bench.report import Row, format_table, machine, machine_line, rows_table
 @dataclass
 class Results:
     rows: list[Row]
-    matrix: list[dict[str, object]]
-    matrix_tables: dict[str, str]
+    matrix: list[dict[str, Any]]
     notes: list[str]
 
 
@@ -77,10 +78,33 @@ def b_matrix(quick: bool, res: Results) -> None:
     if quick:
         notes.append("--quick: the matrix on the simulator only, in one current, flights bounded at 30 s")
     res.matrix += [m.as_dict() for m in flights]
-    res.matrix_tables["text"] = matrix.table(flights)
-    res.matrix_tables["markdown"] = matrix.table(flights, markdown=True)
     res.rows += matrix.summary_rows(flights)
     res.notes += notes
+
+
+def render(m: dict[str, str], cmd: str, wall: float, res: Results, markdown: bool) -> str:
+    """The machine, the one table, the matrix and the notes."""
+    out = [f"Machine: {machine_line(m)}", f"Command: {cmd} ({wall / 60:.1f} min)", "",
+           rows_table(res.rows, markdown)]
+    if res.matrix:
+        from bench import matrix
+        from bench.flights import Measured
+        out += ["", "Current-compensation matrix (2D mission 14 x 12 m, a block, (2, 2) -> (11, 9), 1 m/s):",
+                "", matrix.table([Measured.from_dict(d) for d in res.matrix], markdown)]
+    out += [f"\nnote: {n}" for n in res.notes]
+    return "\n".join(out)
+
+
+def from_json(path: Path, markdown: bool) -> int:
+    """Print the tables of an earlier ``--json`` run again (the matrix's summary rows recomputed)."""
+    from bench import matrix
+    from bench.flights import Measured
+    d = json.loads(path.read_text())
+    rows = [Row(**r) for r in d["rows"] if r["bench"] != matrix.NAME]
+    res = Results(rows + matrix.summary_rows([Measured.from_dict(x) for x in d["matrix"]]), d["matrix"],
+                  d["notes"])
+    print(render(d["machine"], d["command"], d["wall_s"], res, markdown))
+    return 1 if d["failed"] else 0
 
 
 BENCHES: dict[str, tuple[str, Callable[[bool, Results], None]]] = {
@@ -109,7 +133,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--markdown", action="store_true", help="Markdown tables (for the README)")
     ap.add_argument("--json", type=Path, help="also write every result to this JSON file")
     ap.add_argument("--list", action="store_true", help="list the benchmarks and exit")
+    ap.add_argument("--from-json", type=Path, metavar="FILE",
+                    help="print the tables of an earlier --json run again, running nothing")
     ns = ap.parse_args(argv)
+    if ns.from_json:
+        return from_json(ns.from_json, ns.markdown)
     if ns.list:
         for name, (what, _) in BENCHES.items():
             print(f"{name:8} {what}")
@@ -119,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         ap.error(f"unknown benchmark(s) {', '.join(unknown)}; known: {', '.join(BENCHES)}")
     m = machine(versions())
-    res = Results([], [], {}, [])
+    res = Results([], [], [])
     failed = []
     t_all = time.monotonic()
     for name in names:
@@ -135,14 +163,7 @@ def main(argv: list[str] | None = None) -> int:
         log(f"{name}: {time.monotonic() - t0:.0f} s")
     wall = time.monotonic() - t_all
     cmd = "python -m bench" + (" --quick" if ns.quick else "") + (f" --only {ns.only}" if ns.only else "")
-    print(f"Machine: {machine_line(m)}")
-    print(f"Command: {cmd} ({wall / 60:.1f} min)\n")
-    print(rows_table(res.rows, ns.markdown))
-    if res.matrix_tables:
-        print("\nCurrent-compensation matrix (2D mission 14 x 12 m, a block, (2, 2) -> (11, 9) at 1 m/s):\n")
-        print(res.matrix_tables["markdown" if ns.markdown else "text"])
-    for n in res.notes:
-        print(f"\nnote: {n}")
+    print(render(m, cmd, wall, res, ns.markdown))
     if ns.json:
         ns.json.write_text(json.dumps({"machine": m, "command": cmd, "wall_s": wall, "failed": failed,
                                        "rows": [r.as_dict() for r in res.rows], "matrix": res.matrix,

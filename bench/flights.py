@@ -26,6 +26,7 @@ from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from tests.support.harness import Stack, engage_at_start, set_current, to_local, wait_for
 from tests.support.missions import GOAL, START, converged_current, restart_sim, write_scenario
@@ -70,6 +71,17 @@ class Measured:
     v_cur_used: float = math.nan  # mean |v_current| of the flight's Setpoints [m/s]
     v_sent_minus_vd: float = math.nan  # mean |v_sent - v_desired|: what the controller added [m/s]
     mismatch: str = ""  # what the flight's Setpoints said when it is not what the controller was pinned to
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Measured:
+        """The inverse of :meth:`as_dict` (the flight's goal id and sample count are not kept)."""
+        f = Flight(goal_id="", outcome=d["outcome"], time_s=d["time_s"], planned_m=d["planned_m"],
+                   travelled_m=d["travelled_m"], max_xtrack_m=d["max_xtrack_m"], collided=d["collided"],
+                   current_error=d["est_err_mean"], samples=0)
+        return cls(vehicle=d["vehicle"], controller=d["controller"], speed=d["current_speed"],
+                   direction=d["current_direction_deg"], flight=f, settled=d["settled"],
+                   est_err_at=d["est_err_at_20s"], est_err_end=d["est_err_end"], v_cur_used=d["v_cur_used"],
+                   v_sent_minus_vd=d["v_sent_minus_vd"], mismatch=d["setpoint_mismatch"])
 
     @property
     def arrived(self) -> bool:

@@ -48,8 +48,8 @@ TIMEOUT_S = 45.0  # flight bound: BNNP in a current never arrives
 def meaning(vehicle: str, controller: str) -> str:
     semantics = VEHICLES[vehicle][1]
     if semantics == "water_relative":
-        return "CBNNP (compensated)" if controller == "v_plan" else "BNNP (no compensation)"
-    return "right (autopilot rejects the current)" if controller == "over_ground" else "compensating twice"
+        return "CBNNP, compensated" if controller == "v_plan" else "BNNP, no compensation"
+    return "right: the autopilot rejects the current" if controller == "over_ground" else "compensating twice"
 
 
 def parse_currents(text: str) -> tuple[tuple[float, float], ...]:
@@ -110,7 +110,7 @@ def table(results: Sequence[Measured], markdown: bool = False) -> str:
         body.append((m.vehicle, m.controller, meaning(m.vehicle, m.controller) + (f" ({m.mismatch}!)"
                                                                                   if m.mismatch else ""),
                      current_label(m.speed, m.direction),
-                     "yes" if m.arrived else f"no ({f.outcome}, bound {f.time_s:.0f} s)"
+                     "yes" if m.arrived else f"no ({f.time_s:.0f} s bound)"
                      if f.outcome == "timeout" else f"no ({f.outcome})",
                      f"{f.time_s:.1f}" if m.arrived else "-", fmt(f.max_xtrack_m), f"{f.planned_m:.2f}",
                      fmt(m.v_sent_minus_vd), fmt(m.est_err_at),
@@ -134,7 +134,7 @@ def summary_rows(results: Sequence[Measured]) -> list[Row]:
             arrived = sum(m.arrived for m in sel)
             xt = max(m.flight.max_xtrack_m for m in (cur or sel))
             target = "<= 0.3 m" if (v, ctl) == ("sim/water_relative", "v_plan") else ""
-            rows.append(Row(NAME, f"{v} vehicle, controller sends {ctl} ({meaning(v, ctl)}): "
+            rows.append(Row(NAME, f"{v} vehicle, controller sends {ctl} = {meaning(v, ctl)}: "
                             "largest cross-track in a current",
                             xt, "m", target, note=f"arrived {arrived}/{len(sel)}"))
             errs = [m.est_err_at for m in sel if not math.isnan(m.est_err_at)]
