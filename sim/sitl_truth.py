@@ -61,7 +61,10 @@ log = logging.getLogger("sim.sitl_truth")
 SERVICE = "sim"
 SYSTEM_ID = 254
 COMPONENT_ID = 190
-WIND_PARAMS = ("SIM_WIND_SPD", "SIM_WIND_DIR", "SIM_WIND_DIR_Z", "SIM_WIND_T")
+#: read back every second; every parameter :func:`deploy.ardusub.wind_params` sets must be here, or
+#: the scenario's current never matches and the bridge sets it again every second (over any
+#: PARAM_SET of someone else)
+WIND_PARAMS = ("SIM_WIND_SPD", "SIM_WIND_DIR", "SIM_WIND_DIR_Z", "SIM_WIND_T", "SIM_WIND_TURB")
 mav2 = ml.mav2
 MSG_SIM_STATE = 108
 MSG_GPS_GLOBAL_ORIGIN = 49
@@ -93,6 +96,10 @@ class TruthCore:
         return current_from_wind(p.get("SIM_WIND_SPD", 0.0), p.get("SIM_WIND_DIR", 0.0),
                                  p.get("SIM_WIND_DIR_Z", 0.0)) if p.get("SIM_WIND_T", 1.0) == 1.0 \
             else (math.nan, math.nan, math.nan)
+
+    def wind_matches(self, wind: dict[str, float]) -> bool:
+        """True when the SITL's parameters read back equal ``wind`` (each within 1e-3)."""
+        return all(abs(self.params.get(k, math.nan) - v) < 1e-3 for k, v in wind.items())
 
     def on_sim_state(self, lat_e7: int, lon_e7: int, alt: float, vn: float, ve: float, vd: float) -> bool:
         """One SIM_STATE; True when a collision starts with it."""
@@ -189,10 +196,6 @@ class Bridge:
             self.conn.mav.param_set_send(self.target[0], self.target[1], name.encode(), float(value),
                                          mav2.MAV_PARAM_TYPE_REAL32)
 
-    def _current_matches(self) -> bool:
-        p = self.core.params
-        return all(abs(p.get(k, math.nan) - v) < 1e-3 for k, v in self.wind.items())
-
     # MAVLink in --------------------------------------------------------------
     def handle(self, msg: Any) -> None:
         kind = msg.get_type()
@@ -274,7 +277,7 @@ class Bridge:
                 with self.lock:
                     engaged = self.core.armed and self.core.mode == "GUIDED"
                     if engaged and self.wind and not self.current_applied:
-                        if self._current_matches():
+                        if self.core.wind_matches(self.wind):
                             self.current_applied = True
                             self.bus.event("current_set", "water current set: SIM_WIND " + ", ".join(
                                 f"{k}={v:g}" for k, v in self.wind.items()), params=dict(self.wind))

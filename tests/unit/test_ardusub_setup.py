@@ -12,7 +12,7 @@ import pytest
 from deploy import ardusub as asub
 from protocol.scenario import parse_scenario
 from sim.physics import ObstacleMap
-from sim.sitl_truth import TruthCore
+from sim.sitl_truth import WIND_PARAMS, TruthCore
 
 RAW = {
     "map": {"size": [10, 8], "obstacles": [[4, 1]], "cell_size": 1.0},
@@ -122,6 +122,21 @@ def test_truth_core_frame_collisions_and_current():
     assert core.on_sim_state(470000000 + round(2 * per_m), 80000000 - round(0.5 * per_m / math.cos(
         math.radians(47))), 0.0, 0.0, 0.0, 0.0)
     assert core.truth(2.0).collided and core.collisions == 1
+
+
+def test_truth_core_wind_matches_only_when_every_parameter_set_is_read_back():
+    # the bridge sets the scenario's current until the SITL's parameters read back equal it; a
+    # parameter it sets but never reads back (SIM_WIND_TURB was one) never matched, so the bridge set
+    # the scenario's current again every second, over every PARAM_SET of a test or an operator
+    wind = asub.wind_params("uniform", 0.0, 0.0)
+    assert set(wind) <= set(WIND_PARAMS)
+    core = TruthCore(grid=ObstacleMap(np.zeros((4, 4), dtype=bool)), origin=(0.0, 0.0), ndim=2,
+                     home=(470000000, 80000000, 0.0))
+    assert not core.wind_matches(wind)  # nothing read back yet
+    core.params = {k: wind[k] for k in WIND_PARAMS}  # what the bridge's PARAM_VALUEs hold
+    assert core.wind_matches(wind)
+    core.params["SIM_WIND_SPD"] = 0.5  # someone else's PARAM_SET
+    assert not core.wind_matches(wind)
 
 
 def test_child_commands_for_ardusub(tmp_path: Path):
