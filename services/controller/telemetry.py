@@ -3,12 +3,13 @@
 * ``SERVO_OUTPUT_RAW`` -> ``NavState.motor_pwm``: servo1_raw.. [us] (servo9..16 when the
   MAVLink 2 extension is present), trailing unused (0) outputs dropped;
 * ``DEBUG_VECT`` named ``DVL_WATER`` -> ``NavState.dvl_water_velocity``: the DVL's water track,
-  x/y/z the body-frame velocity through the water [m/s] (x forward, y right, z down), rotated to
-  local NED by the attitude at its arrival (:func:`protocol.frames.body_to_ned`); the vehicle
-  sends it only while the DVL has water lock, so the controller forwards it only while it is at
-  most :data:`DVL_MAX_AGE` old.
+  read by :func:`protocol.mavlink.parse_dvl_water_track` (the one reader of that message: x/y/z
+  the body-frame velocity through the water [m/s], x forward, y right, z down), rotated to local
+  NED by the attitude at its arrival (:func:`protocol.frames.body_to_ned`); the vehicle sends it
+  only while the DVL has water lock, so the controller forwards it only while it is at most
+  :data:`DVL_MAX_AGE` old.
 
-Standard library only, no IO, no clock: times are arguments.
+No IO, no clock: times are arguments.
 """
 
 from __future__ import annotations
@@ -16,9 +17,9 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from protocol import mavlink as ml
 from protocol.frames import body_to_ned
 
-DVL_NAME = "DVL_WATER"
 DVL_MAX_AGE = 0.5  # [s]
 MAX_SERVOS = 16
 
@@ -39,23 +40,14 @@ def servo_pwm(msg: Any) -> tuple[int, ...] | None:
     return tuple(vals) if vals else None
 
 
-def debug_vect_name(name: Any) -> str:
-    """DEBUG_VECT.name (char[10], NUL-padded; pymavlink gives str or bytes) as text."""
-    if isinstance(name, bytes):
-        name = name.decode("ascii", "replace")
-    return str(name).split("\0", 1)[0].strip()
-
-
 def dvl_water_ned(msg: Any, attitude: tuple[float, float, float]) -> tuple[float, float, float] | None:
     """The NED water velocity [m/s] of a DEBUG_VECT named ``DVL_WATER`` at ``attitude`` (roll,
-    pitch, yaw [rad]); None for another name or non-finite values."""
-    if debug_vect_name(getattr(msg, "name", "")) != DVL_NAME:
-        return None
+    pitch, yaw [rad]); None for another DEBUG_VECT or non-finite values."""
     try:
-        v = (float(msg.x), float(msg.y), float(msg.z))
-    except (AttributeError, TypeError, ValueError):
+        v = ml.parse_dvl_water_track(msg)
+    except (ml.MavlinkError, AttributeError, TypeError, ValueError):  # not finite, or not a message
         return None
-    if not all(math.isfinite(c) for c in v + tuple(attitude)):
+    if v is None or not all(math.isfinite(c) for c in attitude):
         return None
     return body_to_ned(v, *attitude)
 

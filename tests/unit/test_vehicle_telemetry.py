@@ -57,7 +57,10 @@ def test_dvl_water_track_rotated_to_ned():
     assert w == pytest.approx((0.0, 1.0, 0.1), abs=1e-12)
     assert tm.dvl_water_ned(dvl(1.0, 0.0, 0.0, name=b"OTHER"), (0.0, 0.0, 0.0)) is None
     assert tm.dvl_water_ned(dvl(math.nan, 0.0, 0.0), (0.0, 0.0, 0.0)) is None
-    assert tm.debug_vect_name(b"DVL_WATER\0") == "DVL_WATER"
+    # one reader of the message: the controller's is protocol.mavlink's, rotated
+    assert tm.dvl_water_ned(dvl(0.3, -0.2, 0.05), (0.0, 0.0, 0.0)) == \
+        pytest.approx(ml.parse_dvl_water_track(dvl(0.3, -0.2, 0.05)), abs=1e-6)
+    assert tm.dvl_water_ned(mav2.MAVLink_heartbeat_message(0, 0, 0, 0, 0, 3), (0.0, 0.0, 0.0)) is None
 
 
 def test_dvl_older_than_half_a_second_is_dropped():
