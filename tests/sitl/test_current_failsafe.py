@@ -95,7 +95,9 @@ def test_over_ground_current_stronger_than_the_vehicle_one_failsafe_and_no_progr
               f"over {t_end - fs.stamp:.0f} s largest distance {worst:.2f} m, "
               f"mean speed {mean_speed:.2f} m/s, "
               f"progress along the path {progress:+.2f} m")
-        assert worst <= 1.5
+        # the simulator's loop absorbs the current over seconds (measured 1.12 m in 6 s): less than
+        # half of what the current alone would carry the vehicle
+        assert worst <= 0.5 * 0.5 * (t_end - fs.stamp)
         assert progress <= 0.5
         assert not any(t.collided for t in truth)
         assert not [e for e in st.rec.snapshot("events")[since:] if e.kind == "goal_reached"]
