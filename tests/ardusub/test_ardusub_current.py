@@ -11,9 +11,10 @@ current is changed at run time by PARAM_SET of SIM_WIND_SPD/DIR.
   flight, but only SETTLE s after it changed, which is the harder test.
 * The infeasible-current failsafe: the controller restarted with ``--max-speed 0.3``, a 0.5 m/s
   current rises across the path mid-mission (in still water 0.3 m/s is feasible and no failsafe
-  is raised): exactly one ``failsafe`` event with the numbers,
-  Setpoint.feasible False from then on, and the vehicle holds (--infeasible hold: zero velocity
-  over ground, which ArduSub's own loop holds against the current).
+  is raised): exactly one ``failsafe`` event with the numbers, Setpoint.feasible False from then
+  on, and the vehicle holds (--infeasible hold: zero velocity over ground; ArduSub's own loop
+  absorbs the new current within seconds, so the vehicle stays within half of what the current
+  alone would carry it).
 * Degraded: the estimator stopped by its pid mid-mission: the setpoint's speed falls as the
   estimate's sigma grows (--sigma-growth), after --current-hold the vehicle holds position; the
   estimator restarted: the mission resumes and arrives.
@@ -148,14 +149,14 @@ def test_estimate_accuracy_still_water_and_currents_from_four_directions(stack: 
     assert all(e.source == "thrust_model" for e in rows[0][3]), {e.source for e in rows[0][3]}
     # still water: the mean estimate's magnitude over [20, 23] s of flight (truth is zero)
     assert report["still"][0] <= STILL_MAX, report
-    for name, _errs in report.items():
-        assert report[name][1] <= TOLERANCE, (name, report)
+    for name, (_mean, worst) in report.items():
+        assert worst <= TOLERANCE, (name, report)
 
 
 def test_estimator_stopped_mid_mission_slows_then_holds_and_resumes_when_it_returns(stack: Stack,
                                                                                     record_property):
     st = stack
-    _set_current(st, 0.3, 90.0)  # across the path (south)
+    _set_current(st, 0.3, 90.0)  # towards the east, across the path (south)
     here = _here(st)
     goal = [here[0] - 7.0, here[1]]
     since = _send(st, goal, "degraded")
@@ -180,7 +181,7 @@ def test_current_stronger_than_the_vehicle_across_the_path_one_failsafe_and_a_ho
             return bool(cur) and cur[-1].valid and speed(cur[-1].velocity) < 0.05
         wait_for(still, 20, "the estimate of still water")
         here = _here(st)
-        since = _send(st, [here[0] + 10.0, here[1]], "infeasible")  # north
+        since = _send(st, [here[0] - 10.0, here[1]], "infeasible")  # south, back into the map
         _moving(st, 0.2)
         assert not infeasible_failsafes(st, since)  # 0.3 m/s over ground is feasible in still water
         _set_current(st, 0.5, 90.0)  # towards the east, across the path; the vehicle "can" do 0.3 m/s

@@ -125,6 +125,8 @@ def test_mission_around_the_block(stack: Stack, speed: float, direction: float, 
 
 
 def test_killed_controller_lets_ardusub_stop_and_a_new_one_resumes(stack: Stack, record_property):
+    # in still water (the numbers below are still water's); the missions before left 0.5 m/s on
+    set_current(stack, 0.0, 0.0)
     goal_id = "kill-resume"
     n_ev = len(stack.rec.snapshot("events"))
     here = stack.rec.snapshot("truth")[-1].position[:2]
