@@ -52,6 +52,11 @@ def stack(tmp_path_factory: pytest.TempPathFactory):
         st.start_all()
         st.connect()
         st.wait_alive(timeout=60)
+        # ArduSub sends its STATUSTEXTs only on links it has heard from: ask once the controller's
+        # link is two-way (it has read a parameter back), or its text goes to the test's link only
+        wait_for(lambda: ((s := st.query_status("controller", timeout=2.0)) is not None
+                          and s.details.get("preflight", {}).get("gcs_sysid") is not None),
+                 60, "the controller's two-way link with ArduSub")
         st.refusal = ask_guided_too_early(st)  # type: ignore[attr-defined]
         engage_at_start(st)
         yield st

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import pytest
 
 from protocol.messages import Event, Setpoint
+from services.controller.core import ControllerSettings
 from tests.support.harness import Stack, wait_for
 
 
@@ -93,7 +94,8 @@ def check_estimator_stopped_mid_mission(st: Stack, goal_id: str, goal: list[floa
     """Stop the estimator by its pid while ``goal_id`` is flown (the controller run with
     ``--current-hold hold --sigma-growth growth``, uncertainty gain 1), restart it after
     ``hold_for`` [s] of the controller's hold, and check: the setpoint's |v_d| follows
-    ``plan_speed * max(0, 1 - (sigma0 + growth * age) / plan_speed)``, one hold failsafe about
+    ``plan_speed * max(0, 1 - max(0, sigma0 + growth * age - floor) / plan_speed)`` (floor: the
+    controller's default ``--uncertainty-floor``), one hold failsafe about
     ``hold`` s after the last estimate, v_cur = 0 and the vehicle within 1 m of where it held, then
     the mission resumes and arrives within 0.6 m of ``goal``. Returns the measured numbers."""
     assert st.stop("estimator") is not None  # SIGINT by its pid; waits for the exit
@@ -113,7 +115,8 @@ def check_estimator_stopped_mid_mission(st: Stack, goal_id: str, goal: list[floa
     slowing = setpoints_between(st, t_stop + 0.3, fs.stamp - 0.1)
     assert len(slowing) >= 20, len(slowing)
     prof = [(sp.stamp - last.stamp, speed(sp.v_desired), speed(sp.v_sent)) for sp in slowing]
-    worst = max(abs(v - plan_speed * max(0.0, 1.0 - (sigma0 + growth * age) / plan_speed))
+    floor = ControllerSettings().uncertainty_floor
+    worst = max(abs(v - plan_speed * max(0.0, 1.0 - max(0.0, sigma0 + growth * age - floor) / plan_speed))
                 for age, v, _ in prof)
     print(f"\nestimator stopped: hold {t_fs:.2f} s after its last estimate (sigma {sigma0:.3f}); setpoint "
           "speed (age: v_d, sent) " + " ".join(f"{a:.1f}:{v:.2f},{s:.2f}" for a, v, s in prof[::5]))
