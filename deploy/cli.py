@@ -1,8 +1,8 @@
 """``uuv``: the operator's command-line tool (also ``python -m deploy.cli``).
 
-    uuv goal X Y [Z] [--id ID] [--speed S] [--wait]   send a goal; --wait follows it to its end
+    uuv goal X Y [Z] [--speed S] [--heading DEG] [--wait]  send a goal; --wait follows it to its end
     uuv cancel [--id GOAL]                             stop pursuing the current goal (the vehicle holds)
-    uuv map add|remove X,Y[,Z] ...                     add or remove obstacles (positions [m])
+    uuv map add|remove X,Y[,Z] ... [--file F] [--wait]  add or remove obstacles (positions [m]), any number
     uuv status                                         every service's Status and presence, one table
     uuv watch                                          a live view of the vehicle (plain lines when piped)
     uuv record FILE.mcap [--duration S]                record every key of the vehicle to MCAP
@@ -10,7 +10,8 @@
     uuv plot FILE.mcap -o mission.png [--scenario F]   a picture of a recorded mission (needs .[plot])
     uuv foxglove [--port 8765] [--scenario F]          live view in Foxglove (needs .[foxglove])
 
-Every subcommand takes ``--vehicle``, ``--connect`` and ``--credentials`` (docs/ICD.md) and fails
+Every subcommand takes ``--vehicle``, ``--connect`` and ``--credentials`` (docs/ICD.md), or reads
+them from ``--config FILE`` (the vehicle file, ``deploy/vehicle.toml``; options win), and fails
 with one line when no router answers within ``--timeout`` seconds. Exit codes of ``goal --wait``:
 0 reached, 3 no path or rejected, 4 failsafe (an ``error``-level failsafe event while the goal was
 active), 5 cancelled or replaced by another goal, 1 no answer in time.
@@ -33,21 +34,22 @@ from typing import Any
 
 import zenoh
 
-from protocol import keys
-from protocol.bus import DEFAULT_CONNECT, BusConfig, zenoh_config
+from protocol import config, keys
+from protocol.bus import DEFAULT_CONNECT, BusConfig, configure_logging, zenoh_config
 from protocol.codec import ENCODING, decode, encode
 from protocol.errors import ProtocolError
 from protocol.messages import (
+    MAP_UPDATE_CHUNK,
     Cancel,
     CurrentEstimate,
     Event,
     Goal,
-    MapUpdate,
     Message,
     NavState,
     Plan,
     Setpoint,
     Status,
+    split_map_update,
 )
 
 EXIT_REACHED, EXIT_NO_ANSWER, EXIT_USAGE, EXIT_NO_PATH, EXIT_FAILSAFE, EXIT_CANCELLED = 0, 1, 2, 3, 4, 5
@@ -112,9 +114,10 @@ def parse_points(tokens: Sequence[str], dims: int) -> list[tuple[float, ...]]:
     return pts
 
 
-def build_goal(position: Sequence[float], goal_id: str | None, speed: float | None, now: float) -> Goal:
+def build_goal(position: Sequence[float], goal_id: str | None, speed: float | None, now: float,
+               heading: float | None = None) -> Goal:
     try:
-        return Goal(stamp=now, position=tuple(position), id=goal_id, speed=speed)
+        return Goal(stamp=now, position=tuple(position), id=goal_id, speed=speed, heading=heading)
     except ProtocolError as exc:
         raise CliError(f"bad goal: {exc}", EXIT_USAGE) from exc
 
@@ -140,7 +143,8 @@ def follow(events: queue.Queue[Event], goal_id: str, deadline: float,
 
 
 def cmd_goal(ns: argparse.Namespace) -> int:
-    goal = build_goal(ns.position, ns.id or f"cli-{int(time.time() * 1000) % 10**9}", ns.speed, time.time())
+    goal = build_goal(ns.position, ns.id or f"cli-{int(time.time() * 1000) % 10**9}", ns.speed, time.time(),
+                      ns.heading)
     with open_bounded(ns) as s:
         events: queue.Queue[Event] = queue.Queue(maxsize=10_000)
         sub = subscribe(s, keys.event(ns.vehicle), Event, lambda e: events.put_nowait(e)) if ns.wait else None
@@ -186,15 +190,78 @@ def cmd_cancel(ns: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------- map
-def cmd_map(ns: argparse.Namespace) -> int:
-    pts = parse_points(ns.points, 3 if ns.three_d else 2)
+def read_positions(path: Path, dims: int | None) -> list[tuple[float, ...]]:
+    """Positions [m] from ``path``: a ``.npy`` array of shape (N, 2|3), or text with one
+    ``x,y[,z]`` (or whitespace-separated) position per line, ``#`` comments allowed."""
+    import numpy as np
+
     try:
-        upd = MapUpdate(stamp=time.time(), **{ns.action: tuple(pts)})
+        if path.suffix == ".npy":
+            arr = np.load(path, allow_pickle=False)
+        else:
+            text = path.read_text(encoding="utf-8").replace(",", " ")
+            rows = [ln.split("#", 1)[0].split() for ln in text.splitlines()]
+            arr = np.array([[float(c) for c in r] for r in rows if r], dtype=float)
+    except (OSError, ValueError) as exc:
+        raise CliError(f"cannot read positions from {path}: {exc}", EXIT_USAGE) from exc
+    if arr.ndim != 2 or arr.shape[1] not in (2, 3) or (dims is not None and arr.shape[1] != dims):
+        raise CliError(f"{path}: expected one position of {dims or '2 or 3'} coordinates [m] per row, "
+                       f"got an array of shape {arr.shape}", EXIT_USAGE)
+    return [tuple(float(c) for c in row) for row in arr]
+
+
+def cmd_map(ns: argparse.Namespace) -> int:
+    """Send the change as MapUpdates of at most ``--chunk`` positions (any size fits the planner's
+    input limit); with ``--wait``, exit 0 once the planner confirmed every one (``map_updated``), 3
+    when it refused one (``map_rejected``), 1 when it did not answer within ``--wait-timeout``."""
+    pts = parse_points(ns.points, 3 if ns.three_d else 2) if ns.points else []
+    if ns.file is not None:
+        pts += read_positions(Path(ns.file), len(pts[0]) if pts else (3 if ns.three_d else None))
+    if not pts:
+        raise CliError("give positions (X,Y tokens) or --file FILE", EXIT_USAGE)
+    change_id = ns.id or f"cli-map-{int(time.time() * 1000) % 10**9}"
+    try:
+        updates = split_map_update(stamp=time.time(), id=change_id, chunk=ns.chunk, **{ns.action: pts})
     except ProtocolError as exc:
         raise CliError(f"bad map update: {exc}", EXIT_USAGE) from exc
     with open_bounded(ns) as s:
-        put(s, keys.map_update(ns.vehicle), upd)
-    print(f"map update sent: {ns.action} {len(pts)} position(s)")
+        events: queue.Queue[Event] = queue.Queue(maxsize=10_000)
+        sub = subscribe(s, keys.event(ns.vehicle), Event, lambda e: events.put_nowait(e)) if ns.wait else None
+        try:
+            for upd in updates:
+                put(s, keys.map_update(ns.vehicle), upd)
+            print(f"map update {change_id} sent: {ns.action} {len(pts)} position(s) in {len(updates)} "
+                  "update(s)")
+            if sub is None:
+                return 0
+            return _confirm_map(events, {str(u.id) for u in updates}, time.monotonic() + ns.wait_timeout)
+        finally:
+            if sub is not None:
+                sub.undeclare()
+
+
+def _confirm_map(events: queue.Queue[Event], ids: set[str], deadline: float) -> int:
+    """Wait for the planner's answer to each MapUpdate id in ``ids``. A rejection carries no id,
+    so any ``map_rejected`` while waiting counts as a refusal of this change."""
+    changed, pending = 0, set(ids)
+    while pending and (left := deadline - time.monotonic()) > 0:
+        try:
+            ev = events.get(timeout=min(left, 0.5))
+        except queue.Empty:
+            continue
+        if ev.source != "planner":
+            continue
+        if ev.kind == "map_rejected":
+            print(f"[planner] map_rejected: {ev.message}")
+            return EXIT_NO_PATH
+        if ev.kind == "map_updated" and ev.data.get("id") in pending:
+            pending.discard(ev.data["id"])
+            changed += int(ev.data.get("changed", 0))
+    if pending:
+        print(f"uuv: the planner confirmed {len(ids) - len(pending)} of {len(ids)} map update(s) in time",
+              file=sys.stderr)
+        return EXIT_NO_ANSWER
+    print(f"[planner] map_updated: {len(ids)} update(s), {changed} cell(s) changed")
     return 0
 
 
@@ -225,7 +292,22 @@ def status_table(alive: set[str], status: dict[str, Status]) -> list[str]:
         rows.append(f"{name:<11} {'yes' if name in alive else 'no':<5} "
                     f"{st.state if st else '—':<12} {f'{st.uptime_s:.0f} s' if st else '—':>8}  "
                     f"{details[:120]}")
+        if st is not None and isinstance(st.details.get("inputs"), dict):
+            rows.append(f"{'':<11} inputs: {input_ages(st.details['inputs'])}")
     return rows
+
+
+def input_ages(inputs: dict[str, Any]) -> str:
+    """``nav 0.05 s ago (1203), goal never, ...``: how fresh each subscribed input of a
+    service is (its Status ``details["inputs"]``, protocol.bus)."""
+    parts = []
+    for tag, d in sorted(inputs.items()):
+        if not isinstance(d, dict):
+            continue
+        age, n = d.get("age_s"), d.get("samples", 0)
+        parts.append(f"{tag} never" if not isinstance(age, (int, float))
+                     else f"{tag} {age:.2f} s ago ({n})")
+    return ", ".join(parts) or "none"
 
 
 def _brief(d: dict[str, Any]) -> dict[str, Any]:
@@ -417,12 +499,15 @@ def parser() -> argparse.ArgumentParser:
                         help=f"router endpoint (default {DEFAULT_CONNECT}); repeatable")
     common.add_argument("--credentials", metavar="FILE", help="'user:password' file for a secured router")
     common.add_argument("--timeout", type=float, default=3.0, help="seconds to wait for the router [s]")
+    config.add_arguments(common, log_level="WARNING")
     p = argparse.ArgumentParser(prog="uuv", description="Operate a UUV running the CBNNP autonomy stack.")
     sub = p.add_subparsers(dest="command", required=True)
     g = sub.add_parser("goal", parents=[common], help="send a goal")
     g.add_argument("position", type=float, nargs="+", metavar="X Y [Z]", help="goal position [m], local NED")
     g.add_argument("--id", help="goal id (default: generated)")
     g.add_argument("--speed", type=float, help="desired speed over ground [m/s]")
+    g.add_argument("--heading", type=float,
+                   help="heading to hold on the way and at the goal [deg from north]")
     g.add_argument("--wait", action="store_true", help="follow the goal's events to its end")
     g.add_argument("--wait-timeout", type=float, default=600.0, help="give up waiting after [s]")
     g.set_defaults(run=cmd_goal)
@@ -432,8 +517,15 @@ def parser() -> argparse.ArgumentParser:
     c.set_defaults(run=cmd_cancel)
     m = sub.add_parser("map", parents=[common], help="add or remove obstacles")
     m.add_argument("action", choices=("add", "remove"))
-    m.add_argument("points", nargs="+", metavar="X,Y[,Z]", help="positions [m]: X,Y tokens or X Y pairs")
+    m.add_argument("points", nargs="*", metavar="X,Y[,Z]", help="positions [m]: X,Y tokens or X Y pairs")
     m.add_argument("--3d", dest="three_d", action="store_true", help="flat numbers are X Y Z triples")
+    m.add_argument("--file", metavar="FILE",
+                   help="more positions: .npy (N x 2|3) or text, one x,y[,z] a line")
+    m.add_argument("--id", help="id of the change (its updates are ID#k/n; default: generated)")
+    m.add_argument("--chunk", type=int, default=MAP_UPDATE_CHUNK,
+                   help="positions per MapUpdate (default %(default)s: well inside the 1 MiB input limit)")
+    m.add_argument("--wait", action="store_true", help="wait until the planner confirmed every update")
+    m.add_argument("--wait-timeout", type=float, default=60.0, help="give up waiting after [s]")
     m.set_defaults(run=cmd_map)
     st = sub.add_parser("status", parents=[common], help="every service's status and presence")
     st.set_defaults(run=cmd_status)
@@ -453,6 +545,7 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument("--as-vehicle", help="replay under this vehicle id instead of the recorded one")
     rp.set_defaults(run=cmd_replay)
     pl = argparse.ArgumentParser(add_help=False)
+    config.add_arguments(pl, log_level="WARNING")  # plot reads nothing of the file, but takes it too
     pp = sub.add_parser("plot", parents=[pl], help="a picture of a recorded mission")
     pp.add_argument("file", metavar="FILE.mcap")
     pp.add_argument("-o", "--output", default="mission.png", metavar="PNG")
@@ -468,7 +561,9 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ns = parser().parse_args(argv)
+    ns = config.parse(parser(), "cli", sys.argv[1:] if argv is None else list(argv))
+    configure_logging("uuv", getattr(ns, "log_level", "WARNING"), json=bool(getattr(ns, "log_json", False)),
+                      vehicle=ns.vehicle)
     try:
         keys.check_vehicle(ns.vehicle)
         if ns.command == "goal" and len(ns.position) not in (2, 3):

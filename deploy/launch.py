@@ -1,7 +1,7 @@
 """The whole stack on one machine: router, planner, estimator, controller and simulator.
 
-    python -m deploy.launch [--scenario FILE] [--connect ENDPOINT] [--exit-on-arrival]
-                            [--sitl sim|ardusub] [--ardusub PATH]
+    python -m deploy.launch [--scenario FILE] [--config VEHICLE.toml] [--connect ENDPOINT]
+                            [--exit-on-arrival] [--sitl sim|ardusub] [--ardusub PATH]
 
 Starts a router (unless ``--connect``), the three services and the simulator with the
 scenario's settings as child processes, waits until every service holds its liveliness
@@ -9,6 +9,9 @@ token and the vehicle's navigation flows, sends the scenario's goal (if it has o
 progress and, on arrival, a summary: planned length, travelled length, largest cross-track
 error, time. Stops every child on SIGINT/SIGTERM; exits non-zero if a child died.
 Children's logs go to ``--log-dir`` (default: a fresh temporary folder, printed).
+``--config`` (the vehicle file, ``deploy/vehicle.toml``) is passed to every service and the
+simulator; what the launcher wires itself (router endpoint, vehicle id, MAVLink link, the
+scenario's speed, compensation and semantics) is on their command lines and wins over the file.
 
 ``--sitl ardusub`` flies ArduPilot's ArduSub SITL firmware (``--ardusub PATH`` or
 ``$ARDUSUB_SITL``) instead of ``python -m sim``: the SITL runs in its own folder with the
@@ -38,8 +41,16 @@ from typing import IO
 import zenoh
 
 from deploy import ardusub as asub
-from deploy.make_secrets import CREDENTIALS_SUFFIX, DICTIONARY, SIGNING_KEY
-from protocol import keys
+from deploy.make_secrets import (
+    CREDENTIALS_SUFFIX,
+    DICTIONARY,
+    Secrets,
+    account_for,
+    fleet_vehicles,
+    signing_key_for,
+    write_fleet_router_config,
+)
+from protocol import config, keys
 from protocol.bus import CREDENTIALS_FILE_ENV, BusConfig, configure_logging, open_session, stop_on_signals
 from protocol.codec import ENCODING, decode, encode
 from protocol.errors import ProtocolError
@@ -88,7 +99,9 @@ def velocity_semantics(sc: Scenario, ardusub: ArdusubRun | None) -> str:
 def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: int,
                    listen: str | None, state_dir: Path,
                    secrets: Path | None = None,
-                   ardusub: ArdusubRun | None = None) -> list[tuple[str, list[str]]]:
+                   ardusub: ArdusubRun | None = None,
+                   vehicle_config: Path | None = None,
+                   tlog: Path | None = None) -> list[tuple[str, list[str]]]:
     """The command line of every process of the stack (router first when ``listen``).
 
     With ``ardusub`` the vehicle is the ArduSub SITL binary (child ``ardusub``, to be run in
@@ -101,10 +114,19 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
     With ``secrets`` (a folder made by ``python -m deploy.make_secrets``) the router
     authenticates and enforces access control (deploy/zenohd-secure.json5) and the vehicle link
     is signed; each child's credentials are passed in its environment (:func:`child_env`).
+    A fleet folder (``make_secrets --vehicle ID ...``) gives the router the fleet's
+    per-vehicle access control (:func:`fleet_router_file`, written in ``state_dir``), and this
+    vehicle's accounts (``ID-planner``, ...) and signing key to its processes.
+
+    With ``vehicle_config`` every service and the simulator also get ``--config FILE``; the
+    options given here come after it on their command lines and win.
+
+    With ``tlog`` the controller keeps the MAVLink link in that ``.tlog`` file (``--tlog``).
     """
     py = [sys.executable, "-m"]
-    sign = ["--signing-key", str(secrets / SIGNING_KEY)] if secrets else []
-    z = ["--vehicle", vehicle, "--connect", endpoint]
+    sign = ["--signing-key", str(signing_key_for(secrets, vehicle))] if secrets else []
+    z = [*(["--config", str(vehicle_config)] if vehicle_config is not None else []),
+         "--vehicle", vehicle, "--connect", endpoint]
     assert sc.path is not None
     scen = str(sc.path)
     if ardusub is not None:
@@ -114,8 +136,12 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
         scen = str(ardusub.setup.scenario)
     cmds: list[tuple[str, list[str]]] = []
     if listen:
-        secure = (["--config", str(SECURE_CONFIG), "--usrpwd-dictionary", str(secrets / DICTIONARY)]
-                  if secrets else [])
+        if secrets is None:
+            secure = []
+        elif fleet_vehicles(secrets):
+            secure = ["--config", str(fleet_router_file(state_dir))]
+        else:
+            secure = ["--config", str(SECURE_CONFIG), "--usrpwd-dictionary", str(secrets / DICTIONARY)]
         cmds.append(("router", py + ["deploy.router", "--listen", listen, *secure]))
     cmds += [
         ("planner", py + ["services.planner", "--scenario", scen, "--state-file",
@@ -128,6 +154,7 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
                              "--max-speed", str(sc.max_speed),
                              "--velocity-semantics", velocity_semantics(sc, ardusub),
                              *([] if sc.compensation else ["--no-compensation"]),
+                             *(["--tlog", str(tlog)] if tlog is not None else []),
                              *sign, *z]),
     ]
     if ardusub is None:
@@ -144,18 +171,46 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
     return cmds
 
 
+def tlog_beside(record: Path | None) -> Path | None:
+    """Where ``--record FILE.mcap`` keeps the MAVLink link: ``FILE.tlog`` beside it."""
+    return None if record is None else record.resolve().with_suffix(".tlog")
+
+
 def child_cwd(name: str, ardusub: ArdusubRun | None) -> Path:
     """Where child ``name`` runs: the SITL in its own folder (eeprom.bin, logs/), the rest in ROOT."""
     return ardusub.setup.work_dir if ardusub is not None and name == "ardusub" else ROOT
 
 
-def child_env(name: str, secrets: Path | None) -> dict[str, str]:
+def fleet_router_file(state_dir: Path) -> Path:
+    """Where the launcher writes the router configuration of a fleet secrets folder."""
+    return state_dir / "zenohd-fleet.json5"
+
+
+def child_env(name: str, secrets: Path | None, vehicle: str = keys.DEFAULT_VEHICLE) -> dict[str, str]:
     """A child's environment: its own credentials file, never a password on the command line."""
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     if secrets is not None and name != "router":
-        account = "viewer" if name == "record" else name  # the recorder only watches
+        role = "viewer" if name == "record" else name  # the recorder only watches
+        account = account_for(secrets, vehicle, role)
         env[CREDENTIALS_FILE_ENV] = str(secrets / f"{account}{CREDENTIALS_SUFFIX}")
     return env
+
+
+def check_secrets(secrets: Path, vehicle: str) -> None:
+    """Raise ValueError unless ``secrets`` holds this vehicle's accounts."""
+    fleet = fleet_vehicles(secrets)
+    if fleet and vehicle not in fleet:
+        raise ValueError(f"--secrets {secrets} holds the accounts of {', '.join(fleet)}, not of --vehicle "
+                         f"{vehicle}; add it with python -m deploy.make_secrets DIR --vehicle {vehicle} ...")
+    missing = [a for a in (*SERVICES, "operator") if not
+               (secrets / f"{account_for(secrets, vehicle, a)}{CREDENTIALS_SUFFIX}").is_file()]
+    if missing:
+        raise ValueError(f"--secrets {secrets}: no credentials for {', '.join(missing)}; "
+                         "make the folder with python -m deploy.make_secrets DIR")
+    key = signing_key_for(secrets, vehicle)
+    if not key.is_file():
+        raise ValueError(f"--secrets {secrets}: no MAVLink signing key {key.name}; "
+                         "make the folder with python -m deploy.make_secrets DIR")
 
 
 @dataclass(slots=True)
@@ -252,6 +307,8 @@ def summary(m: Monitor, t0: float, t1: float) -> str:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m deploy.launch", description=__doc__.split("\n")[0])
     p.add_argument("--scenario", type=Path, default=DEFAULT_SCENARIO)
+    p.add_argument("--config", type=Path, default=None, metavar="FILE",
+                   help="vehicle configuration file (deploy/vehicle.toml), passed to every service")
     p.add_argument("--connect", metavar="ENDPOINT", help="use this router instead of starting one")
     p.add_argument("--port", type=int, default=7447, help="router port on 127.0.0.1 (0 = any free)")
     p.add_argument("--mavlink-port", type=int, default=0, help="UDP port of the vehicle link (0 = free)")
@@ -263,7 +320,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="secure stack: authenticating router with access control, signed MAVLink; "
                         "DIR from python -m deploy.make_secrets (the launcher uses the operator account)")
     p.add_argument("--record", type=Path, default=None, metavar="FILE.mcap",
-                   help="record every key of the vehicle to this MCAP file (uuv record)")
+                   help="record every key of the vehicle to this MCAP file (uuv record), and the "
+                        "controller's MAVLink link beside it as FILE.tlog")
     p.add_argument("--current-sigma", type=float, default=0.05,
                    help="send the goal once the current estimate's sigma is below this [m/s]")
     p.add_argument("--sitl", choices=("sim", "ardusub"), default="sim",
@@ -272,8 +330,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--ardusub", type=Path, default=None, metavar="PATH",
                    help=f"ArduSub SITL binary for --sitl ardusub (default ${asub.ARDUSUB_ENV})")
     p.add_argument("--speedup", type=float, default=1.0, help="ArduSub SITL --speedup (1 = real time)")
-    ns = p.parse_args(argv)
+    ns = config.parse(p, "launch", sys.argv[1:] if argv is None else argv)
     configure_logging("launch", "WARNING")
+    if ns.config is not None:
+        vc = config.load(ns.config)  # checked by config.parse already
+        if ns.secrets is not None and vc.get("zenoh", "credentials") is not None:
+            print(f"launch: {ns.config}: [zenoh] credentials: --secrets gives every process its own "
+                  "credentials; remove the key or drop --secrets", file=sys.stderr)
+            return 2
     try:
         sc = load_scenario(ns.scenario)
         sc.occupancy()
@@ -293,6 +357,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"launch: {exc}", file=sys.stderr)
             return 2
     vehicle = keys.check_vehicle(ns.vehicle)
+    if ns.secrets is not None:
+        try:
+            check_secrets(ns.secrets, vehicle)
+        except ValueError as exc:
+            print(f"launch: {exc}", file=sys.stderr)
+            return 2
     listen = None
     if ns.connect:
         endpoint = ns.connect
@@ -326,9 +396,15 @@ def main(argv: list[str] | None = None) -> int:
                  if sc.ndim == 2 else ""), flush=True)
     cmds = child_commands(sc, endpoint=endpoint, vehicle=vehicle,
                           mavlink_port=ns.mavlink_port or free_port(socket.SOCK_DGRAM),
-                          listen=listen, state_dir=log_dir, secrets=ns.secrets, ardusub=run)
+                          listen=listen, state_dir=log_dir, secrets=ns.secrets, ardusub=run,
+                          vehicle_config=ns.config.resolve() if ns.config is not None else None,
+                          tlog=tlog_beside(ns.record))
+    if ns.secrets is not None and listen and fleet_vehicles(ns.secrets):
+        fleet = Secrets(ns.secrets, {}, fleet_vehicles(ns.secrets))
+        write_fleet_router_config(fleet, fleet_router_file(log_dir))
     if ns.record is not None:  # right after the router, so it records from the first message on
         rec = ("record", [sys.executable, "-m", "deploy.cli", "record", str(ns.record.resolve()),
+                          *(["--config", str(ns.config.resolve())] if ns.config is not None else []),
                           "--connect", endpoint, "--vehicle", vehicle, "--timeout", "60",
                           "--scenario", str(run.setup.scenario if run is not None else sc.path)])
         cmds.insert(1 if listen else 0, rec)
@@ -337,10 +413,11 @@ def main(argv: list[str] | None = None) -> int:
             log = open(log_dir / f"{name}.log", "wb")
             children.append(Child(name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
                                                          cwd=child_cwd(name, run),
-                                                         env=child_env(name, ns.secrets)),
+                                                         env=child_env(name, ns.secrets, vehicle)),
                                   log))
             print(f"launch: started {name} (pid {children[-1].proc.pid})", flush=True)
-        operator = ns.secrets / f"operator{CREDENTIALS_SUFFIX}" if ns.secrets else None
+        operator = (ns.secrets / f"{account_for(ns.secrets, vehicle, 'operator')}{CREDENTIALS_SUFFIX}"
+                    if ns.secrets else None)
         with open_session(BusConfig(connect=(endpoint,), credentials_file=operator)) as session:
             rc = supervise(session, sc, vehicle, children, stop, ns, hold_first=True,
                            match_current=run is not None)
@@ -378,7 +455,7 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
             if dead:
                 for c in dead:
                     print(f"launch: {c.name} exited with code {c.proc.returncode} "
-                          f"(see {c.log.name})", file=sys.stderr, flush=True)
+                          f"(see {c.log.name}){last_line(Path(c.log.name))}", file=sys.stderr, flush=True)
                 return 1
             if time.monotonic() > deadline:
                 print("launch: timeout", file=sys.stderr, flush=True)
@@ -436,6 +513,16 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
         for s in subs:
             s.undeclare()  # type: ignore[attr-defined]
     return rc
+
+
+def last_line(log: Path) -> str:
+    """``": LINE"``, the last line a child wrote (its one-line reason for a usage or configuration
+    error), or ``""``."""
+    try:
+        lines = [ln for ln in log.read_text(errors="replace").splitlines() if ln.strip()]
+    except OSError:
+        return ""
+    return f": {lines[-1].strip()}" if lines else ""
 
 
 def stop_children(children: list[Child], grace: float = 5.0) -> None:

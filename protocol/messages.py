@@ -23,6 +23,10 @@ MAX_SPEED = 20.0  # [m/s] anything faster is not a UUV command
 MAX_ID_LEN = 128
 MAX_WAYPOINTS = 1_000_000
 MAX_MAP_CELLS = 100_000
+#: positions per MapUpdate in :func:`split_map_update`: 20,000 3D positions are about 0.56 MB of
+#: msgpack (2D: 0.38 MB), well inside the default 1 MiB input limit (protocol.codec.MAX_PAYLOAD),
+#: which holds about 37,000 3D or 55,000 2D positions
+MAP_UPDATE_CHUNK = 20_000
 
 Vec = tuple[float, ...]
 #: CurrentEstimate.source values: the through-water velocity behind the estimate.
@@ -134,6 +138,11 @@ def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
     return str(value)
 
 
+def check_heading(name: str, value: Any) -> float:
+    """A heading [deg] clockwise from north, given in [-360, 360], as [0, 360)."""
+    return check_float(name, value, lo=-360.0, hi=360.0) % 360.0
+
+
 def _vec_list(name: str, value: Any, *, max_len: int) -> tuple[Vec, ...]:
     if not isinstance(value, (list, tuple)):
         raise _fail(name, "expected a list of positions such as [[1.0, 2.0], [3.0, 4.0]]")
@@ -218,6 +227,7 @@ class Goal(Message):
     position: Vec
     id: str | None = None
     speed: float | None = None  # desired speed over ground |v_d| [m/s]
+    heading: float | None = None  # [deg] from north, clockwise: held on the way and at the goal
 
     def __post_init__(self) -> None:
         Message.__post_init__(self)
@@ -226,6 +236,8 @@ class Goal(Message):
             check_str("id", self.id)
         if self.speed is not None:
             object.__setattr__(self, "speed", check_float("speed", self.speed, lo=1e-3, hi=MAX_SPEED))
+        if self.heading is not None:
+            object.__setattr__(self, "heading", check_heading("heading", self.heading))
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -247,6 +259,23 @@ class MapUpdate(Message):
                                 field="add")
         if self.id is not None:
             check_str("id", self.id)
+
+
+def split_map_update(*, stamp: float, add: Any = (), remove: Any = (), id: str,
+                     chunk: int = MAP_UPDATE_CHUNK) -> list[MapUpdate]:
+    """One change of any size as MapUpdates of at most ``chunk`` positions each, the additions
+    first, then the removals (the order one MapUpdate applies them in), with ids
+    ``{id}#{k}/{n}`` (k from 1) so each one's ``map_updated`` event can be matched."""
+    if not isinstance(chunk, int) or not 1 <= chunk <= MAX_MAP_CELLS:
+        raise _fail("chunk", f"must be an integer in 1..{MAX_MAP_CELLS}, got {chunk!r}")
+    add, remove = _vec_list("add", add, max_len=10**8), _vec_list("remove", remove, max_len=10**8)
+    parts = [("add", add[i:i + chunk]) for i in range(0, len(add), chunk)]
+    parts += [("remove", remove[i:i + chunk]) for i in range(0, len(remove), chunk)]
+    if not parts:
+        raise ProtocolError("a map change needs at least one position to add or remove", field="add")
+    check_str("id", id)
+    return [MapUpdate(stamp=stamp, id=f"{id}#{k}/{len(parts)}", **{name: pts})
+            for k, (name, pts) in enumerate(parts, 1)]
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -279,9 +308,12 @@ class Plan(Message):
     seq: int = 0  # plan revision for this goal, 0 = first
     reason: str = "goal"  # goal | deviation | map
     planning_ms: float = 0.0
+    heading: float | None = None  # [deg] the goal's heading, None: the vehicle keeps its own
 
     def __post_init__(self) -> None:
         Message.__post_init__(self)
+        if self.heading is not None:
+            object.__setattr__(self, "heading", check_heading("heading", self.heading))
         check_str("goal_id", self.goal_id)
         wps = _vec_list("waypoints", self.waypoints, max_len=MAX_WAYPOINTS)
         if not wps:
@@ -428,11 +460,14 @@ class Setpoint(Message):
     v_sent: Vec | None = None  # None: the same as v_plan
     semantics: str = "water_relative"
     feasible: bool = True
+    heading: float | None = None  # [deg] heading commanded with it; None: left to the vehicle
 
     def __post_init__(self) -> None:
         Message.__post_init__(self)
         if self.goal_id is not None:
             check_str("goal_id", self.goal_id)
+        if self.heading is not None:
+            object.__setattr__(self, "heading", check_heading("heading", self.heading))
         vd = check_vec("v_desired", self.v_desired, bound=MAX_SPEED)
         object.__setattr__(self, "v_desired", vd)
         object.__setattr__(self, "v_current", check_vec("v_current", self.v_current, (len(vd),)))

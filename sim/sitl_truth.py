@@ -47,11 +47,13 @@ from protocol import mavlink as ml
 from protocol.bus import (
     Bus,
     BusConfig,
-    add_bus_arguments,
+    LogOptions,
+    add_service_arguments,
     bus_config_from_args,
-    configure_logging,
+    log_options,
     open_session,
-    stop_on_signals,
+    parse_service_args,
+    run_cli,
 )
 from protocol.messages import Status, Truth
 from protocol.scenario import Scenario, ScenarioError, load_scenario
@@ -61,7 +63,10 @@ log = logging.getLogger("sim.sitl_truth")
 SERVICE = "sim"
 SYSTEM_ID = 254
 COMPONENT_ID = 190
-WIND_PARAMS = ("SIM_WIND_SPD", "SIM_WIND_DIR", "SIM_WIND_DIR_Z", "SIM_WIND_T")
+#: read back every second; every parameter :func:`deploy.ardusub.wind_params` sets must be here, or
+#: the scenario's current never matches and the bridge sets it again every second (over any
+#: PARAM_SET of someone else)
+WIND_PARAMS = ("SIM_WIND_SPD", "SIM_WIND_DIR", "SIM_WIND_DIR_Z", "SIM_WIND_T", "SIM_WIND_TURB")
 mav2 = ml.mav2
 MSG_SIM_STATE = 108
 MSG_GPS_GLOBAL_ORIGIN = 49
@@ -93,6 +98,10 @@ class TruthCore:
         return current_from_wind(p.get("SIM_WIND_SPD", 0.0), p.get("SIM_WIND_DIR", 0.0),
                                  p.get("SIM_WIND_DIR_Z", 0.0)) if p.get("SIM_WIND_T", 1.0) == 1.0 \
             else (math.nan, math.nan, math.nan)
+
+    def wind_matches(self, wind: dict[str, float]) -> bool:
+        """True when the SITL's parameters read back equal ``wind`` (each within 1e-3)."""
+        return all(abs(self.params.get(k, math.nan) - v) < 1e-3 for k, v in wind.items())
 
     def on_sim_state(self, lat_e7: int, lon_e7: int, alt: float, vn: float, ve: float, vd: float) -> bool:
         """One SIM_STATE; True when a collision starts with it."""
@@ -189,10 +198,6 @@ class Bridge:
             self.conn.mav.param_set_send(self.target[0], self.target[1], name.encode(), float(value),
                                          mav2.MAV_PARAM_TYPE_REAL32)
 
-    def _current_matches(self) -> bool:
-        p = self.core.params
-        return all(abs(p.get(k, math.nan) - v) < 1e-3 for k, v in self.wind.items())
-
     # MAVLink in --------------------------------------------------------------
     def handle(self, msg: Any) -> None:
         kind = msg.get_type()
@@ -274,7 +279,7 @@ class Bridge:
                 with self.lock:
                     engaged = self.core.armed and self.core.mode == "GUIDED"
                     if engaged and self.wind and not self.current_applied:
-                        if self._current_matches():
+                        if self.core.wind_matches(self.wind):
                             self.current_applied = True
                             self.bus.event("current_set", "water current set: SIM_WIND " + ", ".join(
                                 f"{k}={v:g}" for k, v in self.wind.items()), params=dict(self.wind))
@@ -315,7 +320,7 @@ def main(cfg: BridgeConfig, stop: threading.Event) -> int:
     return 0
 
 
-def parse_args(argv: list[str]) -> tuple[BridgeConfig, str]:
+def parse_args(argv: list[str]) -> tuple[BridgeConfig, LogOptions]:
     p = argparse.ArgumentParser(prog="python -m sim.sitl_truth", description=__doc__.split("\n")[0])
     p.add_argument("--scenario", type=Path, required=True, help="the scenario as the stack sees it")
     p.add_argument("--sitl", required=True, help="connection string of a spare SITL port, e.g. "
@@ -323,9 +328,8 @@ def parse_args(argv: list[str]) -> tuple[BridgeConfig, str]:
     p.add_argument("--home", default="47.0,8.0", help="LAT,LON of the SITL's --home [deg]")
     p.add_argument("--truth-hz", type=float, default=20.0)
     p.add_argument("--no-current", action="store_true", help="do not PARAM_SET the scenario's current")
-    p.add_argument("--log-level", default="INFO")
-    add_bus_arguments(p)
-    ns = p.parse_args(argv)
+    add_service_arguments(p)
+    ns = parse_service_args(p, SERVICE, argv)  # the vehicle file's [vehicle], [zenoh], [logging]
     try:
         lat, lon = (float(x) for x in ns.home.split(","))
         vehicle = keys.check_vehicle(ns.vehicle)
@@ -334,10 +338,9 @@ def parse_args(argv: list[str]) -> tuple[BridgeConfig, str]:
     if not (math.isfinite(ns.truth_hz) and 1.0 <= ns.truth_hz <= 100.0):
         p.error("--truth-hz must lie in [1, 100]")
     return BridgeConfig(bus=bus_config_from_args(ns), vehicle=vehicle, scenario=ns.scenario, sitl=ns.sitl,
-                        home=(lat, lon), truth_hz=ns.truth_hz, apply_current=not ns.no_current), ns.log_level
+                        home=(lat, lon), truth_hz=ns.truth_hz, apply_current=not ns.no_current), \
+        log_options(ns)
 
 
 if __name__ == "__main__":
-    config, level = parse_args(sys.argv[1:])
-    configure_logging(SERVICE, level)
-    sys.exit(main(config, stop_on_signals()))
+    sys.exit(run_cli(SERVICE, parse_args, main))

@@ -11,8 +11,15 @@ from pathlib import Path
 
 from protocol import keys
 from protocol import mavlink as ml
-from protocol.bus import add_bus_arguments, bus_config_from_args, run_cli
-from services.controller.core import INFEASIBLE_ACTIONS, SEMANTICS, ControllerSettings
+from protocol.bus import (
+    LogOptions,
+    add_service_arguments,
+    bus_config_from_args,
+    log_options,
+    parse_service_args,
+    run_cli,
+)
+from services.controller.core import HEADING_MODES, INFEASIBLE_ACTIONS, SEMANTICS, ControllerSettings
 from services.controller.service import SERVICE, ControllerConfig, main
 
 
@@ -54,7 +61,7 @@ def _origin(text: str) -> tuple[float, float, float]:
     return vals[0], vals[1], vals[2] if len(vals) == 3 else 0.0
 
 
-def parse_args(argv: list[str]) -> tuple[ControllerConfig, str]:
+def parse_args(argv: list[str]) -> tuple[ControllerConfig, LogOptions]:
     d = ControllerSettings()
     p = argparse.ArgumentParser(prog="python -m services.controller",
                                 description="current-compensating path follower, MAVLink to the vehicle")
@@ -80,6 +87,12 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, str]:
                    help="when no positive speed along the path is reachable in the current: hold "
                         "(default), continue at full speed along the path, or abort (a failsafe "
                         "event and hold for the rest of the plan)")
+    p.add_argument("--heading", choices=HEADING_MODES, default=d.heading,
+                   help="heading commanded when the goal gives none: free (the vehicle keeps its own) "
+                        "or path (face along the path); default %(default)s")
+    p.add_argument("--frame", choices=tuple(ml.SETPOINT_FRAMES), default="local_ned",
+                   help="frame of the velocity setpoints: local_ned, or body_frd (along the vehicle's "
+                        "heading, ArduSub 4.5+); default %(default)s")
     p.add_argument("--tolerance", type=_number(0.0, 100.0, "m", open_lo=True), default=d.tolerance,
                    help="arrival radius [m] (default %(default)s)")
     p.add_argument("--current-stale", type=_number(0.0, 3600.0, "s", open_lo=True),
@@ -89,7 +102,9 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, str]:
                    help="after that the current is unknown: hold position until estimates return [s]")
     p.add_argument("--uncertainty-gain", type=_number(0.0, 100.0, ""), default=d.uncertainty_gain,
                    help="slow down for an uncertain current: the plan's v_d is scaled by "
-                        "max(0, 1 - K sigma / speed) (0 = off; default %(default)s)")
+                        "max(0, 1 - K max(0, sigma - floor) / speed) (0 = off; default %(default)s)")
+    p.add_argument("--uncertainty-floor", type=_number(0.0, 10.0, "m/s"), default=d.uncertainty_floor,
+                   help="sigma of a settled estimate, which costs no speed [m/s] (default %(default)s)")
     p.add_argument("--sigma-growth", type=_number(0.0, 10.0, "m/s per s"), default=d.sigma_growth,
                    help="the estimate's sigma grows this much per second of its age [m/s per s] "
                         "(default %(default)s)")
@@ -104,27 +119,32 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, str]:
                         "vehicle appears; default: leave it as it is (it is reported in the status)")
     p.add_argument("--autopilot-text-period", type=_number(0.0, 3600.0, "s"), default=10.0,
                    help="the same autopilot STATUSTEXT becomes an event at most once per this [s]")
-    p.add_argument("--log-level", default="INFO")
-    add_bus_arguments(p)
-    ns = p.parse_args(argv)
+    p.add_argument("--tlog", type=Path, default=None, metavar="FILE",
+                   help="keep every MAVLink packet sent and received in this .tlog file")
+    add_service_arguments(p)
+    ns = parse_service_args(p, SERVICE, argv)
     try:
         key = ml.load_signing_key(ns.signing_key) if ns.signing_key else None
         vehicle = keys.check_vehicle(ns.vehicle)
+        if ns.tlog is not None and not ns.tlog.resolve().parent.is_dir():
+            raise ValueError(f"--tlog {ns.tlog}: its folder does not exist; create it or give another path")
     except (OSError, ValueError) as exc:
         p.error(str(exc))
     cfg = ControllerConfig(
         bus=bus_config_from_args(ns), vehicle=vehicle, mavlink=ns.mavlink,
         source_system=ns.source_system, source_component=ns.source_component, signing_key=key,
         rate=ns.rate, ekf_origin=ns.ekf_origin, fs_pilot_input=ns.fs_pilot_input,
-        text_period=ns.autopilot_text_period,
+        text_period=ns.autopilot_text_period, tlog=ns.tlog,
         settings=ControllerSettings(compensation=not ns.no_compensation, max_speed=ns.max_speed,
                                     tolerance=ns.tolerance, current_stale=ns.current_stale,
                                     current_hold=ns.current_hold, link_timeout=ns.link_timeout,
                                     semantics=ns.velocity_semantics, infeasible=ns.infeasible,
                                     uncertainty_gain=ns.uncertainty_gain,
-                                    sigma_growth=ns.sigma_growth),
+                                    sigma_growth=ns.sigma_growth, heading=ns.heading,
+                                    uncertainty_floor=ns.uncertainty_floor),
+        frame=ns.frame,
     )
-    return cfg, ns.log_level
+    return cfg, log_options(ns)
 
 
 def cli(argv: list[str] | None = None) -> int:

@@ -51,6 +51,7 @@ class ControllerSettings:
     hold_speed: float = 0.5  # speed used to return to a hold point [m/s]
     tolerance: float = 0.25  # arrival radius [m]
     lookahead: float = 0.8  # [m]
+    slowdown_time: float = 2.0  # [s] the goal ramp is this many seconds of the plan's speed long
     current_stale: float = 2.0  # [s] estimate age that raises a warning
     current_hold: float = 10.0  # [s] after that, v_cur falls back to zero
     link_timeout: float = 3.0  # [s] without a vehicle HEARTBEAT: the link is lost
@@ -60,11 +61,17 @@ class ControllerSettings:
     semantics: str = "over_ground"
     infeasible: str = "hold"  # no positive speed along the path: hold | continue | abort
     feasible_margin: float = 0.05  # feasibility returns only within max_speed * (1 - this)
-    # slow down for an uncertain current: the plan's v_d is scaled by max(0, 1 - k sigma / v)
-    # (v the plan's speed, sigma the estimate's 1-sigma magnitude grown by sigma_growth per
-    # second of its age); k = 0 turns it off
+    # slow down for an uncertain current: the plan's v_d is scaled by
+    # max(0, 1 - k max(0, sigma - floor) / v) (v the plan's speed, sigma the estimate's 1-sigma
+    # magnitude grown by sigma_growth per second of its age, floor the uncertainty of a settled
+    # estimate, which costs no speed: a 0.1 m/s survey is not slowed by sigma 0.03); k = 0 turns
+    # it off
     uncertainty_gain: float = 1.0
     sigma_growth: float = 0.05  # [m/s per s]
+    uncertainty_floor: float = 0.05  # [m/s]
+    # the heading commanded with each setpoint when the goal gives none: "free" (none: the
+    # vehicle keeps its own, ArduSub holds it) or "path" (face along v_d); a goal's heading wins
+    heading: str = "free"
     # cross-track feedback of the path follower [1/s] (services.controller.guidance, item 5),
     # horizontal and vertical: None = by the semantics, CROSS_GAIN (3 /s, 1 /s vertically) for
     # over_ground (a slow velocity loop) and 0 for water_relative; at most cross_max [m/s]
@@ -87,18 +94,23 @@ class ControllerSettings:
         if not (isinstance(self.cross_max, (int, float)) and math.isfinite(self.cross_max)
                 and self.cross_max > 0.0):
             raise ValueError(f"cross_max must be a finite number > 0 [m/s], got {self.cross_max!r}")
-        for name in ("uncertainty_gain", "sigma_growth"):
+        for name in ("uncertainty_gain", "sigma_growth", "uncertainty_floor"):
             x = getattr(self, name)
             if not (isinstance(x, (int, float)) and math.isfinite(x) and x >= 0.0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {x!r}")
         if not 0.0 <= self.feasible_margin < 1.0:
             raise ValueError(f"feasible_margin must lie in [0, 1), got {self.feasible_margin!r}")
+        if self.heading not in HEADING_MODES:
+            raise ValueError(f"heading must be one of {', '.join(HEADING_MODES)}, got {self.heading!r}")
 
 
 SEMANTICS = ("over_ground", "water_relative")
 #: [1/s] the path follower's cross-track feedback on an over-ground vehicle (ArduSub GUIDED); see
 #: services.controller.guidance, item 5, for the measurements
 CROSS_GAIN = (3.0, 1.0)  # (horizontal, vertical)
+HEADING_MODES = ("free", "path")
+PATH_HEADING_MIN_SPEED = 0.05  # [m/s] slower than this, "path" keeps the last heading
+MIN_LOOKAHEAD = 0.2  # [m] the shortest carrot distance (slow plans; see ControllerCore.lookahead)
 INFEASIBLE_ACTIONS = ("hold", "continue", "abort")
 
 
@@ -173,6 +185,7 @@ class TickResult:
     setpoint: Setpoint | None
     notes: tuple[Notice, ...] = ()
     want_engaged: bool = False
+    heading: float | None = None  # [deg] heading to command with it; None: the vehicle keeps its own
 
 
 class ControllerCore:
@@ -194,6 +207,7 @@ class ControllerCore:
         self._blind_hold: PathFollower | None = None  # holding while the current is unknown
         self.feasible = True  # a positive speed along the path is reachable in the current
         self._aborted: str | None = None  # goal id held for infeasibility (--infeasible abort)
+        self.heading: float | None = None  # [deg] the last heading commanded (kept while holding)
 
     @property
     def cross_gain(self) -> tuple[float, float]:
@@ -206,13 +220,16 @@ class ControllerCore:
             self.s.cross_gain if self.s.cross_gain is not None else (CROSS_GAIN[1] if og else 0.0))
         return float(h), float(z)
 
-    def _follower(self, waypoints: object, speed: float) -> PathFollower:
-        """A path follower (a plan, or a one-point hold) with the settings' lookahead, tolerance and
-        the cross-track feedback of the semantics (for a hold point: a position gain towards it)."""
+    def _follower(self, waypoints: object, speed: float, *, lookahead: float | None = None,
+                  slowdown_radius: float = 2.0) -> PathFollower:
+        """A path follower (a plan, or a one-point hold) with the tolerance, ``lookahead`` [m]
+        (default the settings'), ``slowdown_radius`` [m] and the cross-track feedback of the
+        semantics (for a hold point: a position gain towards it)."""
         h, z = self.cross_gain
-        return PathFollower(waypoints, speed, lookahead=self.s.lookahead,  # type: ignore[arg-type]
-                            tolerance=self.s.tolerance, cross_gain=h, cross_gain_z=z,
-                            cross_max=self.s.cross_max)
+        return PathFollower(waypoints, speed,  # type: ignore[arg-type]
+                            lookahead=self.s.lookahead if lookahead is None else lookahead,
+                            tolerance=self.s.tolerance, slowdown_radius=slowdown_radius,
+                            cross_gain=h, cross_gain_z=z, cross_max=self.s.cross_max)
 
     # ----------------------------------------------------------------- inputs
     @staticmethod
@@ -241,10 +258,25 @@ class ControllerCore:
             self.hold = self._follower([self.hold_point], self.s.hold_speed)
             return True
         self.plan = plan
-        self.follower = self._follower(plan.waypoints, plan.speed)
+        self.follower = self._follower(plan.waypoints, plan.speed, lookahead=self.lookahead(plan.speed),
+                                       slowdown_radius=self.slowdown_radius(plan.speed))
         self.hold = None
         self.want_engaged = True
         return True
+
+    def lookahead(self, speed: float) -> float:
+        """The carrot distance [m] for a plan at ``speed`` [m/s]: ``lookahead`` at 1 m/s and
+        faster; slower plans shorten it in proportion down to MIN_LOOKAHEAD, so the carrot law's
+        rate ``speed / lookahead`` (how fast a cross-track error closes, and how far a corner is
+        cut) stays what it is at 1 m/s: at 0.1 m/s a 0.8 m carrot would cut a 45 degree corner by
+        0.2 m."""
+        return min(self.s.lookahead, max(MIN_LOOKAHEAD, self.s.lookahead * speed / 1.0))
+
+    def slowdown_radius(self, speed: float) -> float:
+        """The goal ramp [m] for a plan at ``speed`` [m/s]: ``slowdown_time * speed`` (a stopping
+        distance grows with the speed: 2 m at 1 m/s), at least twice the arrival tolerance, so a
+        0.1 m/s survey ramps over 0.5 m, not the 2 m that would take it 40 s."""
+        return max(2.0 * self.s.tolerance, self.s.slowdown_time * speed)
 
     def on_current(self, est: CurrentEstimate, now: float) -> None:
         if est.valid:
@@ -290,13 +322,15 @@ class ControllerCore:
         return base + self.s.sigma_growth * max(0.0, now - self.estimate_rx)
 
     def uncertainty_scale(self, now: float) -> float:
-        """``max(0, 1 - k sigma / v)`` (k ``uncertainty_gain``, v the plan's speed): the factor
-        on the plan's v_d for an uncertain current; 1.0 before any estimate (unchanged from the
-        paper: v_cur = 0 until the estimator first reports)."""
+        """``max(0, 1 - k max(0, sigma - floor) / v)`` (k ``uncertainty_gain``, floor
+        ``uncertainty_floor``, v the plan's speed): the factor on the plan's v_d for an uncertain
+        current; 1.0 before any estimate (unchanged from the paper: v_cur = 0 until the estimator
+        first reports)."""
         sig = self.sigma(now)
         if sig is None or self.plan is None:
             return 1.0
-        return max(0.0, 1.0 - self.s.uncertainty_gain * sig / self.plan.speed)
+        excess = max(0.0, sig - self.s.uncertainty_floor)
+        return max(0.0, 1.0 - self.s.uncertainty_gain * excess / self.plan.speed)
 
     # ----------------------------------------------------------------- a tick
     def tick(self, now: float, position: Vec, link_ok: bool, engaged: bool) -> TickResult:
@@ -311,6 +345,7 @@ class ControllerCore:
                               want_engaged=self.want_engaged)
 
         follower, goal_id, speed = self.follower, None, self.s.hold_speed
+        goal_heading = self.plan.heading if self.plan is not None else None
         if follower is not None and self.plan is not None:
             goal_id = self.plan.goal_id
         ndim = follower.ndim if follower is not None else (
@@ -347,11 +382,23 @@ class ControllerCore:
             self.hold = self._follower([self.hold_point], self.s.hold_speed)
         cmd = tuple(sent) + (0.0,) * (3 - ndim)
         self.last_command = cmd
+        heading = self._heading(v_d, goal_heading)
         sp = Setpoint(stamp=now, goal_id=goal_id, v_desired=c.v_desired, v_current=c.v_current,
                       v_plan=c.v_plan, compensation=self.s.compensation, saturated=saturated,
                       cross_track=g.cross_track, distance_to_go=g.distance_to_go, v_sent=tuple(sent),
-                      semantics=self.s.semantics, feasible=self.feasible)
-        return TickResult(command=cmd, setpoint=sp, notes=tuple(notes), want_engaged=True)
+                      semantics=self.s.semantics, feasible=self.feasible, heading=heading)
+        return TickResult(command=cmd, setpoint=sp, notes=tuple(notes), want_engaged=True, heading=heading)
+
+    def _heading(self, v_d: Vec, goal_heading: float | None) -> float | None:
+        """The heading [deg] to command: the goal's; else with ``heading = "path"`` the direction
+        of v_d over ground (the last one while slower than PATH_HEADING_MIN_SPEED, e.g. holding);
+        else the last commanded one, so a vehicle that reached a goal with a heading keeps it
+        while it holds there; None before any."""
+        if goal_heading is not None:
+            self.heading = goal_heading
+        elif self.s.heading == "path" and math.hypot(v_d[0], v_d[1]) >= PATH_HEADING_MIN_SPEED:
+            self.heading = math.degrees(math.atan2(v_d[1], v_d[0])) % 360.0
+        return self.heading
 
     # ----------------------------------------------------------------- what to send
     def _choose(self, v_d: Vec, v_cur: Vec, v_plan: Vec, saturated: bool,

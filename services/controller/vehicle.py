@@ -19,6 +19,10 @@ sent a datagram. Here each datagram is read with its source address and parsed o
 (a garbage datagram cannot swallow the next one), the vehicle's address is the one its
 HEARTBEAT came from, and everything is sent to that address only. Parsing and packing share
 pymavlink's MAVLink object (sequence numbers, signing state), so both run under one lock.
+
+With ``tlog`` every packet sent and every message received (of any system; not unparsable
+bytes) is kept in a ``.tlog`` file (:mod:`services.controller.tlog`), written by the receive
+thread, flushed every second and closed by :meth:`VehicleLink.close`.
 """
 
 from __future__ import annotations
@@ -31,10 +35,12 @@ import time
 from collections import Counter, deque
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from protocol import mavlink as ml
 from services.controller import telemetry as tm
+from services.controller.tlog import TlogWriter
 
 log = logging.getLogger(__name__)
 mav2 = ml.mav2
@@ -91,7 +97,7 @@ class VehicleLink:
     def __init__(self, url: str, *, source_system: int = ml.COMPANION_SYSTEM,
                  source_component: int = ml.COMPANION_COMPONENT, signing_key: bytes | None = None,
                  telemetry_hz: float = 20.0, link_timeout: float = 3.0,
-                 water_density: float = ml.FRESH_WATER) -> None:
+                 water_density: float = ml.FRESH_WATER, tlog: Path | None = None) -> None:
         if not (math.isfinite(telemetry_hz) and 0.1 <= telemetry_hz <= 100.0):
             raise ValueError(f"telemetry_hz must lie in [0.1, 100], got {telemetry_hz}")
         if not (math.isfinite(link_timeout) and link_timeout > 0.0):
@@ -102,6 +108,7 @@ class VehicleLink:
         self.link_timeout = link_timeout
         self.water_density = water_density
         self.signed = signing_key is not None
+        self.tlog = TlogWriter(tlog) if tlog is not None else None  # OSError: cannot create it
         self.conn: Any = ml.connect(url, source_system=source_system, source_component=source_component,
                                     signing_key=signing_key)
         self.conn.mav.robust_parsing = True  # bad bytes become BAD_DATA, never an exception
@@ -125,6 +132,7 @@ class VehicleLink:
         self._pos = (0.0, 0.0, 0.0)
         self._vel = (0.0, 0.0, 0.0)
         self._att = (0.0, 0.0, 0.0)
+        self._have_attitude = False  # an ATTITUDE arrived (body_frd setpoints need its yaw)
         self._depth: float | None = None
         self._pwm: tuple[int, ...] | None = None
         self._dvl: tuple[float, float, float] | None = None
@@ -165,6 +173,11 @@ class VehicleLink:
             self.conn.close()
         except OSError as exc:
             log.debug("closing MAVLink connection: %s", exc)
+        if self.tlog is not None:  # the receive thread has ended: this thread owns the file now
+            try:
+                self.tlog.close()
+            except OSError as exc:
+                log.warning("closing the tlog %s: %s", self.tlog.path, exc)
 
     def __enter__(self) -> VehicleLink:
         self.start()
@@ -188,11 +201,28 @@ class VehicleLink:
                 self._stop.wait(RECV_TIMEOUT)
                 continue
             for msg, address in batch:
+                if self.tlog is not None and msg.get_type() != "BAD_DATA":
+                    self.tlog.add(ml.packet_bytes(msg))
                 try:
                     self._handle(msg, address)
                 except Exception:  # one bad packet must not end the link: count, log, go on
                     self._count("handler_errors")
                     log.exception("failed to handle %s", msg.get_type())
+            if self.tlog is not None:
+                self._write_tlog()
+
+    def _write_tlog(self) -> None:
+        assert self.tlog is not None
+        try:
+            self.tlog.write_pending()
+        except OSError as exc:  # e.g. the disk is full: stop logging, keep flying
+            self._count("tlog_errors")
+            log.error("tlog %s: %s; no longer written", self.tlog.path, exc)
+            tlog, self.tlog = self.tlog, None
+            try:
+                tlog.close()
+            except OSError:
+                pass
 
     def _receive_stream(self) -> list[tuple[ml.Message, tuple[str, int] | None]]:
         """One message of a TCP, serial or udpout link (one peer: no address bookkeeping)."""
@@ -296,6 +326,7 @@ class VehicleLink:
                 att = (float(msg.roll), float(msg.pitch), float(msg.yaw))
                 if all(math.isfinite(v) for v in att):
                     self._att = att
+                    self._have_attitude = True
             elif kind == "SERVO_OUTPUT_RAW":
                 pwm = tm.servo_pwm(msg)
                 if pwm is not None:
@@ -446,6 +477,11 @@ class VehicleLink:
             except OSError as exc:
                 self._count("send_errors")
                 log.warning("MAVLink send failed: %s", exc)
+                return
+            tlog = self.tlog
+            # a udpin link drops what it sends before the vehicle's address is known: not sent, not kept
+            if tlog is not None and not (self._udp_server and self.vehicle_address is None):
+                tlog.add(ml.packet_bytes(msg))
 
     def _command(self, build: Any, command: int, deadline: float) -> int | None:
         """Send the COMMAND_LONG ``build(confirmation)`` until acknowledged (at most
@@ -573,9 +609,13 @@ class VehicleLink:
         ts, tc = self._ts()
         self._send(ml.param_set(ts, tc, name, value))
 
-    def send_velocity(self, v_ned: Sequence[float]) -> None:
-        """Send a velocity setpoint ``v_ned`` [m/s] (north, east, down; a 2-vector means z = 0).
-        Raises ValueError for NaN/inf or a wrong length; nothing is sent then."""
+    def send_velocity(self, v_ned: Sequence[float], *, heading: float | None = None,
+                      frame: str = "local_ned") -> None:
+        """Send a velocity setpoint ``v_ned`` [m/s] (north, east, down; a 2-vector means z = 0),
+        with a heading target ``heading`` [deg from north] when given, in ``frame``
+        (``local_ned``, or ``body_frd`` rotated by the vehicle's last ATTITUDE yaw).
+        Raises ValueError for NaN/inf, a wrong length or a body_frd setpoint before any ATTITUDE;
+        nothing is sent then."""
         v = tuple(float(x) for x in v_ned)
         if len(v) == 2:
             v = (v[0], v[1], 0.0)
@@ -587,7 +627,14 @@ class VehicleLink:
             return
         ts, tc = self._ts()
         t_ms = int((time.monotonic() - self._boot) * 1000)
-        self._send(ml.velocity_setpoint(ts, tc, v, time_boot_ms=t_ms))
+        yaw = None if heading is None else math.radians(heading)
+        try:
+            msg = ml.velocity_setpoint(ts, tc, v, time_boot_ms=t_ms, yaw=yaw, frame=frame,
+                                       vehicle_yaw=self._att[2] if self._have_attitude else None)
+        except ml.MavlinkError as exc:
+            self._count("setpoints_refused")
+            raise ValueError(str(exc)) from exc
+        self._send(msg)
         self._count("setpoints_sent")
 
     def disarm(self, timeout: float = 3.0) -> bool:

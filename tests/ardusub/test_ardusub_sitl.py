@@ -52,6 +52,11 @@ def stack(tmp_path_factory: pytest.TempPathFactory):
         st.start_all()
         st.connect()
         st.wait_alive(timeout=60)
+        # ArduSub sends its STATUSTEXTs only on links it has heard from: ask once the controller's
+        # link is two-way (it has read a parameter back), or its text goes to the test's link only
+        wait_for(lambda: ((s := st.query_status("controller", timeout=2.0)) is not None
+                          and s.details.get("preflight", {}).get("gcs_sysid") is not None),
+                 60, "the controller's two-way link with ArduSub")
         st.refusal = ask_guided_too_early(st)  # type: ignore[attr-defined]
         engage_at_start(st)
         yield st
@@ -125,6 +130,8 @@ def test_mission_around_the_block(stack: Stack, speed: float, direction: float, 
 
 
 def test_killed_controller_lets_ardusub_stop_and_a_new_one_resumes(stack: Stack, record_property):
+    # in still water (the numbers below are still water's); the missions before left 0.5 m/s on
+    set_current(stack, 0.0, 0.0)
     goal_id = "kill-resume"
     n_ev = len(stack.rec.snapshot("events"))
     here = stack.rec.snapshot("truth")[-1].position[:2]
