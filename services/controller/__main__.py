@@ -79,10 +79,11 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, LogOptions]:
     p.add_argument("--no-compensation", action="store_true",
                    help="send v_d as is (the paper's BNNP baseline)")
     p.add_argument("--velocity-semantics", choices=SEMANTICS, default=d.semantics,
-                   help="what the vehicle takes a velocity setpoint to mean: water_relative (the "
-                        "project's simulator: v_plan = v_d - v_cur is sent) or over_ground (ArduSub "
-                        "GUIDED: the feasible over-ground velocity along the path is sent); default "
-                        "%(default)s")
+                   help="what the vehicle takes a velocity setpoint to mean: over_ground (ArduSub "
+                        "GUIDED and the project's simulator by default: the feasible over-ground "
+                        "velocity along the path is sent) or water_relative (the paper's vehicle, a "
+                        "simulator with [vehicle] velocity_semantics = \"water_relative\": "
+                        "v_plan = v_d - v_cur is sent); default %(default)s")
     p.add_argument("--infeasible", choices=INFEASIBLE_ACTIONS, default=d.infeasible,
                    help="when no positive speed along the path is reachable in the current: hold "
                         "(default), continue at full speed along the path, or abort (a failsafe "
