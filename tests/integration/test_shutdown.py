@@ -20,11 +20,10 @@ SCENARIO = ROOT / "scenarios" / "demo.toml"
 pytestmark = pytest.mark.process
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-@pytest.mark.parametrize("service", ["services.estimator", "services.planner"])
-def test_service_waiting_for_the_router_stops_on_a_signal(service, sig):
+def _waiting_service(module: str) -> tuple[subprocess.Popen[str], list[str], threading.Thread, str]:
+    """``module`` started against an endpoint nothing listens on, its stderr lines collected."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"  # nothing listens there
-    proc = subprocess.Popen([sys.executable, "-m", service, "--connect", endpoint], cwd=ROOT,
+    proc = subprocess.Popen([sys.executable, "-m", module, "--connect", endpoint], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     lines: list[str] = []
 
@@ -35,6 +34,13 @@ def test_service_waiting_for_the_router_stops_on_a_signal(service, sig):
 
     reader = threading.Thread(target=read, daemon=True)
     reader.start()
+    return proc, lines, reader, endpoint
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("service", ["services.estimator", "services.planner"])
+def test_service_waiting_for_the_router_stops_on_a_signal(service, sig):
+    proc, lines, reader, _ = _waiting_service(service)
     try:
         wait_for(lambda: any("connecting to" in ln for ln in lines), 60, "the service to reach zenoh.open")
         assert proc.poll() is None  # it waits for the router
@@ -49,18 +55,7 @@ def test_service_waiting_for_the_router_stops_on_a_signal(service, sig):
 
 
 def test_waiting_service_warns_once_naming_its_endpoints_and_keeps_waiting():
-    endpoint = f"tcp/127.0.0.1:{free_port()}"  # nothing listens there
-    proc = subprocess.Popen([sys.executable, "-m", "services.estimator", "--connect", endpoint], cwd=ROOT,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    lines: list[str] = []
-
-    def read() -> None:
-        assert proc.stderr is not None
-        for line in proc.stderr:
-            lines.append(line)
-
-    reader = threading.Thread(target=read, daemon=True)
-    reader.start()
+    proc, lines, reader, endpoint = _waiting_service("services.estimator")
     try:
         warning = wait_for(lambda: [ln for ln in lines if "WARNING" in ln], 60,
                            "the warning that no router is reachable")

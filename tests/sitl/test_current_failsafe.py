@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -31,7 +30,7 @@ from tests.support.current_checks import (
     speed,
     wait_until,
 )
-from tests.support.harness import Stack, scenario_toml, wait_for
+from tests.support.harness import Stack, running, scenario_toml, wait_for
 
 pytestmark = pytest.mark.sitl
 
@@ -48,19 +47,8 @@ def _scenario(tmp: Path, name: str, *, semantics: str, size: list[int], start: l
     return path
 
 
-@contextlib.contextmanager
-def _stack(tmp: Path, scenario: Path, controller: list[str]) -> Iterator[Stack]:
-    st = Stack(tmp, scenario)
-    st.extra["controller"] = controller
-    try:
-        st.start_all()
-        st.connect()
-        st.wait_alive()
-        st.wait_nav()
-        yield st
-    finally:
-        st.close()
-        st.stop_all()
+def _stack(tmp: Path, scenario: Path, controller: list[str]) -> contextlib.AbstractContextManager[Stack]:
+    return running(tmp, scenario, extra={"controller": controller})
 
 
 def _send(st: Stack, goal: list[float], goal_id: str) -> int:

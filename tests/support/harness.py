@@ -412,10 +412,12 @@ def engage_at_start(st: Stack, goal_id: str = "hold", timeout: float = 120.0) ->
 
 
 @contextlib.contextmanager
-def running(tmp: Path, scenario: Path, **kw: Any) -> Iterator[Stack]:
+def running(tmp: Path, scenario: Path, *, extra: dict[str, list[str]] | None = None,
+            **kw: Any) -> Iterator[Stack]:
     """The whole stack started, connected and with navigation flowing; every process stopped
-    (by pid) on exit."""
+    (by pid) on exit. ``extra``: more command-line options per process (Stack.extra)."""
     st = Stack(tmp, scenario, **kw)
+    st.extra.update(extra or {})
     try:
         st.start_all()
         st.connect()
