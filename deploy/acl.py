@@ -6,7 +6,7 @@
 (and any more given), and each of them may watch and inject only under ``uuv/V/**``, exactly
 the keys its job needs (the same per-key rights as deploy/zenohd-secure.json5, with the
 vehicle id spelled out instead of ``*``). Viewers and fleet operators are fleet-wide: viewers
-watch every vehicle, fleet operators also send goals, map updates and cancels to every vehicle.
+watch every vehicle, fleet operators also send goals, map updates, cancels and resumes to every vehicle.
 
 :func:`fleet_router_config` wraps it into a whole router configuration (zenohd json5; JSON is
 valid json5), written by ``python -m deploy.make_secrets DIR --vehicle uuv1 ... --acl FILE``.
@@ -24,11 +24,13 @@ from protocol import keys
 #: What each service injects (ICD "Zenoh key expressions"): put keys of vehicle ``v``.
 SERVICE_PUTS: dict[str, Callable[[str], list[str]]] = {
     "planner": lambda v: [keys.plan(v)],
-    "controller": lambda v: [keys.nav(v), keys.setpoint(v), keys.origin(v)],
+    # the controller cancels a goal itself when an override aborts it ([controller] on_override)
+    "controller": lambda v: [keys.nav(v), keys.setpoint(v), keys.origin(v), keys.cancel(v)],
     "estimator": lambda v: [keys.current(v)],
     "sim": lambda v: [keys.truth(v)],
 }
-OPERATOR_PUTS: Callable[[str], list[str]] = lambda v: [keys.goal(v), keys.map_update(v), keys.cancel(v)]  # noqa: E731
+OPERATOR_PUTS: Callable[[str], list[str]] = lambda v: [  # noqa: E731
+    keys.goal(v), keys.map_update(v), keys.cancel(v), keys.resume(v)]
 WATCH = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query", "query"]
 DELIVER = ["put", "delete", "reply", "query", "declare_subscriber", "declare_queryable",
            "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"]

@@ -13,11 +13,11 @@ from typing import Any, TypeVar
 import msgpack
 
 from protocol.errors import ProtocolError
-from protocol.messages import Cancel, Goal, MapUpdate, Message
+from protocol.messages import Cancel, Goal, MapUpdate, Message, Resume
 
 ENCODING = "application/msgpack"
 MAX_PAYLOAD = 1 << 20  # [bytes] default input limit (1 MiB)
-TYPED_BY_PEOPLE = (Goal, MapUpdate, Cancel)
+TYPED_BY_PEOPLE = (Goal, MapUpdate, Cancel, Resume)
 
 M = TypeVar("M", bound=Message)
 
@@ -58,7 +58,7 @@ def _is_json(payload: bytes) -> bool:
 
 #: what a person could type, quoted in the messages of rejected Goal / MapUpdate payloads
 EXAMPLES: dict[type[Message], str] = {Goal: '{"position": [9.0, 9.0]}', MapUpdate: '{"add": [[4.0, 5.0]]}',
-                                     Cancel: '{}'}
+                                     Cancel: '{}', Resume: '{}'}
 
 
 def decode_dict(payload: bytes, *, allow_json: bool, max_bytes: int = MAX_PAYLOAD,

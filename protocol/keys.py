@@ -40,6 +40,11 @@ def cancel(vehicle: str) -> str:
     return _k(vehicle, "cancel")
 
 
+def resume(vehicle: str) -> str:
+    """Operator: continue a goal the controller suspended after an override (Resume)."""
+    return _k(vehicle, "resume")
+
+
 def map_update(vehicle: str) -> str:
     return _k(vehicle, "map")
 

@@ -54,6 +54,8 @@ EVENT_KINDS = (
     "started",
     "stopped",
     "current_set",
+    "override",
+    "resumed",
 )
 
 T = TypeVar("T", bound="Message")
@@ -284,6 +286,24 @@ class Cancel(Message):
     that is the current goal, so a late cancel never ends a newer goal."""
 
     KIND: ClassVar[str] = "Cancel"
+    goal_id: str | None = None
+    reason: str | None = None
+
+    def __post_init__(self) -> None:
+        Message.__post_init__(self)
+        if self.goal_id is not None:
+            check_str("goal_id", self.goal_id)
+        if self.reason is not None:
+            check_str("reason", self.reason, max_len=200)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Resume(Message):
+    """Continue the goal the controller suspended when someone else took the vehicle (an
+    ``override``): the controller engages the vehicle again (GUIDED, armed) and flies on. With
+    ``goal_id``, only if that is the suspended goal."""
+
+    KIND: ClassVar[str] = "Resume"
     goal_id: str | None = None
     reason: str | None = None
 
