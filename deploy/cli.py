@@ -2,6 +2,7 @@
 
     uuv goal X Y [Z] [--speed S] [--heading DEG] [--wait]  send a goal; --wait follows it to its end
     uuv cancel [--id GOAL]                             stop pursuing the current goal (the vehicle holds)
+    uuv resume [--id GOAL]                             continue a goal suspended by an override
     uuv map add|remove X,Y[,Z] ... [--file F] [--wait]  add or remove obstacles (positions [m]), any number
     uuv status                                         every service's Status and presence, one table
     uuv watch                                          a live view of the vehicle (plain lines when piped)
@@ -14,7 +15,8 @@ Every subcommand takes ``--vehicle``, ``--connect`` and ``--credentials`` (docs/
 them from ``--config FILE`` (the vehicle file, ``deploy/vehicle.toml``; options win), and fails
 with one line when no router answers within ``--timeout`` seconds. Exit codes of ``goal --wait``:
 0 reached, 3 no path or rejected, 4 failsafe (an ``error``-level failsafe event while the goal was
-active), 5 cancelled or replaced by another goal, 1 no answer in time.
+active), 5 cancelled or replaced by another goal, 6 override (someone else took the vehicle: the
+goal is suspended, ``uuv resume`` continues it), 1 no answer in time.
 """
 
 from __future__ import annotations
@@ -47,14 +49,16 @@ from protocol.messages import (
     Message,
     NavState,
     Plan,
+    Resume,
     Setpoint,
     Status,
     split_map_update,
 )
 
 EXIT_REACHED, EXIT_NO_ANSWER, EXIT_USAGE, EXIT_NO_PATH, EXIT_FAILSAFE, EXIT_CANCELLED = 0, 1, 2, 3, 4, 5
+EXIT_OVERRIDE = 6
 ENDINGS = {"goal_reached": EXIT_REACHED, "no_path": EXIT_NO_PATH, "goal_rejected": EXIT_NO_PATH,
-           "goal_cancelled": EXIT_CANCELLED}
+           "goal_cancelled": EXIT_CANCELLED, "override": EXIT_OVERRIDE}
 
 
 class CliError(Exception):
@@ -134,8 +138,8 @@ def follow(events: queue.Queue[Event], goal_id: str, deadline: float,
         about_it = ev.goal_id == goal_id
         if about_it or ev.kind in ("failsafe", "autopilot"):
             echo(f"[{ev.source}] {ev.kind}: {ev.message}")
-        if ev.kind == "failsafe" and ev.level == "error":
-            return EXIT_FAILSAFE
+        if ev.kind == "failsafe" and ev.level == "error" and ev.goal_id in (None, goal_id):
+            return EXIT_FAILSAFE  # this goal's, or the vehicle's (a lost link), not another goal's
         if about_it and ev.kind in ENDINGS:
             return ENDINGS[ev.kind]
     echo(f"goal {goal_id}: no end within the timeout")
@@ -158,7 +162,34 @@ def cmd_goal(ns: argparse.Namespace) -> int:
             sub.undeclare()
 
 
-# --------------------------------------------------------------------------- cancel
+# --------------------------------------------------------------------------- cancel, resume
+def command_answered(ns: argparse.Namespace, key: str, msg: Message, source: str, done: str,
+                     ignored: str) -> int:
+    """Put ``msg`` on ``key`` and wait for ``source``'s answer: exit 0 on a ``done`` event, 3 on a
+    ``warning`` starting with ``ignored`` (nothing to act on), 1 when none comes within ``--timeout``."""
+    with open_bounded(ns) as s:
+        events: queue.Queue[Event] = queue.Queue(maxsize=10_000)
+        sub = subscribe(s, keys.event(ns.vehicle), Event, lambda e: events.put_nowait(e))
+        try:
+            put(s, key, msg)
+            deadline = time.monotonic() + ns.timeout
+            while (left := deadline - time.monotonic()) > 0:
+                try:
+                    ev = events.get(timeout=min(left, 0.5))
+                except queue.Empty:
+                    continue
+                if ev.source == source and ev.kind == done:
+                    print(f"[{source}] {done}: {ev.message}")
+                    return 0
+                if ev.source == source and ev.kind == "warning" and ev.message.startswith(ignored):
+                    print(f"[{source}] {ev.message}")
+                    return EXIT_NO_PATH
+        finally:
+            sub.undeclare()
+    print(f"uuv: the {source} did not answer within {ns.timeout:g} s", file=sys.stderr)
+    return EXIT_NO_ANSWER
+
+
 def cmd_cancel(ns: argparse.Namespace) -> int:
     """Exit 0 when the planner confirms (``goal_cancelled``), 3 when it says there was nothing to
     cancel, 1 when it does not answer within ``--timeout``."""
@@ -166,27 +197,17 @@ def cmd_cancel(ns: argparse.Namespace) -> int:
         msg = Cancel(stamp=time.time(), goal_id=ns.id, reason=ns.reason)
     except ProtocolError as exc:
         raise CliError(f"bad cancel: {exc}", EXIT_USAGE) from exc
-    with open_bounded(ns) as s:
-        events: queue.Queue[Event] = queue.Queue(maxsize=10_000)
-        sub = subscribe(s, keys.event(ns.vehicle), Event, lambda e: events.put_nowait(e))
-        try:
-            put(s, keys.cancel(ns.vehicle), msg)
-            deadline = time.monotonic() + ns.timeout
-            while (left := deadline - time.monotonic()) > 0:
-                try:
-                    ev = events.get(timeout=min(left, 0.5))
-                except queue.Empty:
-                    continue
-                if ev.source == "planner" and ev.kind == "goal_cancelled":
-                    print(f"[planner] goal_cancelled: {ev.message}")
-                    return 0
-                if ev.source == "planner" and ev.kind == "warning" and ev.message.startswith("cancel "):
-                    print(f"[planner] {ev.message}")
-                    return EXIT_NO_PATH
-        finally:
-            sub.undeclare()
-    print(f"uuv: the planner did not answer the cancel within {ns.timeout:g} s", file=sys.stderr)
-    return EXIT_NO_ANSWER
+    return command_answered(ns, keys.cancel(ns.vehicle), msg, "planner", "goal_cancelled", "cancel ")
+
+
+def cmd_resume(ns: argparse.Namespace) -> int:
+    """Exit 0 when the controller resumes (``resumed``: it engages the vehicle again), 3 when
+    nothing was suspended, 1 when it does not answer within ``--timeout``."""
+    try:
+        msg = Resume(stamp=time.time(), goal_id=ns.id, reason=ns.reason)
+    except ProtocolError as exc:
+        raise CliError(f"bad resume: {exc}", EXIT_USAGE) from exc
+    return command_answered(ns, keys.resume(ns.vehicle), msg, "controller", "resumed", "resume ")
 
 
 # --------------------------------------------------------------------------- map
@@ -515,6 +536,11 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--id", help="cancel only if this is the current goal")
     c.add_argument("--reason", help="said in the goal_cancelled event")
     c.set_defaults(run=cmd_cancel)
+    rs = sub.add_parser("resume", parents=[common],
+                        help="continue the goal suspended when someone else took the vehicle")
+    rs.add_argument("--id", help="resume only if this is the suspended goal")
+    rs.add_argument("--reason", help="said in the resumed event")
+    rs.set_defaults(run=cmd_resume)
     m = sub.add_parser("map", parents=[common], help="add or remove obstacles")
     m.add_argument("action", choices=("add", "remove"))
     m.add_argument("points", nargs="*", metavar="X,Y[,Z]", help="positions [m]: X,Y tokens or X Y pairs")

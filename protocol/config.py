@@ -152,6 +152,8 @@ KEYS: tuple[Key, ...] = (
         _one("controller", "velocity_semantics")),
     Key("controller", "infeasible", "str", "when no positive speed along the path is reachable",
         _one("controller", "infeasible")),
+    Key("controller", "on_override", "str", "someone else changed the mode or disarmed during a goal: "
+        "suspend it (until `uuv resume`) or abort it", _one("controller", "on_override")),
     Key("controller", "heading", "str", "heading commanded when the goal gives none: free (the vehicle "
         "keeps its own) or path (face along the path)", _one("controller", "heading")),
     Key("controller", "frame", "str", "frame of the velocity setpoints: local_ned, or body_frd (ArduSub "

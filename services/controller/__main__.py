@@ -19,7 +19,13 @@ from protocol.bus import (
     parse_service_args,
     run_cli,
 )
-from services.controller.core import HEADING_MODES, INFEASIBLE_ACTIONS, SEMANTICS, ControllerSettings
+from services.controller.core import (
+    HEADING_MODES,
+    INFEASIBLE_ACTIONS,
+    OVERRIDE_ACTIONS,
+    SEMANTICS,
+    ControllerSettings,
+)
 from services.controller.service import SERVICE, ControllerConfig, main
 
 
@@ -88,6 +94,11 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, LogOptions]:
                    help="when no positive speed along the path is reachable in the current: hold "
                         "(default), continue at full speed along the path, or abort (a failsafe "
                         "event and hold for the rest of the plan)")
+    p.add_argument("--on-override", choices=OVERRIDE_ACTIONS, default=d.on_override,
+                   help="when someone else (a pilot, a ground station, the autopilot's failsafe) changes "
+                        "the mode or disarms during a goal: suspend it until `uuv resume` (default) or "
+                        "abort it (cancelled with the planner); either way no setpoints are sent and "
+                        "the vehicle is never engaged again without an operator's goal or resume")
     p.add_argument("--heading", choices=HEADING_MODES, default=d.heading,
                    help="heading commanded when the goal gives none: free (the vehicle keeps its own) "
                         "or path (face along the path); default %(default)s")
@@ -142,7 +153,8 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, LogOptions]:
                                     semantics=ns.velocity_semantics, infeasible=ns.infeasible,
                                     uncertainty_gain=ns.uncertainty_gain,
                                     sigma_growth=ns.sigma_growth, heading=ns.heading,
-                                    uncertainty_floor=ns.uncertainty_floor),
+                                    uncertainty_floor=ns.uncertainty_floor,
+                                    on_override=ns.on_override),
         frame=ns.frame,
     )
     return cfg, log_options(ns)

@@ -20,13 +20,22 @@ Degraded inputs:
   the path is reachable, on ``infeasible`` (hold / continue / abort; docs/ICD.md);
 * planner gone: nothing special, the current plan is finished, then the vehicle holds;
 * vehicle link lost (no HEARTBEAT for ``link_timeout`` [s], default 3): ``failsafe`` event,
-  nothing is sent; when the link returns the adapter re-engages GUIDED/armed;
+  nothing is sent; when the link returns the controller flies on only if the vehicle is still
+  GUIDED and armed (else it is an override);
 * no plan, or the goal reached: hold the last position (station keeping against the current).
 
-The link and current-estimate states are small state machines written as data (in the style
-of h11's ``_state.py``): :data:`LINK_TRANSITIONS` and :data:`CURRENT_TRANSITIONS` map
-(state, what was observed) to the next state and the name of the Notice that transition
-raises (:data:`NOTICES`); a pair absent from a table is no change and no Notice.
+Who commands the vehicle (docs/faults.md, "Who commands the vehicle"): the controller asks for
+GUIDED and arming only on an operator's action, a new goal or a Resume (:class:`Authority`).
+Once it has the vehicle, anyone else's mode change or disarm (a pilot, a ground station, the
+autopilot's own failsafe) is an ``override``: it stops sending and suspends the goal
+(``on_override = "suspend"``) until a Resume or a new goal, or gives the goal up
+(``"abort"``: the adapter cancels it with the planner). It never undoes what it did not ask for.
+
+The link, current-estimate and authority states are small state machines written as data (in
+the style of h11's ``_state.py``): :data:`LINK_TRANSITIONS`, :data:`CURRENT_TRANSITIONS` and
+:data:`AUTHORITY_TRANSITIONS` map (state, what was observed) to the next state and the name of
+the Notice that transition raises (:data:`NOTICES`); a pair absent from a table is no change
+and no Notice.
 """
 
 from __future__ import annotations
@@ -36,7 +45,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
 
-from protocol.messages import CurrentEstimate, Notice, Plan, Setpoint
+from protocol.messages import MAX_SPEED, CurrentEstimate, Notice, Plan, Setpoint
 from services.controller.compensation import Feasibility, best_reachable, compensate, feasibility
 from services.controller.guidance import PathFollower
 
@@ -78,8 +87,14 @@ class ControllerSettings:
     cross_gain: float | None = None
     cross_gain_z: float | None = None
     cross_max: float = 1.0
+    # someone else changed the mode or disarmed while the controller had the vehicle: "suspend"
+    # the goal until a Resume (or a new goal), or "abort" it (cancelled with the planner)
+    on_override: str = "suspend"
 
     def __post_init__(self) -> None:
+        if self.on_override not in OVERRIDE_ACTIONS:
+            raise ValueError(f"on_override must be one of {', '.join(OVERRIDE_ACTIONS)}, "
+                             f"got {self.on_override!r}")
         if self.semantics not in SEMANTICS:
             raise ValueError(f"semantics must be one of {', '.join(SEMANTICS)}, got {self.semantics!r}")
         if self.infeasible not in INFEASIBLE_ACTIONS:
@@ -112,6 +127,7 @@ HEADING_MODES = ("free", "path")
 PATH_HEADING_MIN_SPEED = 0.05  # [m/s] slower than this, "path" keeps the last heading
 MIN_LOOKAHEAD = 0.2  # [m] the shortest carrot distance (slow plans; see ControllerCore.lookahead)
 INFEASIBLE_ACTIONS = ("hold", "continue", "abort")
+OVERRIDE_ACTIONS = ("suspend", "abort")
 
 
 class LinkState(Enum):
@@ -126,6 +142,40 @@ class CurrentState(Enum):
     STALE = "stale"  # old, or the estimator is gone: the last estimate is kept
     ZERO = "zero"  # older than current_hold: v_cur = 0
 
+
+class Authority(Enum):
+    """Whether the controller may command the vehicle (docs/faults.md)."""
+
+    IDLE = "idle"  # nothing asked of the controller: it never engages the vehicle
+    ENGAGING = "engaging"  # an operator's goal or Resume: it asks for GUIDED + arming
+    ADOPTING = "adopting"  # a plan made before this controller started: flown if already engaged
+    ENGAGED = "engaged"  # the vehicle is GUIDED and armed for it: setpoints go out
+    SUSPENDED = "suspended"  # someone else took the vehicle: nothing is sent or asked
+
+
+#: (authority, what happened) -> (next authority, Notice name or None). What happened: ``goal``
+#: (the first plan of a new goal), ``adopt`` (a new goal's plan made before the controller
+#: started: a restarted controller, no operator's action), ``engaged`` (the vehicle is GUIDED and
+#: armed), ``taken`` (it is not, after the controller had it, or after a step of its engagement
+#: was undone), ``resume``, ``stop`` (the goal ended without arrival: a cancel, no path left).
+AUTHORITY_TRANSITIONS: dict[tuple[Authority, str], tuple[Authority, str | None]] = {
+    **{(a, "goal"): (Authority.ENGAGING, None) for a in Authority},
+    **{(a, "adopt"): (Authority.ADOPTING, None) for a in Authority},
+    (Authority.ENGAGING, "engaged"): (Authority.ENGAGED, None),
+    (Authority.ADOPTING, "engaged"): (Authority.ENGAGED, None),
+    (Authority.SUSPENDED, "engaged"): (Authority.SUSPENDED, None),  # the pilot's GUIDED is theirs
+    (Authority.ENGAGED, "taken"): (Authority.SUSPENDED, "override"),
+    (Authority.ENGAGING, "taken"): (Authority.SUSPENDED, "override"),
+    (Authority.ADOPTING, "taken"): (Authority.SUSPENDED, "not_engaged"),
+    (Authority.SUSPENDED, "resume"): (Authority.ENGAGING, "resumed"),
+    (Authority.IDLE, "resume"): (Authority.IDLE, "resume_ignored"),
+    (Authority.ENGAGING, "resume"): (Authority.ENGAGING, "resume_ignored"),
+    (Authority.ADOPTING, "resume"): (Authority.ENGAGING, "resumed"),
+    (Authority.ENGAGED, "resume"): (Authority.ENGAGED, "resume_ignored"),
+    (Authority.ENGAGING, "stop"): (Authority.IDLE, None),
+    (Authority.ADOPTING, "stop"): (Authority.IDLE, None),
+    (Authority.SUSPENDED, "stop"): (Authority.IDLE, None),
+}
 
 #: (link state, HEARTBEAT within link_timeout) -> (next state, Notice name or None)
 LINK_TRANSITIONS: dict[tuple[LinkState, bool], tuple[LinkState, str | None]] = {
@@ -156,6 +206,10 @@ class _Context:
     settings: ControllerSettings
     age: float  # [s] of the last current estimate
     estimator_alive: bool
+    goal_id: str | None = None  # the goal the authority change is about
+    vehicle: tuple[str, bool] = ("", False)  # (mode, armed) seen now
+    before: tuple[str, bool] = ("", False)  # (mode, armed) while the controller had it
+    why: str | None = None  # a Resume's reason, or why one was ignored
 
 
 def _current_stale(c: _Context) -> Notice:
@@ -163,6 +217,29 @@ def _current_stale(c: _Context) -> Notice:
     return Notice(kind="warning", level="warning",
                   message=f"current estimator {why}: keeping the last estimate "
                           f"for up to {c.settings.current_hold:g} s")
+
+
+def _state_text(mode: str, armed: bool) -> str:
+    return f"{mode or 'unknown mode'}, {'armed' if armed else 'disarmed'}"
+
+
+def _override(c: _Context) -> Notice:
+    what = f"goal {c.goal_id}" if c.goal_id else "the hold"
+    then = ("suspended: `uuv resume` continues it, a new goal replaces it"
+            if c.settings.on_override == "suspend" else "aborted (cancelled with the planner)")
+    return Notice(kind="override", level="warning", goal_id=c.goal_id,
+                  message=f"vehicle taken over: now {_state_text(*c.vehicle)} (was "
+                          f"{_state_text(*c.before)}); stopped sending setpoints, {what} {then}",
+                  data={"mode": c.vehicle[0], "armed": c.vehicle[1], "previous_mode": c.before[0],
+                        "previous_armed": c.before[1], "action": c.settings.on_override})
+
+
+def _not_engaged(c: _Context) -> Notice:
+    return Notice(kind="warning", level="warning", goal_id=c.goal_id,
+                  message=f"goal {c.goal_id} was planned before this controller started and the vehicle "
+                          f"is {_state_text(*c.vehicle)}, not GUIDED and armed: not engaging it; "
+                          "`uuv resume` flies it",
+                  data={"mode": c.vehicle[0], "armed": c.vehicle[1]})
 
 
 #: The Notice of each named transition.
@@ -176,6 +253,13 @@ NOTICES: dict[str, Callable[[_Context], Notice]] = {
                                      message="no current estimate: holding position until estimates "
                                              "return (the current is unknown; not compensated)"),
     "current_back": lambda c: Notice(kind="warning", level="info", message="current estimates are back"),
+    "override": _override,
+    "not_engaged": _not_engaged,
+    "resumed": lambda c: Notice(kind="resumed", level="info", goal_id=c.goal_id,
+                                message=f"{'goal ' + c.goal_id if c.goal_id else 'the hold'} resumed"
+                                        f"{': ' + c.why if c.why else ''}: engaging the vehicle"),
+    "resume_ignored": lambda c: Notice(kind="warning", level="warning", goal_id=c.goal_id,
+                                       message=f"resume ignored: {c.why}"),
 }
 
 
@@ -184,13 +268,22 @@ class TickResult:
     command: Vec | None  # through-water velocity, NED [m/s], 3 components; None = send nothing
     setpoint: Setpoint | None
     notes: tuple[Notice, ...] = ()
-    want_engaged: bool = False
+    want_engaged: bool = False  # ask the vehicle for GUIDED + arming (an operator asked for it)
     heading: float | None = None  # [deg] heading to command with it; None: the vehicle keeps its own
+    cancel: str | None = None  # an override aborted this goal: cancel it with the planner
 
 
 class ControllerCore:
-    def __init__(self, settings: ControllerSettings) -> None:
+    def __init__(self, settings: ControllerSettings, *, started: float = -math.inf) -> None:
+        """``started`` [s]: when the controller started; a new goal's plan made before then is
+        not an operator's action (see :class:`Authority`)."""
         self.s = settings
+        self.started = started
+        self.authority = Authority.IDLE
+        self.authority_goal: str | None = None  # the goal the authority is about (None: a hold)
+        self._had: tuple[str, bool] = ("", False)  # (mode, armed) while the controller had it
+        self._steps: tuple[bool, bool] = (False, False)  # GUIDED / armed seen while engaging
+        self._aborted_goals: set[str] = set()  # goals an override aborted: their plans are not flown
         self.plan: Plan | None = None
         self.follower: PathFollower | None = None
         self.hold: PathFollower | None = None
@@ -203,7 +296,6 @@ class ControllerCore:
         self.reached: set[tuple[str, int, float]] = set()  # plans flown to the end
         self._stopped: tuple[str, int, float] | None = None  # the last stop plan obeyed
         self.last_command: Vec | None = None
-        self.want_engaged = False  # a plan was adopted: the vehicle should be GUIDED and armed
         self._blind_hold: PathFollower | None = None  # holding while the current is unknown
         self.feasible = True  # a positive speed along the path is reachable in the current
         self._aborted: str | None = None  # goal id held for infeasibility (--infeasible abort)
@@ -256,13 +348,80 @@ class ControllerCore:
             self.plan, self.follower = None, None
             self.hold_point = tuple(plan.waypoints[0])
             self.hold = self._follower([self.hold_point], self.s.hold_speed)
+            if plan.goal_id == self.authority_goal:
+                self._authority("stop", now)
             return True
+        if plan.goal_id in self._aborted_goals:
+            return False
+        if plan.goal_id != self.authority_goal:  # a new goal: an operator's action, unless it is old
+            self.authority_goal = plan.goal_id
+            self.feasible = True  # each goal learns the feasibility that applies to it
+            self._authority("adopt" if plan.stamp < self.started else "goal", now)
         self.plan = plan
         self.follower = self._follower(plan.waypoints, plan.speed, lookahead=self.lookahead(plan.speed),
                                        slowdown_radius=self.slowdown_radius(plan.speed))
         self.hold = None
-        self.want_engaged = True
         return True
+
+    # ----------------------------------------------------------------- who commands the vehicle
+    def _authority(self, what: str, now: float, *, vehicle: tuple[str, bool] = ("", False),
+                   why: str | None = None) -> list[Notice]:
+        nxt, notice = AUTHORITY_TRANSITIONS.get((self.authority, what), (self.authority, None))
+        if nxt is Authority.ENGAGING and self.authority is not Authority.ENGAGING:
+            self._steps = (False, False)
+        self.authority = nxt
+        if notice is None:
+            return []
+        return [NOTICES[notice](_Context(self.s, now - self.estimate_rx, self.estimator_alive,
+                                         goal_id=self.authority_goal, vehicle=vehicle,
+                                         before=self._had, why=why))]
+
+    @property
+    def want_engaged(self) -> bool:
+        """An operator asked for the vehicle and it is not yet GUIDED and armed."""
+        return self.authority is Authority.ENGAGING
+
+    def on_resume(self, goal_id: str | None, reason: str | None, now: float) -> list[Notice]:
+        """An operator's Resume: engage again for the suspended goal (or hold); with ``goal_id``
+        only if that is the one suspended."""
+        if self.authority is Authority.SUSPENDED and goal_id is not None and goal_id != self.authority_goal:
+            return [Notice(kind="warning", level="warning", goal_id=goal_id,
+                           message=f"resume of goal {goal_id} ignored: the suspended goal is "
+                                   f"{self.authority_goal or 'a hold'}")]
+        why = {Authority.IDLE: "nothing is suspended",
+               Authority.ENGAGING: "the vehicle is being engaged already",
+               Authority.ENGAGED: "the controller has the vehicle already"}.get(self.authority, reason)
+        return self._authority("resume", now, why=why)
+
+    def _observe(self, now: float, mode: str, armed: bool) -> list[Notice]:
+        """The vehicle's mode and arming seen on a tick with the link up: authority changes."""
+        engaged = armed and mode == "GUIDED"
+        a = self.authority
+        if engaged:
+            self._had = (mode, armed)
+        if a is Authority.ENGAGING:
+            g, r = self._steps
+            # a step of the engagement that someone undid (GUIDED left, or disarmed in GUIDED)
+            undone = (g and mode != "GUIDED") or (r and not armed)
+            self._steps = (g or mode == "GUIDED", r or (armed and mode == "GUIDED"))
+            if undone:
+                self._had = ("GUIDED", r)
+                return self._taken(now, mode, armed)
+        if engaged:
+            return self._authority("engaged", now)
+        if a in (Authority.ENGAGED, Authority.ADOPTING):
+            return self._taken(now, mode, armed)
+        return []
+
+    def _taken(self, now: float, mode: str, armed: bool) -> list[Notice]:
+        notes = self._authority("taken", now, vehicle=(mode, armed))
+        if self.authority is Authority.SUSPENDED and self.s.on_override == "abort" and any(
+                n.kind == "override" for n in notes):
+            if self.authority_goal is not None:
+                self._aborted_goals.add(self.authority_goal)
+            self.authority = Authority.IDLE
+            self.plan, self.follower, self.hold = None, None, None
+        return notes
 
     def lookahead(self, speed: float) -> float:
         """The carrot distance [m] for a plan at ``speed`` [m/s]: ``lookahead`` at 1 m/s and
@@ -333,16 +492,31 @@ class ControllerCore:
         return max(0.0, 1.0 - self.s.uncertainty_gain * excess / self.plan.speed)
 
     # ----------------------------------------------------------------- a tick
-    def tick(self, now: float, position: Vec, link_ok: bool, engaged: bool) -> TickResult:
-        """One control step at ``position`` (NED [m], 3 components)."""
+    def tick(self, now: float, position: Vec, link_ok: bool, engaged: bool, *,
+             mode: str | None = None, armed: bool | None = None,
+             have_position: bool = True) -> TickResult:
+        """One control step at ``position`` (NED [m], 3 components). ``engaged``: the vehicle
+        is GUIDED and armed (``mode`` / ``armed``, when given, say what it is instead, for the
+        events); ``have_position``: ``position`` is a fresh estimate (else nothing is sent)."""
         notes: list[Notice] = []
         nxt, notice = LINK_TRANSITIONS.get((self.link_state, bool(link_ok)), (self.link_state, None))
         self.link_state = nxt
         if notice is not None:
             notes.append(NOTICES[notice](self._context(now)))
-        if self.link_state is not LinkState.OK or not self.want_engaged or not engaged:
+        goal_before = self.authority_goal
+        if self.link_state is LinkState.OK:
+            if mode is None:
+                mode = "GUIDED" if engaged else ""
+            if armed is None:
+                armed = bool(engaged)
+            notes += self._observe(now, mode, armed)
+        cancel = goal_before if (self.authority is Authority.IDLE and goal_before is not None
+                                 and goal_before in self._aborted_goals
+                                 and any(n.kind == "override" for n in notes)) else None
+        if (self.link_state is not LinkState.OK or self.authority is not Authority.ENGAGED
+                or not engaged or not have_position):
             return TickResult(command=None, setpoint=None, notes=tuple(notes),
-                              want_engaged=self.want_engaged)
+                              want_engaged=self.want_engaged, cancel=cancel)
 
         follower, goal_id, speed = self.follower, None, self.s.hold_speed
         goal_heading = self.plan.heading if self.plan is not None else None
@@ -366,6 +540,9 @@ class ControllerCore:
             self._blind_hold = None
         g = follower.command(pos)
         v_d = g.v_desired
+        n_d = math.sqrt(sum(x * x for x in v_d))
+        if n_d > MAX_SPEED:  # a 20 m/s plan plus the cross-track feedback: no UUV command is faster
+            v_d = tuple(x * MAX_SPEED / n_d for x in v_d)
         if follower is self.follower and self.s.compensation:  # BNNP ignores the current
             v_d = tuple(self.uncertainty_scale(now) * x for x in v_d)
         c = compensate(v_d, v_cur, max_speed=self.s.max_speed)  # the paper's v_plan
@@ -387,7 +564,8 @@ class ControllerCore:
                       v_plan=c.v_plan, compensation=self.s.compensation, saturated=saturated,
                       cross_track=g.cross_track, distance_to_go=g.distance_to_go, v_sent=tuple(sent),
                       semantics=self.s.semantics, feasible=self.feasible, heading=heading)
-        return TickResult(command=cmd, setpoint=sp, notes=tuple(notes), want_engaged=True, heading=heading)
+        return TickResult(command=cmd, setpoint=sp, notes=tuple(notes), want_engaged=self.want_engaged,
+                          heading=heading)
 
     def _heading(self, v_d: Vec, goal_heading: float | None) -> float | None:
         """The heading [deg] to command: the goal's; else with ``heading = "path"`` the direction

@@ -33,7 +33,7 @@ from protocol import keys
 from protocol.bus import Bus, BusConfig, Inbound, open_session
 from protocol.codec import decode
 from protocol.errors import ProtocolError
-from protocol.messages import CurrentEstimate, NavState, Notice, Origin, Plan, Status
+from protocol.messages import Cancel, CurrentEstimate, NavState, Notice, Origin, Plan, Resume, Status
 from services.controller.autopilot import RETRY_FIRST, RefusalLog, TextFilter
 from services.controller.core import ControllerCore, ControllerSettings, TickResult
 from services.controller.vehicle import Engagement, VehicleLink
@@ -44,6 +44,9 @@ ENGAGE_TIMEOUT = 5.0  # [s] one attempt at GUIDED + arming
 ORIGIN_PERIOD = 5.0  # [s] Origin re-published (and a missing EKF origin asked for / set again)
 FAILSAFE_PARAMS = ("FS_GCS_ENABLE", "FS_PILOT_INPUT", "MAV_GCS_SYSID", "SYSID_MYGCS")
 PARAM_ATTEMPTS = 3  # PARAM_REQUEST_READ / PARAM_SET rounds, one second apart
+REASON_BEFORE = 3.0  # [s] an autopilot STATUSTEXT this long before an override explains it
+REASON_WAIT = 0.5  # [s] an override event waits this long for the autopilot's STATUSTEXT
+REASON_SEVERITY = 4  # MAV_SEVERITY_WARNING and worse: the texts that can explain an override
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -76,12 +79,16 @@ class VehicleWorker:
     _thread: threading.Thread | None = None
     busy: bool = False  # an engagement was asked for and its outcome is not back yet
     _params: _ParamReads | None = None
+    _proceed: Any = None
 
     def start(self) -> None:
         self._thread = threading.Thread(target=self._run, name="vehicle-worker", daemon=True)
         self._thread.start()
 
-    def request_engage(self) -> None:
+    def request_engage(self, proceed: Any = None) -> None:
+        """Engage the vehicle (GUIDED, then arming); ``proceed()`` is asked before each step,
+        so an engagement the controller no longer wants (an override meanwhile) stops."""
+        self._proceed = proceed
         self.busy = True
         self._wanted.set()
 
@@ -112,7 +119,7 @@ class VehicleWorker:
                     self._wanted.clear()
                     if self._stop.is_set():
                         break
-                    outcome = link.engage(timeout=ENGAGE_TIMEOUT)
+                    outcome = link.engage(timeout=ENGAGE_TIMEOUT, proceed=self._proceed)
                     self.busy = False
                     self.results.put(("engagement", outcome))
                     continue
@@ -192,7 +199,8 @@ class ControllerService:
     def __init__(self, bus: Bus, link: VehicleLink, cfg: ControllerConfig) -> None:
         self.bus, self.link, self.cfg = bus, link, cfg
         self.v = cfg.vehicle
-        self.core = ControllerCore(cfg.settings)
+        self.core = ControllerCore(cfg.settings, started=time.time())
+        self._overrides: list[tuple[float, float, Notice]] = []  # (seen [s], publish by [s], notice)
         self.worker: VehicleWorker | None = None
         self.texts = TextFilter(period=cfg.text_period)
         self.refusals = RefusalLog()
@@ -211,6 +219,8 @@ class ControllerService:
                       state="following" if c.follower else ("holding" if c.hold else "idle"),
                       uptime_s=self.bus.uptime(),
                       details={"goal_id": c.plan.goal_id if c.plan else None,
+                               "authority": c.authority.value, "authority_goal": c.authority_goal,
+                               "on_override": self.cfg.settings.on_override,
                                "plan_seq": c.plan.seq if c.plan else None,
                                "setpoints_sent": self.sent, "link": c.link_state.value,
                                "current": c.current_state.value, "errors": self.errors,
@@ -223,11 +233,13 @@ class ControllerService:
     def start(self) -> None:
         self.bus.subscribe(keys.plan(self.v), "plan")
         self.bus.subscribe(keys.current(self.v), "current")
+        self.bus.subscribe(keys.resume(self.v), "resume")
         self.bus.subscribe_liveliness(keys.alive(self.v, "estimator"), "alive")
         self.worker = VehicleWorker(self.link, self.cfg)
         self.worker.start()
 
     def close(self) -> None:
+        self._flush_overrides(force=True)
         if self.worker is not None:
             self.worker.close()
             self.worker = None
@@ -246,6 +258,8 @@ class ControllerService:
                 self.core.on_current(decode(CurrentEstimate, item.payload), now)
             elif item.tag == "alive":
                 self.core.on_estimator_presence(bool(item.payload))
+            elif item.tag == "resume":
+                self._resume(item.payload, now)
         except ProtocolError as exc:
             self.errors += 1
             log.warning("ignoring malformed %s: %s", item.tag, exc)
@@ -253,6 +267,19 @@ class ControllerService:
             self.errors += 1
             log.exception("while handling %s", item.tag)
         return False
+
+    def _resume(self, payload: bytes, now: float) -> None:
+        try:
+            msg = decode(Resume, payload, now=now)
+        except ProtocolError as exc:
+            self.bus.event("warning", f"resume ignored: {exc}", level="warning", field=exc.field)
+            return
+        notes = self.core.on_resume(msg.goal_id, msg.reason, now)
+        for n in notes:
+            self._note(n)
+        if any(n.kind == "resumed" for n in notes):
+            log.info("resumed by an operator: engaging the vehicle")
+            self._engage_after = 0.0
 
     def step(self) -> None:
         now = time.time()
@@ -269,10 +296,17 @@ class ControllerService:
                 motor_pwm=st.motor_pwm, dvl_water_velocity=st.dvl_water_velocity))
         # no position yet (e.g. a restarted controller, the vehicle still GUIDED): st.position is
         # a placeholder (0, 0, 0), which must not be followed or taken as arrival at (0, 0)
-        engaged = st.armed and st.mode == "GUIDED" and st.have_position
-        res: TickResult = self.core.tick(now, st.position, link_ok, engaged)
+        engaged = st.armed and st.mode == "GUIDED"
+        res: TickResult = self.core.tick(now, st.position, link_ok, engaged, mode=st.mode, armed=st.armed,
+                                         have_position=st.have_position)
         for n in res.notes:
-            self._note(n)
+            if n.kind == "override":  # sent once the autopilot's reason had a moment to arrive
+                self._overrides.append((time.monotonic(), time.monotonic() + REASON_WAIT, n))
+            else:
+                self._note(n)
+        self._flush_overrides()
+        if res.cancel is not None:
+            self._cancel(res.cancel)
         if res.command is not None:
             try:
                 self.link.send_velocity(res.command, heading=res.heading, frame=self.cfg.frame)
@@ -287,7 +321,34 @@ class ControllerService:
         if (res.want_engaged and link_ok and not engaged and now >= self._engage_after
                 and w is not None and not w.busy):
             self._engage_after = now + RETRY_FIRST
-            w.request_engage()
+            w.request_engage(proceed=lambda: self.core.want_engaged)
+
+    def _flush_overrides(self, force: bool = False) -> None:
+        """Publish the override events whose autopilot reason came or whose wait is over: the
+        latest STATUSTEXT from REASON_BEFORE before the override to now is its reason."""
+        mono = time.monotonic()
+        keep: list[tuple[float, float, Notice]] = []
+        for seen, by, n in self._overrides:
+            texts = [(t, sev, txt) for t, sev, txt in self.link.recent_texts()
+                     if t >= seen - REASON_BEFORE and sev <= REASON_SEVERITY]
+            if not (texts and max(t for t, _s, _x in texts) >= seen) and mono < by and not force:
+                keep.append((seen, by, n))  # nothing since the override yet: wait a little
+                continue
+            reason = texts[-1][2] if texts else None
+            self.bus.event(n.kind, n.message + (f" (autopilot: {reason})" if reason else ""),
+                           level=n.level, goal_id=n.goal_id, **{**n.data, "reason": reason})
+            log.warning("override: %s%s", n.message, f" (autopilot: {reason})" if reason else "")
+        self._overrides = keep
+
+    def _cancel(self, goal_id: str) -> None:
+        """``on_override = "abort"``: the goal is given up; the planner ends it (goal_cancelled)."""
+        try:
+            self.bus.publish(keys.cancel(self.v), Cancel(stamp=time.time(), goal_id=goal_id,
+                                                         reason="the vehicle was taken over (override)"),
+                             reliable=True)
+        except ProtocolError as exc:
+            self.errors += 1
+            log.warning("cancel not sent: %s", exc)
 
     # ----------------------------------------------------------------- the vehicle's news
     def _vehicle_news(self, now: float) -> None:
@@ -323,6 +384,9 @@ class ControllerService:
     def _outcome(self, what: str, value: Any, now: float, mono: float) -> None:
         if what == "engagement":
             e: Engagement = value
+            if e.result == "withdrawn":  # an override (or a cancel) came while it was under way
+                log.info("engagement withdrawn before %s", e.step)
+                return
             if e.ok:
                 self.refusals.engaged()
                 self.bus.event("engaged", "vehicle in GUIDED and armed")

@@ -559,13 +559,16 @@ class VehicleLink:
                 log.warning("%s interval not set (%s)", name, why)
         return refused
 
-    def engage(self, timeout: float = 5.0) -> Engagement:
+    def engage(self, timeout: float = 5.0, proceed: Any = None) -> Engagement:
         """GUIDED, then armed (each checked by its COMMAND_ACK); true once the HEARTBEAT shows
-        GUIDED+armed. A refusal carries the autopilot's reason (its STATUSTEXT)."""
+        GUIDED+armed. A refusal carries the autopilot's reason (its STATUSTEXT). ``proceed()``
+        (when given) is asked before each step: False stops the engagement there."""
         deadline = time.monotonic() + timeout
         if not self.wait_heartbeat(max(0.0, deadline - time.monotonic())):
             log.warning("engage: no vehicle HEARTBEAT")
             return Engagement(False, "heartbeat", "no heartbeat")
+        if proceed is not None and not proceed():
+            return Engagement(False, "GUIDED", "withdrawn", "no longer wanted")
         ts, tc = self._ts()
         sent = time.monotonic()
         res = self._command(lambda c: ml.set_mode_command(ts, tc, "GUIDED", confirmation=c),
@@ -575,6 +578,8 @@ class VehicleLink:
                 self._guided_accepted = res == mav2.MAV_RESULT_ACCEPTED
         if res != mav2.MAV_RESULT_ACCEPTED:
             return self._refused("GUIDED", res, sent, mav2.MAV_CMD_DO_SET_MODE)
+        if proceed is not None and not proceed():
+            return Engagement(False, "arm", "withdrawn", "no longer wanted")
         sent = time.monotonic()
         res = self._command(lambda c: ml.arm_command(ts, tc, True, confirmation=c),
                             mav2.MAV_CMD_COMPONENT_ARM_DISARM, deadline)

@@ -53,7 +53,9 @@ def test_link_lost_sends_nothing_and_never_nan():
     c.on_plan(plan(1.0), 1.0)
     assert c.tick(1.0, (0.0, 0.0, 0.0), link_ok=True, engaged=True).command is not None
     r = c.tick(5.0, (0.0, 0.0, 0.0), link_ok=False, engaged=True)
-    assert r.command is None and r.setpoint is None and r.want_engaged
+    # nothing is sent and nothing asked of the vehicle: the controller flies on when the link
+    # returns only if the vehicle is still GUIDED and armed
+    assert r.command is None and r.setpoint is None and not r.want_engaged
     assert [n.kind for n in r.notes] == ["failsafe"]
     r = c.tick(6.0, (0.0, 0.0, 0.0), link_ok=True, engaged=True)
     assert r.setpoint is not None
