@@ -3,8 +3,10 @@
 * Simulator SIGSTOPped for 4 s: the controller raises ``failsafe`` and sends nothing while the
   link is down; on SIGCONT it carries on (the vehicle is still GUIDED/armed).
 * Simulator SIGKILLed and started again: the new vehicle boots MANUAL/disarmed at the
-  scenario's start; the controller re-engages GUIDED/armed by itself, the planner re-plans
-  from the new position and the mission completes.
+  scenario's start. That is a vehicle the controller no longer has: one ``override`` event, the
+  goal is suspended and the controller engages nothing by itself (docs/faults.md, "Who commands
+  the vehicle"); an operator's Resume engages it again, the planner re-plans from the new
+  position and the mission completes.
 
 The vehicle's side (velocity zero 3 s after the last setpoint, ArduSub's guided timeout) is
 tested in ``tests/integration/test_vehicle_link.py::test_engage_telemetry_motion_and_timeout``.
@@ -15,6 +17,8 @@ from __future__ import annotations
 import time
 
 import pytest
+
+from protocol import keys
 
 from tests.faults.common import (
     assert_no_goal_lost,
@@ -59,7 +63,7 @@ def test_sim_hung_failsafe_no_setpoints_then_resume(tmp_path):
         assert_no_goal_lost(st.rec.snapshot("events")[since:])
 
 
-def test_sim_restarted_controller_reengages_and_completes(tmp_path):
+def test_sim_restarted_is_an_override_and_a_resume_completes(tmp_path):
     with running_stack(tmp_path) as st:
         since = mission(st, "link-restart")
         wait_progress(st, 2.0)
@@ -67,12 +71,22 @@ def test_sim_restarted_controller_reengages_and_completes(tmp_path):
         st.kill("sim")
         wait_for(lambda: link_events(st, n), 6, "the link failsafe")
         n_truth = len(st.rec.snapshot("truth"))
-        t_start = time.monotonic()
         st.start("sim")
         first = wait_for(lambda: st.rec.snapshot("truth")[n_truth:], 20, "truth of the new sim")[0]
         assert not first.armed and first.mode == "MANUAL"
+        (ov,) = wait_for(lambda: events_since(st, n, "override", "controller"), 15, "the override event")
+        assert ov.goal_id == "link-restart" and ov.data["mode"] == "MANUAL" and ov.data["armed"] is False
+        # nothing engages the new vehicle by itself: watch its truth for longer than the controller's
+        # first retry (2 s) and its link-back reaction
+        t_watch = time.monotonic()
+        wait_for(lambda: time.monotonic() - t_watch > 4.0, 6, "4 s of watching")
+        assert not any(t.armed or t.mode == "GUIDED" for t in st.rec.snapshot("truth")[n_truth:])
+        assert len(events_since(st, n, "override", "controller")) == 1
+        t_start = time.monotonic()
+        st.put(keys.resume(st.vehicle), b"{}")
+        wait_for(lambda: events_since(st, n, "resumed", "controller"), 10, "the resumed event")
         wait_for(lambda: any(t.armed and t.mode == "GUIDED" for t in st.rec.snapshot("truth")[n_truth:]),
                  15, "the new vehicle GUIDED and armed")
-        measured("sim restart -> vehicle GUIDED and armed again", time.monotonic() - t_start)
+        measured("resume -> vehicle GUIDED and armed again", time.monotonic() - t_start)
         fly_to_end(st, "link-restart", since)
         assert_no_goal_lost(st.rec.snapshot("events")[since:])
