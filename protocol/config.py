@@ -177,6 +177,8 @@ KEYS: tuple[Key, ...] = (
         "at most once per this", _one("controller", "autopilot_text_period"), unit="s"),
     # ------------------------------------------------------------------ sim
     Key("sim", "mavlink", "str", "the simulator's connection string (pymavlink)", _one("sim", "mavlink")),
+    Key("sim", "gcs", "strings", "more MAVLink endpoints of the simulator for a ground station, as "
+        "ArduSub's spare serial ports (pymavlink, e.g. [\"udpin:127.0.0.1:14551\"])", _one("sim", "gcs")),
     Key("sim", "system_id", "int", "MAVLink system id of the simulated vehicle", _one("sim", "system_id"),
         lo=1, hi=255),
     Key("sim", "rate", "float", "physics and MAVLink loop rate", _one("sim", "rate"), unit="Hz"),

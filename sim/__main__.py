@@ -35,6 +35,9 @@ def parse_args(argv: list[str]) -> tuple[SimConfig, LogOptions]:
     p.add_argument("--scenario", type=Path, required=True, help="scenario TOML file")
     p.add_argument("--mavlink", default=DEFAULT_MAVLINK,
                    help="pymavlink connection string of the vehicle link (default %(default)s)")
+    p.add_argument("--gcs", action="append", default=None, metavar="URL",
+                   help="one more MAVLink endpoint for a ground station, e.g. udpin:127.0.0.1:14551 or "
+                        "tcpin:127.0.0.1:5763 (as ArduSub's spare serial ports); repeatable")
     p.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
                    help="MAVLink 2 signing key (32 raw bytes or 64 hex characters); "
                         "unsigned setpoints and commands are then refused")
@@ -55,7 +58,7 @@ def parse_args(argv: list[str]) -> tuple[SimConfig, LogOptions]:
     except ValueError as exc:
         p.error(str(exc))
     cfg = SimConfig(bus=bus_config_from_args(ns), vehicle=vehicle, scenario=ns.scenario,
-                    mavlink=ns.mavlink, signing_key=ns.signing_key, rate=ns.rate,
+                    mavlink=ns.mavlink, gcs=tuple(ns.gcs or ()), signing_key=ns.signing_key, rate=ns.rate,
                     truth_hz=ns.truth_hz, system_id=ns.system_id, ekf_delay=ns.ekf_delay)
     return cfg, log_options(ns)
 

@@ -61,6 +61,13 @@ tests/ardusub/test_conformance.py; the table is docs/conformance.md):
   (geofence healthy: no breach; AHRS and pre-arm healthy once the EKF is ready).
 * With a signing key, unsigned or wrongly signed packets (setpoints and commands alike) are
   refused by pymavlink's signing layer and counted; replays are refused by its timestamps.
+* Several links (:class:`Link`), as ArduSub's serial ports: one handler for all of them, so a
+  command obeyed on one is obeyed on any (same rules, same signing); a reply (COMMAND_ACK, a
+  PARAM_REQUEST_READ/LIST or mission answer, a requested message, the banner) goes to the link
+  the request came from; HEARTBEAT, the telemetry streams, STATUSTEXT and a PARAM_SET's new
+  value go to every link; stream rates (SET_MESSAGE_INTERVAL, REQUEST_DATA_STREAM) are per link,
+  as ArduPilot's per channel. Messages are not routed from one link to another (ArduPilot
+  forwards e.g. one link's HEARTBEATs to the others).
 
 Depth is reported as SCALED_PRESSURE2 with water of density ``1000 * BARO_SPEC_GRAV`` [kg/m^3]
 (1000 fresh water by default, 1024 sea water). In a 2D scenario the vehicle stays at the
@@ -74,8 +81,9 @@ import math
 import threading
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -367,6 +375,20 @@ _ON_REQUEST = frozenset({_S.MAVLINK_MSG_ID_HEARTBEAT, _S.MAVLINK_MSG_ID_AUTOPILO
                          _S.MAVLINK_MSG_ID_HOME_POSITION, _S.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN})
 
 
+@dataclass(slots=True, eq=False)
+class Link:
+    """One MAVLink endpoint of the vehicle, as one of ArduSub's serial ports (a GCS_MAVLINK
+    channel): its pymavlink connection ``conn``, a ``name`` for status (its connection string),
+    and its own stream intervals [s] and due times (ArduPilot keeps SRx_ rates and
+    SET_MESSAGE_INTERVAL per channel)."""
+
+    conn: Any
+    name: str = ""
+    intervals: dict[int, float] = field(default_factory=dict)
+    next_due: dict[int, float] = field(default_factory=dict)
+    counts: Counter[str] = field(default_factory=Counter)
+
+
 def default_params(system_id: int, max_speed: float | None = None) -> dict[str, float]:
     """ArduSub's values of :data:`ARDUSUB_PARAMS` (``MAV_SYSID`` = ``system_id``).
 
@@ -378,7 +400,8 @@ def default_params(system_id: int, max_speed: float | None = None) -> dict[str, 
 
 
 class ArduSub:
-    """ArduSub's MAVLink face over ``conn`` (a pymavlink connection from protocol.mavlink.connect),
+    """ArduSub's MAVLink face over ``conn`` (a pymavlink connection from protocol.mavlink.connect,
+    a :class:`Link`, or a sequence of them: one per endpoint, the first the companion's),
     driving ``world``. Call :meth:`poll` then :meth:`command` and :meth:`send_due` each tick;
     ``now`` is sim time [s] since boot.
 
@@ -387,12 +410,15 @@ class ArduSub:
     frame's origin (the EKF origin), ``origin_alt`` [m] its altitude.
     """
 
-    def __init__(self, conn: object, world: World, *, system_id: int = ml.VEHICLE_SYSTEM,
+    def __init__(self, conn: object | Sequence[object], world: World, *, system_id: int = ml.VEHICLE_SYSTEM,
                  component_id: int = ml.VEHICLE_COMPONENT, origin: tuple[float, float] = (47.0, 8.0),
                  signed: bool = False, ekf_delay: float = 0.0, origin_alt: float = 0.0) -> None:
         if not (math.isfinite(ekf_delay) and ekf_delay >= 0.0):
             raise ValueError(f"ekf_delay must be a number of seconds >= 0, got {ekf_delay}")
-        self.conn = conn
+        conns = list(conn) if isinstance(conn, (list, tuple)) else [conn]
+        if not conns:
+            raise ValueError("ArduSub needs at least one link")
+        self.links = [c if isinstance(c, Link) else Link(c) for c in conns]
         self.world = world
         self.system_id = system_id
         self.component_id = component_id
@@ -412,8 +438,9 @@ class ArduSub:
         self.streams: dict[int, float] = dict(DEFAULT_INTERVALS)  # what can stream, default interval [s]
         if world.dvl.rate_hz > 0.0:
             self.streams[ml.DEBUG_VECT] = 1.0 / world.dvl.rate_hz
-        self.intervals: dict[int, float] = dict(self.streams)
-        self.next_due: dict[int, float] = {}
+        for link in self.links:
+            link.intervals = dict(self.streams)
+        self._source: Link | None = None  # the link of the message being handled
         self.next_heartbeat = 0.0
         self.counts: Counter[str] = Counter()
         self.gcs_last_seen: float | None = None  # [s] last HEARTBEAT from MAV_GCS_SYSID
@@ -425,26 +452,49 @@ class ArduSub:
         self.yaw = 0.0  # [rad] heading, held unless a velocity target gives yaw or a yaw rate
 
     # ----------------------------------------------------------------- receive
+    @property
+    def conn(self) -> Any:
+        """The first link's connection (the companion's)."""
+        return self.links[0].conn
+
+    @property
+    def intervals(self) -> dict[int, float]:
+        """The first link's stream intervals [s]."""
+        return self.links[0].intervals
+
     def poll(self, now: float, limit: int = MAX_MESSAGES_PER_POLL) -> int:
-        """Handle up to ``limit`` waiting messages; returns how many were read."""
+        """Handle up to ``limit`` waiting messages of each link; returns how many were read."""
+        return sum(self._poll_link(link, now, limit) for link in self.links)
+
+    def _poll_link(self, link: Link, now: float, limit: int) -> int:
         n = 0
         for n in range(1, limit + 1):
             try:
-                msg = self.conn.recv_match(blocking=False, timeout=0.01)  # type: ignore[attr-defined]
+                msg = link.conn.recv_match(blocking=False, timeout=0.01)
             except (OSError, ml.MAVError) as exc:
                 self.counts["receive_errors"] += 1
-                log.warning("MAVLink receive failed: %s", exc)
+                log.warning("MAVLink receive failed on %s: %s", link.name or "link", exc)
                 return n
             if msg is None:
                 return n - 1
             try:
-                self.handle(msg, now)
+                self.handle(msg, now, link)
             except Exception:  # a message must never stop the vehicle: count, log, go on
                 self.counts["handler_errors"] += 1
                 log.exception("failed to handle %s", msg.get_type())
         return n
 
-    def handle(self, msg: ml.Message, now: float) -> None:
+    def handle(self, msg: ml.Message, now: float, link: Link | None = None) -> None:
+        """Handle ``msg``, received on ``link`` (default: the first), where replies go."""
+        source = self.links[0] if link is None else link
+        source.counts["received"] += 1
+        self._source = source
+        try:
+            self._handle(msg, now)
+        finally:
+            self._source = None
+
+    def _handle(self, msg: ml.Message, now: float) -> None:
         kind = msg.get_type()
         if kind == "BAD_DATA":
             reason = str(getattr(msg, "reason", ""))
@@ -514,7 +564,7 @@ class ArduSub:
         self.counts["statustext"] += 1
 
     def _ack(self, msg: ml.Message, command: int, result: int) -> None:
-        self.send(ml.command_ack(command, result, msg.get_srcSystem(), msg.get_srcComponent()))
+        self.reply(ml.command_ack(command, result, msg.get_srcSystem(), msg.get_srcComponent()))
         self.counts[f"ack_{ml.result_name(result)[len('MAV_RESULT_'):].lower()}"] += 1
 
     def set_mode(self, name: str, now: float) -> bool:
@@ -581,34 +631,36 @@ class ArduSub:
             mid = int(p[0]) if math.isfinite(p[0]) and 0 <= p[0] < 2**24 else -1
             if mid in self.streams or mid in _ON_REQUEST:
                 self._ack(msg, c, int(mav2.MAV_RESULT_ACCEPTED))
-                self._send_stream(mid, now)
+                self._send_stream(mid, now, self._source)
             else:
                 self._ack(msg, c, int(mav2.MAV_RESULT_FAILED))
         elif c == mav2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             self._ack(msg, c, int(mav2.MAV_RESULT_ACCEPTED))
-            self._send_stream(mav2.MAVLINK_MSG_ID_AUTOPILOT_VERSION, now)
+            self._send_stream(mav2.MAVLINK_MSG_ID_AUTOPILOT_VERSION, now, self._source)
         elif c == mav2.MAV_CMD_DO_SEND_BANNER:
             self._ack(msg, c, int(mav2.MAV_RESULT_ACCEPTED))
             self.banner()
         elif c == mav2.MAV_CMD_GET_HOME_POSITION:
             self._ack(msg, c, int(mav2.MAV_RESULT_ACCEPTED))
-            self._send_stream(mav2.MAVLINK_MSG_ID_HOME_POSITION, now)
-            self._send_stream(mav2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, now)
+            self._send_stream(mav2.MAVLINK_MSG_ID_HOME_POSITION, now, self._source)
+            self._send_stream(mav2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, now, self._source)
         else:
             self._ack(msg, c, int(mav2.MAV_RESULT_UNSUPPORTED))
 
     def _set_interval(self, message_id: int, interval_us: float, now: float) -> int:
+        """SET_MESSAGE_INTERVAL on the link it came from (ArduPilot: per channel)."""
+        link = self._source or self.links[0]
         if message_id not in self.streams:
             return int(mav2.MAV_RESULT_DENIED)
         if interval_us == -1:
-            self.intervals.pop(message_id, None)
+            link.intervals.pop(message_id, None)
         elif interval_us == 0:
-            self.intervals[message_id] = self.streams[message_id]
+            link.intervals[message_id] = self.streams[message_id]
         elif interval_us > 0:
-            self.intervals[message_id] = max(MIN_INTERVAL, interval_us * 1e-6)
+            link.intervals[message_id] = max(MIN_INTERVAL, interval_us * 1e-6)
         else:
             return int(mav2.MAV_RESULT_DENIED)
-        self.next_due[message_id] = now
+        link.next_due[message_id] = now
         return int(mav2.MAV_RESULT_ACCEPTED)
 
     def _on_set_mode(self, msg: ml.Message, now: float) -> None:
@@ -626,24 +678,32 @@ class ArduSub:
         ids = (tuple(self.streams) if sid == mav2.MAV_DATA_STREAM_ALL
                else DATA_STREAMS.get(sid, ()))
         rate = int(msg.req_message_rate)
+        link = self._source or self.links[0]  # ArduPilot: the SRx_ rates of that channel
         for mid in ids:
             if int(msg.start_stop) == 0 or rate <= 0:
-                self.intervals.pop(mid, None)
+                link.intervals.pop(mid, None)
             else:
-                self.intervals[mid] = max(MIN_INTERVAL, 1.0 / rate)
-                self.next_due[mid] = now
+                link.intervals[mid] = max(MIN_INTERVAL, 1.0 / rate)
+                link.next_due[mid] = now
 
     # ----------------------------------------------------------------- parameters
-    def _send_param(self, name: str, index: int | None = None) -> None:
+    def _send_param(self, name: str, index: int | None = None, *, to_all: bool = False) -> None:
         """PARAM_VALUE of ``name``: with its index (a list or a read by index), or 65535 (a read
-        or set by name), as ArduPilot answers."""
-        self.send(ml.typed_param_value(name, self.params[name], self.param_types.get(name, ml.PARAM_REAL32),
-                                       ml.PARAM_INDEX_BY_NAME if index is None else index, len(self.params)))
+        or set by name), as ArduPilot answers; to the asking link, or (``to_all``: a new value,
+        ArduPilot's AP_Param::notify) to every link."""
+        msg = ml.typed_param_value(name, self.params[name], self.param_types.get(name, ml.PARAM_REAL32),
+                                   ml.PARAM_INDEX_BY_NAME if index is None else index, len(self.params))
+        if to_all:
+            self.send(msg)
+        else:
+            self.reply(msg)
 
     def banner(self) -> None:
-        """ArduPilot's send_banner: firmware and frame (on PARAM_REQUEST_LIST, DO_SEND_BANNER)."""
-        self.text(mav2.MAV_SEVERITY_INFO, BANNER)
-        self.text(mav2.MAV_SEVERITY_INFO, "Frame: VECTORED")
+        """ArduPilot's send_banner: firmware and frame (on PARAM_REQUEST_LIST, DO_SEND_BANNER), on
+        the asking link (GCS_MAVLINK::send_text of that channel)."""
+        for text in (BANNER, "Frame: VECTORED"):
+            self.reply(ml.statustext(mav2.MAV_SEVERITY_INFO, text))
+            self.counts["statustext"] += 1
 
     def _on_param_request_list(self, msg: ml.Message, now: float) -> None:
         if self._for_me(msg, allow_broadcast=True):
@@ -684,7 +744,7 @@ class ArduSub:
             if rng is not None:
                 value = float(min(max(round(value), rng[0]), rng[1]))
             self.params[name] = float(np.float32(value))
-        self._send_param(name)  # ArduPilot answers with the value now in force
+        self._send_param(name, to_all=True)  # the value now in force, to every link (ArduPilot's notify)
 
     # ----------------------------------------------------------------- mission (home only)
     def _on_mission_request_list(self, msg: ml.Message, now: float) -> None:
@@ -693,10 +753,10 @@ class ArduSub:
         mtype = int(getattr(msg, "mission_type", 0))
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         if mtype not in _MISSION_TYPES:
-            self.send(ml.mission_ack(*src, mav2.MAV_MISSION_UNSUPPORTED, mtype))
+            self.reply(ml.mission_ack(*src, mav2.MAV_MISSION_UNSUPPORTED, mtype))
             return
         count = (1 if self.home is not None else 0) if mtype == mav2.MAV_MISSION_TYPE_MISSION else 0
-        self.send(ml.mission_count(*src, count, mtype))
+        self.reply(ml.mission_count(*src, count, mtype))
 
     def _on_mission_request(self, msg: ml.Message, now: float) -> None:
         if not self._for_me(msg, allow_broadcast=True):
@@ -704,18 +764,18 @@ class ArduSub:
         mtype = int(getattr(msg, "mission_type", 0))
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         if mtype != mav2.MAV_MISSION_TYPE_MISSION or int(msg.seq) != 0:
-            self.send(ml.mission_ack(*src, mav2.MAV_MISSION_INVALID_SEQUENCE, mtype))
+            self.reply(ml.mission_ack(*src, mav2.MAV_MISSION_INVALID_SEQUENCE, mtype))
             return
         latlon, alt = self._home_global()
         if msg.get_type() == "MISSION_REQUEST_INT":
-            self.send(ml.home_mission_item_int(*src, latlon, alt))
+            self.reply(ml.home_mission_item_int(*src, latlon, alt))
         else:
-            self.send(ml.home_mission_item(*src, latlon, alt))
+            self.reply(ml.home_mission_item(*src, latlon, alt))
 
     def _on_mission_upload(self, msg: ml.Message, now: float) -> None:
         if self._for_me(msg, allow_broadcast=True):
             self.counts["mission_refused"] += 1  # no AUTO here: no missions to store
-            self.send(ml.mission_ack(msg.get_srcSystem(), msg.get_srcComponent(),
+            self.reply(ml.mission_ack(msg.get_srcSystem(), msg.get_srcComponent(),
                                      mav2.MAV_MISSION_UNSUPPORTED, int(getattr(msg, "mission_type", 0))))
 
     def _on_mission_ack(self, msg: ml.Message, now: float) -> None:
@@ -728,7 +788,7 @@ class ArduSub:
         reply = ml.ftp_reply(msg)
         if reply is not None:
             self.counts["ftp_refused"] += 1
-            self.send(reply)
+            self.reply(reply)
 
     _handlers: dict[str, Callable[[ArduSub, ml.Message, float], None]] = {
         "HEARTBEAT": _on_heartbeat,
@@ -838,25 +898,41 @@ class ArduSub:
         return out[: self.world.ndim]
 
     # ----------------------------------------------------------------- send
-    def send(self, msg: ml.Message) -> None:
+    def _send_on(self, link: Link, msg: ml.Message) -> None:
         try:
-            self.conn.mav.send(msg)  # type: ignore[attr-defined]
+            link.conn.mav.send(msg)
             self.counts["sent"] += 1
+            link.counts["sent"] += 1
         except OSError as exc:  # nobody listening yet, network down: telemetry is best effort
             self.counts["send_errors"] += 1
-            log.debug("MAVLink send failed: %s", exc)
+            link.counts["send_errors"] += 1
+            log.debug("MAVLink send failed on %s: %s", link.name or "link", exc)
+
+    def send(self, msg: ml.Message) -> None:
+        """``msg`` to every link (ArduPilot's gcs().send_*)."""
+        for link in self.links:
+            self._send_on(link, msg)
+
+    def reply(self, msg: ml.Message) -> None:
+        """``msg`` to the link of the message being handled (every link outside a handler)."""
+        if self._source is None:
+            self.send(msg)
+        else:
+            self._send_on(self._source, msg)
 
     def send_due(self, now: float) -> None:
-        """HEARTBEAT every second and each stream at its interval; ``now`` sim time [s]."""
+        """HEARTBEAT every second on every link and each link's streams at its intervals; ``now``
+        sim time [s]."""
         if now >= self.next_heartbeat:
             self.send(ml.vehicle_heartbeat(self.mode, self.armed))
             self.next_heartbeat = now + HEARTBEAT_PERIOD
-        for mid, interval in list(self.intervals.items()):
-            due = self.next_due.get(mid, now)
-            if now >= due:
-                self._send_stream(mid, now)
-                nxt = due + interval
-                self.next_due[mid] = nxt if nxt > now else now + interval
+        for link in self.links:
+            for mid, interval in list(link.intervals.items()):
+                due = link.next_due.get(mid, now)
+                if now >= due:
+                    self._send_stream(mid, now, link)
+                    nxt = due + interval
+                    link.next_due[mid] = nxt if nxt > now else now + interval
 
     def sys_status(self) -> ml.Message:
         enabled = SENSORS_ENABLED_ALWAYS
@@ -867,51 +943,69 @@ class ArduSub:
         health = SENSORS_PRESENT if self.ekf_ready else SENSORS_PRESENT & ~_NEED_EKF
         return ml.vehicle_sys_status(SENSORS_PRESENT, enabled, health)
 
-    def _send_stream(self, mid: int, now: float) -> None:
+    def _send_stream(self, mid: int, now: float, link: Link | None = None) -> None:
+        """Message ``mid`` as it is now, to ``link`` (None: every link); nothing when there is
+        nothing to send (home not set, no DVL lock)."""
+        msg = self._stream_message(mid, now)
+        if msg is None:
+            return
+        if link is None:
+            self.send(msg)
+        else:
+            self._send_on(link, msg)
+
+    def _stream_message(self, mid: int, now: float) -> ml.Message | None:
         w = self.world
         t_ms = int(now * 1000)
         pos, vel = w.ned()
-        wv = w.state.water_velocity
         heading = math.degrees(self.yaw) % 360.0
         if mid == mav2.MAVLINK_MSG_ID_HEARTBEAT:
-            self.send(ml.vehicle_heartbeat(self.mode, self.armed))
-        elif mid == mav2.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-            self.send(ml.autopilot_version(CAPABILITIES, custom_version=b"uuvsim\0\0",
-                                           uid2=f"uuv-sim-{self.system_id}".encode()))
-        elif mid == mav2.MAVLINK_MSG_ID_HOME_POSITION:
-            if self.home is not None:  # ArduSub sends nothing (but acknowledges) before home is set
-                latlon, alt = self._home_global()
-                self.send(ml.home_position(latlon, alt, self.home, int(now * 1e6)))
-        elif mid == mav2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:
-            if self.ekf_ready:
-                self.send(ml.gps_global_origin(*self.origin, self.origin_alt, int(now * 1e6)))
-        elif mid == ml.TELEMETRY["LOCAL_POSITION_NED"]:
-            self.send(ml.local_position_ned(t_ms, pos, vel))
-        elif mid == ml.TELEMETRY["ATTITUDE"]:
-            self.send(ml.attitude(t_ms, 0.0, 0.0, self.yaw))
-        elif mid == ml.TELEMETRY["SCALED_PRESSURE2"]:
-            density = 1000.0 * self.params["BARO_SPEC_GRAV"]
-            self.send(ml.scaled_pressure2(t_ms, pos[2], density))
-        elif mid == ml.TELEMETRY["SYS_STATUS"]:
-            self.send(self.sys_status())
-        elif mid == ml.TELEMETRY["VFR_HUD"]:
+            return ml.vehicle_heartbeat(self.mode, self.armed)
+        if mid == mav2.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            return ml.autopilot_version(CAPABILITIES, custom_version=b"uuvsim\0\0",
+                                        uid2=f"uuv-sim-{self.system_id}".encode())
+        if mid == mav2.MAVLINK_MSG_ID_HOME_POSITION:
+            if self.home is None:  # ArduSub sends nothing (but acknowledges) before home is set
+                return None
+            latlon, alt = self._home_global()
+            return ml.home_position(latlon, alt, self.home, int(now * 1e6))
+        if mid == mav2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:
+            if not self.ekf_ready:
+                return None
+            return ml.gps_global_origin(*self.origin, self.origin_alt, int(now * 1e6))
+        if mid == ml.TELEMETRY["LOCAL_POSITION_NED"]:
+            return ml.local_position_ned(t_ms, pos, vel)
+        if mid == ml.TELEMETRY["ATTITUDE"]:
+            return ml.attitude(t_ms, 0.0, 0.0, self.yaw)
+        if mid == ml.TELEMETRY["SCALED_PRESSURE2"]:
+            return ml.scaled_pressure2(t_ms, pos[2], 1000.0 * self.params["BARO_SPEC_GRAV"])
+        if mid == ml.TELEMETRY["SYS_STATUS"]:
+            return self.sys_status()
+        if mid == ml.TELEMETRY["VFR_HUD"]:
             cmd = float(np.linalg.norm(self.command(now)))
-            self.send(ml.vfr_hud(float(np.linalg.norm(wv)), math.hypot(vel[0], vel[1]), heading,
-                                 100.0 * cmd / w.max_speed, -pos[2], -vel[2]))
-        elif mid == ml.TELEMETRY["GLOBAL_POSITION_INT"]:
-            self.send(ml.global_position_int(t_ms, self.origin, pos, vel, heading))
-        elif mid == ml.SERVO_OUTPUT_RAW:
-            self.send(ml.servo_output_raw(int(now * 1e6), w.pwm))
-        elif mid == ml.DEBUG_VECT:
+            return ml.vfr_hud(float(np.linalg.norm(w.state.water_velocity)), math.hypot(vel[0], vel[1]),
+                              heading, 100.0 * cmd / w.max_speed, -pos[2], -vel[2])
+        if mid == ml.TELEMETRY["GLOBAL_POSITION_INT"]:
+            return ml.global_position_int(t_ms, self.origin, pos, vel, heading)
+        if mid == ml.SERVO_OUTPUT_RAW:
+            return ml.servo_output_raw(int(now * 1e6), w.pwm)
+        if mid == ml.DEBUG_VECT:
             track = w.dvl_water_track()
-            if track is not None:
-                self.send(ml.dvl_water_track(int(now * 1e6), track))
+            return None if track is None else ml.dvl_water_track(int(now * 1e6), track)
+        return None
 
     def stats(self) -> dict[str, int]:
         out = dict(self.counts)
         if self.signed:
-            out.update({f"signing_{k}": v for k, v in ml.signing_stats(self.conn).items()})
+            signing: Counter[str] = Counter()
+            for link in self.links:
+                signing.update(ml.signing_stats(link.conn))
+            out.update({f"signing_{k}": v for k, v in signing.items()})
         return out
+
+    def link_stats(self) -> list[dict[str, Any]]:
+        """Per link: its name and what it received and sent."""
+        return [{"name": link.name, **dict(link.counts)} for link in self.links]
 
 
 def _wrap(a: float) -> float:

@@ -1,7 +1,11 @@
 """The simulator service: the SITL vehicle (sim.ardusub) plus its Zenoh side.
 
-    python -m sim --scenario FILE [--mavlink URL] [--signing-key FILE] [--rate HZ]
+    python -m sim --scenario FILE [--mavlink URL] [--gcs URL ...] [--signing-key FILE] [--rate HZ]
                   [--truth-hz HZ] [zenoh options]
+
+``--mavlink`` is the companion computer's link; each ``--gcs`` is one more MAVLink endpoint
+(e.g. ``udpin:127.0.0.1:PORT`` or ``tcpin:127.0.0.1:PORT`` for a ground station), as ArduSub's
+spare serial ports: the same vehicle answers on every link (sim.ardusub, "Several links").
 
 Data flow: the scenario gives the map (``Scenario.occupancy()``), the vehicle and the current;
 :class:`sim.ardusub.SimLoop` runs the MAVLink vehicle at a fixed rate (sim time == wall time)
@@ -41,7 +45,7 @@ from protocol import mavlink as ml
 from protocol.bus import Bus, BusConfig, open_session
 from protocol.messages import Status, Truth
 from protocol.scenario import Scenario, ScenarioError, load_scenario
-from sim.ardusub import ArduSub, DvlSpec, SimLoop, Tick, World
+from sim.ardusub import ArduSub, DvlSpec, Link, SimLoop, Tick, World
 from sim.currents import make_current
 from sim.physics import BodyState, ObstacleMap
 
@@ -57,6 +61,7 @@ class SimConfig:
     vehicle: str
     scenario: Path
     mavlink: str = DEFAULT_MAVLINK
+    gcs: tuple[str, ...] = ()  # more MAVLink endpoints (a ground station's)
     signing_key: Path | None = None
     rate: float = 50.0  # [Hz] physics and MAVLink loop
     truth_hz: float = 20.0  # [Hz] Truth publication
@@ -154,7 +159,8 @@ class SimService:
             details: dict[str, Any] = {
                 "scenario": self.scenario.name, "mode": v.mode, "armed": v.armed, "position": pos,
                 "sim_time": v.world.state.t, "collisions": v.world.collisions,
-                "mavlink": self.cfg.mavlink, "signing": v.signed, "mavlink_counts": v.stats(),
+                "mavlink": self.cfg.mavlink, "gcs": list(self.cfg.gcs), "signing": v.signed,
+                "mavlink_counts": v.stats(), "links": v.link_stats(),
                 "ekf_ready": v.ekf_ready, "failsafe_gcs": v.failsafe_gcs,
                 "ticks": self.loop.ticks, "overruns": self.loop.overruns, "stalls": self.loop.stalls,
                 "truth_published": self.published, "publish_errors": self.publish_errors,
@@ -202,10 +208,20 @@ def main(cfg: SimConfig, stop: threading.Event) -> int:
     except (ScenarioError, ml.MavlinkError, ValueError, OSError) as exc:
         log.error("%s", exc)
         return 2
-    conn = ml.connect(cfg.mavlink, source_system=cfg.system_id, source_component=ml.VEHICLE_COMPONENT,
-                      signing_key=key, allow_unsigned=(ml.mav2.MAVLINK_MSG_ID_RADIO_STATUS,))
+    links: list[Link] = []
+    for url in (cfg.mavlink, *cfg.gcs):  # the same identity and signing rules on every link
+        try:
+            conn = ml.connect(url, source_system=cfg.system_id, source_component=ml.VEHICLE_COMPONENT,
+                              signing_key=key, allow_unsigned=(ml.mav2.MAVLINK_MSG_ID_RADIO_STATUS,))
+        except (OSError, ValueError) as exc:  # a port in use, a malformed connection string
+            log.error("cannot open MAVLink link %s: %s", url, exc)
+            for link in links:
+                link.conn.close()
+            return 2
+        links.append(Link(conn, name=url))
     try:
-        vehicle = ArduSub(conn, world, system_id=cfg.system_id, origin=opts["origin"], signed=key is not None,
+        vehicle = ArduSub(links, world, system_id=cfg.system_id, origin=opts["origin"],
+                          signed=key is not None,
                           ekf_delay=opts["ekf_delay"] if cfg.ekf_delay is None else cfg.ekf_delay)
         vehicle.params["BARO_SPEC_GRAV"] = opts["density"] / 1000.0
         loop = SimLoop(vehicle, rate_hz=cfg.rate)
@@ -217,6 +233,7 @@ def main(cfg: SimConfig, stop: threading.Event) -> int:
                 bus.event("started", f"simulating {scenario.name} ({scenario.ndim}D, "
                           f"{scenario.velocity_semantics} vehicle, current "
                           f"{scenario.current.model} {scenario.current.speed:g} m/s) on {cfg.mavlink}"
+                          + "".join(f", {url}" for url in cfg.gcs)
                           + (" with MAVLink signing" if key else ""))
                 loop.run(stop, on_tick=svc.on_tick)
                 bus.event("stopped", f"simulator stopped after {loop.sim_time:.1f} s, "
@@ -224,5 +241,6 @@ def main(cfg: SimConfig, stop: threading.Event) -> int:
             finally:
                 bus.close()
     finally:
-        conn.close()
+        for link in links:
+            link.conn.close()
     return 0
