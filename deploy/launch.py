@@ -1,7 +1,7 @@
 """The whole stack on one machine: router, planner, estimator, controller and simulator.
 
     python -m deploy.launch [--scenario FILE] [--config VEHICLE.toml] [--connect ENDPOINT]
-                            [--exit-on-arrival] [--sitl sim|ardusub] [--ardusub PATH]
+                            [--exit-on-arrival] [--sitl sim|ardusub] [--ardusub PATH] [--gcs URL ...]
 
 Starts a router (unless ``--connect``), the three services and the simulator with the
 scenario's settings as child processes, waits until every service holds its liveliness
@@ -20,6 +20,11 @@ ground truth as the ``sim`` service, and the stack sees the scenario shifted so 
 local (0, 0) where the vehicle boots (:func:`deploy.ardusub.shift_scenario`). The launcher first
 sends a hold goal at the start, so that the vehicle is engaged (GUIDED is refused for ~30 s
 after boot) and the current is on before the scenario's goal is sent.
+
+A pilot (a ground station, system 255) takes the vehicle on a second MAVLink endpoint: with the
+simulator, ``--gcs URL`` (repeatable, e.g. ``udpin:127.0.0.1:14551``) is passed to ``python -m
+sim``; with ArduSub SITL the launcher prints the SITL's ground-station port, SERIAL2 (TCP 5763 +
+10·instance; SERIAL1 is the truth bridge's, and a SITL TCP port takes one client).
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
@@ -101,7 +107,8 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
                    secrets: Path | None = None,
                    ardusub: ArdusubRun | None = None,
                    vehicle_config: Path | None = None,
-                   tlog: Path | None = None) -> list[tuple[str, list[str]]]:
+                   tlog: Path | None = None,
+                   gcs: Sequence[str] = ()) -> list[tuple[str, list[str]]]:
     """The command line of every process of the stack (router first when ``listen``).
 
     With ``ardusub`` the vehicle is the ArduSub SITL binary (child ``ardusub``, to be run in
@@ -122,6 +129,9 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
     options given here come after it on their command lines and win.
 
     With ``tlog`` the controller keeps the MAVLink link in that ``.tlog`` file (``--tlog``).
+
+    ``gcs``: more MAVLink endpoints of the simulator for a ground station (``--gcs``); not with
+    ``ardusub``, whose ground-station port is its SERIAL2 (:func:`pilot_port`).
     """
     py = [sys.executable, "-m"]
     sign = ["--signing-key", str(signing_key_for(secrets, vehicle))] if secrets else []
@@ -133,6 +143,9 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
         if secrets is not None:
             raise ValueError("--secrets with --sitl ardusub: MAVLink signing of the SITL is not set up "
                              "by the launcher")
+        if gcs:
+            raise ValueError("--gcs with --sitl ardusub: the SITL's ground-station port is its SERIAL2 "
+                             f"(tcp:127.0.0.1:{pilot_port(ardusub.setup)})")
         scen = str(ardusub.setup.scenario)
     cmds: list[tuple[str, list[str]]] = []
     if listen:
@@ -159,7 +172,7 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
     ]
     if ardusub is None:
         cmds.append(("sim", py + ["sim", "--scenario", scen, "--mavlink", f"udpout:127.0.0.1:{mavlink_port}",
-                                  *sign, *z]))
+                                  *[a for url in gcs for a in ("--gcs", url)], *sign, *z]))
         return cmds
     su = ardusub.setup
     sub_parm = asub.vehicle_defaults(ardusub.binary)
@@ -169,6 +182,12 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
     cmds.append(("sim", py + ["sim.sitl_truth", "--scenario", scen, "--sitl", f"tcp:127.0.0.1:{su.serial1}",
                               "--home", f"{su.home[0]},{su.home[1]}", *z]))
     return cmds
+
+
+def pilot_port(setup: asub.Setup) -> int:
+    """The TCP port on 127.0.0.1 where a ground station connects to the ArduSub SITL: SERIAL2
+    (SERIAL0 is the controller's UDP link, SERIAL1 the truth bridge's)."""
+    return setup.serial2
 
 
 def tlog_beside(record: Path | None) -> Path | None:
@@ -330,6 +349,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--ardusub", type=Path, default=None, metavar="PATH",
                    help=f"ArduSub SITL binary for --sitl ardusub (default ${asub.ARDUSUB_ENV})")
     p.add_argument("--speedup", type=float, default=1.0, help="ArduSub SITL --speedup (1 = real time)")
+    p.add_argument("--gcs", action="append", default=None, metavar="URL",
+                   help="a ground station's MAVLink endpoint on the simulator (passed to python -m sim "
+                        "--gcs), e.g. udpin:127.0.0.1:14551; repeatable. Not with --sitl ardusub, "
+                        "whose ground-station port (SERIAL2) is printed at start")
     ns = config.parse(p, "launch", sys.argv[1:] if argv is None else argv)
     configure_logging("launch", "WARNING")
     if ns.config is not None:
@@ -351,6 +374,9 @@ def main(argv: list[str] | None = None) -> int:
             if ns.secrets is not None:
                 raise asub.ArdusubError("--secrets is not supported with --sitl ardusub (the SITL's "
                                         "MAVLink signing is not set up by the launcher)")
+            if ns.gcs:
+                raise asub.ArdusubError("--gcs is for the simulator; with --sitl ardusub a ground station "
+                                        "connects to the SITL's SERIAL2 TCP port (printed at start)")
             asub.wind_params(sc.current.model, sc.current.speed, sc.current.direction_deg,
                              sc.current.elevation_deg, sc.ndim)
         except asub.ArdusubError as exc:
@@ -394,11 +420,15 @@ def main(argv: list[str] | None = None) -> int:
               "the controller sends feasible over-ground velocities (ArduSub's loop absorbs the current)"
               + ("; 2D: the vehicle flies at the surface where it boots ([sim] depth is not used)"
                  if sc.ndim == 2 else ""), flush=True)
+        print(f"launch: pilot: a ground station (system 255) connects to "
+              f"tcp:127.0.0.1:{pilot_port(run.setup)} (SITL SERIAL2)", flush=True)
+    for url in ns.gcs or ():
+        print(f"launch: pilot: the simulator listens for a ground station on {url}", flush=True)
     cmds = child_commands(sc, endpoint=endpoint, vehicle=vehicle,
                           mavlink_port=ns.mavlink_port or free_port(socket.SOCK_DGRAM),
                           listen=listen, state_dir=log_dir, secrets=ns.secrets, ardusub=run,
                           vehicle_config=ns.config.resolve() if ns.config is not None else None,
-                          tlog=tlog_beside(ns.record))
+                          tlog=tlog_beside(ns.record), gcs=tuple(ns.gcs or ()))
     if ns.secrets is not None and listen and fleet_vehicles(ns.secrets):
         fleet = Secrets(ns.secrets, {}, fleet_vehicles(ns.secrets))
         write_fleet_router_config(fleet, fleet_router_file(log_dir))
