@@ -277,6 +277,17 @@ def gcs_heartbeat() -> Message:
                                           0, 0, mav2.MAV_STATE_ACTIVE, 3)
 
 
+#: A ground station's component (Mission Planner, QGroundControl, MAVProxy use it), with system
+#: GCS_SYSTEM: ArduSub's MAV_GCS_SYSID, whose HEARTBEAT holds off its GCS failsafe.
+GROUND_STATION_COMPONENT = mav2.MAV_COMP_ID_MISSIONPLANNER  # 190
+
+
+def ground_station_heartbeat() -> Message:
+    """The HEARTBEAT of a ground station (a pilot): ``MAV_TYPE_GCS``."""
+    return mav2.MAVLink_heartbeat_message(mav2.MAV_TYPE_GCS, mav2.MAV_AUTOPILOT_INVALID, 0, 0,
+                                          mav2.MAV_STATE_ACTIVE, 3)
+
+
 def parse_heartbeat(msg: Message) -> Heartbeat:
     return Heartbeat(
         mav_type=int(msg.type), autopilot=int(msg.autopilot), mode=mode_name(msg.custom_mode),

@@ -116,10 +116,14 @@ class Stack:
     ``$ARDUSUB_SITL``) plus its truth bridge (process ``sim``), started the way ``deploy.launch
     --sitl ardusub`` starts them; positions on the bus are then in the vehicle's local frame, where
     the scenario's start is (0, 0) (:meth:`to_local`).
+
+    ``pilot=True`` gives the simulator a ground station's endpoint (``--gcs``); :attr:`pilot_url`
+    is where a :class:`tests.support.pilot.Pilot` connects, to the simulator or to ArduSub SITL's
+    SERIAL2 (which :class:`SitlLink` also uses: one client at a time).
     """
 
     def __init__(self, tmp: Path, scenario: Path, *, vehicle: str = "uuv1", sitl: str = "sim",
-                 ardusub: Path | None = None, speedup: float = 1.0) -> None:
+                 ardusub: Path | None = None, speedup: float = 1.0, pilot: bool = False) -> None:
         self.tmp = tmp
         self.scenario = scenario
         self.vehicle = vehicle
@@ -135,6 +139,7 @@ class Stack:
             raise ValueError(f"sitl must be 'sim' or 'ardusub', got {sitl!r}")
         self.port = free_port()
         self.mavlink_port = free_port(socket.SOCK_DGRAM)
+        self.gcs_port = free_port(socket.SOCK_DGRAM) if pilot and self.ardusub is None else None
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self.logs: dict[str, Any] = {}
@@ -149,10 +154,26 @@ class Stack:
         """The same command line ``deploy.launch`` uses for ``name``, plus ``extra[name]``."""
         cmds = dict(child_commands(load_scenario(self.scenario), endpoint=self.endpoint,
                                    vehicle=self.vehicle, mavlink_port=self.mavlink_port,
-                                   listen=self.endpoint, state_dir=self.tmp, ardusub=self.ardusub))
+                                   listen=self.endpoint, state_dir=self.tmp, ardusub=self.ardusub,
+                                   gcs=self.gcs_urls))
         if name not in cmds:
             raise ValueError(name)
         return cmds[name] + self.extra.get(name, [])
+
+    @property
+    def gcs_urls(self) -> tuple[str, ...]:
+        """The simulator's ``--gcs`` endpoints (``pilot=True``: one, UDP)."""
+        return () if self.gcs_port is None else (f"udpin:127.0.0.1:{self.gcs_port}",)
+
+    @property
+    def pilot_url(self) -> str:
+        """A ground station's connection string: the simulator's ``--gcs`` port (``pilot=True``) or
+        ArduSub SITL's SERIAL2."""
+        if self.ardusub is not None:
+            return f"tcp:127.0.0.1:{self.ardusub.setup.serial2}"
+        if self.gcs_port is None:
+            raise ValueError("Stack(..., pilot=True) gives the simulator a ground station's endpoint")
+        return f"udpout:127.0.0.1:{self.gcs_port}"
 
     def start(self, *names: str) -> None:
         for name in names:
