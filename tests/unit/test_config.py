@@ -167,6 +167,26 @@ def test_the_launcher_passes_the_file_to_every_service(tmp_path):
         assert cmd.index("--config") < cmd.index("--vehicle")  # the launcher's own options win
 
 
+
+def test_the_sim_takes_ground_station_links_from_the_file_or_the_command_line(tmp_path):
+    from deploy.launch import child_commands
+    from protocol.scenario import load_scenario
+    from sim.__main__ import parse_args as sim
+
+    p = write(tmp_path, '[sim]\ngcs = ["udpin:127.0.0.1:14551", "tcpin:127.0.0.1:5763"]\n')
+    scen = ["--scenario", str(SCENARIO)]
+    assert sim(scen)[0].gcs == ()
+    assert sim([*scen, "--config", str(p)])[0].gcs == ("udpin:127.0.0.1:14551", "tcpin:127.0.0.1:5763")
+    assert sim([*scen, "--config", str(p), "--gcs", "udpin:127.0.0.1:9"])[0].gcs == ("udpin:127.0.0.1:9",)
+    cmds = dict(child_commands(load_scenario(SCENARIO), endpoint="tcp/127.0.0.1:7447", vehicle="uuv1",
+                               mavlink_port=14555, listen=None, state_dir=tmp_path,
+                               gcs=("udpin:127.0.0.1:14551", "tcpin:127.0.0.1:5763")))
+    cmd = cmds["sim"]
+    assert [cmd[i + 1] for i, a in enumerate(cmd) if a == "--gcs"] == ["udpin:127.0.0.1:14551",
+                                                                       "tcpin:127.0.0.1:5763"]
+    assert "--gcs" not in cmds["controller"]
+
+
 # --------------------------------------------------------------------------- the shipped file
 def test_shipped_file_loads_and_documents_every_key():
     vc = config.load(SHIPPED)

@@ -12,7 +12,7 @@ import pytest
 
 from protocol import mavlink as ml
 from protocol.scenario import CurrentSpec
-from sim.ardusub import CAPABILITIES, SENSORS_PRESENT, ArduSub, World
+from sim.ardusub import CAPABILITIES, SENSORS_PRESENT, ArduSub, Link, World
 from sim.currents import make_current
 from sim.physics import BodyState, ObstacleMap
 
@@ -42,9 +42,9 @@ def vehicle(ekf_delay: float = 0.0) -> tuple[ArduSub, Recorder]:
     return ArduSub(rec, world, ekf_delay=ekf_delay), rec
 
 
-def deliver(v: ArduSub, codec: ml.Codec, msg: Any, now: float) -> None:
+def deliver(v: ArduSub, codec: ml.Codec, msg: Any, now: float, link: Link | None = None) -> None:
     (decoded,) = codec.decode(codec.encode(msg))
-    v.handle(decoded, now)
+    v.handle(decoded, now, link)
 
 
 def of(rec: Recorder, kind: str) -> list[Any]:
@@ -295,3 +295,74 @@ def test_mavlink_ftp_is_refused_at_once() -> None:
     assert nak[:6] == bytes([8, 0, 3, ml.FTP_OP_NAK, 1, 4]) and nak[12] == ml.FTP_ERR_UNKNOWN_COMMAND
     assert ack[:6] == bytes([9, 0, 3, ml.FTP_OP_ACK, 0, 2])
     assert of(rec, "FILE_TRANSFER_PROTOCOL")[0].target_system == 255
+
+
+# --------------------------------------------------------------------------- several links
+def two_links() -> tuple[ArduSub, Recorder, Recorder]:
+    """The vehicle with the companion's link and a ground station's (ArduSub's serial ports)."""
+    world = World(grid=ObstacleMap(np.zeros((20, 20), dtype=bool)), state=BodyState.at((5.0, 5.0)),
+                  current=make_current(CurrentSpec(), 2), tau=0.3, max_speed=2.0, depth=2.0)
+    first, second = Recorder(), Recorder()
+    return ArduSub([first, Link(second, name="gcs")], world), first, second
+
+
+def test_a_reply_goes_to_the_asking_link_and_news_to_every_link() -> None:
+    v, first, second = two_links()
+    gcs = v.links[1]
+    v.update(0.0)
+    v.send_due(0.0)
+    assert len(of(first, "HEARTBEAT")) == len(of(second, "HEARTBEAT")) == 1
+    assert "ArduPilot Ready" in texts(first) and "ArduPilot Ready" in texts(second)
+    deliver(v, GCS, ml.set_mode_command(1, 1, "ALT_HOLD"), 0.1, gcs)
+    deliver(v, GCS, ml.arm_command(1, 1, True), 0.1, gcs)
+    v.send_due(0.1)  # the new mode's HEARTBEAT at once, on both
+    assert acks(second) == [(mav2.MAV_CMD_DO_SET_MODE, mav2.MAV_RESULT_ACCEPTED),
+                            (mav2.MAV_CMD_COMPONENT_ARM_DISARM, mav2.MAV_RESULT_ACCEPTED)]
+    assert {(m.target_system, m.target_component) for m in of(second, "COMMAND_ACK")} == {(255, 190)}
+    assert acks(first) == []
+    for rec in (first, second):
+        hb = ml.parse_heartbeat(of(rec, "HEARTBEAT")[-1])
+        assert (hb.mode, hb.armed) == ("ALT_HOLD", True)
+        assert "Arming motors" in texts(rec)
+    deliver(v, GCS, ml.param_set(1, 1, "WPNAV_SPEED", 150.0), 0.2, gcs)  # a new value: to both
+    assert [m.param_value for m in of(first, "PARAM_VALUE")] == [150.0]
+    assert [m.param_value for m in of(second, "PARAM_VALUE")] == [150.0]
+    deliver(v, GCS, ml.param_request_read(1, 1, "WPNAV_ACCEL"), 0.3, gcs)  # an answer: to the asker
+    deliver(v, GCS, ml.command_long(1, 1, mav2.MAV_CMD_DO_SEND_BANNER), 0.3, gcs)
+    deliver(v, GCS, request(mav2.MAVLINK_MSG_ID_AUTOPILOT_VERSION), 0.3, gcs)
+    deliver(v, GCS, mav2.MAVLink_mission_request_list_message(1, 1, 0), 0.3, gcs)
+    assert [ml.param_id(m.param_id) for m in of(second, "PARAM_VALUE")] == ["WPNAV_SPEED", "WPNAV_ACCEL"]
+    assert [ml.param_id(m.param_id) for m in of(first, "PARAM_VALUE")] == ["WPNAV_SPEED"]
+    assert "Frame: VECTORED" in texts(second) and "Frame: VECTORED" not in texts(first)
+    assert of(second, "AUTOPILOT_VERSION") and not of(first, "AUTOPILOT_VERSION")
+    assert of(second, "MISSION_COUNT") and not of(first, "MISSION_COUNT")
+    deliver(v, COMPANION, ml.arm_command(1, 1, False), 0.4)  # the first link is the default
+    assert acks(first) == [(mav2.MAV_CMD_COMPONENT_ARM_DISARM, mav2.MAV_RESULT_ACCEPTED)]
+    assert len(acks(second)) == 4
+    assert v.link_stats()[1]["name"] == "gcs" and v.link_stats()[1]["received"] == 7
+
+
+def test_stream_rates_are_per_link() -> None:
+    v, first, second = two_links()
+    lpn = ml.TELEMETRY["LOCAL_POSITION_NED"]
+    deliver(v, GCS, ml.message_interval_command(1, 1, lpn, 1.0), 0.0, v.links[1])
+    deliver(v, GCS, mav2.MAVLink_request_data_stream_message(1, 1, mav2.MAV_DATA_STREAM_EXTRA1, 0, 0),
+            0.0, v.links[1])  # ATTITUDE off on that link only
+    assert v.links[1].intervals[lpn] == 1.0 and v.links[0].intervals[lpn] == pytest.approx(0.1)
+    for k in range(101):  # 2 s at 50 Hz
+        v.send_due(k * 0.02)
+    assert 19 <= len(of(first, "LOCAL_POSITION_NED")) <= 21
+    assert len(of(second, "LOCAL_POSITION_NED")) == 3  # at 0, 1 and 2 s
+    assert of(first, "ATTITUDE") and not of(second, "ATTITUDE")
+
+
+def test_the_gcs_failsafe_watches_a_ground_station_on_another_link() -> None:
+    v, first, second = two_links()
+    v.update(0.0)
+    deliver(v, COMPANION, ml.arm_command(1, 1, True), 0.5)
+    deliver(v, GCS, ml.ground_station_heartbeat(), 1.0, v.links[1])
+    v.update(5.9)
+    assert v.armed  # FS_GCS_TIMEOUT (5 s) not yet over
+    v.update(6.1)
+    assert not v.armed and v.failsafe_gcs
+    assert "Disarming motors" in texts(first) and "Disarming motors" in texts(second)
