@@ -6,8 +6,9 @@
 Starts a router (unless ``--connect``), the three services and the simulator with the
 scenario's settings as child processes, waits until every service holds its liveliness
 token and the vehicle's navigation flows, sends the scenario's goal (if it has one), prints
-progress and, on arrival, a summary: planned length, travelled length, largest cross-track
-error, time. Stops every child on SIGINT/SIGTERM; exits non-zero if a child died.
+progress and, at the end of every goal (whoever sent it), that goal's summary: planned length,
+travelled length, largest cross-track error, time (:mod:`deploy.goal_summary`). Stops every
+child on SIGINT/SIGTERM; exits non-zero if a child died.
 Children's logs go to ``--log-dir`` (default: a fresh temporary folder, printed).
 ``--config`` (the vehicle file, ``deploy/vehicle.toml``) is passed to every service and the
 simulator; what the launcher wires itself (router endpoint, vehicle id, MAVLink link, the
@@ -41,6 +42,7 @@ from typing import IO
 import zenoh
 
 from deploy import ardusub as asub
+from deploy.goal_summary import GoalLedger, GoalSummary
 from deploy.make_secrets import (
     CREDENTIALS_SUFFIX,
     DICTIONARY,
@@ -56,7 +58,6 @@ from protocol.codec import ENCODING, decode, encode
 from protocol.errors import ProtocolError
 from protocol.messages import CurrentEstimate, Event, Goal, NavState, Plan, Setpoint, Truth
 from protocol.scenario import DEFAULT_VELOCITY_SEMANTICS, Scenario, ScenarioError, load_scenario
-from services.controller.guidance import cross_track_distance
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SCENARIO = ROOT / "scenarios" / "demo.toml"
@@ -217,19 +218,15 @@ def check_secrets(secrets: Path, vehicle: str) -> None:
 class Monitor:
     """What the launcher watches on the bus (filled from Zenoh callbacks)."""
 
+    ledger: GoalLedger  # per-goal accounting, fed in order of arrival
     lock: threading.Lock = field(default_factory=threading.Lock)
     alive: set[str] = field(default_factory=set)
     nav: NavState | None = None
     current: CurrentEstimate | None = None
     setpoint: Setpoint | None = None
-    plan: Plan | None = None
-    first_plan: Plan | None = None
-    events: list[Event] = field(default_factory=list)
-    track: list[tuple[float, ...]] = field(default_factory=list)
-    collided: bool = False
     truth: Truth | None = None  # the latest
-    recording: bool = False  # the track is kept from the goal on
     new_events: list[Event] = field(default_factory=list)
+    new_summaries: list[GoalSummary] = field(default_factory=list)
 
 
 def watch(session: zenoh.Session, vehicle: str, m: Monitor) -> list[object]:
@@ -252,23 +249,19 @@ def watch(session: zenoh.Session, vehicle: str, m: Monitor) -> list[object]:
         return cb
 
     def on_plan(p: Plan) -> None:
-        if m.plan is None or (p.goal_id, p.seq) != (m.plan.goal_id, m.plan.seq):
-            m.plan = p
-            if m.first_plan is None or m.first_plan.goal_id != p.goal_id:
-                m.first_plan = p
+        m.ledger.on_plan(p)
 
     def on_event(e: Event) -> None:
-        m.events.append(e)
         m.new_events.append(e)
+        m.new_summaries += m.ledger.on_event(e, time.monotonic())
 
     def on_truth(t: Truth) -> None:
         m.truth = t
-        if m.recording:
-            m.track.append(t.position)
-            m.collided = m.collided or t.collided
+        m.ledger.on_truth(t)
 
     def on_nav(n: NavState) -> None:
         m.nav = n
+        m.ledger.on_nav(n)
 
     def on_current(c: CurrentEstimate) -> None:
         m.current = c
@@ -285,23 +278,6 @@ def watch(session: zenoh.Session, vehicle: str, m: Monitor) -> list[object]:
         session.declare_subscriber(keys.current(vehicle), decoder(CurrentEstimate, on_current)),
         session.declare_subscriber(keys.setpoint(vehicle), decoder(Setpoint, on_setpoint)),
     ]
-
-
-def summary(m: Monitor, t0: float, t1: float) -> str:
-    with m.lock:
-        plan, first, track = m.plan, m.first_plan, list(m.track)
-    travelled = sum(math.dist(a, b) for a, b in zip(track, track[1:], strict=False))
-    xtrack = max((cross_track_distance(p[: len(plan.waypoints[0])], plan.waypoints) for p in track),
-                 default=math.nan) if plan else math.nan
-    lines = [
-        "mission summary",
-        f"  planned length     {first.length if first else math.nan:8.3f} m",
-        f"  travelled length   {travelled:8.3f} m",
-        f"  max cross-track    {xtrack:8.3f} m (against the last plan)",
-        f"  time               {t1 - t0:8.2f} s",
-        f"  collision          {'yes' if m.collided else 'no'}",
-    ]
-    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -438,14 +414,13 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
     ekf_delay_s`` for the simulator) and the vehicle holds there instead of drifting; the
     scenario's goal follows once the vehicle is GUIDED and armed and the estimate has settled
     (``match_current``, ArduSub SITL: and the truth bridge has turned the scenario's current on)."""
-    m = Monitor()
+    m = Monitor(ledger=GoalLedger(sc.ndim))
     subs = watch(session, vehicle, m)
     t_start = time.monotonic()
     deadline = t_start + ns.timeout if ns.timeout > 0 else math.inf
     goal_sent = sc.goal is None
     hold_sent = not hold_first
     want_current = sc.current.vector(sc.ndim)
-    t_goal = 0.0
     last_progress = 0.0
     announced: set[str] = set()
     rc = 0
@@ -463,6 +438,7 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
             with m.lock:
                 alive, nav, cur, sp, truth = set(m.alive), m.nav, m.current, m.setpoint, m.truth
                 evs, m.new_events = m.new_events, []
+                ended, m.new_summaries = m.new_summaries, []
             for name in sorted(alive - announced):
                 print(f"launch: {name} up", flush=True)
             announced |= alive
@@ -486,18 +462,18 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
                 goal = Goal(stamp=time.time(), position=sc.goal, id="scenario-goal", speed=sc.speed)
                 session.put(keys.goal(vehicle), encode(goal), encoding=zenoh.Encoding(ENCODING),
                             congestion_control=zenoh.CongestionControl.BLOCK)
-                goal_sent, t_goal = True, time.monotonic()
-                with m.lock:
-                    m.recording = True
+                goal_sent = True
                 print(f"launch: goal {list(sc.goal)} m sent", flush=True)
             for e in evs:
                 if e.kind in ("goal_accepted", "goal_rejected", "plan_ready", "no_path", "goal_reached",
-                              "collision", "failsafe", "error"):
+                              "goal_cancelled", "collision", "failsafe", "error"):
                     print(f"launch: [{e.source}] {e.kind}: {e.message}", flush=True)
-                if e.kind == "goal_reached" and e.goal_id != HOLD_GOAL:
-                    print(summary(m, t_goal, time.monotonic()), flush=True)
-                    if ns.exit_on_arrival:
-                        return 0
+            for g in ended:
+                if g.goal_id != HOLD_GOAL:
+                    print(g.text(), flush=True)
+            for e in evs:
+                if e.kind == "goal_reached" and e.goal_id != HOLD_GOAL and ns.exit_on_arrival:
+                    return 0
                 if e.kind in ("no_path", "goal_rejected") and ns.exit_on_arrival and \
                         e.goal_id == "scenario-goal":
                     return 3

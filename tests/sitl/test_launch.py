@@ -147,3 +147,47 @@ def test_sigint_stops_every_child_and_a_dead_child_fails_the_launch(tmp_path):
         rc = la.stop()
     assert rc == 0, la.text()
     assert len(pids) == 5 and all(gone(pid) for pid in pids.values())
+
+
+SUMMARY = (r"mission summary: goal {gid} \((\w+)\)\n\s+planned length\s+([\d.]+) m\n"
+           r"\s+travelled length\s+([\d.]+) m\n\s+max cross-track\s+([\d.]+) m.*\n\s+time\s+([\d.]+) s")
+
+
+def test_goals_sent_by_another_program_are_summarised_each_on_its_own(tmp_path):
+    """A goal the launcher did not send (``uuv goal``, a script) gets its own summary: from its
+    acceptance to its arrival, its own plan and track only; the next goal starts from zero."""
+    import json
+
+    import zenoh
+
+    from protocol import keys
+
+    la = Launcher("--scenario", str(scenario(tmp_path, None)), "--timeout", "170",
+                  "--log-dir", str(tmp_path / "logs"))
+    try:
+        endpoint = wait_for(lambda: (m := re.search(r"router (tcp/127\.0\.0\.1:\d+);", la.text()))
+                            and m.group(1), 60, "the launcher's router endpoint")
+        wait_for(lambda: "plan_ready: plan 0 for goal launch-hold" in la.text(), 120, "the hold goal's plan")
+        conf = zenoh.Config()
+        conf.insert_json5("mode", '"client"')
+        conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        got = {}
+        with zenoh.open(conf) as s:
+            for gid, pos in (("other-a", [8.0, 1.0]), ("other-b", [8.0, 4.0])):
+                s.put(keys.goal("uuv1"), json.dumps({"position": pos, "id": gid}),
+                      congestion_control=zenoh.CongestionControl.BLOCK)
+                got[gid] = wait_for(lambda gid=gid: re.search(SUMMARY.format(gid=gid), la.text()), 80,
+                                    f"the summary of goal {gid}")
+    finally:
+        la.stop()
+    out = la.text()
+    for gid, m in got.items():
+        outcome, planned, travelled, xt, took = m.group(1), *map(float, m.groups()[1:])
+        plan0 = re.search(rf"plan_ready: plan 0 for goal {gid}: \d+ waypoints, ([\d.]+) m", out)
+        assert outcome == "goal_reached" and plan0, out
+        assert planned == float(plan0.group(1)), out
+        assert planned * 0.85 < travelled < planned * 1.15 and xt <= 0.3, out
+        assert 0.5 * planned < took < 60.0, out  # [s] the goal's own time at about 1 m/s
+    assert float(got["other-a"].group(2)) > 7.0 + 1.0  # around the wall at x = 4
+    assert float(got["other-b"].group(2)) < 4.0  # 3 m straight up the free side
