@@ -1,7 +1,9 @@
 """``uuv foxglove``: a Foxglove WebSocket server showing one vehicle live (foxglove-sdk, the
 optional extra ``.[foxglove]``). Open ``ws://HOST:PORT`` in Foxglove (Open connection → Foxglove
-WebSocket). Channels: every bus key as it is (JSON with the message's JSON Schema) and the
-Foxglove-schema topics of :mod:`deploy.foxglove_map` (pose, true pose, plan, current, log, map, tf).
+WebSocket) or Lichtblick: both subprotocols, ``foxglove.sdk.v1`` and the legacy
+``foxglove.websocket.v1``, are accepted (:mod:`deploy.foxglove_shim`). Channels: every bus key as
+it is (JSON with the message's JSON Schema) and the Foxglove-schema topics of
+:mod:`deploy.foxglove_map` (pose, true pose, plan, current, log, map, tf).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from typing import Any
 import zenoh
 
 from deploy.foxglove_map import SCHEMAS, FoxgloveMapper
+from deploy.foxglove_shim import HandshakeShim
 from deploy.record import json_schema, message_class
 from protocol import keys
 from protocol.codec import decode
@@ -72,7 +75,14 @@ def serve(session: zenoh.Session, vehicle: str, stop: threading.Event, *, host: 
     import foxglove
 
     ctx = foxglove.Context()
-    server = foxglove.start_server(name=f"uuv {vehicle}", host=host, port=port, context=ctx)
+    # the SDK's server on a loopback port behind the shim, which also lets in clients that offer
+    # only the legacy subprotocol foxglove.websocket.v1 (Lichtblick, older Foxglove)
+    server = foxglove.start_server(name=f"uuv {vehicle}", host="127.0.0.1", port=0, context=ctx)
+    try:
+        shim = HandshakeShim(host, port, server.port)
+    except OSError:
+        server.stop()
+        raise
     view = LiveView(foxglove, ctx, vehicle)
     inbox: queue.Queue[tuple[str, bytes]] = queue.Queue(maxsize=10_000)
 
@@ -86,7 +96,7 @@ def serve(session: zenoh.Session, vehicle: str, stop: threading.Event, *, host: 
     try:
         view.statics(scenario)
         if on_start is not None:
-            on_start(server.port)
+            on_start(shim.port)
         last_static = time.monotonic()
         while not stop.is_set():
             try:
@@ -98,5 +108,6 @@ def serve(session: zenoh.Session, vehicle: str, stop: threading.Event, *, host: 
                 last_static = time.monotonic()
     finally:
         sub.undeclare()
+        shim.stop()
         server.stop()
     return view.sent
