@@ -33,6 +33,23 @@ CURRENT_MODELS = ("uniform", "tidal", "vortex", "shear")
 VELOCITY_SEMANTICS = ("water_relative", "over_ground")
 DEFAULT_VELOCITY_SEMANTICS = "over_ground"
 SIM_ORIGIN = (47.0, 8.0)  # [deg] default [sim] origin: the simulated vehicle's EKF origin
+#: The keys of each table (docs/ICD.md, "Scenario files"); any other table or key is refused.
+TABLES: dict[str, tuple[str, ...]] = {
+    "map": ("file", "size", "obstacles", "cell_size", "origin", "origin_geo"),
+    "vehicle": ("start", "speed", "max_speed", "time_constant", "velocity_semantics"),
+    "current": ("model", "speed", "direction_deg", "elevation_deg"),  # and the model's own, below
+    "controller": ("compensation",),
+    "sim": ("depth", "origin", "water_density", "ekf_delay_s", "seed", "dvl_rate_hz", "dvl_noise",
+            "dvl_lock_loss"),
+    "goal": ("position",),
+}
+#: ``[current]`` keys of each model (their meaning and defaults: sim/currents.py).
+CURRENT_PARAMS: dict[str, tuple[str, ...]] = {
+    "uniform": (),
+    "tidal": ("period_s", "amplitude", "swing_deg", "phase_deg"),
+    "vortex": ("center_x", "center_y", "radius", "sense"),
+    "shear": ("rate", "axis", "ref"),
+}
 
 
 class ScenarioError(ValueError):
@@ -142,10 +159,30 @@ def _vec(table: str, d: dict[str, Any], key: str, dims: tuple[int, ...] = (2, 3)
     return tuple(float(x) for x in v)
 
 
+def _check_keys(data: dict[str, Any], path: Path | None) -> None:
+    """Refuse a table or key the scenario format does not have (a typo would be ignored silently),
+    in one line naming the file, the table and the key."""
+    where = f"{path}: " if path is not None else ""
+    for table, d in data.items():
+        if table not in TABLES:
+            raise ScenarioError(f"{where}[{table}]: unknown table (known: {', '.join(TABLES)})")
+        if not isinstance(d, dict):
+            continue  # reported by the table's own check
+        known = TABLES[table]
+        model = d.get("model", "uniform") if table == "current" else None
+        if isinstance(model, str):
+            known += CURRENT_PARAMS.get(model, ())
+        for key in d:
+            if key not in known:
+                of = f" of model {model!r}" if model in CURRENT_PARAMS else ""
+                raise ScenarioError(f"{where}[{table}] {key}: unknown key{of} (known: {', '.join(known)})")
+
+
 def parse_scenario(data: dict[str, Any], *, base: Path | None = None, name: str = "scenario",
                    path: Path | None = None) -> Scenario:
     """Build a Scenario from a parsed TOML document; relative map paths resolve against
-    ``base`` (the scenario file's folder)."""
+    ``base`` (the scenario file's folder). An unknown table or key is refused, naming ``path``."""
+    _check_keys(data, path)
     for t in ("map", "vehicle"):
         if not isinstance(data.get(t), dict):
             raise ScenarioError(f"scenario needs a [{t}] table")
