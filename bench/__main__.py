@@ -18,7 +18,8 @@ measured number (benchmark, what, target where there is one, measured) and the m
 subset of a few minutes (fewer repeats and samples, the matrix on the simulator in one current, flights
 bounded at 30 s); ``--from-json FILE`` prints the tables of an earlier ``--json`` run again. Benchmarks are
 timed on a shared machine: the numbers are medians where it makes sense and noisy all the same. A benchmark
-that fails is reported in the table and the exit code is 1.
+that fails is reported in the table and the exit code is 1; a missing optional yardstick (python-tcod,
+scikit-image: ``.[bench]``) is one ``skipped`` row, not a failure.
 """
 
 from __future__ import annotations

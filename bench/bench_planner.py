@@ -13,16 +13,21 @@ corners and rounds the diagonal costs; its length is the Euclidean length of its
 plan is measured with tracemalloc (numpy buffers), without a buffer pool so that the plan allocates all of
 its state (in the timed runs a new field reuses the buffers of the previous one through the ``BufferPool``
 the benchmark owns, as the planner service's mission core does).
+
+Both yardsticks are optional (``pip install -e '.[bench]'``; ``.[test]`` has scikit-image only): one that
+does not import is one ``skipped`` row saying so, and plan() is still timed against the others.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import statistics
 import sys
 import time
 import tracemalloc
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -89,9 +94,49 @@ def median_time(fn: Callable[[], float], repeats: int) -> float:
 SHAPES: tuple[tuple[int, ...], ...] = ((1000, 1000), (100, 100, 100))
 
 
-def run(repeats: int = 5, seed: int = 0, shapes: tuple[tuple[int, ...], ...] = SHAPES,
+@dataclass(frozen=True, slots=True)
+class Anchor:
+    """A yardstick: its short name (in the ratio rows), what it is, the module it needs, the
+    distribution that installs it, its timer and how its path length is to be read."""
+
+    short: str
+    label: str
+    module: str
+    dist: str
+    timer: Callable[[np.ndarray, tuple[int, ...], tuple[int, ...]], tuple[float, float]]
+    length_note: str
+    ratio_target: str
+
+
+ANCHORS = (
+    Anchor("MCP", "skimage MCP_Geometric", "skimage.graph", "scikit-image", time_mcp, "cuts corners",
+           "<= 1.0 (aim <= 0.25)"),
+    Anchor("tcod", "tcod.path Pathfinder", "tcod.path", "tcod", time_tcod, "cuts corners, integer costs",
+           "<= 1.0"),
+)
+
+
+def available(anchors: tuple[Anchor, ...] = ANCHORS) -> tuple[list[Anchor], list[Row]]:
+    """The anchors that import, and one ``skipped`` row for each that does not."""
+    ok, skipped = [], []
+    for a in anchors:
+        try:
+            importlib.import_module(a.module)
+        except ImportError as exc:
+            skipped.append(Row(NAME, f"{a.label} (anchor)", "skipped",
+                               note=f"{a.dist} is not installed ({type(exc).__name__}: {exc}); "
+                                    "pip install -e '.[bench]'"))
+        else:
+            ok.append(a)
+    return ok, skipped
+
+
+def run(repeats: int = 5, seed: int = 0, shapes: tuple[tuple[int, ...], ...] | None = None,
         memory: bool = True, log: Callable[[str], None] = print) -> list[Row]:
-    rows: list[Row] = []
+    shapes = SHAPES if shapes is None else shapes
+    anchors, rows = available()
+    for skipped in rows:
+        log(f"{skipped.what}: skipped, {skipped.note}")
     t0 = time.perf_counter()
     plan(np.zeros((4, 4), dtype=bool), (0, 0), (3, 3))
     plan(np.zeros((3, 3, 3), dtype=bool), (0, 0, 0), (2, 2, 2))
@@ -101,35 +146,34 @@ def run(repeats: int = 5, seed: int = 0, shapes: tuple[tuple[int, ...], ...] = S
         occ, start, goal = make_map(shape, seed)
         name = "x".join(str(s) for s in shape)
         r = plan(occ, start, goal, pool=pool)
-        time_mcp(occ, start, goal)
-        time_tcod(occ, start, goal)
-        tp, tm, tt = [], [], []
-        for _ in range(repeats):  # interleaved, so that load from other processes hits all three alike
+        for a in anchors:
+            a.timer(occ, start, goal)
+        tp: list[float] = []
+        ta: dict[str, list[float]] = {a.short: [] for a in anchors}
+        lengths: dict[str, float] = {}
+        for _ in range(repeats):  # interleaved, so that load from other processes hits all alike
             t = time.perf_counter()
             r = plan(occ, start, goal, pool=pool)
             tp.append(time.perf_counter() - t)
-            dt, mcp_len = time_mcp(occ, start, goal)
-            tm.append(dt)
-            dt, tcod_len = time_tcod(occ, start, goal)
-            tt.append(dt)
+            for a in anchors:
+                dt, lengths[a.short] = a.timer(occ, start, goal)
+                ta[a.short].append(dt)
         f = NeuralField(occ, goal)
         f.complete()
         exact = f.distance(start)
         assert abs(r.length - exact) <= 1e-9 * exact, (r.length, exact)
-        mp, mm, mt = statistics.median(tp), statistics.median(tm), statistics.median(tt)
-        ratio_target = "<= 1.0 (aim <= 0.25)"
-        rows += [
-            Row(NAME, f"plan() {name}, 20 % obstacles, corner to corner", mp, "s"),
-            Row(NAME, f"skimage MCP_Geometric {name}", mm, "s"),
-            Row(NAME, f"tcod.path Pathfinder {name}", mt, "s"),
-            Row(NAME, f"ratio plan() / MCP {name}", mp / mm, "", ratio_target),
-            Row(NAME, f"ratio plan() / tcod {name}", mp / mt, "", "<= 1.0"),
-            Row(NAME, f"path length {name}: plan() (exact, no corner cutting)", r.length, "cells"),
-            Row(NAME, f"path length {name}: MCP (cuts corners)", mcp_len, "cells"),
-            Row(NAME, f"path length {name}: tcod (cuts corners, integer costs)", tcod_len, "cells"),
-        ]
-        log(f"{name}: plan() {mp:.4f} s, MCP {mm:.4f} s, tcod {mt:.4f} s; lengths {r.length:.3f} / "
-            f"{mcp_len:.3f} / {tcod_len:.3f} (exact {exact:.3f})")
+        mp = statistics.median(tp)
+        med = {k: statistics.median(v) for k, v in ta.items()}
+        rows.append(Row(NAME, f"plan() {name}, 20 % obstacles, corner to corner", mp, "s"))
+        rows += [Row(NAME, f"{a.label} {name}", med[a.short], "s") for a in anchors]
+        rows += [Row(NAME, f"ratio plan() / {a.short} {name}", mp / med[a.short], "", a.ratio_target)
+                 for a in anchors]
+        rows.append(Row(NAME, f"path length {name}: plan() (exact, no corner cutting)", r.length, "cells"))
+        rows += [Row(NAME, f"path length {name}: {a.short} ({a.length_note})", lengths[a.short], "cells")
+                 for a in anchors]
+        log(f"{name}: plan() {mp:.4f} s, " + ", ".join(f"{k} {v:.4f} s" for k, v in med.items())
+            + f"; lengths {r.length:.3f} / " + " / ".join(f"{v:.3f}" for v in lengths.values())
+            + f" (exact {exact:.3f})")
         del f
     if memory and any(len(s) == 3 for s in shapes):
         occ, start, goal = make_map(next(s for s in shapes if len(s) == 3), seed)
