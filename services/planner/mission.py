@@ -16,6 +16,15 @@ controller's account may publish) is within ``tolerance`` of the plan's end -- t
 own arrival rule -- and not on an event, which any service account could forge. The controller
 announces the arrival (``goal_reached``); the planner just stops planning for the goal.
 
+Re-planning for deviation: when the vehicle is farther than ``deviation`` [m] from the plan, the
+planner re-plans from where it is, at most once per gap. The gap is ``replan_interval`` (0.5 s)
+while re-plans make progress, i.e. each deviation plan is at least ``replan_progress`` (0.5 m)
+shorter than the shortest plan so far for the goal; a deviation plan that is not (the vehicle was
+pushed back, e.g. by a current it cannot beat) doubles the gap, up to ``replan_backoff_max``
+(8 s). A plan that makes progress, a new goal or a map re-plan (never delayed) resets the gap and
+the reference length. A vehicle drifting away in a 2.4 m/s current against 2 m/s gets its plans
+after 0, ~1, 2, 4, 8, 16, 24 ... s instead of one a second, each longer than the last.
+
 The neural field of the current goal (:class:`services.planner.field.NeuralField`) is kept, so
 that re-planning from wherever the vehicle has drifted is a climb of the kept activity
 landscape, not a new search.
@@ -49,7 +58,12 @@ class PlannerSettings:
     max_speed: float = 2.0  # fastest goal speed accepted [m/s]
     smooth: bool = False  # any-angle line-of-sight shortcuts
     deviation: float = 1.0  # [m] re-plan when the vehicle is farther than this from the plan
-    replan_interval: float = 0.5  # [s] at most one deviation re-plan per interval
+    replan_interval: float = 0.5  # [s] at most one deviation re-plan per interval (the base gap)
+    #: [s] the longest gap between deviation re-plans that make no progress (the back-off's cap)
+    replan_backoff_max: float = 8.0
+    #: [m] a deviation re-plan makes progress when its path is this much shorter than the
+    #: shortest plan so far for the goal
+    replan_progress: float = 0.5
     nav_timeout: float = 5.0  # [s] a vehicle position older than this is not used
     nav_wait: float = 10.0  # [s] a goal waits this long for a first vehicle position
     #: [m] the goal is reached within this distance of the plan's end: the controller's arrival
@@ -70,6 +84,10 @@ class _Active:
     plan: Plan | None = None
     seq: int = -1
     last_replan: float = -math.inf
+    #: [s] the gap the next deviation re-plan waits for (``replan_interval``, doubled by each
+    #: deviation re-plan without progress up to ``replan_backoff_max``)
+    backoff: float = 0.0
+    best_length: float = math.inf  # [m] the shortest plan for this goal since the last reset
 
 
 class MissionPlanner:
@@ -318,12 +336,24 @@ class MissionPlanner:
                       method="field+smooth" if self.s.smooth else "field", speed=speed, seq=a.seq,
                       reason=reason, planning_ms=ms, heading=a.goal.heading)
         a.last_replan = now
+        self._pace(a, reason, length)
         self.stats["plans"] += 1
         return [a.plan, Notice(kind="plan_ready", goal_id=a.goal_id,
                             message=f"plan {a.seq} for goal {a.goal_id}: {len(wps)} waypoints, "
                                     f"{a.plan.length:.3f} m ({reason})",
                             data={"seq": a.seq, "length": a.plan.length, "reason": reason,
                                   "waypoints": len(wps), "planning_ms": ms})]
+
+    def _pace(self, a: _Active, reason: str, length: float) -> None:
+        """The deviation re-plan back-off after a plan of ``length`` [m] (module docstring,
+        "Re-planning for deviation"): a goal or map plan sets the reference and the base gap; a
+        deviation plan no shorter than the reference by ``replan_progress`` doubles the gap."""
+        base = self.s.replan_interval
+        if reason == "deviation" and not length < a.best_length - self.s.replan_progress:
+            a.backoff = min(max(2.0 * a.backoff, base), max(self.s.replan_backoff_max, base))
+            return
+        a.backoff = base
+        a.best_length = length if reason != "deviation" else min(a.best_length, length)
 
     def _replan(self, now: float, reason: str) -> list[Notice | Plan]:
         a = self.active
@@ -369,7 +399,7 @@ class MissionPlanner:
             self.active = None
             self.stats["reached"] += 1
             return []
-        if now - a.last_replan < self.s.replan_interval:
+        if now - a.last_replan < a.backoff:
             return []
         if polyline_distance(pos, a.plan.waypoints) > self.s.deviation:
             return self._replan(now, "deviation")

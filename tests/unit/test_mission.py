@@ -200,3 +200,50 @@ def test_the_goal_heading_reaches_every_plan():
     stop = plans(m.cancel("test", 4.0))[0]
     assert [p.heading for p in (first, again, stop)] == [270.0, 270.0, 270.0]
     assert again.reason == "deviation" and stop.reason == "stop"
+
+
+def _drift(m: MissionPlanner, y0: float, vy: float, t0: float, seconds: float) -> list[tuple[float, float]]:
+    """Navigation at 20 Hz for ``seconds`` from (5, y0) moving at ``vy`` [m/s]: (time after t0,
+    length) of each plan published."""
+    out = []
+    for k in range(1, int(seconds * 20) + 1):
+        t = t0 + 0.05 * k
+        out += [(round(t - t0, 2), round(p.length, 2))
+                for p in plans(m.handle_nav(nav(5.0, y0 + vy * 0.05 * k, t), t))]
+    return out
+
+
+def test_deviation_replans_back_off_while_they_make_no_progress():
+    """A vehicle carried away from its goal at 2 m/s (a current it cannot beat): every deviation
+    re-plan is longer than the last, so the gap doubles from 0.5 s up to 8 s (was: a re-plan
+    every 0.55 s, 54 in 30 s)."""
+    m = MissionPlanner(np.zeros((10, 100), dtype=bool), PlannerSettings())
+    m.handle_nav(nav(5.0, 10.0, 100.0), 100.0)
+    first = plans(m.handle_goal(Goal(stamp=100.0, position=(5.0, 0.0), id="up"), 100.0))[0]
+    assert first.length == 10.0
+    got = _drift(m, 10.0, 2.0, 100.0, 30.0)
+    assert got == [(0.55, 11.1), (1.55, 13.1), (3.55, 17.1), (7.55, 25.1), (15.55, 41.1), (23.55, 57.1)]
+    assert m.active is not None and m.active.plan is not None and m.active.plan.reason == "deviation"
+
+
+def test_deviation_replans_that_make_progress_keep_the_base_gap():
+    """Pushed off the path twice, 0.6 s apart, while getting closer to the goal: both re-plans
+    go out at once (each is shorter than the shortest plan before it)."""
+    m = MissionPlanner(np.zeros((10, 100), dtype=bool), PlannerSettings())
+    m.handle_nav(nav(5.0, 30.0, 100.0), 100.0)
+    m.handle_goal(Goal(stamp=100.0, position=(5.0, 0.0), id="g"), 100.0)
+    assert plans(m.handle_nav(nav(5.0, 25.0, 105.0), 105.0)) == []  # on the plan
+    (a,) = plans(m.handle_nav(nav(7.0, 24.0, 106.0), 106.0))  # 2 m to the side, 6 m nearer
+    (b,) = plans(m.handle_nav(nav(9.0, 23.0, 106.6), 106.6))  # again, 0.6 s later
+    assert (a.reason, b.reason) == ("deviation", "deviation") and b.length < a.length < 30.0
+
+
+def test_a_map_replan_is_not_delayed_by_the_back_off_and_resets_it():
+    m = MissionPlanner(np.zeros((10, 100), dtype=bool), PlannerSettings())
+    m.handle_nav(nav(5.0, 10.0, 100.0), 100.0)
+    m.handle_goal(Goal(stamp=100.0, position=(5.0, 0.0), id="up"), 100.0)
+    assert [t for t, _ in _drift(m, 10.0, 2.0, 100.0, 4.0)] == [0.55, 1.55, 3.55]  # gap now 4 s
+    (p,) = plans(m.handle_map(MapUpdate(stamp=104.0, add=((5.0, 10.0),)), 104.0))  # on the path
+    assert p.reason == "map"
+    # the gap is back to 0.5 s: the next deviation re-plan comes as soon as the vehicle is 1 m off
+    assert [t for t, _ in _drift(m, 18.0, 2.0, 104.0, 1.0)][:1] == [0.55]
