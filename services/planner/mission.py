@@ -11,10 +11,16 @@ frame; cell ``(i, j[, k])`` has its centre at ``(i, j[, k]) * cell_size + origin
 ``origin`` the local position of cell 0 (``PlannerSettings.origin``, or, for a georeferenced map,
 ``PlannerSettings.origin_geo`` placed by the vehicle's EKF origin from :meth:`handle_origin`).
 
-Arrival: the goal ends when the vehicle's own navigation (``uuv/{v}/nav``, which only the
-controller's account may publish) is within ``tolerance`` of the plan's end -- the controller's
-own arrival rule -- and not on an event, which any service account could forge. The controller
-announces the arrival (``goal_reached``); the planner just stops planning for the goal.
+Goal life cycle (docs/ICD.md): every goal is answered ``goal_accepted`` or ``goal_rejected``,
+and every accepted goal ends with exactly one of ``goal_reached``, ``no_path`` or
+``goal_cancelled``, all decided and announced here, one message at a time, so no two deciders can
+disagree. Arrival: the goal ends (``goal_reached``) when the vehicle's own navigation
+(``uuv/{v}/nav``, which only the controller's account may publish) is within ``tolerance`` of the
+plan's end -- the controller's own arrival rule -- and not on an event, which any service account
+could forge. (The controller used to announce the arrival while the planner ended the goal
+silently: a goal the planner saw reached before the controller had engaged the vehicle, then
+replaced, ended without any event.) A goal waiting for a first vehicle position that a newer goal
+replaces is rejected.
 
 Re-planning for deviation: when the vehicle is farther than ``deviation`` [m] from the plan, the
 planner re-plans from where it is, at most once per gap. The gap is ``replan_interval`` (0.5 s)
@@ -196,29 +202,32 @@ class MissionPlanner:
             return self._reject(gid, problem)
         cell = self.to_cell(goal.position)
         pos = self._vehicle_position(now)
+        outs: list[Notice | Plan] = []
+        if self.pending is not None and self.pending[0].id != gid:  # answered, never silently dropped
+            outs += self._reject(str(self.pending[0].id), f"replaced by goal {gid} while waiting for a "
+                                 "vehicle position (uuv/{v}/nav) to plan from")
         if pos is None:
             # plan as soon as the vehicle's position arrives (start order must not matter)
             self.pending = (replace(goal, id=gid), now + self.s.nav_wait)
-            return []
+            return outs
         self.pending = None
         start = self._start_cell(pos)
         if start is None:
-            return self._reject(gid, f"the vehicle at {_fmt(pos)} m is not in or next to a free "
-                                "cell of the map; move it into free water first")
+            return outs + self._reject(gid, f"the vehicle at {_fmt(pos)} m is not in or next to a "
+                                       "free cell of the map; move it into free water first")
         fld = NeuralField(self.occ, cell, pool=self._pool)
         res, ms = self._timed(lambda: fld.path_from(start))
         if not res.reached:
             self.stats["rejected"] += 1
             msg = (f"position {_fmt(goal.position)}: no collision-free path from the vehicle's cell "
                    f"{list(start)} to cell {list(cell)}; choose a goal in the same free region")
-            return [Notice(kind="no_path", level="warning", message=msg, goal_id=gid),
+            return [*outs, Notice(kind="no_path", level="warning", message=msg, goal_id=gid),
                     Notice(kind="goal_rejected", level="warning", message=msg, goal_id=gid,
                         data={"field": "position"})]
         goal = replace(goal, id=gid, speed=goal.speed if goal.speed is not None else self.s.speed)
         old = self.active
         self.active = _Active(goal=goal, goal_id=gid, cell=cell, field=fld)
-        outs: list[Notice | Plan] = []
-        if old is not None and old.goal_id != gid:
+        if old is not None:  # its acceptance ends here (also when the same id is sent again)
             outs.append(Notice(kind="goal_cancelled", message=f"goal {old.goal_id} replaced by {gid}",
                             goal_id=old.goal_id))
         outs.append(Notice(kind="goal_accepted", goal_id=gid,
@@ -395,10 +404,13 @@ class MissionPlanner:
         if a is None or a.plan is None:
             return []
         pos = nav.position[: self.ndim]
-        if self._arrived(pos):  # the goal is done: stop planning for it (the controller says so)
+        if self._arrived(pos):  # the goal is done: announce it and stop planning for it
             self.active = None
             self.stats["reached"] += 1
-            return []
+            d = math.dist(pos, a.plan.waypoints[-1])
+            return [Notice(kind="goal_reached", goal_id=a.goal_id,
+                           message=f"goal {a.goal_id} reached: {d:.2f} m from it",
+                           data={"position": [float(x) for x in pos], "distance": round(d, 4)})]
         if now - a.last_replan < a.backoff:
             return []
         if polyline_distance(pos, a.plan.waypoints) > self.s.deviation:
@@ -430,11 +442,14 @@ class MissionPlanner:
                                         "inside it")]
                 changes[c] = blocked
         a = self.active
-        if a is not None and changes.get(a.cell) is True:
-            outs = self.cancel("the goal cell became an obstacle", now)
+        if a is not None and changes.get(a.cell) is True:  # one ending: no_path, and a stop plan
+            self.active = None
+            outs = [*self._stop_plan(a, now),
+                    Notice(kind="no_path", level="warning", goal_id=a.goal_id,
+                           message=f"goal {a.goal_id}: the goal cell became an obstacle; the goal is "
+                                   "dropped, send a new one")]
             self._apply(changes)
-            return outs + [Notice(kind="no_path", level="warning", goal_id=outs[0].goal_id if outs else None,
-                               message="the goal now lies in an obstacle; send a new goal")]
+            return outs
         changed = self._apply(changes)
         self.stats["map_updates"] += 1
         outs = [Notice(kind="map_updated", message=f"map update: {changed} cell(s) changed",

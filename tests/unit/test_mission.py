@@ -123,10 +123,11 @@ def test_map_update_blocking_the_plan_replans(mp):
     assert stop.reason == "stop" and stop.waypoints == ((2.0, 1.0),) and stop.seq == p1.seq + 1
 
 
-def test_goal_cell_becoming_an_obstacle_cancels_with_a_stop_plan(mp):
+def test_goal_cell_becoming_an_obstacle_ends_in_no_path_only_with_a_stop_plan(mp):
+    """One ending per accepted goal: no_path (it used to be goal_cancelled and no_path)."""
     mp.handle_goal(Goal(stamp=100.0, position=(9.0, 1.0), id="g"), 100.0)
     outs = mp.handle_map(MapUpdate(stamp=100.0, add=((9.0, 1.0),)), 100.5)
-    assert kinds(outs)[:2] == ["goal_cancelled", "PLAN"] and "no_path" in kinds(outs)
+    assert kinds(outs) == ["PLAN", "no_path"] and outs[1].goal_id == "g"
     assert plans(outs)[0].reason == "stop" and mp.active is None
 
 
@@ -150,13 +151,14 @@ def test_map_update_outside_map_rejected_and_changes_nothing(mp):
     assert np.array_equal(before, mp.occ)
 
 
-def test_arrival_seen_in_nav_ends_the_goal_silently(mp):
+def test_arrival_seen_in_nav_ends_the_goal_with_goal_reached(mp):
     """The goal ends when the vehicle's own navigation is within the controller's arrival radius
-    of the plan's end; the controller announces it, so the planner publishes nothing."""
+    of the plan's end, and the planner, which decides every other ending, announces it."""
     mp.handle_goal(Goal(stamp=100.0, position=(9.0, 1.0), id="g"), 100.0)
     mp.handle_nav(nav(9.3, 1.0, 101.0), 101.0)  # 0.3 m from the end: not yet
     assert mp.active is not None
-    assert mp.handle_nav(nav(9.2, 1.1, 102.0), 102.0) == []  # 0.22 m <= 0.25 m
+    (n,) = mp.handle_nav(nav(9.2, 1.1, 102.0), 102.0)  # 0.22 m <= 0.25 m
+    assert (n.kind, n.goal_id, n.data["distance"]) == ("goal_reached", "g", pytest.approx(0.2236, abs=1e-4))
     assert mp.active is None and mp.stats["reached"] == 1
     assert mp.handle_nav(nav(0.0, 5.0, 103.0), 103.0) == []  # no more re-planning
 
@@ -247,3 +249,36 @@ def test_a_map_replan_is_not_delayed_by_the_back_off_and_resets_it():
     assert p.reason == "map"
     # the gap is back to 0.5 s: the next deviation re-plan comes as soon as the vehicle is 1 m off
     assert [t for t, _ in _drift(m, 18.0, 2.0, 104.0, 1.0)][:1] == [0.55]
+
+
+def _endings(outs, goal_id: str) -> list[str]:
+    return [o.kind for o in outs if isinstance(o, Notice) and o.goal_id == goal_id
+            and o.kind in ("goal_reached", "no_path", "goal_cancelled")]
+
+
+def test_a_goal_seen_reached_then_replaced_has_exactly_one_ending(mp):
+    """The launcher's start-up hold goal: reached in the vehicle's navigation before the controller
+    engaged the vehicle, then replaced by the next goal. It used to end without any event (the
+    planner ended it silently, the controller never flew it to its end)."""
+    outs = mp.handle_goal(Goal(stamp=100.0, position=(2.0, 1.0), id="launch-hold"), 100.0)
+    outs += mp.handle_nav(nav(2.05, 1.0, 100.05), 100.05)
+    outs += mp.handle_nav(nav(2.6, 1.3, 100.5), 100.5)  # drifting: left the hold point
+    outs += mp.handle_goal(Goal(stamp=100.5, position=(9.0, 1.0), id="next"), 100.5)
+    assert _endings(outs, "launch-hold") == ["goal_reached"]
+    assert kinds(outs).count("goal_accepted") == 2 and _endings(outs, "next") == []
+
+
+def test_a_goal_sent_again_with_the_same_id_ends_its_first_acceptance(mp):
+    outs = mp.handle_goal(Goal(stamp=100.0, position=(9.0, 1.0), id="same"), 100.0)
+    outs += mp.handle_goal(Goal(stamp=101.0, position=(9.0, 2.0), id="same"), 101.0)
+    assert [k for k in kinds(outs) if k.startswith("goal_")] == ["goal_accepted", "goal_cancelled",
+                                                                 "goal_accepted"]
+
+
+def test_a_waiting_goal_replaced_before_a_vehicle_position_is_rejected_not_dropped():
+    m = MissionPlanner(np.zeros((4, 4), dtype=bool), PlannerSettings(nav_wait=10.0))
+    assert m.handle_goal(Goal(stamp=1.0, position=(3.0, 3.0), id="w1"), 1.0) == []
+    (n,) = m.handle_goal(Goal(stamp=2.0, position=(2.0, 3.0), id="w2"), 2.0)
+    assert (n.kind, n.goal_id) == ("goal_rejected", "w1") and "replaced by goal w2" in n.message
+    outs = m.handle_nav(nav(0.0, 0.0, 3.0), 3.0)
+    assert kinds(outs) == ["goal_accepted", "PLAN", "plan_ready"] and outs[0].goal_id == "w2"
