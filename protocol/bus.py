@@ -240,8 +240,13 @@ class Bus:
         return ev
 
     # ----------------------------------------------------------------- in
-    def subscribe(self, key: str, tag: str | None = None) -> None:
-        """Deliver every sample on ``key`` to :attr:`inbox` tagged ``tag`` (default: key)."""
+    def subscribe(self, key: str, tag: str | None = None, *, block: float = 0.0) -> None:
+        """Deliver every sample on ``key`` to :attr:`inbox` tagged ``tag`` (default: key).
+
+        With the inbox full a sample is dropped and counted (:attr:`dropped`), telemetry's fate;
+        ``block`` [s] > 0 (commands: goals, cancels, map updates) waits up to that long for room
+        first, which holds back the reliable channel and so the sender's
+        ``CongestionControl.BLOCK`` put, instead of losing the command."""
         t = tag or key
         seen = self._inputs.setdefault(t, [key, 0, None])
 
@@ -251,7 +256,10 @@ class Bus:
                 seen[1] += 1
                 seen[2] = item.received
             try:
-                self.inbox.put_nowait(item)
+                if block > 0.0:
+                    self.inbox.put(item, timeout=block)
+                else:
+                    self.inbox.put_nowait(item)
             except queue.Full:
                 with self._lock:
                     self.dropped += 1

@@ -61,6 +61,9 @@ from services.planner.mission import ARRIVAL_TOLERANCE, MissionPlanner, PlannerS
 
 log = logging.getLogger("services.planner")
 SERVICE = "planner"
+#: [s] a goal, cancel or map update waits this long for room in a full inbox (back-pressure on its
+#: sender) before it is dropped; a drop is reported as an ``error`` event, never silent
+COMMAND_WAIT = 10.0
 DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "demo.toml"
 
 
@@ -183,6 +186,7 @@ class PlannerService:
         self._pending_recovery: Goal | None = None
         self._persisted: dict[str, object] | None = None  # what the state file holds
         self.errors = 0
+        self._dropped = 0  # bus drops already reported
 
     def status(self) -> Status:
         a = self.core.active
@@ -200,15 +204,19 @@ class PlannerService:
                                "errors": self.errors, "dropped": self.bus.dropped, **self.core.stats})
 
     def start(self) -> None:
-        for key, tag in ((keys.goal(self.v), "goal"), (keys.map_update(self.v), "map"),
-                         (keys.cancel(self.v), "cancel"), (keys.nav(self.v), "nav"),
-                         (keys.origin(self.v), "origin")):
-            self.bus.subscribe(key, tag)
+        for key, tag, block in ((keys.goal(self.v), "goal", COMMAND_WAIT),
+                                (keys.map_update(self.v), "map", COMMAND_WAIT),
+                                (keys.cancel(self.v), "cancel", COMMAND_WAIT),
+                                (keys.nav(self.v), "nav", 0.0), (keys.origin(self.v), "origin", 0.0)):
+            self.bus.subscribe(key, tag, block=block)
         self._recover()
 
     # ----------------------------------------------------------------- inputs
     def handle(self, item: Inbound) -> None:
-        now = time.time()
+        # the time the sample arrived, not the time it is handled: under a flood the inbox lags,
+        # and a goal judged at handling time would find the vehicle position (the latest nav
+        # handled, received before it) too old and wait, be replaced and refused
+        now = item.received
         try:
             if item.tag == "goal":
                 self._on_goal(item, now)
@@ -294,6 +302,11 @@ class PlannerService:
     def tick(self) -> None:
         """Periodic work: re-send the current plan for late joiners."""
         self._emit(self.core.tick(time.time()))
+        if self.bus.dropped > self._dropped:
+            n, self._dropped = self.bus.dropped - self._dropped, self.bus.dropped
+            self.bus.event("error", f"inbox full: {n} input sample(s) dropped ({self._dropped} since "
+                           "start); goals, cancels or map updates among them got no answer, resend "
+                           "them", level="error", dropped=self._dropped)
         plan = self.core.current_plan()
         if plan is not None and time.monotonic() - self._last_republish >= self.cfg.republish:
             self.bus.publish(keys.plan(self.v), plan, reliable=True)
