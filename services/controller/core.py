@@ -300,6 +300,7 @@ class ControllerCore:
         self.feasible = True  # a positive speed along the path is reachable in the current
         self._aborted: str | None = None  # goal id held for infeasibility (--infeasible abort)
         self.heading: float | None = None  # [deg] the last heading commanded (kept while holding)
+        self.arrived: tuple[str, float] | None = None  # (goal id, distance [m]) of the last plan flown
 
     @property
     def cross_gain(self) -> tuple[float, float]:
@@ -336,7 +337,7 @@ class ControllerCore:
         A re-sent copy of the plan being flown, or of one already flown to its end, is ignored.
         A new plan for a goal already reached (a restarted planner re-adopting a goal whose
         arrival it missed) is adopted: the vehicle is within tolerance of its end, so the next
-        tick reports ``goal_reached`` again and the goal ends.
+        tick finds the plan flown again and holds (the planner ends the goal from nav).
         """
         ident = self._identity(plan)
         if (self.plan is not None and ident == self._identity(self.plan)) or ident in self.reached:
@@ -549,11 +550,10 @@ class ControllerCore:
         sent, saturated, fn = self._choose(v_d, v_cur, c.v_plan, c.saturated, goal_id)
         notes += fn
         if follower is self.follower and g.arrived and self.plan is not None:
+            # the plan is flown: hold at its end. The planner alone ends the goal (goal_reached),
+            # from the same nav within the same tolerance: one decider, one ending event
             self.reached.add(self._identity(self.plan))
-            notes.append(Notice(kind="goal_reached", goal_id=self.plan.goal_id,
-                              message=f"goal {self.plan.goal_id} reached: "
-                                      f"{g.distance_to_go:.2f} m from it",
-                              data={"position": list(pos)}))
+            self.arrived = (self.plan.goal_id, g.distance_to_go)
             self.plan, self.follower = None, None
             self.hold_point = tuple(self._goal_point(follower))
             self.hold = self._follower([self.hold_point], self.s.hold_speed)

@@ -4,8 +4,8 @@
   estimate is used for at most ``--current-hold`` [s], then a ``failsafe`` event and the
   vehicle holds position (the current is unknown; v_cur = 0 in the Setpoint); no Setpoint
   ever carries NaN. On SIGCONT the estimates are used again and the mission resumes.
-* Planner SIGKILLed mid-mission: the controller finishes the plan it holds (goal_reached) and
-  then holds the goal point, setpoints still flowing.
+* Planner SIGKILLed mid-mission: the controller finishes the plan it holds and then holds the
+  goal point, setpoints still flowing; a planner started later ends the goal (goal_reached).
 """
 
 from __future__ import annotations
@@ -79,7 +79,11 @@ def test_planner_dead_controller_finishes_plan_then_holds(tmp_path):
         since = mission(st, "planner-dead")
         wait_progress(st, 2.0)
         st.kill("planner")
-        ev = fly_to_end(st, "planner-dead", since)
+        # no planner: nobody ends the goal, but the controller flies its plan to the end and holds
+        wait_for(lambda: (s := st.query_status("controller", timeout=1.0)) is not None
+                 and s.state == "holding" and math.dist(st.rec.snapshot("truth")[-1].position[:2], GOAL)
+                 <= 0.5, 60, "the controller holding at the goal")
+        ev = st.rec.snapshot("truth")[-1]
         t_arrive = time.monotonic()
         wait_for(lambda: time.monotonic() - t_arrive >= 4.0, 5, "4 s of holding")
         t1 = time.monotonic()
@@ -91,7 +95,7 @@ def test_planner_dead_controller_finishes_plan_then_holds(tmp_path):
         assert len(sps) >= 15 * 4, f"only {len(sps)} setpoints in 4 s of holding"
         assert all(finite(sp) for _, sp in st.rec.snapshot("setpoints"))
         # a planner started now re-adopts the goal it persisted, which was reached meanwhile:
-        # the goal must still end (the controller confirms the arrival), not hang
+        # the goal must still end (the planner sees the vehicle there in nav), not hang
         n = n_events(st)
         st.start("planner")
         st.wait_event("goal_accepted", "planner-dead", since=n, timeout=20)

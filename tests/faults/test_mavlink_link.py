@@ -19,7 +19,6 @@ import time
 import pytest
 
 from protocol import keys
-
 from tests.faults.common import (
     assert_no_goal_lost,
     events_since,

@@ -313,9 +313,9 @@ def test_a_forged_goal_reached_event_does_not_end_the_goal(rig: SecureRig) -> No
     status = rig.status("planner")
     assert status.state == "planning" and status.details["goal_id"] == "forge-target", status
     assert math.dist(st.rec.snapshot("truth")[-1].position[:2], GOAL) > 1.0  # still on its way
-    # the real arrival: the controller says so, and the planner, from the vehicle's navigation, agrees
+    # the real arrival: the planner sees it in the vehicle's navigation and ends the goal
     wait_for(lambda: math.dist(st.rec.snapshot("truth")[-1].position[:2], GOAL) <= 0.5, 90, "the arrival")
     wait_for(lambda: rig.status("planner").details["goal_id"] is None, 10, "the planner to end the goal")
     reached = [e for e in st.rec.snapshot("events")[n_ev:]
                if e.kind == "goal_reached" and e.goal_id == "forge-target"]
-    assert len(reached) >= 3  # two forged, then the controller's own
+    assert len(reached) == 3  # two forged, then the planner's own

@@ -10,8 +10,8 @@ one ending. The planner announced ``launch-hold`` nowhere before (it saw the arr
 ended the goal silently; the controller, which announced arrivals, was not engaged yet and then
 got the next plan), and goals the lagging planner judged against a vehicle position grown older
 than 5 s while it worked through the flood waited for a newer one and were replaced without an
-answer (the test timed out waiting for 300 answers). Until the controller stops announcing
-``goal_reached`` itself, a hold goal it also reaches ends twice: the test says so as an xfail.
+answer (the test timed out waiting for 300 answers). Only the planner announces an ending (the
+controller, which also announced arrivals, made a hold goal both reached end twice).
 """
 
 from __future__ import annotations
@@ -89,13 +89,6 @@ def test_a_flood_of_goals_right_after_engagement_every_goal_answered_and_ended_o
             ends = [e for e in evs if e.goal_id == g and e.kind in ENDINGS]
             if len(ends) != answers[(g, "goal_accepted")]:
                 bad[g] = [(e.source, e.kind) for e in ends]
-        controller_only = bad and all(
-            [k for k in v if k[0] == "planner"] and all(k == ("controller", "goal_reached")
-                                                        for k in v if k[0] != "planner")
-            and len([k for k in v if k[0] == "planner"]) == 1 for v in bad.values())
-        if controller_only:
-            pytest.xfail(f"the controller still announces goal_reached as well as the planner "
-                         f"(services/controller/core.py, ControllerCore.tick): {bad}")
         assert not bad, f"accepted goals without exactly one ending: {bad}"
         reached_hold = [e for e in evs if e.goal_id == HOLD and e.kind in ENDINGS]
         assert [e.kind for e in reached_hold] in (["goal_reached"], ["goal_cancelled"])

@@ -179,7 +179,7 @@ def test_position_lost_for_a_moment_is_not_an_override():
 def test_an_override_while_holding_after_arrival_suspends_the_hold():
     c = flying()
     r = c.tick(20.0, (4.9, 0.0, 0.0), True, True, mode="GUIDED", armed=True)
-    assert kinds(r) == ["goal_reached"]
+    assert c.arrived is not None and c.follower is None  # holding at the goal
     r = c.tick(20.1, (4.9, 0.0, 0.0), True, False, mode="MANUAL", armed=True)
     assert kinds(r) == ["override"] and r.command is None
     assert not c.tick(20.2, (4.9, 0.0, 0.0), True, False, mode="MANUAL", armed=True).want_engaged

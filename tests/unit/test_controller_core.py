@@ -80,10 +80,11 @@ def test_duplicate_plan_is_not_readopted(core):
     assert core.on_plan(plan(seq=1), 2.0)
 
 
-def test_arrival_reports_once_then_holds(core):
+def test_arrival_holds_and_leaves_the_ending_to_the_planner(core):
     core.on_plan(plan(wps=((0.0, 0.0), (1.0, 0.0))), 1.0)
     r = core.tick(1.0, (0.9, 0.0, 0.0), link_ok=True, engaged=True)
-    assert [n.kind for n in r.notes] == ["goal_reached"] and r.notes[0].goal_id == "g"
+    # the planner ends the goal from the same nav (one decider, one goal_reached): not the controller
+    assert r.notes == () and core.arrived == ("g", pytest.approx(0.1)) and core.follower is None
     r = core.tick(1.05, (0.95, 0.0, 0.0), link_ok=True, engaged=True)
     assert [n.kind for n in r.notes] == [] and r.command is not None  # holding at the goal
     assert not core.on_plan(plan(wps=((0.0, 0.0), (1.0, 0.0))), 1.1)  # re-sent plan ignored

@@ -18,7 +18,7 @@ def arrived_core() -> ControllerCore:
     c.on_estimator_presence(True)
     assert c.on_plan(plan(1.0), 1.0)
     r = c.tick(2.0, (0.95, 0.0, 0.0), link_ok=True, engaged=True)
-    assert [n.kind for n in r.notes] == ["goal_reached"]
+    assert r.notes == () and c.arrived is not None and c.follower is None  # flown: holding
     return c
 
 
@@ -33,8 +33,9 @@ def test_plan_from_a_restarted_planner_for_a_reached_goal_ends_at_once():
     c = arrived_core()
     p = plan(10.0)  # re-adopted from the state file after the arrival: seq 0 again, new stamp
     assert c.on_plan(p, 10.1)
+    c.arrived = None
     r = c.tick(10.2, (0.97, 0.0, 0.0), link_ok=True, engaged=True)
-    assert [n.kind for n in r.notes] == ["goal_reached"] and r.notes[0].goal_id == "g"
+    assert r.notes == () and c.arrived is not None and c.arrived[0] == "g"
     assert not c.on_plan(p, 11.0)  # its re-sends are not flown or answered again
     assert c.tick(11.1, (0.97, 0.0, 0.0), link_ok=True, engaged=True).notes == ()
 

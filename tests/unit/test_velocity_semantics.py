@@ -245,7 +245,7 @@ def test_a_goal_heading_is_commanded_on_the_way_and_kept_while_holding_at_the_go
     r = c.tick(0.0, (0.0, 0.0, 0.0), link_ok=True, engaged=True)
     assert r.heading == 270.0 and r.setpoint.heading == 270.0
     r = c.tick(1.0, (0.0, 10.0, 0.0), link_ok=True, engaged=True)  # arrived
-    assert any(n.kind == "goal_reached" for n in r.notes) and r.heading == 270.0
+    assert c.follower is None and c.arrived is not None and r.heading == 270.0
     assert c.tick(2.0, (0.0, 10.0, 0.0), True, True).heading == 270.0  # holding there
 
 
