@@ -1,6 +1,6 @@
 """ArduSub's own failsafes taking the vehicle from a companion computer, measured on the real SITL.
 
-    ARDUSUB_SITL=/path/to/ardusub python -m bench.ardusub_failsafes [--tries 3] [--only gcs,gcs_surface,battery,leak,leak_mavlink]
+    ARDUSUB_SITL=/path/to/ardusub python -m bench.ardusub_failsafes [--tries 3] [--only gcs,battery,...]
 
 Boots one ArduSub SITL (tests/support/ardusub.py: fresh folder, free instance, SERIAL0 to UDP)
 with the leak sensor of tests/support/ardusub_failsafes.py in its defaults file, and connects:
@@ -36,9 +36,9 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from protocol import mavlink as ml  # noqa: E402
-from tests.support import ardusub_failsafes as fs  # noqa: E402
-from tests.support.ardusub import start_ardusub  # noqa: E402
+from protocol import mavlink as ml
+from tests.support import ardusub_failsafes as fs
+from tests.support.ardusub import start_ardusub
 
 mav2 = ml.mav2
 DIVE_DEPTH = 2.0  # [m]
