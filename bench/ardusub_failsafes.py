@@ -68,6 +68,9 @@ class Vehicle:
     heartbeats: int = 0
     vz: float | None = None  # the velocity setpoint sent at 5 Hz; None: none sent
     others: list[Any] = field(default_factory=list)  # links drained on every pump
+    gcs: Any = None  # the ground station's link; it heartbeats at 1 Hz while gcs_beating
+    gcs_beating: bool = False
+    gcs_last_hb: float = 0.0  # monotonic time of its last heartbeat
     _next_hb: float = 0.0
     _next_sp: float = 0.0
 
@@ -78,6 +81,9 @@ class Vehicle:
             if now >= self._next_hb:
                 self.conn.mav.send(ml.companion_heartbeat())
                 self._next_hb = now + 1.0
+            if self.gcs_beating and now >= self.gcs_last_hb + 1.0:
+                fs.send_gcs_heartbeat(self.gcs)
+                self.gcs_last_hb = now
             if self.vz is not None and now >= self._next_sp:
                 self.conn.mav.set_position_target_local_ned_send(
                     0, 1, 1, mav2.MAV_FRAME_LOCAL_NED, ml.VELOCITY_ONLY_MASK, 0, 0, 0, 0, 0, self.vz,
@@ -220,7 +226,7 @@ def run(tries: int, only: list[str]) -> list[Result]:
         gcs = ml.connect(f"tcp:127.0.0.1:{base + 2}", source_system=fs.GCS_SYSID, source_component=190)
         plink = ml.connect(f"tcp:127.0.0.1:{base + 3}", source_system=253, source_component=190)
         links += [gcs, plink]
-        v = Vehicle(comp, others=[gcs])
+        v = Vehicle(comp, others=[gcs], gcs=gcs)
         v.until(lambda: v.mode is not None, 30.0, "a HEARTBEAT on SERIAL0")
         for mid, interval in ((0, 0.1), (mav2.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 0.2),
                               (mav2.MAVLINK_MSG_ID_SYS_STATUS, 0.5)):
@@ -274,19 +280,17 @@ def fmt(x: float | None) -> str:
 def one_trial(trial: str, v: Vehicle, gcs: Any, plink: Any, set_param: Any) -> Result:
     if trial in ("gcs", "gcs_surface"):
         set_param("FS_GCS_ENABLE", fs.FS_GCS_DISARM if trial == "gcs" else fs.FS_GCS_SURFACE)
-        # the GCS comes (and clears a failsafe of an earlier trial), the companion engages
+        # the GCS comes (and clears a failsafe of an earlier trial) and heartbeats all through the
+        # companion's engaging (and dive); then it stops
+        v.gcs_beating = True
         t_gcs = time.monotonic()
-        fs.send_gcs_heartbeat(gcs)
+        v.pump(0.1)
         v.engage()
         if trial == "gcs_surface":
             v.dive()
-        while time.monotonic() - t_gcs < 3.0:  # at least 3 s of heartbeats, and all through the dive
-            v.pump(0.1)
-        last = t_gcs
-        for _ in range(3):
-            fs.send_gcs_heartbeat(gcs)
-            last = time.monotonic()
-            v.pump(1.0)
+        v.until(lambda: time.monotonic() - t_gcs > 3.0 and time.monotonic() - v.gcs_last_hb > 0.9, 5.0)
+        v.gcs_beating = False
+        last = v.gcs_last_hb
         n_t, n_m = len(v.texts), len(v.modes)
         r = watch(v, trial, last, fs.GCS_LOST_TEXT, n_t, n_m, surface=trial == "gcs_surface")
         r.after = try_back(v, len(v.texts))

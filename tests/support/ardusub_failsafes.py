@@ -76,7 +76,8 @@ def gcs_present(conn: Any, seconds: float, period: float = 1.0) -> float:
 # --------------------------------------------------------------------------- battery failsafe
 #: BATT_FS_LOW_ACT / BATT_FS_CRT_ACT values for Sub (Sub::Failsafe_Action in ArduSub/Sub.h).
 BATT_ACTION_NONE, BATT_ACTION_WARN, BATT_ACTION_DISARM, BATT_ACTION_SURFACE = 0, 1, 2, 3
-SITL_BATTERY_VOLTS = 12.6  # SIM_BATT_VOLTAGE default; ArduSub SITL subtracts 0.5 V x |pwm-1500|/500 per thruster
+#: SIM_BATT_VOLTAGE default; ArduSub SITL subtracts 0.5 V x abs(pwm - 1500) / 500 per thruster
+SITL_BATTERY_VOLTS = 12.6
 
 
 def battery_failsafe_params(low_volt: float = 10.5, timer_s: float = 1.0,
