@@ -21,6 +21,12 @@ unhealthy from the parameter link). After each, whether GUIDED and arming are ac
 condition persists. Prints every latency (from the trigger: last GCS heartbeat / PARAM_SET echo /
 first SYS_STATUS) to the STATUSTEXT, to the mode change or disarm, to ALT_HOLD (SURFACE ends at
 the surface), and the texts.
+
+Measured (V4.7.0-dev SITL, 2 shared cores; seconds from the trigger, ranges over 2-6 tries):
+gcs 5.02-5.36 (disarmed, stays GUIDED), gcs_surface 5.08-5.29 (SURFACE; ALT_HOLD 7.31-7.36 from
+2 m), battery 1.18-1.19 (SURFACE; ALT_HOLD 3.38-3.40), leak 0.13-0.32 (SURFACE; ALT_HOLD
+2.29-2.41), leak_mavlink 0.12-0.33 (SURFACE; ALT_HOLD 2.29-2.60). See
+tests/support/ardusub_failsafes.py (MEASURED) for the texts and what is accepted afterwards.
 """
 
 from __future__ import annotations
@@ -305,9 +311,12 @@ def one_trial(trial: str, v: Vehicle, gcs: Any, plink: Any, set_param: Any) -> R
         fs.trigger_battery_failsafe(set_param)
         r = watch(v, trial, t0, fs.BATTERY_LOW_TEXT, n_t, n_m, surface=True)
         r.texts.append(f"(SYS_STATUS voltage {v.voltage:.2f} V)")
+        r.after = "low, armed: " + try_back(v, len(v.texts))
+        v.pump(2.0)
+        r.after += f" (2 s later {mode_str(v.mode, v.armed)})"
         v.arm(False)
         v.pump(1.0)
-        r.after = try_back(v, len(v.texts))
+        r.after += "; low, disarmed: " + try_back(v, len(v.texts))
         fs.restore_battery(set_param)
         v.pump(2.0)
         res = v.command(fs.battery_reset_command())

@@ -39,9 +39,11 @@ STABILIZE, ALT_HOLD, GUIDED, SURFACE, POSHOLD, MANUAL = 0, 2, 4, 9, 16, 19
 #: MAV_GCS_SYSID (default 255) stops for FS_GCS_TIMEOUT [s] (default 5) while armed.
 FS_GCS_DISABLED, FS_GCS_WARN_ONLY, FS_GCS_DISARM, FS_GCS_HOLD, FS_GCS_SURFACE = 0, 1, 2, 3, 4
 GCS_SYSID = 255  # MAV_GCS_SYSID default (SYSID_MYGCS before 4.7)
-#: The defaults (sub.parm does not change them): disarm 5 s after the last GCS heartbeat.
+#: The defaults (sub.parm does not change them): disarm 5 s after the last GCS heartbeat
+#: (Sub::failsafe_gcs_check, 3.3 Hz): measured 5.0-5.4 s, "Disarming motors", mode stays GUIDED.
 GCS_FAILSAFE_PARAMS: dict[str, float] = {"FS_GCS_ENABLE": FS_GCS_DISARM, "FS_GCS_TIMEOUT": 5.0}
-#: GCS loss -> SURFACE (falls back to disarm when the mode change fails).
+#: GCS loss -> SURFACE (falls back to disarm when the mode change fails): measured SURFACE armed
+#: 5.1-5.3 s after the last heartbeat (no text of its own besides "heartbeat lost").
 GCS_FAILSAFE_SURFACE_PARAMS: dict[str, float] = {"FS_GCS_ENABLE": FS_GCS_SURFACE, "FS_GCS_TIMEOUT": 5.0}
 #: STATUSTEXT (WARNING) when the GCS heartbeat times out, then every 30 s while it stays away;
 #: "MYGCS: 255, heartbeat lost". When a heartbeat comes back: "GCS Failsafe Cleared".
@@ -93,7 +95,12 @@ def battery_failsafe_params(low_volt: float = 10.5, timer_s: float = 1.0,
 def trigger_battery_failsafe(set_param: SetParam, volts: float = 10.0) -> None:
     """Drop SITL's simulated battery below BATT_LOW_VOLT (SIM_BATT_VOLTAGE). The failsafe fires
     only while armed (AP_BattMonitor::check_failsafes), once per boot: it is latched until
-    MAV_CMD_BATTERY_RESET (:func:`battery_reset_command`) after the voltage recovers."""
+    MAV_CMD_BATTERY_RESET (:func:`battery_reset_command`) after the voltage recovers.
+
+    Measured with :func:`battery_failsafe_params` defaults (BATT_LOW_TIMER 1): STATUSTEXT
+    "Battery 1 is low 9.90V used 17 mAh" and SURFACE (9), armed, 1.18-1.19 s after the PARAM_SET
+    (Sub::handle_battery_failsafe). Disarmed, arming is refused with "Arm: Battery 1 low voltage
+    failsafe" until the voltage is restored and :func:`battery_reset_command` is sent."""
     set_param("SIM_BATT_VOLTAGE", float(volts))
 
 
@@ -123,7 +130,11 @@ def leak_boot_params(pin: int = LEAK_PIN) -> dict[str, float]:
 
 
 def trigger_leak(set_param: SetParam, pin: int = LEAK_PIN) -> None:
-    """Wet the SITL leak sensor (SIM_PIN_MASK bit ``pin``); needs :func:`leak_boot_params` at boot."""
+    """Wet the SITL leak sensor (SIM_PIN_MASK bit ``pin``); needs :func:`leak_boot_params` at boot.
+
+    Measured: "Leak Detected" (CRITICAL; at most once per 20 s) and SURFACE (9), armed, 0.13-0.32 s
+    after the PARAM_SET (Sub::failsafe_leak_check at 3.3 Hz). Only while armed; latched while the
+    leak lasts (re-engaging GUIDED or re-arming does not trigger it again)."""
     set_param("SIM_PIN_MASK", float(1 << pin))
 
 
@@ -136,7 +147,8 @@ def leak_sys_status(load: int = 0) -> Any:
     """A SYS_STATUS that reports a leak from another MAVLink component: MAV_SYS_STATUS_SENSOR_WATER
     (0x20000000) enabled and not healthy makes ArduSub's leak detector report a leak for 3 s
     (GCS_MAVLINK_Sub::handle_message, AP_LeakDetector::set_detect) -- no boot parameters needed
-    beyond FS_LEAK_ENABLE 2. Send it repeatedly (< 3 s apart) to keep the leak."""
+    beyond FS_LEAK_ENABLE 2. Send it repeatedly (< 3 s apart) to keep the leak. Measured: SURFACE
+    (9) armed 0.12-0.33 s after one SYS_STATUS from system 253 on SERIAL2."""
     water = 0x20000000
     return mav2.MAVLink_sys_status_message(water, water, 0, load, 0, -1, -1, 0, 0, 0, 0, 0, 0)
 
@@ -169,5 +181,25 @@ def armed(hb: Any) -> bool:
     return bool(int(hb.base_mode) & mav2.MAV_MODE_FLAG_SAFETY_ARMED)
 
 
-#: Filled from bench/ardusub_failsafes.py runs; see its module docstring for the numbers.
-MEASURED: dict[str, str] = {}
+#: Measured with ``python -m bench.ardusub_failsafes`` (ArduSub V4.7.0-dev SITL, --speedup 1, 2 shared
+#: cores; HEARTBEAT at 10 Hz), seconds from the trigger, over 2-6 tries each. "ALT_HOLD" is when
+#: SURFACE, started 2.0-2.2 m deep, reached the surface and handed over to ALT_HOLD.
+MEASURED: dict[str, str] = {
+    "gcs": "FS_GCS_ENABLE 2: 'Disarming motors' 5.02-5.31 s after the last GCS heartbeat, HEARTBEAT "
+           "disarmed 5.11-5.36 s; the mode stays GUIDED (4)",
+    "gcs_surface": "FS_GCS_ENABLE 4: SURFACE (9) armed 5.08-5.29 s after the last GCS heartbeat, "
+                   "ALT_HOLD (2) armed at 7.31-7.36 s",
+    "battery": "BATT_LOW_TIMER 1: 'Battery 1 is low 9.9V used N mAh' and SURFACE (9) armed 1.18-1.19 s "
+               "after SIM_BATT_VOLTAGE 10 was sent, ALT_HOLD at 3.38-3.40 s",
+    "leak": "SIM_PIN_MASK 32: 'Leak Detected' and SURFACE (9) armed 0.13-0.32 s after the PARAM_SET, "
+            "ALT_HOLD at 2.29-2.41 s",
+    "leak_mavlink": "SYS_STATUS water unhealthy: SURFACE (9) armed 0.12-0.33 s, ALT_HOLD at 2.29-2.60 s",
+}
+#: Neither STATUSTEXT above is sent every time: "heartbeat lost" at most once per 30 s
+#: (``failsafe.last_gcs_warn_ms``), "Leak Detected" at most once per 20 s; a test that triggers
+#: twice within that must not wait for the text (the mode change / disarm always happens).
+#: While the condition persists ArduSub accepts the companion's DO_SET_MODE GUIDED (armed or not)
+#: and, after a GCS or leak failsafe, COMPONENT_ARM_DISARM; only the battery failsafe refuses
+#: arming ("Arm: Battery 1 low voltage failsafe", MAV_RESULT_FAILED) until the voltage is back
+#: and MAV_CMD_BATTERY_RESET. None of the failsafes acts a second time while latched, so a
+#: companion that re-engages GUIDED keeps it: the test must check that the companion does not.
