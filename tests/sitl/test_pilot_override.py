@@ -12,31 +12,26 @@ from __future__ import annotations
 
 import math
 import os
-import shutil
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
 from protocol import keys
-from protocol import mavlink as ml
-from tests.support.harness import Stack, running, wait_for
-from tests.support.missions import GOAL, START, write_scenario
+from tests.support.harness import running, wait_for
+from tests.support.missions import write_scenario
+from tests.support.override import (
+    HELD,
+    assert_taken_over,
+    controller_commands,
+    cruising,
+    events,
+    far_goal,
+    uuv,
+)
 from tests.support.pilot import ACCEPTED, Pilot
 
 pytestmark = pytest.mark.sitl
-
-mav2 = ml.mav2
-ENGAGING_COMMANDS = (mav2.MAV_CMD_DO_SET_MODE, mav2.MAV_CMD_COMPONENT_ARM_DISARM)
-HELD = 5.0  # [s] the vehicle must stay as the pilot left it: longer than the controller's retries (2 s)
-
-
-def uuv() -> list[str]:
-    """The installed ``uuv`` console script (beside this interpreter), else ``python -m deploy.cli``."""
-    script = shutil.which("uuv", path=str(Path(sys.executable).parent))
-    return [script] if script else [sys.executable, "-m", "deploy.cli"]
 
 
 @pytest.fixture(scope="module")
@@ -53,68 +48,6 @@ def stack(tmp_path_factory):
             yield st
 
 
-def events(st: Stack, since: int, kind: str, goal_id: str | None = None):
-    return [e for e in st.rec.snapshot("events")[since:]
-            if e.kind == kind and (goal_id is None or e.goal_id == goal_id)]
-
-
-def far_goal(st: Stack) -> list[float]:
-    here = st.rec.snapshot("truth")[-1].position[:2]
-    return max((GOAL, START), key=lambda g: math.dist(g, here))
-
-
-def cruising(st: Stack, goal_id: str, n_ev: int) -> None:
-    """Send ``goal_id`` to the far end of the map and wait until the vehicle flies it."""
-    st.send_goal(far_goal(st), goal_id)
-    st.wait_event("plan_ready", goal_id, timeout=15, since=n_ev)
-
-    def moving() -> bool:
-        t = st.rec.snapshot("truth")
-        return bool(t) and t[-1].armed and t[-1].mode == "GUIDED" and math.hypot(*t[-1].velocity[:2]) > 0.5
-    wait_for(moving, 20, f"the vehicle flying {goal_id}")
-
-
-def controller_commands(tlog: Path, t0: float, t1: float) -> list[tuple[float, int]]:
-    """(time, command) of every mode or arming command the controller sent between t0 and t1
-    (UNIX [s]), read back from its .tlog."""
-    conn = ml.mavutil.mavlink_connection(str(tlog), dialect="ardupilotmega")
-    out = []
-    try:
-        while (m := conn.recv_match(blocking=False)) is not None:
-            if m.get_type() == "BAD_DATA" or m.get_srcSystem() != ml.COMPANION_SYSTEM:
-                continue
-            t = getattr(m, "_timestamp", 0.0)
-            if not t0 <= t <= t1:
-                continue
-            if m.get_type() == "COMMAND_LONG" and m.command in ENGAGING_COMMANDS:
-                out.append((t, int(m.command)))
-            elif m.get_type() == "SET_MODE":
-                out.append((t, -1))
-    finally:
-        conn.close()
-    return out
-
-
-def assert_taken_over(st: Stack, goal_id: str, n_ev: int, t_taken: float, mode: str, armed: bool) -> None:
-    """One override event, the vehicle held as the pilot left it, no setpoints and no engaging
-    command from the controller after the override."""
-    (ov,) = wait_for(lambda: events(st, n_ev, "override", goal_id), 10, "the override event")
-    assert ov.source == "controller" and ov.level == "warning"
-    assert ov.data["mode"] == mode and ov.data["armed"] is armed and ov.data["previous_mode"] == "GUIDED"
-    assert ov.data["action"] == "suspend"
-    st.pilot.assert_held(mode=mode, armed=armed, seconds=HELD)
-    t_end = time.time()
-    assert len(events(st, n_ev, "override")) == 1  # one event, however long it lasts
-    late = [sp for t, sp in st.rec.snapshot("setpoints") if t > time.monotonic() - HELD]
-    assert not late, f"{len(late)} setpoints while the pilot had the vehicle"
-    assert not [e for e in events(st, n_ev, "engaged") if e.stamp > ov.stamp]
-    cmds = controller_commands(st.tlog, ov.stamp, t_end)
-    assert not cmds, f"the controller sent mode/arming commands after the override: {cmds}"
-    status = st.query_status("controller")
-    assert status is not None and status.details["authority"] == "suspended"
-    assert status.details["authority_goal"] == goal_id
-
-
 def test_the_pilot_switches_to_manual_the_goal_is_suspended_and_resumed(stack):
     st, goal_id = stack, "pilot-manual"
     n_ev = len(st.rec.snapshot("events"))
@@ -124,9 +57,8 @@ def test_the_pilot_switches_to_manual_the_goal_is_suspended_and_resumed(stack):
     try:
         st.wait_event("plan_ready", goal_id, timeout=15, since=n_ev)
         wait_for(lambda: math.hypot(*st.rec.snapshot("truth")[-1].velocity[:2]) > 0.5, 20, "cruise")
-        t_taken = time.time()
         assert st.pilot.set_mode("MANUAL") == ACCEPTED
-        assert_taken_over(st, goal_id, n_ev, t_taken, "MANUAL", True)
+        assert_taken_over(st, goal_id, n_ev, ("MANUAL",), True)
         out, _ = wait.communicate(timeout=20)
         assert wait.returncode == 6, out.decode(errors="replace")  # goal --wait: its own code for an override
     finally:
@@ -146,9 +78,8 @@ def test_the_pilot_disarms_and_a_new_goal_replaces_the_suspended_one(stack):
     st = stack
     n_ev = len(st.rec.snapshot("events"))
     cruising(st, "pilot-disarm", n_ev)
-    t_taken = time.time()
     assert st.pilot.disarm(force=True) == ACCEPTED
-    assert_taken_over(st, "pilot-disarm", n_ev, t_taken, "GUIDED", False)
+    assert_taken_over(st, "pilot-disarm", n_ev, ("GUIDED",), False)
     r = subprocess.run([*uuv(), "resume", "--id", "another", "-e", st.endpoint, "--timeout", "10"],
                        capture_output=True, text=True, timeout=30)
     assert r.returncode == 3 and "ignored" in r.stdout, r.stdout + r.stderr  # not the suspended goal

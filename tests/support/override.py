@@ -1,0 +1,94 @@
+"""Checks shared by the override tests on both vehicles (tests/sitl/test_pilot_override.py,
+tests/ardusub/test_ardusub_pilot.py; docs/faults.md, "Who commands the vehicle"): one ``override``
+event, the vehicle held as the pilot or the failsafe left it, and nothing from the controller
+afterwards: no setpoint, no ``engaged``, and no mode or arming command in its own MAVLink log."""
+
+from __future__ import annotations
+
+import math
+import shutil
+import sys
+import time
+from pathlib import Path
+
+from protocol import mavlink as ml
+from tests.support.harness import Stack, to_local, wait_for
+from tests.support.missions import GOAL, START
+
+mav2 = ml.mav2
+ENGAGING_COMMANDS = (mav2.MAV_CMD_DO_SET_MODE, mav2.MAV_CMD_COMPONENT_ARM_DISARM)
+HELD = 5.0  # [s] the vehicle must stay as the pilot left it: longer than the controller's retries (2 s)
+
+
+def uuv() -> list[str]:
+    """The installed ``uuv`` console script (beside this interpreter), else ``python -m deploy.cli``."""
+    script = shutil.which("uuv", path=str(Path(sys.executable).parent))
+    return [script] if script else [sys.executable, "-m", "deploy.cli"]
+
+
+def events(st: Stack, since: int, kind: str, goal_id: str | None = None):
+    return [e for e in st.rec.snapshot("events")[since:]
+            if e.kind == kind and (goal_id is None or e.goal_id == goal_id)]
+
+
+def far_goal(st: Stack) -> list[float]:
+    """The mission's start or goal, whichever is farther from the vehicle (in the bus's frame)."""
+    here = st.rec.snapshot("nav")[-1].position[:2]
+    ends = [to_local(st, g) for g in (GOAL, START)]
+    return max(ends, key=lambda g: math.dist(g, here))
+
+
+def cruising(st: Stack, goal_id: str, n_ev: int) -> None:
+    """Send ``goal_id`` to the far end of the map and wait until the vehicle flies it."""
+    st.send_goal(far_goal(st), goal_id)
+    st.wait_event("plan_ready", goal_id, timeout=15, since=n_ev)
+
+    def moving() -> bool:
+        n = st.rec.snapshot("nav")
+        return bool(n) and n[-1].armed and n[-1].mode == "GUIDED" and math.hypot(*n[-1].velocity[:2]) > 0.5
+    wait_for(moving, 20, f"the vehicle flying {goal_id}")
+
+
+def controller_commands(tlog: Path, t0: float, t1: float) -> list[tuple[float, int]]:
+    """(time, command) of every mode or arming command the controller sent between t0 and t1
+    (UNIX [s]), read back from its .tlog."""
+    conn = ml.mavutil.mavlink_connection(str(tlog), dialect="ardupilotmega")
+    out = []
+    try:
+        while (m := conn.recv_match(blocking=False)) is not None:
+            if m.get_type() == "BAD_DATA" or m.get_srcSystem() != ml.COMPANION_SYSTEM:
+                continue
+            t = getattr(m, "_timestamp", 0.0)
+            if not t0 <= t <= t1:
+                continue
+            if m.get_type() == "COMMAND_LONG" and m.command in ENGAGING_COMMANDS:
+                out.append((t, int(m.command)))
+            elif m.get_type() == "SET_MODE":
+                out.append((t, -1))
+    finally:
+        conn.close()
+    return out
+
+
+def assert_taken_over(st: Stack, goal_id: str, n_ev: int, modes: tuple[str, ...], armed: bool | None):
+    """One override event (the vehicle in one of ``modes``, ``armed`` unless None), the vehicle
+    held so (never GUIDED again unless GUIDED is one of ``modes``) for HELD seconds, no setpoints
+    and no engaging command from the controller after the override; the event."""
+    (ov,) = wait_for(lambda: events(st, n_ev, "override", goal_id), 15, "the override event")
+    assert ov.source == "controller" and ov.level == "warning"
+    assert ov.data["mode"] in modes and ov.data["previous_mode"] == "GUIDED", ov.data
+    assert armed is None or ov.data["armed"] is armed, ov.data
+    assert ov.data["action"] == "suspend"
+    seen = st.pilot.assert_held(mode=modes[0] if len(modes) == 1 else None, armed=armed, seconds=HELD)
+    assert all(s.mode in modes for s in seen), [(s.mode, s.armed) for s in seen]
+    t_end = time.time()
+    assert len(events(st, n_ev, "override")) == 1  # one event, however long it lasts
+    late = [sp for t, sp in st.rec.snapshot("setpoints") if t > time.monotonic() - HELD]
+    assert not late, f"{len(late)} setpoints while the pilot had the vehicle"
+    assert not [e for e in events(st, n_ev, "engaged") if e.stamp > ov.stamp]
+    cmds = controller_commands(st.tlog, ov.stamp, t_end)
+    assert not cmds, f"the controller sent mode/arming commands after the override: {cmds}"
+    status = st.query_status("controller")
+    assert status is not None and status.details["authority"] == "suspended"
+    assert status.details["authority_goal"] == goal_id
+    return ov
