@@ -281,11 +281,10 @@ def split_map_update(*, stamp: float, add: Any = (), remove: Any = (), id: str,
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
-class Cancel(Message):
-    """Stop pursuing the current goal (the vehicle holds where it is). With ``goal_id``, only if
-    that is the current goal, so a late cancel never ends a newer goal."""
+class _GoalCommand(Message):
+    """An operator's order about the current goal: with ``goal_id``, only if that is the goal it
+    is about (so a late order never acts on a newer goal); ``reason`` is quoted in the answer."""
 
-    KIND: ClassVar[str] = "Cancel"
     goal_id: str | None = None
     reason: str | None = None
 
@@ -298,21 +297,18 @@ class Cancel(Message):
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
-class Resume(Message):
+class Cancel(_GoalCommand):
+    """Stop pursuing the current goal (the vehicle holds where it is)."""
+
+    KIND: ClassVar[str] = "Cancel"
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Resume(_GoalCommand):
     """Continue the goal the controller suspended when someone else took the vehicle (an
-    ``override``): the controller engages the vehicle again (GUIDED, armed) and flies on. With
-    ``goal_id``, only if that is the suspended goal."""
+    ``override``): the controller engages the vehicle again (GUIDED, armed) and flies on."""
 
     KIND: ClassVar[str] = "Resume"
-    goal_id: str | None = None
-    reason: str | None = None
-
-    def __post_init__(self) -> None:
-        Message.__post_init__(self)
-        if self.goal_id is not None:
-            check_str("goal_id", self.goal_id)
-        if self.reason is not None:
-            check_str("reason", self.reason, max_len=200)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
