@@ -22,8 +22,10 @@ The builders and parsers are pure (no IO); :func:`connect` is the only function 
 
 from __future__ import annotations
 
+import functools
 import math
 import os
+import re
 import struct
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -108,6 +110,85 @@ def connect(url: str, *, source_system: int, source_component: int,
     if signing_key is not None:
         setup_signing(conn, signing_key, allow_unsigned=allow_unsigned)
     return conn
+
+
+def sender(conn: Any, *, source_system: int, source_component: int) -> Any:
+    """A pymavlink ``MAVLink`` object that packs messages and writes them to ``conn`` and does
+    nothing else: its own sequence numbers and, when ``conn`` signs, its own signing state (the
+    key, link id and timestamp of ``conn.mav``, taken now). ``conn.mav`` is then the receiving
+    thread's parser alone, so a sending thread never waits for a parse."""
+    tx = mav2.MAVLink(conn, srcSystem=source_system, srcComponent=source_component)
+    rx = conn.mav.signing
+    if rx.secret_key is not None and rx.sign_outgoing:
+        tx.signing.secret_key = rx.secret_key
+        tx.signing.sign_outgoing = True
+        tx.signing.link_id = rx.link_id
+        tx.signing.timestamp = rx.timestamp
+    return tx
+
+
+# --------------------------------------------------------------------------- datagrams
+#: Header bytes of a HEARTBEAT (payload 9 bytes, message id 0): MAVLink 2 ``FD 09 incompat compat seq
+#: sys comp 00 00 00`` (incompat 1: signed, 13 more bytes), MAVLink 1 ``FE 09 seq sys comp 00``.
+_V2_HEADER, _V1_HEADER, _SIGNATURE = 10, 6, 13
+_HEARTBEAT_PAYLOAD = 9
+
+
+@functools.lru_cache(maxsize=16)
+def _heartbeat_patterns(system: int, component: int) -> tuple[re.Pattern[bytes], re.Pattern[bytes]]:
+    """MAVLink 2 and MAVLink 1 HEARTBEAT headers of ``system`` / ``component``, each matched from
+    its literal ids onwards (the regular-expression engine then scans for them at C speed) and
+    checked backwards to the frame's start; the match starts 5 (v2) or 3 (v1) bytes into it."""
+    ids = re.escape(bytes([system & 0xFF, component & 0xFF]))
+    v2 = re.compile(ids + rb"\x00\x00\x00(?<=\xfd\x09[\x00\x01].." + ids + rb"\x00\x00\x00)", re.S)
+    v1 = re.compile(ids + rb"\x00(?<=\xfe\x09." + ids + rb"\x00)", re.S)
+    return v2, v1
+
+
+def heartbeat_frame(data: bytes, system: int, component: int) -> bytes | None:
+    """The bytes of the first frame in ``data`` whose header is a HEARTBEAT of ``system`` /
+    ``component`` (its signature included), found without parsing: two regular-expression
+    scans of ``data`` (about 0.1 ms for 63 kB of other systems' HEARTBEATs); None when there is
+    none. Whether it is one (CRC, signature, type) is for the parser to say."""
+    v2, v1 = _heartbeat_patterns(system, component)
+    starts = []
+    if (m := v2.search(data)) is not None:
+        starts.append(m.start() - 5)
+    if (m := v1.search(data)) is not None:
+        starts.append(m.start() - 3)
+    if not starts:
+        return None
+    i = min(starts)
+    if data[i] == 0xFD:
+        n = _V2_HEADER + _HEARTBEAT_PAYLOAD + 2 + (_SIGNATURE if data[i + 2] & 1 else 0)
+    else:
+        n = _V1_HEADER + _HEARTBEAT_PAYLOAD + 2
+    return bytes(data[i:i + n])
+
+
+def frame_system(data: bytes) -> int | None:
+    """The system id in the header of the frame ``data`` starts with (None: no MAVLink frame)."""
+    if len(data) >= _V2_HEADER and data[0] == 0xFD:
+        return data[5]
+    if len(data) >= _V1_HEADER and data[0] == 0xFE:
+        return data[3]
+    return None
+
+
+def parse_datagram(mav: Any, data: bytes, limit: int) -> tuple[list[Message], bool]:
+    """At most ``limit`` messages of one datagram (which holds whole frames: the parser ``mav``
+    starts afresh), ``BAD_DATA`` entries included, and True when the datagram held more (not
+    parsed). With ``mav.robust_parsing`` bad bytes become ``BAD_DATA``; MAVError otherwise."""
+    mav.buf, mav.buf_index = bytearray(), 0
+    mav.expected_length = mav2.HEADER_LEN_V1 + 2
+    out: list[Message] = []
+    m = mav.parse_char(data)
+    while m is not None:
+        out.append(m)
+        if len(out) >= limit:
+            return out, mav.buf_len() > 0
+        m = mav.parse_char(b"")
+    return out, False
 
 
 # --------------------------------------------------------------------------- telemetry logs

@@ -17,8 +17,23 @@ sender to a set in the receive thread while a sending thread iterates over it (`
 Set changed size during iteration``) and would send every setpoint to every address that ever
 sent a datagram. Here each datagram is read with its source address and parsed on its own
 (a garbage datagram cannot swallow the next one), the vehicle's address is the one its
-HEARTBEAT came from, and everything is sent to that address only. Parsing and packing share
-pymavlink's MAVLink object (sequence numbers, signing state), so both run under one lock.
+HEARTBEAT came from, and everything is sent to that address only.
+
+Inbound traffic must not slow the setpoints (a companion computer shares its cores with video,
+and ArduSub alone sends 100-200 messages/s):
+
+* once the vehicle's address is known, a datagram from any other address is dropped before it is
+  parsed (counted in ``foreign_address``, and ``foreign_system`` when its first header names
+  another system), unless a scan of its bytes finds a HEARTBEAT header of the vehicle's system
+  and component: then that one frame is parsed, and a genuine HEARTBEAT moves the vehicle to the
+  new address (a restarted vehicle, :func:`protocol.mavlink.heartbeat_frame`);
+* at most :data:`MAX_PER_DATAGRAM` messages of one datagram are parsed (``BAD_DATA`` included;
+  the rest is dropped, ``datagrams_cut``), at most :data:`MAX_DATAGRAMS` datagrams and
+  :data:`MAX_MESSAGES` messages per wake-up of the receive thread;
+* the receive thread alone parses, with pymavlink's ``conn.mav``; every sender packs with its own
+  MAVLink object (:func:`protocol.mavlink.sender`: its own sequence numbers, the same signing
+  key) under a send lock that is never held while parsing, so a setpoint never waits for the
+  receive thread.
 
 With ``tlog`` every packet sent and every message received (of any system; not unparsable
 bytes) is kept in a ``.tlog`` file (:mod:`services.controller.tlog`), written by the receive
@@ -54,7 +69,9 @@ SERVO_HZ = 10.0  # [Hz] SERVO_OUTPUT_RAW (NavState.motor_pwm)
 REASON_WAIT = 0.3  # [s] after a refusing COMMAND_ACK, for the STATUSTEXT that explains it
 POSITION_FRESH = 1.0  # [s] a LOCAL_POSITION_NED this recent: the vehicle has a position estimate
 UDP_MAX = 65535  # [bytes] largest datagram read
-MAX_DATAGRAMS = 256  # datagrams read per wake-up before the loop's own work runs again
+MAX_DATAGRAMS = 64  # datagrams read per wake-up before the loop's own work runs again
+MAX_MESSAGES = 256  # messages parsed per wake-up (all its datagrams together)
+MAX_PER_DATAGRAM = 64  # messages parsed of one datagram (a 1500-byte datagram holds <= 70 HEARTBEATs)
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,6 +129,8 @@ class VehicleLink:
         self.conn: Any = ml.connect(url, source_system=source_system, source_component=source_component,
                                     signing_key=signing_key)
         self.conn.mav.robust_parsing = True  # bad bytes become BAD_DATA, never an exception
+        # every send packs with this one, never with the receive thread's parser (conn.mav)
+        self._tx = ml.sender(self.conn, source_system=source_system, source_component=source_component)
         # udpin: this link owns the socket (see the module docstring)
         self._udp_server = bool(getattr(self.conn, "udp_server", False)) and hasattr(self.conn, "port")
         self.vehicle_address: tuple[str, int] | None = None  # where the vehicle's HEARTBEAT came from
@@ -121,7 +140,7 @@ class VehicleLink:
         self.target_component: int = ml.VEHICLE_COMPONENT
         self._lock = threading.Lock()
         self._cond = threading.Condition(self._lock)
-        self._io_lock = threading.Lock()  # the pymavlink MAVLink object and the socket
+        self._tx_lock = threading.Lock()  # the senders' MAVLink object; never held while parsing
         self._stop = threading.Event()
         self._closed = False
         self._thread: threading.Thread | None = None
@@ -230,37 +249,55 @@ class VehicleLink:
         return [] if msg is None else [(msg, None)]
 
     def _receive_udp(self) -> list[tuple[ml.Message, tuple[str, int] | None]]:
-        """Every message of the datagrams waiting on a udpin socket, each with its sender."""
+        """The messages of the datagrams waiting on a udpin socket, each with its sender; a
+        bounded amount of work (see the module docstring)."""
         sock = self.conn.port
         ready, _, _ = select.select([sock], [], [], RECV_TIMEOUT)
         out: list[tuple[ml.Message, tuple[str, int] | None]] = []
         if not ready:
             return out
-        for _ in range(MAX_DATAGRAMS):
-            try:
-                data, address = sock.recvfrom(UDP_MAX)
-            except (BlockingIOError, InterruptedError):
-                break
-            except ConnectionRefusedError:  # an ICMP error of an earlier send: not fatal
-                self._count("icmp_errors")
-                continue
-            self._count("datagrams")
-            with self._io_lock:
-                mav = self.conn.mav
-                mav.buf, mav.buf_index = bytearray(), 0  # a datagram holds whole packets
-                mav.expected_length = mav2.HEADER_LEN_V1 + 2
+        counts: Counter[str] = Counter()  # merged under the lock once per wake-up
+        budget = MAX_MESSAGES
+        try:
+            for _ in range(MAX_DATAGRAMS):
+                if budget <= 0:
+                    break
                 try:
-                    msgs = mav.parse_buffer(data) or []
-                except ml.MAVError:
-                    self._count("bad_data")
+                    data, address = sock.recvfrom(UDP_MAX)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except ConnectionRefusedError:  # an ICMP error of an earlier send: not fatal
+                    counts["icmp_errors"] += 1
                     continue
-                for m in msgs:
-                    self.conn.post_message(m)  # pymavlink's bookkeeping (conn.messages, ...)
-            out.extend((m, address) for m in msgs)
+                counts["datagrams"] += 1
+                vehicle, ts = self.vehicle_address, self.target_system
+                if vehicle is not None and ts is not None and address != vehicle:
+                    frame = ml.heartbeat_frame(data, ts, self.target_component)
+                    if frame is None:  # not the vehicle: dropped unparsed
+                        counts["foreign_address"] += 1
+                        if ml.frame_system(data) not in (None, ts):
+                            counts["foreign_system"] += 1
+                        continue
+                    data = frame  # maybe the vehicle, restarted at a new address: that frame only
+                try:
+                    msgs, cut = ml.parse_datagram(self.conn.mav, data, min(MAX_PER_DATAGRAM, budget))
+                except ml.MAVError:
+                    counts["bad_data"] += 1
+                    continue
+                if cut:
+                    counts["datagrams_cut"] += 1
+                budget -= len(msgs)
+                for m in msgs:  # pymavlink's bookkeeping (conn.messages, ...) of the vehicle's messages
+                    if m.get_type() != "BAD_DATA" and ts in (None, m.get_srcSystem()):
+                        self.conn.post_message(m)
+                out.extend((m, address) for m in msgs)
+        finally:
+            with self._lock:
+                self._counts.update(counts)
         return out
 
     def _udp_write(self, buf: bytes) -> None:
-        """``conn.write`` of a udpin link: to the vehicle's address only (called under _io_lock)."""
+        """``conn.write`` of a udpin link: to the vehicle's address only (called under _tx_lock)."""
         address = self.vehicle_address
         if address is None:
             self._count("unaddressed")
@@ -471,9 +508,9 @@ class VehicleLink:
 
     # ----------------------------------------------------------------- commands
     def _send(self, msg: ml.Message) -> None:
-        with self._io_lock:
+        with self._tx_lock:
             try:
-                self.conn.mav.send(msg)
+                self._tx.send(msg)
             except OSError as exc:
                 self._count("send_errors")
                 log.warning("MAVLink send failed: %s", exc)
