@@ -9,6 +9,8 @@ Benchmarks (``--only`` names; ``--list`` prints them):
 - zenoh:   round trip of a small msgpack message through a real router, two sessions (bench_zenoh.py)
 - loop:    setpoint rate and jitter, goal-to-setpoint latency, CPU and memory of every process during a
            mission of the running stack (bench_loop.py)
+- load:    setpoint rate and largest gap under 0, 200 and 2,000 stray datagrams/s and under ArduSub SITL's
+           streams, each with and without a busy core (bench_setpoint_load.py)
 - matrix:  the estimate's error, the largest cross-track, the flight time and arrival, per vehicle (the
            simulator water_relative and over_ground, ArduSub SITL from $ARDUSUB_SITL) x what the controller
            sends (compensation on / off, right / compensating twice) x current (matrix.py)
@@ -70,6 +72,13 @@ def b_loop(quick: bool, res: Results) -> None:
     res.rows += bench_loop.run(goals=5 if quick else 10, rate_s=10.0 if quick else 30.0, log=log)
 
 
+def b_load(quick: bool, res: Results) -> None:
+    from bench import bench_setpoint_load
+    res.rows += bench_setpoint_load.run(seconds=5.0 if quick else 10.0, ardusub=not quick, log=log)
+    if quick:
+        res.notes.append("--quick: setpoint load on the simulator only, 5 s per condition")
+
+
 def b_matrix(quick: bool, res: Results) -> None:
     from bench import matrix
     vehicles = [v for v in matrix.VEHICLES if not quick or v.startswith("sim/")]
@@ -112,6 +121,7 @@ BENCHES: dict[str, tuple[str, Callable[[bool, Results], None]]] = {
     "step": ("1 m/s step response of the simulator, both velocity semantics", b_step),
     "zenoh": ("Zenoh round trip through a router, put/subscribe and get/queryable", b_zenoh),
     "loop": ("setpoint rate, jitter, goal->setpoint latency, CPU and RSS per process", b_loop),
+    "load": ("setpoint rate and largest gap under stray datagrams and a busy core", b_load),
     "matrix": ("estimate error, cross-track, flight time: vehicle x controller x current", b_matrix),
 }
 

@@ -124,7 +124,9 @@ def rate_and_gap(stamps: list[float], t0: float, t1: float) -> tuple[float, floa
 
 
 def measure(st: Stack, seconds: float, label: str) -> list[Row]:
-    """``seconds`` of setpoints of the running stack: rate, largest gap, the controller's CPU."""
+    """``seconds`` of setpoints of the running stack: rate, largest gap, the controller's CPU and
+    its link-lost failsafes (no setpoints while the vehicle's HEARTBEATs do not arrive)."""
+    n_events = len(st.rec.snapshot("events"))
     with ProcSampler({"controller": st.pid("controller")}) as sampler:
         time.sleep(0.5)  # let the condition settle
         t0 = time.time()
@@ -134,9 +136,12 @@ def measure(st: Stack, seconds: float, label: str) -> list[Row]:
     stamps = [sp.stamp for _, sp in st.rec.snapshot("setpoints")]
     rate, gap = rate_and_gap(stamps, t0, t1)
     cpu = sampler.usage["controller"].cpu_percent(clock_ticks())
+    lost = sum(1 for e in st.rec.snapshot("events")[n_events:]
+               if e.source == "controller" and e.kind == "failsafe" and "link lost" in e.message)
     return [Row(NAME, f"{label}: setpoint rate", rate, "Hz", ">= 19"),
             Row(NAME, f"{label}: largest setpoint gap", gap * 1e3, "ms", "<= 100"),
-            Row(NAME, f"{label}: controller CPU", cpu, "% of a core")]
+            Row(NAME, f"{label}: controller CPU", cpu, "% of a core"),
+            Row(NAME, f"{label}: vehicle link lost", float(lost), "times", "0")]
 
 
 def conditions(st: Stack, seconds: float, rates: tuple[int, ...], busy: tuple[bool, ...],
@@ -154,7 +159,8 @@ def conditions(st: Stack, seconds: float, rates: tuple[int, ...], busy: tuple[bo
                         rows += measure(st, seconds, label)
                 else:
                     rows += measure(st, seconds, label)
-                log(f"{label}: {rows[-3].measured:.1f} Hz, largest gap {rows[-2].measured:.0f} ms")
+                log(f"{label}: {rows[-4].measured:.1f} Hz, largest gap {rows[-3].measured:.0f} ms, "
+                    f"link lost {rows[-1].measured:.0f}")
         finally:
             if spinner is not None:
                 spinner.__exit__()
@@ -186,7 +192,8 @@ def ardusub_binary() -> Path | None:
     return Path(p) if p and os.access(p, os.X_OK) else None
 
 
-def run_ardusub(binary: Path, seconds: float, busy: tuple[bool, ...], log: Callable[[str], None]) -> list[Row]:
+def run_ardusub(binary: Path, seconds: float, busy: tuple[bool, ...],
+                log: Callable[[str], None]) -> list[Row]:
     tmp = Path(tempfile.mkdtemp(prefix="bench-setpoint-load-sitl-"))
     scenario = tmp / "load.toml"
     scenario.write_text(scenario_toml(size=[30, 30], obstacles=[], start=[2.0, 2.0], current_speed=0.0,
