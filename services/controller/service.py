@@ -22,6 +22,7 @@
 from __future__ import annotations
 
 import logging
+import math
 import queue
 import threading
 import time
@@ -384,9 +385,10 @@ def main(cfg: ControllerConfig, stop: threading.Event) -> int:
                         svc.step()  # act on a new plan at once
                     if time.monotonic() >= next_tick:
                         svc.step()
-                        next_tick += period
-                        if time.monotonic() - next_tick > period:  # fell behind: resync
-                            next_tick = time.monotonic() + period
+                        next_tick += period  # a fixed schedule: no drift
+                        late = time.monotonic() - next_tick
+                        if late > period:  # overran ticks: the overdue one at once, the rest dropped
+                            next_tick += period * math.floor(late / period)
             finally:
                 link.close()  # ends the worker's waits at once
                 svc.close()
