@@ -184,12 +184,17 @@ def test_garbage_and_foreign_systems_do_not_crash(rig: Rig) -> None:
                       and rig.counts().get("wrong_target", 0) >= 1
                       and rig.counts().get("ack_unsupported", 0) >= 1, 3.0), rig.counts()
     assert wait_until(lambda: rig.link.stats().get("foreign_system", 0) >= 6, 3.0), rig.link.stats()
-    # garbage (a byte stream parser may lose the packets that follow a false frame start)
-    for data in (b"\xfd\x09\x00\x00garbage", b"\x00" * 300, bytes(range(256)) * 2):
+    # garbage (a byte stream parser may lose the packets that follow a false frame start): from
+    # another address the link drops it unparsed; from the vehicle's own address it is parsed
+    dropped = rig.link.stats().get("foreign_address", 0)
+    garbage = (b"\xfd\x09\x00\x00garbage", b"\x00" * 300, bytes(range(256)) * 2)
+    for data in garbage:
         udp_send(rig.sim_port, data)
         udp_send(rig.link_port, data)
+        rig.vehicle.conn.port.sendto(data, ("127.0.0.1", rig.link_port))  # type: ignore[attr-defined]
     assert wait_until(lambda: rig.counts().get("bad_data", 0) >= 1, 3.0), rig.counts()
     assert wait_until(lambda: rig.link.stats().get("bad_data", 0) >= 1, 3.0), rig.link.stats()
+    assert wait_until(lambda: rig.link.stats().get("foreign_address", 0) >= dropped + len(garbage), 3.0)
     assert not rig.vehicle.command(rig.loop.sim_time).any()
     # both ends still work
     hb = rig.link.stats()["heartbeats"]
@@ -281,3 +286,43 @@ def test_servo_outputs_and_dvl_water_track_reach_the_state() -> None:
         assert link.state().dvl_water_velocity is None
     finally:
         link.close()
+
+
+def test_only_the_vehicle_is_parsed_and_a_restart_at_a_new_address_is_noticed() -> None:
+    """Once the vehicle's address is known, datagrams from elsewhere are dropped unparsed (even
+    the vehicle's own system id without a HEARTBEAT), but a HEARTBEAT of the vehicle from a new
+    address (here after another message in the same datagram) moves the link there."""
+    port = free_udp_port()
+    link = VehicleLink(f"udpin:127.0.0.1:{port}")
+    old, new = (socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2))
+    vehicle, stranger = ml.Codec(1, 1), ml.Codec(9, 1)
+    try:
+        for s in (old, new):
+            s.bind(("127.0.0.1", 0))
+            s.settimeout(2.0)
+        link.start()
+        heartbeat = ml.vehicle_heartbeat("GUIDED", True)
+        old.sendto(vehicle.encode(heartbeat), ("127.0.0.1", port))
+        assert link.wait_heartbeat(3.0)
+        assert link.vehicle_address == old.getsockname()
+        epoch = link.epoch
+        position = vehicle.encode(ml.local_position_ned(0, (5.0, 6.0, 7.0), (0.0, 0.0, 0.0)))
+        new.sendto(position, ("127.0.0.1", port))  # the vehicle's id, no HEARTBEAT: dropped
+        new.sendto(stranger.encode(heartbeat) * 3000, ("127.0.0.1", port))  # 63 kB: dropped unparsed
+        assert wait_until(lambda: link.stats().get("foreign_address", 0) >= 2, 3.0), link.stats()
+        assert link.stats().get("foreign_system", 0) == 1
+        assert link.state().position == (0.0, 0.0, 0.0) and link.vehicle_address == old.getsockname()
+        new.sendto(position + vehicle.encode(heartbeat), ("127.0.0.1", port))  # restarted, elsewhere
+        assert wait_until(lambda: link.vehicle_address == new.getsockname(), 3.0), link.stats()
+        assert link.stats()["address_changes"] == 1 and link.epoch == epoch + 1
+        link.send_velocity((0.5, 0.0, 0.0))
+        codec = ml.Codec(255, 1)
+        for _ in range(5):  # the link's own 1 Hz HEARTBEAT may come first
+            got = codec.decode(new.recvfrom(65535)[0])
+            if got and got[0].get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+                break
+        assert ml.parse_velocity_setpoint(got[0]) == (0.5, 0.0, 0.0)
+    finally:
+        link.close()
+        old.close()
+        new.close()
