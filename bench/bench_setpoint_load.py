@@ -1,7 +1,8 @@
 """Benchmark: the controller's setpoint rate and largest gap under stray inbound MAVLink traffic and a
 busy CPU.
 
-    python -m bench.bench_setpoint_load [--seconds 10] [--rates 0,200,2000] [--no-busy] [--no-ardusub]
+    python -m bench.bench_setpoint_load [--seconds 10] [--rates 0,200,2000] [--no-busy | --only-busy]
+                                        [--no-ardusub | --only-ardusub]
 
 The running stack (router, planner, estimator, controller and ``python -m sim``, the SITL harness) flies
 one goal and then holds there, streaming setpoints at its 20 Hz. For each condition, ``--seconds`` of
@@ -227,6 +228,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=10.0, help="per condition [s]")
     ap.add_argument("--rates", default=",".join(map(str, RATES)), help="stray datagrams/s, comma-separated")
     ap.add_argument("--no-busy", action="store_true", help="skip the busy-core conditions")
+    ap.add_argument("--only-busy", action="store_true", help="only the busy-core conditions")
     ap.add_argument("--no-ardusub", action="store_true", help="skip ArduSub SITL")
     ap.add_argument("--only-ardusub", action="store_true", help="ArduSub SITL only")
     ap.add_argument("--markdown", action="store_true")
@@ -234,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
     if not (math.isfinite(ns.seconds) and ns.seconds > 0):
         ap.error("--seconds must be positive")
     rates = tuple(int(r) for r in ns.rates.split(",") if r.strip())
-    busy = (False,) if ns.no_busy else (False, True)
+    busy = (False,) if ns.no_busy else (True,) if ns.only_busy else (False, True)
     if ns.only_ardusub:
         binary = ardusub_binary()
         if binary is None:
