@@ -165,6 +165,11 @@ def conditions(st: Stack, seconds: float, rates: tuple[int, ...], busy: tuple[bo
         finally:
             if spinner is not None:
                 spinner.__exit__()
+    status = st.query_status("controller", timeout=10.0)
+    counts = (status.details.get("mavlink") or {}) if status is not None else {}
+    keep = ("datagrams", "received", "foreign_address", "foreign_system", "datagrams_cut", "bad_data")
+    rows.append(Row(NAME, f"{prefix}the controller's MAVLink counts", ", ".join(
+        f"{k} {counts[k]}" for k in keep if k in counts) or "no status"))
     return rows
 
 
