@@ -35,8 +35,8 @@ and ArduSub alone sends 100-200 messages/s):
   key) under a send lock that is never held while parsing, so a setpoint never waits for the
   receive thread.
 
-With ``tlog`` every packet sent and every message received (of any system; not unparsable
-bytes) is kept in a ``.tlog`` file (:mod:`services.controller.tlog`), written by the receive
+With ``tlog`` every packet sent and every message parsed (of any system; not unparsable bytes,
+nor the datagrams dropped unparsed) is kept in a ``.tlog`` file (:mod:`services.controller.tlog`), written by the receive
 thread, flushed every second and closed by :meth:`VehicleLink.close`.
 """
 
