@@ -36,8 +36,8 @@ and ArduSub alone sends 100-200 messages/s):
   receive thread.
 
 With ``tlog`` every packet sent and every message parsed (of any system; not unparsable bytes,
-nor the datagrams dropped unparsed) is kept in a ``.tlog`` file (:mod:`services.controller.tlog`), written by the receive
-thread, flushed every second and closed by :meth:`VehicleLink.close`.
+nor the datagrams dropped unparsed) is kept in a ``.tlog`` file (:mod:`services.controller.tlog`),
+written by the receive thread, flushed every second and closed by :meth:`VehicleLink.close`.
 """
 
 from __future__ import annotations

@@ -86,6 +86,8 @@ def assert_taken_over(st: Stack, goal_id: str, n_ev: int, modes: tuple[str, ...]
     late = [sp for t, sp in st.rec.snapshot("setpoints") if t > time.monotonic() - HELD]
     assert not late, f"{len(late)} setpoints while the pilot had the vehicle"
     assert not [e for e in events(st, n_ev, "engaged") if e.stamp > ov.stamp]
+    # the log does hold the controller's commands: its engagements before the override are there
+    assert controller_commands(st.tlog, 0.0, ov.stamp), f"no engaging command at all in {st.tlog}"
     cmds = controller_commands(st.tlog, ov.stamp, t_end)
     assert not cmds, f"the controller sent mode/arming commands after the override: {cmds}"
     status = st.query_status("controller")
