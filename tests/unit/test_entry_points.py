@@ -1,9 +1,11 @@
 """Console scripts ([project.scripts]) and ``python -m`` entry points: each resolves, takes
-``--help`` and exits 0 without starting anything."""
+``--help`` and exits 0 without starting anything; the installed scripts themselves do too."""
 
 from __future__ import annotations
 
 import importlib
+import shutil
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -20,7 +22,7 @@ SCRIPTS = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scrip
 
 
 def test_every_process_has_a_console_script():
-    assert set(SCRIPTS) == {"uuv-planner", "uuv-estimator", "uuv-controller", "uuv-sim", "uuv-router",
+    assert set(SCRIPTS) == {"uuv", "uuv-planner", "uuv-estimator", "uuv-controller", "uuv-sim", "uuv-router",
                             "uuv-launch"}
 
 
@@ -32,6 +34,36 @@ def test_console_script_help(name, capsys):
         fn(["--help"])
     assert exc.value.code == 0
     assert "usage" in capsys.readouterr().out
+
+
+def _installed(name: str) -> str:
+    """The console script ``name`` installed beside this interpreter (the venv's bin). Skips when
+    the package is not installed as scripts at all; fails when only ``name`` is missing."""
+    bindir = str(Path(sys.executable).parent)
+    if not any(shutil.which(n, path=bindir) for n in SCRIPTS):
+        pytest.skip(f"the package is not installed as scripts beside {sys.executable}")
+    path = shutil.which(name, path=bindir)
+    assert path is not None, f"{name} is not installed in {bindir} (pip install -e . again?)"
+    return path
+
+
+@pytest.mark.parametrize("name", sorted(SCRIPTS))
+def test_installed_script_help(name):
+    """What a user types after ``pip install``: the script itself, not ``python -m``."""
+    r = subprocess.run([_installed(name), "--help"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.startswith("usage: ") and "show this help message" in r.stdout
+
+
+def test_installed_uuv_without_a_router_fails_in_one_line():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    r = subprocess.run([_installed("uuv"), "status", "--connect", f"tcp/127.0.0.1:{port}",
+                        "--timeout", "0.5"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1, r.stderr
+    assert r.stderr.count("\n") == 1 and r.stderr.startswith("uuv: no Zenoh router answered at "), r.stderr
+    assert r.stdout == ""
 
 
 @pytest.mark.parametrize("module", ["services.planner", "services.estimator", "services.controller", "sim"])
