@@ -1,7 +1,8 @@
 """Recordings of the bus as MCAP files, and replay (``uuv record`` / ``uuv replay``).
 
-Every sample under ``uuv/{v}/**`` whose key names a message of the contract (docs/ICD.md) is
-written to an MCAP file (the robotics log format that Foxglove, the ``mcap`` CLI and ROS 2 tools
+Every sample under ``uuv/{v}/**`` whose key names a message of the contract (docs/ICD.md, the
+table ``protocol.keys.PAYLOADS``: goal, map, cancel, resume, plan, nav, origin, current, setpoint,
+event, sim/truth) is written to an MCAP file (the robotics log format that Foxglove, the ``mcap`` CLI and ROS 2 tools
 read) on a channel named after its key, encoded as JSON with a JSON Schema per message type, so a
 viewer decodes it without this project's code. Beside them go the same messages in Foxglove's own
 schemas (:mod:`deploy.foxglove_map`, the mapping of the live view ``uuv foxglove``): pose, true
@@ -36,23 +37,13 @@ from deploy.foxglove_map import FoxgloveMapper
 from protocol import keys
 from protocol.codec import ENCODING, decode, encode
 from protocol.errors import ProtocolError
-from protocol.messages import (
-    CurrentEstimate,
-    Event,
-    Goal,
-    MapUpdate,
-    Message,
-    NavState,
-    Plan,
-    Setpoint,
-    Truth,
-)
+from protocol.messages import Message
 from protocol.scenario import Scenario
 
-#: key suffix (after ``uuv/{v}/``) -> message class
+MESSAGES: dict[str, type[Message]] = {cls.KIND: cls for cls in Message.__subclasses__()}
+#: key suffix (after ``uuv/{v}/``) -> message class, for every key of protocol.keys.PAYLOADS
 TOPICS: dict[str, type[Message]] = {
-    "goal": Goal, "map": MapUpdate, "plan": Plan, "nav": NavState, "current": CurrentEstimate,
-    "setpoint": Setpoint, "event": Event, "sim/truth": Truth,
+    build(keys.DEFAULT_VEHICLE).split("/", 2)[2]: MESSAGES[kind] for build, kind in keys.PAYLOADS.items()
 }
 BY_KIND = {cls.KIND: cls for cls in TOPICS.values()}
 PROFILE = "uuv-cbnnp"

@@ -7,6 +7,7 @@ these functions.
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 
 from protocol.errors import ProtocolError
 
@@ -76,6 +77,17 @@ def event(vehicle: str) -> str:
 
 def truth(vehicle: str) -> str:
     return _k(vehicle, "sim", "truth")
+
+
+#: The message each key of one vehicle carries (docs/ICD.md, the key table's "payload": a message
+#: type of protocol/messages.py, by its KIND), by the function that builds the key: every key a
+#: recording (deploy/record.py) holds. Not here: ``status`` (a queryable: replies, not samples)
+#: and ``alive`` (liveliness tokens, no payload). A new key gets its entry here or a test fails.
+PAYLOADS: dict[Callable[[str], str], str] = {
+    goal: "Goal", map_update: "MapUpdate", cancel: "Cancel", resume: "Resume", plan: "Plan",
+    nav: "NavState", origin: "Origin", current: "CurrentEstimate", setpoint: "Setpoint",
+    event: "Event", truth: "Truth",
+}
 
 
 def status(vehicle: str, service: str) -> str:

@@ -2,14 +2,33 @@
 
 from __future__ import annotations
 
+import inspect
 import io
 import json
+import re
+from pathlib import Path
 
 from mcap.reader import make_reader
 
 from deploy.record import McapRecorder, json_schema, message_class, read_recording
+from protocol import keys
 from protocol.codec import encode
-from protocol.messages import Event, Goal, NavState, Plan, Setpoint, Truth
+from protocol.messages import (
+    Cancel,
+    CurrentEstimate,
+    Event,
+    Goal,
+    MapUpdate,
+    Message,
+    NavState,
+    Origin,
+    Plan,
+    Resume,
+    Setpoint,
+    Truth,
+)
+
+ICD = Path(__file__).resolve().parents[2] / "docs" / "ICD.md"
 
 NAV = NavState(stamp=100.0, position=(1.0, 2.0, 3.0), velocity=(0.5, 0.0, 0.0), armed=True, mode="GUIDED")
 PLAN = Plan(stamp=100.5, goal_id="g", waypoints=((1.0, 2.0), (3.0, 4.0)), length=2.8284, method="field",
@@ -57,3 +76,55 @@ def test_round_trip(tmp_path):
     schemas = {s.name: json.loads(s.data) for s in summary.schemas.values()}
     assert set(schemas) == {"NavState", "Plan", "Event"}
     assert all(s.encoding == "jsonschema" for s in summary.schemas.values())
+
+
+#: one message of each type a key of the contract carries
+SAMPLES: dict[str, Message] = {m.KIND: m for m in (
+    Goal(stamp=1.0, position=(9.0, 9.0), id="g"),
+    MapUpdate(stamp=1.0, add=((3.0, 4.0),), id="m"),
+    Cancel(stamp=1.0, goal_id="g", reason="test"),
+    Resume(stamp=1.0, goal_id="g"),
+    PLAN, NAV, EVENT,
+    Origin(stamp=1.0, latitude=47.0, longitude=8.0, altitude=2.5),
+    CurrentEstimate(stamp=1.0, velocity=(0.1, -0.2), sigma=(0.01, 0.01), samples=3, source="dvl"),
+    Setpoint(stamp=1.0, goal_id="g", v_desired=(1.0, 0.0), v_current=(0.1, 0.0), v_plan=(0.9, 0.0)),
+    Truth(stamp=1.0, position=(1.0, 2.0), velocity=(0.5, 0.0), current=(0.1, 0.0), collided=False,
+          armed=True, mode="GUIDED"),
+)}
+
+
+def icd_keys() -> dict[str, str]:
+    """The ICD's key table: key (``{v}`` as ``uuv1``) -> payload, for keys that carry a message."""
+    text = ICD.read_text(encoding="utf-8")
+    table = text.split("## Zenoh key expressions", 1)[1].split("\n## ", 1)[0]
+    rows = re.findall(r"^\| `(uuv/\{v\}/[^`]+)` \| [^|]+ \| ([^|]+?) \|", table, flags=re.M)
+    assert len(rows) >= 12, rows  # the table was found
+    return {key.replace("{v}", "uuv1"): payload for key, payload in rows if "{service}" not in key}
+
+
+def test_every_key_of_the_contract_is_recorded_and_decodes(tmp_path):
+    table = icd_keys()
+    assert {"uuv/uuv1/origin", "uuv/uuv1/cancel", "uuv/uuv1/resume"} <= set(table)
+    buf = io.BytesIO()
+    rec = McapRecorder(buf)
+    for key, payload in table.items():
+        assert message_class(key) is not None, f"{key} ({payload}) is not recorded"
+        assert message_class(key).KIND == payload, key
+        assert rec.write(key, encode(SAMPLES[payload]), 2.0), key
+    rec.finish()
+    assert (rec.stats.written, rec.stats.undecodable) == (len(table), 0)
+    path = tmp_path / "all.mcap"
+    path.write_bytes(buf.getvalue())
+    got = {r.key: r.message for r in read_recording(path)}
+    assert got == {key: SAMPLES[payload] for key, payload in table.items()}
+
+
+def test_every_key_function_has_its_payload():
+    """A key built by protocol/keys.py for one vehicle is in keys.PAYLOADS (so it is recorded),
+    unless it is a wildcard, a status queryable or a liveliness token."""
+    single = {name for name, fn in vars(keys).items()
+              if inspect.isfunction(fn) and fn.__module__ == keys.__name__
+              and list(inspect.signature(fn).parameters) == ["vehicle"] and name != "check_vehicle"
+              and "*" not in fn("uuv1")}
+    assert single == {fn.__name__ for fn in keys.PAYLOADS}
+    assert set(keys.PAYLOADS.values()) <= set(SAMPLES)
