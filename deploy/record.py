@@ -1,14 +1,14 @@
 """Recordings of the bus as MCAP files, and replay (``uuv record`` / ``uuv replay``).
 
-Every sample under ``uuv/{v}/**`` whose key names a message of the contract (docs/ICD.md, the
-table ``protocol.keys.PAYLOADS``: goal, map, cancel, resume, plan, nav, origin, current, setpoint,
-event, sim/truth) is written to an MCAP file (the robotics log format that Foxglove, the ``mcap`` CLI and ROS 2 tools
-read) on a channel named after its key, encoded as JSON with a JSON Schema per message type, so a
-viewer decodes it without this project's code. Beside them go the same messages in Foxglove's own
-schemas (:mod:`deploy.foxglove_map`, the mapping of the live view ``uuv foxglove``): pose, true
-pose, plan, current arrow, log, and the map when a scenario is given, so a recording opens in
-Foxglove with the same panels. Log time is the time of reception, publish time the message's own
-``stamp``. Samples that do not decode are counted, not written.
+Every sample under ``uuv/{v}/**`` whose key names a message of the contract (docs/ICD.md, the table
+``protocol.keys.PAYLOADS``: goal, map, cancel, resume, plan, nav, origin, current, setpoint, event,
+sim/truth) is written to an MCAP file (the robotics log format that Foxglove, the ``mcap`` CLI and
+ROS 2 tools read) on a channel named after its key, encoded as JSON with a JSON Schema per message
+type, so a viewer decodes it without this project's code. Beside them go the same messages in
+Foxglove's own schemas (:mod:`deploy.foxglove_map`, the mapping of the live view ``uuv foxglove``):
+pose, true pose, plan, current arrow, log, and the map when a scenario is given, so a recording
+opens in Foxglove with the same panels. Log time is the time of reception, publish time the
+message's own ``stamp``. Samples that do not decode are counted, not written.
 
 Replay puts each recorded message back on its key in msgpack (the bus's own encoding), in the
 recorded order, with the recorded gaps divided by ``speed``.
