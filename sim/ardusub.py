@@ -228,7 +228,12 @@ class World:
             veh.pwm = (veh.hydro.pwm_neutral,) * 6
             veh.state = hydro.step(veh.state, h, veh.pwm, c, veh.hydro)
         hs = veh.state
-        if self.ndim == 2:  # a 2D vehicle stays at its depth
+        if self.ndim == 2 and not (engaged and self.depth >= veh.hydro.height):
+            # a 2D vehicle stays at its depth. Flying fully submerged, ArduSub's depth hold keeps it
+            # there (within millimetres) with the thrust that balances its buoyancy, the thrust
+            # model's vertical bias; pinned there kinematically it would show no such thrust, and
+            # the estimator read the missing 0.63 N as a vertical current of about 0.1 m/s.
+            # Disengaged, or at the surface, it is pinned.
             hs = hydro.HydroState(np.array([hs.position[0], hs.position[1], self.depth]),
                                   np.array([hs.velocity[0], hs.velocity[1], 0.0]), hs.yaw, hs.t)
         p0 = self.state.position
