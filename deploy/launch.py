@@ -149,7 +149,7 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
         # the estimator must know what the vehicle's setpoint means (over ground: the command says
         # nothing about the water; the current comes from the DVL or the motor outputs)
         ("estimator", py + ["services.estimator", "--tau", str(sc.time_constant), "--semantics",
-                            velocity_semantics(sc, ardusub), *z]),
+                            velocity_semantics(sc, ardusub), "--ndim", str(sc.ndim), *z]),
         ("controller", py + ["services.controller", "--mavlink", f"udpin:127.0.0.1:{mavlink_port}",
                              "--max-speed", str(sc.max_speed),
                              "--velocity-semantics", velocity_semantics(sc, ardusub),

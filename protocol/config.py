@@ -131,7 +131,8 @@ KEYS: tuple[Key, ...] = (
         _one("estimator", "max_speed"), unit="m/s"),
     Key("estimator", "stale", "float", "the estimate is invalid after this long without navigation",
         _one("estimator", "stale"), unit="s"),
-    Key("estimator", "ndim", "int", "dimension published before the first NavState",
+    Key("estimator", "ndim", "int", "the map's dimension, that of the estimate (a plan of another "
+        "dimension overrides it)",
         _one("estimator", "ndim")),
     Key("estimator", "semantics", "str", "what the vehicle's velocity setpoint means (keep it equal to "
         "[controller] velocity_semantics)", _one("estimator", "semantics")),

@@ -59,7 +59,8 @@ def parse_args(argv: list[str]) -> tuple[EstimatorConfig, LogOptions]:
     p.add_argument("--stale", type=_positive, default=d["stale"].default,
                    help="estimate invalid after this long without navigation [s] (default %(default)s)")
     p.add_argument("--ndim", type=int, choices=(2, 3), default=d["ndim"].default,
-                   help="dimension published before the first NavState (default %(default)s)")
+                   help="the map's dimension: that of the current estimated (a plan of another "
+                        "dimension overrides it) (default %(default)s)")
     p.add_argument("--semantics", choices=sources.SEMANTICS, default=d["semantics"].default,
                    help="what the vehicle's velocity setpoint is: through the water (the command then "
                         "measures the water velocity) or over ground (ArduSub GUIDED: it does not) "

@@ -7,7 +7,10 @@
     python -m services.estimator calibrate ...   (services.estimator.calibrate)
 
 Data flow: ``uuv/{v}/nav`` samples land in the Bus inbox; the loop decodes each one
-(``protocol.codec``), :class:`services.estimator.sources.SourceSelector` picks its through-water
+(``protocol.codec``), keeps the components of the map's dimension (``--ndim``, which the launcher
+sets from the scenario; a Plan on ``uuv/{v}/plan`` of another dimension overrides it: a 2D map's
+vehicle has no vertical current, whatever its 3D navigation says), and
+:class:`services.estimator.sources.SourceSelector` picks its through-water
 velocity (a DVL water track, the thrust model on the motor PWMs, or for a water-relative vehicle
 the command) and the filter fuses the over-ground velocity against it. The estimate says which
 source it used and carries its covariance. At a fixed rate against
@@ -28,7 +31,7 @@ from protocol import keys
 from protocol.bus import Bus, BusConfig, Inbound, open_session
 from protocol.codec import decode
 from protocol.errors import ProtocolError
-from protocol.messages import CurrentEstimate, NavState, Status
+from protocol.messages import CurrentEstimate, NavState, Plan, Status
 from services.estimator import sources as src
 from services.estimator import thrust_model as tm
 from services.estimator.filter import CurrentFilter, FilterInputError, Outcome
@@ -50,7 +53,7 @@ class EstimatorConfig:
     max_speed: float = 2.0  # [m/s] vehicle top speed through the water
     sigma0: float = 1.0  # [m/s] prior 1-sigma of the current
     stale: float = 2.0  # [s] without accepted samples -> valid=False
-    ndim: int = 2  # dimension published before the first NavState
+    ndim: int = 2  # the map's dimension, 2 | 3, until a Plan says otherwise
     semantics: str = src.OVER_GROUND  # what the vehicle's setpoint is (sources.SEMANTICS)
     model: str = str(tm.DEFAULT_MODEL)  # thrust model file (services.estimator.thrust_model)
     dvl_sigma: float = 0.02  # [m/s] DVL water-track noise, 1-sigma per axis
@@ -59,7 +62,8 @@ class EstimatorConfig:
 
 
 class EstimatorService:
-    """The adapter: one Bus, one CurrentFilter (created on the first NavState, in its dimension)."""
+    """The adapter: one Bus, one CurrentFilter (created on the first NavState, in the map's
+    dimension :attr:`ndim`)."""
 
     def __init__(self, bus: Bus, cfg: EstimatorConfig, model: tm.VehicleModel | None = None) -> None:
         self.bus = bus
@@ -71,6 +75,7 @@ class EstimatorService:
         self.source = src.NONE  # of the last fused measurement
         self.sources = {s: 0 for s in src.SOURCES}
         self.filter: CurrentFilter | None = None
+        self.ndim = cfg.ndim  # the map's dimension: the estimate's
         self.last_nav: float | None = None  # [s] UNIX time of the last NavState received
         self.bad = 0  # malformed or unusable NavState messages
         self.outcomes = {o.value: 0 for o in Outcome}
@@ -92,10 +97,14 @@ class EstimatorService:
                                "bad_messages": self.bad, "dropped": self.bus.dropped,
                                "outcomes": dict(self.outcomes), "source": self.source,
                                "sources": dict(self.sources), "semantics": self.cfg.semantics,
+                               "ndim": self.ndim,
                                "model": self.model.name})
 
     # ----------------------------------------------------------------- input
     def handle(self, item: Inbound) -> None:
+        if item.tag == "plan":
+            self.on_plan(item)
+            return
         try:
             nav = decode(NavState, item.payload)
         except ProtocolError as exc:
@@ -103,20 +112,27 @@ class EstimatorService:
             self._warn("bad-nav", f"ignoring a malformed NavState on {item.key}: {exc}")
             return
         self.last_nav = item.received
-        ndim = len(nav.velocity)
-        if self.filter is None or self.filter.ndim != ndim:
-            if self.filter is not None:
-                self._warn("ndim", f"NavState changed to {ndim}D: estimator restarted")
+        n = self.ndim
+        if len(nav.velocity) < n:
+            self.bad += 1
+            self._warn("bad-input", f"ignoring a {len(nav.velocity)}D NavState: the map is {n}D")
+            return
+        if self.filter is None:
             c = self.cfg
-            self.filter = CurrentFilter(ndim, c.q, c.r, c.tau, c.max_speed, sigma0=c.sigma0,
+            self.filter = CurrentFilter(n, c.q, c.r, c.tau, c.max_speed, sigma0=c.sigma0,
                                         command_since_previous=True)
             self.selector.reset()
+
+        def cut(v: tuple[float, ...] | None) -> tuple[float, ...] | None:
+            return None if v is None else v[:n]  # NED: the first n are the map's axes
+
         try:
-            m = self.selector.select(nav.stamp, nav.velocity, attitude=nav.attitude, motor_pwm=nav.motor_pwm,
-                                     dvl_water_velocity=nav.dvl_water_velocity,
-                                     water_velocity=nav.water_velocity, commanded=nav.commanded,
+            m = self.selector.select(nav.stamp, nav.velocity[:n], attitude=nav.attitude,
+                                     motor_pwm=nav.motor_pwm, dvl_water_velocity=cut(nav.dvl_water_velocity),
+                                     water_velocity=cut(nav.water_velocity), commanded=cut(nav.commanded),
                                      armed=nav.armed)
-            out = self.filter.update(nav.stamp, nav.velocity, m.velocity, m.commanded, water_cov=m.covariance)
+            out = self.filter.update(nav.stamp, nav.velocity[:n], m.velocity, m.commanded,
+                                     water_cov=m.covariance)
         except (FilterInputError, src.SourceError) as exc:  # NavState validation makes this unlikely
             self.bad += 1
             self._warn("bad-input", f"ignoring an unusable NavState: {exc}")
@@ -129,11 +145,24 @@ class EstimatorService:
             self._warn("reset", f"current estimate reset after {self.filter.max_rejections} "
                                 "rejected samples in a row (the current changed or navigation jumped)")
 
+    def on_plan(self, item: Inbound) -> None:
+        """A Plan's waypoints have the map's dimension: estimate the current in it (the
+        estimator restarts when it differs from ``--ndim``)."""
+        try:
+            plan = decode(Plan, item.payload)
+        except ProtocolError:
+            return  # the planner's business; the controller reports bad plans
+        n = len(plan.waypoints[0])
+        if n != self.ndim:
+            self._warn("ndim", f"the map is {n}D (plan of goal {plan.goal_id}), not {self.ndim}D: "
+                               f"estimating the {n}D current from now on (give --ndim {n})")
+            self.ndim, self.filter, self.source = n, None, src.NONE
+
     # ----------------------------------------------------------------- output
     def estimate(self, now: float) -> CurrentEstimate:
         f = self.filter
         if f is None:
-            n = self.cfg.ndim
+            n = self.ndim
             return CurrentEstimate(stamp=now, velocity=(0.0,) * n, sigma=(self.cfg.sigma0,) * n,
                                    samples=0, valid=False, source=src.NONE)
         est = f.estimate(now)
@@ -159,6 +188,7 @@ class EstimatorService:
     def run(self, stop: threading.Event) -> None:
         """Handle NavState samples as they come; publish every 1 / rate seconds."""
         self.bus.subscribe(keys.nav(self.bus.vehicle), "nav")
+        self.bus.subscribe(keys.plan(self.bus.vehicle), "plan")
         period = 1.0 / self.cfg.rate
         next_pub = time.monotonic()
         while not stop.is_set():
