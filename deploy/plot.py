@@ -11,6 +11,7 @@ Needs the optional extra ``.[plot]`` (matplotlib). Styles are shared with ``pyth
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -49,6 +50,22 @@ def load_mission(path: Path) -> Mission:
     return m
 
 
+def rows(vectors: Iterable[Sequence[float]]) -> np.ndarray:
+    """Vectors of 2 or 3 components as the rows of one array, a missing z as NaN (left out of the
+    lines): a recording may mix them, e.g. a 2D map's estimates beside 3D navigation, or the
+    estimates of an estimator restarted in another dimension."""
+    vs = [tuple(v) for v in vectors]
+    out = np.full((len(vs), max((len(v) for v in vs), default=0)), np.nan)
+    for i, v in enumerate(vs):
+        out[i, : len(v)] = v
+    return out
+
+
+def _speed(vectors: Iterable[Sequence[float]]) -> np.ndarray:
+    """|v| of each vector [m/s], over the components it has."""
+    return np.sqrt(np.nansum(np.square(rows(vectors)), axis=1))
+
+
 def plot_mission(m: Mission, out: Path, *, scenario: Scenario | None = None,
                  title: str = "") -> dict[str, float]:
     """Write the picture to ``out``; returns the figures it shows (largest cross-track [m], ...)."""
@@ -73,22 +90,22 @@ def plot_mission(m: Mission, out: Path, *, scenario: Scenario | None = None,
                                                            distinct[-1].stamp):
             distinct.append(p)
     for i, p in enumerate(distinct):
-        w = np.array(p.waypoints)
+        w = rows(p.waypoints)
         last = i == len(distinct) - 1
         ax.plot(w[:, 0], w[:, 1], **ps.PLAN, alpha=1.0 if last else 0.15 + 0.5 * i / max(1, len(distinct)),
                 label="plan" if last else None)
     if m.truth:
-        tp = np.array([t.position for _, t in m.truth])
+        tp = rows(t.position for _, t in m.truth)
         ax.plot(tp[:, 0], tp[:, 1], **ps.TRUE_TRACK, label="true track")
         step = max(1, len(m.truth) // 12)
-        cur = np.array([t.current for _, t in m.truth[::step]])
+        cur = rows(t.current for _, t in m.truth[::step])
         ax.quiver(tp[::step, 0], tp[::step, 1], cur[:, 0], cur[:, 1], **ps.CURRENT, label="current (true)")
         hits = [t.position for _, t in m.truth if t.collided]
         if hits:
-            h = np.array(hits)
+            h = rows(hits)
             ax.plot(h[:, 0], h[:, 1], **ps.COLLISION, label="collision")
     if m.nav:
-        npos = np.array([s.position for _, s in m.nav])
+        npos = rows(s.position for _, s in m.nav)
         ax.plot(npos[:, 0], npos[:, 1], **ps.EST_TRACK, label="estimated track (nav)")
     if distinct:
         goal = distinct[-1].waypoints[-1]
@@ -110,27 +127,28 @@ def plot_mission(m: Mission, out: Path, *, scenario: Scenario | None = None,
     ax2 = fig.add_subplot(grid[2], sharex=ax1)
     if m.truth:
         t = np.array([t for t, _ in m.truth])
-        ax2.plot(t, np.linalg.norm([s.velocity for _, s in m.truth], axis=1), **ps.SERIES[0], label="true")
+        ax2.plot(t, _speed(s.velocity for _, s in m.truth), **ps.SERIES[0], label="true")
     if m.nav:
         t = np.array([t for t, _ in m.nav])
-        ax2.plot(t, np.linalg.norm([s.velocity for _, s in m.nav], axis=1), **ps.SERIES[1], label="nav")
+        ax2.plot(t, _speed(s.velocity for _, s in m.nav), **ps.SERIES[1], label="nav")
     ax2.set_ylabel("speed over ground [m/s]")
     ax2.legend(fontsize=7)
     ax3 = fig.add_subplot(grid[3], sharex=ax1)
     if m.current:
         t = np.array([t for t, _ in m.current])
-        v = np.array([c.velocity for _, c in m.current])
-        s = np.array([c.sigma for _, c in m.current])
+        v = rows(c.velocity for _, c in m.current)
+        s = rows(c.sigma for _, c in m.current)
         for k, name in enumerate("xyz"[: v.shape[1]]):
             ax3.plot(t, v[:, k], **ps.SERIES[k], label=f"estimate {name}")
             ax3.fill_between(t, v[:, k] - s[:, k], v[:, k] + s[:, k], color=ps.SERIES[k]["color"], alpha=0.15)
         if m.truth:
             tt = np.array([t for t, _ in m.truth])
-            tc = np.array([s.current for _, s in m.truth])
+            tc = rows(s.current for _, s in m.truth)
             for k in range(min(v.shape[1], tc.shape[1])):
                 ax3.plot(tt, tc[:, k], **ps.TRUTH_SERIES, color=ps.SERIES[k]["color"])
-            err = np.linalg.norm(v[-1, : tc.shape[1]] - tc[-1, : v.shape[1]])
-            summary["final_current_error"] = float(err)
+            last, true = m.current[-1][1].velocity, m.truth[-1][1].current
+            n = min(len(last), len(true))  # the components both have
+            summary["final_current_error"] = float(np.linalg.norm(np.subtract(last[:n], true[:n])))
     ax3.set_ylabel("current [m/s]")
     ax3.set_xlabel("time [s]")
     ax3.legend(fontsize=7, ncol=3)
