@@ -52,7 +52,7 @@ def test_thrust_model_estimate_on_an_over_ground_vehicle(tmp_path, speed, direct
     for s in late:
         assert s[1].valid and s[1].source == "thrust_model"
         assert _error(s) <= TOLERANCE, f"estimate {s[1].velocity} vs true {s[2]} at {s[0]:.1f} s"
-        assert s[1].covariance is not None and abs(s[1].velocity[2]) <= TOLERANCE
+        assert s[1].covariance is not None and len(s[1].velocity) == 2  # the map's: no vertical
     print(f"current {speed} m/s from {direction:g} deg: error at 20 s {_error(late[-1]):.3f} m/s")
 
 
