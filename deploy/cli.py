@@ -335,15 +335,34 @@ class View:
     plan: Plan | None = None
     events: list[Event] = field(default_factory=list)
     lock: threading.Lock = field(default_factory=threading.Lock)
+    n_events: int = 0  # events added in all
+    n_shown: int = 0  # of them, shown by :meth:`plain`
 
     def add_event(self, ev: Event) -> None:
         with self.lock:
             self.events = [*self.events[-7:], ev]
+            self.n_events += 1
 
     def lines(self, vehicle: str, now: float) -> list[str]:
         with self.lock:
-            nav, cur, sp, pl, evs = self.nav, self.current, self.setpoint, self.plan, list(self.events)
-        out = [f"uuv watch — vehicle {vehicle} — {time.strftime('%H:%M:%S', time.localtime(now))}"]
+            evs = list(self.events)
+        return self._lines(vehicle, now, evs)
+
+    def plain(self, vehicle: str, now: float) -> list[str]:
+        """The view for a pipe: each event that came since the last call on a line of its own
+        (once), then one line with everything else :meth:`lines` shows."""
+        with self.lock:
+            new = min(self.n_events - self.n_shown, len(self.events))
+            self.n_shown = self.n_events
+            evs = self.events[len(self.events) - new:]
+        state = self._lines(vehicle, now, [])[1:-1]  # no header, no "events"
+        return [f"{_clock(e.stamp)} event {e.level} [{e.source}] {e.kind}: {e.message}" for e in evs] + [
+            f"{_clock(now)} " + " | ".join(" ".join(line.split()) for line in state)]
+
+    def _lines(self, vehicle: str, now: float, evs: list[Event]) -> list[str]:
+        with self.lock:
+            nav, cur, sp, pl = self.nav, self.current, self.setpoint, self.plan
+        out = [f"uuv watch — vehicle {vehicle} — {_clock(now)}"]
         if nav is None:
             out.append("vehicle      no navigation yet")
         else:
@@ -366,9 +385,12 @@ class View:
                        f"{'' if cur.valid else '(not valid yet)'}")
         out.append("events")
         for ev in evs:
-            stamp = time.strftime("%H:%M:%S", time.localtime(ev.stamp))
-            out.append(f"  {stamp} {ev.level:<7} [{ev.source}] {ev.kind}: {ev.message}")
+            out.append(f"  {_clock(ev.stamp)} {ev.level:<7} [{ev.source}] {ev.kind}: {ev.message}")
         return out
+
+
+def _clock(stamp: float) -> str:
+    return time.strftime("%H:%M:%S", time.localtime(stamp))
 
 
 def _vec(v: Sequence[float]) -> str:
@@ -394,12 +416,12 @@ def cmd_watch(ns: argparse.Namespace) -> int:
         end = time.monotonic() + ns.duration if ns.duration else math.inf
         try:
             while time.monotonic() < end:
-                lines = view.lines(ns.vehicle, time.time())
                 if tty:
+                    lines = view.lines(ns.vehicle, time.time())
                     width = shutil.get_terminal_size().columns
                     sys.stdout.write("\x1b[H\x1b[2J" + "\n".join(line[:width] for line in lines) + "\n")
                 else:
-                    sys.stdout.write(" | ".join(lines[1:4]) + "\n")
+                    sys.stdout.write("\n".join(view.plain(ns.vehicle, time.time())) + "\n")
                 sys.stdout.flush()
                 time.sleep(min(ns.period, max(0.0, end - time.monotonic())))
         except KeyboardInterrupt:

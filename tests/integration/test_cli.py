@@ -17,11 +17,12 @@ from deploy.cli import (
     EXIT_NO_PATH,
     EXIT_REACHED,
     CliError,
+    View,
     follow,
     parse_points,
     status_table,
 )
-from protocol.messages import Event, Status
+from protocol.messages import CurrentEstimate, Event, NavState, Plan, Setpoint, Status
 from tests.support.harness import ROOT, free_port, running, wait_for
 from tests.support.missions import write_scenario
 
@@ -77,6 +78,36 @@ def test_status_table_says_how_fresh_each_input_is():
 def uuv(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "deploy.cli", *args], cwd=ROOT, capture_output=True,
                           text=True, timeout=timeout)
+
+
+def test_watch_piped_shows_what_the_screen_shows():
+    """Not a terminal: one line per refresh with the whole view, each event once on its own line."""
+    t = time.mktime((2026, 1, 2, 3, 4, 5, 0, 0, -1))
+    view = View(nav=NavState(stamp=t - 0.25, position=(1.0, 2.0, 2.0), velocity=(0.5, 0.0, 0.0), armed=True,
+                             mode="GUIDED"),
+                plan=Plan(stamp=t, goal_id="g1", waypoints=((1.0, 2.0), (9.0, 2.0)), length=8.0,
+                          method="field", speed=1.0),
+                setpoint=Setpoint(stamp=t, goal_id="g1", v_desired=(1.0, 0.0), v_current=(0.2, 0.0),
+                                  v_plan=(0.8, 0.0), v_sent=(1.0, 0.0), semantics="over_ground",
+                                  cross_track=0.12, distance_to_go=7.5),
+                current=CurrentEstimate(stamp=t, velocity=(0.2, 0.01), sigma=(0.03, 0.03)))
+    view.add_event(ev("plan_ready"))
+    view.add_event(ev("failsafe", None, "warning", "controller"))
+    first = view.plain("uuv1", t)
+    assert first[:2] == [f"{time.strftime('%H:%M:%S', time.localtime(1.0))} event info [planner] "
+                         "plan_ready: plan_ready",
+                         f"{time.strftime('%H:%M:%S', time.localtime(1.0))} event warning [controller] "
+                         "failsafe: failsafe"]
+    assert first[2] == (
+        "03:04:05 vehicle GUIDED ARMED link ok (0.2 s ago) | position (+1.00, +2.00, +2.00) m velocity "
+        "(+0.50, +0.00, +0.00) m/s | plan goal g1 seq 0 (goal), 2 waypoints, 8.0 m | to go 7.50 m "
+        "cross-track 0.12 m | setpoint v_d (+1.00, +0.00) v_cur (+0.20, +0.00) v_plan (+0.80, +0.00) m/s | "
+        "sent (+1.00, +0.00) m/s (over ground) | current (+0.20, +0.01) m/s ± (+0.03, +0.03)")
+    assert len(first) == 3
+    assert view.plain("uuv1", t) == first[2:]  # the events once only
+    view.add_event(ev("goal_reached", source="controller"))
+    assert [line.split(" ", 1)[1] for line in view.plain("uuv1", t)[:-1]] == [
+        "event info [controller] goal_reached: goal_reached"]
 
 
 @pytest.mark.process
@@ -135,11 +166,12 @@ def test_goal_wait_status_watch_map_against_the_stack(tmp_path):
         wait_for(lambda: any(e.kind == "map_updated" for e in st.rec.snapshot("events")[n:]), 10,
                  "map_updated after uuv map add")
 
-        r = uuv("watch", "--duration", "1.5", "--period", "0.5", *ep)
+        r = uuv("watch", "--duration", "1.5", "--period", "0.5", *ep)  # piped: plain lines
         assert r.returncode == 0, r.stderr
-        lines = r.stdout.strip().splitlines()
+        lines = [line for line in r.stdout.strip().splitlines() if " event " not in line]
         assert len(lines) >= 2, r.stdout
-        assert all("GUIDED" in line and "position" in line for line in lines[1:]), r.stdout
+        assert all(part in line for line in lines[1:] for part in (  # what the screen shows
+            "GUIDED", "position", "plan goal to-cancel", "to go", "cross-track", "current (")), r.stdout
 
 
 @pytest.mark.sitl
