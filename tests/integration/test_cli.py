@@ -191,6 +191,12 @@ def test_record_a_mission_and_replay_it(tmp_path):
             wait_for(lambda: len(st.rec.snapshot("truth")) > n_truth + 10, 15, "truth while recording")
             r = uuv("goal", "11", "9", "--id", "rec-goal", "--wait", *ep)
             assert r.returncode == EXIT_REACHED, r.stdout + r.stderr
+            # the recorder gets goal_reached from the router when uuv does, give or take its
+            # scheduling: stopped the moment uuv exits (some 40 ms later), it may not have it yet.
+            # A second of the vehicle's truth after the arrival, seen here, has passed it too
+            reached = st.wait_event("goal_reached", "rec-goal", timeout=10)
+            wait_for(lambda: st.rec.snapshot("truth")[-1].stamp > reached.stamp + 1.0, 15,
+                     "a second of truth after the arrival")
         finally:
             rec.send_signal(subprocess.signal.SIGINT)
             out, err = rec.communicate(timeout=20)
