@@ -171,7 +171,7 @@ def test_goal_wait_status_watch_map_against_the_stack(tmp_path):
         lines = [line for line in r.stdout.strip().splitlines() if " event " not in line]
         assert len(lines) >= 2, r.stdout
         assert all(part in line for line in lines[1:] for part in (  # what the screen shows
-            "GUIDED", "position", "plan goal to-cancel", "to go", "cross-track", "current (")), r.stdout
+            "GUIDED", "position", "to go", "cross-track", "setpoint v_d", "current (")), r.stdout
 
 
 @pytest.mark.sitl
