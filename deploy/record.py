@@ -40,7 +40,16 @@ from protocol.errors import ProtocolError
 from protocol.messages import Message
 from protocol.scenario import Scenario
 
-MESSAGES: dict[str, type[Message]] = {cls.KIND: cls for cls in Message.__subclasses__()}
+
+def _message_types(base: type[Message] = Message) -> Iterator[type[Message]]:
+    """Every message type of protocol/messages.py (subclasses of subclasses too)."""
+    for cls in base.__subclasses__():
+        if not cls.__name__.startswith("_"):
+            yield cls
+        yield from _message_types(cls)
+
+
+MESSAGES: dict[str, type[Message]] = {cls.KIND: cls for cls in _message_types()}
 #: key suffix (after ``uuv/{v}/``) -> message class, for every key of protocol.keys.PAYLOADS
 TOPICS: dict[str, type[Message]] = {
     build(keys.DEFAULT_VEHICLE).split("/", 2)[2]: MESSAGES[kind] for build, kind in keys.PAYLOADS.items()
