@@ -1,13 +1,14 @@
 """Recordings of the bus as MCAP files, and replay (``uuv record`` / ``uuv replay``).
 
-Every sample under ``uuv/{v}/**`` whose key names a message of the contract (docs/ICD.md) is
-written to an MCAP file (the robotics log format that Foxglove, the ``mcap`` CLI and ROS 2 tools
-read) on a channel named after its key, encoded as JSON with a JSON Schema per message type, so a
-viewer decodes it without this project's code. Beside them go the same messages in Foxglove's own
-schemas (:mod:`deploy.foxglove_map`, the mapping of the live view ``uuv foxglove``): pose, true
-pose, plan, current arrow, log, and the map when a scenario is given, so a recording opens in
-Foxglove with the same panels. Log time is the time of reception, publish time the message's own
-``stamp``. Samples that do not decode are counted, not written.
+Every sample under ``uuv/{v}/**`` whose key names a message of the contract (docs/ICD.md, the table
+``protocol.keys.PAYLOADS``: goal, map, cancel, resume, plan, nav, origin, current, setpoint, event,
+sim/truth) is written to an MCAP file (the robotics log format that Foxglove, the ``mcap`` CLI and
+ROS 2 tools read) on a channel named after its key, encoded as JSON with a JSON Schema per message
+type, so a viewer decodes it without this project's code. Beside them go the same messages in
+Foxglove's own schemas (:mod:`deploy.foxglove_map`, the mapping of the live view ``uuv foxglove``):
+pose, true pose, plan, current arrow, log, and the map when a scenario is given, so a recording
+opens in Foxglove with the same panels. Log time is the time of reception, publish time the
+message's own ``stamp``. Samples that do not decode are counted, not written.
 
 Replay puts each recorded message back on its key in msgpack (the bus's own encoding), in the
 recorded order, with the recorded gaps divided by ``speed``.
@@ -36,23 +37,22 @@ from deploy.foxglove_map import FoxgloveMapper
 from protocol import keys
 from protocol.codec import ENCODING, decode, encode
 from protocol.errors import ProtocolError
-from protocol.messages import (
-    CurrentEstimate,
-    Event,
-    Goal,
-    MapUpdate,
-    Message,
-    NavState,
-    Plan,
-    Setpoint,
-    Truth,
-)
+from protocol.messages import Message
 from protocol.scenario import Scenario
 
-#: key suffix (after ``uuv/{v}/``) -> message class
+
+def _message_types(base: type[Message] = Message) -> Iterator[type[Message]]:
+    """Every message type of protocol/messages.py (subclasses of subclasses too)."""
+    for cls in base.__subclasses__():
+        if not cls.__name__.startswith("_"):
+            yield cls
+        yield from _message_types(cls)
+
+
+MESSAGES: dict[str, type[Message]] = {cls.KIND: cls for cls in _message_types()}
+#: key suffix (after ``uuv/{v}/``) -> message class, for every key of protocol.keys.PAYLOADS
 TOPICS: dict[str, type[Message]] = {
-    "goal": Goal, "map": MapUpdate, "plan": Plan, "nav": NavState, "current": CurrentEstimate,
-    "setpoint": Setpoint, "event": Event, "sim/truth": Truth,
+    build(keys.DEFAULT_VEHICLE).split("/", 2)[2]: MESSAGES[kind] for build, kind in keys.PAYLOADS.items()
 }
 BY_KIND = {cls.KIND: cls for cls in TOPICS.values()}
 PROFILE = "uuv-cbnnp"
