@@ -141,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench", description=(__doc__ or "").split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="a subset of a few minutes")
     ap.add_argument("--only", default="", help=f"comma-separated benchmarks among {', '.join(BENCHES)}")
-    ap.add_argument("--markdown", action="store_true", help="Markdown tables (for the README)")
+    ap.add_argument("--markdown", action="store_true", help="Markdown tables (for docs/performance.md)")
     ap.add_argument("--json", type=Path, help="also write every result to this JSON file")
     ap.add_argument("--list", action="store_true", help="list the benchmarks and exit")
     ap.add_argument("--from-json", type=Path, metavar="FILE",

@@ -3,29 +3,9 @@
     python -m deploy.launch [--scenario FILE] [--config VEHICLE.toml] [--connect ENDPOINT]
                             [--exit-on-arrival] [--sitl sim|ardusub] [--ardusub PATH] [--gcs URL ...]
 
-Starts a router (unless ``--connect``), the three services and the simulator with the
-scenario's settings as child processes, waits until every service holds its liveliness
-token and the vehicle's navigation flows, sends the scenario's goal (if it has one), prints
-progress and, at the end of every goal (whoever sent it), that goal's summary: planned length,
-travelled length, largest cross-track error, time (:mod:`deploy.goal_summary`). Stops every
-child on SIGINT/SIGTERM; exits non-zero if a child died.
-Children's logs go to ``--log-dir`` (default: a fresh temporary folder, printed).
-``--config`` (the vehicle file, ``deploy/vehicle.toml``) is passed to every service and the
-simulator; what the launcher wires itself (router endpoint, vehicle id, MAVLink link, the
-scenario's speed, compensation and semantics) is on their command lines and wins over the file.
-
-``--sitl ardusub`` flies ArduPilot's ArduSub SITL firmware (``--ardusub PATH`` or
-``$ARDUSUB_SITL``) instead of ``python -m sim``: the SITL runs in its own folder with the
-scenario's current as ``SIM_WIND_*`` (deploy/ardusub.py), ``python -m sim.sitl_truth`` publishes its
-ground truth as the ``sim`` service, and the stack sees the scenario shifted so that the start is
-local (0, 0) where the vehicle boots (:func:`deploy.ardusub.shift_scenario`). The launcher first
-sends a hold goal at the start, so that the vehicle is engaged (GUIDED is refused for ~30 s
-after boot) and the current is on before the scenario's goal is sent.
-
-A pilot (a ground station, system 255) takes the vehicle on a second MAVLink endpoint: with the
-simulator, ``--gcs URL`` (repeatable, e.g. ``udpin:127.0.0.1:14551``) is passed to ``python -m
-sim``; with ArduSub SITL the launcher prints the SITL's ground-station port, SERIAL2 (TCP 5763 +
-10·instance; SERIAL1 is the truth bridge's, and a SITL TCP port takes one client).
+Starts them as child processes, sends the scenario's goal, prints every goal's summary
+(:mod:`deploy.goal_summary`) and stops every child on SIGINT/SIGTERM. What it does step by step:
+docs/operating.md, "The launcher"; with ``--sitl ardusub``: docs/ardusub.md.
 """
 
 from __future__ import annotations

@@ -1,34 +1,9 @@
 """Where the estimator's through-water velocity comes from (pure: numpy + stdlib, no clock, no IO).
 
-The current filter (:mod:`services.estimator.filter`) measures ``c = v_ground - v_water``. The
-over-ground velocity is the navigation's; ``v_water`` comes, in order of preference, from (for a
-``water_relative`` vehicle the command, 3., comes before the thrust model, 2.: its own loop
-tracks the command through the water):
-
-1. ``dvl``: a DVL water track (NavState ``dvl_water_velocity``, NED [m/s]; or the older
-   NavState ``water_velocity``, a through-water velocity the vehicle reports), with the DVL's
-   noise ``dvl_sigma`` [m/s] per axis;
-2. ``thrust_model``: the motor PWMs (NavState ``motor_pwm``, SERVO_OUTPUT_RAW) and the attitude
-   through the thrust-drag model (:mod:`services.estimator.thrust_model`): the steady
-   water-relative velocity whose drag balances the thrust. The model is steady-state; here it is
-   corrected for the vehicle's acceleration (``mass`` [kg] times the finite difference of the
-   over-ground velocity between samples is not drag: ``F_drag = F_thrust - mass * a``, body frame)
-   and its variance per body axis ``j`` is
-
-       thrust_sigma^2 + (accel_share * du_j)^2 + dz_j
-
-   with ``du_j = min(mass |a_j| / (2 k_j |u_j|), sqrt(mass |a_j| / k_j))`` [m/s] the size of the
-   acceleration correction and ``dz_j = u_dz_j^2 / 3`` when a thruster that pushes along axis ``j``
-   sits inside its ESC deadzone but off neutral (the thrust is then unknown between 0 and the
-   deadzone's edge: ``u_dz_j`` is the water speed whose drag the deadzone's edge balances),
-   rotated to NED by the attitude;
-3. ``command``: the commanded velocity, modelled by the filter's first-order response, only for
-   a vehicle whose setpoint is a velocity through the water (``water_relative``); on an
-   over-ground vehicle (ArduSub GUIDED) the command says nothing about the water;
-4. ``none``: no measurement (the filter only predicts).
-
-A disarmed vehicle's thrusters are off: with no PWMs, a water-relative vehicle is taken as
-commanded zero (it drifts with the water).
+The current filter (:mod:`services.estimator.filter`) measures ``c = v_ground - v_water``; ``v_water``
+comes from ``dvl``, ``thrust_model`` (:mod:`services.estimator.thrust_model`), ``command`` or ``none``.
+The sources, their order of preference and their variances: docs/velocity-semantics.md,
+"The estimator's sources".
 """
 
 from __future__ import annotations
