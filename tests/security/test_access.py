@@ -120,7 +120,8 @@ def test_service_without_credentials_never_joins(router: Router, sec: Secrets, t
 
 
 KEYS = {
-    "goal": keys.goal(V), "map": keys.map_update(V), "cancel": keys.cancel(V), "plan": keys.plan(V),
+    "goal": keys.goal(V), "map": keys.map_update(V), "cancel": keys.cancel(V), "resume": keys.resume(V),
+    "plan": keys.plan(V),
     "nav": keys.nav(V),
     "setpoint": keys.setpoint(V), "current": keys.current(V), "truth": keys.truth(V),
     "origin": keys.origin(V), "event": keys.event(V), "status": keys.status(V, "planner"),
@@ -128,10 +129,10 @@ KEYS = {
 }
 ALLOWED = {
     "planner": {"plan", "event"},
-    "controller": {"nav", "setpoint", "origin", "event"},
+    "controller": {"nav", "setpoint", "origin", "event", "cancel"},  # cancel: an override aborts a goal
     "estimator": {"current", "event"},
     "sim": {"truth", "event"},
-    "operator": {"goal", "map", "cancel"},
+    "operator": {"goal", "map", "cancel", "resume"},
     "viewer": set(),
 }
 
