@@ -3,7 +3,7 @@
 * planner: the new one re-adopts the goal from its ``--state-file`` once a vehicle position
   arrives and publishes a plan for it from where the vehicle is;
 * controller: the new one takes the plan the planner re-sends every second, finds the
-  vehicle still GUIDED/armed (or re-engages it) and flies on;
+  vehicle still GUIDED/armed (a plan made before it started never engages a vehicle) and flies on;
 * estimator: the controller warns and keeps its last estimate; the new estimator resumes.
 
 Over the events of each test no accepted goal is left without an end.
