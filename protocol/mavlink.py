@@ -622,18 +622,6 @@ def companion_heartbeat() -> Message:
 
 
 # --------------------------------------------------------------------------- status text
-#: MAV_SEVERITY -> Event level: EMERGENCY..ERROR (0-3) error, WARNING (4) warning, others info.
-def severity_level(severity: int) -> str:
-    s = int(severity)
-    return "error" if s <= mav2.MAV_SEVERITY_ERROR else ("warning" if s == mav2.MAV_SEVERITY_WARNING
-                                                         else "info")
-
-
-def severity_name(severity: int) -> str:
-    entry = mav2.enums["MAV_SEVERITY"].get(int(severity))
-    return entry.name[len("MAV_SEVERITY_"):] if entry is not None else str(int(severity))
-
-
 def statustext(severity: int, text: str, *, chunk_id: int = 0, chunk_seq: int = 0) -> Message:
     """STATUSTEXT ``text`` (at most 50 characters per chunk) of ``severity`` (MAV_SEVERITY)."""
     return mav2.MAVLink_statustext_message(int(severity), text.encode("utf-8")[:50], chunk_id,
@@ -907,11 +895,21 @@ def servo_output_raw(time_usec: int, pwm: Sequence[int], port: int = 0) -> Messa
     return mav2.MAVLink_servo_output_raw_message(int(time_usec) & 0xFFFFFFFF, int(port), *ch)
 
 
-def parse_servo_output_raw(msg: Message, count: int = 8) -> tuple[int, ...]:
-    """The first ``count`` PWMs [us] of a SERVO_OUTPUT_RAW (servo1..)."""
-    if msg.get_type() != "SERVO_OUTPUT_RAW":
-        raise MavlinkError(f"not a SERVO_OUTPUT_RAW: {msg.get_type()}")
-    return tuple(int(getattr(msg, f"servo{i}_raw", 0) or 0) for i in range(1, count + 1))
+def parse_servo_output_raw(msg: Message) -> tuple[int, ...] | None:
+    """The PWM outputs [us] of a SERVO_OUTPUT_RAW, servo1 first (servo9..16 when the MAVLink 2
+    extension is present), trailing unused (0) outputs dropped; None when no output is in use or
+    a value is not an integer in [0, 65535]. The one reader of the message."""
+    vals: list[int] = []
+    for i in range(1, 17):
+        x = getattr(msg, f"servo{i}_raw", None)
+        if x is None:
+            break
+        if isinstance(x, bool) or not isinstance(x, int) or not 0 <= x <= 65535:
+            return None
+        vals.append(x)
+    while vals and vals[-1] == 0:
+        vals.pop()
+    return tuple(vals) if vals else None
 
 
 def dvl_water_track(time_usec: int, v_body: Sequence[float]) -> Message:

@@ -6,9 +6,11 @@ component ids from it, sets GUIDED with ``MAV_CMD_DO_SET_MODE``, arms with
 ``MAV_CMD_COMPONENT_ARM_DISARM``, requests telemetry with ``MAV_CMD_SET_MESSAGE_INTERVAL`` (each
 checked by its COMMAND_ACK, retried a bounded number of times), sends its own HEARTBEAT at 1 Hz
 and streams velocity setpoints (``SET_POSITION_TARGET_LOCAL_NED``, ``MAV_FRAME_LOCAL_NED``, type
-mask 3527). All encoding and decoding is in :mod:`protocol.mavlink`.
+mask 3527). All encoding and decoding is in :mod:`protocol.mavlink`; what the vehicle's messages
+mean and when to send (HEARTBEATs, command retries) is the sans-IO
+:class:`protocol.vehicle_session.VehicleSession`, which this link feeds and asks, under its lock.
 
-A receive thread keeps the latest :class:`VehicleState`; packets from other systems and
+A receive thread keeps the session's latest :class:`VehicleState`; packets from other systems and
 unparsable bytes are ignored and counted (:meth:`VehicleLink.stats`). Times in this module are
 ``time.monotonic()`` [s] except ``VehicleState.stamp`` (UNIX time [s]).
 
@@ -47,27 +49,23 @@ import math
 import select
 import threading
 import time
-from collections import Counter, deque
-from collections.abc import Sequence
+from collections import Counter
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from protocol import mavlink as ml
-from services.controller import telemetry as tm
+from protocol import vehicle_session as vs
+from protocol.vehicle_session import VehicleState
 from services.controller.tlog import TlogWriter
+
+__all__ = ["Engagement", "VehicleLink", "VehicleState"]
 
 log = logging.getLogger(__name__)
 mav2 = ml.mav2
 
 RECV_TIMEOUT = 0.1  # [s] each blocking receive
-HEARTBEAT_PERIOD = 1.0  # [s] our own HEARTBEAT
-ACK_TIMEOUT = 0.5  # [s] per attempt
-MAX_ATTEMPTS = 5
-SLOW_TELEMETRY_HZ = 2.0  # [Hz] SYS_STATUS, VFR_HUD, GLOBAL_POSITION_INT
-SERVO_HZ = 10.0  # [Hz] SERVO_OUTPUT_RAW (NavState.motor_pwm)
-REASON_WAIT = 0.3  # [s] after a refusing COMMAND_ACK, for the STATUSTEXT that explains it
-POSITION_FRESH = 1.0  # [s] a LOCAL_POSITION_NED this recent: the vehicle has a position estimate
 UDP_MAX = 65535  # [bytes] largest datagram read
 MAX_DATAGRAMS = 64  # datagrams read per wake-up before the loop's own work runs again
 MAX_MESSAGES = 256  # messages parsed per wake-up (all its datagrams together)
@@ -89,23 +87,6 @@ class Engagement:
 
     def __bool__(self) -> bool:
         return self.ok
-
-
-@dataclass(frozen=True, slots=True)
-class VehicleState:
-    """Latest telemetry of the vehicle."""
-
-    stamp: float  # [s] UNIX time of the last update
-    position: tuple[float, float, float]  # NED [m]
-    velocity: tuple[float, float, float]  # NED over ground [m/s]
-    attitude: tuple[float, float, float]  # roll, pitch, yaw [rad]
-    depth: float  # [m], positive down
-    armed: bool
-    mode: str
-    heartbeat_age: float  # [s] since the last vehicle HEARTBEAT (inf before the first)
-    have_position: bool
-    motor_pwm: tuple[int, ...] | None = None  # SERVO_OUTPUT_RAW [us]
-    dvl_water_velocity: tuple[float, float, float] | None = None  # NED [m/s], at most 0.5 s old
 
 
 class VehicleLink:
@@ -133,43 +114,39 @@ class VehicleLink:
         self._tx = ml.sender(self.conn, source_system=source_system, source_component=source_component)
         # udpin: this link owns the socket (see the module docstring)
         self._udp_server = bool(getattr(self.conn, "udp_server", False)) and hasattr(self.conn, "port")
-        self.vehicle_address: tuple[str, int] | None = None  # where the vehicle's HEARTBEAT came from
         if self._udp_server:
             self.conn.write = self._udp_write
-        self.target_system: int | None = None
-        self.target_component: int = ml.VEHICLE_COMPONENT
-        self._lock = threading.Lock()
+        self.session = vs.VehicleSession(source_system=source_system, source_component=source_component,
+                                         link_timeout=link_timeout, water_density=water_density)
+        self._lock = threading.Lock()  # the session's; never held while sending
         self._cond = threading.Condition(self._lock)
         self._tx_lock = threading.Lock()  # the senders' MAVLink object; never held while parsing
         self._stop = threading.Event()
         self._closed = False
         self._thread: threading.Thread | None = None
-        self._counts: Counter[str] = Counter()
-        self._acks: dict[int, tuple[int, float]] = {}  # command -> (result, monotonic time)
-        self._hb_time = -math.inf  # [s] monotonic
-        self._hb_count = 0
-        self._pos = (0.0, 0.0, 0.0)
-        self._vel = (0.0, 0.0, 0.0)
-        self._att = (0.0, 0.0, 0.0)
-        self._have_attitude = False  # an ATTITUDE arrived (body_frd setpoints need its yaw)
-        self._depth: float | None = None
-        self._pwm: tuple[int, ...] | None = None
-        self._dvl: tuple[float, float, float] | None = None
-        self._dvl_time = -math.inf  # [s] monotonic, when the last DVL_WATER arrived
-        self._armed = False
-        self._mode = "UNKNOWN"
-        self._have_position = False
-        self._stamp = 0.0
-        self._next_heartbeat = 0.0
+        self._counts: Counter[str] = Counter()  # the adapter's own (sockets, sends, tlog)
+        self._stamp = 0.0  # [s] UNIX time of the last update of the session's state
         self._boot = time.monotonic()
-        self._pos_time = -math.inf  # [s] monotonic, last LOCAL_POSITION_NED
-        self._texts: deque[tuple[float, int, str]] = deque(maxlen=64)  # (monotonic, severity, text)
-        self._new_texts: deque[tuple[float, int, str]] = deque(maxlen=256)  # not taken yet
-        self._chunks: dict[int, list[str]] = {}  # STATUSTEXT id -> chunks so far
-        self._origin: tuple[float, float, float] | None = None  # EKF origin [deg, deg, m]
-        self._params: dict[str, float] = {}
-        self._guided_accepted: bool | None = None  # the last DO_SET_MODE GUIDED answer
-        self.epoch = 0  # +1 each time the vehicle (re)appears: first HEARTBEAT, after a loss, new address
+
+    # the session's view of the vehicle (each a single read: no lock needed)
+    @property
+    def target_system(self) -> int | None:
+        return self.session.target_system
+
+    @property
+    def target_component(self) -> int:
+        return self.session.target_component
+
+    @property
+    def vehicle_address(self) -> tuple[str, int] | None:
+        """Where the vehicle's HEARTBEAT came from (a udpin link sends there only)."""
+        address: tuple[str, int] | None = self.session.vehicle_address
+        return address
+
+    @property
+    def epoch(self) -> int:
+        """+1 each time the vehicle (re)appears: first HEARTBEAT, after a loss, new address."""
+        return self.session.epoch
 
     # ----------------------------------------------------------------- lifecycle
     def start(self) -> None:
@@ -208,10 +185,7 @@ class VehicleLink:
     # ----------------------------------------------------------------- receive
     def _run(self) -> None:
         while not self._stop.is_set():  # bounded by close(); each receive times out
-            now = time.monotonic()
-            if now >= self._next_heartbeat and self.target_system is not None:
-                self._send(ml.companion_heartbeat())
-                self._next_heartbeat = now + HEARTBEAT_PERIOD
+            self._flush()
             try:
                 batch = self._receive_udp() if self._udp_server else self._receive_stream()
             except (OSError, ml.MAVError) as exc:
@@ -313,169 +287,63 @@ class VehicleLink:
             self._counts[key] += 1
 
     def _handle(self, msg: ml.Message, address: tuple[str, int] | None = None) -> None:
-        kind = msg.get_type()
-        if kind == "BAD_DATA":
-            reason = str(getattr(msg, "reason", "")).lower()
-            self._count("refused_signature" if "signature" in reason else "bad_data")
-            return
-        src = msg.get_srcSystem()
-        now = time.monotonic()
-        if self.target_system is None:
-            if kind == "HEARTBEAT" and int(msg.type) == mav2.MAV_TYPE_SUBMARINE:
-                self.target_system = src
-                self.target_component = msg.get_srcComponent()
-                log.info("vehicle is system %d component %d%s", src, self.target_component,
-                         f" at {address[0]}:{address[1]}" if address else "")
-            else:
-                self._count("before_vehicle")
-                return
-        if src != self.target_system:
-            self._count("foreign_system")
-            return
+        """Feed one parsed message to the session; log what a person wants to know."""
         with self._cond:
-            self._counts["received"] += 1
-            if kind == "HEARTBEAT":
-                if msg.get_srcComponent() != self.target_component or \
-                        int(msg.type) != mav2.MAV_TYPE_SUBMARINE:
-                    return
-                if address is not None and address != self.vehicle_address:
-                    if self.vehicle_address is not None:  # e.g. the vehicle restarted
-                        self._counts["address_changes"] += 1
-                        log.info("vehicle now at %s:%d", *address)
-                        self.epoch += 1
-                    self.vehicle_address = address
-                if now - self._hb_time > self.link_timeout:  # the first, or back after a loss
-                    self.epoch += 1
-                hb = ml.parse_heartbeat(msg)
-                self._armed, self._mode = hb.armed, hb.mode
-                self._hb_time = now
-                self._hb_count += 1
-            elif kind == "LOCAL_POSITION_NED":
-                vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
-                if not all(math.isfinite(v) for v in vals):
-                    self._counts["non_finite"] += 1
-                    return
-                self._pos = (float(msg.x), float(msg.y), float(msg.z))
-                self._vel = (float(msg.vx), float(msg.vy), float(msg.vz))
-                self._have_position = True
-                self._pos_time = now
-            elif kind == "ATTITUDE":
-                att = (float(msg.roll), float(msg.pitch), float(msg.yaw))
-                if all(math.isfinite(v) for v in att):
-                    self._att = att
-                    self._have_attitude = True
-            elif kind == "SERVO_OUTPUT_RAW":
-                pwm = tm.servo_pwm(msg)
-                if pwm is not None:
-                    self._pwm = pwm
-            elif kind == "DEBUG_VECT":
-                w = tm.dvl_water_ned(msg, self._att)
-                if w is None:
-                    return
-                self._dvl, self._dvl_time = w, now
-            elif kind == "SCALED_PRESSURE2":
-                d = ml.depth_from_pressure(float(msg.press_abs), self.water_density)
-                if math.isfinite(d):
-                    self._depth = d
-            elif kind == "COMMAND_ACK":
-                to = (int(getattr(msg, "target_system", 0)), int(getattr(msg, "target_component", 0)))
-                if to[0] not in (0, self.source_system) or to[1] not in (0, self.source_component):
-                    self._counts["acks_for_others"] += 1  # e.g. the ground station's command
-                    return
-                self._acks[int(msg.command)] = (int(msg.result), now)
-            elif kind == "STATUSTEXT":
-                self._on_statustext(ml.parse_statustext(msg), now)
-            elif kind == "GPS_GLOBAL_ORIGIN":
-                origin = ml.parse_gps_global_origin(msg)
-                if all(math.isfinite(v) for v in origin) and abs(origin[0]) <= 90 and abs(origin[1]) <= 180:
-                    if origin != self._origin:
-                        log.info("EKF origin %.7f, %.7f, %.2f m", *origin)
-                    self._origin = origin
-            elif kind == "PARAM_VALUE":
-                value = float(msg.param_value)
-                if math.isfinite(value):
-                    self._params[ml.param_id(msg.param_id)] = value
-            else:
-                return
-            self._stamp = time.time()
-            self._cond.notify_all()
+            updates = self.session.updates
+            events = self.session.handle(msg, time.monotonic(), address)
+            if self.session.updates != updates:
+                self._stamp = time.time()
+                self._cond.notify_all()
+        for ev in events:
+            if isinstance(ev, vs.VehicleFound):
+                log.info("vehicle is system %d component %d%s", ev.system, ev.component,
+                         f" at {ev.address[0]}:{ev.address[1]}" if ev.address else "")
+            elif isinstance(ev, vs.VehicleMoved):
+                log.info("vehicle now at %s:%d", *ev.address)
+            elif isinstance(ev, vs.EkfOrigin):
+                log.info("EKF origin %.7f, %.7f, %.2f m", ev.latitude, ev.longitude, ev.altitude)
 
-    def _on_statustext(self, st: ml.StatusText, now: float) -> None:
-        """Collect a STATUSTEXT (chunks joined by their id); under ``_cond``."""
-        if st.chunk_id == 0:
-            text = st.text
-        else:
-            parts = self._chunks.setdefault(st.chunk_id, [])
-            parts.append(st.text)
-            if not st.last_chunk and len(parts) < 8:
-                return
-            text = "".join(self._chunks.pop(st.chunk_id))
-        if len(self._chunks) > 16:  # chunks whose end never came
-            self._chunks.clear()
-        text = text.strip()
-        if not text:
-            return
-        entry = (now, st.severity, text)
-        self._texts.append(entry)
-        self._new_texts.append(entry)
-        self._counts["statustext"] += 1
+    def _flush(self) -> None:
+        """Send what the session says is due now (HEARTBEAT, command attempts)."""
+        with self._lock:
+            out = self.session.due(time.monotonic())
+        for msg in out:
+            self._send(msg)
 
     def take_texts(self) -> list[tuple[float, int, str]]:
         """The STATUSTEXTs of the vehicle since the last call: (monotonic [s], MAV_SEVERITY, text)."""
         with self._lock:
-            out = list(self._new_texts)
-            self._new_texts.clear()
-        return out
+            return self.session.take_texts()
 
     def recent_texts(self) -> list[tuple[float, int, str]]:
         """The last STATUSTEXTs (up to 64), oldest first."""
         with self._lock:
-            return list(self._texts)
+            return list(self.session.texts)
 
     def origin(self) -> tuple[float, float, float] | None:
         """The vehicle's EKF origin (latitude, longitude [deg], altitude [m]) once it sent one."""
         with self._lock:
-            return self._origin
+            return self.session.origin
 
     def param(self, name: str) -> float | None:
         with self._lock:
-            return self._params.get(name)
+            return self.session.params.get(name)
 
     def preflight(self) -> dict[str, Any]:
         """What stands between the vehicle and GUIDED flight, for the Status."""
-        now = time.monotonic()
         with self._lock:
-            origin = self._origin
-            gcs_sysid = self._params.get("MAV_GCS_SYSID", self._params.get("SYSID_MYGCS"))
-            return {
-                "heartbeat": now - self._hb_time <= self.link_timeout,
-                "position_valid": now - self._pos_time <= POSITION_FRESH,
-                "ekf_origin": None if origin is None else
-                {"latitude": origin[0], "longitude": origin[1], "altitude": origin[2]},
-                "guided_accepted": self._guided_accepted,
-                "armed": self._armed,
-                "fs_gcs_enable": self._params.get("FS_GCS_ENABLE"),
-                "fs_pilot_input": self._params.get("FS_PILOT_INPUT"),
-                "gcs_sysid": gcs_sysid,
-                "source": [self.source_system, self.source_component],
-            }
+            return self.session.preflight(time.monotonic())
 
     # ----------------------------------------------------------------- state
     def state(self) -> VehicleState:
         """A consistent snapshot of the latest telemetry."""
         with self._lock:
-            depth = self._depth if self._depth is not None else self._pos[2]
-            return VehicleState(stamp=self._stamp, position=self._pos, velocity=self._vel,
-                                attitude=self._att, depth=depth, armed=self._armed, mode=self._mode,
-                                heartbeat_age=time.monotonic() - self._hb_time,
-                                have_position=self._have_position, motor_pwm=self._pwm,
-                                dvl_water_velocity=tm.fresh(self._dvl, self._dvl_time,
-                                                            time.monotonic()))
+            return self.session.state(time.monotonic(), self._stamp)
 
     def stats(self) -> dict[str, int]:
         with self._lock:
-            out = dict(self._counts)
-        out["heartbeats"] = self._hb_count
+            out = dict(self._counts + self.session.counts)
+            out["heartbeats"] = self.session.hb_count
         if self.signed:
             out.update({f"signing_{k}": v for k, v in ml.signing_stats(self.conn).items()})
         return out
@@ -484,18 +352,11 @@ class VehicleLink:
         """True when a vehicle HEARTBEAT arrived within ``link_timeout``; ``now`` monotonic [s]."""
         t = time.monotonic() if now is None else now
         with self._lock:
-            return t - self._hb_time <= self.link_timeout
+            return self.session.link_ok(t)
 
     def wait_heartbeat(self, timeout: float) -> bool:
         """Wait up to ``timeout`` [s] for a vehicle HEARTBEAT newer than the link timeout."""
-        deadline = time.monotonic() + timeout
-        with self._cond:
-            while time.monotonic() - self._hb_time > self.link_timeout:
-                left = deadline - time.monotonic()
-                if left <= 0.0 or self._stop.is_set():
-                    return False
-                self._cond.wait(min(left, RECV_TIMEOUT))
-            return True
+        return self._wait_for(lambda: self.session.link_ok(time.monotonic()), time.monotonic() + timeout)
 
     def _wait_for(self, pred: Any, deadline: float) -> bool:
         with self._cond:
@@ -520,22 +381,26 @@ class VehicleLink:
             if tlog is not None and not (self._udp_server and self.vehicle_address is None):
                 tlog.add(ml.packet_bytes(msg))
 
-    def _command(self, build: Any, command: int, deadline: float) -> int | None:
-        """Send the COMMAND_LONG ``build(confirmation)`` until acknowledged (at most
-        :data:`MAX_ATTEMPTS` times, before ``deadline``); the MAV_RESULT or None."""
-        for attempt in range(MAX_ATTEMPTS):
-            if time.monotonic() >= deadline or self.target_system is None or self._stop.is_set():
-                return None
-            sent = time.monotonic()
-            self._send(build(attempt))
-            until = min(deadline, sent + ACK_TIMEOUT)
-            if self._wait_for(lambda s=sent: self._acks.get(command, (0, -math.inf))[1] >= s, until):
-                with self._lock:
-                    result = self._acks[command][0]
-                if result == mav2.MAV_RESULT_IN_PROGRESS:
-                    continue
-                return result
-            self._count("ack_timeouts")
+    def _command(self, build: Callable[[int], ml.Message], command: int, deadline: float) -> int | None:
+        """Send the COMMAND_LONG ``build(confirmation)`` until acknowledged (the session's
+        attempts and retries, before ``deadline``); the MAV_RESULT or None."""
+        with self._lock:
+            self.session.begin_command(command, build, deadline)
+        for _ in range(10 * vs.MAX_ATTEMPTS + 10):  # each round ends at an attempt's timeout at least
+            self._flush()
+            with self._cond:
+                while not self.session.command_done(command):
+                    left = self.session.next_due() - time.monotonic()
+                    if self._stop.is_set():
+                        self.session.cancel_command(command)
+                        return None
+                    if left <= 0.0:
+                        break
+                    self._cond.wait(min(left, RECV_TIMEOUT))
+                else:
+                    return self.session.command_result(command)
+        with self._lock:
+            self.session.cancel_command(command)
         return None
 
     def _ts(self) -> tuple[int, int]:
@@ -543,22 +408,13 @@ class VehicleLink:
         return self.target_system, self.target_component
 
     def _reason(self, since: float, command: int) -> str | None:
-        """The autopilot's STATUSTEXT about a refused ``command`` sent at ``since`` (monotonic):
-        the most severe text between the command and shortly after its COMMAND_ACK (ArduSub
-        sends it just before the ACK); it waits up to :data:`REASON_WAIT` for a late one."""
+        """The autopilot's STATUSTEXT about a refused ``command`` sent at ``since`` (monotonic);
+        it waits up to :data:`protocol.vehicle_session.REASON_WAIT` after the ACK for a late one."""
         with self._lock:
-            ack_time = self._acks.get(command, (0, time.monotonic()))[1]
-        until = ack_time + REASON_WAIT
-
-        def texts() -> list[tuple[float, int, str]]:
-            return [t for t in self._texts if since - 0.05 <= t[0] <= until]
-
-        self._wait_for(lambda: bool(texts()), until)
+            until = self.session.reason_until(command, time.monotonic())
+        self._wait_for(lambda: self.session.reason(since, until) is not None, until)
         with self._lock:
-            found = texts()
-        if not found:
-            return None
-        return min(found, key=lambda t: (t[1], -t[0]))[2]  # most severe, then latest
+            return self.session.reason(since, until)
 
     def _refused(self, step: str, res: int | None, since: float, command: int) -> Engagement:
         reason = self._reason(since, command) if res is not None else None
@@ -573,12 +429,8 @@ class VehicleLink:
         project's simulator does not stream it) is counted in ``optional_interval_refused``,
         not in the result."""
         ts, tc = self._ts()
-        fast = 1.0 / self.telemetry_hz
-        slow = max(fast, 1.0 / SLOW_TELEMETRY_HZ)
-        plan = {"LOCAL_POSITION_NED": fast, "ATTITUDE": fast, "SCALED_PRESSURE2": fast,
-                "SYS_STATUS": slow, "VFR_HUD": slow, "GLOBAL_POSITION_INT": slow,
-                "SERVO_OUTPUT_RAW": 1.0 / SERVO_HZ}
-        optional = {"SERVO_OUTPUT_RAW"}
+        plan = vs.telemetry_plan(self.telemetry_hz)
+        optional = vs.OPTIONAL_TELEMETRY
         refused = 0
         for name, interval in plan.items():
             mid = ml.TELEMETRY.get(name) or getattr(mav2, f"MAVLINK_MSG_ID_{name}")
@@ -612,7 +464,7 @@ class VehicleLink:
                             mav2.MAV_CMD_DO_SET_MODE, deadline)
         if res is not None:
             with self._lock:
-                self._guided_accepted = res == mav2.MAV_RESULT_ACCEPTED
+                self.session.guided_accepted = res == mav2.MAV_RESULT_ACCEPTED
         if res != mav2.MAV_RESULT_ACCEPTED:
             return self._refused("GUIDED", res, sent, mav2.MAV_CMD_DO_SET_MODE)
         if proceed is not None and not proceed():
@@ -623,8 +475,8 @@ class VehicleLink:
         if res != mav2.MAV_RESULT_ACCEPTED:
             return self._refused("arm", res, sent, mav2.MAV_CMD_COMPONENT_ARM_DISARM)
         confirmed_after = time.monotonic()
-        ok = self._wait_for(lambda: self._hb_time >= confirmed_after and self._armed
-                            and self._mode == "GUIDED", deadline)
+        ok = self._wait_for(lambda: self.session.hb_time >= confirmed_after and self.session.armed
+                            and self.session.mode == "GUIDED", deadline)
         return Engagement(True, "done") if ok else Engagement(False, "confirm", "HEARTBEAT not GUIDED+armed")
 
     # ----------------------------------------------------------------- preparation
@@ -670,9 +522,10 @@ class VehicleLink:
         ts, tc = self._ts()
         t_ms = int((time.monotonic() - self._boot) * 1000)
         yaw = None if heading is None else math.radians(heading)
+        session = self.session
         try:
             msg = ml.velocity_setpoint(ts, tc, v, time_boot_ms=t_ms, yaw=yaw, frame=frame,
-                                       vehicle_yaw=self._att[2] if self._have_attitude else None)
+                                       vehicle_yaw=session.attitude[2] if session.have_attitude else None)
         except ml.MavlinkError as exc:
             self._count("setpoints_refused")
             raise ValueError(str(exc)) from exc
@@ -690,4 +543,4 @@ class VehicleLink:
         if res != mav2.MAV_RESULT_ACCEPTED:
             return False
         after = time.monotonic()
-        return self._wait_for(lambda: self._hb_time >= after and not self._armed, deadline)
+        return self._wait_for(lambda: self.session.hb_time >= after and not self.session.armed, deadline)

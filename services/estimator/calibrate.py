@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from protocol import mavlink as mv
+from protocol import vehicle_session as vs
 from services.estimator import thrust_model as tm
 
 #: Velocity legs [m/s] (north, east, down): forward, lateral, diagonal at 3 speeds, both ways.
@@ -64,7 +65,9 @@ class Link:
     clock: Callable[[], float] = time.monotonic
     target: int = 0
     conn: object = None
-    pwm: tuple[int, ...] | None = None  # SERVO_OUTPUT_RAW servo1..servo8 [us]
+    session: vs.VehicleSession = field(default_factory=lambda: vs.VehicleSession(
+        source_system=mv.GCS_SYSTEM, source_component=mv.GCS_COMPONENT))
+    pwm: tuple[int, ...] | None = None  # SERVO_OUTPUT_RAW servo1.. [us]
     velocity: tuple[float, float, float] | None = None  # LOCAL_POSITION_NED vx, vy, vz [m/s]
     position: tuple[float, float, float] | None = None  # [m]
     attitude: tuple[float, float, float] | None = None  # roll, pitch, yaw [rad]
@@ -82,6 +85,7 @@ class Link:
             if msg is not None and msg.get_srcComponent() == mv.VEHICLE_COMPONENT \
                     and msg.type == mv.mav2.MAV_TYPE_SUBMARINE:
                 self.target = msg.get_srcSystem()
+                self.session.handle(msg, self.clock())  # the session's vehicle too
                 return self
         raise VehicleError(f"no submarine HEARTBEAT on {self.url} within {timeout:.0f} s")
 
@@ -114,22 +118,22 @@ class Link:
                 self._dispatch(msg)
 
     def _dispatch(self, msg: object) -> None:
-        mid = msg.get_msgId()  # type: ignore[attr-defined]
+        """Read one message through the session (:mod:`protocol.vehicle_session`)."""
         if msg.get_srcSystem() != self.target:  # type: ignore[attr-defined]
             return
-        if mid == _SERVO:
-            self.pwm = tuple(int(getattr(msg, f"servo{i}_raw")) for i in range(1, 9))
-        elif mid == _ATT:
-            self.attitude = (float(msg.roll), float(msg.pitch), float(msg.yaw))  # type: ignore[attr-defined]
-        elif mid == _LPOS:
-            self.velocity = (float(msg.vx), float(msg.vy), float(msg.vz))  # type: ignore[attr-defined]
-            self.position = (float(msg.x), float(msg.y), float(msg.z))  # type: ignore[attr-defined]
-            if self.on_sample is not None:
-                self.on_sample(self)
-        elif mid == mv.mav2.MAVLINK_MSG_ID_COMMAND_ACK:
-            self._acks[int(msg.command)] = int(msg.result)  # type: ignore[attr-defined]
-        elif mid == mv.mav2.MAVLINK_MSG_ID_STATUSTEXT:
-            self.texts.append(str(msg.text))  # type: ignore[attr-defined]
+        for ev in self.session.handle(msg, self.clock()):
+            if isinstance(ev, vs.MotorOutputs):
+                self.pwm = ev.pwm
+            elif isinstance(ev, vs.Attitude):
+                self.attitude = ev.attitude
+            elif isinstance(ev, vs.Position):
+                self.velocity, self.position = ev.velocity, ev.position
+                if self.on_sample is not None:
+                    self.on_sample(self)
+            elif isinstance(ev, vs.CommandAck):
+                self._acks[ev.command] = ev.result
+            elif isinstance(ev, vs.StatusText):
+                self.texts.append(ev.text)
 
     def command(self, msg: object, command: int, timeout: float = 3.0) -> int:
         """Send a COMMAND_LONG and return its COMMAND_ACK result (-1 if none came)."""

@@ -259,7 +259,7 @@ def test_statustext_chunks_joined_and_acks_for_others_ignored() -> None:
         assert link.stats().get("acks_for_others") == 1
         feed(ml.command_ack(176, 4, 1, 191))
         with link._lock:
-            assert link._acks[176][0] == 4
+            assert link.session.acks[176][0] == 4
     finally:
         link.close()
 
@@ -282,7 +282,7 @@ def test_servo_outputs_and_dvl_water_track_reach_the_state() -> None:
         assert st.motor_pwm == (1500, 1620, 1500, 1500, 1500, 1500, 1500, 1500)
         assert st.dvl_water_velocity == pytest.approx((0.0, 0.8, 0.0), abs=1e-6)  # float32 on the wire
         with link._lock:
-            link._dvl_time -= 0.6  # older than 0.5 s: the DVL lost water lock
+            link.session.dvl_time -= 0.6  # older than 0.5 s: the DVL lost water lock
         assert link.state().dvl_water_velocity is None
     finally:
         link.close()

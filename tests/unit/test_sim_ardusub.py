@@ -128,7 +128,7 @@ def test_autopilot_version_on_request_and_capabilities() -> None:
     assert acks(rec)[-1][1] == mav2.MAV_RESULT_FAILED
     deliver(v, GCS, request(mav2.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW), 0.0)  # a stream, as on ArduSub
     assert acks(rec)[-1][1] == mav2.MAV_RESULT_ACCEPTED
-    assert ml.parse_servo_output_raw(of(rec, "SERVO_OUTPUT_RAW")[-1]) == (1500,) * 6 + (0, 0)
+    assert ml.parse_servo_output_raw(of(rec, "SERVO_OUTPUT_RAW")[-1]) == (1500,) * 6
 
 
 def test_parameters_have_ardusub_names_defaults_types_and_echo() -> None:

@@ -8,10 +8,10 @@ import math
 import pytest
 
 from protocol import mavlink as ml
+from protocol import vehicle_session as vs
 from protocol.errors import ProtocolError
 from protocol.frames import body_to_ned
 from protocol.messages import NavState
-from services.controller import telemetry as tm
 
 mav2 = ml.mav2
 
@@ -42,9 +42,9 @@ def servo(*pwm: int):
 
 
 def test_servo_pwm_drops_unused_outputs():
-    assert tm.servo_pwm(servo(1500, 1600, 1400, 1500, 1500, 1500, 1500, 1500)) == \
+    assert ml.parse_servo_output_raw(servo(1500, 1600, 1400, 1500, 1500, 1500, 1500, 1500)) == \
         (1500, 1600, 1400, 1500, 1500, 1500, 1500, 1500)
-    assert tm.servo_pwm(servo()) is None
+    assert ml.parse_servo_output_raw(servo()) is None
 
 
 def dvl(x, y, z, name=b"DVL_WATER"):
@@ -53,19 +53,19 @@ def dvl(x, y, z, name=b"DVL_WATER"):
 
 def test_dvl_water_track_rotated_to_ned():
     # 1 m/s forward through the water heading east, 0.1 m/s sinking
-    w = tm.dvl_water_ned(dvl(1.0, 0.0, 0.1), (0.0, 0.0, math.pi / 2))
+    w = vs.dvl_water_ned(dvl(1.0, 0.0, 0.1), (0.0, 0.0, math.pi / 2))
     assert w == pytest.approx((0.0, 1.0, 0.1), abs=1e-12)
-    assert tm.dvl_water_ned(dvl(1.0, 0.0, 0.0, name=b"OTHER"), (0.0, 0.0, 0.0)) is None
-    assert tm.dvl_water_ned(dvl(math.nan, 0.0, 0.0), (0.0, 0.0, 0.0)) is None
+    assert vs.dvl_water_ned(dvl(1.0, 0.0, 0.0, name=b"OTHER"), (0.0, 0.0, 0.0)) is None
+    assert vs.dvl_water_ned(dvl(math.nan, 0.0, 0.0), (0.0, 0.0, 0.0)) is None
     # one reader of the message: the controller's is protocol.mavlink's, rotated
-    assert tm.dvl_water_ned(dvl(0.3, -0.2, 0.05), (0.0, 0.0, 0.0)) == \
+    assert vs.dvl_water_ned(dvl(0.3, -0.2, 0.05), (0.0, 0.0, 0.0)) == \
         pytest.approx(ml.parse_dvl_water_track(dvl(0.3, -0.2, 0.05)), abs=1e-6)
-    assert tm.dvl_water_ned(mav2.MAVLink_heartbeat_message(0, 0, 0, 0, 0, 3), (0.0, 0.0, 0.0)) is None
+    assert vs.dvl_water_ned(mav2.MAVLink_heartbeat_message(0, 0, 0, 0, 0, 3), (0.0, 0.0, 0.0)) is None
 
 
 def test_dvl_older_than_half_a_second_is_dropped():
-    assert tm.fresh((1.0, 0.0, 0.0), 10.0, 10.5) == (1.0, 0.0, 0.0)
-    assert tm.fresh((1.0, 0.0, 0.0), 10.0, 10.51) is None
+    assert vs.fresh((1.0, 0.0, 0.0), 10.0, 10.5) == (1.0, 0.0, 0.0)
+    assert vs.fresh((1.0, 0.0, 0.0), 10.0, 10.51) is None
 
 
 def test_navstate_new_fields_validated():
