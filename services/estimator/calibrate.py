@@ -59,7 +59,8 @@ class VehicleError(RuntimeError):
 
 @dataclass
 class Link:
-    """A bounded, single-threaded MAVLink session with one ArduSub vehicle (GCS side)."""
+    """A bounded, single-threaded MAVLink client of one ArduSub vehicle (GCS side); what its
+    messages mean is read by :class:`protocol.vehicle_session.VehicleSession`."""
 
     url: str
     clock: Callable[[], float] = time.monotonic
