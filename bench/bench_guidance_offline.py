@@ -12,7 +12,7 @@ tests/sitl/test_closed_loop.py (14 x 12 m with a block, (2, 2) -> (11, 9) at 1 m
 the start under the controller for ``--hold`` [s]) on the vehicle position ``--delay`` [s] old (the MAVLink
 telemetry's age), with
 the true current as its estimate (1-sigma ``--sigma`` [m/s] per axis), and the simulator's
-``World`` (``sim.ardusub``: for ``over_ground`` ArduSub's GUIDED loop on the SITL body,
+``World`` (``sim.world``: for ``over_ground`` ArduSub's GUIDED loop on the SITL body,
 ``sim.autopilot`` + ``sim.hydro``) integrates the setpoint held between ticks. Printed per current
 direction: the largest distance of the true track from the plan, the flight time (first command
 to ``goal_reached``), the travelled length, and the farthest from the goal while holding there for

@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/bench_semantics_step.py [--duration S]
 
-The simulator's World (sim/ardusub.py, the physics the ``python -m sim`` process runs, stepped at
+The simulator's World (sim/world.py, the physics the ``python -m sim`` process runs, stepped at
 its 50 Hz loop) from rest, engaged at t = 0 with a 1 m/s north velocity setpoint: ``water_relative``
 (the paper's first-order vehicle, tau 0.5 s) and ``over_ground`` (ArduSub GUIDED on the vectored
 SITL body), in still water and in 0.5 m/s currents along and across the setpoint. Prints the times

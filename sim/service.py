@@ -1,14 +1,14 @@
-"""The simulator service: the SITL vehicle (sim.ardusub) plus its Zenoh side.
+"""The simulator service: the SITL vehicle (sim.loop) plus its Zenoh side.
 
     python -m sim --scenario FILE [--mavlink URL] [--gcs URL ...] [--signing-key FILE] [--rate HZ]
                   [--truth-hz HZ] [zenoh options]
 
 ``--mavlink`` is the companion computer's link; each ``--gcs`` is one more MAVLink endpoint
 (e.g. ``udpin:127.0.0.1:PORT`` or ``tcpin:127.0.0.1:PORT`` for a ground station), as ArduSub's
-spare serial ports: the same vehicle answers on every link (sim.ardusub, "Several links").
+spare serial ports: the same vehicle answers on every link (docs/conformance.md, "Links").
 
 Data flow: the scenario gives the map (``Scenario.occupancy()``), the vehicle and the current;
-:class:`sim.ardusub.SimLoop` runs the MAVLink vehicle at a fixed rate (sim time == wall time)
+:class:`sim.loop.SimLoop` runs the MAVLink vehicle at a fixed rate (sim time == wall time)
 and after each tick this adapter publishes ground truth (``protocol.messages.Truth``) on
 ``uuv/{v}/sim/truth`` at ``--truth-hz`` and a reliable ``collision`` event when a collision
 starts. Status (mode, armed, counters of refused / bad MAVLink input) on
@@ -25,7 +25,7 @@ simulated DVL's water track: ``dvl_rate_hz`` [Hz] (0, the default: no DVL; else 
 
 ``[vehicle] velocity_semantics`` (protocol.scenario) chooses the vehicle: ``water_relative``
 (sim.physics, the paper's first-order vehicle) or ``over_ground`` (ArduSub GUIDED: sim.autopilot
-on sim.hydro's vectored SITL body); see sim.ardusub.World.
+on sim.hydro's vectored SITL body); see sim.world.World.
 """
 
 from __future__ import annotations
@@ -45,9 +45,11 @@ from protocol import mavlink as ml
 from protocol.bus import Bus, BusConfig, open_session
 from protocol.messages import Status, Truth
 from protocol.scenario import Scenario, ScenarioError, load_scenario
-from sim.ardusub import ArduSub, DvlSpec, Link, SimLoop, Tick, World
 from sim.currents import make_current
+from sim.emulator import ArduSub
+from sim.loop import Link, MavlinkVehicle, SimLoop, Tick
 from sim.physics import BodyState, ObstacleMap
+from sim.world import DvlSpec, World
 
 log = logging.getLogger("sim")
 SERVICE = "sim"
@@ -154,14 +156,14 @@ class SimService:
 
     def status(self) -> Status:
         with self.loop.lock:
-            v = self.vehicle
+            v, emu = self.vehicle, self.vehicle.emulator
             pos = [float(x) for x in v.world.state.position]
             details: dict[str, Any] = {
-                "scenario": self.scenario.name, "mode": v.mode, "armed": v.armed, "position": pos,
+                "scenario": self.scenario.name, "mode": emu.mode, "armed": emu.armed, "position": pos,
                 "sim_time": v.world.state.t, "collisions": v.world.collisions,
                 "mavlink": self.cfg.mavlink, "gcs": list(self.cfg.gcs), "signing": v.signed,
                 "mavlink_counts": v.stats(), "links": v.link_stats(),
-                "ekf_ready": v.ekf_ready, "failsafe_gcs": v.failsafe_gcs,
+                "ekf_ready": emu.ekf_ready, "failsafe_gcs": emu.failsafe_gcs,
                 "ticks": self.loop.ticks, "overruns": self.loop.overruns, "stalls": self.loop.stalls,
                 "truth_published": self.published, "publish_errors": self.publish_errors,
             }
@@ -174,8 +176,8 @@ class SimService:
                      velocity=tuple(float(x) for x in w.ground_velocity),
                      current=tuple(float(x) for x in w.current_now()),
                      water_velocity=tuple(float(x) for x in w.state.water_velocity),
-                     collided=self.contact_since_truth or w.in_contact, armed=self.vehicle.armed,
-                     mode=self.vehicle.mode, sim_time=w.state.t, collisions=w.collisions)
+                     collided=self.contact_since_truth or w.in_contact, armed=self.vehicle.emulator.armed,
+                     mode=self.vehicle.emulator.mode, sim_time=w.state.t, collisions=w.collisions)
 
     def on_tick(self, tick: Tick) -> None:
         """After each loop tick: the collision event and, when due, Truth. Never raises."""
@@ -220,10 +222,10 @@ def main(cfg: SimConfig, stop: threading.Event) -> int:
             return 2
         links.append(Link(conn, name=url))
     try:
-        vehicle = ArduSub(links, world, system_id=cfg.system_id, origin=opts["origin"],
-                          signed=key is not None,
-                          ekf_delay=opts["ekf_delay"] if cfg.ekf_delay is None else cfg.ekf_delay)
-        vehicle.params["BARO_SPEC_GRAV"] = opts["density"] / 1000.0
+        emulator = ArduSub(world, links=len(links), system_id=cfg.system_id, origin=opts["origin"],
+                           ekf_delay=opts["ekf_delay"] if cfg.ekf_delay is None else cfg.ekf_delay)
+        emulator.params["BARO_SPEC_GRAV"] = opts["density"] / 1000.0
+        vehicle = MavlinkVehicle(links, emulator, signed=key is not None)
         loop = SimLoop(vehicle, rate_hz=cfg.rate)
         with open_session(cfg.bus) as session:
             bus = Bus(session, cfg.vehicle, SERVICE)

@@ -8,8 +8,9 @@ GCS failsafe. It speaks as two systems, as on a real vehicle: a ground station (
 an onboard computer (1/191). Each answer is reduced to the fields that must agree (message
 types, results, parameter values and types, texts, whether the vehicle moved and where).
 
-* ``test_simulator_answers_like_ardusub`` runs it against ``sim.ardusub`` (in this process, on
-  loopback UDP) and compares with :data:`ARDUSUB`, ArduSub SITL's answers as recorded;
+* ``test_simulator_answers_like_ardusub`` runs it against the simulator (``sim.emulator`` on
+  ``sim.loop``, in this process, on loopback UDP) and compares with :data:`ARDUSUB`, ArduSub
+  SITL's answers as recorded;
 * ``test_ardusub_sitl_answers_like_the_simulator`` runs it against the real ArduSub SITL
   (``$ARDUSUB_SITL``, one instance for the module) at the same time and compares the two
   field by field (skipped without the binary). Differences on purpose are listed in
@@ -31,7 +32,8 @@ import pytest
 
 from protocol import mavlink as ml
 from protocol.scenario import load_scenario
-from sim.ardusub import ArduSub, SimLoop
+from sim.emulator import ArduSub
+from sim.loop import MavlinkVehicle, SimLoop
 from sim.service import build_world
 from tests.support.ardusub import sitl_binary, skip_reason, start_ardusub
 
@@ -437,14 +439,14 @@ ekf_delay_s = 4.0
 
 
 def run_simulator(tmp: Path) -> dict[str, Any]:
-    """The conversation with sim.ardusub (as ``python -m sim`` builds it, without the bus)."""
+    """The conversation with the simulator (as ``python -m sim`` builds it, without the bus)."""
     path = tmp / "conformance.toml"
     path.write_text(SCENARIO)
     world, opts = build_world(load_scenario(path))
     port = free_udp_port()
     link = Link(port)
     conn = ml.connect(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1)
-    vehicle = ArduSub(conn, world, origin=opts["origin"], ekf_delay=opts["ekf_delay"])
+    vehicle = MavlinkVehicle(conn, ArduSub(world, origin=opts["origin"], ekf_delay=opts["ekf_delay"]))
     loop = SimLoop(vehicle, rate_hz=50.0)
     stop = threading.Event()
     th = threading.Thread(target=loop.run, args=(stop,), name="sim", daemon=True)

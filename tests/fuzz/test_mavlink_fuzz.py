@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import socket
+from collections import Counter
 from collections.abc import Iterator
 from typing import Any
 
@@ -24,9 +25,11 @@ from hypothesis import strategies as st
 from protocol import mavlink as ml
 from protocol.scenario import CurrentSpec
 from services.controller.vehicle import VehicleLink
-from sim.ardusub import ArduSub, World
 from sim.currents import make_current
+from sim.emulator import ArduSub
+from sim.loop import MavlinkVehicle
 from sim.physics import BodyState, ObstacleMap
+from sim.world import World
 from tests.fuzz.strategies import COUNT
 
 mav2 = ml.mav2
@@ -76,12 +79,13 @@ class SimRig:
                       current=make_current(CurrentSpec(), 2), tau=0.3, max_speed=2.0, depth=2.0)
         self.conn = ml.connect("udpin:127.0.0.1:0", source_system=1, source_component=1)
         self.port = self.conn.port.getsockname()[1]
-        self.vehicle = ArduSub(self.conn, world)
+        self.vehicle = MavlinkVehicle(self.conn, ArduSub(world))
+        self.emulator = self.vehicle.emulator
         self.tx = udp()
 
     def reset(self, mode: str, armed: bool) -> None:
         self.send(FLUSH)
-        v = self.vehicle
+        v = self.emulator
         v.mode, v.armed = mode, armed
         v.setpoint = np.array([0.25, -0.5, 0.0])
         v.setpoint_time = 10.0
@@ -156,9 +160,9 @@ def test_sim_setpoints(sim: SimRig, sm: tuple[int, Any], guided_armed: bool) -> 
     COUNT["ArduSub.setpoint"] += 1
     _, msg = sm
     sim.reset("GUIDED" if guided_armed else "MANUAL", guided_armed)
-    before = dict(sim.vehicle.counts)
+    before = sim.vehicle.stats()
     sim.send(frame(sm))
-    v, c = sim.vehicle, sim.vehicle.counts
+    v, c = sim.emulator, Counter(sim.vehicle.stats())
     vel = (msg.vx, msg.vy, msg.vz)
     yaw_used = [x for x, bit in ((msg.yaw, 1 << 10), (msg.yaw_rate, 1 << 11)) if not msg.type_mask & bit]
     # ArduSub's rule (GCS_MAVLink_Sub.cpp): in GUIDED, one of its five frames, position and
@@ -191,8 +195,8 @@ def test_sim_commands(sim: SimRig, sm: tuple[int, Any]) -> None:
     sim.reset("MANUAL", False)
     sim.acks()
     sim.send(frame(sm))
-    v = sim.vehicle
-    assert v.counts["handler_errors"] == 0
+    v = sim.emulator
+    assert sim.vehicle.counts["handler_errors"] == 0
     acks = sim.acks()
     for_me = msg.target_system in (0, 1) and msg.target_component in (0, 1)
     assert len(acks) == (1 if for_me else 0)
@@ -214,8 +218,8 @@ def test_sim_garbage_and_other_messages(sim: SimRig, items: list[bytes]) -> None
     for data in items:
         COUNT["ArduSub.bytes"] += 1
         sim.send(data)
-    v = sim.vehicle
-    assert v.counts["handler_errors"] == 0 and v.counts["receive_errors"] == 0
+    v = sim.emulator
+    assert sim.vehicle.counts["handler_errors"] == 0 and sim.vehicle.counts["receive_errors"] == 0
     assert v.mode in ml.SUB_MODES and isinstance(v.armed, bool)
     assert all(math.isfinite(x) for x in v.setpoint) and all(math.isfinite(x) for x in v.params.values())
     assert v.params["MAV_SYSID"] == 1.0 and v.system_id == 1

@@ -1,4 +1,4 @@
-"""VehicleLink against the real simulated ArduSub (sim.ardusub) over UDP on 127.0.0.1.
+"""VehicleLink against the real simulated ArduSub (sim.loop, sim.emulator) over UDP on 127.0.0.1.
 
 The simulator runs in-process (its fixed-rate loop on a thread, no Zenoh); everything between
 the two ends is real MAVLink 2 over real sockets. Conditions are polled with deadlines.
@@ -19,9 +19,11 @@ import pytest
 from protocol import mavlink as ml
 from protocol.scenario import CurrentSpec
 from services.controller.vehicle import VehicleLink
-from sim.ardusub import ArduSub, SimLoop, World
 from sim.currents import make_current
+from sim.emulator import ArduSub
+from sim.loop import MavlinkVehicle, SimLoop
 from sim.physics import BodyState, ObstacleMap
+from sim.world import World
 
 KEY = bytes(range(1, 33))
 pace = threading.Event()  # never set: its wait() paces loops that send at a fixed rate
@@ -49,7 +51,7 @@ def wait_until(pred: Callable[[], bool], timeout: float, every: Callable[[], Non
 @dataclass
 class Rig:
     link: VehicleLink
-    vehicle: ArduSub
+    vehicle: MavlinkVehicle
     loop: SimLoop
     sim_port: int
     link_port: int
@@ -71,7 +73,7 @@ def make_rig(key: bytes | None) -> Iterator[Rig]:
                   current=make_current(CurrentSpec(), 2), tau=0.3, max_speed=2.0, depth=2.0)
     conn = ml.connect(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1,
                       signing_key=key)
-    vehicle = ArduSub(conn, world, signed=key is not None)
+    vehicle = MavlinkVehicle(conn, ArduSub(world), signed=key is not None)
     loop = SimLoop(vehicle, rate_hz=50.0)
     stop = threading.Event()
     th = threading.Thread(target=loop.run, args=(stop,), daemon=True)
@@ -119,7 +121,7 @@ def test_setpoint_ignored_before_guided(rig: Rig) -> None:
     assert rig.link.wait_heartbeat(5.0)
     rig.link.send_velocity((1.0, 0.0, 0.0))
     assert wait_until(lambda: rig.counts().get("setpoint_not_guided_armed", 0) >= 1, 3.0)
-    assert rig.vehicle.setpoint_time == -math.inf
+    assert rig.vehicle.emulator.setpoint_time == -math.inf
 
 
 def test_engage_telemetry_motion_and_timeout(rig: Rig) -> None:
@@ -136,7 +138,7 @@ def test_engage_telemetry_motion_and_timeout(rig: Rig) -> None:
         assert wait_until(lambda n=name: n in link.conn.messages, 3.0), name
     assert link.state().depth == pytest.approx(2.0, abs=1e-3)
     # LOCAL_POSITION_NED at about 20 Hz
-    assert rig.vehicle.intervals[ml.TELEMETRY["LOCAL_POSITION_NED"]] == pytest.approx(0.05)
+    assert rig.vehicle.emulator.intervals[ml.TELEMETRY["LOCAL_POSITION_NED"]] == pytest.approx(0.05)
     # a velocity setpoint east moves the vehicle east
     p0 = rig.truth()
     assert wait_until(lambda: rig.truth()[1] - p0[1] > 0.5, 5.0,
@@ -148,7 +150,7 @@ def test_engage_telemetry_motion_and_timeout(rig: Rig) -> None:
     assert link.state().velocity[1] > 0.3
     # no more setpoints: after 3 s the vehicle stops commanding (ArduSub's guided timeout)
     last = time.monotonic()
-    assert wait_until(lambda: not rig.vehicle.command(rig.loop.sim_time).any(), 5.0)
+    assert wait_until(lambda: not rig.vehicle.emulator.command(rig.loop.sim_time).any(), 5.0)
     assert time.monotonic() - last > 2.5
     assert wait_until(lambda: np.linalg.norm(rig.vehicle.world.state.water_velocity) < 0.01, 3.0)
     assert link.disarm(timeout=5.0)
@@ -195,7 +197,7 @@ def test_garbage_and_foreign_systems_do_not_crash(rig: Rig) -> None:
     assert wait_until(lambda: rig.counts().get("bad_data", 0) >= 1, 3.0), rig.counts()
     assert wait_until(lambda: rig.link.stats().get("bad_data", 0) >= 1, 3.0), rig.link.stats()
     assert wait_until(lambda: rig.link.stats().get("foreign_address", 0) >= dropped + len(garbage), 3.0)
-    assert not rig.vehicle.command(rig.loop.sim_time).any()
+    assert not rig.vehicle.emulator.command(rig.loop.sim_time).any()
     # both ends still work
     hb = rig.link.stats()["heartbeats"]
     assert wait_until(lambda: rig.link.stats()["heartbeats"] > hb, 3.0)

@@ -15,9 +15,9 @@ from protocol.codec import encode
 from protocol.messages import NavState, Plan
 from services.estimator import thrust_model as tm
 from services.estimator.service import EstimatorConfig, EstimatorService
-from sim.ardusub import OVER_GROUND, World
 from sim.currents import Uniform
 from sim.physics import BodyState, ObstacleMap
+from sim.world import OVER_GROUND, World
 
 MODEL = tm.load(str(tm.DEFAULT_MODEL))  # the shipped one: vertical bias 0.62 N
 CURRENT = (-0.35, 0.35)  # [m/s] the demo's 0.5 m/s towards 135 deg

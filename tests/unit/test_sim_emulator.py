@@ -1,5 +1,5 @@
-"""sim.ardusub.ArduSub's answers, message by message, without a link: messages are encoded as
-another system would send them and handed to ``handle``; what the vehicle sends is recorded.
+"""sim.emulator.ArduSub's answers, message by message, without a link: messages are encoded as
+another system would send them and handed to ``handle``; what the vehicle returns to send is recorded.
 The expected answers are ArduSub SITL's (docs/conformance.md; tests/ardusub checks them live)."""
 
 from __future__ import annotations
@@ -12,9 +12,10 @@ import pytest
 
 from protocol import mavlink as ml
 from protocol.scenario import CurrentSpec
-from sim.ardusub import CAPABILITIES, SENSORS_PRESENT, ArduSub, Link, World
 from sim.currents import make_current
+from sim.emulator import CAPABILITIES, SENSORS_PRESENT, ArduSub, Outbox
 from sim.physics import BodyState, ObstacleMap
+from sim.world import World
 
 mav2 = ml.mav2
 GCS = ml.Codec(255, 190)  # a ground station
@@ -22,27 +23,45 @@ COMPANION = ml.Codec(1, 191)  # an onboard computer on the vehicle's own system 
 
 
 class Recorder:
-    """Stands in for a pymavlink connection: keeps what is sent, receives nothing."""
+    """What the vehicle returned to send on one link."""
 
     def __init__(self) -> None:
         self.sent: list[Any] = []
-        self.mav = self
-
-    def send(self, msg: Any) -> None:
-        self.sent.append(msg)
-
-    def recv_match(self, **_kw: Any) -> None:
-        return None
 
 
-def vehicle(ekf_delay: float = 0.0) -> tuple[ArduSub, Recorder]:
-    world = World(grid=ObstacleMap(np.zeros((20, 20), dtype=bool)), state=BodyState.at((5.0, 5.0)),
-                  current=make_current(CurrentSpec(), 2), tau=0.3, max_speed=2.0, depth=2.0)
-    rec = Recorder()
-    return ArduSub(rec, world, ekf_delay=ekf_delay), rec
+class Recorded(ArduSub):
+    """The emulator, keeping what it returns to send, per link, in ``recorders``."""
+
+    def __init__(self, world: World, **kw: Any) -> None:
+        super().__init__(world, **kw)
+        self.recorders = [Recorder() for _ in self.links]
+
+    def _keep(self, out: Outbox) -> Outbox:
+        for rec, msgs in zip(self.recorders, out, strict=True):
+            rec.sent += msgs
+        return out
+
+    def handle(self, msg: Any, now: float, link: int = 0) -> Outbox:
+        return self._keep(super().handle(msg, now, link))
+
+    def update(self, now: float) -> Outbox:
+        return self._keep(super().update(now))
+
+    def due(self, now: float) -> Outbox:
+        return self._keep(super().due(now))
 
 
-def deliver(v: ArduSub, codec: ml.Codec, msg: Any, now: float, link: Link | None = None) -> None:
+def world() -> World:
+    return World(grid=ObstacleMap(np.zeros((20, 20), dtype=bool)), state=BodyState.at((5.0, 5.0)),
+                 current=make_current(CurrentSpec(), 2), tau=0.3, max_speed=2.0, depth=2.0)
+
+
+def vehicle(ekf_delay: float = 0.0) -> tuple[Recorded, Recorder]:
+    v = Recorded(world(), ekf_delay=ekf_delay)
+    return v, v.recorders[0]
+
+
+def deliver(v: ArduSub, codec: ml.Codec, msg: Any, now: float, link: int = 0) -> None:
     (decoded,) = codec.decode(codec.encode(msg))
     v.handle(decoded, now, link)
 
@@ -298,24 +317,23 @@ def test_mavlink_ftp_is_refused_at_once() -> None:
 
 
 # --------------------------------------------------------------------------- several links
-def two_links() -> tuple[ArduSub, Recorder, Recorder]:
+def two_links() -> tuple[Recorded, Recorder, Recorder]:
     """The vehicle with the companion's link and a ground station's (ArduSub's serial ports)."""
-    world = World(grid=ObstacleMap(np.zeros((20, 20), dtype=bool)), state=BodyState.at((5.0, 5.0)),
-                  current=make_current(CurrentSpec(), 2), tau=0.3, max_speed=2.0, depth=2.0)
-    first, second = Recorder(), Recorder()
-    return ArduSub([first, Link(second, name="gcs")], world), first, second
+    v = Recorded(world(), links=2)
+    first, second = v.recorders
+    return v, first, second
 
 
 def test_a_reply_goes_to_the_asking_link_and_news_to_every_link() -> None:
     v, first, second = two_links()
-    gcs = v.links[1]
+    gcs = 1
     v.update(0.0)
-    v.send_due(0.0)
+    v.due(0.0)
     assert len(of(first, "HEARTBEAT")) == len(of(second, "HEARTBEAT")) == 1
     assert "ArduPilot Ready" in texts(first) and "ArduPilot Ready" in texts(second)
     deliver(v, GCS, ml.set_mode_command(1, 1, "ALT_HOLD"), 0.1, gcs)
     deliver(v, GCS, ml.arm_command(1, 1, True), 0.1, gcs)
-    v.send_due(0.1)  # the new mode's HEARTBEAT at once, on both
+    v.due(0.1)  # the new mode's HEARTBEAT at once, on both
     assert acks(second) == [(mav2.MAV_CMD_DO_SET_MODE, mav2.MAV_RESULT_ACCEPTED),
                             (mav2.MAV_CMD_COMPONENT_ARM_DISARM, mav2.MAV_RESULT_ACCEPTED)]
     assert {(m.target_system, m.target_component) for m in of(second, "COMMAND_ACK")} == {(255, 190)}
@@ -339,18 +357,18 @@ def test_a_reply_goes_to_the_asking_link_and_news_to_every_link() -> None:
     deliver(v, COMPANION, ml.arm_command(1, 1, False), 0.4)  # the first link is the default
     assert acks(first) == [(mav2.MAV_CMD_COMPONENT_ARM_DISARM, mav2.MAV_RESULT_ACCEPTED)]
     assert len(acks(second)) == 4
-    assert v.link_stats()[1]["name"] == "gcs" and v.link_stats()[1]["received"] == 7
+    assert v.links[1].counts["received"] == 7
 
 
 def test_stream_rates_are_per_link() -> None:
     v, first, second = two_links()
     lpn = ml.TELEMETRY["LOCAL_POSITION_NED"]
-    deliver(v, GCS, ml.message_interval_command(1, 1, lpn, 1.0), 0.0, v.links[1])
+    deliver(v, GCS, ml.message_interval_command(1, 1, lpn, 1.0), 0.0, 1)
     deliver(v, GCS, mav2.MAVLink_request_data_stream_message(1, 1, mav2.MAV_DATA_STREAM_EXTRA1, 0, 0),
-            0.0, v.links[1])  # ATTITUDE off on that link only
+            0.0, 1)  # ATTITUDE off on that link only
     assert v.links[1].intervals[lpn] == 1.0 and v.links[0].intervals[lpn] == pytest.approx(0.1)
     for k in range(101):  # 2 s at 50 Hz
-        v.send_due(k * 0.02)
+        v.due(k * 0.02)
     assert 19 <= len(of(first, "LOCAL_POSITION_NED")) <= 21
     assert len(of(second, "LOCAL_POSITION_NED")) == 3  # at 0, 1 and 2 s
     assert of(first, "ATTITUDE") and not of(second, "ATTITUDE")
@@ -360,7 +378,7 @@ def test_the_gcs_failsafe_watches_a_ground_station_on_another_link() -> None:
     v, first, second = two_links()
     v.update(0.0)
     deliver(v, COMPANION, ml.arm_command(1, 1, True), 0.5)
-    deliver(v, GCS, ml.ground_station_heartbeat(), 1.0, v.links[1])
+    deliver(v, GCS, ml.ground_station_heartbeat(), 1.0, 1)
     v.update(5.9)
     assert v.armed  # FS_GCS_TIMEOUT (5 s) not yet over
     v.update(6.1)

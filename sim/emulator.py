@@ -1,100 +1,27 @@
-"""The simulated vehicle as a ground station sees it: an ArduSub autopilot over MAVLink 2.
+"""ArduSub's MAVLink behaviour as the simulator answers it, sans IO: modes, arming, parameters,
+GUIDED velocity targets, the GCS failsafe, telemetry streams, STATUSTEXT, on several links.
 
-:class:`World` is the physical side (kinematics, current, map; pure), :class:`ArduSub` the
-autopilot side (modes, arming, setpoints, telemetry streams, parameters; MAVLink IO through
-:mod:`protocol.mavlink`), and :class:`SimLoop` runs both at a fixed rate with sim time equal to
-wall time.
-
-ArduSub behaviour reproduced here (compared with the real ArduSub SITL, answer by answer, in
-tests/ardusub/test_conformance.py; the table is docs/conformance.md):
-
-* HEARTBEAT at 1 Hz as MAV_TYPE_SUBMARINE / MAV_AUTOPILOT_ARDUPILOTMEGA, base_mode as ArduSub
-  computes it, custom_mode from ArduSub's mode table; boots in MANUAL, disarmed; STATUSTEXT
-  "ArduPilot Ready".
-* A position estimate only ``ekf_delay`` [s] after boot (ArduSub's EKF takes ~30-40 s): then
-  STATUSTEXT "EKF3 IMU0 origin set", GPS_GLOBAL_ORIGIN and HOME_POSITION (home = where the
-  vehicle is; reset on arming). Before it GUIDED (and AUTO, POSHOLD, CIRCLE) is refused with
-  MAV_RESULT_FAILED and "Mode change failed: GUIDED requires position"; an unknown mode gets
-  MAV_RESULT_FAILED and "No such mode N".
-* COMMAND_LONG: DO_SET_MODE, COMPONENT_ARM_DISARM ("Arming motors" / "Disarming motors"; arming
-  when armed or disarming when disarmed is ACCEPTED, param1 other than 0/1 UNSUPPORTED),
-  SET_MESSAGE_INTERVAL, REQUEST_MESSAGE (streams, HEARTBEAT, AUTOPILOT_VERSION, HOME_POSITION
-  and GPS_GLOBAL_ORIGIN once set; others FAILED), REQUEST_AUTOPILOT_CAPABILITIES,
-  GET_HOME_POSITION, DO_SEND_BANNER (the banner "ArduSub V4.7.0-dev (uuvsim)", "Frame:
-  VECTORED" is also sent on PARAM_REQUEST_LIST, as ArduPilot does); any other command
-  MAV_RESULT_UNSUPPORTED. Commands are taken from any system id that targets this vehicle
-  (or broadcasts); packets with the vehicle's own system and component ids are dropped as
-  loopback, as ArduPilot's routing does. SET_MODE is acknowledged like ArduPilot does
-  (COMMAND_ACK with command = 11). REQUEST_DATA_STREAM sets stream rates (no ack).
-* Parameters (:data:`ARDUSUB_PARAMS`: ArduSub's names, defaults and types): PARAM_REQUEST_LIST,
-  PARAM_REQUEST_READ (by index, or by name answered with index 65535), PARAM_SET answered with
-  the value in force; unknown names and NaN values get no answer, as in ArduPilot.
-* MAVLink FTP: no files; every request is answered NAK (UnknownCommand) at once, so that a
-  ground station that tries it (MAVProxy's ``param fetch``) falls back to the parameter protocol.
-* Mission protocol, download only: MISSION_COUNT 1 once home is set (0 before), item 0 is home
-  (MISSION_ITEM_INT or MISSION_ITEM); fence and rally lists are empty; uploads are refused.
-* GCS failsafe on FS_GCS_ENABLE (1 warn, 2 disarm, 3 ALT_HOLD, 4 SURFACE): after a HEARTBEAT
-  (or MANUAL_CONTROL / RC_CHANNELS_OVERRIDE) from system MAV_GCS_SYSID (255) was seen and none
-  for FS_GCS_TIMEOUT (5 s), while armed; "MYGCS: 255, heartbeat lost" at most every 30 s
-  (not in the first 30 s after boot, as ArduSub), "GCS Failsafe Cleared" when it returns.
-* SET_POSITION_TARGET_LOCAL_NED is taken in GUIDED (armed or not; it moves the vehicle only
-  when armed) when addressed to this system or broadcast (target 0, as ArduPilot's routing),
-  as a velocity target when ArduSub would read it as one
-  (:func:`protocol.mavlink.ardusub_velocity_mask`: 3527, 4039, 1479, 2503, ...) in
-  MAV_FRAME_LOCAL_NED, LOCAL_OFFSET_NED, BODY_NED, BODY_OFFSET_NED or BODY_FRD (body frames
-  rotated by the heading when received), with finite values; yaw and yaw rate, when given,
-  turn the vehicle (yaw at ATC_SLEW_YAW), otherwise the heading is held. Everything else is
-  counted and ignored. After :data:`protocol.mavlink.GUIDED_VEL_TIMEOUT` (3 s) without a
-  setpoint the commanded velocity is zero.
-* What the setpoint means is the scenario's ``[vehicle] velocity_semantics`` (:class:`World`):
-  ``water_relative`` (default), a velocity **through the water** [m/s] (no over-ground velocity
-  loop: rejecting the current is the controller's job, paper eqs. 4-5), or ``over_ground``,
-  ArduSub GUIDED's over-ground target tracked by its PI loop (sim.autopilot, sim.hydro).
-* SERVO_OUTPUT_RAW: the 6 thruster PWMs of the vectored frame (servo1..6, the rest 0), by
-  default at 2 Hz (in ArduPilot's RC_CHANNELS stream group, SRx_RC_CHAN / MAV_DATA_STREAM_RC_CHANNELS;
-  the 2 Hz default is this simulator's, not checked against ArduSub SITL's), faster on
-  SET_MESSAGE_INTERVAL.
-* With a simulated DVL (``[sim] dvl_rate_hz`` > 0) its water track as the project's DEBUG_VECT
-  ``DVL_WATER`` (:func:`protocol.mavlink.dvl_water_track`: body frame, [m/s]) at that rate,
-  only while it has water lock.
-* SYS_STATUS with the sensors this vehicle has, present/enabled/healthy as ArduSub reports them
-  (geofence healthy: no breach; AHRS and pre-arm healthy once the EKF is ready).
-* With a signing key, unsigned or wrongly signed packets (setpoints and commands alike) are
-  refused by pymavlink's signing layer and counted; replays are refused by its timestamps.
-* Several links (:class:`Link`), as ArduSub's serial ports: one handler for all of them, so a
-  command obeyed on one is obeyed on any (same rules, same signing); a reply (COMMAND_ACK, a
-  PARAM_REQUEST_READ/LIST or mission answer, a requested message, the banner) goes to the link
-  the request came from; HEARTBEAT, the telemetry streams, STATUSTEXT and a PARAM_SET's new
-  value go to every link; stream rates (SET_MESSAGE_INTERVAL, REQUEST_DATA_STREAM) are per link,
-  as ArduPilot's per channel. Messages are not routed from one link to another (ArduPilot
-  forwards e.g. one link's HEARTBEATs to the others).
-
-Depth is reported as SCALED_PRESSURE2 with water of density ``1000 * BARO_SPEC_GRAV`` [kg/m^3]
-(1000 fresh water by default, 1024 sea water). In a 2D scenario the vehicle stays at the
-constant depth ``[sim] depth`` [m] and the z component of setpoints is ignored.
+A parsed message and ``now`` in, the messages to send per link and the world's commands out; no
+sockets, no clock (the links are :mod:`sim.loop`'s). What it answers, compared with ArduSub SITL
+answer by answer, is docs/conformance.md.
 """
 
 from __future__ import annotations
 
-import logging
 import math
-import threading
-import time
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
 from protocol import mavlink as ml
-from sim import hydro
-from sim.currents import CurrentField
-from sim.physics import BodyState, ObstacleMap, StepResult, step
-
-log = logging.getLogger(__name__)
+from sim.world import World
 
 mav2 = ml.mav2
+
+#: What to send: one list of messages per link, in link order.
+Outbox = list[list[ml.Message]]
 
 #: Default stream intervals [s] before anyone asks (ArduSub streams at its SRx_ rates).
 DEFAULT_INTERVALS: dict[int, float] = {
@@ -117,175 +44,6 @@ DATA_STREAMS: dict[int, tuple[int, ...]] = {
 }
 MIN_INTERVAL = 0.01  # [s] fastest stream (the loop runs at 50 Hz, so 20 ms in practice)
 HEARTBEAT_PERIOD = 1.0  # [s]
-MAX_MESSAGES_PER_POLL = 500
-MAX_SUBSTEP = 0.02  # [s] physics substep
-MAX_CATCH_UP = 2.0  # [s] a longer stall is skipped (counted), not integrated
-
-
-# --------------------------------------------------------------------------- physics side
-WATER_RELATIVE = "water_relative"
-OVER_GROUND = "over_ground"
-
-
-@dataclass(frozen=True, slots=True)
-class DvlSpec:
-    """A simulated DVL's water track: ``rate_hz`` (0: no DVL), white noise of 1-sigma ``noise``
-    [m/s] per body axis, and the sim-time windows ``lock_loss`` [(start, end)] [s] without water
-    lock (nothing is sent then)."""
-
-    rate_hz: float = 0.0
-    noise: float = 0.01
-    lock_loss: tuple[tuple[float, float], ...] = ()
-
-    def locked(self, t: float) -> bool:
-        return not any(a <= t < b for a, b in self.lock_loss)
-
-
-@dataclass(slots=True)
-class World:
-    """The vehicle in its water: kinematics, the current and the map.
-
-    Positions [m] in the map frame of the scenario's dimension; ``depth`` [m] is the constant
-    depth of a 2D scenario.
-
-    ``semantics`` says what a velocity setpoint is (scenario ``[vehicle] velocity_semantics``):
-
-    * ``water_relative``: a velocity through the water followed with the first-order response of
-      :mod:`sim.physics` (``tau``, ``max_speed``); the current is added (the paper's vehicle);
-    * ``over_ground``: ArduSub GUIDED's over-ground target, tracked by :class:`sim.hydro.ArduSubVehicle`
-      (ArduSub's PI velocity loop on the vectored SITL body: bounded thrust, quadratic drag on the
-      water-relative velocity); a current is a disturbance that the loop's integrator absorbs with
-      a lag, and one stronger than the thrust can hold pushes the vehicle away. ``tau`` and
-      ``max_speed`` do not apply. While not engaged (disarmed, or not in GUIDED) the thrusters are
-      neutral and the vehicle drifts with the water.
-
-    ``pwm`` are the thruster PWMs [us] of the vectored frame (servo1..6): the autopilot's outputs
-    (``over_ground``), or for ``water_relative`` the PWMs whose thrust balances the drag on the
-    present water velocity (:func:`sim.hydro.pwm_for_force`, the thrust model inverted).
-    """
-
-    grid: ObstacleMap
-    current: CurrentField
-    state: BodyState
-    tau: float = 0.5  # [s]
-    max_speed: float = 2.0  # [m/s] through the water
-    depth: float = 2.0  # [m] 2D only
-    ground_velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
-    collisions: int = 0
-    in_contact: bool = False
-    semantics: str = WATER_RELATIVE
-    yaw: float = 0.0  # [rad] heading (set by the autopilot side)
-    dvl: DvlSpec = field(default_factory=DvlSpec)
-    seed: int = 0
-    engaged: bool = False  # the autopilot flies the setpoint (the last advance said so)
-    vehicle: hydro.ArduSubVehicle | None = None
-    rng: np.random.Generator = field(init=False)
-
-    def __post_init__(self) -> None:
-        if self.semantics not in (WATER_RELATIVE, OVER_GROUND):
-            raise ValueError(f"semantics must be {WATER_RELATIVE!r} or {OVER_GROUND!r}, "
-                             f"got {self.semantics!r}")
-        self.rng = np.random.default_rng(self.seed)
-        if self.semantics == OVER_GROUND and self.vehicle is None:
-            p = np.zeros(3)
-            p[: self.ndim] = self.state.position
-            if self.ndim == 2:
-                p[2] = self.depth
-            self.vehicle = hydro.ArduSubVehicle(hydro.HydroState.at(p, yaw=self.yaw))
-
-    @property
-    def ndim(self) -> int:
-        return int(self.state.position.shape[0])
-
-    def current_now(self) -> np.ndarray:
-        return self.current.current_at(self.state.position, self.state.t)
-
-    def advance(self, dt: float, v_cmd: np.ndarray, engaged: bool = True) -> bool:
-        """Integrate ``dt`` [s] in substeps of at most :data:`MAX_SUBSTEP` under the setpoint
-        ``v_cmd`` [m/s] (read as ``semantics`` says; ``engaged``: the autopilot is flying it,
-        over_ground only); True if a collision started during it."""
-        n = max(1, math.ceil(dt / MAX_SUBSTEP - 1e-9))
-        h = dt / n
-        started = False
-        self.engaged = bool(engaged)
-        for _ in range(n):
-            if self.vehicle is not None:
-                r = self._step_over_ground(h, v_cmd, engaged)
-            else:
-                r = step(self.state, h, v_cmd, self.current_now(), tau=self.tau,
-                         max_speed=self.max_speed, grid=self.grid)
-            self.state, self.ground_velocity = r.state, r.ground_velocity
-            if r.collided and not self.in_contact:
-                self.collisions += 1
-                started = True
-            self.in_contact = r.collided
-        return started
-
-    def _step_over_ground(self, h: float, v_cmd: np.ndarray, engaged: bool) -> StepResult:
-        veh = self.vehicle
-        assert veh is not None
-        c = np.zeros(3)
-        c[: self.ndim] = self.current_now()
-        veh.state = hydro.HydroState(veh.state.position, veh.state.velocity, self.yaw, veh.state.t)
-        if engaged:
-            target = np.zeros(3)
-            target[: self.ndim] = np.asarray(v_cmd, dtype=float)[: self.ndim]
-            veh.update(target, c, h)
-        else:
-            veh.autopilot.reset()
-            veh.pwm = (veh.hydro.pwm_neutral,) * 6
-            veh.state = hydro.step(veh.state, h, veh.pwm, c, veh.hydro)
-        hs = veh.state
-        if self.ndim == 2 and not (engaged and self.depth >= veh.hydro.height):
-            # a 2D vehicle stays at its depth. Flying fully submerged, ArduSub's depth hold keeps it
-            # there (within millimetres) with the thrust that balances its buoyancy, the thrust
-            # model's vertical bias; pinned there kinematically it would show no such thrust, and
-            # the estimator read the missing 0.63 N as a vertical current of about 0.1 m/s.
-            # Disengaged, or at the surface, it is pinned.
-            hs = hydro.HydroState(np.array([hs.position[0], hs.position[1], self.depth]),
-                                  np.array([hs.velocity[0], hs.velocity[1], 0.0]), hs.yaw, hs.t)
-        p0 = self.state.position
-        p1 = hs.position[: self.ndim].copy()
-        v = hs.velocity[: self.ndim].copy()
-        hit, p_stop = self.grid.trace(p0, p1)
-        if hit:
-            p1 = p_stop
-            v = np.zeros(self.ndim)
-            pos = hs.position.copy()
-            pos[: self.ndim] = p1
-            hs = hydro.HydroState(pos, np.zeros(3), hs.yaw, hs.t)
-        veh.state = hs
-        water = v - c[: self.ndim]
-        return StepResult(BodyState(position=p1, water_velocity=water, t=self.state.t + h), v, hit)
-
-    @property
-    def pwm(self) -> tuple[int, ...]:
-        """The thruster PWMs [us] servo1..6 now (class docstring)."""
-        if self.vehicle is not None:
-            return tuple(self.vehicle.pwm)
-        if not self.engaged:  # disarmed or not flying: ArduSub's motors sit at neutral
-            return (1500,) * 6
-        w = np.zeros(3)
-        w[: self.ndim] = self.state.water_velocity
-        u = hydro.rotation(self.yaw).T @ w  # body forward, right, down
-        return hydro.pwm_for_force(hydro.drag_force(u) + hydro.rest_force())
-
-    def dvl_water_track(self) -> tuple[float, float, float] | None:
-        """A DVL water-track sample now: the body-frame velocity through the water [m/s] with the
-        DVL's noise, or None without water lock."""
-        if not self.dvl.locked(self.state.t):
-            return None
-        w = np.zeros(3)
-        w[: self.ndim] = self.state.water_velocity
-        u = hydro.rotation(self.yaw).T @ w + self.rng.normal(0.0, self.dvl.noise, 3)
-        return (float(u[0]), float(u[1]), float(u[2]))
-
-    def ned(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-        """Position [m] and velocity over ground [m/s] as 3D NED (2D: constant depth)."""
-        p, v = self.state.position, self.ground_velocity
-        if self.ndim == 2:
-            return (float(p[0]), float(p[1]), self.depth), (float(v[0]), float(v[1]), 0.0)
-        return (float(p[0]), float(p[1]), float(p[2])), (float(v[0]), float(v[1]), float(v[2]))
 
 
 # --------------------------------------------------------------------------- autopilot side
@@ -381,17 +139,16 @@ _ON_REQUEST = frozenset({_S.MAVLINK_MSG_ID_HEARTBEAT, _S.MAVLINK_MSG_ID_AUTOPILO
 
 
 @dataclass(slots=True, eq=False)
-class Link:
-    """One MAVLink endpoint of the vehicle, as one of ArduSub's serial ports (a GCS_MAVLINK
-    channel): its pymavlink connection ``conn``, a ``name`` for status (its connection string),
-    and its own stream intervals [s] and due times (ArduPilot keeps SRx_ rates and
-    SET_MESSAGE_INTERVAL per channel)."""
+class LinkState:
+    """What the vehicle keeps for one of its links, as for one of ArduSub's serial ports (a
+    GCS_MAVLINK channel): its own stream intervals [s] and due times (ArduPilot keeps SRx_ rates
+    and SET_MESSAGE_INTERVAL per channel), what it received, and the messages for it not yet
+    handed out."""
 
-    conn: Any
-    name: str = ""
     intervals: dict[int, float] = field(default_factory=dict)
     next_due: dict[int, float] = field(default_factory=dict)
     counts: Counter[str] = field(default_factory=Counter)
+    outbox: list[ml.Message] = field(default_factory=list)
 
 
 def default_params(system_id: int, max_speed: float | None = None) -> dict[str, float]:
@@ -405,31 +162,30 @@ def default_params(system_id: int, max_speed: float | None = None) -> dict[str, 
 
 
 class ArduSub:
-    """ArduSub's MAVLink face over ``conn`` (a pymavlink connection from protocol.mavlink.connect,
-    a :class:`Link`, or a sequence of them: one per endpoint, the first the companion's),
-    driving ``world``. Call :meth:`poll` then :meth:`command` and :meth:`send_due` each tick;
-    ``now`` is sim time [s] since boot.
+    """ArduSub's MAVLink behaviour on ``links`` links (ArduSub's serial ports; the first is the
+    companion's), sans IO: :meth:`handle` takes a parsed message, :meth:`update` and :meth:`due`
+    the passing of time; each returns what to send, one list of messages per link, in link order
+    (:data:`Outbox`). ``now`` is sim time [s] since boot, always an argument. The world is read
+    (for telemetry) and never stepped here: what it should do is :meth:`command`,
+    :meth:`engaged` and :attr:`yaw`.
 
     ``ekf_delay`` [s]: until then the vehicle has no position estimate (as ArduSub's EKF for
     its first ~30-40 s): GUIDED is refused, no home is set. ``origin`` [deg] is the local
     frame's origin (the EKF origin), ``origin_alt`` [m] its altitude.
     """
 
-    def __init__(self, conn: object | Sequence[object], world: World, *, system_id: int = ml.VEHICLE_SYSTEM,
+    def __init__(self, world: World, *, links: int = 1, system_id: int = ml.VEHICLE_SYSTEM,
                  component_id: int = ml.VEHICLE_COMPONENT, origin: tuple[float, float] = (47.0, 8.0),
-                 signed: bool = False, ekf_delay: float = 0.0, origin_alt: float = 0.0) -> None:
+                 ekf_delay: float = 0.0, origin_alt: float = 0.0) -> None:
         if not (math.isfinite(ekf_delay) and ekf_delay >= 0.0):
             raise ValueError(f"ekf_delay must be a number of seconds >= 0, got {ekf_delay}")
-        conns = list(conn) if isinstance(conn, (list, tuple)) else [conn]
-        if not conns:
+        if links < 1:
             raise ValueError("ArduSub needs at least one link")
-        self.links = [c if isinstance(c, Link) else Link(c) for c in conns]
         self.world = world
         self.system_id = system_id
         self.component_id = component_id
         self.origin = origin
         self.origin_alt = float(origin_alt)
-        self.signed = signed
         self.ekf_delay = float(ekf_delay)
         self.ekf_ready = False  # set by update() once now >= ekf_delay
         self.mode = "MANUAL"
@@ -443,9 +199,8 @@ class ArduSub:
         self.streams: dict[int, float] = dict(DEFAULT_INTERVALS)  # what can stream, default interval [s]
         if world.dvl.rate_hz > 0.0:
             self.streams[ml.DEBUG_VECT] = 1.0 / world.dvl.rate_hz
-        for link in self.links:
-            link.intervals = dict(self.streams)
-        self._source: Link | None = None  # the link of the message being handled
+        self.links = [LinkState(intervals=dict(self.streams)) for _ in range(links)]
+        self._source: LinkState | None = None  # the link of the message being handled
         self.next_heartbeat = 0.0
         self.counts: Counter[str] = Counter()
         self.gcs_last_seen: float | None = None  # [s] last HEARTBEAT from MAV_GCS_SYSID
@@ -458,46 +213,28 @@ class ArduSub:
 
     # ----------------------------------------------------------------- receive
     @property
-    def conn(self) -> Any:
-        """The first link's connection (the companion's)."""
-        return self.links[0].conn
-
-    @property
     def intervals(self) -> dict[int, float]:
         """The first link's stream intervals [s]."""
         return self.links[0].intervals
 
-    def poll(self, now: float, limit: int = MAX_MESSAGES_PER_POLL) -> int:
-        """Handle up to ``limit`` waiting messages of each link; returns how many were read."""
-        return sum(self._poll_link(link, now, limit) for link in self.links)
+    def _take(self) -> Outbox:
+        out = [link.outbox for link in self.links]
+        for link in self.links:
+            link.outbox = []
+        return out
 
-    def _poll_link(self, link: Link, now: float, limit: int) -> int:
-        n = 0
-        for n in range(1, limit + 1):
-            try:
-                msg = link.conn.recv_match(blocking=False, timeout=0.01)
-            except (OSError, ml.MAVError) as exc:
-                self.counts["receive_errors"] += 1
-                log.warning("MAVLink receive failed on %s: %s", link.name or "link", exc)
-                return n
-            if msg is None:
-                return n - 1
-            try:
-                self.handle(msg, now, link)
-            except Exception:  # a message must never stop the vehicle: count, log, go on
-                self.counts["handler_errors"] += 1
-                log.exception("failed to handle %s", msg.get_type())
-        return n
+    def handle(self, msg: ml.Message, now: float, link: int = 0) -> Outbox:
+        """Handle ``msg``, received on link number ``link``, where replies go; what to send.
 
-    def handle(self, msg: ml.Message, now: float, link: Link | None = None) -> None:
-        """Handle ``msg``, received on ``link`` (default: the first), where replies go."""
-        source = self.links[0] if link is None else link
+        Messages to send that a failing handler leaves behind are handed out by the next call."""
+        source = self.links[link]
         source.counts["received"] += 1
         self._source = source
         try:
             self._handle(msg, now)
         finally:
             self._source = None
+        return self._take()
 
     def _handle(self, msg: ml.Message, now: float) -> None:
         kind = msg.get_type()
@@ -548,9 +285,8 @@ class ArduSub:
             return
         try:
             target = ml.parse_velocity_target(msg)
-        except ml.MavlinkError as exc:
+        except ml.MavlinkError:
             self.counts["setpoint_rejected"] += 1
-            log.debug("setpoint rejected: %s", exc)
             return
         self.setpoint = np.array(target.velocity_ned(self.yaw))
         if self.world.ndim == 2:
@@ -816,9 +552,9 @@ class ArduSub:
     }
 
     # ----------------------------------------------------------------- state over time
-    def update(self, now: float) -> None:
-        """Once per tick, before :meth:`send_due`: boot text, the EKF becoming ready, the GCS
-        failsafe and the heading."""
+    def update(self, now: float) -> Outbox:
+        """Once per tick, before :meth:`due`: boot text, the EKF becoming ready, the GCS
+        failsafe and the heading; what to send."""
         dt = 0.0 if self.last_update is None else max(0.0, now - self.last_update)
         self.last_update = now
         if not self.booted:
@@ -831,6 +567,7 @@ class ArduSub:
             self.text(mav2.MAV_SEVERITY_INFO, "EKF3 IMU0 is using GPS")
         self._gcs_failsafe(now)
         self._turn(now, dt)
+        return self._take()
 
     def _gcs_failsafe(self, now: float) -> None:
         """ArduSub's Sub::failsafe_gcs_check: acts only after a heartbeat from MAV_GCS_SYSID
@@ -903,15 +640,8 @@ class ArduSub:
         return out[: self.world.ndim]
 
     # ----------------------------------------------------------------- send
-    def _send_on(self, link: Link, msg: ml.Message) -> None:
-        try:
-            link.conn.mav.send(msg)
-            self.counts["sent"] += 1
-            link.counts["sent"] += 1
-        except OSError as exc:  # nobody listening yet, network down: telemetry is best effort
-            self.counts["send_errors"] += 1
-            link.counts["send_errors"] += 1
-            log.debug("MAVLink send failed on %s: %s", link.name or "link", exc)
+    def _send_on(self, link: LinkState, msg: ml.Message) -> None:
+        link.outbox.append(msg)
 
     def send(self, msg: ml.Message) -> None:
         """``msg`` to every link (ArduPilot's gcs().send_*)."""
@@ -925,9 +655,10 @@ class ArduSub:
         else:
             self._send_on(self._source, msg)
 
-    def send_due(self, now: float) -> None:
+    def due(self, now: float) -> Outbox:
         """HEARTBEAT every second on every link and each link's streams at its intervals; ``now``
-        sim time [s]."""
+        sim time [s]. Also what :meth:`arm`, :meth:`disarm`, :meth:`set_mode` or :meth:`text`,
+        called from outside, left to send."""
         if now >= self.next_heartbeat:
             self.send(ml.vehicle_heartbeat(self.mode, self.armed))
             self.next_heartbeat = now + HEARTBEAT_PERIOD
@@ -938,6 +669,7 @@ class ArduSub:
                     self._send_stream(mid, now, link)
                     nxt = due + interval
                     link.next_due[mid] = nxt if nxt > now else now + interval
+        return self._take()
 
     def sys_status(self) -> ml.Message:
         enabled = SENSORS_ENABLED_ALWAYS
@@ -948,7 +680,7 @@ class ArduSub:
         health = SENSORS_PRESENT if self.ekf_ready else SENSORS_PRESENT & ~_NEED_EKF
         return ml.vehicle_sys_status(SENSORS_PRESENT, enabled, health)
 
-    def _send_stream(self, mid: int, now: float, link: Link | None = None) -> None:
+    def _send_stream(self, mid: int, now: float, link: LinkState | None = None) -> None:
         """Message ``mid`` as it is now, to ``link`` (None: every link); nothing when there is
         nothing to send (home not set, no DVL lock)."""
         msg = self._stream_message(mid, now)
@@ -999,97 +731,7 @@ class ArduSub:
             return None if track is None else ml.dvl_water_track(int(now * 1e6), track)
         return None
 
-    def stats(self) -> dict[str, int]:
-        out = dict(self.counts)
-        if self.signed:
-            signing: Counter[str] = Counter()
-            for link in self.links:
-                signing.update(ml.signing_stats(link.conn))
-            out.update({f"signing_{k}": v for k, v in signing.items()})
-        return out
-
-    def link_stats(self) -> list[dict[str, Any]]:
-        """Per link: its name and what it received and sent."""
-        return [{"name": link.name, **dict(link.counts)} for link in self.links]
-
 
 def _wrap(a: float) -> float:
     """An angle [rad] in [-pi, pi)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-# --------------------------------------------------------------------------- loop
-@dataclass(frozen=True, slots=True)
-class Tick:
-    """What one loop iteration did: sim time [s], whether a collision started."""
-
-    sim_time: float
-    collision_started: bool
-
-
-class SimLoop:
-    """Runs :class:`ArduSub` and its :class:`World` at ``rate_hz`` with sim time == wall time.
-
-    Ticks are scheduled on absolute deadlines ``t0 + k / rate_hz`` of ``time.monotonic`` (no
-    drift); each tick integrates exactly the wall time elapsed since the previous one (in
-    substeps), so a late tick does not slow the simulated clock. A stall longer than
-    :data:`MAX_CATCH_UP` is skipped and counted.
-    """
-
-    def __init__(self, vehicle: ArduSub, *, rate_hz: float = 50.0,
-                 clock: Callable[[], float] = time.monotonic) -> None:
-        if not (math.isfinite(rate_hz) and 1.0 <= rate_hz <= 1000.0):
-            raise ValueError(f"rate_hz must lie in [1, 1000], got {rate_hz}")
-        self.vehicle = vehicle
-        self.period = 1.0 / rate_hz
-        self.clock = clock
-        self.t0 = clock()
-        self.last = self.t0
-        self.ticks = 0
-        self.overruns = 0
-        self.stalls = 0
-        self.lock = threading.Lock()  # held while a tick changes the state
-
-    @property
-    def sim_time(self) -> float:
-        return self.vehicle.world.state.t
-
-    def tick(self) -> Tick:
-        now = self.clock()
-        dt = now - self.last
-        self.last = now
-        v = self.vehicle
-        with self.lock:
-            t = v.world.state.t
-            v.poll(t)
-            cmd = v.command(t)
-            if dt > MAX_CATCH_UP:
-                self.stalls += 1
-                v.world.state = BodyState(v.world.state.position, v.world.state.water_velocity,
-                                          now - self.t0)
-                dt = 0.0
-            v.world.yaw = v.yaw
-            started = v.world.advance(dt, cmd, v.engaged()) if dt > 0.0 else False
-            v.update(v.world.state.t)
-            v.send_due(v.world.state.t)
-        self.ticks += 1
-        return Tick(v.world.state.t, started)
-
-    def run(self, stop: threading.Event, on_tick: Callable[[Tick], None] | None = None,
-            max_ticks: int | None = None) -> None:
-        """Tick until ``stop`` is set (or ``max_ticks``)."""
-        k = 0
-        limit = max_ticks if max_ticks is not None else 2**62
-        while not stop.is_set() and k < limit:
-            k += 1
-            tk = self.tick()
-            if on_tick is not None:
-                on_tick(tk)
-            deadline = self.t0 + k * self.period
-            delay = deadline - self.clock()
-            if delay < 0.0:
-                self.overruns += 1
-                if delay < -10 * self.period:  # far behind: re-anchor instead of bursting
-                    k = int((self.clock() - self.t0) / self.period)
-                continue
-            stop.wait(delay)

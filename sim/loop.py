@@ -1,0 +1,204 @@
+"""The simulated vehicle's IO: the ArduSub emulator (:mod:`sim.emulator`) on its MAVLink links, and
+the loop that runs it with its world (:mod:`sim.world`) at a fixed rate, sim time equal to wall time.
+
+What the vehicle answers is docs/conformance.md; the Zenoh side is :mod:`sim.service`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from protocol import mavlink as ml
+from sim.emulator import ArduSub, Outbox
+from sim.physics import BodyState
+from sim.world import World
+
+log = logging.getLogger(__name__)
+
+MAX_MESSAGES_PER_POLL = 500
+MAX_CATCH_UP = 2.0  # [s] a longer stall is skipped (counted), not integrated
+
+
+@dataclass(slots=True, eq=False)
+class Link:
+    """One MAVLink endpoint of the vehicle, as one of ArduSub's serial ports: its pymavlink
+    connection ``conn`` (from :func:`protocol.mavlink.connect`), a ``name`` for status (its
+    connection string) and what was sent on it."""
+
+    conn: Any
+    name: str = ""
+    counts: Counter[str] = field(default_factory=Counter)
+
+
+class MavlinkVehicle:
+    """``emulator`` on ``conn``: a pymavlink connection, a :class:`Link`, or a sequence of them,
+    one per link of the emulator (the first the companion's). :meth:`poll` reads every link and
+    hands each message to the emulator; :meth:`update` and :meth:`send_due` send what it
+    returns. ``signed``: the links check MAVLink 2 signatures (their counts are in :meth:`stats`).
+    """
+
+    def __init__(self, conn: object | Sequence[object], emulator: ArduSub, *, signed: bool = False) -> None:
+        conns = list(conn) if isinstance(conn, (list, tuple)) else [conn]
+        if len(conns) != len(emulator.links):
+            raise ValueError(f"{len(conns)} connection(s) for an emulator of {len(emulator.links)} link(s)")
+        self.links = [c if isinstance(c, Link) else Link(c) for c in conns]
+        self.emulator = emulator
+        self.signed = signed
+        self.counts: Counter[str] = Counter()
+
+    @property
+    def world(self) -> World:
+        return self.emulator.world
+
+    @property
+    def conn(self) -> Any:
+        """The first link's connection (the companion's)."""
+        return self.links[0].conn
+
+    # ----------------------------------------------------------------- receive
+    def poll(self, now: float, limit: int = MAX_MESSAGES_PER_POLL) -> int:
+        """Handle up to ``limit`` waiting messages of each link; returns how many were read."""
+        return sum(self._poll_link(i, now, limit) for i in range(len(self.links)))
+
+    def _poll_link(self, index: int, now: float, limit: int) -> int:
+        link = self.links[index]
+        n = 0
+        for n in range(1, limit + 1):
+            try:
+                msg = link.conn.recv_match(blocking=False, timeout=0.01)
+            except (OSError, ml.MAVError) as exc:
+                self.counts["receive_errors"] += 1
+                log.warning("MAVLink receive failed on %s: %s", link.name or "link", exc)
+                return n
+            if msg is None:
+                return n - 1
+            try:
+                self.send(self.emulator.handle(msg, now, index))
+            except Exception:  # a message must never stop the vehicle: count, log, go on
+                self.counts["handler_errors"] += 1
+                log.exception("failed to handle %s", msg.get_type())
+        return n
+
+    # ----------------------------------------------------------------- send
+    def update(self, now: float) -> None:
+        self.send(self.emulator.update(now))
+
+    def send_due(self, now: float) -> None:
+        self.send(self.emulator.due(now))
+
+    def send(self, outbox: Outbox) -> None:
+        """Each link's messages of ``outbox`` on that link."""
+        for link, msgs in zip(self.links, outbox, strict=True):
+            for msg in msgs:
+                self._send_on(link, msg)
+
+    def _send_on(self, link: Link, msg: ml.Message) -> None:
+        try:
+            link.conn.mav.send(msg)
+            self.counts["sent"] += 1
+            link.counts["sent"] += 1
+        except OSError as exc:  # nobody listening yet, network down: telemetry is best effort
+            self.counts["send_errors"] += 1
+            link.counts["send_errors"] += 1
+            log.debug("MAVLink send failed on %s: %s", link.name or "link", exc)
+
+    # ----------------------------------------------------------------- status
+    def stats(self) -> dict[str, int]:
+        out = dict(self.emulator.counts)
+        out.update(self.counts)
+        if self.signed:
+            signing: Counter[str] = Counter()
+            for link in self.links:
+                signing.update(ml.signing_stats(link.conn))
+            out.update({f"signing_{k}": v for k, v in signing.items()})
+        return out
+
+    def link_stats(self) -> list[dict[str, Any]]:
+        """Per link: its name and what it received and sent."""
+        return [{"name": link.name, **dict(state.counts), **dict(link.counts)}
+                for link, state in zip(self.links, self.emulator.links, strict=True)]
+
+
+# --------------------------------------------------------------------------- loop
+@dataclass(frozen=True, slots=True)
+class Tick:
+    """What one loop iteration did: sim time [s], whether a collision started."""
+
+    sim_time: float
+    collision_started: bool
+
+
+class SimLoop:
+    """Runs a :class:`MavlinkVehicle` and its world at ``rate_hz`` with sim time == wall time.
+
+    Ticks are scheduled on absolute deadlines ``t0 + k / rate_hz`` of ``time.monotonic`` (no
+    drift); each tick integrates exactly the wall time elapsed since the previous one (in
+    substeps), so a late tick does not slow the simulated clock. A stall longer than
+    :data:`MAX_CATCH_UP` is skipped and counted.
+    """
+
+    def __init__(self, vehicle: MavlinkVehicle, *, rate_hz: float = 50.0,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        if not (math.isfinite(rate_hz) and 1.0 <= rate_hz <= 1000.0):
+            raise ValueError(f"rate_hz must lie in [1, 1000], got {rate_hz}")
+        self.vehicle = vehicle
+        self.period = 1.0 / rate_hz
+        self.clock = clock
+        self.t0 = clock()
+        self.last = self.t0
+        self.ticks = 0
+        self.overruns = 0
+        self.stalls = 0
+        self.lock = threading.Lock()  # held while a tick changes the state
+
+    @property
+    def sim_time(self) -> float:
+        return self.vehicle.world.state.t
+
+    def tick(self) -> Tick:
+        now = self.clock()
+        dt = now - self.last
+        self.last = now
+        v, emu, world = self.vehicle, self.vehicle.emulator, self.vehicle.world
+        with self.lock:
+            t = world.state.t
+            v.poll(t)
+            cmd: np.ndarray = emu.command(t)
+            if dt > MAX_CATCH_UP:
+                self.stalls += 1
+                world.state = BodyState(world.state.position, world.state.water_velocity, now - self.t0)
+                dt = 0.0
+            world.yaw = emu.yaw
+            started = world.advance(dt, cmd, emu.engaged()) if dt > 0.0 else False
+            v.update(world.state.t)
+            v.send_due(world.state.t)
+        self.ticks += 1
+        return Tick(world.state.t, started)
+
+    def run(self, stop: threading.Event, on_tick: Callable[[Tick], None] | None = None,
+            max_ticks: int | None = None) -> None:
+        """Tick until ``stop`` is set (or ``max_ticks``)."""
+        k = 0
+        limit = max_ticks if max_ticks is not None else 2**62
+        while not stop.is_set() and k < limit:
+            k += 1
+            tk = self.tick()
+            if on_tick is not None:
+                on_tick(tk)
+            deadline = self.t0 + k * self.period
+            delay = deadline - self.clock()
+            if delay < 0.0:
+                self.overruns += 1
+                if delay < -10 * self.period:  # far behind: re-anchor instead of bursting
+                    k = int((self.clock() - self.t0) / self.period)
+                continue
+            stop.wait(delay)
