@@ -639,17 +639,17 @@ class ArduSub:
         out = self.setpoint.copy() if self._target_active(now) else np.zeros(3)
         return out[: self.world.ndim]
 
-    # ----------------------------------------------------------------- send
+    # ----------------------------------------------------------------- what to send
     def _send_on(self, link: LinkState, msg: ml.Message) -> None:
         link.outbox.append(msg)
 
     def send(self, msg: ml.Message) -> None:
-        """``msg`` to every link (ArduPilot's gcs().send_*)."""
+        """Queue ``msg`` for every link (ArduPilot's gcs().send_*)."""
         for link in self.links:
             self._send_on(link, msg)
 
     def reply(self, msg: ml.Message) -> None:
-        """``msg`` to the link of the message being handled (every link outside a handler)."""
+        """Queue ``msg`` for the link of the message being handled (every link outside a handler)."""
         if self._source is None:
             self.send(msg)
         else:
