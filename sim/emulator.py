@@ -46,7 +46,7 @@ MIN_INTERVAL = 0.01  # [s] fastest stream (the loop runs at 50 Hz, so 20 ms in p
 HEARTBEAT_PERIOD = 1.0  # [s]
 
 
-# --------------------------------------------------------------------------- autopilot side
+# --------------------------------------------------------------------------- ArduSub's tables
 #: The parameters a companion computer or ground station reads, with the defaults and
 #: PARAM_VALUE types of ArduSub 4.7.0-dev SITL with ArduPilot's sub.parm (read off the real
 #: SITL, docs/conformance.md). MAV_SYSID is refused by PARAM_SET (ArduSub applies it at reboot).
