@@ -1,9 +1,9 @@
-"""The simulated vehicle in its water: state, physics stepping, the current, collisions (pure: numpy
-and the standard library, no clock, no IO; time is the state's ``t`` and the ``dt`` of :meth:`World.advance`).
+"""The simulated vehicle in its water: state, physics stepping, the current, collisions. Pure: numpy
+and the standard library, no clock, no IO; time is the state's ``t`` and :meth:`World.advance`'s ``dt``.
 
 What a velocity setpoint means here is the scenario's ``[vehicle] velocity_semantics``
-(docs/conformance.md, ``velocity over ground vs through the water``); the autopilot that hands the
-setpoint over is :mod:`sim.emulator`.
+(docs/conformance.md, "What else the simulator does"); the autopilot that hands the setpoint over
+is :mod:`sim.emulator`.
 """
 
 from __future__ import annotations
