@@ -1,6 +1,6 @@
 """MAVLink between the controller and the vehicle (docs/ICD.md, "MAVLink"), for both ends.
 
-The controller (:mod:`services.controller.vehicle`) and the simulator (:mod:`sim.ardusub`) build
+The controller (:mod:`services.controller.vehicle`) and the simulator (:mod:`sim.emulator`) build
 and read every MAVLink message through this module, so both speak the same ArduSub dialect:
 
 * MAVLink 2, dialect ``ardupilotmega`` (``MAVLINK20=1`` is set before pymavlink is imported);
@@ -840,7 +840,7 @@ def home_mission_item(target_system: int, target_component: int, lat_lon: tuple[
 
 def vehicle_sys_status(present: int, enabled: int, health: int, *, voltage_v: float = 16.0,
                        load_pct: float = 10.0, battery_pct: int = 100) -> Message:
-    """SYS_STATUS with the given MAV_SYS_STATUS_SENSOR bit sets (see sim.ardusub)."""
+    """SYS_STATUS with the given MAV_SYS_STATUS_SENSOR bit sets (see sim.emulator)."""
     return mav2.MAVLink_sys_status_message(
         int(present), int(enabled), int(health), int(load_pct * 10), int(voltage_v * 1000), 0,
         int(battery_pct), 0, 0, 0, 0, 0, 0)
