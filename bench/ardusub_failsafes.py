@@ -2,7 +2,7 @@
 
     ARDUSUB_SITL=/path/to/ardusub python -m bench.ardusub_failsafes [--tries 3] [--only gcs,battery,...]
 
-Boots one ArduSub SITL (tests/support/ardusub.py: fresh folder, free instance, SERIAL0 to UDP)
+Boots one ArduSub SITL (sitl/process.py: fresh folder, free instance, SERIAL0 to UDP)
 with the leak sensor of tests/support/ardusub_failsafes.py in its defaults file, and connects:
 
 - the companion on SERIAL0 (``udpin``, system 1, component 191): heartbeats at 1 Hz, asks for
@@ -43,8 +43,8 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from protocol import mavlink as ml
+from sitl import process
 from tests.support import ardusub_failsafes as fs
-from tests.support.ardusub import start_ardusub
 
 mav2 = ml.mav2
 DIVE_DEPTH = 2.0  # [m]
@@ -52,11 +52,6 @@ DIVE_SPEED = 0.5  # [m/s]
 TRIALS = ("gcs", "gcs_surface", "battery", "leak", "leak_mavlink")
 
 
-def free_udp_port() -> int:
-    import socket
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @dataclass
@@ -219,12 +214,12 @@ def try_back(v: Vehicle, n_texts: int) -> str:
 
 def run(tries: int, only: list[str]) -> list[Result]:
     tmp = Path(tempfile.mkdtemp(prefix="ardusub-fs-"))
-    port = free_udp_port()
-    sitl = start_ardusub(tmp, serial0_udp_port=port, params=fs.leak_boot_params())
+    sitl = process.start(params=fs.leak_boot_params(), parent=tmp)
+    port = sitl.serial0_udp_port
     results: list[Result] = []
     links: list[Any] = []
     try:
-        print(f"ArduSub SITL instance {sitl.instance} pid {sitl.pid} in {sitl.workdir}")
+        print(f"ArduSub SITL instance {sitl.instance} pid {sitl.pid} in {sitl.work_dir}")
         comp = ml.connect(f"udpin:127.0.0.1:{port}", source_system=1, source_component=191)
         links.append(comp)
         base = 5760 + 10 * sitl.instance
@@ -265,7 +260,7 @@ def run(tries: int, only: list[str]) -> list[Result]:
                 c.close()
             except OSError:
                 pass
-        sitl.stop()
+        sitl.close()
     return results
 
 

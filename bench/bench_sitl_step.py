@@ -2,7 +2,7 @@
 
     python bench/bench_sitl_step.py [--speed 1.0] [--duration 10] [--json OUT]
 
-Starts ArduSub SITL (``$ARDUSUB_SITL --model vectored`` (bench/ardusub_sitl.py), reads the
+Starts ArduSub SITL (``$ARDUSUB_SITL --model vectored`` (sitl/process.py), reads the
 parameters the GUIDED velocity loop uses (PARAM_REQUEST_READ), dives 2 m, then commands the
 velocity and records the true velocity (SIM_STATE on SERIAL1) and the EKF's (LOCAL_POSITION_NED)
 and the motor PWMs (SERVO_OUTPUT_RAW). Prints the rise times and the top of the response, and the
@@ -19,12 +19,10 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from ardusub_sitl import Sitl, free_udp_port
 
 from protocol import mavlink as mv
 from services.estimator.calibrate import Link
+from sitl import process
 
 PARAMS = ["PSC_VELXY_P", "PSC_VELXY_I", "PSC_VELXY_D", "PSC_VELXY_IMAX", "PSC_VELXY_FLTE",
           "PSC_VELXY_FLTD", "PSC_VELXY_FF", "PSC_POSXY_P", "PSC_ANGLE_MAX", "ANGLE_MAX",
@@ -67,10 +65,10 @@ class SimState(threading.Thread):
         conn.close()
 
 
-def connect(sitl: Sitl, port: int) -> tuple[Link, SimState]:
+def connect(sitl: process.SitlProcess) -> tuple[Link, SimState]:
     """The GUIDED link on SERIAL0 (motor outputs, EKF velocity and attitude at 20 Hz) and the true
     velocity from SERIAL1."""
-    link = Link(f"udpin:127.0.0.1:{port}").open()
+    link = Link(f"udpin:127.0.0.1:{sitl.serial0_udp_port}").open()
     truth = SimState(sitl.sim_state_url)
     truth.start()
     for name in ("SERVO_OUTPUT_RAW", "LOCAL_POSITION_NED", "ATTITUDE"):
@@ -93,9 +91,8 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--json", type=Path)
     ns = ap.parse_args()
-    port = free_udp_port()
-    with Sitl(port, {"FS_PILOT_INPUT": 0}) as sitl:
-        link, truth = connect(sitl, port)
+    with process.start(params={"FS_PILOT_INPUT": 0}) as sitl:
+        link, truth = connect(sitl)
         params = {n: link.get_param(n) for n in PARAMS}
         print(json.dumps(params))
         link.guided_and_arm()

@@ -3,7 +3,7 @@
     python bench/bench_thrust_model.py [--model services/estimator/models/ardusub_vectored.toml]
         [--conditions 0:0,0.3:0,0.3:90,0.3:225,0.5:0,0.5:90,0.5:225] [--phase 25] [--at 20] [--json OUT]
 
-Boots one ArduSub SITL (``--model vectored``, bench/ardusub_sitl.py), switches to GUIDED, arms and
+Boots one ArduSub SITL (``--model vectored``, sitl/process.py), switches to GUIDED, arms and
 dives 2 m. For each condition ``SPEED:FROM_DEG`` it sets SIM_WIND_SPD [m/s] and SIM_WIND_DIR [deg,
 where the current comes *from*] by PARAM_SET (SIM_WIND_T 1 is set at boot: the default altitude
 law gives no current underwater) and flies two phases of ``--phase`` [s]: station
@@ -30,11 +30,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from ardusub_sitl import Sitl, free_udp_port
 from bench_sitl_step import connect, finish
 
 from services.estimator import thrust_model as tm
 from services.estimator.calibrate import Link
+from sitl import process
 
 ROOT = Path(__file__).resolve().parents[1]
 PHASES = (("hold", (0.0, 0.0, 0.0)), ("north 0.5", (0.5, 0.0, 0.0)))
@@ -91,14 +91,13 @@ def main() -> int:
         report(evaluate(recorded, ns.at))
         return 0
     conds = [tuple(float(x) for x in c.split(":")) for c in ns.conditions.split(",")]
-    port = free_udp_port()
     rows: list[dict[str, object]] = []
     results: list[dict[str, object]] = []
     # SIM_WIND_T 1: no altitude law. The default 0 scales the wind by sqrt(altitude / SIM_WIND_T_ALT),
     # clipped at 0 (AP_HAL_SITL/SITL_State.cpp): no current at all below the surface.
-    with Sitl(port, {"FS_PILOT_INPUT": 0, "SIM_WIND_SPD": 0, "SIM_WIND_DIR": 0, "SIM_WIND_TURB": 0,
+    with process.start(params={"FS_PILOT_INPUT": 0, "SIM_WIND_SPD": 0, "SIM_WIND_DIR": 0, "SIM_WIND_TURB": 0,
                      "SIM_WIND_T": 1}) as sitl:
-        link, truth = connect(sitl, port)
+        link, truth = connect(sitl)
         link.guided_and_arm()
         link.fly((0.0, 0.0, 0.5), 4.0)
         link.fly((0.0, 0.0, 0.0), 3.0)

@@ -33,7 +33,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.flights import Measured, current_label, vehicle_run
 from bench.report import format_table
-from deploy import ardusub as asub
+from sitl import ArdusubError
+from sitl.setup import resolve_binary
 
 
 def main() -> int:
@@ -54,8 +55,8 @@ def main() -> int:
             results["sim"] = [vr.flight(sim, ctl, s, d, timeout=60) for s, d in cases]
     if "ardusub" in vehicles:
         try:
-            binary = asub.resolve_binary(ns.ardusub)
-        except asub.ArdusubError as exc:
+            binary = resolve_binary(ns.ardusub)
+        except ArdusubError as exc:
             print(f"bench_vehicles: {exc}", file=sys.stderr)
             return 2
         with vehicle_run(tmp / "ardusub", "ardusub", ardusub=binary) as vr:

@@ -27,7 +27,6 @@ from typing import IO
 
 import zenoh
 
-from deploy import ardusub as asub
 from deploy.goal_summary import GoalLedger, GoalSummary
 from deploy.make_secrets import (
     CREDENTIALS_SUFFIX,
@@ -44,6 +43,10 @@ from protocol.codec import ENCODING, decode, encode
 from protocol.errors import ProtocolError
 from protocol.messages import CurrentEstimate, Event, Goal, NavState, Plan, Setpoint, Truth
 from protocol.scenario import DEFAULT_VELOCITY_SEMANTICS, Scenario, ScenarioError, load_scenario
+from sitl import ArdusubError
+from sitl.process import SitlProcess, free_instance
+from sitl.setup import ARDUSUB_ENV, Setup, prepare, resolve_binary
+from sitl.wind import wind_params
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SCENARIO = ROOT / "scenarios" / "demo.toml"
@@ -67,11 +70,15 @@ class Child:
 
 @dataclass(frozen=True, slots=True)
 class ArdusubRun:
-    """How to run the ArduSub SITL vehicle: the binary and what :func:`deploy.ardusub.prepare` wrote."""
+    """How to run the ArduSub SITL vehicle: the binary and what :func:`sitl.setup.prepare` wrote."""
 
     binary: Path
-    setup: asub.Setup
+    setup: Setup
     speedup: float = 1.0
+
+    def process(self, cmd: Sequence[str], log_path: Path) -> SitlProcess:
+        """The SITL process of child ``ardusub`` (command ``cmd``), run in the setup's folder."""
+        return SitlProcess(cmd, work_dir=self.setup.work_dir, instance=self.setup.instance, log_path=log_path)
 
 
 def velocity_semantics(sc: Scenario, ardusub: ArdusubRun | None) -> str:
@@ -156,16 +163,14 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
                                   *[a for url in gcs for a in ("--gcs", url)], *sign, *z]))
         return cmds
     su = ardusub.setup
-    sub_parm = asub.vehicle_defaults(ardusub.binary)
-    cmds.append(("ardusub", asub.sitl_command(ardusub.binary, instance=su.instance, home=su.home,
-                                              defaults=[*([sub_parm] if sub_parm else []), su.defaults],
-                                              serial0_udp_port=mavlink_port, speedup=ardusub.speedup)))
-    cmds.append(("sim", py + ["sim.sitl_truth", "--scenario", scen, "--sitl", f"tcp:127.0.0.1:{su.serial1}",
+    cmds.append(("ardusub", su.command(ardusub.binary, serial0_udp_port=mavlink_port,
+                                       speedup=ardusub.speedup)))
+    cmds.append(("sim", py + ["sitl.truth", "--scenario", scen, "--sitl", f"tcp:127.0.0.1:{su.serial1}",
                               "--home", f"{su.home[0]},{su.home[1]}", *z]))
     return cmds
 
 
-def pilot_port(setup: asub.Setup) -> int:
+def pilot_port(setup: Setup) -> int:
     """The TCP port on 127.0.0.1 where a ground station connects to the ArduSub SITL: SERIAL2
     (SERIAL0 is the controller's UDP link, SERIAL1 the truth bridge's)."""
     return setup.serial2
@@ -303,7 +308,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="the vehicle: the project's simulator (python -m sim, default) or the ArduSub "
                         "SITL firmware")
     p.add_argument("--ardusub", type=Path, default=None, metavar="PATH",
-                   help=f"ArduSub SITL binary for --sitl ardusub (default ${asub.ARDUSUB_ENV})")
+                   help=f"ArduSub SITL binary for --sitl ardusub (default ${ARDUSUB_ENV})")
     p.add_argument("--speedup", type=float, default=1.0, help="ArduSub SITL --speedup (1 = real time)")
     p.add_argument("--gcs", action="append", default=None, metavar="URL",
                    help="a ground station's MAVLink endpoint on the simulator (passed to python -m sim "
@@ -326,16 +331,16 @@ def main(argv: list[str] | None = None) -> int:
     run: ArdusubRun | None = None
     if ns.sitl == "ardusub":
         try:
-            binary = asub.resolve_binary(ns.ardusub)
+            binary = resolve_binary(ns.ardusub)
             if ns.secrets is not None:
-                raise asub.ArdusubError("--secrets is not supported with --sitl ardusub (the SITL's "
+                raise ArdusubError("--secrets is not supported with --sitl ardusub (the SITL's "
                                         "MAVLink signing is not set up by the launcher)")
             if ns.gcs:
-                raise asub.ArdusubError("--gcs is for the simulator; with --sitl ardusub a ground station "
+                raise ArdusubError("--gcs is for the simulator; with --sitl ardusub a ground station "
                                         "connects to the SITL's SERIAL2 TCP port (printed at start)")
-            asub.wind_params(sc.current.model, sc.current.speed, sc.current.direction_deg,
-                             sc.current.elevation_deg, sc.ndim)
-        except asub.ArdusubError as exc:
+            wind_params(sc.current.model, sc.current.speed, sc.current.direction_deg,
+                        sc.current.elevation_deg, sc.ndim)
+        except ArdusubError as exc:
             print(f"launch: {exc}", file=sys.stderr)
             return 2
     vehicle = keys.check_vehicle(ns.vehicle)
@@ -355,11 +360,11 @@ def main(argv: list[str] | None = None) -> int:
     log_dir.mkdir(parents=True, exist_ok=True)
     if ns.sitl == "ardusub":
         try:
-            setup = asub.prepare(sc.raw, sc.path.parent if sc.path else None,
-                                 Path(tempfile.mkdtemp(prefix="ardusub-", dir=log_dir)),
-                                 instance=asub.free_instance(), name=sc.name)
+            setup = prepare(sc.raw, sc.path.parent if sc.path else None,
+                            Path(tempfile.mkdtemp(prefix="ardusub-", dir=log_dir)),
+                            instance=free_instance(), name=sc.name)
             sc = load_scenario(setup.scenario)
-        except (asub.ArdusubError, ScenarioError, OSError) as exc:
+        except (ArdusubError, ScenarioError, OSError) as exc:
             print(f"launch: {exc}", file=sys.stderr)
             return 2
         run = ArdusubRun(binary=binary, setup=setup, speedup=ns.speedup)
@@ -396,11 +401,20 @@ def main(argv: list[str] | None = None) -> int:
         cmds.insert(1 if listen else 0, rec)
     try:
         for name, cmd in cmds:
-            log = open(log_dir / f"{name}.log", "wb")
-            children.append(Child(name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
-                                                         cwd=child_cwd(name, run),
-                                                         env=child_env(name, ns.secrets, vehicle)),
-                                  log))
+            if name == "ardusub" and run is not None:  # in its folder, once its ports listen
+                try:
+                    sitl = run.process(cmd, log_dir / f"{name}.log").start()
+                except ArdusubError as exc:
+                    print(f"launch: {exc}", file=sys.stderr, flush=True)
+                    return 1
+                assert sitl.proc is not None and sitl.log is not None
+                children.append(Child(name, sitl.proc, sitl.log))
+            else:
+                log = open(log_dir / f"{name}.log", "wb")
+                children.append(Child(name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
+                                                             cwd=child_cwd(name, run),
+                                                             env=child_env(name, ns.secrets, vehicle)),
+                                      log))
             print(f"launch: started {name} (pid {children[-1].proc.pid})", flush=True)
         operator = (ns.secrets / f"{account_for(ns.secrets, vehicle, 'operator')}{CREDENTIALS_SUFFIX}"
                     if ns.secrets else None)

@@ -15,6 +15,7 @@ TYPED = [
     "services/controller/core.py", "services/controller/compensation.py", "services/controller/guidance.py",
     "services/estimator/filter.py", "services/estimator/thrust_model.py", "services/estimator/sources.py",
     "sim/physics.py", "sim/currents.py", "sim/autopilot.py", "sim/hydro.py",
+    "sitl/frame.py", "sitl/wind.py", "sitl/setup.py",
     "deploy/goal_summary.py",
 ]
 
@@ -25,7 +26,7 @@ def run(*cmd: str) -> subprocess.CompletedProcess[str]:
 
 
 def test_ruff_clean():
-    r = run("ruff", "check", "protocol", "services", "sim", "deploy", "bench", "tests")
+    r = run("ruff", "check", "protocol", "services", "sim", "sitl", "deploy", "bench", "tests")
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
 
 

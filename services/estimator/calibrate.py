@@ -22,7 +22,7 @@ Exit status: 0 written, 1 the vehicle did not answer or refused, 2 bad arguments
 Run it in still water only (SIM_WIND_SPD 0 on SITL): a current biases the fit. On SITL start ArduSub
 with ``FS_PILOT_INPUT 0`` (no pilot input failsafe); about 4.5 min including the ~40 s until GUIDED
 is accepted. The shipped model came from
-``bench/ardusub_sitl.py``'s instance and ``--samples tests/data/ardusub/calibration_samples.jsonl``.
+``sitl.process.start``'s instance and ``--samples tests/data/ardusub/calibration_samples.jsonl``.
 """
 
 from __future__ import annotations

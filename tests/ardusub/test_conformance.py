@@ -33,7 +33,8 @@ from protocol import mavlink as ml
 from protocol.scenario import load_scenario
 from sim.ardusub import ArduSub, SimLoop
 from sim.service import build_world
-from tests.support.ardusub import sitl_binary, skip_reason, start_ardusub
+from sitl import process
+from tests.support.harness import ardusub_binary
 
 pytestmark = [pytest.mark.ardusub, pytest.mark.sitl, pytest.mark.timeout(200)]
 mav2 = ml.mav2
@@ -461,11 +462,10 @@ def run_simulator(tmp: Path) -> dict[str, Any]:
 def run_ardusub(tmp: Path) -> dict[str, Any]:
     port = free_udp_port()
     link = Link(port)
-    sitl = start_ardusub(tmp, serial0_udp_port=port, params={})
     try:
-        return converse(link, position_timeout=75.0)
+        with process.start(serial0_udp_port=port, parent=tmp):
+            return converse(link, position_timeout=75.0)
     finally:
-        sitl.stop()
         link.close()
 
 
@@ -477,7 +477,7 @@ def answers(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]
     out: dict[str, Any] = {}
     with concurrent.futures.ThreadPoolExecutor(2) as pool:
         sim = pool.submit(run_simulator, tmp)
-        real = pool.submit(run_ardusub, tmp) if sitl_binary() is not None else None
+        real = pool.submit(run_ardusub, tmp) if ardusub_binary() is not None else None
         out.update(sim=sim.result(), ardusub=real.result() if real is not None else None)
     out["seconds"] = time.monotonic() - t0
     yield out
@@ -500,7 +500,8 @@ def test_simulator_answers_like_ardusub(answers: dict[str, Any]) -> None:
 
 def test_ardusub_sitl_answers_like_the_simulator(answers: dict[str, Any]) -> None:
     if answers["ardusub"] is None:
-        pytest.skip(skip_reason())
+        pytest.skip("$ARDUSUB_SITL is not set (an ArduSub SITL binary; ./waf configure --board sitl && "
+                    "./waf sub)")
     real, sim = answers["ardusub"], answers["sim"]
     print(f"ArduSub conformance conversation: {answers['seconds']:.1f} s; EKF texts {real['_ekf_texts']}")
     assert diff(public(real), public(sim)) == []

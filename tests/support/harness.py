@@ -21,7 +21,6 @@ from typing import Any, TypeVar
 
 import zenoh
 
-from deploy import ardusub as asub
 from deploy.launch import ArdusubRun, child_commands, child_cwd
 from protocol import keys
 from protocol.bus import BusConfig, open_session
@@ -39,6 +38,10 @@ from protocol.messages import (
     Truth,
 )
 from protocol.scenario import load_scenario
+from sitl import ArdusubError
+from sitl.process import free_instance
+from sitl.setup import prepare, resolve_binary
+from sitl.wind import wind_params
 
 ROOT = Path(__file__).resolve().parents[2]
 T = TypeVar("T")
@@ -104,8 +107,8 @@ class Record:
 def ardusub_binary() -> Path | None:
     """``$ARDUSUB_SITL`` when it names an executable, else None (the tests skip)."""
     try:
-        return asub.resolve_binary(None)
-    except asub.ArdusubError:
+        return resolve_binary(None)
+    except ArdusubError:
         return None
 
 
@@ -131,9 +134,8 @@ class Stack:
         self.ardusub: ArdusubRun | None = None
         if sitl == "ardusub":
             sc = load_scenario(scenario)
-            setup = asub.prepare(sc.raw, scenario.parent, tmp / "ardusub", instance=asub.free_instance(),
-                                 name=sc.name)
-            self.ardusub = ArdusubRun(binary=asub.resolve_binary(ardusub), setup=setup, speedup=speedup)
+            setup = prepare(sc.raw, scenario.parent, tmp / "ardusub", instance=free_instance(), name=sc.name)
+            self.ardusub = ArdusubRun(binary=resolve_binary(ardusub), setup=setup, speedup=speedup)
             self.start_position = sc.start
         elif sitl != "sim":
             raise ValueError(f"sitl must be 'sim' or 'ardusub', got {sitl!r}")
@@ -179,6 +181,11 @@ class Stack:
         for name in names:
             env = {**os.environ, "PYTHONUNBUFFERED": "1", **self.env.get(name, {})}
             assert name not in self.procs or self.procs[name].poll() is not None, f"{name} running"
+            if name == "ardusub" and self.ardusub is not None:  # the launcher's way: once its ports listen
+                sitl = self.ardusub.process(self.command(name), self.tmp / f"{name}.log").start()
+                assert sitl.proc is not None and sitl.log is not None
+                self.procs[name], self.logs[name] = sitl.proc, sitl.log
+                continue
             log = open(self.tmp / f"{name}.log", "ab")
             self.logs[name] = log
             self.procs[name] = subprocess.Popen(self.command(name), stdout=log, stderr=subprocess.STDOUT,
@@ -406,7 +413,7 @@ def set_current(st: Stack, speed: float, direction_deg: float, timeout: float = 
     truth bridge reports it."""
     link = SitlLink(st)
     try:
-        link.set_params({k: v for k, v in asub.wind_params("uniform", speed, direction_deg).items()
+        link.set_params({k: v for k, v in wind_params("uniform", speed, direction_deg).items()
                          if k in ("SIM_WIND_SPD", "SIM_WIND_DIR")})
     finally:
         link.close()

@@ -1,5 +1,5 @@
-"""deploy.ardusub: the scenario as the stack sees it on ArduSub SITL, the current as SIM_WIND_*,
-SIM_STATE positions in the local frame, and the truth bridge's core."""
+"""sitl.frame, sitl.wind, sitl.setup: the scenario as the stack sees it on ArduSub SITL, the current
+as SIM_WIND_*, SIM_STATE positions in the local frame, and the truth bridge's core (sitl.truth)."""
 
 from __future__ import annotations
 
@@ -9,10 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from deploy import ardusub as asub
+from protocol.frames import geodetic_to_ned
 from protocol.scenario import parse_scenario
 from sim.physics import ObstacleMap
-from sim.sitl_truth import WIND_PARAMS, TruthCore
+from sitl import ArdusubError, frame
+from sitl import setup as sitl_setup
+from sitl import wind as sitl_wind
+from sitl.truth import TruthCore
+from sitl.wind import WIND_PARAMS
 
 RAW = {
     "map": {"size": [10, 8], "obstacles": [[4, 1]], "cell_size": 1.0},
@@ -23,7 +27,7 @@ RAW = {
 
 
 def test_shift_puts_the_start_at_local_zero_and_moves_origin_and_goal():
-    out = asub.shift_scenario(RAW)
+    out = frame.shift_scenario(RAW)
     assert out["vehicle"]["start"] == [0.0, 0.0]
     assert out["map"]["origin"] == [-2.0, -1.5]
     assert out["goal"]["position"] == [6.0, 4.5]
@@ -36,7 +40,7 @@ def test_shift_puts_the_start_at_local_zero_and_moves_origin_and_goal():
 def test_shift_keeps_an_existing_origin_and_3d():
     raw = {"map": {"size": [4, 4, 4], "origin": [10.0, -5.0, 1.0]}, "vehicle": {"start": [1.0, 2.0, 3.0]},
            "goal": {"position": [3.0, 3.0, 2.0]}}
-    out = asub.shift_scenario(raw)
+    out = frame.shift_scenario(raw)
     assert out["map"]["origin"] == [9.0, -7.0, -2.0]
     assert out["vehicle"]["start"] == [0.0, 0.0, 0.0]
     assert out["goal"]["position"] == [2.0, 1.0, -1.0]
@@ -44,13 +48,13 @@ def test_shift_keeps_an_existing_origin_and_3d():
 
 def test_shift_makes_a_relative_map_file_absolute(tmp_path: Path):
     raw = {"map": {"file": "../maps/demo.npy"}, "vehicle": {"start": [3.0, 3.0]}}
-    out = asub.shift_scenario(raw, base=tmp_path / "scenarios")
+    out = frame.shift_scenario(raw, base=tmp_path / "scenarios")
     assert Path(out["map"]["file"]).is_absolute()
     assert Path(out["map"]["file"]) == (tmp_path / "maps" / "demo.npy").resolve()
 
 
 def test_derived_scenario_round_trips_through_toml(tmp_path: Path):
-    setup = asub.prepare(RAW, None, tmp_path, instance=7, name="t")
+    setup = sitl_setup.prepare(RAW, None, tmp_path, instance=7, name="t")
     from protocol.scenario import tomllib
 
     doc = tomllib.loads(setup.scenario.read_text())
@@ -66,52 +70,52 @@ def test_derived_scenario_round_trips_through_toml(tmp_path: Path):
 
 @pytest.mark.parametrize("direction", [0.0, 45.0, 90.0, 135.0, 180.0, 270.0, 350.0])
 def test_wind_parameters_invert(direction: float):
-    p = asub.wind_params("uniform", 0.5, direction)
+    p = sitl_wind.wind_params("uniform", 0.5, direction)
     assert p["SIM_WIND_T"] == 1.0 and p["SIM_WIND_TURB"] == 0.0
-    flow = asub.current_from_wind(p["SIM_WIND_SPD"], p["SIM_WIND_DIR"], p["SIM_WIND_DIR_Z"])
+    flow = sitl_wind.current_from_wind(p["SIM_WIND_SPD"], p["SIM_WIND_DIR"], p["SIM_WIND_DIR_Z"])
     want = (0.5 * math.cos(math.radians(direction)), 0.5 * math.sin(math.radians(direction)), 0.0)
     assert flow == pytest.approx(want, abs=1e-9)
 
 
 def test_wind_from_north_flows_south_and_3d_elevation():
     # measured on the SITL: SIM_WIND_DIR 0 (from the north) drifts the vehicle south
-    assert asub.current_from_wind(0.5, 0.0) == pytest.approx((-0.5, 0.0, 0.0))
-    p = asub.wind_params("uniform", 0.4, 0.0, elevation_deg=30.0, ndim=3)
-    flow = asub.current_from_wind(p["SIM_WIND_SPD"], p["SIM_WIND_DIR"], p["SIM_WIND_DIR_Z"])
+    assert sitl_wind.current_from_wind(0.5, 0.0) == pytest.approx((-0.5, 0.0, 0.0))
+    p = sitl_wind.wind_params("uniform", 0.4, 0.0, elevation_deg=30.0, ndim=3)
+    flow = sitl_wind.current_from_wind(p["SIM_WIND_SPD"], p["SIM_WIND_DIR"], p["SIM_WIND_DIR_Z"])
     assert flow == pytest.approx((0.4 * math.cos(math.radians(30)), 0.0, 0.4 * math.sin(math.radians(30))))
 
 
 def test_other_current_models_are_refused_clearly():
-    with pytest.raises(asub.ArdusubError, match="uniform current only"):
-        asub.wind_params("tidal", 0.5, 0.0)
+    with pytest.raises(ArdusubError, match="uniform current only"):
+        sitl_wind.wind_params("tidal", 0.5, 0.0)
 
 
-def test_local_ned_matches_ardupilot_constants():
+def test_local_ned_is_the_contracts_geodetic_conversion():
     ref = (470000000, 80000000, 0.0)
-    n, e, d = asub.local_ned(470000000 + 898, 80000000, -2.0, ref)  # 898e-7 deg of latitude
-    assert n == pytest.approx(898 * asub.LATLON_TO_M) and abs(n - 10.0) < 0.01
-    assert e == 0.0 and d == 2.0
-    _, e, _ = asub.local_ned(470000000, 80000000 + 1000, 0.0, ref)
-    assert e == pytest.approx(1000 * asub.LATLON_TO_M * math.cos(math.radians(47.0)), rel=1e-9)
+    n, e, d = frame.local_ned(470000000 + 898, 80000000, -2.0, ref)  # 898e-7 deg of latitude
+    assert (n, e, d) == pytest.approx(geodetic_to_ned(47.0000898, 8.0, -2.0, 47.0, 8.0), abs=1e-9)
+    assert abs(n - 10.0) < 0.01 and e == 0.0 and d == 2.0
+    _, e, _ = frame.local_ned(470000000, 80000000 + 1000, 0.0, ref)
+    assert e == pytest.approx(1000 / 898 * n * math.cos(math.radians(47.0)), rel=1e-9)
 
 
 def test_resolve_binary_says_how_to_build_one(monkeypatch: pytest.MonkeyPatch, tmp_path: Path):
-    monkeypatch.delenv(asub.ARDUSUB_ENV, raising=False)
-    with pytest.raises(asub.ArdusubError) as exc:
-        asub.resolve_binary(None)
+    monkeypatch.delenv(sitl_setup.ARDUSUB_ENV, raising=False)
+    with pytest.raises(ArdusubError) as exc:
+        sitl_setup.resolve_binary(None)
     msg = str(exc.value)
     assert "--ardusub" in msg and "ARDUSUB_SITL" in msg and "./waf configure --board sitl && ./waf sub" in msg
     assert "\n" not in msg
-    with pytest.raises(asub.ArdusubError, match="not an executable"):
-        asub.resolve_binary(tmp_path / "nope")
+    with pytest.raises(ArdusubError, match="not an executable"):
+        sitl_setup.resolve_binary(tmp_path / "nope")
 
 
 def test_truth_core_frame_collisions_and_current():
     occ = np.zeros((10, 8), dtype=bool)
     occ[4, 1] = True
     core = TruthCore(grid=ObstacleMap(occ), origin=(-2.0, -1.5), ndim=2, home=(470000000, 80000000, 0.0))
-    core.params = {"SIM_WIND_T": 1.0, **{k: v for k, v in asub.wind_params("uniform", 0.3, 90.0).items()}}
-    per_m = 1.0 / asub.LATLON_TO_M
+    core.params = {"SIM_WIND_T": 1.0, **sitl_wind.wind_params("uniform", 0.3, 90.0)}
+    per_m = 1.0 / frame.local_ned(470000001, 80000000, 0.0, (470000000, 80000000, 0.0))[0]
     assert not core.on_sim_state(470000000, 80000000, -0.1, 1.0, 0.0, 0.0)  # start: cell (2, 1.5)
     t = core.truth(1.0)
     assert t.position == pytest.approx((0.0, 0.0)) and not t.collided
@@ -128,7 +132,7 @@ def test_truth_core_wind_matches_only_when_every_parameter_set_is_read_back():
     # the bridge sets the scenario's current until the SITL's parameters read back equal it; a
     # parameter it sets but never reads back (SIM_WIND_TURB was one) never matched, so the bridge set
     # the scenario's current again every second, over every PARAM_SET of a test or an operator
-    wind = asub.wind_params("uniform", 0.0, 0.0)
+    wind = sitl_wind.wind_params("uniform", 0.0, 0.0)
     assert set(wind) <= set(WIND_PARAMS)
     core = TruthCore(grid=ObstacleMap(np.zeros((4, 4), dtype=bool)), origin=(0.0, 0.0), ndim=2,
                      home=(470000000, 80000000, 0.0))
@@ -144,9 +148,9 @@ def test_child_commands_for_ardusub(tmp_path: Path):
     from protocol.scenario import load_scenario
 
     scen = tmp_path / "s.toml"
-    scen.write_text(asub.to_toml(RAW))
+    scen.write_text(frame.to_toml(RAW))
     sc = load_scenario(scen)
-    setup = asub.prepare(sc.raw, tmp_path, tmp_path / "sitl", instance=12, name="s")
+    setup = sitl_setup.prepare(sc.raw, tmp_path, tmp_path / "sitl", instance=12, name="s")
     run = ArdusubRun(binary=Path("/opt/ardusub"), setup=setup)
     cmds = dict(child_commands(sc, endpoint="tcp/127.0.0.1:7447", vehicle="uuv1", mavlink_port=14555,
                                listen=None, state_dir=tmp_path, ardusub=run))
@@ -158,7 +162,7 @@ def test_child_commands_for_ardusub(tmp_path: Path):
     ctl = cmds["controller"]
     assert "udpin:127.0.0.1:14555" in ctl and "--no-compensation" not in ctl
     assert ctl[ctl.index("--velocity-semantics") + 1] == "over_ground"  # ArduSub GUIDED: over ground
-    assert cmds["sim"][2] == "sim.sitl_truth" and f"tcp:127.0.0.1:{5762 + 120}" in cmds["sim"]
+    assert cmds["sim"][2] == "sitl.truth" and f"tcp:127.0.0.1:{5762 + 120}" in cmds["sim"]
     assert str(setup.scenario) in cmds["planner"] and str(setup.scenario) in cmds["sim"]
     assert child_cwd("ardusub", run) == setup.work_dir and child_cwd("planner", run) != setup.work_dir
     # the default vehicle is unchanged

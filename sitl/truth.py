@@ -1,7 +1,7 @@
 """Ground truth of an ArduSub SITL vehicle on the bus: the ``sim`` service when the vehicle is
 ArduPilot's own firmware (``deploy.launch --sitl ardusub``) instead of ``python -m sim``.
 
-    python -m sim.sitl_truth --scenario DERIVED.toml --sitl tcp:127.0.0.1:5772 [--home LAT,LON]
+    python -m sitl.truth --scenario DERIVED.toml --sitl tcp:127.0.0.1:5772 [--home LAT,LON]
                              [--truth-hz HZ] [zenoh options]
 
 It connects to one of the SITL's spare serial ports (SERIAL1, TCP 5762 + 10·instance), asks for
@@ -41,7 +41,6 @@ from typing import Any
 
 import numpy as np
 
-from deploy.ardusub import ArdusubError, current_from_wind, local_ned, map_origin, wind_params
 from protocol import keys
 from protocol import mavlink as ml
 from protocol.bus import (
@@ -58,15 +57,14 @@ from protocol.bus import (
 from protocol.messages import Status, Truth
 from protocol.scenario import Scenario, ScenarioError, load_scenario
 from sim.physics import ObstacleMap
+from sitl import ArdusubError
+from sitl.frame import local_ned, map_origin
+from sitl.wind import WIND_PARAMS, current_from_wind, wind_params
 
-log = logging.getLogger("sim.sitl_truth")
+log = logging.getLogger("sitl.truth")
 SERVICE = "sim"
 SYSTEM_ID = 254
 COMPONENT_ID = 190
-#: read back every second; every parameter :func:`deploy.ardusub.wind_params` sets must be here, or
-#: the scenario's current never matches and the bridge sets it again every second (over any
-#: PARAM_SET of someone else)
-WIND_PARAMS = ("SIM_WIND_SPD", "SIM_WIND_DIR", "SIM_WIND_DIR_Z", "SIM_WIND_T", "SIM_WIND_TURB")
 mav2 = ml.mav2
 MSG_SIM_STATE = 108
 MSG_GPS_GLOBAL_ORIGIN = 49
@@ -321,7 +319,7 @@ def main(cfg: BridgeConfig, stop: threading.Event) -> int:
 
 
 def parse_args(argv: list[str]) -> tuple[BridgeConfig, LogOptions]:
-    p = argparse.ArgumentParser(prog="python -m sim.sitl_truth", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog="python -m sitl.truth", description=__doc__.split("\n")[0])
     p.add_argument("--scenario", type=Path, required=True, help="the scenario as the stack sees it")
     p.add_argument("--sitl", required=True, help="connection string of a spare SITL port, e.g. "
                                                  "tcp:127.0.0.1:5762")
