@@ -6,7 +6,7 @@ autopilot reports (the real sim and estimator processes, tests/support/harness.p
 
 For no current and for 0.3 and 0.5 m/s currents towards 0, 90, 180 and 270 deg, a fresh simulator
 and estimator; the vehicle is armed in GUIDED and flies 1 m/s north over ground for ``--duration``
-seconds while tests/support/navbridge.py publishes NavStates built from its MAVLink telemetry (the
+seconds while bench/navbridge.py publishes NavStates built from its MAVLink telemetry (the
 estimator sees nothing before arming). Prints the estimate's error against the true current at 5,
 10 and 20 s of flight, the source and the reported 1-sigma. ``--source``: ``thrust_model`` (motor
 PWMs, the default), ``dvl`` (the simulated DVL water track at 5 Hz, 0.01 m/s noise) or ``command``
@@ -25,8 +25,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench.navbridge import fly_and_estimate  # noqa: E402
 from tests.support.harness import Stack, wait_for  # noqa: E402
-from tests.support.navbridge import fly_and_estimate, over_ground_scenario  # noqa: E402
+from tests.support.missions import over_ground_scenario  # noqa: E402
 
 CASES = [(0.0, 0.0)] + [(s, d) for s in (0.3, 0.5) for d in (0.0, 90.0, 180.0, 270.0)]
 

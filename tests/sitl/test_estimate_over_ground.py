@@ -1,41 +1,58 @@
 """SITL: the current estimate on an over-ground (ArduSub GUIDED) vehicle, from what the autopilot
-reports. The real simulator (``[vehicle] velocity_semantics = "over_ground"``) and the real
-estimator (``--semantics over_ground``) run as processes; NavStates with the new fields
-(``motor_pwm`` from SERVO_OUTPUT_RAW, ``dvl_water_velocity`` from the DVL water track) are built
-from the simulator's MAVLink telemetry by tests/support/navbridge.py, as the controller should
-(until it does). The estimator sees nothing before the vehicle is armed; after 20 s of flight at
-1 m/s over ground its estimate must be within 0.1 m/s of the true current (it is within ~0.01).
+reports. The whole stack runs as processes: the real simulator (``[vehicle] velocity_semantics =
+"over_ground"``), the real controller, whose NavStates carry ``motor_pwm`` (SERVO_OUTPUT_RAW) and
+``dvl_water_velocity`` (the DVL water track), and the real estimator (``--semantics over_ground``).
+The vehicle flies a straight 30 m goal at 1 m/s over ground; from 19 s after it was engaged its
+estimate must be within 0.1 m/s of the true current (it is within ~0.01).
 """
 
 from __future__ import annotations
 
 import math
+import time
+from dataclasses import dataclass
 
 import pytest
 
-from tests.support.harness import Stack, wait_for
-from tests.support.navbridge import fly_and_estimate, over_ground_scenario
+from tests.support.harness import running, wait_for
+from tests.support.missions import over_ground_scenario
 
 pytestmark = pytest.mark.sitl
 
 TOLERANCE = 0.1  # [m/s] the target (aim 0.05)
+GOAL = [40.0, 30.0]  # 30 m east of the start (10, 30): 30 s at 1 m/s
 
 
-def _run(tmp_path, name: str, speed: float, direction: float, sim: str = ""):
+@dataclass
+class Flight:
+    """(seconds since the vehicle was engaged, estimate, true current) at each CurrentEstimate
+    while it flew, and the controller's NavStates."""
+
+    samples: list
+    navs: list
+
+
+def _run(tmp_path, name: str, speed: float, direction: float, sim: str = "") -> Flight:
     path = over_ground_scenario(str(tmp_path / f"{name}.toml"), current_speed=speed, direction_deg=direction,
                                 sim=sim)
-    st = Stack(tmp_path, path)
-    st.extra["estimator"] = ["--semantics", "over_ground", "--rate", "5"]
-    try:
-        st.start("router", "sim", "estimator")
-        st.connect()
-        st.wait_alive(("sim", "estimator"))
-        wait_for(lambda: st.rec.snapshot("truth"), 30, "truth from the simulator")
+    with running(tmp_path, path, extra={"estimator": ["--semantics", "over_ground", "--rate", "5"]}) as st:
         st.wait_vehicle_ready()
-        return fly_and_estimate(st)
-    finally:
-        st.close()
-        st.stop_all()
+        n_ev = len(st.rec.snapshot("events"))
+        st.send_goal(GOAL, name, speed=1.0)
+
+        def engaged() -> float | None:
+            return next((n.stamp for n in st.rec.snapshot("nav") if n.armed and n.mode == "GUIDED"), None)
+        t0 = wait_for(engaged, 20, "the vehicle engaged")
+        wait_for(lambda: time.time() > t0 + 21.0, 30, "21 s of flight")
+        assert not [e for e in st.rec.snapshot("events")[n_ev:] if e.kind == "goal_reached"]  # still flying
+        truth = st.rec.snapshot("truth")
+        out = []
+        for est in st.rec.snapshot("current"):
+            if est.stamp < t0:
+                continue
+            true = min(truth, key=lambda t: abs(t.stamp - est.stamp)).current
+            out.append((est.stamp - t0, est, tuple(true)))
+        return Flight(out, [n for n in st.rec.snapshot("nav") if n.stamp >= t0])
 
 
 def _error(sample) -> float:

@@ -72,3 +72,17 @@ def fly(st: Stack, goal_id: str, goal=GOAL, timeout: float = 60.0, must_end: boo
     track = st.track_between(t0, time.time())
     collided = any(t.collided for t in st.rec.snapshot("truth") if t.stamp >= t0)
     return outcome, plan, track, collided
+
+
+def over_ground_scenario(path: str, *, current_speed: float, direction_deg: float, sim: str = "",
+                         semantics: str = "over_ground") -> str:
+    """A 60 x 60 m open 2D scenario for one straight flight from (10, 30) m, written to ``path``."""
+    text = "\n".join([
+        "[map]", "size = [60, 60]", "obstacles = []", "cell_size = 1.0", "",
+        "[vehicle]", "start = [10.0, 30.0]", "speed = 1.0", "max_speed = 2.0",
+        f'velocity_semantics = "{semantics}"', "",
+        "[current]", 'model = "uniform"', f"speed = {current_speed}", f"direction_deg = {direction_deg}", "",
+        "[sim]", "ekf_delay_s = 1.0", sim, ""])
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(text)
+    return path

@@ -1,5 +1,6 @@
-"""A stand-in for the controller's NavState publisher with the new fields, built from the
-simulator's MAVLink telemetry, until the controller fills them (docs/ICD.md, NavState).
+"""A NavState publisher built from the simulator's MAVLink telemetry, for the estimate benchmark's
+comparisons (bench/bench_estimate.py): it can leave out ``motor_pwm`` and put the setpoint in
+``commanded`` (an older controller's NavState), which the real controller never does.
 
 :class:`NavBridge` is a GCS-side MAVLink session (services.estimator.calibrate.Link: HEARTBEAT,
 COMMAND_ACKs, GUIDED, arming, velocity targets) that, on every LOCAL_POSITION_NED, publishes a
@@ -66,20 +67,6 @@ class NavBridge(Link):
                        commanded=self.commanded)
         self.published.append(nav)
         self.publish(nav)
-
-
-def over_ground_scenario(path: str, *, current_speed: float, direction_deg: float, sim: str = "",
-                         semantics: str = "over_ground") -> str:
-    """A 60 x 60 m open 2D scenario for one straight flight from (10, 30) m, written to ``path``."""
-    text = "\n".join([
-        "[map]", "size = [60, 60]", "obstacles = []", "cell_size = 1.0", "",
-        "[vehicle]", "start = [10.0, 30.0]", "speed = 1.0", "max_speed = 2.0",
-        f'velocity_semantics = "{semantics}"', "",
-        "[current]", 'model = "uniform"', f"speed = {current_speed}", f"direction_deg = {direction_deg}", "",
-        "[sim]", "ekf_delay_s = 1.0", sim, ""])
-    with open(path, "w", encoding="utf-8") as f:
-        f.write(text)
-    return path
 
 
 @dataclass
