@@ -62,8 +62,18 @@ from protocol import config, keys
 from protocol.bus import CREDENTIALS_FILE_ENV, BusConfig, configure_logging, open_session, stop_on_signals
 from protocol.codec import ENCODING, decode, encode
 from protocol.errors import ProtocolError
-from protocol.messages import CurrentEstimate, Event, Goal, NavState, Plan, Setpoint, Truth
-from protocol.scenario import DEFAULT_VELOCITY_SEMANTICS, Scenario, ScenarioError, load_scenario
+from protocol.messages import (
+    DEFAULT_VELOCITY_SEMANTICS,
+    CurrentEstimate,
+    Event,
+    Goal,
+    NavState,
+    Plan,
+    Setpoint,
+    Truth,
+    VelocitySemantics,
+)
+from protocol.scenario import Scenario, ScenarioError, load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SCENARIO = ROOT / "scenarios" / "demo.toml"
@@ -94,13 +104,13 @@ class ArdusubRun:
     speedup: float = 1.0
 
 
-def velocity_semantics(sc: Scenario, ardusub: ArdusubRun | None) -> str:
+def velocity_semantics(sc: Scenario, ardusub: ArdusubRun | None) -> VelocitySemantics:
     """What the vehicle's velocity setpoints mean: ArduSub's GUIDED velocities are over ground;
     the project's simulator follows the scenario's ``[vehicle] velocity_semantics`` (default
-    ``over_ground``, :data:`protocol.scenario.DEFAULT_VELOCITY_SEMANTICS`)."""
+    :data:`protocol.messages.DEFAULT_VELOCITY_SEMANTICS`)."""
     if ardusub is not None:
-        return "over_ground"
-    return str(getattr(sc, "velocity_semantics", DEFAULT_VELOCITY_SEMANTICS))
+        return VelocitySemantics.OVER_GROUND
+    return VelocitySemantics(getattr(sc, "velocity_semantics", DEFAULT_VELOCITY_SEMANTICS))
 
 
 def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: int,

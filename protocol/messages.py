@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
+from enum import Enum
 from typing import Any, ClassVar, TypeVar
 
 from protocol.errors import ProtocolError
@@ -27,10 +28,54 @@ MAX_MAP_CELLS = 100_000
 #: msgpack (2D: 0.38 MB), well inside the default 1 MiB input limit (protocol.codec.MAX_PAYLOAD),
 #: which holds about 37,000 3D or 55,000 2D positions
 MAP_UPDATE_CHUNK = 20_000
+#: [m] arrival at a goal: the vehicle's NavState position within this of the plan's last waypoint
+#: (docs/ICD.md, "Arrival"); the default of the planner's and the controller's ``--tolerance``
+ARRIVAL_TOLERANCE = 0.25
 
 Vec = tuple[float, ...]
-#: CurrentEstimate.source values: the through-water velocity behind the estimate.
-ESTIMATE_SOURCES = ("dvl", "thrust_model", "command", "none")
+
+
+class _StrEnum(str, Enum):
+    """A ``str`` enum (``enum.StrEnum`` of Python 3.11): its value in ``str()`` and f-strings."""
+
+    def __str__(self) -> str:
+        return str(self.value)
+
+    def __format__(self, spec: str) -> str:
+        return format(str(self.value), spec)
+
+
+class VelocitySemantics(_StrEnum):
+    """What a vehicle takes a velocity setpoint to mean (docs/ICD.md, "Velocity semantics"):
+    ``over_ground`` (ArduSub's GUIDED: a velocity over the ground, its own loop rejects the
+    current) or ``water_relative`` (a velocity through the water: the paper's idealised vehicle).
+    A ``str``: the value is the string on the wire and in TOML and JSON files."""
+
+    OVER_GROUND = "over_ground"
+    WATER_RELATIVE = "water_relative"
+
+
+#: The one default velocity semantics: the scenario's ``[vehicle] velocity_semantics``, the
+#: vehicle file's, the controller's ``--velocity-semantics``, the estimator's ``--semantics``
+#: and the simulator's vehicle (the vehicle is ArduSub's).
+DEFAULT_VELOCITY_SEMANTICS = VelocitySemantics.OVER_GROUND
+#: Every velocity semantics, as strings (argparse choices, config checks, messages).
+VELOCITY_SEMANTICS: tuple[str, ...] = tuple(s.value for s in VelocitySemantics)
+
+
+class EstimateSource(_StrEnum):
+    """CurrentEstimate.source: the through-water velocity behind the estimate (a DVL water
+    track, the thrust-drag model from the motor PWMs, the commanded velocity of a water-relative
+    vehicle, or nothing fused recently). A ``str``, like :class:`VelocitySemantics`."""
+
+    DVL = "dvl"
+    THRUST_MODEL = "thrust_model"
+    COMMAND = "command"
+    NONE = "none"
+
+
+#: CurrentEstimate.source values, as strings.
+ESTIMATE_SOURCES: tuple[str, ...] = tuple(s.value for s in EstimateSource)
 
 LEVELS = ("info", "warning", "error")
 #: The event kinds of docs/ICD.md ("Event kinds"); tests/unit/test_protocol.py holds the ICD,
@@ -205,6 +250,8 @@ def _required(f: Any) -> bool:
 
 
 def _plain(v: Any) -> Any:
+    if isinstance(v, Enum):
+        return v.value
     if isinstance(v, tuple):
         return [_plain(x) for x in v]
     if isinstance(v, dict):
@@ -419,7 +466,7 @@ class CurrentEstimate(Message):
     """Estimated water current at the vehicle [m/s] with its 1-sigma uncertainty [m/s].
 
     ``source``: where the through-water velocity of the latest fused sample came from
-    (:data:`ESTIMATE_SOURCES`: a DVL water track, the thrust-drag model from the motor PWMs, the
+    (:class:`EstimateSource`: a DVL water track, the thrust-drag model from the motor PWMs, the
     commanded velocity of a water-relative vehicle, or ``none``: nothing fused recently; a
     sender that predates the field is read as ``none``); ``covariance`` [m^2/s^2] the full
     covariance of ``velocity`` (rows; its diagonal is ``sigma`` squared), or None.
@@ -430,7 +477,7 @@ class CurrentEstimate(Message):
     sigma: Vec
     samples: int = 0
     valid: bool = True
-    source: str = "none"
+    source: EstimateSource = EstimateSource.NONE
     covariance: tuple[tuple[float, ...], ...] | None = None
 
     def __post_init__(self) -> None:
@@ -444,7 +491,8 @@ class CurrentEstimate(Message):
         if isinstance(self.samples, bool) or not isinstance(self.samples, int) or self.samples < 0:
             raise _fail("samples", "must be a non-negative integer")
         check_bool("valid", self.valid)
-        check_choice("source", self.source, ESTIMATE_SOURCES)
+        object.__setattr__(self, "source", EstimateSource(check_choice("source", self.source,
+                                                                        ESTIMATE_SOURCES)))
         if self.covariance is not None:
             object.__setattr__(self, "covariance", check_matrix("covariance", self.covariance, len(v)))
 
@@ -474,7 +522,8 @@ class Setpoint(Message):
     cross_track: float = 0.0  # [m]
     distance_to_go: float = 0.0  # [m]
     v_sent: Vec | None = None  # None: the same as v_plan
-    semantics: str = "water_relative"
+    #: an old sender's Setpoint (before the field) was for a water-relative vehicle
+    semantics: VelocitySemantics = VelocitySemantics.WATER_RELATIVE
     feasible: bool = True
     heading: float | None = None  # [deg] heading commanded with it; None: left to the vehicle
 
@@ -496,14 +545,10 @@ class Setpoint(Message):
         if self.semantics not in VELOCITY_SEMANTICS:
             raise _fail("semantics", f"must be one of {', '.join(VELOCITY_SEMANTICS)}, "
                                     f"got {self.semantics!r}")
+        object.__setattr__(self, "semantics", VelocitySemantics(self.semantics))
         object.__setattr__(self, "cross_track", check_float("cross_track", self.cross_track, lo=0.0))
         object.__setattr__(self, "distance_to_go",
                            check_float("distance_to_go", self.distance_to_go, lo=0.0))
-
-
-#: What a vehicle takes a velocity setpoint to mean (Setpoint.semantics, controller
-#: --velocity-semantics): over ground (ArduSub's GUIDED), or through the water.
-VELOCITY_SEMANTICS: tuple[str, ...] = ("over_ground", "water_relative")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from protocol.frames import direction_vector, map_origin_local
+from protocol.messages import DEFAULT_VELOCITY_SEMANTICS, VELOCITY_SEMANTICS, VelocitySemantics
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -26,12 +27,6 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 CURRENT_MODELS = ("uniform", "tidal", "vortex", "shear")
-#: ``[vehicle] velocity_semantics``: how the simulated vehicle reads a velocity setpoint.
-#: ``over_ground`` (default): ArduSub GUIDED's over-ground target, tracked by its PI loop on the
-#: vectored SITL body (sim.autopilot + sim.hydro); ``water_relative``: a velocity through the
-#: water, first-order response (the paper's idealised vehicle, sim.physics).
-VELOCITY_SEMANTICS = ("water_relative", "over_ground")
-DEFAULT_VELOCITY_SEMANTICS = "over_ground"
 SIM_ORIGIN = (47.0, 8.0)  # [deg] default [sim] origin: the simulated vehicle's EKF origin
 #: The keys of each table (docs/ICD.md, "Scenario files"); any other table or key is refused.
 TABLES: dict[str, tuple[str, ...]] = {
@@ -97,8 +92,11 @@ class Scenario:
     #: ``[map] origin_geo``: (lat, lon[, depth]) [deg, deg, m] of cell (0, 0(, 0)), or None
     origin_geo: tuple[float, ...] | None = None
     sim_origin: tuple[float, float] = SIM_ORIGIN  # [deg] ``[sim] origin``
-    #: ``[vehicle] velocity_semantics`` (:data:`VELOCITY_SEMANTICS`)
-    velocity_semantics: str = DEFAULT_VELOCITY_SEMANTICS
+    #: ``[vehicle] velocity_semantics``: how the simulated vehicle reads a velocity setpoint,
+    #: ``over_ground`` (default): ArduSub GUIDED's over-ground target, tracked by its PI loop on the
+    #: vectored SITL body (sim.autopilot + sim.hydro); ``water_relative``: a velocity through the
+    #: water, first-order response (the paper's idealised vehicle, sim.physics)
+    velocity_semantics: VelocitySemantics = DEFAULT_VELOCITY_SEMANTICS
 
     def __post_init__(self) -> None:
         if not self.origin:
@@ -283,7 +281,7 @@ def parse_scenario(data: dict[str, Any], *, base: Path | None = None, name: str 
         origin=origin,
         origin_geo=origin_geo,
         sim_origin=sim_origin,
-        velocity_semantics=str(semantics),
+        velocity_semantics=VelocitySemantics(semantics),
     )
 
 

@@ -47,9 +47,9 @@ tests/ardusub/test_conformance.py; the table is docs/conformance.md):
   counted and ignored. After :data:`protocol.mavlink.GUIDED_VEL_TIMEOUT` (3 s) without a
   setpoint the commanded velocity is zero.
 * What the setpoint means is the scenario's ``[vehicle] velocity_semantics`` (:class:`World`):
-  ``water_relative`` (default), a velocity **through the water** [m/s] (no over-ground velocity
-  loop: rejecting the current is the controller's job, paper eqs. 4-5), or ``over_ground``,
-  ArduSub GUIDED's over-ground target tracked by its PI loop (sim.autopilot, sim.hydro).
+  ``over_ground`` (default), ArduSub GUIDED's over-ground target tracked by its PI loop
+  (sim.autopilot, sim.hydro), or ``water_relative``, a velocity **through the water** [m/s] (no
+  over-ground velocity loop: rejecting the current is the controller's job, paper eqs. 4-5).
 * SERVO_OUTPUT_RAW: the 6 thruster PWMs of the vectored frame (servo1..6, the rest 0), by
   default at 2 Hz (in ArduPilot's RC_CHANNELS stream group, SRx_RC_CHAN / MAV_DATA_STREAM_RC_CHANNELS;
   the 2 Hz default is this simulator's, not checked against ArduSub SITL's), faster on
@@ -88,6 +88,7 @@ from typing import Any
 import numpy as np
 
 from protocol import mavlink as ml
+from protocol.messages import DEFAULT_VELOCITY_SEMANTICS, VELOCITY_SEMANTICS, VelocitySemantics
 from sim import hydro
 from sim.currents import CurrentField
 from sim.physics import BodyState, ObstacleMap, StepResult, step
@@ -123,10 +124,6 @@ MAX_CATCH_UP = 2.0  # [s] a longer stall is skipped (counted), not integrated
 
 
 # --------------------------------------------------------------------------- physics side
-WATER_RELATIVE = "water_relative"
-OVER_GROUND = "over_ground"
-
-
 @dataclass(frozen=True, slots=True)
 class DvlSpec:
     """A simulated DVL's water track: ``rate_hz`` (0: no DVL), white noise of 1-sigma ``noise``
@@ -173,7 +170,7 @@ class World:
     ground_velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
     collisions: int = 0
     in_contact: bool = False
-    semantics: str = WATER_RELATIVE
+    semantics: VelocitySemantics = DEFAULT_VELOCITY_SEMANTICS
     yaw: float = 0.0  # [rad] heading (set by the autopilot side)
     dvl: DvlSpec = field(default_factory=DvlSpec)
     seed: int = 0
@@ -182,11 +179,12 @@ class World:
     rng: np.random.Generator = field(init=False)
 
     def __post_init__(self) -> None:
-        if self.semantics not in (WATER_RELATIVE, OVER_GROUND):
-            raise ValueError(f"semantics must be {WATER_RELATIVE!r} or {OVER_GROUND!r}, "
+        if self.semantics not in VELOCITY_SEMANTICS:
+            raise ValueError(f"semantics must be one of {', '.join(VELOCITY_SEMANTICS)}, "
                              f"got {self.semantics!r}")
+        self.semantics = VelocitySemantics(self.semantics)
         self.rng = np.random.default_rng(self.seed)
-        if self.semantics == OVER_GROUND and self.vehicle is None:
+        if self.semantics == VelocitySemantics.OVER_GROUND and self.vehicle is None:
             p = np.zeros(3)
             p[: self.ndim] = self.state.position
             if self.ndim == 2:

@@ -22,8 +22,8 @@ Each planning step (Sec. II-C, Fig. 4, Algorithm 1):
    itself deviates.
 
 Arrival: the network's neuron is the goal; the vehicle then steers at ``|v_d|`` straight at the goal's centre
-(BNNP still drifting by ``v_cur dt``) until it is within ``ARRIVAL_TOL`` (0.25 m) of it, so a run that drifts
-short of the goal pays for the rest of the way.  Travelled length = sum of the actual displacements [m].
+(BNNP still drifting by ``v_cur dt``) until it is within ``ARRIVAL_TOLERANCE`` (0.25 m) of it, so a run that
+drifts short of the goal pays for the rest of the way. Travelled length = sum of the actual displacements [m].
 A table cell prints the length (4 decimals) if the vehicle arrived without collision; ``C`` if it arrived
 but a travelled segment touched an obstacle cell (closed unit square / cube) -- the run continues after a
 collision, as the paper's BNNP trajectories cross obstacles; ``F`` if it did not arrive: it left the map, the
@@ -57,6 +57,7 @@ from pathlib import Path
 import numpy as np
 
 from protocol.mapfile import load_map
+from protocol.messages import ARRIVAL_TOLERANCE
 from services.planner.paper import paper_step
 from sim.currents import direction_vector
 
@@ -67,7 +68,6 @@ START_2D, GOAL_2D = tuple(c - 1 for c in PAPER_START_2D), tuple(c - 1 for c in P
 START_3D, GOAL_3D = tuple(c - 1 for c in PAPER_START_3D), tuple(c - 1 for c in PAPER_GOAL_3D)
 SPEED_D = 1.0  # |v_d| [m/s]
 K_G = 0.5
-ARRIVAL_TOL = 0.25  # the vehicle has arrived when in the goal cell and within this of its centre [m]
 MAX_STEPS = 24  # planning steps before a run counts as F (3x the 8 moves of the optimal paths)
 SPEEDS = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)  # [m/s]
 TABLE1_DIRECTIONS = (0.0, 45.0, 90.0, 135.0, 180.0)  # [deg]
@@ -159,7 +159,7 @@ def simulate(
     for _ in range(cap):
         if neuron == tuple(goal):
             home = goal_c - pos  # final approach: aim at the goal's centre [m]
-            if float(np.sqrt(home @ home)) <= ARRIVAL_TOL:
+            if float(np.sqrt(home @ home)) <= ARRIVAL_TOLERANCE:
                 reached = True
                 break
             d = home

@@ -19,11 +19,11 @@ from protocol.bus import (
     parse_service_args,
     run_cli,
 )
+from protocol.messages import VELOCITY_SEMANTICS
 from services.controller.core import (
     HEADING_MODES,
     INFEASIBLE_ACTIONS,
     OVERRIDE_ACTIONS,
-    SEMANTICS,
     ControllerSettings,
 )
 from services.controller.service import SERVICE, ControllerConfig, main
@@ -84,7 +84,7 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, LogOptions]:
                    help="top speed through the water [m/s] (default %(default)s)")
     p.add_argument("--no-compensation", action="store_true",
                    help="send v_d as is (the paper's BNNP baseline)")
-    p.add_argument("--velocity-semantics", choices=SEMANTICS, default=d.semantics,
+    p.add_argument("--velocity-semantics", choices=VELOCITY_SEMANTICS, default=d.semantics,
                    help="what the vehicle takes a velocity setpoint to mean: over_ground (ArduSub "
                         "GUIDED and the project's simulator by default: the feasible over-ground "
                         "velocity along the path is sent) or water_relative (the paper's vehicle, a "

@@ -45,7 +45,17 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
 
-from protocol.messages import MAX_SPEED, CurrentEstimate, Notice, Plan, Setpoint
+from protocol.messages import (
+    ARRIVAL_TOLERANCE,
+    DEFAULT_VELOCITY_SEMANTICS,
+    MAX_SPEED,
+    VELOCITY_SEMANTICS,
+    CurrentEstimate,
+    Notice,
+    Plan,
+    Setpoint,
+    VelocitySemantics,
+)
 from services.controller.compensation import Feasibility, best_reachable, compensate, feasibility
 from services.controller.guidance import PathFollower
 
@@ -58,16 +68,16 @@ class ControllerSettings:
     compensation: bool = True  # False: the paper's BNNP baseline
     max_speed: float = 2.0  # vehicle's top speed through the water [m/s]
     hold_speed: float = 0.5  # speed used to return to a hold point [m/s]
-    tolerance: float = 0.25  # arrival radius [m]
+    tolerance: float = ARRIVAL_TOLERANCE  # arrival radius [m] (the planner's)
     lookahead: float = 0.8  # [m]
     slowdown_time: float = 2.0  # [s] the goal ramp is this many seconds of the plan's speed long
     current_stale: float = 2.0  # [s] estimate age that raises a warning
     current_hold: float = 10.0  # [s] after that, v_cur falls back to zero
     link_timeout: float = 3.0  # [s] without a vehicle HEARTBEAT: the link is lost
-    # what the vehicle takes a velocity setpoint to mean: "over_ground" (ArduSub's GUIDED, and the
+    # what the vehicle takes a velocity setpoint to mean: over_ground (ArduSub's GUIDED, and the
     # default for MAVLink autopilots: the controller sends the feasible over-ground velocity along
-    # the path) or "water_relative" (the paper's idealised vehicle: it sends v_plan = v_d - v_cur)
-    semantics: str = "over_ground"
+    # the path) or water_relative (the paper's idealised vehicle: it sends v_plan = v_d - v_cur)
+    semantics: VelocitySemantics = DEFAULT_VELOCITY_SEMANTICS
     infeasible: str = "hold"  # no positive speed along the path: hold | continue | abort
     feasible_margin: float = 0.05  # feasibility returns only within max_speed * (1 - this)
     # slow down for an uncertain current: the plan's v_d is scaled by
@@ -95,8 +105,10 @@ class ControllerSettings:
         if self.on_override not in OVERRIDE_ACTIONS:
             raise ValueError(f"on_override must be one of {', '.join(OVERRIDE_ACTIONS)}, "
                              f"got {self.on_override!r}")
-        if self.semantics not in SEMANTICS:
-            raise ValueError(f"semantics must be one of {', '.join(SEMANTICS)}, got {self.semantics!r}")
+        if self.semantics not in VELOCITY_SEMANTICS:
+            raise ValueError(f"semantics must be one of {', '.join(VELOCITY_SEMANTICS)}, "
+                             f"got {self.semantics!r}")
+        object.__setattr__(self, "semantics", VelocitySemantics(self.semantics))
         if self.infeasible not in INFEASIBLE_ACTIONS:
             raise ValueError(f"infeasible must be one of {', '.join(INFEASIBLE_ACTIONS)}, "
                              f"got {self.infeasible!r}")
@@ -119,7 +131,6 @@ class ControllerSettings:
             raise ValueError(f"heading must be one of {', '.join(HEADING_MODES)}, got {self.heading!r}")
 
 
-SEMANTICS = ("over_ground", "water_relative")
 #: [1/s] the path follower's cross-track feedback on an over-ground vehicle (ArduSub GUIDED); see
 #: services.controller.guidance, item 5, for the measurements
 CROSS_GAIN = (3.0, 1.0)  # (horizontal, vertical)
@@ -307,7 +318,7 @@ class ControllerCore:
         """The path follower's cross-track feedback (horizontal, vertical) [1/s]: the settings'
         ``cross_gain`` / ``cross_gain_z``, or by the semantics (:data:`CROSS_GAIN` over ground, 0
         through the water); ``cross_gain_z`` defaults to ``cross_gain`` when only that is given."""
-        og = self.s.semantics == "over_ground"
+        og = self.s.semantics == VelocitySemantics.OVER_GROUND
         h = self.s.cross_gain if self.s.cross_gain is not None else (CROSS_GAIN[0] if og else 0.0)
         z = self.s.cross_gain_z if self.s.cross_gain_z is not None else (
             self.s.cross_gain if self.s.cross_gain is not None else (CROSS_GAIN[1] if og else 0.0))
@@ -596,7 +607,7 @@ class ControllerCore:
         if not self.s.compensation:
             b = compensate(v_d, v_cur, max_speed=m, compensation=False)
             return b.v_plan, b.saturated, notes
-        over_ground = self.s.semantics == "over_ground"
+        over_ground = self.s.semantics == VelocitySemantics.OVER_GROUND
         ident = self.plan.goal_id if self.plan is not None else None
         aborted = ident is not None and ident == self._aborted
         if f.feasible and not aborted:

@@ -59,6 +59,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from protocol.messages import ARRIVAL_TOLERANCE
 from services.geometry import closest_on_segments as _closest_on_segments
 from services.geometry import polyline_distance
 
@@ -157,7 +158,7 @@ class PathFollower:
     """
 
     def __init__(self, waypoints: Points, speed: float, *,
-                 lookahead: float = 0.8, tolerance: float = 0.25, slowdown_radius: float = 2.0,
+                 lookahead: float = 0.8, tolerance: float = ARRIVAL_TOLERANCE, slowdown_radius: float = 2.0,
                  window: float | None = None, cross_gain: float = 0.0, cross_gain_z: float | None = None,
                  cross_max: float = 1.0) -> None:
         self.points = as_polyline(waypoints)

@@ -18,7 +18,7 @@ from protocol.bus import (
     parse_service_args,
     run_cli,
 )
-from services.estimator import sources
+from protocol.messages import VELOCITY_SEMANTICS
 from services.estimator.service import SERVICE, EstimatorConfig, main
 
 
@@ -61,7 +61,7 @@ def parse_args(argv: list[str]) -> tuple[EstimatorConfig, LogOptions]:
     p.add_argument("--ndim", type=int, choices=(2, 3), default=d["ndim"].default,
                    help="the map's dimension: that of the current estimated (a plan of another "
                         "dimension overrides it) (default %(default)s)")
-    p.add_argument("--semantics", choices=sources.SEMANTICS, default=d["semantics"].default,
+    p.add_argument("--semantics", choices=VELOCITY_SEMANTICS, default=d["semantics"].default,
                    help="what the vehicle's velocity setpoint is: through the water (the command then "
                         "measures the water velocity) or over ground (ArduSub GUIDED: it does not) "
                         "(default %(default)s)")

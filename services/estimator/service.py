@@ -31,7 +31,15 @@ from protocol import keys
 from protocol.bus import Bus, BusConfig, Inbound, open_session
 from protocol.codec import decode
 from protocol.errors import ProtocolError
-from protocol.messages import CurrentEstimate, NavState, Plan, Status
+from protocol.messages import (
+    DEFAULT_VELOCITY_SEMANTICS,
+    CurrentEstimate,
+    EstimateSource,
+    NavState,
+    Plan,
+    Status,
+    VelocitySemantics,
+)
 from services.estimator import sources as src
 from services.estimator import thrust_model as tm
 from services.estimator.filter import CurrentFilter, FilterInputError, Outcome
@@ -54,7 +62,7 @@ class EstimatorConfig:
     sigma0: float = 1.0  # [m/s] prior 1-sigma of the current
     stale: float = 2.0  # [s] without accepted samples -> valid=False
     ndim: int = 2  # the map's dimension, 2 | 3, until a Plan says otherwise
-    semantics: str = src.OVER_GROUND  # what the vehicle's setpoint is (sources.SEMANTICS)
+    semantics: VelocitySemantics = DEFAULT_VELOCITY_SEMANTICS  # what the vehicle's setpoint is
     model: str = str(tm.DEFAULT_MODEL)  # thrust model file (services.estimator.thrust_model)
     dvl_sigma: float = 0.02  # [m/s] DVL water-track noise, 1-sigma per axis
     thrust_sigma: float = 0.02  # [m/s] steady thrust model, 1-sigma per axis
@@ -72,8 +80,8 @@ class EstimatorService:
         self.selector = src.SourceSelector(src.SourceConfig(
             semantics=cfg.semantics, model=self.model, dvl_sigma=cfg.dvl_sigma,
             thrust_sigma=cfg.thrust_sigma, mass=cfg.mass))
-        self.source = src.NONE  # of the last fused measurement
-        self.sources = {s: 0 for s in src.SOURCES}
+        self.source = EstimateSource.NONE  # of the last fused measurement
+        self.sources = {s.value: 0 for s in EstimateSource}
         self.filter: CurrentFilter | None = None
         self.ndim = cfg.ndim  # the map's dimension: the estimate's
         self.last_nav: float | None = None  # [s] UNIX time of the last NavState received
@@ -156,7 +164,7 @@ class EstimatorService:
         if n != self.ndim:
             self._warn("ndim", f"the map is {n}D (plan of goal {plan.goal_id}), not {self.ndim}D: "
                                f"estimating the {n}D current from now on (give --ndim {n})")
-            self.ndim, self.filter, self.source = n, None, src.NONE
+            self.ndim, self.filter, self.source = n, None, EstimateSource.NONE
 
     # ----------------------------------------------------------------- output
     def estimate(self, now: float) -> CurrentEstimate:
@@ -164,12 +172,13 @@ class EstimatorService:
         if f is None:
             n = self.ndim
             return CurrentEstimate(stamp=now, velocity=(0.0,) * n, sigma=(self.cfg.sigma0,) * n,
-                                   samples=0, valid=False, source=src.NONE)
+                                   samples=0, valid=False, source=EstimateSource.NONE)
         est = f.estimate(now)
         valid = f.samples > 0 and f.age(now) <= self.cfg.stale
         cov = f.covariance(now)
         return CurrentEstimate(stamp=now, velocity=est.velocity, sigma=est.sigma,
-                               samples=est.samples, valid=valid, source=self.source if valid else src.NONE,
+                               samples=est.samples, valid=valid,
+                               source=self.source if valid else EstimateSource.NONE,
                                covariance=tuple(tuple(float(x) for x in row) for row in cov))
 
     def _warn(self, key: str, message: str) -> None:

@@ -41,14 +41,16 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from protocol.messages import (
+    DEFAULT_VELOCITY_SEMANTICS,
+    VELOCITY_SEMANTICS,
+    EstimateSource,
+    VelocitySemantics,
+)
 from services.estimator import thrust_model as tm
 
 Array = NDArray[np.float64]
 
-DVL, THRUST_MODEL, COMMAND, NONE = "dvl", "thrust_model", "command", "none"
-SOURCES = (DVL, THRUST_MODEL, COMMAND, NONE)
-WATER_RELATIVE, OVER_GROUND = "water_relative", "over_ground"
-SEMANTICS = (WATER_RELATIVE, OVER_GROUND)
 
 
 class SourceError(ValueError):
@@ -60,7 +62,7 @@ class Measurement(NamedTuple):
     covariance [m^2/s^2] (``dvl`` and ``thrust_model``), or ``commanded`` [m/s] for the filter's
     command model (``command``); all None for ``none``."""
 
-    source: str
+    source: EstimateSource
     velocity: Array | None = None
     covariance: Array | None = None
     commanded: Array | None = None
@@ -74,13 +76,13 @@ def _nonneg(name: str, x: float) -> float:
 
 @dataclass(frozen=True, slots=True)
 class SourceConfig:
-    """``semantics``: what the vehicle's setpoint is (:data:`SEMANTICS`); ``model``: the thrust
+    """``semantics``: what the vehicle's setpoint is (:class:`VelocitySemantics`); ``model``: the thrust
     model; ``dvl_sigma``, ``thrust_sigma`` [m/s]: 1-sigma per axis of the DVL and of the steady
     thrust model; ``mass`` [kg]: the force per unit acceleration in the thrust model's balance
     (SITL divides forces by its ``weight``, 10.5 kg; 0 turns the correction off);
     ``accel_share``: the fraction of the acceleration correction taken as its 1-sigma error."""
 
-    semantics: str = WATER_RELATIVE
+    semantics: VelocitySemantics = DEFAULT_VELOCITY_SEMANTICS
     model: tm.VehicleModel = field(default_factory=tm.VehicleModel)
     dvl_sigma: float = 0.02
     thrust_sigma: float = 0.02
@@ -88,8 +90,10 @@ class SourceConfig:
     accel_share: float = 0.5
 
     def __post_init__(self) -> None:
-        if self.semantics not in SEMANTICS:
-            raise SourceError(f"semantics must be one of {', '.join(SEMANTICS)}, got {self.semantics!r}")
+        if self.semantics not in VELOCITY_SEMANTICS:
+            raise SourceError(f"semantics must be one of {', '.join(VELOCITY_SEMANTICS)}, "
+                              f"got {self.semantics!r}")
+        object.__setattr__(self, "semantics", VelocitySemantics(self.semantics))
         for name in ("dvl_sigma", "thrust_sigma", "mass", "accel_share"):
             _nonneg(name, getattr(self, name))
 
@@ -156,18 +160,18 @@ class SourceSelector:
         if dvl is not None or rep is not None:
             v = dvl if dvl is not None else rep
             assert v is not None
-            return Measurement(DVL, v, c.dvl_sigma ** 2 * np.eye(n))
-        if c.semantics == WATER_RELATIVE:
+            return Measurement(EstimateSource.DVL, v, c.dvl_sigma ** 2 * np.eye(n))
+        if c.semantics == VelocitySemantics.WATER_RELATIVE:
             # the vehicle's own loop tracks the command through the water: the command, through
             # the vehicle's response, is the better measurement; the thrust model is a fallback
             if cmd is None and not armed:
                 cmd = np.zeros(n)  # disarmed: no thrust, the vehicle drifts with the water
             if cmd is not None:
-                return Measurement(COMMAND, commanded=cmd)
+                return Measurement(EstimateSource.COMMAND, commanded=cmd)
         if pwm is not None:
             v, cov = self._thrust(pwm, att, a)
-            return Measurement(THRUST_MODEL, v[:n].copy(), cov[:n, :n].copy())
-        return Measurement(NONE)
+            return Measurement(EstimateSource.THRUST_MODEL, v[:n].copy(), cov[:n, :n].copy())
+        return Measurement(EstimateSource.NONE)
 
     def _thrust(self, pwm: list[float], att: Array, a_ned: Array) -> tuple[Array, Array]:
         """Thrust-model velocity NED [m/s] (3) and its covariance (3 x 3)."""

@@ -46,15 +46,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from protocol.frames import map_origin_local
-from protocol.messages import Cancel, Goal, MapUpdate, NavState, Notice, Origin, Plan
+from protocol.messages import ARRIVAL_TOLERANCE, Cancel, Goal, MapUpdate, NavState, Notice, Origin, Plan
 from services.geometry import polyline_distance, remaining_length
 from services.planner.field import BufferPool, NeuralField
 from services.planner.result import PlanResult
 from services.planner.smooth import smooth_path
 
 _goal_ids = itertools.count(1)
-#: [m] the controller's arrival radius (services.controller.core.ControllerSettings.tolerance)
-ARRIVAL_TOLERANCE = 0.25
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

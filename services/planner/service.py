@@ -45,6 +45,7 @@ from protocol.codec import MAX_PAYLOAD, decode
 from protocol.errors import ProtocolError
 from protocol.mapfile import MapFileError, load_map
 from protocol.messages import (
+    ARRIVAL_TOLERANCE,
     MAP_UPDATE_CHUNK,
     Cancel,
     Goal,
@@ -57,7 +58,7 @@ from protocol.messages import (
     unknown_fields,
 )
 from protocol.scenario import ScenarioError, load_scenario
-from services.planner.mission import ARRIVAL_TOLERANCE, MissionPlanner, PlannerSettings
+from services.planner.mission import MissionPlanner, PlannerSettings
 
 log = logging.getLogger("services.planner")
 SERVICE = "planner"

@@ -22,6 +22,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from protocol import mavlink as ml
+from protocol.messages import VelocitySemantics
 from protocol.scenario import CurrentSpec
 from services.controller.vehicle import VehicleLink
 from sim.ardusub import ArduSub, World
@@ -73,7 +74,8 @@ def garbage(frames: st.SearchStrategy[bytes]) -> st.SearchStrategy[bytes]:
 class SimRig:
     def __init__(self) -> None:
         world = World(grid=ObstacleMap(np.zeros((20, 20), dtype=bool)), state=BodyState.at((5.0, 5.0)),
-                      current=make_current(CurrentSpec(), 2), tau=0.3, max_speed=2.0, depth=2.0)
+                      current=make_current(CurrentSpec(), 2), tau=0.3, max_speed=2.0, depth=2.0,
+                      semantics=VelocitySemantics.WATER_RELATIVE)
         self.conn = ml.connect("udpin:127.0.0.1:0", source_system=1, source_component=1)
         self.port = self.conn.port.getsockname()[1]
         self.vehicle = ArduSub(self.conn, world)

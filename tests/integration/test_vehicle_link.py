@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from protocol import mavlink as ml
+from protocol.messages import VelocitySemantics
 from protocol.scenario import CurrentSpec
 from services.controller.vehicle import VehicleLink
 from sim.ardusub import ArduSub, SimLoop, World
@@ -68,7 +69,8 @@ def make_rig(key: bytes | None) -> Iterator[Rig]:
     link = VehicleLink(f"udpin:127.0.0.1:{port}", signing_key=key, telemetry_hz=20.0)
     link.start()
     world = World(grid=ObstacleMap(np.zeros((30, 30), dtype=bool)), state=BodyState.at((10.0, 10.0)),
-                  current=make_current(CurrentSpec(), 2), tau=0.3, max_speed=2.0, depth=2.0)
+                  current=make_current(CurrentSpec(), 2), tau=0.3, max_speed=2.0, depth=2.0,
+                  semantics=VelocitySemantics.WATER_RELATIVE)
     conn = ml.connect(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1,
                       signing_key=key)
     vehicle = ArduSub(conn, world, signed=key is not None)

@@ -12,10 +12,10 @@ import pytest
 
 from protocol.bus import BusConfig, Inbound
 from protocol.codec import encode
-from protocol.messages import NavState, Plan
+from protocol.messages import NavState, Plan, VelocitySemantics
 from services.estimator import thrust_model as tm
 from services.estimator.service import EstimatorConfig, EstimatorService
-from sim.ardusub import OVER_GROUND, World
+from sim.ardusub import World
 from sim.currents import Uniform
 from sim.physics import BodyState, ObstacleMap
 
@@ -48,7 +48,7 @@ def inbound(tag: str, msg: NavState | Plan) -> Inbound:
 
 def world_2d() -> World:
     return World(grid=ObstacleMap(np.zeros((40, 40), dtype=bool)), current=Uniform(2, np.array(CURRENT)),
-                 state=BodyState.at((5.0, 5.0)), semantics=OVER_GROUND, depth=DEPTH)
+                 state=BodyState.at((5.0, 5.0)), semantics=VelocitySemantics.OVER_GROUND, depth=DEPTH)
 
 
 def fly(w: World, seconds: float, v_cmd: tuple[float, float] = (0.5, 0.3), dt: float = 0.05):

@@ -12,7 +12,7 @@ import pytest
 from protocol import mavlink as ml
 from protocol.codec import decode, encode
 from protocol.errors import ProtocolError
-from protocol.messages import CurrentEstimate, NavState
+from protocol.messages import CurrentEstimate, NavState, VelocitySemantics
 from protocol.scenario import ScenarioError, parse_scenario
 from services.estimator import sources as src
 from services.estimator import thrust_model as tm
@@ -23,7 +23,7 @@ from sim.service import build_world
 MODEL = tm.load(str(tm.DEFAULT_MODEL))
 
 
-def selector(semantics: str = src.OVER_GROUND, **kw) -> src.SourceSelector:
+def selector(semantics: str = VelocitySemantics.OVER_GROUND, **kw) -> src.SourceSelector:
     return src.SourceSelector(src.SourceConfig(semantics=semantics, model=MODEL, **kw))
 
 
@@ -36,7 +36,7 @@ def pwm_for_water(u_body: tuple[float, float, float]) -> tuple[int, ...]:
 # ------------------------------------------------------------------ source selection
 def test_dvl_comes_first_then_thrust_model_then_command() -> None:
     pwm = pwm_for_water((0.8, 0.0, 0.0))
-    s = selector(src.OVER_GROUND)
+    s = selector(VelocitySemantics.OVER_GROUND)
     m = s.select(1.0, (1.0, 0.3, 0.0), motor_pwm=pwm, dvl_water_velocity=(0.7, 0.1, 0.0),
                  commanded=(1.0, 0.0, 0.0))
     assert m.source == "dvl" and m.velocity.tolist() == [0.7, 0.1, 0.0]
@@ -45,7 +45,7 @@ def test_dvl_comes_first_then_thrust_model_then_command() -> None:
     assert m.source == "thrust_model" and m.commanded is None
     # a water-relative vehicle's own loop tracks the command through the water: the command comes
     # before the thrust model there, the thrust model only without a command
-    w = selector(src.WATER_RELATIVE)
+    w = selector(VelocitySemantics.WATER_RELATIVE)
     m = w.select(1.2, (1.0, 0.3, 0.0), motor_pwm=pwm, commanded=(1.0, 0.0, 0.0))
     assert m.source == "command" and m.commanded.tolist() == [1.0, 0.0, 0.0] and m.velocity is None
     assert w.select(1.25, (1.0, 0.3, 0.0), motor_pwm=pwm).source == "thrust_model"
@@ -55,10 +55,10 @@ def test_dvl_comes_first_then_thrust_model_then_command() -> None:
 
 
 def test_command_only_for_water_relative_vehicles() -> None:
-    s = selector(src.OVER_GROUND)
+    s = selector(VelocitySemantics.OVER_GROUND)
     m = s.select(1.0, (1.0, 0.0, 0.0), commanded=(1.0, 0.0, 0.0), armed=True)
     assert m.source == "none" and m.velocity is None and m.commanded is None
-    w = selector(src.WATER_RELATIVE)
+    w = selector(VelocitySemantics.WATER_RELATIVE)
     m = w.select(1.0, (0.3, 0.0, 0.0), commanded=None, armed=False)  # disarmed: drifting
     assert m.source == "command" and m.commanded.tolist() == [0.0, 0.0, 0.0]
     assert w.select(1.1, (0.3, 0.0, 0.0), commanded=None, armed=True).source == "none"
@@ -194,7 +194,8 @@ def test_water_relative_pwms_invert_the_thrust_model() -> None:
     assert world.pwm == (1500,) * 6  # not engaged
     for _ in range(200):
         world.advance(0.02, np.array([0.6, -0.6]), True)
-    est = selector(src.WATER_RELATIVE).select(4.0, (*world.ground_velocity, 0.0), motor_pwm=world.pwm)
+    est = selector(VelocitySemantics.WATER_RELATIVE).select(4.0, (*world.ground_velocity, 0.0),
+                                                            motor_pwm=world.pwm)
     assert np.allclose(est.velocity[:2], world.state.water_velocity, atol=0.02)
 
 

@@ -163,12 +163,6 @@ def test_arrival_seen_in_nav_ends_the_goal_with_goal_reached(mp):
     assert mp.handle_nav(nav(0.0, 5.0, 103.0), 103.0) == []  # no more re-planning
 
 
-def test_arrival_tolerance_is_the_controllers():
-    from services.controller.core import ControllerSettings
-
-    assert PlannerSettings().tolerance == ControllerSettings().tolerance
-
-
 def test_planner_has_no_event_entry_point(mp):
     """No event (which any service account may forge) ends a goal: there is no way to give one."""
     assert not any("reached" in name for name in dir(mp) if name.startswith("handle"))

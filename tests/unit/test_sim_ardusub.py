@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from protocol import mavlink as ml
+from protocol.messages import VelocitySemantics
 from protocol.scenario import CurrentSpec
 from sim.ardusub import CAPABILITIES, SENSORS_PRESENT, ArduSub, Link, World
 from sim.currents import make_current
@@ -37,7 +38,8 @@ class Recorder:
 
 def vehicle(ekf_delay: float = 0.0) -> tuple[ArduSub, Recorder]:
     world = World(grid=ObstacleMap(np.zeros((20, 20), dtype=bool)), state=BodyState.at((5.0, 5.0)),
-                  current=make_current(CurrentSpec(), 2), tau=0.3, max_speed=2.0, depth=2.0)
+                  current=make_current(CurrentSpec(), 2), tau=0.3, max_speed=2.0, depth=2.0,
+                  semantics=VelocitySemantics.WATER_RELATIVE)
     rec = Recorder()
     return ArduSub(rec, world, ekf_delay=ekf_delay), rec
 
@@ -301,7 +303,8 @@ def test_mavlink_ftp_is_refused_at_once() -> None:
 def two_links() -> tuple[ArduSub, Recorder, Recorder]:
     """The vehicle with the companion's link and a ground station's (ArduSub's serial ports)."""
     world = World(grid=ObstacleMap(np.zeros((20, 20), dtype=bool)), state=BodyState.at((5.0, 5.0)),
-                  current=make_current(CurrentSpec(), 2), tau=0.3, max_speed=2.0, depth=2.0)
+                  current=make_current(CurrentSpec(), 2), tau=0.3, max_speed=2.0, depth=2.0,
+                  semantics=VelocitySemantics.WATER_RELATIVE)
     first, second = Recorder(), Recorder()
     return ArduSub([first, Link(second, name="gcs")], world), first, second
 
