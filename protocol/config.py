@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from protocol import keys
+from protocol.messages import VELOCITY_SEMANTICS
 
 try:
     import tomllib
@@ -83,6 +84,9 @@ KEYS: tuple[Key, ...] = (
     # ------------------------------------------------------------------ vehicle
     Key("vehicle", "id", "str", "vehicle id: the {v} of every key uuv/{v}/...",
         _all("vehicle", "cli", "launch"), check=keys.check_vehicle),
+    Key("vehicle", "velocity_semantics", "str", "what the vehicle takes a velocity setpoint to mean "
+        "(the controller's --velocity-semantics, the estimator's --semantics)",
+        {"controller": "velocity_semantics", "estimator": "semantics"}, choices=VELOCITY_SEMANTICS),
     # ------------------------------------------------------------------ zenoh
     Key("zenoh", "mode", "str", "zenoh session mode", _all("mode"), choices=("client", "peer")),
     Key("zenoh", "connect", "strings", "router endpoints to connect to", _all("connect", "cli")),
@@ -134,8 +138,6 @@ KEYS: tuple[Key, ...] = (
     Key("estimator", "ndim", "int", "the map's dimension, that of the estimate (a plan of another "
         "dimension overrides it)",
         _one("estimator", "ndim")),
-    Key("estimator", "semantics", "str", "what the vehicle's velocity setpoint means (keep it equal to "
-        "[controller] velocity_semantics)", _one("estimator", "semantics")),
     Key("estimator", "model", "path", "thrust model file", _one("estimator", "model")),
     Key("estimator", "dvl_sigma", "float", "DVL water-track noise, 1-sigma per axis",
         _one("estimator", "dvl_sigma"), unit="m/s"),
@@ -149,8 +151,6 @@ KEYS: tuple[Key, ...] = (
         unit="m/s"),
     Key("controller", "compensation", "bool", "send v_plan = v_d - v_cur (false: v_d as is, the paper's "
         "BNNP baseline)", _one("controller", "no_compensation"), invert=True),
-    Key("controller", "velocity_semantics", "str", "what the vehicle takes a velocity setpoint to mean",
-        _one("controller", "velocity_semantics")),
     Key("controller", "infeasible", "str", "when no positive speed along the path is reachable",
         _one("controller", "infeasible")),
     Key("controller", "on_override", "str", "someone else changed the mode or disarmed during a goal: "
@@ -194,6 +194,12 @@ KEYS: tuple[Key, ...] = (
     Key("logging", "json", "bool", "one JSON object per line on stderr (time, level, service, vehicle, "
         "logger, message) instead of text", _all("log_json")),
 )
+
+#: keys that moved: (section, name) -> the key that replaces it
+MOVED: dict[tuple[str, str], str] = {
+    ("estimator", "semantics"): "[vehicle] velocity_semantics",
+    ("controller", "velocity_semantics"): "[vehicle] velocity_semantics",
+}
 
 SECTIONS: dict[str, dict[str, Key]] = {}
 for _k in KEYS:
@@ -285,6 +291,8 @@ def from_mapping(data: Mapping[str, Any], path: Path | None = None) -> VehicleCo
             raise ConfigError(f"{name}: {section}: must be a table [{section}], got {table!r}")
         known = SECTIONS[section]
         for k, v in table.items():
+            if (section, k) in MOVED:
+                raise ConfigError(f"{name}: [{section}] {k}: moved to {MOVED[(section, k)]}")
             if k not in known:
                 raise ConfigError(f"{name}: [{section}] {k}: unknown key (known: {', '.join(known)})")
             values[(section, k)] = _check_value(known[k], v, f"{name}: [{section}] {k}", base)

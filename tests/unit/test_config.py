@@ -119,24 +119,32 @@ def test_the_file_is_checked_by_the_options_own_type(tmp_path, capsys):
     assert err == (f"python -m services.controller: {p}: [controller] max_speed: "
                    "must lie in (0, 20] m/s, got '50.0'")
     with pytest.raises(SystemExit):
-        parse_args(["--config", str(write(tmp_path, '[controller]\nvelocity_semantics = "sideways"\n'))])
-    assert "[controller] velocity_semantics: must be one of" in capsys.readouterr().err
+        parse_args(["--config", str(write(tmp_path, '[vehicle]\nvelocity_semantics = "sideways"\n'))])
+    assert "[vehicle] velocity_semantics: must be one of" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        parse_args(["--config", str(write(tmp_path, '[controller]\nvelocity_semantics = "over_ground"\n'))])
+    assert "[controller] velocity_semantics: moved to [vehicle] velocity_semantics" in capsys.readouterr().err
 
 
 def test_planner_estimator_and_sim_read_their_sections(tmp_path):
+    from services.controller.__main__ import parse_args as controller
     from services.estimator.__main__ import parse_args as estimator
     from services.planner.service import parse_args as planner
     from sim.__main__ import parse_args as sim
 
-    p = write(tmp_path, '[vehicle]\nid = "auv7"\n[planner]\ndeviation = 2.5\nsmooth = true\n'
-                        'state_file = "state/goal.json"\n[estimator]\nrate = 2.0\nsemantics = "over_ground"\n'
+    p = write(tmp_path, '[vehicle]\nid = "auv7"\nvelocity_semantics = "water_relative"\n'
+                        '[planner]\ndeviation = 2.5\nsmooth = true\n'
+                        'state_file = "state/goal.json"\n[estimator]\nrate = 2.0\n'
                         '[sim]\nrate = 100.0\n[mavlink]\nsigning_key = "k.key"\n')
     pl = planner(["--config", str(p), "--scenario", str(SCENARIO)])
     assert (pl.vehicle, pl.settings.deviation, pl.settings.smooth) == ("auv7", 2.5, True)
     assert pl.state_file == tmp_path / "state" / "goal.json"
     assert planner(["--config", str(p), "--deviation", "3"]).settings.deviation == 3.0
     es, _ = estimator(["--config", str(p)])
-    assert (es.vehicle, es.rate, es.semantics) == ("auv7", 2.0, "over_ground")
+    assert (es.vehicle, es.rate, es.semantics) == ("auv7", 2.0, "water_relative")
+    ct, _ = controller(["--config", str(write(tmp_path, '[vehicle]\nvelocity_semantics = "water_relative"\n',
+                                              "c.toml"))])  # the one key sets both
+    assert ct.settings.semantics == "water_relative"
     si, _ = sim(["--config", str(p), "--scenario", str(SCENARIO)])
     assert (si.vehicle, si.rate, si.signing_key) == ("auv7", 100.0, tmp_path / "k.key")
 
