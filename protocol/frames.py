@@ -3,11 +3,12 @@ and georeferenced positions by a flat-earth approximation. Standard library only
 cores (planner, controller, estimator, the simulator's physics) can use them.
 
 Latitude/longitude [deg] near a reference point (the vehicle's EKF origin, message ``Origin``) map to
-local NED metres by the equirectangular approximation on a sphere of the WGS-84 equatorial radius, the
-same model ArduPilot uses for its location offsets::
+local NED metres by ArduPilot's own flat-earth model (``Location::get_distance_NED`` and
+``Location::offset`` in libraries/AP_Common/Location.cpp; ``RADIUS_OF_EARTH`` and ``LATLON_TO_M`` in
+libraries/AP_Math/definitions.h), so that a position means the same metres here as on the vehicle::
 
-    north = R * radians(lat - lat0)
-    east  = R * radians(lon - lon0) * cos(radians(lat0))        (lon - lon0 wrapped to [-180, 180))
+    north = R * radians(lat - lat0)                               R = RADIUS_OF_EARTH = 6 378 100 m
+    east  = R * radians(lon - lon0) * cos(radians((lat + lat0) / 2))   (lon - lon0 wrapped to [-180, 180))
     down  = alt0 - alt
 
 Its error grows with the square of the distance from the reference (below 1 m within about 10 km at
@@ -27,7 +28,12 @@ def direction_vector(ndim: int, direction_deg: float, elevation_deg: float = 0.0
         return (math.cos(a), math.sin(a))
     return (math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e))
 
-WGS84_A = 6378137.0  # [m] WGS-84 equatorial radius
+#: [m] ArduPilot's Earth radius (AP_Math/definitions.h ``RADIUS_OF_EARTH``; not WGS-84's 6 378 137 m)
+RADIUS_OF_EARTH = 6378100.0
+#: [m] per 1e-7 deg of latitude: ArduPilot's ``LOCATION_SCALING_FACTOR`` (``LATLON_TO_M``),
+#: 1e-7 * radians(1) * RADIUS_OF_EARTH
+LOCATION_SCALING_FACTOR = 0.011131884502145034
+M_PER_DEG = LOCATION_SCALING_FACTOR * 1e7  # [m] per degree of latitude, 111 318.845 m
 MAX_LATITUDE = 89.0  # [deg] cos(lat0) must not vanish
 
 
@@ -42,20 +48,38 @@ def _check_reference(lat0: float) -> None:
 
 def geodetic_to_ned(lat: float, lon: float, alt: float, lat0: float, lon0: float, alt0: float = 0.0
                     ) -> tuple[float, float, float]:
-    """Local (north, east, down) [m] of (lat, lon [deg], alt [m, up]) relative to (lat0, lon0, alt0)."""
+    """Local (north, east, down) [m] of (lat, lon [deg], alt [m, up]) relative to (lat0, lon0, alt0),
+    as ArduPilot's ``Location::get_distance_NED`` (the longitude scaled at the mean latitude)."""
     _check_reference(lat0)
-    north = WGS84_A * math.radians(lat - lat0)
-    east = WGS84_A * math.radians(_wrap(lon - lon0)) * math.cos(math.radians(lat0))
+    north = (lat - lat0) * M_PER_DEG
+    east = _wrap(lon - lon0) * M_PER_DEG * math.cos(math.radians((lat + lat0) * 0.5))
     return north, east, alt0 - alt
 
 
 def ned_to_geodetic(north: float, east: float, down: float, lat0: float, lon0: float, alt0: float = 0.0
                     ) -> tuple[float, float, float]:
-    """The inverse of :func:`geodetic_to_ned`: (lat, lon [deg], alt [m, up])."""
+    """The inverse of :func:`geodetic_to_ned`: (lat, lon [deg], alt [m, up]), as ArduPilot's
+    ``Location::offset``."""
     _check_reference(lat0)
-    lat = lat0 + math.degrees(north / WGS84_A)
-    lon = _wrap(lon0 + math.degrees(east / (WGS84_A * math.cos(math.radians(lat0)))))
+    lat = lat0 + north / M_PER_DEG
+    lon = _wrap(lon0 + east / (M_PER_DEG * math.cos(math.radians((lat + lat0) * 0.5))))
     return lat, lon, alt0 - down
+
+
+def location_to_ned(lat_e7: int, lon_e7: int, alt: float, ref: tuple[int, int, float]
+                    ) -> tuple[float, float, float]:
+    """North, east, down [m] of a MAVLink position (lat, lon [1e-7 deg] integers, alt [m, up]) from
+    ``ref`` (the same units), computed as ArduPilot's ``Location::get_distance_NED`` does it (the
+    longitude difference wrapped in 1e-7 deg, scaled at the mean latitude)."""
+    lat0, lon0, alt0 = ref
+    scale = math.cos(math.radians((lat_e7 + lat0) * 0.5e-7))
+    dlon = lon_e7 - lon0
+    if dlon > 1_800_000_000:
+        dlon -= 3_600_000_000
+    elif dlon < -1_800_000_000:
+        dlon += 3_600_000_000
+    return ((lat_e7 - lat0) * LOCATION_SCALING_FACTOR, dlon * LOCATION_SCALING_FACTOR * scale,
+            -(alt - alt0))
 
 
 def map_origin_local(origin_geo: tuple[float, ...], ndim: int, lat0: float, lon0: float,

@@ -9,13 +9,19 @@ import random
 import numpy as np
 import pytest
 
-from protocol.frames import WGS84_A, geodetic_to_ned, map_origin_local, ned_to_geodetic
+from protocol.frames import (
+    LOCATION_SCALING_FACTOR,
+    M_PER_DEG,
+    RADIUS_OF_EARTH,
+    geodetic_to_ned,
+    location_to_ned,
+    map_origin_local,
+    ned_to_geodetic,
+)
 from protocol.messages import Goal, MapUpdate, NavState, Notice, Origin, Plan
 from protocol.scenario import ScenarioError, parse_scenario
 from services.planner.mission import MissionPlanner, PlannerSettings
 from tests.unit.reference import dijkstra, is_valid_path
-
-M_PER_DEG = WGS84_A * math.pi / 180.0  # 111319.49 m
 
 
 def nav(p: tuple[float, ...], t: float) -> NavState:
@@ -32,16 +38,49 @@ def plans(outs) -> list[Plan]:
 
 
 # --------------------------------------------------------------------------- geo conversion
+def test_ardupilot_constants() -> None:
+    # libraries/AP_Math/definitions.h: RADIUS_OF_EARTH 6378100, LATLON_TO_M 0.011131884502145034
+    # (AP_Common/Location.h: LOCATION_SCALING_FACTOR = LATLON_TO_M = 1e-7 * DEG_TO_RAD * RADIUS_OF_EARTH)
+    assert RADIUS_OF_EARTH == 6378100.0
+    assert LOCATION_SCALING_FACTOR == 0.011131884502145034
+    assert LOCATION_SCALING_FACTOR == pytest.approx(1e-7 * math.pi / 180.0 * RADIUS_OF_EARTH, rel=1e-15)
+    assert M_PER_DEG == pytest.approx(111318.845, abs=1e-3)
+
+
 def test_known_values() -> None:
     n, e, d = geodetic_to_ned(47.001, 8.0, 0.0, 47.0, 8.0, 0.0)
-    assert n == pytest.approx(111.3195, abs=1e-4) and e == 0.0 and d == 0.0
+    assert n == pytest.approx(111.3188, abs=1e-4) and e == 0.0 and d == 0.0
     n, e, d = geodetic_to_ned(47.0, 8.001, -3.0, 47.0, 8.0, 2.0)
     assert n == 0.0
     assert e == pytest.approx(0.001 * M_PER_DEG * math.cos(math.radians(47.0)), rel=1e-9)
-    assert e == pytest.approx(75.9197, abs=1e-4)
+    assert e == pytest.approx(75.9193, abs=1e-4)
     assert d == 5.0  # 3 m below sea level, 2 m below an origin at +2 m
     # across the antimeridian the longitude difference wraps
     assert geodetic_to_ned(0.0, -179.9995, 0.0, 0.0, 179.9995)[1] == pytest.approx(0.001 * M_PER_DEG)
+
+
+def test_longitude_scaled_at_the_mean_latitude_as_ardupilot() -> None:
+    # Location::get_distance_NED: longitude_scale((lat + loc2.lat) / 2)
+    _, e, _ = geodetic_to_ned(48.0, 8.001, 0.0, 46.0, 8.0)
+    assert e == pytest.approx(0.001 * M_PER_DEG * math.cos(math.radians(47.0)), rel=1e-9)
+    assert e != pytest.approx(geodetic_to_ned(46.0, 8.001, 0.0, 46.0, 8.0)[1], rel=1e-3)
+
+
+def test_location_to_ned_is_geodetic_to_ned_in_mavlink_units() -> None:
+    ref = (470000000, 80000000, 0.0)
+    n, e, d = location_to_ned(470000000 + 898, 80000000, -2.0, ref)  # 898e-7 deg of latitude
+    assert n == pytest.approx(898 * LOCATION_SCALING_FACTOR) and abs(n - 10.0) < 0.01
+    assert e == 0.0 and d == 2.0
+    _, e, _ = location_to_ned(470000000, 80000000 + 1000, 0.0, ref)
+    assert e == pytest.approx(1000 * LOCATION_SCALING_FACTOR * math.cos(math.radians(47.0)), rel=1e-9)
+    rng = random.Random(7)
+    for _ in range(100):
+        lat, lon = rng.randint(-800_000_000, 800_000_000), rng.randint(-1_800_000_000, 1_799_999_999)
+        dlat, dlon = rng.randint(-50_000, 50_000), rng.randint(-50_000, 50_000)
+        lon2 = (lon + dlon + 1_800_000_000) % 3_600_000_000 - 1_800_000_000
+        got = location_to_ned(lat + dlat, lon2, 3.0, (lat, lon, 1.0))
+        want = geodetic_to_ned((lat + dlat) * 1e-7, lon2 * 1e-7, 3.0, lat * 1e-7, lon * 1e-7, 1.0)
+        assert got == pytest.approx(want, abs=1e-6)
 
 
 def test_round_trip() -> None:
@@ -82,7 +121,7 @@ def test_scenario_origin_geo_uses_the_sim_origin() -> None:
     d = scen(origin_geo=[47.001, 8.0])
     sc = parse_scenario(d)
     assert sc.origin_geo == (47.001, 8.0)
-    assert sc.origin == pytest.approx((111.3195, 0.0), abs=1e-4)  # default [sim] origin 47, 8
+    assert sc.origin == pytest.approx((111.3188, 0.0), abs=1e-4)  # default [sim] origin 47, 8
     d["sim"] = {"origin": [47.001, 8.0]}
     assert parse_scenario(d).origin == (0.0, 0.0)
 
@@ -183,7 +222,7 @@ def test_3d_origin_and_cell_size() -> None:
 
 
 # --------------------------------------------------------------------------- georeferenced maps
-GEO = (47.001, 8.0)  # cell 0 is 111.32 m north of an EKF origin at (47, 8)
+GEO = (47.001, 8.0)  # cell 0 is 111.319 m north of an EKF origin at (47, 8)
 
 
 def test_georeferenced_map_waits_for_the_vehicle_origin() -> None:
