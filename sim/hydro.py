@@ -44,19 +44,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from protocol.thrusters import VECTORED_FACTORS
 from sim.autopilot import GRAVITY, GuidedParams, GuidedVelocity
 
 Array = NDArray[np.float64]
 
-#: AP_Motors6DOF SUB_FRAME_VECTORED: (roll, pitch, yaw, throttle, forward, lateral) per motor 1..6.
-VECTORED_FACTORS: tuple[tuple[float, float, float, float, float, float], ...] = (
-    (0.0, 0.0, 1.0, 0.0, -1.0, 1.0),
-    (0.0, 0.0, -1.0, 0.0, -1.0, -1.0),
-    (0.0, 0.0, -1.0, 0.0, 1.0, 1.0),
-    (0.0, 0.0, 1.0, 0.0, 1.0, -1.0),
-    (1.0, 0.0, 0.0, -1.0, 0.0, 0.0),
-    (-1.0, 0.0, 0.0, -1.0, 0.0, 0.0),
-)
 #: AP_Motors6DOF ``forward_coupling_direction`` of motors 1..6.
 FORWARD_COUPLING_DIRECTION = (-1, -1, 1, 1, 0, 0)
 #: SIM_Submarine ``vectored_thrusters``: body force direction (forward, lateral, -throttle) per motor.

@@ -63,6 +63,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from protocol.thrusters import VECTORED_FACTORS, Factors
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
@@ -71,7 +73,6 @@ else:  # pragma: no cover
 Array = NDArray[np.float64]
 #: The shipped model of ArduSub SITL's vectored vehicle (identified by services/estimator/calibrate.py).
 DEFAULT_MODEL = Path(__file__).resolve().parent / "models" / "ardusub_vectored.toml"
-Factors = tuple[float, float, float, float, float, float]
 
 
 class ModelError(ValueError):
@@ -92,15 +93,8 @@ class Frame:
         return np.stack([f[:, 4], f[:, 5], -f[:, 3]], axis=1)
 
 
-#: AP_Motors6DOF::setup_motors, SUB_FRAME_VECTORED (= SIM_Submarine vectored_thrusters).
-VECTORED = Frame("vectored", (
-    (0.0, 0.0, 1.0, 0.0, -1.0, 1.0),
-    (0.0, 0.0, -1.0, 0.0, -1.0, -1.0),
-    (0.0, 0.0, -1.0, 0.0, 1.0, 1.0),
-    (0.0, 0.0, 1.0, 0.0, 1.0, -1.0),
-    (1.0, 0.0, 0.0, -1.0, 0.0, 0.0),
-    (-1.0, 0.0, 0.0, -1.0, 0.0, 0.0),
-))
+#: AP_Motors6DOF::setup_motors, SUB_FRAME_VECTORED (protocol.thrusters).
+VECTORED = Frame("vectored", VECTORED_FACTORS)
 FRAMES: dict[str, Frame] = {"vectored": VECTORED}
 
 #: SIM_Submarine's drag: rho A Cd / 2 with rho 1023.6 kg/m^3, A = pi/4 (3V/4)^(2/3), V = 4/3 pi 0.2^3,

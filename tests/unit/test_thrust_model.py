@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from protocol.thrusters import VECTORED_FACTORS
 from services.estimator import thrust_model as tm
 from sim import hydro
 
@@ -25,8 +26,16 @@ def test_thrust_curve_on_literal_pwms():
         tm.motor_thrusts((1500,) * 5, NOMINAL)
 
 
-def test_frame_directions_are_sim_submarine_vectored():
-    np.testing.assert_array_equal(tm.VECTORED.directions, np.asarray(hydro.VECTORED_LINEAR))
+def test_vectored_frame_is_ardupilots():
+    # libraries/AP_Motors/AP_Motors6DOF.cpp, setup_motors, SUB_FRAME_VECTORED (add_motor_raw_6dof:
+    # roll, pitch, yaw, throttle, forward, lateral), the same as SITL's SIM_Submarine vectored_thrusters
+    assert VECTORED_FACTORS == (
+        (0, 0, 1, 0, -1, 1), (0, 0, -1, 0, -1, -1), (0, 0, -1, 0, 1, 1), (0, 0, 1, 0, 1, -1),
+        (1, 0, 0, -1, 0, 0), (-1, 0, 0, -1, 0, 0))
+    assert tm.VECTORED.factors is VECTORED_FACTORS
+    # thruster force directions (forward, lateral, down) = (forward, lateral, -throttle)
+    np.testing.assert_array_equal(tm.VECTORED.directions, [
+        (-1, 1, 0), (-1, -1, 0), (1, 1, 0), (1, -1, 0), (0, 0, 1), (0, 0, 1)])
 
 
 def test_mixing_inversion_on_literal_pwms():
