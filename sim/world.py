@@ -13,14 +13,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from protocol.messages import DEFAULT_VELOCITY_SEMANTICS, VELOCITY_SEMANTICS, VelocitySemantics
 from sim import hydro
 from sim.currents import CurrentField
 from sim.physics import BodyState, ObstacleMap, StepResult, step
 
 MAX_SUBSTEP = 0.02  # [s] physics substep
 
-WATER_RELATIVE = "water_relative"
-OVER_GROUND = "over_ground"
 
 
 @dataclass(frozen=True, slots=True)
@@ -69,7 +68,7 @@ class World:
     ground_velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
     collisions: int = 0
     in_contact: bool = False
-    semantics: str = WATER_RELATIVE
+    semantics: VelocitySemantics = DEFAULT_VELOCITY_SEMANTICS
     yaw: float = 0.0  # [rad] heading (set by the autopilot side)
     dvl: DvlSpec = field(default_factory=DvlSpec)
     seed: int = 0
@@ -78,11 +77,12 @@ class World:
     rng: np.random.Generator = field(init=False)
 
     def __post_init__(self) -> None:
-        if self.semantics not in (WATER_RELATIVE, OVER_GROUND):
-            raise ValueError(f"semantics must be {WATER_RELATIVE!r} or {OVER_GROUND!r}, "
+        if self.semantics not in VELOCITY_SEMANTICS:
+            raise ValueError(f"semantics must be one of {', '.join(VELOCITY_SEMANTICS)}, "
                              f"got {self.semantics!r}")
+        self.semantics = VelocitySemantics(self.semantics)
         self.rng = np.random.default_rng(self.seed)
-        if self.semantics == OVER_GROUND and self.vehicle is None:
+        if self.semantics == VelocitySemantics.OVER_GROUND and self.vehicle is None:
             p = np.zeros(3)
             p[: self.ndim] = self.state.position
             if self.ndim == 2:

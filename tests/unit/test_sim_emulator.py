@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from protocol import mavlink as ml
+from protocol.messages import VelocitySemantics
 from protocol.scenario import CurrentSpec
 from sim.currents import make_current
 from sim.emulator import CAPABILITIES, SENSORS_PRESENT, ArduSub, Outbox
@@ -53,7 +54,8 @@ class Recorded(ArduSub):
 
 def world() -> World:
     return World(grid=ObstacleMap(np.zeros((20, 20), dtype=bool)), state=BodyState.at((5.0, 5.0)),
-                 current=make_current(CurrentSpec(), 2), tau=0.3, max_speed=2.0, depth=2.0)
+                 current=make_current(CurrentSpec(), 2), tau=0.3, max_speed=2.0, depth=2.0,
+                 semantics=VelocitySemantics.WATER_RELATIVE)
 
 
 def vehicle(ekf_delay: float = 0.0) -> tuple[Recorded, Recorder]:

@@ -32,7 +32,11 @@ def test_pure_core_imports_only_numpy_and_the_standard_library(name: str) -> Non
     imported = imports(name)
     assert not {m.split(".")[0] for m in imported} & NO_IO, imported
     first_party = {m for m in imported if m.split(".")[0] in ("sim", "protocol", "services", "deploy")}
-    assert first_party <= {f"sim.{n}" for n in PURE} | {"protocol.frames"}, first_party
+    # protocol.frames (directions), protocol.thrusters (the frame table) and protocol.messages (the
+    # contract's vocabulary, e.g. VelocitySemantics) are pure themselves: tests/test_layers.py
+    # follows every import down
+    protocol = {"protocol.frames", "protocol.messages", "protocol.thrusters"}
+    assert first_party <= {f"sim.{n}" for n in PURE} | protocol, first_party
     assert {m.split(".")[0] for m in imported - first_party} <= {
         "__future__", "math", "collections", "dataclasses", "typing", "numpy"}, imported
 
