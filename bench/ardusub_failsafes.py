@@ -32,6 +32,7 @@ tests/support/ardusub_failsafes.py (MEASURED) for the texts and what is accepted
 from __future__ import annotations
 
 import argparse
+import socket
 import statistics
 import sys
 import tempfile
@@ -43,6 +44,7 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from protocol import mavlink as ml
+from protocol.net import free_port
 from tests.support import ardusub_failsafes as fs
 from tests.support.ardusub import start_ardusub
 
@@ -50,13 +52,6 @@ mav2 = ml.mav2
 DIVE_DEPTH = 2.0  # [m]
 DIVE_SPEED = 0.5  # [m/s]
 TRIALS = ("gcs", "gcs_surface", "battery", "leak", "leak_mavlink")
-
-
-def free_udp_port() -> int:
-    import socket
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @dataclass
@@ -219,7 +214,7 @@ def try_back(v: Vehicle, n_texts: int) -> str:
 
 def run(tries: int, only: list[str]) -> list[Result]:
     tmp = Path(tempfile.mkdtemp(prefix="ardusub-fs-"))
-    port = free_udp_port()
+    port = free_port(socket.SOCK_DGRAM)
     sitl = start_ardusub(tmp, serial0_udp_port=port, params=fs.leak_boot_params())
     results: list[Result] = []
     links: list[Any] = []

@@ -37,7 +37,14 @@ from typing import Any
 import zenoh
 
 from protocol import config, keys
-from protocol.bus import DEFAULT_CONNECT, BusConfig, configure_logging, zenoh_config
+from protocol.bus import (
+    DEFAULT_CONNECT,
+    BusConfig,
+    configure_logging,
+    stop_on_signals,
+    subscribe_decoded,
+    zenoh_config,
+)
 from protocol.codec import ENCODING, decode, encode
 from protocol.errors import ProtocolError
 from protocol.messages import (
@@ -91,17 +98,6 @@ def put(session: zenoh.Session, key: str, msg: Message) -> None:
                 congestion_control=zenoh.CongestionControl.BLOCK, priority=zenoh.Priority.INTERACTIVE_HIGH)
 
 
-def subscribe(session: zenoh.Session, key: str, cls: type[Message],
-              sink: Callable[[Any], None]) -> Any:
-    """Decoded messages of ``cls`` on ``key`` to ``sink`` (on Zenoh's thread: keep it short)."""
-    def on_sample(sample: zenoh.Sample) -> None:
-        try:
-            sink(decode(cls, bytes(sample.payload.to_bytes())))
-        except ProtocolError:
-            pass
-    return session.declare_subscriber(key, on_sample)
-
-
 # --------------------------------------------------------------------------- parsing
 def parse_points(tokens: Sequence[str], dims: int) -> list[tuple[float, ...]]:
     """Positions from ``X,Y[,Z]`` tokens, or from a flat list of numbers taken ``dims`` at a time."""
@@ -151,7 +147,7 @@ def cmd_goal(ns: argparse.Namespace) -> int:
                       ns.heading)
     with open_bounded(ns) as s:
         events: queue.Queue[Event] = queue.Queue(maxsize=10_000)
-        sub = subscribe(s, keys.event(ns.vehicle), Event, lambda e: events.put_nowait(e)) if ns.wait else None
+        sub = subscribe_decoded(s, keys.event(ns.vehicle), Event, events.put_nowait) if ns.wait else None
         put(s, keys.goal(ns.vehicle), goal)
         print(f"goal {goal.id} at {list(goal.position)} m sent to {ns.vehicle}")
         if sub is None:
@@ -169,7 +165,7 @@ def command_answered(ns: argparse.Namespace, key: str, msg: Message, source: str
     ``warning`` starting with ``ignored`` (nothing to act on), 1 when none comes within ``--timeout``."""
     with open_bounded(ns) as s:
         events: queue.Queue[Event] = queue.Queue(maxsize=10_000)
-        sub = subscribe(s, keys.event(ns.vehicle), Event, lambda e: events.put_nowait(e))
+        sub = subscribe_decoded(s, keys.event(ns.vehicle), Event, events.put_nowait)
         try:
             put(s, key, msg)
             deadline = time.monotonic() + ns.timeout
@@ -247,7 +243,7 @@ def cmd_map(ns: argparse.Namespace) -> int:
         raise CliError(f"bad map update: {exc}", EXIT_USAGE) from exc
     with open_bounded(ns) as s:
         events: queue.Queue[Event] = queue.Queue(maxsize=10_000)
-        sub = subscribe(s, keys.event(ns.vehicle), Event, lambda e: events.put_nowait(e)) if ns.wait else None
+        sub = subscribe_decoded(s, keys.event(ns.vehicle), Event, events.put_nowait) if ns.wait else None
         try:
             for upd in updates:
                 put(s, keys.map_update(ns.vehicle), upd)
@@ -429,11 +425,11 @@ def cmd_watch(ns: argparse.Namespace) -> int:
         return f
 
     with open_bounded(ns) as s:
-        subs = [subscribe(s, keys.nav(ns.vehicle), NavState, setter("nav")),
-                subscribe(s, keys.current(ns.vehicle), CurrentEstimate, setter("current")),
-                subscribe(s, keys.setpoint(ns.vehicle), Setpoint, setter("setpoint")),
-                subscribe(s, keys.plan(ns.vehicle), Plan, setter("plan")),
-                subscribe(s, keys.event(ns.vehicle), Event, view.add_event)]
+        subs = [subscribe_decoded(s, keys.nav(ns.vehicle), NavState, setter("nav")),
+                subscribe_decoded(s, keys.current(ns.vehicle), CurrentEstimate, setter("current")),
+                subscribe_decoded(s, keys.setpoint(ns.vehicle), Setpoint, setter("setpoint")),
+                subscribe_decoded(s, keys.plan(ns.vehicle), Plan, setter("plan")),
+                subscribe_decoded(s, keys.event(ns.vehicle), Event, view.add_event)]
         end = time.monotonic() + ns.duration if ns.duration else math.inf
         try:
             while time.monotonic() < end:
@@ -457,7 +453,7 @@ def cmd_watch(ns: argparse.Namespace) -> int:
 def cmd_record(ns: argparse.Namespace) -> int:
     from deploy.record import record
 
-    stop = _stop_on_signals()
+    stop = stop_on_signals()
     with open_bounded(ns) as s:
         stats = record(s, ns.vehicle, Path(ns.file), stop, duration=ns.duration,
                        scenario=_scenario(ns.scenario),
@@ -474,7 +470,7 @@ def cmd_replay(ns: argparse.Namespace) -> int:
     path = Path(ns.file)
     if not path.is_file():
         raise CliError(f"no recording at {path}", EXIT_USAGE)
-    stop = _stop_on_signals()
+    stop = stop_on_signals()
     with open_bounded(ns) as s:
         n = replay(s, path, stop, speed=ns.speed, vehicle=ns.as_vehicle)
     print(f"{n} messages replayed from {path}")
@@ -507,7 +503,7 @@ def cmd_foxglove(ns: argparse.Namespace) -> int:
     from deploy.foxglove_live import serve
 
     scenario = _scenario(ns.scenario)
-    stop = _stop_on_signals()
+    stop = stop_on_signals()
     with open_bounded(ns) as s:
         n = serve(s, ns.vehicle, stop, host=ns.host, port=ns.port, scenario=scenario,
                   on_start=lambda port: print(f"foxglove: serving {ns.vehicle} on ws://{ns.host}:{port}",
@@ -523,15 +519,6 @@ def _scenario(path: str | None) -> Any:
         return load_scenario(path) if path else None
     except ScenarioError as exc:
         raise CliError(str(exc), EXIT_USAGE) from exc
-
-
-def _stop_on_signals() -> threading.Event:
-    import signal
-
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    return stop
 
 
 # --------------------------------------------------------------------------- main

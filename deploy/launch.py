@@ -33,7 +33,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -48,6 +47,7 @@ from typing import IO
 import zenoh
 
 from deploy import ardusub as asub
+from deploy import procs
 from deploy.goal_summary import GoalLedger, GoalSummary
 from deploy.make_secrets import (
     CREDENTIALS_SUFFIX,
@@ -59,23 +59,23 @@ from deploy.make_secrets import (
     write_fleet_router_config,
 )
 from protocol import config, keys
-from protocol.bus import CREDENTIALS_FILE_ENV, BusConfig, configure_logging, open_session, stop_on_signals
-from protocol.codec import ENCODING, decode, encode
-from protocol.errors import ProtocolError
+from protocol.bus import (
+    CREDENTIALS_FILE_ENV,
+    BusConfig,
+    configure_logging,
+    open_session,
+    stop_on_signals,
+    subscribe_decoded,
+)
+from protocol.codec import ENCODING, encode
 from protocol.messages import CurrentEstimate, Event, Goal, NavState, Plan, Setpoint, Truth
+from protocol.net import free_port
 from protocol.scenario import DEFAULT_VELOCITY_SEMANTICS, Scenario, ScenarioError, load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SCENARIO = ROOT / "scenarios" / "demo.toml"
 SECURE_CONFIG = ROOT / "deploy" / "zenohd-secure.json5"
 SERVICES = ("planner", "estimator", "controller", "sim")
-
-
-def free_port(kind: int = socket.SOCK_STREAM) -> int:
-    """A port that was free on 127.0.0.1 a moment ago."""
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @dataclass(slots=True)
@@ -257,16 +257,6 @@ def watch(session: zenoh.Session, vehicle: str, m: Monitor) -> list[object]:
             else:
                 m.alive.discard(name)
 
-    def decoder(cls, sink):  # type: ignore[no-untyped-def]
-        def cb(sample: zenoh.Sample) -> None:
-            try:
-                msg = decode(cls, sample.payload.to_bytes())
-            except ProtocolError:
-                return
-            with m.lock:
-                sink(msg)
-        return cb
-
     def on_plan(p: Plan) -> None:
         m.ledger.on_plan(p)
 
@@ -290,12 +280,12 @@ def watch(session: zenoh.Session, vehicle: str, m: Monitor) -> list[object]:
 
     return [
         session.liveliness().declare_subscriber(keys.alive_all(vehicle), on_alive, history=True),
-        session.declare_subscriber(keys.plan(vehicle), decoder(Plan, on_plan)),
-        session.declare_subscriber(keys.event(vehicle), decoder(Event, on_event)),
-        session.declare_subscriber(keys.truth(vehicle), decoder(Truth, on_truth)),
-        session.declare_subscriber(keys.nav(vehicle), decoder(NavState, on_nav)),
-        session.declare_subscriber(keys.current(vehicle), decoder(CurrentEstimate, on_current)),
-        session.declare_subscriber(keys.setpoint(vehicle), decoder(Setpoint, on_setpoint)),
+        subscribe_decoded(session, keys.plan(vehicle), Plan, on_plan, lock=m.lock),
+        subscribe_decoded(session, keys.event(vehicle), Event, on_event, lock=m.lock),
+        subscribe_decoded(session, keys.truth(vehicle), Truth, on_truth, lock=m.lock),
+        subscribe_decoded(session, keys.nav(vehicle), NavState, on_nav, lock=m.lock),
+        subscribe_decoded(session, keys.current(vehicle), CurrentEstimate, on_current, lock=m.lock),
+        subscribe_decoded(session, keys.setpoint(vehicle), Setpoint, on_setpoint, lock=m.lock),
     ]
 
 
@@ -534,15 +524,10 @@ def last_line(log: Path) -> str:
 def stop_children(children: list[Child], grace: float = 5.0) -> None:
     """SIGINT every child (the services shut down cleanly on it), then SIGKILL stragglers."""
     for c in reversed(children):
-        if c.proc.poll() is None:
-            c.proc.send_signal(signal.SIGINT)
+        procs.interrupt(c.proc)
     deadline = time.monotonic() + grace
     for c in reversed(children):
-        try:
-            c.proc.wait(timeout=max(0.1, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            c.proc.kill()
-            c.proc.wait(timeout=5)
+        procs.reap(c.proc, max(0.1, deadline - time.monotonic()))
         c.log.close()
 
 

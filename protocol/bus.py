@@ -26,17 +26,19 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import zenoh
 
 from protocol import config, keys
-from protocol.codec import ENCODING, encode
+from protocol.codec import ENCODING, decode, encode
+from protocol.errors import ProtocolError
 from protocol.logs import LogOptions
 from protocol.logs import configure_logging as configure_logging  # where every process finds it
 from protocol.messages import Event, Message, Status
 
 log = logging.getLogger(__name__)
+M = TypeVar("M", bound=Message)
 
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 RETRY = {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 1.5}
@@ -354,6 +356,35 @@ class Bus:
         if self._token is not None:
             self._token.undeclare()
             self._token = None
+
+
+@dataclass
+class Undecodable:
+    """How many samples a :func:`subscribe_decoded` subscriber could not decode (and ignored)."""
+
+    count: int = 0
+
+
+def subscribe_decoded(session: zenoh.Session, key: str, cls: type[M], sink: Callable[[M], None], *,
+                      lock: threading.Lock | None = None, undecodable: Undecodable | None = None) -> Any:
+    """Declare a subscriber on ``key`` whose callback decodes each sample as ``cls`` and hands it
+    to ``sink`` (under ``lock`` when given); a payload that does not decode is counted in
+    ``undecodable`` and ignored. ``sink`` runs on Zenoh's thread: keep it short. Returns the
+    subscriber (undeclare it when done)."""
+    def on_sample(sample: zenoh.Sample) -> None:
+        try:
+            msg = decode(cls, bytes(sample.payload.to_bytes()))
+        except ProtocolError:
+            if undecodable is not None:
+                undecodable.count += 1
+            return
+        if lock is None:
+            sink(msg)
+        else:
+            with lock:
+                sink(msg)
+
+    return session.declare_subscriber(key, on_sample)
 
 
 def stop_on_signals() -> threading.Event:

@@ -30,6 +30,7 @@ from typing import Any
 import pytest
 
 from protocol import mavlink as ml
+from protocol.net import free_port
 from protocol.scenario import load_scenario
 from sim.ardusub import ArduSub, SimLoop
 from sim.service import build_world
@@ -406,12 +407,6 @@ def converse(link: Link, *, position_timeout: float) -> dict[str, Any]:
     return a
 
 
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 SCENARIO = """
 [map]
 size = [60, 60]
@@ -441,7 +436,7 @@ def run_simulator(tmp: Path) -> dict[str, Any]:
     path = tmp / "conformance.toml"
     path.write_text(SCENARIO)
     world, opts = build_world(load_scenario(path))
-    port = free_udp_port()
+    port = free_port(socket.SOCK_DGRAM)
     link = Link(port)
     conn = ml.connect(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1)
     vehicle = ArduSub(conn, world, origin=opts["origin"], ekf_delay=opts["ekf_delay"])
@@ -459,7 +454,7 @@ def run_simulator(tmp: Path) -> dict[str, Any]:
 
 
 def run_ardusub(tmp: Path) -> dict[str, Any]:
-    port = free_udp_port()
+    port = free_port(socket.SOCK_DGRAM)
     link = Link(port)
     sitl = start_ardusub(tmp, serial0_udp_port=port, params={})
     try:

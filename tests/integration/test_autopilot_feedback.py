@@ -24,6 +24,7 @@ from protocol import mavlink as ml
 from protocol.bus import BusConfig
 from protocol.codec import encode
 from protocol.messages import Event, Message, Origin, Plan
+from protocol.net import free_port
 from services.controller.core import ControllerSettings
 from services.controller.service import ControllerConfig, ControllerService
 from services.controller.vehicle import VehicleLink
@@ -144,15 +145,9 @@ class RecordingBus:
         return 1.0
 
 
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @pytest.fixture(params=[None, 0], ids=["leave-fs-pilot-input", "fs-pilot-input-0"])
 def rig(request):
-    port = free_udp_port()
+    port = free_port(socket.SOCK_DGRAM)
     cfg = ControllerConfig(bus=BusConfig(), vehicle="uuv1", mavlink=f"udpin:127.0.0.1:{port}",
                            source_system=ml.COMPANION_SYSTEM, source_component=ml.COMPANION_COMPONENT,
                            signing_key=None, rate=20.0, settings=ControllerSettings(), ekf_origin=ORIGIN,

@@ -11,7 +11,8 @@ from protocol import keys
 from protocol.bus import Bus, BusConfig, open_session
 from protocol.codec import decode
 from protocol.messages import Status
-from tests.support.harness import free_port, wait_for
+from protocol.net import free_port
+from tests.support.harness import wait_for
 
 
 def test_status_answered_on_the_service_thread_and_liveliness_in_the_inbox():

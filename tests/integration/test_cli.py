@@ -23,7 +23,8 @@ from deploy.cli import (
     status_table,
 )
 from protocol.messages import CurrentEstimate, Event, NavState, Plan, Setpoint, Status
-from tests.support.harness import ROOT, free_port, running, wait_for
+from protocol.net import free_port
+from tests.support.harness import ROOT, running, wait_for
 from tests.support.missions import write_scenario
 
 

@@ -11,7 +11,6 @@ import json
 import math
 import queue
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -26,6 +25,7 @@ import zenoh
 from protocol import keys
 from protocol.codec import decode, encode
 from protocol.messages import CurrentEstimate, Event, NavState, Status
+from protocol.net import free_port
 
 pytestmark = pytest.mark.process
 
@@ -33,12 +33,6 @@ ROOT = Path(__file__).resolve().parents[2]
 VEHICLE = "itest"
 CURRENT = (0.3, -0.4)  # [m/s] the true current of the test
 T = TypeVar("T")
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _wait(q: queue.Queue[T], pred: Callable[[T], bool], timeout: float, what: str) -> T:
@@ -56,7 +50,7 @@ def _wait(q: queue.Queue[T], pred: Callable[[T], bool], timeout: float, what: st
 
 @pytest.fixture()
 def peer() -> Iterator[tuple[zenoh.Session, str]]:
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps("peer"))
     conf.insert_json5("listen/endpoints", json.dumps([endpoint]))

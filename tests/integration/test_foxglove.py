@@ -14,7 +14,8 @@ import sys
 
 import pytest
 
-from tests.support.harness import ROOT, free_port, running
+from protocol.net import free_port
+from tests.support.harness import ROOT, running
 from tests.support.missions import write_scenario
 
 websockets = pytest.importorskip("websockets", reason="the test extra websockets is not installed")

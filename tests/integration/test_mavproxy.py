@@ -15,7 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.support.harness import Stack, free_port, wait_for
+from protocol.net import free_port
+from tests.support.harness import Stack, wait_for
 from tests.support.missions import fly, write_scenario
 
 MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).with_name("mavproxy.py"))

@@ -13,7 +13,8 @@ import threading
 
 import pytest
 
-from tests.support.harness import ROOT, Stack, free_port, wait_for
+from protocol.net import free_port
+from tests.support.harness import ROOT, Stack, wait_for
 
 SCENARIO = ROOT / "scenarios" / "demo.toml"
 

@@ -17,7 +17,8 @@ from pathlib import Path
 import pytest
 
 from protocol import mavlink as ml
-from tests.support.harness import ROOT, Stack, free_port, wait_for
+from protocol.net import free_port
+from tests.support.harness import ROOT, Stack, wait_for
 from tests.support.pilot import ACCEPTED, Pilot
 
 pytestmark = pytest.mark.process

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from protocol import mavlink as ml
+from protocol.net import free_port
 from protocol.scenario import CurrentSpec
 from services.controller.vehicle import VehicleLink
 from sim.ardusub import ArduSub, SimLoop, World
@@ -25,14 +26,6 @@ from sim.physics import BodyState, ObstacleMap
 
 KEY = bytes(range(1, 33))
 pace = threading.Event()  # never set: its wait() paces loops that send at a fixed rate
-
-
-def free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def wait_until(pred: Callable[[], bool], timeout: float, every: Callable[[], None] | None = None) -> bool:
@@ -64,7 +57,7 @@ class Rig:
 
 
 def make_rig(key: bytes | None) -> Iterator[Rig]:
-    port = free_udp_port()
+    port = free_port(socket.SOCK_DGRAM)
     link = VehicleLink(f"udpin:127.0.0.1:{port}", signing_key=key, telemetry_hz=20.0)
     link.start()
     world = World(grid=ObstacleMap(np.zeros((30, 30), dtype=bool)), state=BodyState.at((10.0, 10.0)),
@@ -238,7 +231,7 @@ def test_signing_refuses_unsigned_and_replayed(signed_rig: Rig) -> None:
 
 
 def test_statustext_chunks_joined_and_acks_for_others_ignored() -> None:
-    link = VehicleLink(f"udpin:127.0.0.1:{free_udp_port()}")  # not started: messages fed directly
+    link = VehicleLink(f"udpin:127.0.0.1:{free_port(socket.SOCK_DGRAM)}")  # not started: fed directly
     try:
         codec = ml.Codec(1, 1)
 
@@ -265,7 +258,7 @@ def test_statustext_chunks_joined_and_acks_for_others_ignored() -> None:
 
 
 def test_servo_outputs_and_dvl_water_track_reach_the_state() -> None:
-    link = VehicleLink(f"udpin:127.0.0.1:{free_udp_port()}")  # not started: messages fed directly
+    link = VehicleLink(f"udpin:127.0.0.1:{free_port(socket.SOCK_DGRAM)}")  # not started: fed directly
     try:
         codec = ml.Codec(1, 1)
 
@@ -292,7 +285,7 @@ def test_only_the_vehicle_is_parsed_and_a_restart_at_a_new_address_is_noticed() 
     """Once the vehicle's address is known, datagrams from elsewhere are dropped unparsed (even
     the vehicle's own system id without a HEARTBEAT), but a HEARTBEAT of the vehicle from a new
     address (here after another message in the same datagram) moves the link there."""
-    port = free_udp_port()
+    port = free_port(socket.SOCK_DGRAM)
     link = VehicleLink(f"udpin:127.0.0.1:{port}")
     old, new = (socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2))
     vehicle, stranger = ml.Codec(1, 1), ml.Codec(9, 1)

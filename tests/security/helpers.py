@@ -12,7 +12,8 @@ from pathlib import Path
 import zenoh
 
 from deploy.make_secrets import Secrets, make_secrets
-from tests.support.harness import ROOT, free_port, wait_for
+from protocol.net import free_port
+from tests.support.harness import ROOT, wait_for
 
 SECURE_CONFIG = ROOT / "deploy" / "zenohd-secure.json5"
 TLS_CONFIG = ROOT / "deploy" / "zenohd-tls.json5"

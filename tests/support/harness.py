@@ -22,9 +22,10 @@ from typing import Any, TypeVar
 import zenoh
 
 from deploy import ardusub as asub
+from deploy import procs
 from deploy.launch import ArdusubRun, child_commands, child_cwd
 from protocol import keys
-from protocol.bus import BusConfig, open_session
+from protocol.bus import BusConfig, open_session, subscribe_decoded
 from protocol.codec import ENCODING, decode, encode
 from protocol.errors import ProtocolError
 from protocol.messages import (
@@ -38,16 +39,11 @@ from protocol.messages import (
     Status,
     Truth,
 )
+from protocol.net import free_port
 from protocol.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 T = TypeVar("T")
-
-
-def free_port(kind: int = socket.SOCK_STREAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def wait_for(pred: Callable[[], T], timeout: float, what: str, period: float = 0.05) -> T:
@@ -192,17 +188,11 @@ class Stack:
         p = self.procs.get(name)
         if p is None:
             return None
-        if p.poll() is None:
-            p.send_signal(sig)
-            try:
-                p.wait(timeout=grace)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=10)
+        rc = procs.stop(p, grace, sig)
         log = self.logs.pop(name, None)
         if log:
             log.close()
-        return p.returncode
+        return rc
 
     def kill(self, name: str) -> None:
         self.stop(name, sig=signal.SIGKILL)
@@ -241,14 +231,7 @@ class Stack:
         r, v, s = self.rec, self.vehicle, self.session
 
         def sub(key: str, cls: type[Message], sink: Callable[[Any], None]) -> None:
-            def cb(sample: zenoh.Sample) -> None:
-                try:
-                    msg = decode(cls, sample.payload.to_bytes())
-                except ProtocolError:
-                    return
-                with r.lock:
-                    sink(msg)
-            self._subs.append(s.declare_subscriber(key, cb))
+            self._subs.append(subscribe_decoded(s, key, cls, sink, lock=r.lock))
 
         sub(keys.event(v), Event, r.events.append)
         sub(keys.plan(v), Plan, r.plans.append)

@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import importlib
 import shutil
-import socket
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+from protocol.net import free_port
 
 try:
     import tomllib
@@ -56,9 +57,7 @@ def test_installed_script_help(name):
 
 
 def test_installed_uuv_without_a_router_fails_in_one_line():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = free_port()
     r = subprocess.run([_installed("uuv"), "status", "--connect", f"tcp/127.0.0.1:{port}",
                         "--timeout", "0.5"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 1, r.stderr
