@@ -16,17 +16,8 @@ from protocol.bus import (
     parse_service_args,
     run_cli,
 )
+from protocol.cli_args import rate
 from sim.service import DEFAULT_MAVLINK, SERVICE, SimConfig, main
-
-
-def _rate(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from exc
-    if not math.isfinite(x) or not 1.0 <= x <= 1000.0:
-        raise argparse.ArgumentTypeError(f"must lie in [1, 1000] Hz, got {text!r}")
-    return x
 
 
 def parse_args(argv: list[str]) -> tuple[SimConfig, LogOptions]:
@@ -45,8 +36,8 @@ def parse_args(argv: list[str]) -> tuple[SimConfig, LogOptions]:
     p.add_argument("--ekf-delay", type=float, default=None, metavar="S",
                    help="seconds after boot without a position estimate (GUIDED refused); "
                         "default: the scenario's [sim] ekf_delay_s, else 2")
-    p.add_argument("--rate", type=_rate, default=50.0, help="physics/MAVLink loop rate [Hz]")
-    p.add_argument("--truth-hz", type=_rate, default=20.0, help="Truth publication rate [Hz]")
+    p.add_argument("--rate", type=rate(1.0, 1000.0), default=50.0, help="physics/MAVLink loop rate [Hz]")
+    p.add_argument("--truth-hz", type=rate(1.0, 1000.0), default=20.0, help="Truth publication rate [Hz]")
     add_service_arguments(p)
     ns = parse_service_args(p, SERVICE, argv)
     if not 1 <= ns.system_id <= 255:

@@ -6,7 +6,6 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from collections.abc import Callable
 from pathlib import Path
 
 from protocol import keys
@@ -19,6 +18,7 @@ from protocol.bus import (
     parse_service_args,
     run_cli,
 )
+from protocol.cli_args import mavlink_id, number
 from services.controller.core import (
     HEADING_MODES,
     INFEASIBLE_ACTIONS,
@@ -27,29 +27,6 @@ from services.controller.core import (
     ControllerSettings,
 )
 from services.controller.service import SERVICE, ControllerConfig, main
-
-
-def _number(lo: float, hi: float, unit: str, *, open_lo: bool = False) -> Callable[[str], float]:
-    def parse(text: str) -> float:
-        try:
-            x = float(text)
-        except ValueError as exc:
-            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from exc
-        if not math.isfinite(x) or x < lo or x > hi or (open_lo and x == lo):
-            raise argparse.ArgumentTypeError(
-                f"must lie in {'(' if open_lo else '['}{lo:g}, {hi:g}] {unit}, got {text!r}")
-        return x
-    return parse
-
-
-def _mavlink_id(text: str) -> int:
-    try:
-        x = int(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from exc
-    if not 1 <= x <= 255:
-        raise argparse.ArgumentTypeError(f"must lie in 1..255, got {x}")
-    return x
 
 
 def _origin(text: str) -> tuple[float, float, float]:
@@ -72,15 +49,15 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, LogOptions]:
     p = argparse.ArgumentParser(prog="python -m services.controller",
                                 description="current-compensating path follower, MAVLink to the vehicle")
     p.add_argument("--mavlink", default="udpin:127.0.0.1:14550", help="pymavlink connection string")
-    p.add_argument("--source-system", type=_mavlink_id, default=ml.COMPANION_SYSTEM,
+    p.add_argument("--source-system", type=mavlink_id, default=ml.COMPANION_SYSTEM,
                    help="MAVLink system id of the controller (default %(default)s; never the ground "
                         "station's, 255 by default: ArduSub's GCS failsafe watches that id's HEARTBEAT)")
-    p.add_argument("--source-component", type=_mavlink_id, default=ml.COMPANION_COMPONENT,
+    p.add_argument("--source-component", type=mavlink_id, default=ml.COMPANION_COMPONENT,
                    help="MAVLink component id (default %(default)s, MAV_COMP_ID_ONBOARD_COMPUTER)")
     p.add_argument("--signing-key", type=Path, default=None, help="MAVLink 2 signing key file (32 bytes)")
-    p.add_argument("--rate", type=_number(1.0, 200.0, "Hz"), default=20.0,
+    p.add_argument("--rate", type=number(1.0, 200.0, "Hz"), default=20.0,
                    help="setpoint rate [Hz], 1 to 200 (default %(default)s)")
-    p.add_argument("--max-speed", type=_number(0.0, 20.0, "m/s", open_lo=True), default=d.max_speed,
+    p.add_argument("--max-speed", type=number(0.0, 20.0, "m/s", open_lo=True), default=d.max_speed,
                    help="top speed through the water [m/s] (default %(default)s)")
     p.add_argument("--no-compensation", action="store_true",
                    help="send v_d as is (the paper's BNNP baseline)")
@@ -105,22 +82,22 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, LogOptions]:
     p.add_argument("--frame", choices=tuple(ml.SETPOINT_FRAMES), default="local_ned",
                    help="frame of the velocity setpoints: local_ned, or body_frd (along the vehicle's "
                         "heading, ArduSub 4.5+); default %(default)s")
-    p.add_argument("--tolerance", type=_number(0.0, 100.0, "m", open_lo=True), default=d.tolerance,
+    p.add_argument("--tolerance", type=number(0.0, 100.0, "m", open_lo=True), default=d.tolerance,
                    help="arrival radius [m] (default %(default)s)")
-    p.add_argument("--current-stale", type=_number(0.0, 3600.0, "s", open_lo=True),
+    p.add_argument("--current-stale", type=number(0.0, 3600.0, "s", open_lo=True),
                    default=d.current_stale, help="estimate age that raises a warning [s]")
-    p.add_argument("--current-hold", type=_number(0.0, 3600.0, "s", open_lo=True),
+    p.add_argument("--current-hold", type=number(0.0, 3600.0, "s", open_lo=True),
                    default=d.current_hold,
                    help="after that the current is unknown: hold position until estimates return [s]")
-    p.add_argument("--uncertainty-gain", type=_number(0.0, 100.0, ""), default=d.uncertainty_gain,
+    p.add_argument("--uncertainty-gain", type=number(0.0, 100.0, ""), default=d.uncertainty_gain,
                    help="slow down for an uncertain current: the plan's v_d is scaled by "
                         "max(0, 1 - K max(0, sigma - floor) / speed) (0 = off; default %(default)s)")
-    p.add_argument("--uncertainty-floor", type=_number(0.0, 10.0, "m/s"), default=d.uncertainty_floor,
+    p.add_argument("--uncertainty-floor", type=number(0.0, 10.0, "m/s"), default=d.uncertainty_floor,
                    help="sigma of a settled estimate, which costs no speed [m/s] (default %(default)s)")
-    p.add_argument("--sigma-growth", type=_number(0.0, 10.0, "m/s per s"), default=d.sigma_growth,
+    p.add_argument("--sigma-growth", type=number(0.0, 10.0, "m/s per s"), default=d.sigma_growth,
                    help="the estimate's sigma grows this much per second of its age [m/s per s] "
                         "(default %(default)s)")
-    p.add_argument("--link-timeout", type=_number(0.0, 60.0, "s", open_lo=True), default=d.link_timeout,
+    p.add_argument("--link-timeout", type=number(0.0, 60.0, "s", open_lo=True), default=d.link_timeout,
                    help="no vehicle HEARTBEAT for this long: link lost, no setpoints [s] "
                         "(default %(default)s)")
     p.add_argument("--ekf-origin", type=_origin, default=None, metavar="LAT,LON[,ALT]",
@@ -129,7 +106,7 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, LogOptions]:
     p.add_argument("--fs-pilot-input", type=int, choices=(0, 1, 2), default=None,
                    help="set ArduSub's FS_PILOT_INPUT (0 disabled, 1 warn only, 2 disarm) when the "
                         "vehicle appears; default: leave it as it is (it is reported in the status)")
-    p.add_argument("--autopilot-text-period", type=_number(0.0, 3600.0, "s"), default=10.0,
+    p.add_argument("--autopilot-text-period", type=number(0.0, 3600.0, "s"), default=10.0,
                    help="the same autopilot STATUSTEXT becomes an event at most once per this [s]")
     p.add_argument("--tlog", type=Path, default=None, metavar="FILE",
                    help="keep every MAVLink packet sent and received in this .tlog file")

@@ -6,7 +6,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 
 from protocol import keys
@@ -18,45 +17,26 @@ from protocol.bus import (
     parse_service_args,
     run_cli,
 )
+from protocol.cli_args import non_negative, positive
 from services.estimator import sources
 from services.estimator.service import SERVICE, EstimatorConfig, main
-
-
-def _positive(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from exc
-    if not math.isfinite(x) or x <= 0.0:
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return x
-
-
-def _non_negative(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from exc
-    if not math.isfinite(x) or x < 0.0:
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
-    return x
 
 
 def parse_args(argv: list[str]) -> tuple[EstimatorConfig, LogOptions]:
     d = EstimatorConfig.__dataclass_fields__
     p = argparse.ArgumentParser(prog="python -m services.estimator",
                                 description="water current estimator: NavState in, CurrentEstimate out")
-    p.add_argument("--rate", type=_positive, default=d["rate"].default,
+    p.add_argument("--rate", type=positive, default=d["rate"].default,
                    help="publication rate [Hz] (default %(default)s)")
-    p.add_argument("--tau", type=_non_negative, default=d["tau"].default,
+    p.add_argument("--tau", type=non_negative, default=d["tau"].default,
                    help="vehicle velocity time constant [s], 0 = ideal (default %(default)s)")
-    p.add_argument("--q", type=_positive, default=d["q"].default,
+    p.add_argument("--q", type=positive, default=d["q"].default,
                    help="process noise density of the current [m^2/s^3] (default %(default)s)")
-    p.add_argument("--r", type=_positive, default=d["r"].default,
+    p.add_argument("--r", type=positive, default=d["r"].default,
                    help="measurement noise variance [m^2/s^2] (default %(default)s)")
-    p.add_argument("--max-speed", type=_positive, default=d["max_speed"].default,
+    p.add_argument("--max-speed", type=positive, default=d["max_speed"].default,
                    help="vehicle top speed through the water [m/s] (default %(default)s)")
-    p.add_argument("--stale", type=_positive, default=d["stale"].default,
+    p.add_argument("--stale", type=positive, default=d["stale"].default,
                    help="estimate invalid after this long without navigation [s] (default %(default)s)")
     p.add_argument("--ndim", type=int, choices=(2, 3), default=d["ndim"].default,
                    help="the map's dimension: that of the current estimated (a plan of another "
@@ -67,11 +47,11 @@ def parse_args(argv: list[str]) -> tuple[EstimatorConfig, LogOptions]:
                         "(default %(default)s)")
     p.add_argument("--model", default=d["model"].default, metavar="FILE",
                    help="thrust model file (default: the shipped ArduSub vectored model)")
-    p.add_argument("--dvl-sigma", type=_positive, default=d["dvl_sigma"].default,
+    p.add_argument("--dvl-sigma", type=positive, default=d["dvl_sigma"].default,
                    help="DVL water-track noise, 1-sigma per axis [m/s] (default %(default)s)")
-    p.add_argument("--thrust-sigma", type=_positive, default=d["thrust_sigma"].default,
+    p.add_argument("--thrust-sigma", type=positive, default=d["thrust_sigma"].default,
                    help="thrust model error, 1-sigma per axis [m/s] (default %(default)s)")
-    p.add_argument("--mass", type=_non_negative, default=d["mass"].default,
+    p.add_argument("--mass", type=non_negative, default=d["mass"].default,
                    help="mass [kg] of the thrust model's acceleration correction, 0 = off "
                         "(default %(default)s)")
     add_service_arguments(p)
