@@ -18,10 +18,8 @@ import zenoh
 
 from deploy.foxglove_map import SCHEMAS, FoxgloveMapper
 from deploy.foxglove_shim import HandshakeShim
-from deploy.record import json_schema, message_class
+from deploy.record import decode_keyed, json_schema
 from protocol import keys
-from protocol.codec import decode
-from protocol.errors import ProtocolError
 from protocol.scenario import Scenario
 
 
@@ -48,14 +46,10 @@ class LiveView:
         self.sent += 1
 
     def handle(self, key: str, payload: bytes) -> None:
-        cls = message_class(key)
-        if cls is None:
+        msg = decode_keyed(key, payload)
+        if msg is None:
             return
-        try:
-            msg = decode(cls, payload)
-        except ProtocolError:
-            return
-        self.log(key, cls.KIND, msg.to_dict(), json_schema(cls))
+        self.log(key, msg.KIND, msg.to_dict(), json_schema(type(msg)))
         for topic, name, obj in self.mapper.map(msg):
             self.log(topic, name, obj, SCHEMAS[name])
 

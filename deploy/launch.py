@@ -66,6 +66,7 @@ from protocol.bus import (
     open_session,
     stop_on_signals,
     subscribe_decoded,
+    subscribe_presence,
 )
 from protocol.codec import ENCODING, encode
 from protocol.messages import CurrentEstimate, Event, Goal, NavState, Plan, Setpoint, Truth
@@ -249,14 +250,6 @@ class Monitor:
 
 
 def watch(session: zenoh.Session, vehicle: str, m: Monitor) -> list[object]:
-    def on_alive(sample: zenoh.Sample) -> None:
-        name = str(sample.key_expr).rsplit("/", 1)[-1]
-        with m.lock:
-            if sample.kind == zenoh.SampleKind.PUT:
-                m.alive.add(name)
-            else:
-                m.alive.discard(name)
-
     def on_plan(p: Plan) -> None:
         m.ledger.on_plan(p)
 
@@ -279,7 +272,7 @@ def watch(session: zenoh.Session, vehicle: str, m: Monitor) -> list[object]:
         m.setpoint = sp
 
     return [
-        session.liveliness().declare_subscriber(keys.alive_all(vehicle), on_alive, history=True),
+        subscribe_presence(session, keys.alive_all(vehicle), m.alive, m.lock),
         subscribe_decoded(session, keys.plan(vehicle), Plan, on_plan, lock=m.lock),
         subscribe_decoded(session, keys.event(vehicle), Event, on_event, lock=m.lock),
         subscribe_decoded(session, keys.truth(vehicle), Truth, on_truth, lock=m.lock),

@@ -66,6 +66,18 @@ def message_class(key: str) -> type[Message] | None:
     return TOPICS.get(parts[2])
 
 
+def decode_keyed(key: str, payload: bytes) -> Message | None:
+    """The message of a sample on bus key ``key`` (its class by :func:`message_class`), or None
+    when the key names no message or the payload does not decode."""
+    cls = message_class(key)
+    if cls is None:
+        return None
+    try:
+        return decode(cls, payload)
+    except ProtocolError:
+        return None
+
+
 # --------------------------------------------------------------------------- schemas
 def _json_type(tp: Any) -> dict[str, Any]:
     origin = typing.get_origin(tp)
@@ -147,15 +159,11 @@ class McapRecorder:
 
     def write(self, key: str, payload: bytes, received: float) -> bool:
         """Decode ``payload`` by its key and write it; False (and counted) if it does not decode."""
-        cls = message_class(key)
-        if cls is None:
+        msg = decode_keyed(key, payload)
+        if msg is None:
             self.stats.undecodable += 1
             return False
-        try:
-            msg = decode(cls, payload)
-        except ProtocolError:
-            self.stats.undecodable += 1
-            return False
+        cls = type(msg)
         ch = self._channel(key, cls.KIND, json_schema(cls), {"zenoh_encoding": ENCODING})
         self._add(ch, msg.to_dict(), received, msg.stamp)
         self.stats.written += 1

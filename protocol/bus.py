@@ -12,6 +12,9 @@ until the service loop answers them in :meth:`Bus.get`, :meth:`Bus.drain` or
 says how fresh each subscribed input is (``details["inputs"]``: samples received and the age of
 the latest, per subscription), so an operator sees which topic went quiet, not only that a
 service is alive.
+
+Tools that only watch (the CLI, the launcher, the test harness) use :func:`subscribe_decoded` and
+:func:`subscribe_presence`, whose callbacks decode a sample and hand it on under the caller's lock.
 """
 
 from __future__ import annotations
@@ -385,6 +388,21 @@ def subscribe_decoded(session: zenoh.Session, key: str, cls: type[M], sink: Call
                 sink(msg)
 
     return session.declare_subscriber(key, on_sample)
+
+
+def subscribe_presence(session: zenoh.Session, key: str, alive: set[str], lock: threading.Lock) -> Any:
+    """Keep ``alive`` (under ``lock``) the set of names, the last key segment, of the liveliness
+    tokens matching ``key`` that are present now (those present already included). Returns the
+    liveliness subscriber."""
+    def on_change(sample: zenoh.Sample) -> None:
+        name = str(sample.key_expr).rsplit("/", 1)[-1]
+        with lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                alive.add(name)
+            else:
+                alive.discard(name)
+
+    return session.liveliness().declare_subscriber(key, on_change, history=True)
 
 
 def stop_on_signals() -> threading.Event:

@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from deploy import supervise
+from deploy import procs, supervise
 from protocol.keys import SERVICES
 from tests.faults.common import measured, watch_presence, write_scenario
 from tests.support.harness import ROOT, Stack, wait_for
@@ -84,13 +84,7 @@ def test_supervisord_restarts_a_killed_planner_and_stops_everything(tmp_path):
         assert (tmp_path / "log" / "planner.log").stat().st_size > 0
     finally:
         st.close()
-        if sup.poll() is None:
-            sup.send_signal(signal.SIGTERM)
-        try:
-            sup.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            sup.kill()
-            sup.wait(timeout=10)
+        procs.stop(sup, 30.0, signal.SIGTERM)
         log.close()
     assert sup.returncode == 0, (tmp_path / "log" / "supervisord.log").read_text()[-2000:]
     left = {n: p for n, p in children.items() if not gone(p)}

@@ -8,9 +8,9 @@ import threading
 import time
 
 from protocol import keys
-from protocol.bus import Bus, BusConfig, open_session
-from protocol.codec import decode
-from protocol.messages import Status
+from protocol.bus import Bus, BusConfig, Undecodable, open_session, subscribe_decoded
+from protocol.codec import decode, encode
+from protocol.messages import NavState, Status
 from protocol.net import free_port
 from tests.support.harness import wait_for
 
@@ -71,5 +71,31 @@ def test_status_answered_on_the_service_thread_and_liveliness_in_the_inbox():
         if token is not None:
             token.undeclare()
         bus.close()
+        b.close()
+        a.close()
+
+
+def test_subscribe_decoded_hands_on_messages_and_counts_the_rest():
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    a = open_session(BusConfig(mode="peer", connect=(), listen=(ep,)))
+    b = open_session(BusConfig(mode="peer", connect=(ep,)))
+    nav = NavState(stamp=1.0, position=(1.0, 2.0, 3.0), velocity=(0.0, 0.0, 0.0), armed=True, mode="GUIDED")
+    got: list[NavState] = []
+    lock = threading.Lock()
+    bad = Undecodable()
+    sub = subscribe_decoded(a, keys.nav("uuv1"), NavState, got.append, lock=lock, undecodable=bad)
+    try:
+        def arrived() -> bool:  # put until the subscription has reached the other peer
+            b.put(keys.nav("uuv1"), encode(nav))
+            with lock:
+                return bool(got)
+
+        wait_for(arrived, 5, "a decoded nav")
+        b.put(keys.nav("uuv1"), b"\xc1garbage")
+        wait_for(lambda: bad.count == 1, 5, "the undecodable sample counted")
+        with lock:
+            assert all(m == nav for m in got)
+    finally:
+        sub.undeclare()
         b.close()
         a.close()

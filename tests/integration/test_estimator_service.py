@@ -22,6 +22,7 @@ from typing import TypeVar
 import pytest
 import zenoh
 
+from deploy import procs
 from protocol import keys
 from protocol.codec import decode, encode
 from protocol.messages import CurrentEstimate, Event, NavState, Status
@@ -70,13 +71,7 @@ def estimator(peer: tuple[zenoh.Session, str], tmp_path: Path) -> Iterator[subpr
     try:
         yield proc
     finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(timeout=10)
+        procs.stop(proc, 10.0)
         log.close()
 
 

@@ -8,6 +8,7 @@ Needs ``mavproxy.py`` (PyPI ``MAVProxy``, the optional extra ``.[mavproxy]``); s
 from __future__ import annotations
 
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -15,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from deploy import procs
 from protocol.net import free_port
 from tests.support.harness import Stack, wait_for
 from tests.support.missions import fly, write_scenario
@@ -51,12 +53,7 @@ def test_mission_through_mavproxy(tmp_path):
                          "MAVProxy to report the vehicle GUIDED and armed")
                 assert mp.poll() is None, text()
             finally:
-                mp.terminate()
-                try:
-                    mp.wait(timeout=15)
-                except subprocess.TimeoutExpired:
-                    mp.kill()
-                    mp.wait(timeout=10)
+                procs.stop(mp, 15.0, signal.SIGTERM)
     finally:
         st.close()
         st.stop_all()

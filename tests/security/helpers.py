@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
 from pathlib import Path
 
 import zenoh
 
+from deploy import procs
 from deploy.make_secrets import Secrets, make_secrets
 from protocol.net import free_port
 from tests.support.harness import ROOT, wait_for
@@ -70,11 +70,5 @@ class Router:
         return "router ready" in self.log_path.read_text(errors="replace")
 
     def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=10)
+        procs.stop(self.proc, 10.0)
         self._log.close()

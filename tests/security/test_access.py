@@ -9,6 +9,7 @@ forever) stays inside ``zenoh.open``: no presence, no status, no data.
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
 import threading
@@ -19,6 +20,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
+from deploy import procs
 from deploy.make_secrets import Secrets
 from protocol import keys
 from tests.security.helpers import SECURE_CONFIG, Router, clean_env, client_config, new_secrets
@@ -82,7 +84,7 @@ def test_service_without_credentials_never_joins(router: Router, sec: Secrets, t
             seen.add(f"{sample.kind}:{sample.key_expr}")
 
     cmd = [sys.executable, "-m", "services.estimator", "--vehicle", "", "--connect", router.endpoint]
-    procs: list[subprocess.Popen[bytes]] = []
+    children: list[subprocess.Popen[bytes]] = []
     try:
         with open_as(router, sec, "operator") as obs:
             data: list[str] = []
@@ -93,14 +95,14 @@ def test_service_without_credentials_never_joins(router: Router, sec: Secrets, t
                 c = list(cmd)
                 c[c.index("--vehicle") + 1] = vehicle
                 log = open(tmp_path / f"{vehicle}.log", "wb")
-                procs.append(subprocess.Popen(c, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT))
+                children.append(subprocess.Popen(c, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT))
                 log.close()
             joined = f"{zenoh.SampleKind.PUT}:{keys.alive('withcreds', 'estimator')}"
             wait_for(lambda: joined in seen, 60, "the estimator with credentials to join")
             t_join = time.monotonic()
             # keep watching for 3 s more: the one without credentials is still not there
             wait_for(lambda: time.monotonic() - t_join > 3.0, 5, "3 s of watching")
-            assert procs[0].poll() is None, "the estimator without credentials should keep retrying"
+            assert children[0].poll() is None, "the estimator without credentials should keep retrying"
             with lock:
                 assert not any("nocreds" in k for k in seen), seen
             assert not any("nocreds" in k for k in data)
@@ -110,13 +112,8 @@ def test_service_without_credentials_never_joins(router: Router, sec: Secrets, t
             tok_sub.undeclare()
             sub.undeclare()
     finally:
-        for p in procs:
-            p.terminate()
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=10)
+        for p in children:
+            procs.stop(p, 10.0, signal.SIGTERM)
 
 
 KEYS = {

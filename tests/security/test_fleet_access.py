@@ -6,6 +6,7 @@ put never reaches a subscriber), and a real estimator with its vehicle's account
 from __future__ import annotations
 
 import shutil
+import signal
 import subprocess
 import sys
 import threading
@@ -17,6 +18,7 @@ import pytest
 import zenoh
 
 from deploy import make_secrets as ms
+from deploy import procs
 from protocol import keys
 from tests.security.helpers import Router, clean_env, client_config
 from tests.support.harness import ROOT, wait_for
@@ -167,13 +169,13 @@ def test_real_service_joins_only_as_its_vehicle(fleet, tmp_path: Path) -> None:
                 seen.add(str(sample.key_expr))
 
     env = clean_env(UUV_ZENOH_CREDENTIALS=str(sec.credentials("uuv1-estimator")))
-    procs: list[subprocess.Popen[bytes]] = []
+    children: list[subprocess.Popen[bytes]] = []
     try:
         with open_as(fleet, "viewer") as obs:
             tok = obs.liveliness().declare_subscriber("uuv/*/alive/*", on_alive, history=True)
             for v in FLEET:
                 log = open(tmp_path / f"{v}.log", "wb")
-                procs.append(subprocess.Popen(
+                children.append(subprocess.Popen(
                     [sys.executable, "-m", "services.estimator", "--vehicle", v,
                      "--connect", router.endpoint],
                     cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT))
@@ -187,20 +189,15 @@ def test_real_service_joins_only_as_its_vehicle(fleet, tmp_path: Path) -> None:
                      "uuv2's estimator to connect")
             t_started = time.monotonic()
             wait_for(lambda: time.monotonic() - t_started > 2.0, 5, "2 s of watching")
-            assert procs[1].poll() is None
+            assert children[1].poll() is None
             status2 = obs.get(keys.status("uuv2", "estimator"), timeout=2.0)
             assert not [r for r in status2 if r.ok is not None]
             with lock:
                 assert keys.alive("uuv2", "estimator") not in seen, seen
             tok.undeclare()
     finally:
-        for p in procs:
-            p.terminate()
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=10)
+        for p in children:
+            procs.stop(p, 10.0, signal.SIGTERM)
 
 
 SAMPLES = {"zenohd-fleet.json5": None, "zenohd-fleet-tls.json5": "secrets/tls"}

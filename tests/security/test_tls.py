@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import signal
 import subprocess
 import sys
 import threading
@@ -15,6 +16,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
+from deploy import procs
 from deploy.make_secrets import Secrets
 from protocol import keys
 from tests.security.helpers import SECURE_CONFIG, TLS_CONFIG, Router, clean_env, client_config, new_secrets
@@ -124,9 +126,4 @@ def test_a_service_joins_over_tls(tls, tmp_path: Path) -> None:
                                                                           timeout=1.0))
             wait_for(alive, 60, "the estimator's presence over TLS")
     finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=10)
+        procs.stop(proc, 10.0, signal.SIGTERM)

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from deploy import procs
 from tests.support.harness import ROOT, scenario_toml, wait_for
 
 pytestmark = pytest.mark.sitl
@@ -50,15 +51,9 @@ class Launcher:
                 re.finditer(r"launch: started (\w+) \(pid (\d+)\)", self.text())}
 
     def stop(self) -> int:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=10)
+        rc = procs.stop(self.proc, 30.0)
         self._reader.join(timeout=5)
-        return self.proc.returncode
+        return rc
 
 
 def gone(pid: int) -> bool:

@@ -32,6 +32,7 @@ from typing import IO, Any
 
 import pytest
 
+from deploy import procs
 from deploy.launch import child_commands
 from protocol import keys
 from protocol.scenario import load_scenario
@@ -124,14 +125,9 @@ class Procs:
 
     def stop_all(self) -> None:
         for p in reversed(list(self.procs.values())):
-            if p.poll() is None:
-                os.kill(p.pid, signal.SIGINT)
+            procs.interrupt(p)
         for name, p in reversed(list(self.procs.items())):
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.kill(p.pid, signal.SIGKILL)
-                p.wait(timeout=10)
+            procs.reap(p, 10.0)
             self.logs[name].close()
 
 
@@ -203,25 +199,25 @@ def test_goal_from_shore_cut_uplink_and_telemetry_back(net: Net, tmp_path: Path,
     services = dict(child_commands(load_scenario(path), endpoint=local, vehicle=V, mavlink_port=14550,
                                    listen=None, state_dir=tmp_path))
     py = [sys.executable, "-m"]
-    procs = Procs(tmp_path)
+    children = Procs(tmp_path)
     probes: list[Probe] = []
     try:
-        procs.start("shore-router", net.shore_ns, py + [
+        children.start("shore-router", net.shore_ns, py + [
             "deploy.router", "--config", str(ROOT / "deploy" / "zenohd-shore.json5"),
             "--listen", f"tcp/{net.shore_addr}:{PORT}", "--listen", local])
-        procs.start("vehicle-router", net.vehicle_ns, py + [
+        children.start("vehicle-router", net.vehicle_ns, py + [
             "deploy.router", "--config", str(ROOT / "deploy" / "zenohd-vehicle.json5"),
             "--listen", local, "--connect", f"tcp/{net.shore_addr}:{PORT}"])
         for name in ("planner", "estimator", "controller", "sim"):
             extra = ["--ekf-delay", "0.5"] if name == "sim" else []
-            procs.start(name, net.vehicle_ns, services[name] + extra)
+            children.start(name, net.vehicle_ns, services[name] + extra)
         shore = Probe("shore-probe", net.shore_ns, local, tmp_path)
         probes.append(shore)
         onboard = Probe("vehicle-probe", net.vehicle_ns, local, tmp_path)
         probes.append(onboard)
 
         def up() -> bool:
-            procs.check()
+            children.check()
             return {"planner", "estimator", "controller", "sim"} <= shore.alive() and bool(shore.of("nav"))
         wait_for(up, 90, "the vehicle's services and navigation seen on the shore side", period=0.1)
         t_up = time.monotonic()
@@ -245,7 +241,7 @@ def test_goal_from_shore_cut_uplink_and_telemetry_back(net: Net, tmp_path: Path,
         must("-n", net.vehicle_ns, "link", "set", UPLINK, "down")
         pos_down = onboard.of("nav")[-1]["position"]
         wait_for(lambda: time.monotonic() - t_down > CUT_S, CUT_S + 2, "the cut")
-        procs.check()
+        children.check()
         t_restore = time.monotonic()
         must("-n", net.vehicle_ns, "link", "set", UPLINK, "up")
         pos_restore = onboard.of("nav")[-1]["position"]
@@ -255,7 +251,7 @@ def test_goal_from_shore_cut_uplink_and_telemetry_back(net: Net, tmp_path: Path,
         record_property("shore_nav_hz", round(shore_hz, 2))
         record_property("vehicle_nav_hz", round(onboard_hz, 2))
 
-        wait_for(lambda: procs.check() or onboard.event("goal_reached", "shore-goal"), 60,
+        wait_for(lambda: children.check() or onboard.event("goal_reached", "shore-goal"), 60,
                  "goal_reached on the vehicle")
         wait_for(lambda: shore.event("goal_reached", "shore-goal"), 10, "goal_reached on the shore side")
 
@@ -284,4 +280,4 @@ def test_goal_from_shore_cut_uplink_and_telemetry_back(net: Net, tmp_path: Path,
     finally:
         for pr in probes:
             pr.stop()
-        procs.stop_all()
+        children.stop_all()

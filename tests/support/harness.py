@@ -25,7 +25,7 @@ from deploy import ardusub as asub
 from deploy import procs
 from deploy.launch import ArdusubRun, child_commands, child_cwd
 from protocol import keys
-from protocol.bus import BusConfig, open_session, subscribe_decoded
+from protocol.bus import BusConfig, open_session, subscribe_decoded, subscribe_presence
 from protocol.codec import ENCODING, decode, encode
 from protocol.errors import ProtocolError
 from protocol.messages import (
@@ -240,11 +240,7 @@ class Stack:
         sub(keys.nav(v), NavState, r.nav.append)
         sub(keys.setpoint(v), Setpoint, lambda m: r.setpoints.append((time.monotonic(), m)))
 
-        def on_alive(sample: zenoh.Sample) -> None:
-            name = str(sample.key_expr).rsplit("/", 1)[-1]
-            with r.lock:
-                (r.alive.add if sample.kind == zenoh.SampleKind.PUT else r.alive.discard)(name)
-        self._subs.append(s.liveliness().declare_subscriber(keys.alive_all(v), on_alive, history=True))
+        self._subs.append(subscribe_presence(s, keys.alive_all(v), r.alive, r.lock))
         return self.session
 
     def put(self, key: str, payload: bytes, encoding: str = ENCODING) -> None:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 
-from deploy.record import McapRecorder, json_schema, message_class, read_recording
+from deploy.record import McapRecorder, decode_keyed, json_schema, message_class, read_recording
 from protocol import keys
 from protocol.codec import encode
 from protocol.messages import (
@@ -42,6 +42,12 @@ def test_message_class_by_key():
     assert message_class("uuv/uuv1/setpoint") is Setpoint
     assert message_class("uuv/uuv1/status/planner") is None
     assert message_class("other/uuv1/nav") is None
+
+
+def test_decode_by_key():
+    assert decode_keyed("uuv/uuv1/nav", encode(NAV)) == NAV
+    assert decode_keyed("uuv/uuv1/nav", b"\xc1garbage") is None
+    assert decode_keyed("uuv/uuv1/status/planner", encode(NAV)) is None
 
 
 def test_schema_names_fields_and_required():
