@@ -16,7 +16,7 @@ import pytest
 from deploy import procs, supervise
 from protocol.keys import SERVICES
 from tests.faults.common import measured, watch_presence, write_scenario
-from tests.support.harness import ROOT, Stack, wait_for
+from tests.support.harness import ROOT, Stack, gone, wait_for
 
 pytestmark = pytest.mark.sitl
 
@@ -37,14 +37,6 @@ def pids(env: dict[str, str]) -> dict[str, int]:
         if len(parts) >= 4 and parts[1] == "RUNNING" and parts[2] == "pid":
             out[parts[0].split(":")[-1]] = int(parts[3].rstrip(","))
     return out
-
-
-def gone(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    return False
 
 
 def test_supervisord_restarts_a_killed_planner_and_stops_everything(tmp_path):

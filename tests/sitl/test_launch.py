@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from deploy import procs
-from tests.support.harness import ROOT, scenario_toml, wait_for
+from tests.support.harness import ROOT, gone, scenario_toml, wait_for
 
 pytestmark = pytest.mark.sitl
 
@@ -54,19 +54,6 @@ class Launcher:
         rc = procs.stop(self.proc, 30.0)
         self._reader.join(timeout=5)
         return rc
-
-
-def gone(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    # a zombie child of the (exited) launcher is reaped by init; treat it as gone
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().split()[2] == "Z"
-    except FileNotFoundError:
-        return True
 
 
 def test_launch_flies_the_scenario_goal_and_prints_a_summary(tmp_path):

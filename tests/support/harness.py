@@ -58,6 +58,20 @@ def wait_for(pred: Callable[[], T], timeout: float, what: str, period: float = 0
         time.sleep(period)
 
 
+def gone(pid: int) -> bool:
+    """Whether process ``pid`` has exited (a zombie counts as gone)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    # a zombie child of the (exited) launcher is reaped by init; treat it as gone
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split()[2] == "Z"
+    except FileNotFoundError:
+        return True
+
+
 def scenario_toml(*, size: list[int], obstacles: list[list[int]], start: list[float],
                   current_speed: float, direction_deg: float, elevation_deg: float = 0.0,
                   model: str = "uniform", compensation: bool = True, speed: float = 1.0,
