@@ -14,7 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.support.harness import ROOT, scenario_toml, wait_for
+from deploy import procs
+from tests.support.harness import ROOT, gone, scenario_toml, wait_for
 
 pytestmark = pytest.mark.sitl
 
@@ -50,28 +51,9 @@ class Launcher:
                 re.finditer(r"launch: started (\w+) \(pid (\d+)\)", self.text())}
 
     def stop(self) -> int:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=10)
+        rc = procs.stop(self.proc, 30.0)
         self._reader.join(timeout=5)
-        return self.proc.returncode
-
-
-def gone(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    # a zombie child of the (exited) launcher is reaped by init; treat it as gone
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().split()[2] == "Z"
-    except FileNotFoundError:
-        return True
+        return rc
 
 
 def test_launch_flies_the_scenario_goal_and_prints_a_summary(tmp_path):

@@ -21,9 +21,10 @@ from typing import Any, TypeVar
 
 import zenoh
 
+from deploy import procs
 from deploy.launch import ArdusubRun, child_commands, child_cwd
 from protocol import keys
-from protocol.bus import BusConfig, open_session
+from protocol.bus import BusConfig, open_session, subscribe_decoded, subscribe_presence
 from protocol.codec import ENCODING, decode, encode
 from protocol.errors import ProtocolError
 from protocol.messages import (
@@ -37,6 +38,7 @@ from protocol.messages import (
     Status,
     Truth,
 )
+from protocol.net import free_port
 from protocol.scenario import load_scenario
 from sitl import ArdusubError
 from sitl.process import free_instance
@@ -45,12 +47,6 @@ from sitl.wind import wind_params
 
 ROOT = Path(__file__).resolve().parents[2]
 T = TypeVar("T")
-
-
-def free_port(kind: int = socket.SOCK_STREAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def wait_for(pred: Callable[[], T], timeout: float, what: str, period: float = 0.05) -> T:
@@ -63,6 +59,20 @@ def wait_for(pred: Callable[[], T], timeout: float, what: str, period: float = 0
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
         time.sleep(period)
+
+
+def gone(pid: int) -> bool:
+    """Whether process ``pid`` has exited (a zombie counts as gone)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    # a zombie child of the (exited) launcher is reaped by init; treat it as gone
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split()[2] == "Z"
+    except FileNotFoundError:
+        return True
 
 
 def scenario_toml(*, size: list[int], obstacles: list[list[int]], start: list[float],
@@ -199,17 +209,11 @@ class Stack:
         p = self.procs.get(name)
         if p is None:
             return None
-        if p.poll() is None:
-            p.send_signal(sig)
-            try:
-                p.wait(timeout=grace)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=10)
+        rc = procs.stop(p, grace, sig)
         log = self.logs.pop(name, None)
         if log:
             log.close()
-        return p.returncode
+        return rc
 
     def kill(self, name: str) -> None:
         self.stop(name, sig=signal.SIGKILL)
@@ -248,14 +252,7 @@ class Stack:
         r, v, s = self.rec, self.vehicle, self.session
 
         def sub(key: str, cls: type[Message], sink: Callable[[Any], None]) -> None:
-            def cb(sample: zenoh.Sample) -> None:
-                try:
-                    msg = decode(cls, sample.payload.to_bytes())
-                except ProtocolError:
-                    return
-                with r.lock:
-                    sink(msg)
-            self._subs.append(s.declare_subscriber(key, cb))
+            self._subs.append(subscribe_decoded(s, key, cls, sink, lock=r.lock))
 
         sub(keys.event(v), Event, r.events.append)
         sub(keys.plan(v), Plan, r.plans.append)
@@ -264,11 +261,7 @@ class Stack:
         sub(keys.nav(v), NavState, r.nav.append)
         sub(keys.setpoint(v), Setpoint, lambda m: r.setpoints.append((time.monotonic(), m)))
 
-        def on_alive(sample: zenoh.Sample) -> None:
-            name = str(sample.key_expr).rsplit("/", 1)[-1]
-            with r.lock:
-                (r.alive.add if sample.kind == zenoh.SampleKind.PUT else r.alive.discard)(name)
-        self._subs.append(s.liveliness().declare_subscriber(keys.alive_all(v), on_alive, history=True))
+        self._subs.append(subscribe_presence(s, keys.alive_all(v), r.alive, r.lock))
         return self.session
 
     def put(self, key: str, payload: bytes, encoding: str = ENCODING) -> None:
