@@ -153,28 +153,32 @@ def open_session(bc: BusConfig) -> zenoh.Session:
     """
     conf = zenoh_config(bc)
     where = ", ".join(bc.connect) or "-"
-    log.info("connecting to %s (%s mode)", where, bc.mode)
     warn = threading.Timer(NO_ROUTER_WARNING_S, lambda: log.warning(
         "no Zenoh router or peer reachable at %s after %g s; still waiting (start one with "
         "'python -m deploy.router', or give the right --connect or [zenoh] connect)",
         where, NO_ROUTER_WARNING_S))
     warn.daemon = True
-    warn.start()
-    try:
-        if threading.current_thread() is not threading.main_thread():
-            return zenoh.open(conf)
-        import signal
-
-        saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
-        for sig in saved:
-            signal.signal(sig, signal.SIG_DFL)
+    if threading.current_thread() is not threading.main_thread():
+        log.info("connecting to %s (%s mode)", where, bc.mode)
+        warn.start()
         try:
             return zenoh.open(conf)
         finally:
-            for sig, handler in saved.items():
-                signal.signal(sig, handler)
+            warn.cancel()
+    import signal
+
+    saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    for sig in saved:
+        signal.signal(sig, signal.SIG_DFL)
+    # said only now: from this line on a signal stops the service at once
+    log.info("connecting to %s (%s mode)", where, bc.mode)
+    warn.start()
+    try:
+        return zenoh.open(conf)
     finally:
         warn.cancel()
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
 
 
 @dataclass(frozen=True, slots=True)
