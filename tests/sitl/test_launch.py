@@ -169,7 +169,10 @@ def test_goals_sent_by_another_program_are_summarised_each_on_its_own(tmp_path):
         plan0 = re.search(rf"plan_ready: plan 0 for goal {gid}: \d+ waypoints, ([\d.]+) m", out)
         assert outcome == "goal_reached" and plan0, out
         assert planned == float(plan0.group(1)), out
-        assert planned * 0.85 < travelled < planned * 1.15 and xt <= 0.3, out
+        # the plan starts at the centre of the vehicle's cell, up to 0.71 m from where it is (it
+        # drifts in the current while it is engaged): the first metre can be off the plan by that
+        # much; the summary of another goal's track (the defect) was metres to tens of metres off
+        assert planned * 0.85 < travelled < planned * 1.15 and xt <= 0.8, out
         assert 0.5 * planned < took < 60.0, out  # [s] the goal's own time at about 1 m/s
     assert float(got["other-a"].group(2)) > 7.0 + 1.0  # around the wall at x = 4
     assert float(got["other-b"].group(2)) < 4.0  # 3 m straight up the free side
