@@ -158,16 +158,10 @@ def open_session(bc: BusConfig) -> zenoh.Session:
         "'python -m deploy.router', or give the right --connect or [zenoh] connect)",
         where, NO_ROUTER_WARNING_S))
     warn.daemon = True
-    if threading.current_thread() is not threading.main_thread():
-        log.info("connecting to %s (%s mode)", where, bc.mode)
-        warn.start()
-        try:
-            return zenoh.open(conf)
-        finally:
-            warn.cancel()
     import signal
 
-    saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    main = threading.current_thread() is threading.main_thread()
+    saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)} if main else {}
     for sig in saved:
         signal.signal(sig, signal.SIG_DFL)
     # said only now: from this line on a signal stops the service at once
