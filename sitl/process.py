@@ -19,23 +19,12 @@ from typing import IO
 
 from sitl import ArdusubError
 from sitl.frame import DEFAULT_HOME
-from sitl.setup import resolve_binary, sitl_command, tcp_ports, vehicle_defaults, write_defaults
+from sitl.setup import resolve_binary, serial_port, sitl_command, tcp_ports, vehicle_defaults, write_defaults
 
 #: instance numbers tried (-I N uses TCP 5760+10N ..; stay below 6700)
 INSTANCES = range(1, 90)
 #: a clash on its ports makes the SITL exit within this long [s]; alive after it = started
 SETTLE_S = 1.0
-
-
-def _tcp_free(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.settimeout(0.2)
-        return s.connect_ex(("127.0.0.1", port)) != 0
 
 
 def _bound(port: int) -> bool:
@@ -46,6 +35,15 @@ def _bound(port: int) -> bool:
         except OSError:
             return True
     return False
+
+
+def _tcp_free(port: int) -> bool:
+    """Nothing holds TCP ``port`` on 127.0.0.1 and nothing answers there."""
+    if _bound(port):
+        return False
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.settimeout(0.2)
+        return s.connect_ex(("127.0.0.1", port)) != 0
 
 
 def free_instance(candidates: Sequence[int] | None = None) -> int:
@@ -79,12 +77,12 @@ class SitlProcess:
     @property
     def serial1(self) -> int:
         """SERIAL1 (TCP 5762 + 10 N): the truth bridge's, where SIM_STATE can be requested."""
-        return tcp_ports(self.instance)[2]
+        return serial_port(self.instance, 1)
 
     @property
     def serial2(self) -> int:
         """SERIAL2 (TCP 5763 + 10 N): a ground station's."""
-        return tcp_ports(self.instance)[3]
+        return serial_port(self.instance, 2)
 
     @property
     def sim_state_url(self) -> str:

@@ -34,6 +34,11 @@ def tcp_ports(instance: int) -> tuple[int, int, int, int]:
     return (b, b + 1, b + 2, b + 3)
 
 
+def serial_port(instance: int, k: int) -> int:
+    """The TCP port of SERIALk (k = 1, 2) of instance ``instance``: 5761 + k + 10 N."""
+    return tcp_ports(instance)[k + 1]
+
+
 def sitl_command(binary: Path | str, *, instance: int, home: tuple[float, float], defaults: Sequence[Path],
                  serial0_udp_port: int, speedup: float = 1.0, model: str = MODEL) -> list[str]:
     """The SITL's command line; SERIAL0 sends MAVLink 2 to ``udpclient:127.0.0.1:<serial0_udp_port>``."""
@@ -92,11 +97,11 @@ class Setup:
 
     @property
     def serial1(self) -> int:
-        return tcp_ports(self.instance)[2]
+        return serial_port(self.instance, 1)
 
     @property
     def serial2(self) -> int:
-        return tcp_ports(self.instance)[3]
+        return serial_port(self.instance, 2)
 
     def command(self, binary: Path, *, serial0_udp_port: int, speedup: float = 1.0) -> list[str]:
         """The SITL's command line for this run (ArduPilot's ``sub.parm``, when found, first)."""
