@@ -1,11 +1,14 @@
-"""Point-to-polyline geometry shared by the planner and the controller (numpy only, no IO).
+"""Point-to-polyline geometry and the crab law, shared by the planner and the controller (numpy only, no IO).
 
 A polyline is an (n, 2|3) array of points [m or cells, any consistent unit]; one point is a degenerate
-polyline.  Distances are Euclidean.
+polyline.  Distances are Euclidean.  :func:`crab_ground_speed` is the over-ground speed a vehicle makes good
+along a direction in a current (docs/planner.md, "Current-aware costs"); it is plain ``math`` so that the
+planner's compiled kernels compile this very function.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -54,3 +57,17 @@ def remaining_length(p: Sequence[float] | Array, waypoints: Sequence[Sequence[fl
         return d
     seg = np.linalg.norm(np.diff(w, axis=0), axis=1)
     return float(d + (1.0 - t) * seg[i] + seg[i + 1:].sum())
+
+
+def crab_ground_speed(along: float, current_sq: float, speed: float) -> float:
+    """The largest over-ground speed g [m/s] along a unit direction u with ``speed`` V through the water in a
+    current c: ``g = c.u + sqrt(V^2 - |c|^2 + (c.u)^2)`` (``along`` = c.u, ``current_sq`` = |c|^2).
+
+    This is the law of ``services.controller.compensation.Feasibility`` (``along + r``, ``r = sqrt(V^2 -
+    cross^2)``, ``cross^2 = |c|^2 - along^2``).  Returns ``-inf`` when no heading reaches the direction (the
+    current across u is faster than V); a result <= 0 means the current pushes back harder than V.
+    """
+    rad = speed * speed - current_sq + along * along
+    if rad < 0.0:
+        return -math.inf
+    return along + math.sqrt(rad)

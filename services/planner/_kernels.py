@@ -12,6 +12,11 @@ the heap arrays; order: smaller key first, on equal keys the larger D (nearer th
 bit k set in ``need[m]`` is free.  The opposite of move m is ``nm - 1 - m`` (lexicographic offset table).
 ``offc[m]`` is offset m as (dx, dy, dz) (dz = 0 in 2D), used to evaluate the heuristic without divisions.
 
+The directed kernels (``search_directed``, ``climb_directed``; cost "time" / "energy", services/planner/costs.py)
+evaluate a move's cost where they relax it, from the current ``cur`` (one row (x, y, z) per padded cell, or a
+single row for a uniform current), the move tables ``unit`` / ``step`` [m] and the planning speed, with the
+crab law compiled from ``services.geometry.crab_ground_speed`` itself (one formula for planner and kernels).
+
 Every helper is inlined into its kernel (``inline="always"``): a call between compiled functions passes each
 array as a struct and adjusts its reference count, which cost more than the heap operation itself.
 """
@@ -20,6 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+
+from services.geometry import crab_ground_speed
 
 SQRT2 = np.sqrt(2.0)
 SQRT3 = np.sqrt(3.0)
@@ -67,6 +74,38 @@ def _heur(c, t, shp):
     cx, cy, cz = _coords(c, shp)
     tx, ty, tz = _coords(t, shp)
     return _octile(cx - tx, cy - ty, cz - tz)
+
+
+_crab = njit(cache=True, inline="always")(crab_ground_speed)
+
+
+@njit(cache=True, inline="always")
+def _move_cost(a, m, off, cur, unit, step, speed, mode):
+    """Directed cost of move m from flat cell a (costs.move_cost): the current is the mean of the two ends'."""
+    if cur.shape[0] == 1:
+        i = 0
+        j = 0
+    else:
+        i = a
+        j = a + off[m]
+    cx = 0.5 * (cur[i, 0] + cur[j, 0])
+    cy = 0.5 * (cur[i, 1] + cur[j, 1])
+    cz = 0.5 * (cur[i, 2] + cur[j, 2])
+    ux = unit[m, 0]
+    uy = unit[m, 1]
+    uz = unit[m, 2]
+    along = cx * ux + cy * uy + cz * uz
+    g = _crab(along, cx * cx + cy * cy + cz * cz, speed)
+    if not g > 0.0:
+        return INF
+    if mode == 0:
+        return step[m] / g
+    s = min(max(speed, 2.0 * along - g), g)
+    wx = s * ux - cx
+    wy = s * uy - cy
+    wz = s * uz - cz
+    w2 = wx * wx + wy * wy + wz * wz
+    return w2 * np.sqrt(w2) * step[m] / s
 
 
 # -- the open set: an indexed 4-ary min-heap, moved by holes (one store per level) --------------------------
@@ -445,3 +484,103 @@ def decrease(occ, off, cost, need, dist, closed, parent, hkey, hg, hnode, hpos, 
                 dist[u] = nd
                 parent[u] = nm - 1 - m
                 _push_or_decrease(u, nd, nd, hkey, hg, hnode, hpos, hsize)
+
+
+# -- directed costs (time / energy) ---------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def search_directed(
+    occ, off, need, dist, closed, parent, hkey, hg, hnode, hpos, hsize, shp, offc, target, counter,
+    cur, unit, step, speed, mode, hscale,
+):
+    """``search`` for directed costs: D(i) = min_j cost(i -> j) + D(j), solved from the goal over reversed
+    edges (settling c relaxes each neighbour u with D_c + cost(u -> c)); keys D + hscale * octile(u, target).
+    A move whose cost is inf (no positive over-ground speed) is never relaxed."""
+    nm = off.shape[0]
+    goal_directed = target >= 0
+    tx, ty, tz = _coords(target if goal_directed else 0, shp)
+    size = hsize[0]
+    for i in range(size):
+        u = hnode[i]
+        hg[i] = dist[u]
+        hkey[i] = dist[u] + (hscale * _heur(u, target, shp) if goal_directed else 0.0)
+    _heapify(hkey, hg, hnode, hpos, hsize)
+    n = dist.shape[0]
+    size = hsize[0]
+    settled = 0
+    done = goal_directed and closed[target] == 1
+    for _ in range(n):
+        if done or size == 0:
+            break
+        c = _remove_min(hkey, hg, hnode, hpos, size)
+        size -= 1
+        closed[c] = 1
+        settled += 1
+        dc = dist[c]
+        cx, cy, cz = _coords(c, shp)
+        cx -= tx
+        cy -= ty
+        cz -= tz
+        done = c == target
+        bits = _free_bits(occ, off, c)
+        for m in range(nm):
+            nb = need[m]
+            if bits & nb != nb:
+                continue
+            u = c + off[m]
+            if closed[u] == 1:
+                continue
+            back = nm - 1 - m  # the move u -> c (the corner box of a move is that of its reverse)
+            nd = dc + _move_cost(u, back, off, cur, unit, step, speed, mode)
+            if nd < dist[u]:
+                dist[u] = nd
+                parent[u] = back
+                key = nd
+                if goal_directed:
+                    key += hscale * _octile(cx + offc[m, 0], cy + offc[m, 1], cz + offc[m, 2])
+                size = _insert(u, key, nd, hkey, hg, hnode, hpos, size)
+    hsize[0] = size
+    counter[0] += settled
+    if goal_directed:
+        return 1 if closed[target] == 1 else 0
+    return 1
+
+
+@njit(cache=True)
+def climb_directed(occ, off, need, dist, start, eps_rel, out, cur, unit, step, speed, mode):
+    """``climb`` for directed costs: step to the valid neighbour j minimising cost(i -> j) + D_j, the first in
+    offset order within ``eps_rel * max(1, D_i)`` of the minimum with D_j < D_i."""
+    nm = off.shape[0]
+    c = start
+    out[0] = c
+    k = 1
+    for _ in range(out.shape[0] - 1):
+        dc = dist[c]
+        if dc == 0.0:
+            return k
+        bits = _free_bits(occ, off, c)
+        best = INF
+        for m in range(nm):
+            nb = need[m]
+            if bits & nb == nb:
+                v = dist[c + off[m]] + _move_cost(c, m, off, cur, unit, step, speed, mode)
+                if v < best:
+                    best = v
+        if best == INF:
+            return -k
+        tol = best + eps_rel * max(1.0, dc)
+        nxt = -1
+        for m in range(nm):
+            nb = need[m]
+            if bits & nb == nb:
+                u = c + off[m]
+                if dist[u] < dc and dist[u] + _move_cost(c, m, off, cur, unit, step, speed, mode) <= tol:
+                    nxt = u
+                    break
+        if nxt < 0:
+            return -k
+        c = nxt
+        out[k] = c
+        k += 1
+    return k if dist[c] == 0.0 else -k

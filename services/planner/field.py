@@ -52,6 +52,16 @@ Incremental updates (:meth:`NeuralField.update`)
 * A change of the goal cell itself resets the field (if the goal is now an obstacle every query reports
   "goal is an obstacle" until it is freed again).
 
+Directed costs (``cost="time"`` / ``"energy"``)
+-----------------------------------------------
+``NeuralField(occ, goal, cost="time", speed=V, current=c, cell_size=h)`` solves the same equilibrium with the
+directed move costs of :mod:`services.planner.costs` instead of the move length: ``D(i) = min_j cost(i -> j)
++ D(j)`` (a move with no positive over-ground speed is not an input), from the goal over reversed edges, in
+order of ``D + hscale * octile`` (``hscale = h / (V + max|c|)`` for time: admissible and consistent; 0 for
+energy), lazy and resumable as above; the climb minimises ``cost(i -> j) + D_j``.  The distance field keeps
+its own kernels untouched.  Map updates on a directed field **reset** it (re-solved lazily on the next query).
+``distance`` / ``total`` are then in the cost's unit (seconds for time).
+
 This module imports numpy and the standard library; the compiled kernels live in ``_kernels`` (the only
 module that imports numba).  It reads no clock: timing is the caller's (``api.plan(clock=...)``).  Solver
 buffers can be reused across fields through a :class:`BufferPool` the caller owns.
@@ -66,6 +76,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from services.planner import _kernels as K
+from services.planner import costs as C
 from services.planner.grid import BOX_BITS, COSTS, OFFSETS, Cell, as_cell, as_occupancy
 from services.planner.result import PlanningError, PlanResult, no_path
 
@@ -120,9 +131,16 @@ def _new_state(n: int) -> dict[str, np.ndarray]:
 class NeuralField:
     """The activity field of one goal on one map; answers ``path_from(start)`` for any start cell."""
 
-    def __init__(self, occupancy: object, goal: object, *, pool: BufferPool | None = None) -> None:
+    def __init__(self, occupancy: object, goal: object, *, pool: BufferPool | None = None,
+                 cost: str = "distance", speed: object = None, current: object = None,
+                 cell_size: object = 1.0) -> None:
         occ = as_occupancy(occupancy)
         self._goal: Cell = as_cell(goal, occ, "goal")
+        self._costname = C.check_kind(cost)
+        self._model: C.CostModel | None = None
+        if cost != "distance":
+            self._model = C.cost_model(cost, tuple(int(s) for s in occ.shape), speed=speed, current=current,
+                                       cell_size=cell_size)
         self._ndim = occ.ndim
         self._shape = tuple(int(s) for s in occ.shape)
         pshape = tuple(s + 2 for s in self._shape)
@@ -161,6 +179,11 @@ class NeuralField:
             self._hkey, self._hg, self._hnode, self._hpos, self._hsize,
         )
         self._complete = False
+        self._directed: tuple[object, ...] = ()
+        if self._model is not None:
+            unit, step = C.move_tables(self._model, self._ndim)
+            self._directed = (C.padded_current(self._model, self._ndim), unit, step, self._model.speed,
+                              self._model.mode)
         self.reset()
 
     # -- state -------------------------------------------------------------------------------------------
@@ -194,6 +217,16 @@ class NeuralField:
         return self._goal
 
     @property
+    def cost(self) -> str:
+        """The planning cost: ``distance``, ``time`` or ``energy`` (services/planner/costs.py)."""
+        return self._costname
+
+    @property
+    def cost_model(self) -> C.CostModel | None:
+        """The validated current model of a directed field (None for ``distance``)."""
+        return self._model
+
+    @property
     def occupancy(self) -> np.ndarray:
         """The current map (read-only view, True = obstacle)."""
         view = self._pocc[self._inner].view(bool)
@@ -202,7 +235,12 @@ class NeuralField:
 
     @property
     def energy(self) -> float:
-        """E, the goal's excitation: larger than any finite path length [cells]."""
+        """E, the goal's excitation: larger than any finite path length [cells] (a directed field: larger
+        than its largest finite cost-to-goal, after completing it)."""
+        if self._model is not None:
+            d = self.distances
+            fin = d[np.isfinite(d)]
+            return float(fin.max()) + 1.0 if fin.size else 1.0
         n_free = int(np.count_nonzero(self._pocc[self._inner] == 0))
         return math.sqrt(self._ndim) * n_free + 1.0
 
@@ -231,7 +269,14 @@ class NeuralField:
     def _search(self, target: int) -> bool:
         if self._complete:
             return bool(self._closed[target]) if target >= 0 else True
-        ok = K.search(*self._state, self._pshape, self._offc, target, self._counter)
+        if self._model is not None:
+            st = self._state
+            ok = K.search_directed(
+                st[0], st[1], st[3], *st[4:], self._pshape, self._offc, target, self._counter,
+                *self._directed, self._model.heuristic_scale,
+            )
+        else:
+            ok = K.search(*self._state, self._pshape, self._offc, target, self._counter)
         if self._hsize[0] == 0:
             self._complete = True
         return bool(ok)
@@ -261,11 +306,17 @@ class NeuralField:
             raise PlanningError(f"start {s} is inside an obstacle; choose a free cell")
         g = self._flat(self._goal)
         if self._occ_flat[g]:
-            return no_path(self._ndim, "field", f"goal {self._goal} is an obstacle in the current map")
+            return no_path(self._ndim, "field", f"goal {self._goal} is an obstacle in the current map",
+                           cost=self._costname)
         sf = self._flat(s)
         before = self.expanded
         if not self._search(sf):
-            return no_path(self._ndim, "field", f"no path from {s} to {self._goal}: they are not connected")
+            why = "they are not connected" if self._model is None else \
+                "they are not connected by moves with a positive over-ground speed in this current"
+            return no_path(self._ndim, "field", f"no path from {s} to {self._goal}: {why}",
+                           cost=self._costname)
+        if self._model is not None:
+            return self._climb_directed(s, sf, before)
         cap = int(self._dist[sf]) + 3
         out = np.empty(cap, dtype=np.int64)
         k = K.climb(self._occ_flat, self._off, self._cost, self._need, self._dist, sf, TIE_EPS, out)
@@ -276,6 +327,19 @@ class NeuralField:
         length = math.fsum(np.sqrt((steps * steps).sum(axis=1)).tolist())
         return PlanResult(reached=True, path=path, length=length, method="field",
                           expanded=self.expanded - before)
+
+    def _climb_directed(self, s: Cell, sf: int, before: int) -> PlanResult:
+        assert self._model is not None
+        out = np.empty(int(np.count_nonzero(self._occ_flat == 0)) + 2, dtype=np.int64)
+        k = K.climb_directed(self._occ_flat, self._off, self._need, self._dist, sf, TIE_EPS, out,
+                             *self._directed)
+        if k <= 0:  # cannot happen for a settled start; never return a non-path
+            raise RuntimeError(f"{self._costname} climb from {s} stopped after {-k} cells")
+        path = self._unflat(out[:k])
+        steps = np.diff(path, axis=0)
+        length = math.fsum(np.sqrt((steps * steps).sum(axis=1)).tolist())
+        return PlanResult(reached=True, path=path, length=length, method="field",
+                          expanded=self.expanded - before, cost=self._costname, total=float(self._dist[sf]))
 
     # -- map changes -------------------------------------------------------------------------------------
     def update(self, cells: Iterable[object], blocked: bool | Iterable[bool]) -> None:
@@ -298,7 +362,8 @@ class NeuralField:
         if not newly_blocked and not newly_freed:
             return
         g = self._flat(self._goal)
-        if g in newly_blocked or g in newly_freed or (newly_freed and not self._complete):
+        if self._model is not None or g in newly_blocked or g in newly_freed \
+                or (newly_freed and not self._complete):
             self.reset()
             return
         if newly_blocked:
@@ -334,6 +399,8 @@ class NeuralField:
         """
         from services.planner.grid import valid_move_masks
 
+        if self._model is not None:
+            raise PlanningError("iterate_network runs the distance network; a directed field has no sweeps")
         occ = self._pocc[self._inner].astype(bool)
         n_free = int(np.count_nonzero(~occ))
         cap = n_free + 1 if max_iters is None else min(int(max_iters), n_free + 1)

@@ -25,7 +25,9 @@ class PlanResult:
     ``smooth=True`` (waypoints are still cell centres, but fewer of them).  ``length`` is the path's Euclidean
     length [cells] (inf when not reached).  ``planning_ms`` is the time the request took [ms], measured with
     the clock the caller passed to :func:`services.planner.api.plan` (0 without one: the planning methods
-    themselves never read a clock).
+    themselves never read a clock).  ``cost`` is the planning cost (``distance`` / ``time`` / ``energy``,
+    services/planner/costs.py) and ``total`` the path's total cost in its unit (time [s], energy [m^3/s^2];
+    for ``distance`` the length [cells]; inf when not reached).
     """
 
     reached: bool
@@ -35,8 +37,12 @@ class PlanResult:
     planning_ms: float = 0.0
     reason: str | None = None
     expanded: int = field(default=0)
+    cost: str = "distance"
+    total: float = math.nan
 
     def __post_init__(self) -> None:
+        if math.isnan(self.total):
+            object.__setattr__(self, "total", self.length if self.cost == "distance" else math.inf)
         path = np.asarray(self.path)
         path.setflags(write=False)
         object.__setattr__(self, "path", path)
@@ -46,9 +52,11 @@ class PlanResult:
             raise ValueError("an unreached PlanResult has an empty path, infinite length and a reason")
 
 
-def no_path(ndim: int, method: str, reason: str, planning_ms: float = 0.0) -> PlanResult:
+def no_path(ndim: int, method: str, reason: str, planning_ms: float = 0.0, cost: str = "distance"
+            ) -> PlanResult:
     """The result for "no path exists / none was found"."""
     return PlanResult(
+        cost=cost,
         reached=False,
         path=np.empty((0, ndim), dtype=np.int64),
         length=math.inf,

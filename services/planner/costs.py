@@ -1,0 +1,168 @@
+"""Directed move costs of the neural field: ``cost = "distance" | "time" | "energy"`` (numpy + stdlib only).
+
+``distance`` is the ICD's move length (the field's historical cost; it never goes through this module's
+arrays).  ``time`` and ``energy`` depend on the water current c [m/s] and the planning speed V [m/s] through
+the water, so the move i -> j and its reverse j -> i cost differently:
+
+* the current at a move is the **average of its two end cells'** current (for a current linear in space this
+  is exactly the value at the move's midpoint);
+* ``g``, the largest over-ground speed along the move's unit direction u, is the crab law
+  :func:`services.geometry.crab_ground_speed` (``g = c.u + sqrt(V^2 - |c|^2 + (c.u)^2)``, the law of the
+  controller's ``compensation.Feasibility``); a move with no real positive g is **not allowed** (infinite cost);
+* ``time``: ``d / g`` [s] with d the move's length [m];
+* ``energy``: the drag-energy proxy ``|w|^3 d / s`` [m^3/s^2] (drag power ~ |w|^3, times the duration d / s),
+  where the vehicle makes good the over-ground speed s the controller commands -- the planning speed V when
+  reachable, else the nearest reachable speed (``compensation.Feasibility.scale``) -- and w = s u - c is its
+  velocity through the water.
+
+The current is uniform (a vector of ndim components) or a field sampled on the grid (shape ``grid + (ndim,)``,
+component k along grid axis k).  Details, the heuristics and the choices: docs/planner.md, "Current-aware
+costs".
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from services.geometry import crab_ground_speed
+from services.planner.grid import OFFSETS
+from services.planner.result import PlanningError
+
+#: The planning costs, in the order the ICD lists them (``distance`` is the default).
+COST_KINDS = ("distance", "time", "energy")
+#: Kernel codes of the directed costs.
+MODE_TIME = 0
+MODE_ENERGY = 1
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class CostModel:
+    """A validated directed cost: ``kind`` (``time`` / ``energy``), ``speed`` V [m/s], ``cell_size`` [m],
+    ``current`` (read-only float64: shape (ndim,) when ``uniform``, else grid + (ndim,)) [m/s] and its
+    largest magnitude ``max_current`` [m/s]."""
+
+    kind: str
+    speed: float
+    cell_size: float
+    current: NDArray[np.float64]
+    uniform: bool
+    max_current: float
+
+    @property
+    def mode(self) -> int:
+        return MODE_TIME if self.kind == "time" else MODE_ENERGY
+
+    @property
+    def heuristic_scale(self) -> float:
+        """Factor on the octile distance [cells] that gives an admissible, consistent heuristic: no move of
+        length d [m] costs less than ``d / (V + max|c|)`` [s] (time); energy has none (0: a favourable
+        current can make a move almost free)."""
+        return self.cell_size / (self.speed + self.max_current) if self.kind == "time" else 0.0
+
+
+def check_kind(cost: object) -> str:
+    """``cost`` if it is one of :data:`COST_KINDS`, else a :class:`PlanningError` naming them."""
+    if not isinstance(cost, str) or cost not in COST_KINDS:
+        raise PlanningError(f"unknown cost {cost!r}; use one of {', '.join(COST_KINDS)}")
+    return cost
+
+
+def _positive(name: str, value: object, unit: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
+            or not math.isfinite(float(value)) or float(value) <= 0.0:
+        raise PlanningError(f"{name} must be a finite number > 0 [{unit}], got {value!r}")
+    return float(value)
+
+
+def cost_model(cost: str, shape: tuple[int, ...], *, speed: object, current: object,
+               cell_size: object = 1.0) -> CostModel:
+    """Validate a directed cost for a grid of ``shape``; raises :class:`PlanningError` on bad input."""
+    kind = check_kind(cost)
+    if kind == "distance":
+        raise PlanningError("cost 'distance' has no current model; it is the field's move length")
+    ndim = len(shape)
+    v = _positive("speed", speed, "m/s")
+    cs = _positive("cell_size", cell_size, "m")
+    if current is None:
+        current = np.zeros(ndim)
+    try:
+        cur = np.array(current, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise PlanningError(f"current is not an array of numbers ({exc})") from None
+    if cur.shape == (ndim,):
+        uniform = True
+    elif cur.shape == tuple(shape) + (ndim,):
+        uniform = False
+    else:
+        raise PlanningError(
+            f"current has shape {cur.shape}; pass a vector of {ndim} components [m/s] or a field of shape "
+            f"{tuple(shape) + (ndim,)} (grid + ({ndim},))")
+    if not np.all(np.isfinite(cur)):
+        raise PlanningError("current has non-finite values (NaN or inf); every component must be finite")
+    cur.setflags(write=False)
+    cmax = float(np.sqrt((cur * cur).sum(axis=-1)).max())
+    return CostModel(kind=kind, speed=v, cell_size=cs, current=cur, uniform=uniform, max_current=cmax)
+
+
+def padded_current(model: CostModel, ndim: int) -> NDArray[np.float64]:
+    """The current as the kernels read it: (1, 3) when uniform, else one row per cell of the grid padded by
+    one cell on every side (flat C order), components (x, y, z) with z = 0 in 2D."""
+    cur = model.current
+    if model.uniform:
+        out = np.zeros((1, 3), dtype=np.float64)
+        out[0, :ndim] = cur
+        return out
+    pshape = tuple(s + 2 for s in cur.shape[:-1])
+    out = np.zeros(pshape + (3,), dtype=np.float64)
+    out[tuple(slice(1, 1 + s) for s in cur.shape[:-1])][..., :ndim] = cur
+    return out.reshape(-1, 3)
+
+
+def move_tables(model: CostModel, ndim: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per move of ``grid.OFFSETS[ndim]``: the unit direction (nm, 3) and the length [m] (nm,)."""
+    off = OFFSETS[ndim].astype(np.float64)
+    norm = np.sqrt((off * off).sum(axis=1))
+    unit = np.zeros((len(off), 3), dtype=np.float64)
+    unit[:, :ndim] = off / norm[:, None]
+    return unit, norm * model.cell_size
+
+
+def move_cost(kind: str, speed: float, length: float, unit: tuple[float, ...],
+              current: tuple[float, ...]) -> float:
+    """Cost of one move of ``length`` [m] along ``unit`` in the move's ``current`` [m/s] (math only; the
+    kernels compute the same with the same :func:`crab_ground_speed`); ``math.inf`` if not allowed."""
+    along = sum(c * u for c, u in zip(current, unit, strict=True))
+    csq = sum(c * c for c in current)
+    g = crab_ground_speed(along, csq, speed)
+    if not g > 0.0:
+        return math.inf
+    if kind == "time":
+        return length / g
+    s = min(max(speed, 2.0 * along - g), g)  # along - r = 2 along - g: the slowest reachable speed
+    w2 = sum((s * u - c) ** 2 for c, u in zip(current, unit, strict=True))
+    return w2 * math.sqrt(w2) * length / s
+
+
+def path_cost(model: CostModel, path: object) -> float:
+    """Total directed cost of a grid path (consecutive cells are neighbour moves); ``math.inf`` if a move
+    is not allowed.  Uses the same end-average current as the field."""
+    p = np.asarray(path, dtype=np.int64)
+    ndim = p.shape[1]
+    total = 0.0
+    for a, b in zip(p[:-1], p[1:], strict=True):
+        o = b - a
+        if not (np.abs(o).max() == 1):
+            raise PlanningError(f"path step {tuple(a)} -> {tuple(b)} is not a neighbour move")
+        if model.uniform:
+            c = model.current
+        else:
+            c = 0.5 * (model.current[tuple(a)] + model.current[tuple(b)])
+        n = math.sqrt(float((o * o).sum()))
+        unit = tuple(float(x) / n for x in o)
+        total += move_cost(model.kind, model.speed, n * model.cell_size, unit,
+                           tuple(float(x) for x in c[:ndim]))
+    return total
