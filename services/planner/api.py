@@ -39,6 +39,10 @@ def plan(
     *,
     clock: Callable[[], float] | None = None,
     pool: BufferPool | None = None,
+    cost: str = "distance",
+    speed: object = None,
+    current: object = None,
+    cell_size: object = 1.0,
 ) -> PlanResult:
     """Plan a path from ``start`` to ``goal`` (cell indices) on ``occupancy`` (``occ[x, y(, z)]``, nonzero =
     obstacle).
@@ -47,8 +51,11 @@ def plan(
     ``max_steps`` caps the paper method's steps (default: the number of free cells).  ``smooth=True`` shortens
     the grid path by line-of-sight shortcuts (``services.planner.smooth``).  ``clock`` [s] times the request
     (``planning_ms``; 0 without it); ``pool`` lends the field its solver buffers (``field.BufferPool``).
+    ``cost`` is ``distance`` (the move length), ``time`` or ``energy`` (method ``field`` only; these need
+    ``speed`` V [m/s] through the water, the water ``current`` [m/s], uniform or per cell, and ``cell_size``
+    [m]; services/planner/costs.py).  Smoothing keeps a directed plan's ``total`` of the grid path.
     """
-    from services.planner import grid, paper
+    from services.planner import costs, grid, paper
     from services.planner import smooth as smoothing
 
     t0 = clock() if clock is not None else 0.0
@@ -60,13 +67,17 @@ def plan(
         isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1
     ):
         raise PlanningError(f"max_steps = {max_steps!r}; pass a positive integer or None")
+    costs.check_kind(cost)
+    if cost != "distance" and method != "field":
+        raise PlanningError(f"cost {cost!r} needs method 'field'; method {method!r} plans distance only")
     occ = grid.as_occupancy(occupancy)
     s = grid.as_cell(start, occ, "start")
     g = grid.as_cell(goal, occ, "goal")
     if method == "field":
         from services.planner import field as field_method  # numba: only the field needs it
 
-        result = field_method.NeuralField(occ, g, pool=pool).path_from(s)
+        result = field_method.NeuralField(occ, g, pool=pool, cost=cost, speed=speed, current=current,
+                                          cell_size=cell_size).path_from(s)
     else:
         result = paper.paper_plan(occ, s, g, k_g=float(k_g), max_steps=max_steps)
     path, length = result.path, result.length
@@ -75,7 +86,9 @@ def plan(
         length = grid.path_length(path)
     ms = (clock() - t0) * 1e3 if clock is not None else 0.0
     if not result.reached:
-        return no_path(occ.ndim, method, result.reason or "no path", ms)
+        return no_path(occ.ndim, method, result.reason or "no path", ms, cost=cost)
+    total = length if cost == "distance" else result.total
     return PlanResult(
-        reached=True, path=path, length=length, method=method, planning_ms=ms, expanded=result.expanded
+        reached=True, path=path, length=length, method=method, planning_ms=ms, expanded=result.expanded,
+        cost=cost, total=total,
     )

@@ -1,0 +1,224 @@
+"""Benchmark: the neural field with cost ``time`` against the distance field (docs/planner.md, "Current-aware
+costs").
+
+    python bench/bench_time_field.py [--repeats N] [--quick]
+
+Three tables in one list of rows:
+
+- speed: ``NeuralField(...).path_from`` corner to corner, cost ``distance`` vs ``time``, on 1000^2 (2D) and
+  100^3 (3D) with 20 % random obstacles (seed 0), in a uniform current and in a double gyre (Shadden et al.
+  2005, scaled to the map; ``sim.current_models.DoubleGyre``) sampled on the grid; medians of the repeats
+  after a warm-up (target: time field <= 2x the distance field);
+- Zermelo: the linear shear u = k y along x, start and goal on y = 0 (:func:`zermelo_min_time`, closed form):
+  the grid's time-optimal path's time against the analytic minimum (issue target 2 %), the straight line's
+  time beside it;
+- crossing: a jet across the straight line (a Gaussian band of current along x): arrival time of the time and
+  distance plans integrated along their paths in the continuous current (target: time plan >= 15 % faster).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.report import Row, rows_table
+from services.geometry import crab_ground_speed
+from services.planner import NeuralField
+
+NAME = "time_field"
+
+Current = Callable[[float, float], tuple[float, float]]
+
+
+# -- Zermelo's problem in a linear shear -----------------------------------------------------------------------
+
+
+def zermelo_x(theta0: float, speed: float, k: float) -> float:
+    """Downstream distance [m] of the extremal with initial heading ``theta0`` that returns to y = 0 (current
+    u = k y along x, k > 0, vehicle speed ``speed``): ``X = (V/k) [ln(sec t0 + tan t0) + sec t0 tan t0]``."""
+    sec, tan = 1.0 / math.cos(theta0), math.tan(theta0)
+    return speed / k * (math.log(sec + tan) + sec * tan)
+
+
+def zermelo_min_time(distance: float, speed: float, k: float) -> tuple[float, float]:
+    """Minimum time [s] from (0, 0) to (``distance``, 0) in the current u = k y along x, and the path's largest
+    y [m] (docs/planner.md derives it: heading law d(tan theta)/dt = -k, so T = 2 tan(theta0) / k with theta0
+    solving :func:`zermelo_x` = distance; y_max = (V/k)(sec theta0 - 1))."""
+    lo, hi = 0.0, math.pi / 2 - 1e-12
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if zermelo_x(mid, speed, k) < distance:
+            lo = mid
+        else:
+            hi = mid
+    th = 0.5 * (lo + hi)
+    return 2.0 * math.tan(th) / k, speed / k * (1.0 / math.cos(th) - 1.0)
+
+
+def polyline_time(points: np.ndarray, current: Current, speed: float, sub: int = 64) -> float:
+    """Time [s] to follow the polyline ``points`` [m] at ``speed`` through the water in the continuous 2D
+    ``current`` (crab law, midpoint rule on ``sub`` pieces per segment); inf if a piece is not feasible."""
+    total = 0.0
+    for a, b in zip(points[:-1], points[1:], strict=True):
+        d = b - a
+        n = float(np.hypot(*d))
+        if n == 0.0:
+            continue
+        u = d / n
+        for i in range(sub):
+            p = a + d * ((i + 0.5) / sub)
+            cx, cy = current(float(p[0]), float(p[1]))
+            g = crab_ground_speed(cx * u[0] + cy * u[1], cx * cx + cy * cy, speed)
+            if not g > 0.0:
+                return math.inf
+            total += n / sub / g
+    return total
+
+
+def sampled(current: Current, shape: tuple[int, int], cell: float) -> np.ndarray:
+    """``current`` sampled at the cell centres (cell i at i * cell [m])."""
+    out = np.zeros(shape + (2,))
+    for i in range(shape[0]):
+        for j in range(shape[1]):
+            out[i, j] = current(i * cell, j * cell)
+    return out
+
+
+def zermelo_case(distance: float = 100.0, speed: float = 1.0, k: float = 0.04, cell: float = 1.0
+                 ) -> dict[str, float]:
+    """The shear case on a free grid: analytic minimum, the time field's path (its own cost and integrated in
+    the continuous current) and the straight line's time, all [s]."""
+    t_min, y_max = zermelo_min_time(distance, speed, k)
+    nx = int(round(distance / cell)) + 1
+    ny = int(math.ceil(1.5 * y_max / cell)) + 2
+    shear = lambda x, y: (k * y, 0.0)  # noqa: E731
+    cur = sampled(shear, (nx, ny), cell)
+    field = NeuralField(np.zeros((nx, ny), bool), (nx - 1, 0), cost="time", speed=speed, current=cur,
+                        cell_size=cell)
+    r = field.path_from((0, 0))
+    pts = r.path.astype(float) * cell
+    return {
+        "analytic": t_min,
+        "field": r.total,
+        "integrated": polyline_time(pts, shear, speed),
+        "straight": distance / speed,
+        "y_max": y_max,
+    }
+
+
+# -- timing --------------------------------------------------------------------------------------------------
+
+
+def make_map(shape: tuple[int, ...], seed: int = 0) -> np.ndarray:
+    occ = np.random.default_rng(seed).random(shape) < 0.2
+    occ[(0,) * len(shape)] = occ[tuple(s - 1 for s in shape)] = False
+    return occ
+
+
+def gyre_field(shape: tuple[int, ...], peak: float) -> np.ndarray:
+    """The double gyre of ``sim.current_models.DoubleGyre`` (epsilon = 0, steady) laid on the map's x-y
+    extent (1 m cells), its horizontal speed at most ``peak`` [m/s]; zero vertical component in 3D."""
+    from sim.current_models import DoubleGyre
+
+    gyre = DoubleGyre(ndim=2, peak=peak, epsilon=0.0, length_x=float(shape[0]), length_y=float(shape[1]))
+    xs, ys = np.meshgrid(2.0 * np.arange(shape[0]) / shape[0], np.arange(shape[1]) / shape[1], indexing="ij")
+    u, v = gyre._nondim(xs, ys, 0.0)  # vectorised form of DoubleGyre.current_at (same scaling below)
+    out = np.zeros(tuple(shape) + (len(shape),))
+    hor = np.stack([shape[0] / 2.0 * u / gyre.T, shape[1] * v / gyre.T], axis=-1)
+    if len(shape) == 2:
+        out[...] = hor
+    else:
+        out[..., :2] = hor[:, :, None, :]
+    return out
+
+
+def timed(fn: Callable[[], object], repeats: int) -> float:
+    fn()
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return statistics.median(ts)
+
+
+def speed_rows(shape: tuple[int, ...], repeats: int) -> list[Row]:
+    occ = make_map(shape)
+    start, goal = (0,) * len(shape), tuple(s - 1 for s in shape)
+    label = "x".join(str(s) for s in shape)
+    uni = np.zeros(len(shape))
+    uni[0] = 0.5
+    t_dist = timed(lambda: NeuralField(occ, goal).path_from(start), repeats)
+    rows = [Row(NAME, f"{label} distance field", f"{t_dist:.3f} s")]
+    for name, cur in (("uniform 0.5 m/s", uni), ("double gyre 0.5 m/s", gyre_field(shape, 0.5))):
+        t = timed(lambda cur=cur: NeuralField(occ, goal, cost="time", speed=1.0, current=cur).path_from(start),
+                  repeats)
+        rows.append(Row(NAME, f"{label} time field, {name}", f"{t:.3f} s ({t / t_dist:.2f}x)",
+                        target="<= 2x distance"))
+    return rows
+
+
+# -- a jet across the straight line --------------------------------------------------------------------------
+
+
+def jet_case(n: int = 120, speed: float = 1.0, peak: float = 0.9, width: float = 10.0) -> dict[str, float]:
+    """A diagonal crossing, (0, 0) to (n-1, n-1) [1 m cells], of a jet along -x of ``peak`` [m/s] at y = n/2
+    with Gaussian half-width ``width`` [m]: the straight diagonal meets it at 45 deg, against it; the time plan
+    may cross it square and make its x progress outside.  Both plans' times are integrated along their paths
+    in the continuous current (:func:`polyline_time`)."""
+    yc = n / 2.0
+
+    def jet(x: float, y: float) -> tuple[float, float]:
+        return -peak * math.exp(-(((y - yc) / width) ** 2)), 0.0
+
+    cur = sampled(jet, (n, n), 1.0)
+    occ = np.zeros((n, n), bool)
+    start, goal = (0, 0), (n - 1, n - 1)
+    out: dict[str, float] = {}
+    for cost in ("distance", "time"):
+        f = NeuralField(occ, goal, cost=cost, speed=speed, current=cur)
+        path = f.path_from(start).path.astype(float)
+        out[cost] = polyline_time(path, jet, speed)
+    return out
+
+
+def run(repeats: int = 5, quick: bool = False) -> list[Row]:
+    rows: list[Row] = []
+    shapes: list[tuple[int, ...]] = [(400, 400), (40, 40, 40)] if quick else [(1000, 1000), (100, 100, 100)]
+    for shape in shapes:
+        rows += speed_rows(shape, 3 if quick else repeats)
+    z = zermelo_case()
+    err = z["integrated"] / z["analytic"] - 1.0
+    rows.append(Row(NAME, "Zermelo shear k=0.04/s, 100 m, V=1 m/s: analytic minimum",
+                    f"{z['analytic']:.2f} s"))
+    rows.append(Row(NAME, "Zermelo: 8-neighbour time-field path (integrated)",
+                    f"{z['integrated']:.2f} s (+{100 * err:.1f} %)", target="<= 2 % above analytic"))
+    rows.append(Row(NAME, "Zermelo: straight line (distance plan)", f"{z['straight']:.2f} s"))
+    j = jet_case()
+    gain = 1.0 - j["time"] / j["distance"]
+    rows.append(Row(NAME, "jet crossing: distance plan arrival", f"{j['distance']:.1f} s"))
+    rows.append(Row(NAME, "jet crossing: time plan arrival", f"{j['time']:.1f} s ({100 * gain:.0f} % faster)",
+                    target=">= 15 % faster"))
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args(argv)
+    print(rows_table(run(args.repeats, args.quick)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
