@@ -489,27 +489,49 @@ def decrease(occ, off, cost, need, dist, closed, parent, hkey, hg, hnode, hpos, 
 # -- directed costs (time / energy) ---------------------------------------------------------------------------
 
 
+@njit(cache=True, inline="always")
+def _planes_h(dx, dy, dz, planes):
+    """max(0, max_k planes[k] . (dx, dy, dz)): the heuristic of ``costs.heuristic_planes``."""
+    h = 0.0
+    for k in range(planes.shape[0]):
+        v = planes[k, 0] * dx + planes[k, 1] * dy + planes[k, 2] * dz
+        if v > h:
+            h = v
+    return h
+
+
 @njit(cache=True)
 def search_directed(
     occ, off, need, dist, closed, parent, hkey, hg, hnode, hpos, hsize, shp, offc, target, counter,
-    cur, unit, step, speed, mode, hscale,
+    cur, unit, step, speed, mode, planes,
 ):
     """``search`` for directed costs: D(i) = min_j cost(i -> j) + D(j), solved from the goal over reversed
-    edges (settling c relaxes each neighbour u with D_c + cost(u -> c)); keys D + hscale * octile(u, target).
-    A move whose cost is inf (no positive over-ground speed) is never relaxed."""
+    edges (settling c relaxes each neighbour u with D_c + cost(u -> c)); keys D + h(u - target) with h the
+    largest of the linear lower bounds ``planes`` (K x 3, per cell of displacement; K = 0: no heuristic,
+    ``costs.heuristic_planes``).  A move whose cost is inf (no positive over-ground speed) is never
+    relaxed.  A uniform current's move costs are evaluated once per call (the same ``_move_cost``)."""
     nm = off.shape[0]
-    goal_directed = target >= 0
-    tx, ty, tz = _coords(target if goal_directed else 0, shp)
+    goal_directed = target >= 0 and planes.shape[0] > 0
+    tx, ty, tz = _coords(target if target >= 0 else 0, shp)
+    uniform = cur.shape[0] == 1
+    wtab = np.empty(nm, dtype=np.float64)
+    if uniform:
+        for m in range(nm):
+            wtab[m] = _move_cost(0, m, off, cur, unit, step, speed, mode)
     size = hsize[0]
     for i in range(size):
         u = hnode[i]
         hg[i] = dist[u]
-        hkey[i] = dist[u] + (hscale * _heur(u, target, shp) if goal_directed else 0.0)
+        h = 0.0
+        if goal_directed:
+            ux, uy, uz = _coords(u, shp)
+            h = _planes_h(ux - tx, uy - ty, uz - tz, planes)
+        hkey[i] = dist[u] + h
     _heapify(hkey, hg, hnode, hpos, hsize)
     n = dist.shape[0]
     size = hsize[0]
     settled = 0
-    done = goal_directed and closed[target] == 1
+    done = target >= 0 and closed[target] == 1
     for _ in range(n):
         if done or size == 0:
             break
@@ -532,17 +554,20 @@ def search_directed(
             if closed[u] == 1:
                 continue
             back = nm - 1 - m  # the move u -> c (the corner box of a move is that of its reverse)
-            nd = dc + _move_cost(u, back, off, cur, unit, step, speed, mode)
+            if uniform:
+                nd = dc + wtab[back]
+            else:
+                nd = dc + _move_cost(u, back, off, cur, unit, step, speed, mode)
             if nd < dist[u]:
                 dist[u] = nd
                 parent[u] = back
                 key = nd
                 if goal_directed:
-                    key += hscale * _octile(cx + offc[m, 0], cy + offc[m, 1], cz + offc[m, 2])
+                    key += _planes_h(cx + offc[m, 0], cy + offc[m, 1], cz + offc[m, 2], planes)
                 size = _insert(u, key, nd, hkey, hg, hnode, hpos, size)
     hsize[0] = size
     counter[0] += settled
-    if goal_directed:
+    if target >= 0:
         return 1 if closed[target] == 1 else 0
     return 1
 

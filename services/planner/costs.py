@@ -22,6 +22,7 @@ costs".
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -55,14 +56,6 @@ class CostModel:
     @property
     def mode(self) -> int:
         return MODE_TIME if self.kind == "time" else MODE_ENERGY
-
-    @property
-    def heuristic_scale(self) -> float:
-        """Factor on the octile distance [cells] that gives an admissible, consistent heuristic: no move of
-        length d [m] costs less than ``d / (V + max|c|)`` [s] (time); energy has none (0: a favourable
-        current can make a move almost free)."""
-        return self.cell_size / (self.speed + self.max_current) if self.kind == "time" else 0.0
-
 
 def check_kind(cost: object) -> str:
     """``cost`` if it is one of :data:`COST_KINDS`, else a :class:`PlanningError` naming them."""
@@ -166,3 +159,47 @@ def path_cost(model: CostModel, path: object) -> float:
         total += move_cost(model.kind, model.speed, n * model.cell_size, unit,
                            tuple(float(x) for x in c[:ndim]))
     return total
+
+
+def move_costs(model: CostModel, ndim: int) -> NDArray[np.float64]:
+    """Per move of ``grid.OFFSETS[ndim]``: its cost in a uniform current, or (a current field) a lower bound
+    over every cell: time ``d / (V + max|c|)``, energy 0."""
+    unit, step = move_tables(model, ndim)
+    if not model.uniform:
+        if model.kind == "time":
+            return step / (model.speed + model.max_current)
+        return np.zeros(len(step))
+    c = tuple(float(x) for x in model.current)
+    return np.array([move_cost(model.kind, model.speed, float(d), tuple(float(x) for x in u[:ndim]), c)
+                     for u, d in zip(unit, step, strict=True)])
+
+
+def heuristic_planes(model: CostModel, ndim: int) -> NDArray[np.float64]:
+    """The search heuristic as K linear lower bounds (K x 3, [cost per cell of displacement]):
+    ``h(x) = max(0, max_k lambda_k . x)`` for a displacement x [cells] from the search target.
+
+    Every ``lambda`` satisfies ``lambda . o_m <= w_m`` for each move m (offset o_m, cost w_m from
+    :func:`move_costs`), so along any path ``lambda . x <= sum of the move costs``: h is admissible, and
+    ``h(a) <= w(b -> a) + h(b)`` (consistent).  The planes kept are those through ndim moves whose costs
+    they meet exactly -- the facets of the convex hull of ``o_m / w_m`` -- so h is the cheapest cost over the
+    empty grid (in zero current the octile distance / V, in a uniform current the cost of the best pair /
+    triple of moves).  Energy in a current field has no useful bound (K = 0).
+    """
+    w = move_costs(model, ndim)
+    off = OFFSETS[ndim].astype(np.float64)
+    ok = np.isfinite(w) & (w > 0.0)
+    idx = np.flatnonzero(ok)
+    if len(idx) < ndim:
+        return np.zeros((0, 3))
+    combos = np.array(list(itertools.combinations(idx.tolist(), ndim)), dtype=np.int64)
+    mats = off[combos]  # (P, ndim, ndim): rows are the moves' offsets
+    dets = np.linalg.det(mats)
+    keep = np.abs(dets) > 1e-9
+    lam = np.linalg.solve(mats[keep], w[combos[keep]][..., None])[..., 0]  # lambda . o = w on the combo
+    fin = np.isfinite(w)  # every allowed move bounds lambda, also a free one (w = 0)
+    fin_off, fin_w = off[fin], w[fin]
+    support = np.all(lam @ fin_off.T <= fin_w * (1.0 + 1e-9) + 1e-12, axis=1)
+    lam = np.unique(np.round(lam[support], 12), axis=0) * (1.0 - 1e-9)  # shrink: rounding stays admissible
+    out = np.zeros((len(lam), 3))
+    out[:, :ndim] = lam
+    return out

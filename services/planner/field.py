@@ -57,8 +57,9 @@ Directed costs (``cost="time"`` / ``"energy"``)
 ``NeuralField(occ, goal, cost="time", speed=V, current=c, cell_size=h)`` solves the same equilibrium with the
 directed move costs of :mod:`services.planner.costs` instead of the move length: ``D(i) = min_j cost(i -> j)
 + D(j)`` (a move with no positive over-ground speed is not an input), from the goal over reversed edges, in
-order of ``D + hscale * octile`` (``hscale = h / (V + max|c|)`` for time: admissible and consistent; 0 for
-energy), lazy and resumable as above; the climb minimises ``cost(i -> j) + D_j``.  The distance field keeps
+order of ``D + h`` with h the cheapest cost over the empty grid (``costs.heuristic_planes``: exact for a
+uniform current; ``octile * cell / (V + max|c|)`` for a current field; none for energy in a field), admissible
+and consistent, lazy and resumable as above; the climb minimises ``cost(i -> j) + D_j``.  The distance field keeps
 its own kernels untouched.  Map updates on a directed field **reset** it (re-solved lazily on the next query).
 ``distance`` / ``total`` are then in the cost's unit (seconds for time).
 
@@ -184,6 +185,7 @@ class NeuralField:
             unit, step = C.move_tables(self._model, self._ndim)
             self._directed = (C.padded_current(self._model, self._ndim), unit, step, self._model.speed,
                               self._model.mode)
+            self._planes = C.heuristic_planes(self._model, self._ndim)
         self.reset()
 
     # -- state -------------------------------------------------------------------------------------------
@@ -273,7 +275,7 @@ class NeuralField:
             st = self._state
             ok = K.search_directed(
                 st[0], st[1], st[3], *st[4:], self._pshape, self._offc, target, self._counter,
-                *self._directed, self._model.heuristic_scale,
+                *self._directed, self._planes,
             )
         else:
             ok = K.search(*self._state, self._pshape, self._offc, target, self._counter)
