@@ -39,7 +39,7 @@ NAME = "time_field"
 Current = Callable[[float, float], tuple[float, float]]
 
 
-# -- Zermelo's problem in a linear shear -----------------------------------------------------------------------
+# -- Zermelo's problem in a linear shear ------------------------------------------------------------
 
 
 def zermelo_x(theta0: float, speed: float, k: float) -> float:
@@ -50,9 +50,9 @@ def zermelo_x(theta0: float, speed: float, k: float) -> float:
 
 
 def zermelo_min_time(distance: float, speed: float, k: float) -> tuple[float, float]:
-    """Minimum time [s] from (0, 0) to (``distance``, 0) in the current u = k y along x, and the path's largest
-    y [m] (docs/planner.md derives it: heading law d(tan theta)/dt = -k, so T = 2 tan(theta0) / k with theta0
-    solving :func:`zermelo_x` = distance; y_max = (V/k)(sec theta0 - 1))."""
+    """Minimum time [s] from (0, 0) to (``distance``, 0) in the current u = k y along x, and the path's
+    largest y [m] (docs/planner.md derives it: heading law d(tan theta)/dt = -k, so T = 2 tan(theta0) / k
+    with theta0 solving :func:`zermelo_x` = distance; y_max = (V/k)(sec theta0 - 1))."""
     lo, hi = 0.0, math.pi / 2 - 1e-12
     for _ in range(200):
         mid = 0.5 * (lo + hi)
@@ -160,8 +160,8 @@ def speed_rows(shape: tuple[int, ...], repeats: int) -> list[Row]:
     t_dist = timed(lambda: NeuralField(occ, goal).path_from(start), repeats)
     rows = [Row(NAME, f"{label} distance field", f"{t_dist:.3f} s")]
     for name, cur in (("uniform 0.5 m/s", uni), ("double gyre 0.5 m/s", gyre_field(shape, 0.5))):
-        t = timed(lambda cur=cur: NeuralField(occ, goal, cost="time", speed=1.0, current=cur).path_from(start),
-                  repeats)
+        t = timed(lambda cur=cur: NeuralField(occ, goal, cost="time", speed=1.0, current=cur)
+                  .path_from(start), repeats)
         rows.append(Row(NAME, f"{label} time field, {name}", f"{t:.3f} s ({t / t_dist:.2f}x)",
                         target="<= 2x distance"))
     return rows
@@ -172,9 +172,9 @@ def speed_rows(shape: tuple[int, ...], repeats: int) -> list[Row]:
 
 def jet_case(n: int = 120, speed: float = 1.0, peak: float = 0.9, width: float = 10.0) -> dict[str, float]:
     """A diagonal crossing, (0, 0) to (n-1, n-1) [1 m cells], of a jet along -x of ``peak`` [m/s] at y = n/2
-    with Gaussian half-width ``width`` [m]: the straight diagonal meets it at 45 deg, against it; the time plan
-    may cross it square and make its x progress outside.  Both plans' times are integrated along their paths
-    in the continuous current (:func:`polyline_time`)."""
+    with Gaussian half-width ``width`` [m]: the straight diagonal meets it at 45 deg, against it; the time
+    plan may cross it square and make its x progress outside.  Both plans' times are integrated along their
+    paths in the continuous current (:func:`polyline_time`)."""
     yc = n / 2.0
 
     def jet(x: float, y: float) -> tuple[float, float]:

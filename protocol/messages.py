@@ -269,6 +269,11 @@ def unknown_fields(cls: type[Message], d: Any) -> list[str]:
 
 
 # --------------------------------------------------------------------------- messages
+#: A goal's planning cost (docs/planner.md, "Current-aware costs"): the shortest path, the fastest or the
+#: cheapest in drag energy under the estimated current.
+PLAN_COSTS = ("distance", "time", "energy")
+
+
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Goal(Message):
     """A new goal (replaces the current one). ``position`` [m] in the local NED frame."""
@@ -278,10 +283,13 @@ class Goal(Message):
     id: str | None = None
     speed: float | None = None  # desired speed over ground |v_d| [m/s]
     heading: float | None = None  # [deg] from north, clockwise: held on the way and at the goal
+    cost: str | None = None  # one of PLAN_COSTS; None: the planner's configured cost
 
     def __post_init__(self) -> None:
         Message.__post_init__(self)
         object.__setattr__(self, "position", check_vec("position", self.position))
+        if self.cost is not None:
+            check_choice("cost", self.cost, PLAN_COSTS)
         if self.id is not None:
             check_str("id", self.id)
         if self.speed is not None:
@@ -373,11 +381,17 @@ class Plan(Message):
     reason: str = "goal"  # goal | deviation | map
     planning_ms: float = 0.0
     heading: float | None = None  # [deg] the goal's heading, None: the vehicle keeps its own
+    cost: str | None = None  # the planning cost (PLAN_COSTS); None: distance (a sender before the field)
+    current: Vec | None = None  # [m/s] the uniform current a time / energy plan assumed
 
     def __post_init__(self) -> None:
         Message.__post_init__(self)
         if self.heading is not None:
             object.__setattr__(self, "heading", check_heading("heading", self.heading))
+        if self.cost is not None:
+            check_choice("cost", self.cost, PLAN_COSTS)
+        if self.current is not None:
+            object.__setattr__(self, "current", check_vec("current", self.current, bound=MAX_SPEED))
         check_str("goal_id", self.goal_id)
         wps = _vec_list("waypoints", self.waypoints, max_len=MAX_WAYPOINTS)
         if not wps:

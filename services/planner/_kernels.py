@@ -12,10 +12,11 @@ the heap arrays; order: smaller key first, on equal keys the larger D (nearer th
 bit k set in ``need[m]`` is free.  The opposite of move m is ``nm - 1 - m`` (lexicographic offset table).
 ``offc[m]`` is offset m as (dx, dy, dz) (dz = 0 in 2D), used to evaluate the heuristic without divisions.
 
-The directed kernels (``search_directed``, ``climb_directed``; cost "time" / "energy", services/planner/costs.py)
-evaluate a move's cost where they relax it, from the current ``cur`` (one row (x, y, z) per padded cell, or a
-single row for a uniform current), the move tables ``unit`` / ``step`` [m] and the planning speed, with the
-crab law compiled from ``services.geometry.crab_ground_speed`` itself (one formula for planner and kernels).
+The directed kernels (``search_directed``, ``climb_directed``; cost "time" / "energy",
+services/planner/costs.py) evaluate a move's cost where they relax it, from the current ``cur`` (one row
+(x, y, z) per padded cell, or a single row for a uniform current), the move tables ``unit`` / ``step`` [m]
+and the planning speed, with the crab law compiled from ``services.geometry.crab_ground_speed`` itself (one
+formula for planner and kernels).
 
 Every helper is inlined into its kernel (``inline="always"``): a call between compiled functions passes each
 array as a struct and adjusts its reference count, which cost more than the heap operation itself.
@@ -81,7 +82,7 @@ _crab = njit(cache=True, inline="always")(crab_ground_speed)
 
 @njit(cache=True, inline="always")
 def _move_cost(a, m, off, cur, unit, step, speed, mode):
-    """Directed cost of move m from flat cell a (costs.move_cost): the current is the mean of the two ends'."""
+    """Directed cost of move m from flat cell a (costs.move_cost); the current is the mean of its ends'."""
     if cur.shape[0] == 1:
         i = 0
         j = 0
@@ -486,7 +487,7 @@ def decrease(occ, off, cost, need, dist, closed, parent, hkey, hg, hnode, hpos, 
                 _push_or_decrease(u, nd, nd, hkey, hg, hnode, hpos, hsize)
 
 
-# -- directed costs (time / energy) ---------------------------------------------------------------------------
+# -- directed costs (time / energy) ----------------------------------------------------------------------
 
 
 @njit(cache=True, inline="always")

@@ -8,7 +8,8 @@ the water, so the move i -> j and its reverse j -> i cost differently:
   is exactly the value at the move's midpoint);
 * ``g``, the largest over-ground speed along the move's unit direction u, is the crab law
   :func:`services.geometry.crab_ground_speed` (``g = c.u + sqrt(V^2 - |c|^2 + (c.u)^2)``, the law of the
-  controller's ``compensation.Feasibility``); a move with no real positive g is **not allowed** (infinite cost);
+  controller's ``compensation.Feasibility``); a move with no real positive g is **not allowed** (infinite
+  cost);
 * ``time``: ``d / g`` [s] with d the move's length [m];
 * ``energy``: the drag-energy proxy ``|w|^3 d / s`` [m^3/s^2] (drag power ~ |w|^3, times the duration d / s),
   where the vehicle makes good the over-ground speed s the controller commands -- the planning speed V when
@@ -29,12 +30,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from protocol.messages import PLAN_COSTS
 from services.geometry import crab_ground_speed
 from services.planner.grid import OFFSETS
 from services.planner.result import PlanningError
 
-#: The planning costs, in the order the ICD lists them (``distance`` is the default).
-COST_KINDS = ("distance", "time", "energy")
+#: The planning costs, in the order the ICD lists them (``distance`` is the default): Goal.cost's choices.
+COST_KINDS = PLAN_COSTS
 #: Kernel codes of the directed costs.
 MODE_TIME = 0
 MODE_ENERGY = 1

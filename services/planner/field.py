@@ -59,9 +59,9 @@ directed move costs of :mod:`services.planner.costs` instead of the move length:
 + D(j)`` (a move with no positive over-ground speed is not an input), from the goal over reversed edges, in
 order of ``D + h`` with h the cheapest cost over the empty grid (``costs.heuristic_planes``: exact for a
 uniform current; ``octile * cell / (V + max|c|)`` for a current field; none for energy in a field), admissible
-and consistent, lazy and resumable as above; the climb minimises ``cost(i -> j) + D_j``.  The distance field keeps
-its own kernels untouched.  Map updates on a directed field **reset** it (re-solved lazily on the next query).
-``distance`` / ``total`` are then in the cost's unit (seconds for time).
+and consistent, lazy and resumable as above; the climb minimises ``cost(i -> j) + D_j``.  The distance field
+keeps its own kernels untouched.  Map updates on a directed field **reset** it (re-solved lazily on the next
+query).  ``distance`` / ``total`` are then in the cost's unit (seconds for time).
 
 This module imports numpy and the standard library; the compiled kernels live in ``_kernels`` (the only
 module that imports numba).  It reads no clock: timing is the caller's (``api.plan(clock=...)``).  Solver
@@ -273,7 +273,7 @@ class NeuralField:
             return bool(self._closed[target]) if target >= 0 else True
         if self._model is not None:
             st = self._state
-            ok = K.search_directed(
+            ok = K.search_directed(  # type: ignore[call-arg]
                 st[0], st[1], st[3], *st[4:], self._pshape, self._offc, target, self._counter,
                 *self._directed, self._planes,
             )

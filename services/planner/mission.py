@@ -34,6 +34,14 @@ after 0, ~1, 2, 4, 8, 16, 24 ... s instead of one a second, each longer than the
 The neural field of the current goal (:class:`services.planner.field.NeuralField`) is kept, so
 that re-planning from wherever the vehicle has drifted is a climb of the kept activity
 landscape, not a new search.
+
+Planning cost (docs/planner.md, "Current-aware costs"): a goal's ``cost`` (else ``settings.cost``)
+``distance``, ``time`` or ``energy``; the latter two plan in the latest valid CurrentEstimate (uniform,
+zero before the first) with the goal's speed as the speed through the water, and each Plan says the cost
+and the current it assumed. Re-planning for the current (:meth:`MissionPlanner.handle_current`): when the
+estimate has moved more than ``current_threshold`` from the one last checked, at most once per
+``current_interval``; the new plan is adopted only if it is cheaper, under the new estimate, than the
+current plan's path by more than ``current_gain`` (a fraction) -- so two near-equal plans never flip.
 """
 
 from __future__ import annotations
@@ -46,8 +54,19 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from protocol.frames import map_origin_local
-from protocol.messages import ARRIVAL_TOLERANCE, Cancel, Goal, MapUpdate, NavState, Notice, Origin, Plan
+from protocol.messages import (
+    ARRIVAL_TOLERANCE,
+    Cancel,
+    CurrentEstimate,
+    Goal,
+    MapUpdate,
+    NavState,
+    Notice,
+    Origin,
+    Plan,
+)
 from services.geometry import polyline_distance, remaining_length
+from services.planner.costs import cost_model, path_cost
 from services.planner.field import BufferPool, NeuralField
 from services.planner.result import PlanResult
 from services.planner.smooth import smooth_path
@@ -77,6 +96,13 @@ class PlannerSettings:
     #: (lat, lon[, depth]) [deg, deg, m] of cell 0 for a georeferenced map (then ``origin`` is
     #: unused and the vehicle's EKF origin, message Origin, places the map)
     origin_geo: tuple[float, ...] | None = None
+    cost: str = "distance"  # the planning cost of a goal without one (costs.COST_KINDS)
+    #: [m/s] a time / energy plan is reconsidered when the estimate moves farther than this from the
+    #: current last checked
+    current_threshold: float = 0.1
+    current_interval: float = 5.0  # [s] at most one reconsideration for the current per interval
+    #: a reconsidered plan replaces the current one only when it is cheaper by more than this fraction
+    current_gain: float = 0.02
 
 
 @dataclass(slots=True)
@@ -92,6 +118,11 @@ class _Active:
     #: deviation re-plan without progress up to ``replan_backoff_max``)
     backoff: float = 0.0
     best_length: float = math.inf  # [m] the shortest plan for this goal since the last reset
+    cost: str = "distance"
+    assumed: tuple[float, ...] | None = None  # [m/s] the current the field was solved in (time / energy)
+    checked: tuple[float, ...] | None = None  # [m/s] the estimate last reconsidered against
+    last_current: float = -math.inf  # [s] when the plan was last reconsidered for the current
+    total: float = math.nan  # the plan's cost when published (time [s], energy, or length [cells])
 
 
 class MissionPlanner:
@@ -121,6 +152,8 @@ class MissionPlanner:
             None if settings.origin_geo is not None
             else tuple(float(x) for x in (settings.origin or (0.0,) * occ.ndim)))
         self.ekf_origin: Origin | None = None
+        #: [m/s] the latest valid current estimate (map axes, ndim components); None before the first
+        self.current: tuple[float, ...] | None = None
         self.stats = {"goals": 0, "rejected": 0, "plans": 0, "map_updates": 0, "reached": 0}
 
     # ----------------------------------------------------------------- geometry
@@ -213,7 +246,10 @@ class MissionPlanner:
         if start is None:
             return outs + self._reject(gid, f"the vehicle at {_fmt(pos)} m is not in or next to a "
                                        "free cell of the map; move it into free water first")
-        fld = NeuralField(self.occ, cell, pool=self._pool)
+        cost = goal.cost or self.s.cost
+        speed = goal.speed if goal.speed is not None else self.s.speed
+        assumed = self._current_now() if cost != "distance" else None
+        fld = self._field(cell, cost, speed, assumed)
         res, ms = self._timed(lambda: fld.path_from(start))
         if not res.reached:
             self.stats["rejected"] += 1
@@ -224,15 +260,58 @@ class MissionPlanner:
                         data={"field": "position"})]
         goal = replace(goal, id=gid, speed=goal.speed if goal.speed is not None else self.s.speed)
         old = self.active
-        self.active = _Active(goal=goal, goal_id=gid, cell=cell, field=fld)
+        self.active = _Active(goal=goal, goal_id=gid, cell=cell, field=fld, cost=cost, assumed=assumed,
+                              checked=assumed)
         if old is not None:  # its acceptance ends here (also when the same id is sent again)
             outs.append(Notice(kind="goal_cancelled", message=f"goal {old.goal_id} replaced by {gid}",
                             goal_id=old.goal_id))
         outs.append(Notice(kind="goal_accepted", goal_id=gid,
                         message=f"goal {gid} at {_fmt(goal.position)} m accepted (cell {list(cell)})",
                         data={"position": list(goal.position), "speed": goal.speed}))
-        outs += self._publish_plan(res.path, ms, now, "goal", pos)
+        outs += self._publish_plan(res.path, ms, now, "goal", pos, res.total)
         return outs
+
+    def _current_now(self) -> tuple[float, ...]:
+        return self.current if self.current is not None else (0.0,) * self.ndim
+
+    def _field(self, cell: tuple[int, ...], cost: str, speed: float,
+               current: tuple[float, ...] | None) -> NeuralField:
+        if cost == "distance":
+            return NeuralField(self.occ, cell, pool=self._pool)
+        return NeuralField(self.occ, cell, pool=self._pool, cost=cost, speed=speed, current=current,
+                           cell_size=self.s.cell_size)
+
+    def handle_current(self, est: CurrentEstimate, now: float) -> list[Notice | Plan]:
+        """Keep the latest valid estimate; reconsider a time / energy plan when it has changed (module
+        docstring, "Planning cost")."""
+        if not est.valid:
+            return []
+        v = tuple(float(x) for x in est.velocity[: self.ndim])
+        self.current = v + (0.0,) * (self.ndim - len(v))
+        a = self.active
+        if a is None or a.plan is None or a.cost == "distance" or a.checked is None:
+            return []
+        if math.dist(self.current, a.checked) <= self.s.current_threshold \
+                or now - a.last_current < self.s.current_interval:
+            return []
+        pos = self._vehicle_position(now)
+        start = self._start_cell(pos) if pos is not None else None
+        if pos is None or start is None:
+            return []
+        a.last_current, a.checked = now, self.current
+        speed = a.goal.speed if a.goal.speed is not None else self.s.speed
+        fld = self._field(a.cell, a.cost, speed, self.current)
+        res, ms = self._timed(lambda: fld.path_from(start))
+        if not res.reached:
+            return []  # the kept plan stays; the vehicle's own re-plans report a lost path
+        old = a.field.path_from(start)
+        model = cost_model(a.cost, tuple(int(n) for n in self.occ.shape), speed=speed, current=self.current,
+                           cell_size=self.s.cell_size)
+        old_cost = path_cost(model, old.path) if old.reached else math.inf
+        if not res.total < (1.0 - self.s.current_gain) * old_cost:
+            return []
+        a.field, a.assumed = fld, self.current
+        return self._publish_plan(res.path, ms, now, "current", pos, res.total)
 
     def _goal_problem(self, goal: Goal) -> str | None:
         no_origin = self._no_origin()
@@ -322,7 +401,7 @@ class MissionPlanner:
 
     # ----------------------------------------------------------------- plans
     def _publish_plan(self, path: np.ndarray, ms: float, now: float, reason: str,
-                      pos: tuple[float, ...]) -> list[Notice | Plan]:
+                      pos: tuple[float, ...], total: float) -> list[Notice | Plan]:
         a = self.active
         assert a is not None
         cells = np.asarray(path, dtype=float)
@@ -341,7 +420,9 @@ class MissionPlanner:
         speed = a.goal.speed if a.goal.speed is not None else self.s.speed
         a.plan = Plan(stamp=now, goal_id=a.goal_id, waypoints=tuple(wps), length=length,
                       method="field+smooth" if self.s.smooth else "field", speed=speed, seq=a.seq,
-                      reason=reason, planning_ms=ms, heading=a.goal.heading)
+                      reason=reason, planning_ms=ms, heading=a.goal.heading, cost=a.cost,
+                      current=a.assumed)
+        a.total = total
         a.last_replan = now
         self._pace(a, reason, length)
         self.stats["plans"] += 1
@@ -376,7 +457,7 @@ class MissionPlanner:
                     Notice(kind="no_path", level="warning", goal_id=gid,
                            message=f"goal {gid}: no collision-free path left from {_fmt(pos)} m "
                                    f"({reason}); the goal is dropped, send a new one")]
-        return self._publish_plan(res.path, ms, now, reason, pos)
+        return self._publish_plan(res.path, ms, now, reason, pos, res.total)
 
     def tick(self, now: float) -> list[Notice | Plan]:
         """Periodic work: give up on a goal that waited too long for a vehicle position."""
@@ -486,7 +567,10 @@ class MissionPlanner:
             start = self._start_cell(pos)
             if start is not None:
                 d = a.field.distance(start)
-                if d < remaining_length(self._in_cells(pos), wps) - 1e-6:
+                rest = remaining_length(self._in_cells(pos), wps)
+                if a.cost != "distance":  # the plan's cost, pro rata of its remaining length (estimate)
+                    rest = a.total * rest / max(a.plan.length / self.s.cell_size, 1e-9)
+                if d < rest - 1e-6:
                     return True
         return False
 

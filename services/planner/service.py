@@ -2,10 +2,12 @@
 
     python -m services.planner (--map FILE | --scenario FILE) [--cell-size M] [--speed M/S]
                                [--map-origin N,E[,D] | --map-origin-geo LAT,LON[,DEPTH]]
-                               [--smooth] [--deviation M] [--tolerance M] [--state-file F]
+                               [--smooth] [--cost distance|time|energy] [--deviation M]
+                               [--tolerance M] [--state-file F]
                                [zenoh options]
 
-Data flow: ``uuv/{v}/goal``, ``uuv/{v}/map``, ``uuv/{v}/nav`` and ``uuv/{v}/origin`` samples
+Data flow: ``uuv/{v}/goal``, ``uuv/{v}/map``, ``uuv/{v}/nav``, ``uuv/{v}/origin`` and
+``uuv/{v}/current`` (the estimate, for time / energy plans) samples
 land in the Bus inbox; the loop decodes them (``protocol.codec``), hands them to the
 MissionPlanner and publishes its plans on ``uuv/{v}/plan`` and events on ``uuv/{v}/event``.
 The planner acts on no other service's events: it learns of arrival from ``uuv/{v}/nav``
@@ -47,7 +49,9 @@ from protocol.mapfile import MapFileError, load_map
 from protocol.messages import (
     ARRIVAL_TOLERANCE,
     MAP_UPDATE_CHUNK,
+    PLAN_COSTS,
     Cancel,
+    CurrentEstimate,
     Goal,
     MapUpdate,
     NavState,
@@ -98,6 +102,8 @@ def parse_cli(argv: list[str]) -> tuple[PlannerConfig, LogOptions]:
     p.add_argument("--speed", type=float, default=None, help="default |v_d| [m/s]")
     p.add_argument("--max-speed", type=float, default=None, help="fastest goal speed accepted [m/s]")
     p.add_argument("--smooth", action="store_true", help="any-angle line-of-sight smoothing")
+    p.add_argument("--cost", choices=PLAN_COSTS, default="distance",
+                   help="planning cost of a goal without one (time / energy use uuv/{v}/current)")
     p.add_argument("--deviation", type=float, default=1.0, help="re-plan beyond this distance [m]")
     p.add_argument("--tolerance", type=float, default=ARRIVAL_TOLERANCE,
                    help="the goal is reached within this distance of the plan's end [m]; the "
@@ -144,7 +150,7 @@ def parse_cli(argv: list[str]) -> tuple[PlannerConfig, LogOptions]:
         p.error("--tolerance must be a positive distance [m]")
     settings = PlannerSettings(
         cell_size=ns.cell_size or cell, speed=ns.speed or speed, max_speed=ns.max_speed or vmax,
-        smooth=ns.smooth, deviation=ns.deviation, tolerance=ns.tolerance, origin=origin,
+        smooth=ns.smooth, cost=ns.cost, deviation=ns.deviation, tolerance=ns.tolerance, origin=origin,
         origin_geo=origin_geo,
     )
     cfg = PlannerConfig(bus=bus_config_from_args(ns), vehicle=keys.check_vehicle(ns.vehicle),
@@ -208,7 +214,8 @@ class PlannerService:
         for key, tag, block in ((keys.goal(self.v), "goal", COMMAND_WAIT),
                                 (keys.map_update(self.v), "map", COMMAND_WAIT),
                                 (keys.cancel(self.v), "cancel", COMMAND_WAIT),
-                                (keys.nav(self.v), "nav", 0.0), (keys.origin(self.v), "origin", 0.0)):
+                                (keys.nav(self.v), "nav", 0.0), (keys.origin(self.v), "origin", 0.0),
+                                (keys.current(self.v), "current", 0.0)):
             self.bus.subscribe(key, tag, block=block)
         self._recover()
 
@@ -229,9 +236,11 @@ class PlannerService:
                 self._emit(self.core.handle_nav(decode(NavState, item.payload), now))
             elif item.tag == "origin":
                 self._emit(self.core.handle_origin(decode(Origin, item.payload), now))
+            elif item.tag == "current":
+                self._emit(self.core.handle_current(decode(CurrentEstimate, item.payload), now))
         except ProtocolError as exc:
             self.errors += 1
-            if item.tag in ("nav", "origin"):
+            if item.tag in ("nav", "origin", "current"):
                 self._warn_once(f"bad-{item.tag}", f"ignoring a malformed {item.tag} message: {exc}")
         except Exception as exc:  # the service never dies from a message
             self.errors += 1
