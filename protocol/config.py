@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from protocol import keys
-from protocol.messages import PLAN_COSTS, VELOCITY_SEMANTICS
+from protocol.messages import VELOCITY_SEMANTICS
 
 try:
     import tomllib
@@ -121,8 +121,6 @@ KEYS: tuple[Key, ...] = (
         unit="m/s", positive=True),
     Key("planner", "smooth", "bool", "any-angle line-of-sight smoothing of the plan",
         _one("planner", "smooth")),
-    Key("planner", "cost", "str", "planning cost of a goal without one: distance, time or energy (time and "
-        "energy plan in the current estimate)", _one("planner", "cost"), choices=PLAN_COSTS),
     Key("planner", "deviation", "float", "re-plan when the vehicle is farther than this from the plan",
         _one("planner", "deviation"), unit="m", positive=True),
     Key("planner", "state_file", "path", "persist the current goal here (re-adopted after a restart)",

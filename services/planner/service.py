@@ -2,8 +2,7 @@
 
     python -m services.planner (--map FILE | --scenario FILE) [--cell-size M] [--speed M/S]
                                [--map-origin N,E[,D] | --map-origin-geo LAT,LON[,DEPTH]]
-                               [--smooth] [--cost distance|time|energy] [--deviation M]
-                               [--tolerance M] [--state-file F]
+                               [--smooth] [--deviation M] [--tolerance M] [--state-file F]
                                [zenoh options]
 
 Data flow: ``uuv/{v}/goal``, ``uuv/{v}/map``, ``uuv/{v}/nav``, ``uuv/{v}/origin`` and
@@ -102,8 +101,6 @@ def parse_cli(argv: list[str]) -> tuple[PlannerConfig, LogOptions]:
     p.add_argument("--speed", type=float, default=None, help="default |v_d| [m/s]")
     p.add_argument("--max-speed", type=float, default=None, help="fastest goal speed accepted [m/s]")
     p.add_argument("--smooth", action="store_true", help="any-angle line-of-sight smoothing")
-    p.add_argument("--cost", choices=PLAN_COSTS, default="distance",
-                   help="planning cost of a goal without one (time / energy use uuv/{v}/current)")
     p.add_argument("--deviation", type=float, default=1.0, help="re-plan beyond this distance [m]")
     p.add_argument("--tolerance", type=float, default=ARRIVAL_TOLERANCE,
                    help="the goal is reached within this distance of the plan's end [m]; the "
@@ -150,7 +147,7 @@ def parse_cli(argv: list[str]) -> tuple[PlannerConfig, LogOptions]:
         p.error("--tolerance must be a positive distance [m]")
     settings = PlannerSettings(
         cell_size=ns.cell_size or cell, speed=ns.speed or speed, max_speed=ns.max_speed or vmax,
-        smooth=ns.smooth, cost=ns.cost, deviation=ns.deviation, tolerance=ns.tolerance, origin=origin,
+        smooth=ns.smooth, deviation=ns.deviation, tolerance=ns.tolerance, origin=origin,
         origin_geo=origin_geo,
     )
     cfg = PlannerConfig(bus=bus_config_from_args(ns), vehicle=keys.check_vehicle(ns.vehicle),
