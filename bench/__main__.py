@@ -6,6 +6,9 @@ Benchmarks (``--only`` names; ``--list`` prints them):
 
 - planner: plan() against python-tcod (same rules), pyastar2d and skimage MCP (both cut corners), 2D 1000^2 to
            4000^2, 3D 100^3 and 300x300x60, Moving AI arena (bench_planner.py)
+- time_field: the neural field with cost "time" vs the distance field (1000^2, 100^3; uniform current and a
+           double gyre), Zermelo's shear against its closed-form minimum, a jet crossing's arrival times
+           (bench_time_field.py)
 - step:    1 m/s step response of the simulated vehicle, both velocity semantics (bench_semantics_step.py)
 - zenoh:   round trip of a small msgpack message through a real router, two sessions (bench_zenoh.py)
 - dvl:     Water Linked report lines parsed per second, one ping of the simulated A50 (bench_dvl.py)
@@ -64,6 +67,11 @@ def b_planner(quick: bool, res: Results) -> None:
     from bench import bench_planner
     res.rows += bench_planner.run(repeats=3 if quick else 7, log=log,
                                   shapes=bench_planner.QUICK_SHAPES if quick else None, arena=not quick)
+
+
+def b_time_field(quick: bool, res: Results) -> None:
+    from bench import bench_time_field
+    res.rows += bench_time_field.run(repeats=3 if quick else 5, quick=quick)
 
 
 def b_step(quick: bool, res: Results) -> None:
@@ -153,6 +161,7 @@ def from_json(path: Path, markdown: bool) -> int:
 
 BENCHES: dict[str, tuple[str, Callable[[bool, Results], None]]] = {
     "planner": ("plan() vs skimage MCP_Geometric and python-tcod, 2D and 3D", b_planner),
+    "time_field": ("time-cost field vs distance field, Zermelo shear, jet crossing", b_time_field),
     "step": ("1 m/s step response of the simulator, both velocity semantics", b_step),
     "zenoh": ("Zenoh round trip through a router, put/subscribe and get/queryable", b_zenoh),
     "dvl": ("DVL report parsing and the simulated A50's ping", b_dvl),

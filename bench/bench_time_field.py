@@ -193,9 +193,8 @@ def jet_case(n: int = 120, speed: float = 1.0, peak: float = 0.9, width: float =
 
 def run(repeats: int = 5, quick: bool = False) -> list[Row]:
     rows: list[Row] = []
-    shapes: list[tuple[int, ...]] = [(400, 400), (40, 40, 40)] if quick else [(1000, 1000), (100, 100, 100)]
-    for shape in shapes:
-        rows += speed_rows(shape, 3 if quick else repeats)
+    for shape in ((1000, 1000), (100, 100, 100)):  # corner to corner connected (seed 0); --quick: 1 repeat
+        rows += speed_rows(shape, 1 if quick else repeats)
     z = zermelo_case()
     err = z["integrated"] / z["analytic"] - 1.0
     rows.append(Row(NAME, "Zermelo shear k=0.04/s, 100 m, V=1 m/s: analytic minimum",
