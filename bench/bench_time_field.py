@@ -10,8 +10,8 @@ Three tables in one list of rows:
   2005, scaled to the map; ``sim.current_models.DoubleGyre``) sampled on the grid; medians of the repeats
   after a warm-up (target: time field <= 2x the distance field);
 - Zermelo: the linear shear u = k y along x, start and goal on y = 0 (:func:`zermelo_min_time`, closed form):
-  the grid's time-optimal path's time against the analytic minimum (issue target 2 %), the straight line's
-  time beside it;
+  the grid's time-optimal path's time (8 and 16 neighbours) against the analytic minimum (issue target 2 %),
+  the straight line's time beside it;
 - crossing: a jet across the straight line (a Gaussian band of current along x): arrival time of the time and
   distance plans integrated along their paths in the continuous current (target: time plan >= 15 % faster).
 """
@@ -93,8 +93,8 @@ def sampled(current: Current, shape: tuple[int, int], cell: float) -> np.ndarray
     return out
 
 
-def zermelo_case(distance: float = 100.0, speed: float = 1.0, k: float = 0.04, cell: float = 1.0
-                 ) -> dict[str, float]:
+def zermelo_case(distance: float = 100.0, speed: float = 1.0, k: float = 0.04, cell: float = 1.0,
+                 neighbours: int = 8) -> dict[str, float]:
     """The shear case on a free grid: analytic minimum, the time field's path (its own cost and integrated in
     the continuous current) and the straight line's time, all [s]."""
     t_min, y_max = zermelo_min_time(distance, speed, k)
@@ -103,7 +103,7 @@ def zermelo_case(distance: float = 100.0, speed: float = 1.0, k: float = 0.04, c
     shear = lambda x, y: (k * y, 0.0)  # noqa: E731
     cur = sampled(shear, (nx, ny), cell)
     field = NeuralField(np.zeros((nx, ny), bool), (nx - 1, 0), cost="time", speed=speed, current=cur,
-                        cell_size=cell)
+                        cell_size=cell, neighbours=neighbours)
     r = field.path_from((0, 0))
     pts = r.path.astype(float) * cell
     return {
@@ -196,11 +196,15 @@ def run(repeats: int = 5, quick: bool = False) -> list[Row]:
     for shape in ((1000, 1000), (100, 100, 100)):  # corner to corner connected (seed 0); --quick: 1 repeat
         rows += speed_rows(shape, 1 if quick else repeats)
     z = zermelo_case()
+    z16 = zermelo_case(neighbours=16)
     err = z["integrated"] / z["analytic"] - 1.0
+    err16 = z16["integrated"] / z16["analytic"] - 1.0
     rows.append(Row(NAME, "Zermelo shear k=0.04/s, 100 m, V=1 m/s: analytic minimum",
                     f"{z['analytic']:.2f} s"))
     rows.append(Row(NAME, "Zermelo: 8-neighbour time-field path (integrated)",
                     f"{z['integrated']:.2f} s (+{100 * err:.1f} %)", target="<= 2 % above analytic"))
+    rows.append(Row(NAME, "Zermelo: 16-neighbour time-field path (integrated)",
+                    f"{z16['integrated']:.2f} s (+{100 * err16:.1f} %)", target="<= 2 % above analytic"))
     rows.append(Row(NAME, "Zermelo: straight line (distance plan)", f"{z['straight']:.2f} s"))
     j = jet_case()
     gain = 1.0 - j["time"] / j["distance"]

@@ -43,6 +43,7 @@ def plan(
     speed: object = None,
     current: object = None,
     cell_size: object = 1.0,
+    neighbours: int | None = None,
 ) -> PlanResult:
     """Plan a path from ``start`` to ``goal`` (cell indices) on ``occupancy`` (``occ[x, y(, z)]``, nonzero =
     obstacle).
@@ -53,7 +54,8 @@ def plan(
     (``planning_ms``; 0 without it); ``pool`` lends the field its solver buffers (``field.BufferPool``).
     ``cost`` is ``distance`` (the move length), ``time`` or ``energy`` (method ``field`` only; these need
     ``speed`` V [m/s] through the water, the water ``current`` [m/s], uniform or per cell, and ``cell_size``
-    [m]; services/planner/costs.py).  Smoothing keeps a directed plan's ``total`` of the grid path.
+    [m]; services/planner/costs.py); ``neighbours=16`` adds the (1, 2)-type moves in 2D for them.  Smoothing
+    keeps a directed plan's ``total`` of the grid path.
     """
     from services.planner import costs, grid, paper
     from services.planner import smooth as smoothing
@@ -77,7 +79,7 @@ def plan(
         from services.planner import field as field_method  # numba: only the field needs it
 
         result = field_method.NeuralField(occ, g, pool=pool, cost=cost, speed=speed, current=current,
-                                          cell_size=cell_size).path_from(s)
+                                          cell_size=cell_size, neighbours=neighbours).path_from(s)
     else:
         result = paper.paper_plan(occ, s, g, k_g=float(k_g), max_steps=max_steps)
     path, length = result.path, result.length

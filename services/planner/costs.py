@@ -32,7 +32,6 @@ from numpy.typing import NDArray
 
 from protocol.messages import PLAN_COSTS
 from services.geometry import crab_ground_speed
-from services.planner.grid import OFFSETS
 from services.planner.result import PlanningError
 
 #: The planning costs, in the order the ICD lists them (``distance`` is the default): Goal.cost's choices.
@@ -103,23 +102,27 @@ def cost_model(cost: str, shape: tuple[int, ...], *, speed: object, current: obj
     return CostModel(kind=kind, speed=v, cell_size=cs, current=cur, uniform=uniform, max_current=cmax)
 
 
-def padded_current(model: CostModel, ndim: int) -> NDArray[np.float64]:
+def padded_current(model: CostModel, pad: int = 1) -> NDArray[np.float64]:
     """The current as the kernels read it: (1, 3) when uniform, else one row per cell of the grid padded by
-    one cell on every side (flat C order), components (x, y, z) with z = 0 in 2D."""
+    ``pad`` cells on every side (flat C order), components (x, y, z) with z = 0 in 2D."""
     cur = model.current
+    ndim = cur.shape[-1]
     if model.uniform:
         out = np.zeros((1, 3), dtype=np.float64)
         out[0, :ndim] = cur
         return out
-    pshape = tuple(s + 2 for s in cur.shape[:-1])
+    pshape = tuple(s + 2 * pad for s in cur.shape[:-1])
     out = np.zeros(pshape + (3,), dtype=np.float64)
-    out[tuple(slice(1, 1 + s) for s in cur.shape[:-1])][..., :ndim] = cur
+    out[tuple(slice(pad, pad + s) for s in cur.shape[:-1])][..., :ndim] = cur
     return out.reshape(-1, 3)
 
 
-def move_tables(model: CostModel, ndim: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Per move of ``grid.OFFSETS[ndim]``: the unit direction (nm, 3) and the length [m] (nm,)."""
-    off = OFFSETS[ndim].astype(np.float64)
+def move_tables(model: CostModel, offsets: NDArray[np.int64]
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per move of the offset table (``grid.OFFSETS[ndim]`` or ``grid.OFFSETS16``): the unit direction
+    (nm, 3) and the length [m] (nm,)."""
+    ndim = offsets.shape[1]
+    off = offsets.astype(np.float64)
     norm = np.sqrt((off * off).sum(axis=1))
     unit = np.zeros((len(off), 3), dtype=np.float64)
     unit[:, :ndim] = off / norm[:, None]
@@ -150,7 +153,7 @@ def path_cost(model: CostModel, path: object) -> float:
     total = 0.0
     for a, b in zip(p[:-1], p[1:], strict=True):
         o = b - a
-        if not (np.abs(o).max() == 1):
+        if not (np.abs(o).max() == 1 or sorted(np.abs(o).tolist()) == [1, 2]):
             raise PlanningError(f"path step {tuple(a)} -> {tuple(b)} is not a neighbour move")
         if model.uniform:
             c = model.current
@@ -163,10 +166,11 @@ def path_cost(model: CostModel, path: object) -> float:
     return total
 
 
-def move_costs(model: CostModel, ndim: int) -> NDArray[np.float64]:
-    """Per move of ``grid.OFFSETS[ndim]``: its cost in a uniform current, or (a current field) a lower bound
-    over every cell: time ``d / (V + max|c|)``, energy 0."""
-    unit, step = move_tables(model, ndim)
+def move_costs(model: CostModel, offsets: NDArray[np.int64]) -> NDArray[np.float64]:
+    """Per move of the offset table: its cost in a uniform current, or (a current field) a lower bound over
+    every cell: time ``d / (V + max|c|)``, energy 0."""
+    ndim = offsets.shape[1]
+    unit, step = move_tables(model, offsets)
     if not model.uniform:
         if model.kind == "time":
             return step / (model.speed + model.max_current)
@@ -176,7 +180,7 @@ def move_costs(model: CostModel, ndim: int) -> NDArray[np.float64]:
                      for u, d in zip(unit, step, strict=True)])
 
 
-def heuristic_planes(model: CostModel, ndim: int) -> NDArray[np.float64]:
+def heuristic_planes(model: CostModel, offsets: NDArray[np.int64]) -> NDArray[np.float64]:
     """The search heuristic as K linear lower bounds (K x 3, [cost per cell of displacement]):
     ``h(x) = max(0, max_k lambda_k . x)`` for a displacement x [cells] from the search target.
 
@@ -187,8 +191,9 @@ def heuristic_planes(model: CostModel, ndim: int) -> NDArray[np.float64]:
     empty grid (in zero current the octile distance / V, in a uniform current the cost of the best pair /
     triple of moves).  Energy in a current field has no useful bound (K = 0).
     """
-    w = move_costs(model, ndim)
-    off = OFFSETS[ndim].astype(np.float64)
+    ndim = offsets.shape[1]
+    w = move_costs(model, offsets)
+    off = offsets.astype(np.float64)
     ok = np.isfinite(w) & (w > 0.0)
     idx = np.flatnonzero(ok)
     if len(idx) < ndim:
@@ -205,3 +210,4 @@ def heuristic_planes(model: CostModel, ndim: int) -> NDArray[np.float64]:
     out = np.zeros((len(lam), 3))
     out[:, :ndim] = lam
     return out
+

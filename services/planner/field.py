@@ -78,7 +78,7 @@ import numpy as np
 
 from services.planner import _kernels as K
 from services.planner import costs as C
-from services.planner.grid import BOX_BITS, COSTS, OFFSETS, Cell, as_cell, as_occupancy
+from services.planner.grid import BOX_BITS, COSTS, NEED16, OFFSETS, OFFSETS16, Cell, as_cell, as_occupancy
 from services.planner.result import PlanningError, PlanResult, no_path
 
 #: Relative tie tolerance of the climb (path rule).
@@ -129,32 +129,49 @@ def _new_state(n: int) -> dict[str, np.ndarray]:
     return {name: np.empty(n, dtype=dt) for name, dt in _STATE_DTYPES}
 
 
+def _move_model(ndim: int, neighbours: int | None, cost: str) -> tuple[np.ndarray, np.ndarray, int]:
+    """(offset table, corner/crossing rule bits, padding) of the neighbourhood: 8 (2D) / 26 (3D), or 16 in
+    2D for a directed cost (the moves of type (1, 2) as well; padding 2)."""
+    default = 8 if ndim == 2 else 26
+    if neighbours is None or neighbours == default:
+        return OFFSETS[ndim], BOX_BITS[ndim], 1
+    if ndim == 2 and neighbours == 16 and not isinstance(neighbours, bool):
+        if cost == "distance":
+            raise PlanningError("neighbours=16 needs cost 'time' or 'energy'; the distance field has 8")
+        return OFFSETS16, NEED16, 2
+    raise PlanningError(f"neighbours={neighbours!r}; use {default}" + (" or 16" if ndim == 2 else "")
+                        + f" for a {ndim}D map")
+
+
 class NeuralField:
     """The activity field of one goal on one map; answers ``path_from(start)`` for any start cell."""
 
     def __init__(self, occupancy: object, goal: object, *, pool: BufferPool | None = None,
                  cost: str = "distance", speed: object = None, current: object = None,
-                 cell_size: object = 1.0) -> None:
+                 cell_size: object = 1.0, neighbours: int | None = None) -> None:
         occ = as_occupancy(occupancy)
         self._goal: Cell = as_cell(goal, occ, "goal")
         self._costname = C.check_kind(cost)
+        table, need, pad = _move_model(occ.ndim, neighbours, cost)
         self._model: C.CostModel | None = None
         if cost != "distance":
             self._model = C.cost_model(cost, tuple(int(s) for s in occ.shape), speed=speed, current=current,
                                        cell_size=cell_size)
         self._ndim = occ.ndim
         self._shape = tuple(int(s) for s in occ.shape)
-        pshape = tuple(s + 2 for s in self._shape)
+        self._pad = pad
+        pshape = tuple(s + 2 * pad for s in self._shape)
         self._pshape = np.array(pshape, dtype=np.int64)
         strides = np.array([int(np.prod(pshape[k + 1 :])) for k in range(self._ndim)], dtype=np.int64)
         self._strides = strides
-        self._off = (OFFSETS[self._ndim] @ strides).astype(np.int64)
+        self._off = (table @ strides).astype(np.int64)
         offc = np.zeros((len(self._off), 3), dtype=np.int64)
-        offc[:, : self._ndim] = OFFSETS[self._ndim]
+        offc[:, : self._ndim] = table
         self._offc = offc
-        self._cost = COSTS[self._ndim]
-        self._need = BOX_BITS[self._ndim]
-        self._inner = tuple(slice(1, 1 + s) for s in self._shape)
+        self._table = table
+        self._cost = COSTS[self._ndim] if pad == 1 else np.sqrt((table * table).sum(axis=1)).astype(float)
+        self._need = need
+        self._inner = tuple(slice(pad, pad + s) for s in self._shape)
         pocc = np.ones(pshape, dtype=np.uint8)
         pocc[self._inner] = occ
         self._pocc = pocc
@@ -182,10 +199,10 @@ class NeuralField:
         self._complete = False
         self._directed: tuple[object, ...] = ()
         if self._model is not None:
-            unit, step = C.move_tables(self._model, self._ndim)
-            self._directed = (C.padded_current(self._model, self._ndim), unit, step, self._model.speed,
+            unit, step = C.move_tables(self._model, table)
+            self._directed = (C.padded_current(self._model, pad), unit, step, self._model.speed,
                               self._model.mode)
-            self._planes = C.heuristic_planes(self._model, self._ndim)
+            self._planes = C.heuristic_planes(self._model, table)
         self.reset()
 
     # -- state -------------------------------------------------------------------------------------------
@@ -207,11 +224,12 @@ class NeuralField:
             self._hsize[0] = 1
 
     def _flat(self, cell: Cell) -> int:
-        return int(sum((c + 1) * int(s) for c, s in zip(cell, self._strides, strict=False)))
+        return int(sum((c + self._pad) * int(s) for c, s in zip(cell, self._strides, strict=False)))
 
     def _unflat(self, flat: np.ndarray) -> np.ndarray:
         return (
-            np.stack(np.unravel_index(flat, tuple(int(s) for s in self._pshape)), axis=1).astype(np.int64) - 1
+            np.stack(np.unravel_index(flat, tuple(int(s) for s in self._pshape)), axis=1).astype(np.int64)
+            - self._pad
         )
 
     @property

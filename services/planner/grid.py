@@ -58,6 +58,30 @@ BOX_BITS: dict[int, np.ndarray] = {n: _box_bits(o) for n, o in OFFSETS.items()}
 OPPOSITE: dict[int, np.ndarray] = {n: np.arange(len(o))[::-1].copy() for n, o in OFFSETS.items()}
 
 
+def _offset_table16() -> np.ndarray:
+    """The 16-neighbourhood of 2D (the 8 neighbours and the 8 moves of type (1, 2)), lexicographic order."""
+    rows = [o for o in itertools.product(range(-2, 3), repeat=2)
+            if any(o) and sorted(abs(c) for c in o) in ([0, 1], [1, 1], [1, 2])]
+    return np.array(rows, dtype=np.int64)
+
+
+def _crossed(o: tuple[int, ...]) -> list[tuple[int, ...]]:
+    """The cells other than the origin that the segment from the origin's centre to ``o``'s crosses (its
+    corner box for a unit move; for (a, b) with |a| = 1, |b| = 2: (0, b/2), (a, b/2) and (a, b))."""
+    if max(abs(c) for c in o) <= 1:
+        return [s for s in itertools.product(*[(0, c) if c else (0,) for c in o]) if any(s)]
+    half = tuple(int(c / 2) for c in o)  # the unit step along the long axis, 0 along the short one
+    return [half, tuple(h if abs(c) == 2 else c for h, c in zip(half, o, strict=True)), o]
+
+
+#: 16-neighbour moves of 2D (``neighbours=16``, directed costs only): offsets and, per move, the bits (over
+#: this table) of the cells the move's segment crosses, which must all be free (no corner cutting).
+OFFSETS16: np.ndarray = _offset_table16()
+NEED16: np.ndarray = np.array(
+    [sum(1 << k for k, ok in enumerate(OFFSETS16.tolist()) if tuple(ok) in _crossed(tuple(om)))
+     for om in OFFSETS16.tolist()], dtype=np.int64)
+
+
 def octile(a: Cell | np.ndarray, b: Cell | np.ndarray) -> float:
     """Shortest distance between two cells on an empty grid with these moves [cells].
 

@@ -48,7 +48,6 @@ from protocol.mapfile import MapFileError, load_map
 from protocol.messages import (
     ARRIVAL_TOLERANCE,
     MAP_UPDATE_CHUNK,
-    PLAN_COSTS,
     Cancel,
     CurrentEstimate,
     Goal,

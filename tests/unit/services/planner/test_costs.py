@@ -13,7 +13,18 @@ from services.controller.compensation import feasibility
 from services.geometry import crab_ground_speed
 from services.planner import NeuralField, PlanningError, plan
 from services.planner.costs import cost_model, path_cost
+from services.planner.smooth import touched_cells
 from tests.unit.reference import _allowed, distance_array
+
+
+def allowed16(occ: np.ndarray, a: tuple[int, ...], o: tuple[int, ...]) -> bool:
+    """A move of the 16-neighbourhood: every cell its segment touches is inside and free (a unit move's
+    corner box, the ICD rule; a (1, 2) move crosses 4 cells and no cell corner)."""
+    b = tuple(p + q for p, q in zip(a, o, strict=True))
+    if max(abs(c) for c in o) == 1:
+        return _allowed(occ, a, o)
+    cells = touched_cells(a, b)
+    return all(0 <= c[k] < occ.shape[k] for c in cells for k in range(2)) and not any(occ[c] for c in cells)
 
 
 def ground_speeds(u: tuple[float, ...], c: tuple[float, ...], v: float) -> tuple[float, float] | None:
@@ -38,10 +49,13 @@ def brute_cost(kind: str, u: tuple[float, ...], d: float, c: tuple[float, ...], 
 
 
 def brute_field(occ: np.ndarray, goal: tuple[int, ...], kind: str, v: float, cur: np.ndarray,
-                cell: float) -> np.ndarray:
+                cell: float, sixteen: bool = False) -> np.ndarray:
     """D(i) = min_j cost(i -> j) + D(j) by a plain directed Dijkstra over reversed edges (heapq)."""
     ndim = occ.ndim
     moves = [o for o in itertools.product((-1, 0, 1), repeat=ndim) if any(o)]
+    if sixteen:
+        moves += [o for o in itertools.product(range(-2, 3), repeat=2) if sorted(map(abs, o)) == [1, 2]]
+    allowed = allowed16 if sixteen else _allowed
     uniform = cur.shape == (ndim,)
     dist = {goal: 0.0}
     heap = [(0.0, goal)]
@@ -52,7 +66,7 @@ def brute_field(occ: np.ndarray, goal: tuple[int, ...], kind: str, v: float, cur
             continue
         done.add(j)
         for o in moves:
-            if not _allowed(occ, j, o):
+            if not allowed(occ, j, o):
                 continue
             i = tuple(a + b for a, b in zip(j, o, strict=True))  # the move i -> j has offset -o
             n = math.sqrt(sum(x * x for x in o))
@@ -268,3 +282,38 @@ def test_zermelo_grid_path_is_measured_against_the_minimum():
     # the straight line in this current (zero on y = 0) takes distance / V
     line = np.array([[0.0, 0.0], [100.0, 0.0]])
     assert polyline_time(line, lambda x, y: (0.04 * y, 0.0), 1.0) == pytest.approx(100.0)
+
+
+@pytest.mark.parametrize("kind", ["time", "energy"])
+@pytest.mark.parametrize("uniform", [True, False])
+def test_sixteen_neighbours_equal_brute_force_and_never_cut_a_corner(kind, uniform):
+    rng = np.random.default_rng(40 + uniform * 2 + (kind == "time"))
+    for _ in range(5):
+        occ, goal, cur = random_case(rng, (9, 8), uniform, 1.0)
+        ref = brute_field(occ, goal, kind, 1.0, cur, 1.5, sixteen=True)
+        f = NeuralField(occ, goal, cost=kind, speed=1.0, current=cur, cell_size=1.5, neighbours=16)
+        got = f.distances
+        assert np.array_equal(np.isinf(got), np.isinf(ref))
+        fin = np.isfinite(ref)
+        np.testing.assert_allclose(got[fin], ref[fin], rtol=1e-9, atol=1e-9)
+        model = cost_model(kind, occ.shape, speed=1.0, current=cur, cell_size=1.5)
+        for s in [tuple(int(x) for x in c) for c in np.argwhere(np.isfinite(ref))][:10]:
+            r = f.path_from(s)
+            steps = np.diff(r.path, axis=0)
+            assert all(allowed16(occ, tuple(int(x) for x in p), tuple(int(x) for x in o))
+                       for p, o in zip(r.path[:-1], steps, strict=True))
+            assert path_cost(model, r.path) == pytest.approx(ref[s], rel=1e-9, abs=1e-9)
+
+
+def test_sixteen_neighbours_only_for_directed_costs_in_2d():
+    with pytest.raises(PlanningError, match="needs cost 'time' or 'energy'"):
+        NeuralField(np.zeros((5, 5), bool), (4, 4), neighbours=16)
+    with pytest.raises(PlanningError, match="neighbours=16"):
+        NeuralField(np.zeros((4, 4, 4), bool), (3, 3, 3), cost="time", speed=1.0, neighbours=16)
+    with pytest.raises(PlanningError, match="neighbours=12"):
+        NeuralField(np.zeros((5, 5), bool), (4, 4), cost="time", speed=1.0, neighbours=12)
+
+
+def test_zermelo_sixteen_neighbours_within_two_percent():
+    z = zermelo_case(neighbours=16)
+    assert z["analytic"] < z["integrated"] < 1.02 * z["analytic"]  # measured +1.2 %
