@@ -340,26 +340,23 @@ class NeuralField:
         cap = int(self._dist[sf]) + 3
         out = np.empty(cap, dtype=np.int64)
         k = K.climb(self._occ_flat, self._off, self._cost, self._need, self._dist, sf, TIE_EPS, out)
-        if k <= 0:  # cannot happen for a settled start; never return a non-path
-            raise RuntimeError(f"activity climb from {s} stopped after {-k} cells")
-        path = self._unflat(out[:k])
-        steps = np.diff(path, axis=0)
-        length = math.fsum(np.sqrt((steps * steps).sum(axis=1)).tolist())
-        return PlanResult(reached=True, path=path, length=length, method="field",
-                          expanded=self.expanded - before)
+        return self._climbed(s, out, k, before)
 
     def _climb_directed(self, s: Cell, sf: int, before: int) -> PlanResult:
-        assert self._model is not None
         out = np.empty(int(np.count_nonzero(self._occ_flat == 0)) + 2, dtype=np.int64)
         k = K.climb_directed(self._occ_flat, self._off, self._need, self._dist, sf, TIE_EPS, out,
                              *self._directed)
+        return self._climbed(s, out, k, before, total=float(self._dist[sf]))
+
+    def _climbed(self, s: Cell, out: np.ndarray, k: int, before: int, total: float = math.nan) -> PlanResult:
+        """The result of a climb that wrote ``k`` flat cells to ``out`` (``k <= 0``: it got stuck)."""
         if k <= 0:  # cannot happen for a settled start; never return a non-path
             raise RuntimeError(f"{self._costname} climb from {s} stopped after {-k} cells")
         path = self._unflat(out[:k])
         steps = np.diff(path, axis=0)
         length = math.fsum(np.sqrt((steps * steps).sum(axis=1)).tolist())
         return PlanResult(reached=True, path=path, length=length, method="field",
-                          expanded=self.expanded - before, cost=self._costname, total=float(self._dist[sf]))
+                          expanded=self.expanded - before, cost=self._costname, total=total)
 
     # -- map changes -------------------------------------------------------------------------------------
     def update(self, cells: Iterable[object], blocked: bool | Iterable[bool]) -> None:
