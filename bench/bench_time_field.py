@@ -33,6 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench.report import Row, rows_table
 from services.geometry import crab_ground_speed
 from services.planner import NeuralField
+from services.planner.costs import cost_model, path_cost
 
 NAME = "time_field"
 
@@ -174,7 +175,8 @@ def jet_case(n: int = 120, speed: float = 1.0, peak: float = 0.9, width: float =
     """A diagonal crossing, (0, 0) to (n-1, n-1) [1 m cells], of a jet along -x of ``peak`` [m/s] at y = n/2
     with Gaussian half-width ``width`` [m]: the straight diagonal meets it at 45 deg, against it; the time
     plan may cross it square and make its x progress outside.  Both plans' times are integrated along their
-    paths in the continuous current (:func:`polyline_time`)."""
+    paths in the continuous current (:func:`polyline_time`); the energy proxy of each plan (and of the
+    energy plan) is its grid cost (``costs.path_cost``, docs/planner.md)."""
     yc = n / 2.0
 
     def jet(x: float, y: float) -> tuple[float, float]:
@@ -183,11 +185,13 @@ def jet_case(n: int = 120, speed: float = 1.0, peak: float = 0.9, width: float =
     cur = sampled(jet, (n, n), 1.0)
     occ = np.zeros((n, n), bool)
     start, goal = (0, 0), (n - 1, n - 1)
+    energy = cost_model("energy", (n, n), speed=speed, current=cur)
     out: dict[str, float] = {}
-    for cost in ("distance", "time"):
+    for cost in ("distance", "time", "energy"):
         f = NeuralField(occ, goal, cost=cost, speed=speed, current=cur)
-        path = f.path_from(start).path.astype(float)
-        out[cost] = polyline_time(path, jet, speed)
+        path = f.path_from(start).path
+        out[cost] = polyline_time(path.astype(float), jet, speed)
+        out[f"{cost}_energy"] = path_cost(energy, path)
     return out
 
 
@@ -211,6 +215,9 @@ def run(repeats: int = 5, quick: bool = False) -> list[Row]:
     rows.append(Row(NAME, "jet crossing: distance plan arrival", f"{j['distance']:.1f} s"))
     rows.append(Row(NAME, "jet crossing: time plan arrival", f"{j['time']:.1f} s ({100 * gain:.0f} % faster)",
                     target=">= 15 % faster"))
+    for cost in ("distance", "time", "energy"):
+        rows.append(Row(NAME, f"jet crossing: {cost} plan's energy proxy (arrival {j[cost]:.1f} s)",
+                        f"{j[cost + '_energy']:.1f} m^3/s^2"))
     return rows
 
 
