@@ -61,7 +61,9 @@ order of ``D + h`` with h the cheapest cost over the empty grid (``costs.heurist
 uniform current; ``octile * cell / (V + max|c|)`` for a current field; none for energy in a field), admissible
 and consistent, lazy and resumable as above; the climb minimises ``cost(i -> j) + D_j``.  The distance field
 keeps its own kernels untouched.  Map updates on a directed field **reset** it (re-solved lazily on the next
-query).  ``distance`` / ``total`` are then in the cost's unit (seconds for time).
+query).  ``distance`` / ``total`` are then in the cost's unit (seconds for time).  ``neighbours=16`` (2D,
+directed costs only) adds the moves of type (1, 2) (``grid.OFFSETS16``: allowed when the four cells their
+segment crosses are free); the grid is then padded by two cells.
 
 This module imports numpy and the standard library; the compiled kernels live in ``_kernels`` (the only
 module that imports numba).  It reads no clock: timing is the caller's (``api.plan(clock=...)``).  Solver

@@ -12,6 +12,9 @@ sub-offset of offset ``m``.  Knowing which neighbours of a cell are free (one bi
 iff ``free_bits & BOX_BITS[m] == BOX_BITS[m]``.  Moves are symmetric (the box of a -> b is the box of
 b -> a), so a distance from the goal equals the distance to it.
 
+``OFFSETS16`` / ``NEED16`` are the 2D 16-neighbourhood of the directed costs (docs/planner.md, "Current-aware
+costs"): the 8 moves and the 8 of type (1, 2), each allowed iff every cell its segment crosses is free.
+
 This module imports only numpy and the standard library.
 """
 
