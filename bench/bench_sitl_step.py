@@ -20,8 +20,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from protocol import vehicle_session as vs
 from protocol.mavlink import link as ml_link
-from services.estimator.calibrate import Link
+from services.estimator.calibrate import Link, VehicleError
 from sitl import process
 
 PARAMS = ["PSC_VELXY_P", "PSC_VELXY_I", "PSC_VELXY_D", "PSC_VELXY_IMAX", "PSC_VELXY_FLTE",
@@ -34,35 +35,31 @@ PARAMS = ["PSC_VELXY_P", "PSC_VELXY_I", "PSC_VELXY_D", "PSC_VELXY_IMAX", "PSC_VE
 
 
 class SimState(threading.Thread):
-    """Reads SIM_STATE (true NED velocity [m/s]) from SERIAL1 in the background."""
+    """Reads SIM_STATE (true NED velocity [m/s]) from SERIAL1 in the background, through its own
+    :class:`Link` (one thread per connection)."""
 
     def __init__(self, url: str) -> None:
         super().__init__(daemon=True)
-        self.url = url
+        self.link = Link(url, session=vs.VehicleSession(source_system=254,
+                                                        source_component=ml_link.GCS_COMPONENT))
         self.latest: tuple[float, ...] | None = None  # t, vn, ve, vd [m/s], yaw [rad]
         self.stop = threading.Event()
 
+    def _on_sim_state(self, ev: vs.SimState) -> None:
+        self.latest = (time.monotonic(), *ev.velocity, ev.yaw)
+
     def run(self) -> None:
-        conn = None
-        for _ in range(100):
-            try:
-                conn = ml_link.connect(self.url, source_system=254, source_component=ml_link.GCS_COMPONENT)
-                break
-            except OSError:
-                time.sleep(0.5)
-        if conn is None:
+        link = self.link
+        link.on_sim_state = self._on_sim_state
+        try:
+            link.open(timeout=50.0)
+            while not self.stop.is_set():
+                link.request(ml_link.mav2.MAVLINK_MSG_ID_SIM_STATE, 20.0)  # again every 2 s
+                link.pump(2.0)
+        except (VehicleError, OSError):  # no SITL, or it stopped under the link
             return
-        last_req = 0.0
-        while not self.stop.is_set():
-            if time.monotonic() - last_req > 2.0:
-                conn.mav.heartbeat_send(6, 8, 0, 0, 0)
-                conn.mav.command_long_send(1, 1, ml_link.mav2.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                                           ml_link.mav2.MAVLINK_MSG_ID_SIM_STATE, 50000, 0, 0, 0, 0, 0)
-                last_req = time.monotonic()
-            m = conn.recv_match(type="SIM_STATE", blocking=True, timeout=0.2)
-            if m is not None:
-                self.latest = (time.monotonic(), m.vn, m.ve, m.vd, m.yaw)
-        conn.close()
+        finally:
+            link.close()
 
 
 def connect(sitl: process.SitlProcess) -> tuple[Link, SimState]:

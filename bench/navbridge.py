@@ -5,49 +5,30 @@ comparisons (bench/bench_estimate.py): it can leave out ``motor_pwm`` and put th
 :class:`NavBridge` is a GCS-side MAVLink session (services.estimator.calibrate.Link: HEARTBEAT,
 COMMAND_ACKs, GUIDED, arming, velocity targets) that, on every LOCAL_POSITION_NED, publishes a
 NavState on ``uuv/{v}/nav`` with ``motor_pwm`` (the latest SERVO_OUTPUT_RAW, servo1..8) and
-``dvl_water_velocity`` (the latest DEBUG_VECT ``DVL_WATER`` water track rotated to NED by the
-attitude, while fresher than :data:`DVL_FRESH`), as the controller should.
+``dvl_water_velocity`` (the latest DEBUG_VECT ``DVL_WATER`` water track in NED, at most
+:data:`protocol.vehicle_session.DVL_MAX_AGE` old), as the controller does: both read by its
+:class:`protocol.vehicle_session.VehicleSession`.
 """
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from protocol.frames import body_to_ned
 from protocol.mavlink import ardusub as ml_sub
-from protocol.mavlink import companion as ml_comp
 from protocol.messages import NavState
 from services.estimator.calibrate import Link
 
-DVL_FRESH = 0.5  # [s] a water track older than this is not forwarded (the DVL lost lock)
 RATE_HZ = 20.0  # [Hz] LOCAL_POSITION_NED, ATTITUDE, SERVO_OUTPUT_RAW requested at this rate
 
 
 @dataclass
 class NavBridge(Link):
     publish: Callable[[NavState], None] | None = None
-    armed: bool = False
-    mode: str = "MANUAL"
-    dvl: tuple[float, float, float] | None = None  # body frame [m/s]
-    dvl_at: float = -math.inf  # [s] monotonic time of the last water track
     published: list[NavState] = field(default_factory=list)
     send_pwm: bool = True  # motor_pwm in the NavStates
     commanded: tuple[float, float, float] | None = None  # NavState.commanded (today's controller's field)
-
-    def _dispatch(self, msg: object) -> None:
-        kind = msg.get_type()  # type: ignore[attr-defined]
-        if msg.get_srcSystem() == self.target:  # type: ignore[attr-defined]
-            if kind == "DEBUG_VECT":
-                track = ml_comp.parse_dvl_water_track(msg)  # type: ignore[arg-type]
-                if track is not None:
-                    self.dvl, self.dvl_at = track, self.clock()
-            elif kind == "HEARTBEAT":
-                hb = ml_comp.parse_heartbeat(msg)  # type: ignore[arg-type]
-                self.armed, self.mode = hb.armed, hb.mode
-        super()._dispatch(msg)
 
     def start(self, dvl: bool = False) -> None:
         """Ask for the telemetry (and the water track) at :data:`RATE_HZ`; publish from now on."""
@@ -59,14 +40,11 @@ class NavBridge(Link):
     def _on_sample(self, link: Link) -> None:
         if self.publish is None or self.position is None or self.velocity is None:
             return
-        att = self.attitude or (0.0, 0.0, 0.0)
-        dvl = None
-        if self.dvl is not None and self.clock() - self.dvl_at <= DVL_FRESH:
-            dvl = body_to_ned(self.dvl, *att)
-        nav = NavState(stamp=time.time(), position=self.position, velocity=self.velocity, attitude=att,
-                       depth=self.position[2], armed=self.armed, mode=self.mode,
-                       motor_pwm=self.pwm if self.send_pwm else None, dvl_water_velocity=dvl,
-                       commanded=self.commanded)
+        st = self.session.state(self.clock(), time.time())
+        nav = NavState(stamp=st.stamp, position=st.position, velocity=st.velocity, attitude=st.attitude,
+                       depth=st.position[2], armed=st.armed, mode=st.mode,
+                       motor_pwm=st.motor_pwm if self.send_pwm else None,
+                       dvl_water_velocity=st.dvl_water_velocity, commanded=self.commanded)
         self.published.append(nav)
         self.publish(nav)
 

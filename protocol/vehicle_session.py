@@ -137,8 +137,20 @@ class ParamValue:
     value: float
 
 
+@dataclass(frozen=True, slots=True, kw_only=True)
+class SimState:
+    """SIM_STATE of ArduPilot's SITL: the simulated vehicle's true state (altitude and velocity finite)."""
+
+    latitude_e7: int  # [1e-7 deg]
+    longitude_e7: int  # [1e-7 deg]
+    altitude: float  # [m] AMSL
+    velocity: tuple[float, float, float]  # NED over ground [m/s]
+    yaw: float  # [rad]
+
+
 Event = (VehicleFound | VehicleMoved | LinkUp | Heartbeat | ModeChanged | ArmingChanged | CommandAck
-         | StatusText | EkfOrigin | Position | Attitude | Depth | MotorOutputs | WaterTrack | ParamValue)
+         | StatusText | EkfOrigin | Position | Attitude | Depth | MotorOutputs | WaterTrack | ParamValue
+         | SimState)
 
 
 @dataclass(frozen=True, slots=True)
@@ -390,6 +402,15 @@ class VehicleSession:
             out.append(ParamValue(name=name, value=value))
         return True
 
+    def _on_sim_state(self, msg: Any, now: float, address: Address, out: list[Event]) -> bool:
+        alt, vel = float(msg.alt), (float(msg.vn), float(msg.ve), float(msg.vd))
+        if not all(math.isfinite(v) for v in (alt, *vel)):
+            self.counts["non_finite"] += 1
+            return False
+        out.append(SimState(latitude_e7=int(msg.lat_int), longitude_e7=int(msg.lon_int), altitude=alt,
+                            velocity=vel, yaw=float(msg.yaw)))
+        return True
+
     # ----------------------------------------------------------------- send
     def begin_command(self, command: int, build: Callable[[int], Any], deadline: float) -> None:
         """Send the COMMAND_LONG ``build(confirmation)`` (from the next :meth:`due`) until a
@@ -499,4 +520,5 @@ _HANDLERS: dict[str, _Handler] = {
     "STATUSTEXT": VehicleSession._on_statustext,
     "GPS_GLOBAL_ORIGIN": VehicleSession._on_origin,
     "PARAM_VALUE": VehicleSession._on_param_value,
+    "SIM_STATE": VehicleSession._on_sim_state,
 }

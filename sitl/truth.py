@@ -204,12 +204,13 @@ class Bridge:
                     self.core.ref = (round(ev.latitude * 1e7), round(ev.longitude * 1e7), ev.altitude)
                     log.info("EKF origin %s", self.core.ref)
             found = any(isinstance(ev, vs.VehicleFound) for ev in events)
-            if found or msg.get_type() != "SIM_STATE":
+            sim = next((ev for ev in events if isinstance(ev, vs.SimState)), None)
+            if found or sim is None:
                 truth = None
             else:
                 self.last_sim_state = time.monotonic()
-                started = self.core.on_sim_state(int(msg.lat_int), int(msg.lon_int), float(msg.alt),
-                                                 float(msg.vn), float(msg.ve), float(msg.vd))
+                started = self.core.on_sim_state(sim.latitude_e7, sim.longitude_e7, sim.altitude,
+                                                 *sim.velocity)
                 truth = self.core.truth(time.time())
                 collisions = self.core.collisions
         if found:

@@ -37,7 +37,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from protocol import vehicle_session as vs
-from protocol.mavlink import ardusub as ml_sub
 from protocol.mavlink import companion as ml_comp
 from protocol.mavlink import link as ml_link
 from services.estimator import thrust_model as tm
@@ -61,35 +60,59 @@ class VehicleError(RuntimeError):
 
 @dataclass
 class Link:
-    """A bounded, single-threaded MAVLink client of one ArduSub vehicle (GCS side); what its
-    messages mean is read by :class:`protocol.vehicle_session.VehicleSession`."""
+    """A bounded, single-threaded MAVLink client of one ArduSub vehicle (GCS side): it owns the
+    socket; what the vehicle's messages mean and what to send when (the vehicle's ids, the GCS
+    HEARTBEAT, a command's retries until its COMMAND_ACK) is
+    :class:`protocol.vehicle_session.VehicleSession`."""
 
     url: str
     clock: Callable[[], float] = time.monotonic
-    target: int = 0
     conn: object = None
     session: vs.VehicleSession = field(default_factory=lambda: vs.VehicleSession(
         source_system=ml_link.GCS_SYSTEM, source_component=ml_link.GCS_COMPONENT))
-    pwm: tuple[int, ...] | None = None  # SERVO_OUTPUT_RAW servo1.. [us]
-    velocity: tuple[float, float, float] | None = None  # LOCAL_POSITION_NED vx, vy, vz [m/s]
-    position: tuple[float, float, float] | None = None  # [m]
-    attitude: tuple[float, float, float] | None = None  # roll, pitch, yaw [rad]
-    texts: list[str] = field(default_factory=list)
     on_sample: Callable[[Link], None] | None = None  # called on every LOCAL_POSITION_NED
-    _last_hb: float = -math.inf
-    _acks: dict[int, int] = field(default_factory=dict)
+    on_sim_state: Callable[[vs.SimState], None] | None = None  # called on every SIM_STATE (SITL's truth)
+
+    # what the session has read of the vehicle (None before the first)
+    @property
+    def target(self) -> int:
+        return self.session.target_system or 0
+
+    @property
+    def pwm(self) -> tuple[int, ...] | None:  # SERVO_OUTPUT_RAW servo1.. [us]
+        return self.session.pwm
+
+    @property
+    def velocity(self) -> tuple[float, float, float] | None:  # LOCAL_POSITION_NED vx, vy, vz [m/s]
+        return self.session.velocity if self.session.have_position else None
+
+    @property
+    def position(self) -> tuple[float, float, float] | None:  # [m]
+        return self.session.position if self.session.have_position else None
+
+    @property
+    def attitude(self) -> tuple[float, float, float] | None:  # roll, pitch, yaw [rad]
+        return self.session.attitude if self.session.have_attitude else None
+
+    @property
+    def texts(self) -> list[str]:
+        return [text for _, _, text in self.session.texts]
 
     def open(self, timeout: float = 60.0) -> Link:
-        self.conn = ml_link.connect(self.url, source_system=ml_link.GCS_SYSTEM,
-                                    source_component=ml_link.GCS_COMPONENT)
+        """Connect (retried while the peer is not listening) and wait for the vehicle's HEARTBEAT."""
         end = self.clock() + timeout
-        while self.clock() < end:
-            self._keepalive()
-            msg = self.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)  # type: ignore[attr-defined]
-            if msg is not None and msg.get_srcComponent() == ml_link.VEHICLE_COMPONENT \
-                    and msg.type == ml_link.mav2.MAV_TYPE_SUBMARINE:
-                self.target = msg.get_srcSystem()
-                self.session.handle(msg, self.clock())  # the session's vehicle too
+        for _ in range(1_000_000):
+            if self.clock() >= end:
+                break
+            if self.conn is None:
+                try:
+                    self.conn = ml_link.connect(self.url, source_system=self.session.source_system,
+                                                source_component=self.session.source_component)
+                except OSError:  # e.g. tcp: the vehicle does not listen yet
+                    self.pump(min(0.5, max(0.0, end - self.clock())))
+                    continue
+            self.pump(min(0.5, max(0.0, end - self.clock())))
+            if self.session.target_system is not None:
                 return self
         raise VehicleError(f"no submarine HEARTBEAT on {self.url} within {timeout:.0f} s")
 
@@ -100,91 +123,80 @@ class Link:
     def send(self, msg: object) -> None:
         self.conn.mav.send(msg)  # type: ignore[attr-defined]
 
-    def _keepalive(self) -> None:
-        now = self.clock()
-        if now - self._last_hb >= 1.0 and self.conn is not None:
+    def _flush(self) -> None:
+        """Send what the session says is due (the GCS HEARTBEAT, command attempts)."""
+        for msg in self.session.due(self.clock()):
             try:
-                self.send(ml_comp.companion_heartbeat())
+                self.send(msg)
             except OSError:
                 pass  # udpin: no peer yet
-            self._last_hb = now
 
     def pump(self, duration: float) -> None:
-        """Read and dispatch messages for ``duration`` [s]."""
+        """Read and dispatch messages for ``duration`` [s] (waits without a connection)."""
         end = self.clock() + duration
         for _ in range(1_000_000):
-            self._keepalive()
+            self._flush()
             left = end - self.clock()
             if left <= 0.0:
                 return
+            if self.conn is None:
+                time.sleep(min(0.05, left))
+                continue
             msg = self.conn.recv_match(blocking=True, timeout=min(0.05, left))  # type: ignore[attr-defined]
             if msg is not None:
                 self._dispatch(msg)
 
     def _dispatch(self, msg: object) -> None:
-        """Read one message through the session (:mod:`protocol.vehicle_session`)."""
-        if msg.get_srcSystem() != self.target:  # type: ignore[attr-defined]
-            return
+        """Read one message through the session; the hooks see its samples."""
         for ev in self.session.handle(msg, self.clock()):
-            if isinstance(ev, vs.MotorOutputs):
-                self.pwm = ev.pwm
-            elif isinstance(ev, vs.Attitude):
-                self.attitude = ev.attitude
-            elif isinstance(ev, vs.Position):
-                self.velocity, self.position = ev.velocity, ev.position
-                if self.on_sample is not None:
-                    self.on_sample(self)
-            elif isinstance(ev, vs.CommandAck):
-                self._acks[ev.command] = ev.result
-            elif isinstance(ev, vs.StatusText):
-                self.texts.append(ev.text)
+            if isinstance(ev, vs.Position) and self.on_sample is not None:
+                self.on_sample(self)
+            elif isinstance(ev, vs.SimState) and self.on_sim_state is not None:
+                self.on_sim_state(ev)
 
-    def command(self, msg: object, command: int, timeout: float = 3.0) -> int:
-        """Send a COMMAND_LONG and return its COMMAND_ACK result (-1 if none came)."""
-        self._acks.pop(command, None)
-        self.send(msg)
-        end = self.clock() + timeout
+    def command(self, build: Callable[[int], object], command: int, timeout: float = 3.0) -> int:
+        """Send the COMMAND_LONG ``build(confirmation)`` until its COMMAND_ACK (the session's
+        attempts) and return its result (-1 if none came within ``timeout`` [s])."""
+        self.session.begin_command(command, build, self.clock() + timeout)
+        end = self.clock() + timeout + 0.1
         for _ in range(10_000):
-            if command in self._acks or self.clock() >= end:
+            if self.session.command_done(command) or self.clock() >= end:
                 break
             self.pump(0.05)
-        return self._acks.pop(command, -1)
+        result = self.session.command_result(command)
+        return -1 if result is None else result
 
-    def request(self, message_id: int, rate_hz: float) -> None:
-        cmd = ml_comp.message_interval_command(self.target, ml_link.VEHICLE_COMPONENT, message_id,
-                                               1.0 / rate_hz)
-        self.command(cmd, ml_link.mav2.MAV_CMD_SET_MESSAGE_INTERVAL)
+    def request(self, message_id: int, rate_hz: float) -> int:
+        """MAV_CMD_SET_MESSAGE_INTERVAL: ``message_id`` at ``rate_hz``; the COMMAND_ACK's result."""
+        t, c = self.target, self.session.target_component
+        return self.command(lambda conf: ml_comp.message_interval_command(t, c, message_id, 1.0 / rate_hz,
+                                                                          confirmation=conf),
+                            ml_link.mav2.MAV_CMD_SET_MESSAGE_INTERVAL)
 
     def set_param(self, name: str, value: float) -> None:
-        self.conn.mav.param_set_send(self.target, ml_link.VEHICLE_COMPONENT,  # type: ignore[attr-defined]
-                                     name.encode(), float(value), ml_link.mav2.MAV_PARAM_TYPE_REAL32)
+        self.send(ml_comp.param_set(self.target, self.session.target_component, name, value))
         self.pump(0.2)
 
     def get_param(self, name: str, timeout: float = 3.0) -> float | None:
         """PARAM_REQUEST_READ ``name``; its PARAM_VALUE, or None."""
-        self.conn.mav.param_request_read_send(self.target, ml_link.VEHICLE_COMPONENT,  # type: ignore[attr-defined]
-                                              name.encode(), -1)
+        self.session.params.pop(name, None)
+        self.send(ml_comp.param_request_read(self.target, self.session.target_component, name))
         end = self.clock() + timeout
         for _ in range(10_000):
-            if self.clock() >= end:
-                return None
-            msg = self.conn.recv_match(blocking=True, timeout=0.1)  # type: ignore[attr-defined]
-            self._keepalive()
-            if msg is None:
-                continue
-            if msg.get_type() == "PARAM_VALUE" and ml_sub.param_id(msg.param_id) == name:
-                return float(msg.param_value)
-            self._dispatch(msg)
-        return None
+            if name in self.session.params or self.clock() >= end:
+                break
+            self.pump(0.05)
+        return self.session.params.get(name)
 
     def guided_and_arm(self, timeout: float = 120.0) -> None:
         """GUIDED (retried every 2 s: refused until the EKF has a position), then arm."""
+        t, c = self.target, self.session.target_component
         end = self.clock() + timeout
         ok = False
         for _ in range(10_000):
             if self.clock() >= end:
                 break
-            r = self.command(ml_comp.set_mode_command(self.target, ml_link.VEHICLE_COMPONENT, "GUIDED"),
+            r = self.command(lambda conf: ml_comp.set_mode_command(t, c, "GUIDED", confirmation=conf),
                              ml_link.mav2.MAV_CMD_DO_SET_MODE)
             if r == ml_link.mav2.MAV_RESULT_ACCEPTED:
                 ok = True
@@ -193,7 +205,8 @@ class Link:
         if not ok:
             raise VehicleError(f"GUIDED refused for {timeout:.0f} s: {self.texts[-3:]}")
         for force in (False, True):
-            r = self.command(ml_comp.arm_command(self.target, ml_link.VEHICLE_COMPONENT, True, force=force),
+            r = self.command(lambda conf, f=force: ml_comp.arm_command(t, c, True, force=f,
+                                                                       confirmation=conf),
                              ml_link.mav2.MAV_CMD_COMPONENT_ARM_DISARM)
             if r == ml_link.mav2.MAV_RESULT_ACCEPTED:
                 return
@@ -201,7 +214,8 @@ class Link:
         raise VehicleError(f"arming refused: {self.texts[-3:]}")
 
     def disarm(self) -> None:
-        self.command(ml_comp.arm_command(self.target, ml_link.VEHICLE_COMPONENT, False),
+        t, c = self.target, self.session.target_component
+        self.command(lambda conf: ml_comp.arm_command(t, c, False, confirmation=conf),
                      ml_link.mav2.MAV_CMD_COMPONENT_ARM_DISARM)
 
     def fly(self, v_ned: Sequence[float], duration: float, rate_hz: float = 10.0) -> None:
@@ -210,7 +224,7 @@ class Link:
         for _ in range(int(duration * rate_hz) + 2):
             if self.clock() >= end:
                 return
-            self.send(ml_comp.velocity_setpoint(self.target, ml_link.VEHICLE_COMPONENT, v_ned))
+            self.send(ml_comp.velocity_setpoint(self.target, self.session.target_component, v_ned))
             self.pump(min(1.0 / rate_hz, max(0.0, end - self.clock())))
 
 

@@ -95,6 +95,20 @@ def test_telemetry_events() -> None:
     assert s.state(1.51, stamp=1234.0).dvl_water_velocity is None  # older than 0.5 s: no water lock
 
 
+def sim_state(alt: float, vn: float) -> ml_link.Message:
+    return wire(mav2.MAVLink_sim_state_message(1, 0, 0, 0, 0.0, 0.0, 0.5, 0, 0, 0, 0, 0, 0, 47.0, 8.0, alt,
+                                               0, 0, vn, -0.25, 0.125, lat_int=470000001, lon_int=80000002))
+
+
+def test_sim_state_is_the_sitl_truth_and_non_finite_is_refused() -> None:
+    s = found()
+    assert s.handle(sim_state(-1.5, 0.5), 1.0) == [
+        vs.SimState(latitude_e7=470000001, longitude_e7=80000002, altitude=-1.5, velocity=(0.5, -0.25, 0.125),
+                    yaw=0.5)]
+    assert s.handle(sim_state(math.nan, 0.5), 1.0) == [] and s.handle(sim_state(0.0, math.inf), 1.0) == []
+    assert s.counts["non_finite"] == 2
+
+
 def test_the_water_track_is_rotated_by_the_last_attitude() -> None:
     s = found()
     s.handle(wire(ml_veh.attitude(0, 0.0, 0.0, math.pi / 2)), 1.0)  # heading east

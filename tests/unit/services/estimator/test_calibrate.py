@@ -43,15 +43,21 @@ def test_the_link_reads_the_vehicle_through_the_session():
         (out,) = codec.decode(codec.encode(msg))
         return out
 
-    samples = []
-    link = calibrate.Link("udpin:127.0.0.1:0", clock=lambda: 5.0, target=1, on_sample=samples.append)
-    link.session.handle(wire(ml_veh.vehicle_heartbeat("MANUAL", False)), 5.0)  # as open() does
+    samples, truth = [], []
+    link = calibrate.Link("udpin:127.0.0.1:0", clock=lambda: 5.0, on_sample=samples.append,
+                          on_sim_state=truth.append)
+    assert link.target == 0 and link.pwm is None and link.velocity is None and link.attitude is None
+    link._dispatch(wire(ml_veh.vehicle_heartbeat("MANUAL", False)))  # the session finds the vehicle
     link._dispatch(wire(ml_link.mav2.MAVLink_servo_output_raw_message(0, 0, *([1500, 1600] * 3 + [0] * 10))))
     link._dispatch(wire(ml_veh.attitude(0, 0.0, 0.0, 0.5)))
     link._dispatch(wire(ml_veh.local_position_ned(0, (1.0, 2.0, 3.0), (0.5, 0.0, 0.0))))
     link._dispatch(wire(ml_veh.command_ack(176, 0, 255, 191)))
     link._dispatch(wire(ml_veh.statustext(4, "PreArm: EKF not started")))
+    link._dispatch(wire(ml_link.mav2.MAVLink_sim_state_message(1, 0, 0, 0, 0, 0, 0.5, *[0] * 6, 47.0, 8.0,
+                                                               -1.0, 0, 0, 0.25, 0.0, 0.0)))
     link._dispatch(wire(ml_veh.local_position_ned(0, (9.0, 9.0, 9.0), (9.0, 9.0, 9.0)), system=7))  # not it
-    assert link.pwm == (1500, 1600) * 3 and link.attitude == (0.0, 0.0, 0.5)
+    assert link.target == 1 and link.pwm == (1500, 1600) * 3 and link.attitude == (0.0, 0.0, 0.5)
     assert link.position == (1.0, 2.0, 3.0) and link.velocity == (0.5, 0.0, 0.0) and samples == [link]
-    assert link._acks == {176: 0} and link.texts == ["PreArm: EKF not started"]
+    assert link.session.acks == {176: (0, 5.0)} and link.texts == ["PreArm: EKF not started"]
+    assert [ev.velocity for ev in truth] == [(0.25, 0.0, 0.0)]
+
