@@ -11,7 +11,6 @@ Every problem raises :class:`ScenarioError` naming the table and key.
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,11 +19,7 @@ import numpy as np
 
 from protocol.frames import direction_vector, map_origin_local
 from protocol.messages import DEFAULT_VELOCITY_SEMANTICS, VELOCITY_SEMANTICS, VelocitySemantics
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from protocol.tomlfile import read_toml
 
 CURRENT_MODELS = ("uniform", "tidal", "vortex", "shear", "gauss_markov", "stratified", "grid", "double_gyre",
                   "harmonic")
@@ -314,12 +309,5 @@ def parse_scenario(data: dict[str, Any], *, base: Path | None = None, name: str 
 def load_scenario(path: str | Path) -> Scenario:
     """Read a scenario TOML file."""
     p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError as exc:
-        raise ScenarioError(f"scenario file {p} does not exist") from exc
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"cannot read scenario file {p}: {exc}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"scenario file {p} is not valid TOML: {exc}") from exc
+    data = read_toml(p, ScenarioError, "scenario file")
     return parse_scenario(data, base=p.parent, name=p.stem, path=p.resolve())

@@ -12,17 +12,12 @@ keys: docs/currents.md ("The vehicle file"). Every key is optional: the default 
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from protocol.tomlfile import read_toml
 from sim.hydro import NOMINAL, VECTORED_LINEAR, HydroParams
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 #: table -> key -> (HydroParams field, kind): kind "num" (a positive number unless noted), "pos0"
 #: (>= 0), "any" (any finite), "vec3" (3 numbers >= 0), "pair" (2 increasing numbers), "eff" (one per
@@ -102,12 +97,4 @@ def hydro_from_dict(data: dict[str, Any], source: str = "hydro file") -> HydroPa
 def load_hydro(path: str | Path) -> HydroParams:
     """Read a vehicle hydrodynamics file."""
     p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError as exc:
-        raise HydroFileError(f"[vehicle] hydro: file {p} does not exist") from exc
-    except (OSError, UnicodeDecodeError) as exc:
-        raise HydroFileError(f"[vehicle] hydro: cannot read {p}: {exc}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise HydroFileError(f"[vehicle] hydro: {p} is not valid TOML: {exc}") from exc
-    return hydro_from_dict(data, str(p))
+    return hydro_from_dict(read_toml(p, HydroFileError, "[vehicle] hydro file"), str(p))
