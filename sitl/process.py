@@ -19,7 +19,7 @@ from typing import IO
 
 from sitl import ArdusubError
 from sitl.frame import DEFAULT_HOME
-from sitl.setup import resolve_binary, serial_port, sitl_command, tcp_ports, vehicle_defaults, write_defaults
+from sitl.setup import SerialPorts, resolve_binary, sitl_command, tcp_ports, vehicle_defaults, write_defaults
 
 #: instance numbers tried (-I N uses TCP 5760+10N ..; stay below 6700)
 INSTANCES = range(1, 90)
@@ -57,7 +57,7 @@ def free_instance(candidates: Sequence[int] | None = None) -> int:
     raise ArdusubError("no ArduSub SITL instance with free TCP ports 5760+10N..5763+10N")
 
 
-class SitlProcess:
+class SitlProcess(SerialPorts):
     """One ArduSub SITL process of command ``cmd`` (from :func:`sitl.setup.sitl_command`), run in
     ``work_dir`` with its output in ``log_path``; a context manager (start, then stop and clean up).
     ``remove_dir``: the folder is removed when it is closed."""
@@ -74,16 +74,6 @@ class SitlProcess:
         self.log: IO[bytes] | None = None
 
     # ------------------------------------------------------------- ports
-    @property
-    def serial1(self) -> int:
-        """SERIAL1 (TCP 5762 + 10 N): the truth bridge's, where SIM_STATE can be requested."""
-        return serial_port(self.instance, 1)
-
-    @property
-    def serial2(self) -> int:
-        """SERIAL2 (TCP 5763 + 10 N): a ground station's."""
-        return serial_port(self.instance, 2)
-
     @property
     def sim_state_url(self) -> str:
         return f"tcp:127.0.0.1:{self.serial1}"

@@ -100,8 +100,25 @@ def write_defaults(path: Path, params: Mapping[str, float]) -> Path:
     return path
 
 
+class SerialPorts:
+    """The TCP ports of SERIAL1 and SERIAL2 of SITL instance ``instance``."""
+
+    __slots__ = ()
+    instance: int
+
+    @property
+    def serial1(self) -> int:
+        """SERIAL1 (TCP 5762 + 10 N): the truth bridge's, where SIM_STATE can be requested."""
+        return serial_port(self.instance, 1)
+
+    @property
+    def serial2(self) -> int:
+        """SERIAL2 (TCP 5763 + 10 N): a ground station's."""
+        return serial_port(self.instance, 2)
+
+
 @dataclass(frozen=True, slots=True)
-class Setup:
+class Setup(SerialPorts):
     """Everything written for one ArduSub SITL run."""
 
     work_dir: Path  # the SITL's working directory (eeprom.bin, logs/)
@@ -112,14 +129,6 @@ class Setup:
     wind: dict[str, float]  # the scenario's current as SIM_WIND_* (applied by the truth bridge); json: {}
     physics: str = "sitl"  # PHYSICS
     no_gps: bool = False  # GPS off, EKF3 on the DVL (NO_GPS_DEFAULTS)
-
-    @property
-    def serial1(self) -> int:
-        return serial_port(self.instance, 1)
-
-    @property
-    def serial2(self) -> int:
-        return serial_port(self.instance, 2)
 
     def command(self, binary: Path, *, serial0_udp_port: int, speedup: float = 1.0) -> list[str]:
         """The SITL's command line for this run (ArduPilot's ``sub.parm``, when found, first)."""
