@@ -55,7 +55,7 @@ def test_shift_makes_a_relative_map_file_absolute(tmp_path: Path):
 
 def test_derived_scenario_round_trips_through_toml(tmp_path: Path):
     setup = sitl_setup.prepare(RAW, None, tmp_path, instance=7, name="t")
-    from protocol.scenario import tomllib
+    from protocol.tomlfile import tomllib
 
     doc = tomllib.loads(setup.scenario.read_text())
     sc = parse_scenario(doc)
