@@ -89,14 +89,21 @@ def velocity_setpoint(target_system: int, target_component: int, v_ned: Sequence
         if vehicle_yaw is None or not math.isfinite(vehicle_yaw):
             raise MavlinkError("a body_frd setpoint needs the vehicle's heading (ATTITUDE yaw)")
         v = ned_to_heading_frame(v, vehicle_yaw)
-    mask = VELOCITY_ONLY_MASK
+    return _position_target(target_system, target_component, SETPOINT_FRAMES[frame], VELOCITY_ONLY_MASK,
+                            (0.0, 0.0, 0.0), v, time_boot_ms, yaw)
+
+
+def _position_target(target_system: int, target_component: int, frame: int, mask: int,
+                     p: Sequence[float], v: Sequence[float], time_boot_ms: int, yaw: float | None) -> Message:
+    """SET_POSITION_TARGET_LOCAL_NED of ``p`` [m], ``v`` [m/s] with type ``mask``; a heading target
+    ``yaw`` [rad] clears its yaw-ignore bit (None: the vehicle keeps its own heading)."""
     if yaw is not None:
         if not math.isfinite(yaw):
             raise MavlinkError(f"yaw must be finite [rad], got {yaw!r}")
         mask &= ~YAW_IGNORE
     return mav2.MAVLink_set_position_target_local_ned_message(
-        int(time_boot_ms) & 0xFFFFFFFF, target_system, target_component, SETPOINT_FRAMES[frame],
-        mask, 0.0, 0.0, 0.0, v[0], v[1], v[2], 0.0, 0.0, 0.0, 0.0 if yaw is None else float(yaw), 0.0)
+        int(time_boot_ms) & 0xFFFFFFFF, target_system, target_component, frame,
+        mask, p[0], p[1], p[2], v[0], v[1], v[2], 0.0, 0.0, 0.0, 0.0 if yaw is None else float(yaw), 0.0)
 
 
 # --------------------------------------------------------------------------- commands
@@ -111,14 +118,8 @@ def position_velocity_setpoint(target_system: int, target_component: int, p_ned:
     ``yaw`` [rad])."""
     p = finite3("position", p_ned)
     v = finite3("velocity", v_ned)
-    mask = POSITION_VELOCITY_MASK
-    if yaw is not None:
-        if not math.isfinite(yaw):
-            raise MavlinkError(f"yaw must be finite [rad], got {yaw!r}")
-        mask &= ~YAW_IGNORE
-    return mav2.MAVLink_set_position_target_local_ned_message(
-        int(time_boot_ms) & 0xFFFFFFFF, target_system, target_component, mav2.MAV_FRAME_LOCAL_NED,
-        mask, p[0], p[1], p[2], v[0], v[1], v[2], 0.0, 0.0, 0.0, 0.0 if yaw is None else float(yaw), 0.0)
+    return _position_target(target_system, target_component, mav2.MAV_FRAME_LOCAL_NED,
+                            POSITION_VELOCITY_MASK, p, v, time_boot_ms, yaw)
 
 
 def command_long(target_system: int, target_component: int, command: int,
