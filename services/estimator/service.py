@@ -35,7 +35,7 @@ import numpy as np
 
 from protocol import keys
 from protocol.bus import Bus, BusConfig, Inbound, open_session
-from protocol.codec import decode
+from protocol.codec import M, decode
 from protocol.errors import ProtocolError
 from protocol.messages import (
     DEFAULT_VELOCITY_SEMANTICS,
@@ -138,11 +138,8 @@ class EstimatorService:
         if item.tag == "dvl":
             self.on_dvl(item)
             return
-        try:
-            nav = decode(NavState, item.payload)
-        except ProtocolError as exc:
-            self.bad += 1
-            self._warn("bad-nav", f"ignoring a malformed NavState on {item.key}: {exc}")
+        nav = self._decode(NavState, item, "bad-nav")
+        if nav is None:
             return
         self.last_nav = item.received
         n = self.ndim
@@ -186,11 +183,8 @@ class EstimatorService:
 
     def on_dvl(self, item: Inbound) -> None:
         """A Dvl report: its water track (water-track mode) is kept for the NavStates to come."""
-        try:
-            d = decode(Dvl, item.payload)
-        except ProtocolError as exc:
-            self.bad += 1
-            self._warn("bad-dvl", f"ignoring a malformed Dvl on {item.key}: {exc}")
+        d = self._decode(Dvl, item, "bad-dvl")
+        if d is None:
             return
         if d.tracking == "water":
             self.water_track.update(d.stamp, d.water_velocity if d.valid else None)
@@ -226,6 +220,15 @@ class EstimatorService:
                                samples=est.samples, valid=valid,
                                source=self.source if valid else EstimateSource.NONE,
                                covariance=tuple(tuple(float(x) for x in row) for row in cov))
+
+    def _decode(self, cls: type[M], item: Inbound, warn_key: str) -> M | None:
+        """``item``'s payload as ``cls``; None for a malformed one (counted, a warning ``warn_key``)."""
+        try:
+            return decode(cls, item.payload)
+        except ProtocolError as exc:
+            self.bad += 1
+            self._warn(warn_key, f"ignoring a malformed {cls.__name__} on {item.key}: {exc}")
+            return None
 
     def _warn(self, key: str, message: str) -> None:
         """A warning event, at most one per ``key`` every WARN_EVERY seconds (others counted)."""
