@@ -19,10 +19,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import signal
-import socket
-import subprocess
 import sys
 import tempfile
 import threading
@@ -34,6 +30,8 @@ import zenoh
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench.support import nogps
+from deploy import procs
 from protocol import keys
 from protocol.bus import BusConfig, open_session, subscribe_decoded
 from protocol.codec import ENCODING, encode
@@ -41,7 +39,6 @@ from protocol.messages import Event, Goal, NavState, Truth
 from protocol.net import free_port
 from sitl.frame import to_toml
 
-ROOT = Path(__file__).resolve().parents[1]
 VEHICLE = "survey1"
 TURN_M = 1.0  # [m] of each leg's ends left out of the inner cross-track (the turns)
 
@@ -84,11 +81,7 @@ def run(legs: int, leg: float, spacing: float, current: float, tmp: Path, log: A
     port = free_port()
     goals = survey_goals(legs, leg, spacing)
     out = open(tmp / "launch.out", "wb")
-    proc = subprocess.Popen([sys.executable, "-m", "deploy.launch", "--port", str(port), "--vehicle", VEHICLE,
-                             "--scenario", str(scen), "--sitl", "ardusub", "--physics", "json", "--no-gps",
-                             "--log-dir", str(tmp / "logs")],
-                            cwd=ROOT, stdout=out, stderr=subprocess.STDOUT,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    proc = nogps.launch(port, VEHICLE, scen, tmp / "logs", out)
     lock = threading.Lock()
     truths: list[Truth] = []
     navs: list[NavState] = []
@@ -98,15 +91,7 @@ def run(legs: int, leg: float, spacing: float, current: float, tmp: Path, log: A
     session = None
     subs: list[Any] = []
     try:
-        deadline = time.monotonic() + 60.0
-        while True:
-            try:
-                with socket.create_connection(("127.0.0.1", port), timeout=0.5):
-                    break
-            except OSError:
-                if time.monotonic() > deadline or proc.poll() is not None:
-                    raise RuntimeError("the launcher's router did not come up") from None
-                time.sleep(0.2)
+        nogps.wait_listening(port, proc, 60.0)
         session = open_session(BusConfig(connect=(f"tcp/127.0.0.1:{port}",)))
         subs = [subscribe_decoded(session, keys.truth(VEHICLE), Truth, truths.append, lock=lock),
                 subscribe_decoded(session, keys.nav(VEHICLE), NavState, navs.append, lock=lock),
@@ -164,10 +149,8 @@ def run(legs: int, leg: float, spacing: float, current: float, tmp: Path, log: A
             a = g
         with lock:
             track = [t.position[:2] for t in truths[t0:]]
-            nav = navs[-1]
-            truth = min(truths, key=lambda t: abs(t.stamp - nav.stamp))
+            drift, _ = nogps.ekf_error(navs[-1], truths)
         travelled = sum(math.dist(p, q) for p, q in zip(track, track[1:], strict=False))
-        drift = math.dist(nav.position[:2], truth.position[:2])
         sim_s = (truths[-1].sim_time or 0.0) - (truths[t0].sim_time or 0.0)
         result.update({"sim_s": sim_s, "travelled_m": travelled, "ekf_error_m": drift,
                        "ekf_drift_percent": 100.0 * drift / travelled if travelled > 0 else math.nan,
@@ -181,12 +164,7 @@ def run(legs: int, leg: float, spacing: float, current: float, tmp: Path, log: A
         if session is not None:
             session.close()
         if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=20.0)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(timeout=5.0)
+            procs.stop(proc, 20.0)
         out.close()
 
 

@@ -65,6 +65,17 @@ def wait_for(pred: Callable[[], T], timeout: float, what: str, period: float = 0
         time.sleep(period)
 
 
+def query_status(session: zenoh.Session, vehicle: str, service: str, timeout: float = 5.0) -> Status | None:
+    """The Status ``service`` of ``vehicle`` answers on ``uuv/{v}/status/{service}``, or None."""
+    for reply in session.get(keys.status(vehicle, service), timeout=timeout):
+        if reply.ok is not None:
+            try:
+                return decode(Status, reply.ok.payload.to_bytes())
+            except ProtocolError:
+                return None
+    return None
+
+
 def gone(pid: int) -> bool:
     """Whether process ``pid`` has exited (a zombie counts as gone)."""
     try:
@@ -332,13 +343,7 @@ class Stack:
     def query_status(self, service: str, timeout: float = 5.0) -> Status | None:
         """The Status ``service`` answers on ``uuv/{v}/status/{service}``, or None."""
         assert self.session is not None
-        for reply in self.session.get(keys.status(self.vehicle, service), timeout=timeout):
-            if reply.ok is not None:
-                try:
-                    return decode(Status, reply.ok.payload.to_bytes())
-                except ProtocolError:
-                    return None
-        return None
+        return query_status(self.session, self.vehicle, service, timeout)
 
     def events_for(self, goal_id: str) -> list[Event]:
         return [e for e in self.rec.snapshot("events") if e.goal_id == goal_id]

@@ -9,18 +9,14 @@ collision mid-mission; docs/dvl.md, "Flying without GPS").
 
 from __future__ import annotations
 
-import math
-import os
 import re
-import socket
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 
 import pytest
 
+from bench.support import nogps
 from bench.support.harness import ROOT, ardusub_binary
 from deploy import procs
 from protocol import keys
@@ -37,18 +33,6 @@ EKF_ERROR_BOUND = 0.3
 GUIDED_WITHIN = 30.0  # [s] of the DVL's first report (issue 17's target)
 
 
-def wait_listening(port: int, proc: subprocess.Popen[bytes], timeout: float) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        assert proc.poll() is None, "the launcher exited before its router listened"
-        try:
-            with socket.create_connection(("127.0.0.1", port), timeout=0.5):
-                return
-        except OSError:
-            time.sleep(0.1)  # polled against the deadline
-    raise AssertionError(f"no router on 127.0.0.1:{port} after {timeout} s")
-
-
 @pytest.mark.sitl
 @pytest.mark.ardusub
 @pytest.mark.skipif(BINARY is None, reason="$ARDUSUB_SITL is not set (an ArduSub SITL binary; "
@@ -56,12 +40,8 @@ def wait_listening(port: int, proc: subprocess.Popen[bytes], timeout: float) -> 
 def test_the_demo_mission_flies_without_gps_on_the_dvl(tmp_path: Path) -> None:
     port = free_port()
     out = open(tmp_path / "launch.out", "wb")
-    proc = subprocess.Popen([sys.executable, "-m", "deploy.launch", "--port", str(port), "--vehicle", VEHICLE,
-                             "--scenario", str(ROOT / "scenarios" / "demo.toml"), "--sitl", "ardusub",
-                             "--physics", "json", "--no-gps", "--exit-on-arrival", "--timeout", "200",
-                             "--log-dir", str(tmp_path)],
-                            cwd=ROOT, stdout=out, stderr=subprocess.STDOUT,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    proc = nogps.launch(port, VEHICLE, ROOT / "scenarios" / "demo.toml", tmp_path, out,
+                        ("--exit-on-arrival", "--timeout", "200"))
     lock = threading.Lock()
     first_dvl: list[float] = []
     guided: list[float] = []
@@ -80,7 +60,7 @@ def test_the_demo_mission_flies_without_gps_on_the_dvl(tmp_path: Path) -> None:
     session = None
     subs = []
     try:
-        wait_listening(port, proc, 30.0)
+        nogps.wait_listening(port, proc, 30.0)
         session = open_session(BusConfig(connect=(f"tcp/127.0.0.1:{port}",)))
         subs = [subscribe_decoded(session, keys.dvl(VEHICLE), Dvl, on_dvl, lock=lock),
                 subscribe_decoded(session, keys.nav(VEHICLE), NavState, on_nav, lock=lock),
@@ -89,8 +69,7 @@ def test_the_demo_mission_flies_without_gps_on_the_dvl(tmp_path: Path) -> None:
         text = (tmp_path / "launch.out").read_text(errors="replace")
         print(text[-3000:])
         with lock:  # the EKF against the truth along the flight, every 5th nav (said when it fails)
-            errs = [(n.stamp, math.dist(n.position[:2], min(truths, key=lambda t: abs(t.stamp - n.stamp))
-                                        .position[:2])) for n in navs[::5]] if truths else []
+            errs = [(n.stamp, nogps.ekf_error(n, truths)[0]) for n in navs[::5]] if truths else []
         worst = max(errs, key=lambda e: e[1]) if errs else (0.0, 0.0)
         print(f"EKF error against the truth: worst {worst[1]:.3f} m at {worst[0]:.1f} ({len(errs)} samples)")
         assert rc == 0, text[-3000:]
@@ -100,8 +79,7 @@ def test_the_demo_mission_flies_without_gps_on_the_dvl(tmp_path: Path) -> None:
             assert first_dvl and guided, (first_dvl, guided)
             took = guided[0] - first_dvl[0]
             last = navs[-1]
-            truth = min(truths, key=lambda t: abs(t.stamp - last.stamp))
-        err = math.dist(last.position[:2], truth.position[:2])
+            err, truth = nogps.ekf_error(last, truths)
         print(f"GUIDED engaged {took:.1f} s after the DVL's first report; EKF position error at the end "
               f"{err:.3f} m (nav {last.position[:2]}, truth {truth.position[:2]}, "
               f"stamps {last.stamp - truth.stamp:+.3f} s apart)")

@@ -26,14 +26,14 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from bench.support.harness import scenario_toml, wait_for
+from bench.support.harness import query_status, scenario_toml, wait_for
 from deploy import procs
 from protocol import dvl as wl
 from protocol import keys
 from protocol.bus import subscribe_decoded
-from protocol.codec import decode
 from protocol.messages import Dvl, Event, Status, Truth
 from protocol.net import free_port
+from tests.support.peer import listening_peer
 
 pytestmark = pytest.mark.process
 
@@ -208,10 +208,7 @@ def test_dvl_reports_the_true_velocity_and_survives_a_cut_link(
     assert 4.5 < rate < 6.5, rate  # A50 range mode 2 (1.5-14 m): 5-6 Hz
 
     def status() -> Status | None:
-        for r in session.get(keys.status(VEHICLE, "dvl"), timeout=2.0):
-            if r.ok is not None:
-                return decode(Status, bytes(r.ok.payload.to_bytes()))
-        return None
+        return query_status(session, VEHICLE, "dvl", timeout=2.0)
 
     # (the client may have connected to the relay before the simulator's DVL listened: a loss then)
     before = wait_for(status, 10.0, "the DVL client's status").details
@@ -279,16 +276,11 @@ def test_dvl_reports_the_true_velocity_and_survives_a_cut_link(
 def test_garbage_from_the_dvl_is_counted_and_the_client_goes_on(tmp_path: Path) -> None:
     from tests.unit.protocol.test_dvl import POSITION, VELOCITY
 
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    conf = zenoh.Config()
-    conf.insert_json5("mode", json.dumps("peer"))
-    conf.insert_json5("listen/endpoints", json.dumps([endpoint]))
-    conf.insert_json5("scouting/multicast/enabled", "false")
     server = socket.create_server(("127.0.0.1", 0))
     server.settimeout(30.0)
     port = server.getsockname()[1]
     log = open(tmp_path / "dvl.log", "wb")
-    with zenoh.open(conf) as session:
+    with listening_peer() as (session, endpoint):
         lock = threading.Lock()
         dvls: list[Dvl] = []
         sub = subscribe_decoded(session, keys.dvl(VEHICLE), Dvl, dvls.append, lock=lock)
@@ -307,10 +299,8 @@ def test_garbage_from_the_dvl_is_counted_and_the_client_goes_on(tmp_path: Path) 
                     conn.sendall(stream[i:i + 700])
 
                 def status() -> dict | None:  # type: ignore[type-arg]
-                    for r in session.get(keys.status(VEHICLE, "dvl"), timeout=2.0):
-                        if r.ok is not None:
-                            return decode(Status, bytes(r.ok.payload.to_bytes())).details
-                    return None
+                    st = query_status(session, VEHICLE, "dvl", timeout=2.0)
+                    return None if st is None else st.details
 
                 st = wait_for(lambda: (s := status()) is not None and s["published"] == 2 and s, 20.0,
                               "both good reports published")

@@ -10,7 +10,6 @@ the feed for good with one error event.
 
 from __future__ import annotations
 
-import json
 import socket
 import subprocess
 import sys
@@ -19,19 +18,18 @@ import time
 from pathlib import Path
 
 import pytest
-import zenoh
 
-from bench.support.harness import wait_for
+from bench.support.harness import query_status, wait_for
 from deploy import procs
 from protocol import keys
 from protocol.bus import subscribe_decoded
-from protocol.codec import decode
 from protocol.mavlink import ardusub as ml_sub
 from protocol.mavlink import companion as ml_comp
 from protocol.mavlink import link as ml_link
 from protocol.mavlink import vehicle as ml_veh
-from protocol.messages import Event, Status
+from protocol.messages import Event
 from protocol.net import free_port
+from tests.support.peer import listening_peer
 from tests.unit.protocol.test_dvl import VELOCITY
 
 pytestmark = pytest.mark.process
@@ -43,17 +41,12 @@ REPORT = (VELOCITY.replace('"vx": -3.713480691658333e-05', '"vx": 0.5')
 
 
 def test_the_client_feeds_the_ekf_and_refuses_a_second_feeder(tmp_path: Path) -> None:
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    conf = zenoh.Config()
-    conf.insert_json5("mode", json.dumps("peer"))
-    conf.insert_json5("listen/endpoints", json.dumps([endpoint]))
-    conf.insert_json5("scouting/multicast/enabled", "false")
     dvl_server = socket.create_server(("127.0.0.1", 0))
     dvl_server.settimeout(30.0)
     mav_port = free_port()
     autopilot = ml_link.connect(f"udpin:127.0.0.1:{mav_port}", source_system=1, source_component=1)
     log = open(tmp_path / "dvl.log", "wb")
-    with zenoh.open(conf) as session:
+    with listening_peer() as (session, endpoint):
         lock = threading.Lock()
         events: list[Event] = []
         sub = subscribe_decoded(session, keys.event(VEHICLE), Event, events.append, lock=lock)
@@ -107,10 +100,8 @@ def test_the_client_feeds_the_ekf_and_refuses_a_second_feeder(tmp_path: Path) ->
                     conn.sendall(REPORT)
 
                 def status() -> dict | None:  # type: ignore[type-arg]
-                    for r in session.get(keys.status(VEHICLE, "dvl"), timeout=2.0):
-                        if r.ok is not None:
-                            return decode(Status, bytes(r.ok.payload.to_bytes())).details
-                    return None
+                    st = query_status(session, VEHICLE, "dvl", timeout=2.0)
+                    return None if st is None else st.details
 
                 st = wait_for(lambda: (s := status()) is not None and s["published"] == 6 and s, 15.0,
                               "all six reports published")

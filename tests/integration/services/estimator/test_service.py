@@ -7,7 +7,6 @@ NavState at 20 Hz and reads CurrentEstimate, events and status back. Stopped wit
 
 from __future__ import annotations
 
-import json
 import math
 import queue
 import signal
@@ -26,7 +25,7 @@ from deploy import procs
 from protocol import keys
 from protocol.codec import decode, encode
 from protocol.messages import CurrentEstimate, Event, NavState, Status
-from protocol.net import free_port
+from tests.support.peer import listening_peer
 
 pytestmark = pytest.mark.process
 
@@ -51,13 +50,8 @@ def _wait(q: queue.Queue[T], pred: Callable[[T], bool], timeout: float, what: st
 
 @pytest.fixture()
 def peer() -> Iterator[tuple[zenoh.Session, str]]:
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    conf = zenoh.Config()
-    conf.insert_json5("mode", json.dumps("peer"))
-    conf.insert_json5("listen/endpoints", json.dumps([endpoint]))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    with zenoh.open(conf) as session:
-        yield session, endpoint
+    with listening_peer() as p:
+        yield p
 
 
 @pytest.fixture()

@@ -8,7 +8,6 @@ neutral thrusters) and the DVL's water track at the A50's 2 Hz in the DVL's fram
 
 from __future__ import annotations
 
-import json
 import math
 import subprocess
 import sys
@@ -20,13 +19,13 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from bench.support.harness import wait_for
+from bench.support.harness import query_status, wait_for
 from deploy import procs
 from protocol import keys
 from protocol.bus import subscribe_decoded
-from protocol.codec import decode, encode
-from protocol.messages import CurrentEstimate, Dvl, NavState, Status
-from protocol.net import free_port
+from protocol.codec import encode
+from protocol.messages import CurrentEstimate, Dvl, NavState
+from tests.support.peer import listening_peer
 
 pytestmark = pytest.mark.process
 
@@ -39,13 +38,8 @@ YAW = math.pi / 2  # heading east: the DVL's x is east, its y south
 
 @pytest.fixture()
 def peer() -> Iterator[tuple[zenoh.Session, str]]:
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    conf = zenoh.Config()
-    conf.insert_json5("mode", json.dumps("peer"))
-    conf.insert_json5("listen/endpoints", json.dumps([endpoint]))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    with zenoh.open(conf) as session:
-        yield session, endpoint
+    with listening_peer() as p:
+        yield p
 
 
 def test_water_track_first_thrust_model_otherwise(peer: tuple[zenoh.Session, str], tmp_path: Path) -> None:
@@ -77,10 +71,8 @@ def test_water_track_first_thrust_model_otherwise(peer: tuple[zenoh.Session, str
                                        altitude=20.0, fom=0.01, dt=0.5)))
 
     def status() -> dict | None:  # type: ignore[type-arg]
-        for r in session.get(keys.status(VEHICLE, "estimator"), timeout=2.0):
-            if r.ok is not None:
-                return decode(Status, bytes(r.ok.payload.to_bytes())).details
-        return None
+        st = query_status(session, VEHICLE, "estimator", timeout=2.0)
+        return None if st is None else st.details
 
     feeder = threading.Thread(target=feed, daemon=True)
     feeder.start()
