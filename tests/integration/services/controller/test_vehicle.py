@@ -20,15 +20,10 @@ from protocol.mavlink import ardusub as ml_sub
 from protocol.mavlink import companion as ml_comp
 from protocol.mavlink import link as ml_link
 from protocol.mavlink import vehicle as ml_veh
-from protocol.messages import VelocitySemantics
 from protocol.net import free_port
-from protocol.scenario import CurrentSpec
 from services.controller.vehicle import VehicleLink
-from sim.currents import make_current
-from sim.emulator import ArduSub
 from sim.loop import MavlinkVehicle, SimLoop
-from sim.physics import BodyState, ObstacleMap
-from sim.world import World
+from tests.support.sim_vehicle import simulated_vehicle
 
 KEY = bytes(range(1, 33))
 pace = threading.Event()  # never set: its wait() paces loops that send at a fixed rate
@@ -66,26 +61,13 @@ def make_rig(key: bytes | None) -> Iterator[Rig]:
     port = free_port(socket.SOCK_DGRAM)
     link = VehicleLink(f"udpin:127.0.0.1:{port}", signing_key=key, telemetry_hz=20.0)
     link.start()
-    world = World(grid=ObstacleMap(np.zeros((30, 30), dtype=bool)), state=BodyState.at((10.0, 10.0)),
-                  current=make_current(CurrentSpec(), 2), tau=0.3, max_speed=2.0, depth=2.0,
-                  semantics=VelocitySemantics.WATER_RELATIVE)
-    conn = ml_link.connect(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1,
-                      signing_key=key)
-    vehicle = MavlinkVehicle(conn, ArduSub(world), signed=key is not None)
-    loop = SimLoop(vehicle, rate_hz=50.0)
-    stop = threading.Event()
-    th = threading.Thread(target=loop.run, args=(stop,), daemon=True)
-    th.start()
     try:
-        assert link.wait_heartbeat(5.0)  # the vehicle has sent, so its UDP socket is bound
-        sim_port = conn.port.getsockname()[1]
-        yield Rig(link, vehicle, loop, sim_port, port)
+        with simulated_vehicle(port, key) as (vehicle, loop, conn):
+            assert link.wait_heartbeat(5.0)  # the vehicle has sent, so its UDP socket is bound
+            sim_port = conn.port.getsockname()[1]
+            yield Rig(link, vehicle, loop, sim_port, port)
     finally:
-        stop.set()
-        th.join(timeout=5.0)
         link.close()
-        conn.close()
-    assert not th.is_alive()
 
 
 @pytest.fixture

@@ -5,22 +5,14 @@ velocity flown and disarmed, all through the session (protocol.vehicle_session).
 from __future__ import annotations
 
 import socket
-import threading
 from collections.abc import Iterator
 
-import numpy as np
 import pytest
 
 from protocol.mavlink import link as ml_link
-from protocol.messages import VelocitySemantics
 from protocol.net import free_port
-from protocol.scenario import CurrentSpec
 from services.estimator import calibrate
-from sim.currents import make_current
-from sim.emulator import ArduSub
-from sim.loop import MavlinkVehicle, SimLoop
-from sim.physics import BodyState, ObstacleMap
-from sim.world import World
+from tests.support.sim_vehicle import simulated_vehicle
 
 mav2 = ml_link.mav2
 
@@ -28,25 +20,14 @@ mav2 = ml_link.mav2
 @pytest.fixture
 def link() -> Iterator[calibrate.Link]:
     port = free_port(socket.SOCK_DGRAM)
-    world = World(grid=ObstacleMap(np.zeros((30, 30), dtype=bool)), state=BodyState.at((10.0, 10.0)),
-                  current=make_current(CurrentSpec(), 2), tau=0.3, max_speed=2.0, depth=2.0,
-                  semantics=VelocitySemantics.WATER_RELATIVE)
     lk = calibrate.Link(f"udpin:127.0.0.1:{port}")
     lk.conn = ml_link.connect(lk.url, source_system=ml_link.GCS_SYSTEM,  # bound before the vehicle sends
                               source_component=ml_link.GCS_COMPONENT)
-    conn = ml_link.connect(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1)
-    loop = SimLoop(MavlinkVehicle(conn, ArduSub(world)), rate_hz=50.0)
-    stop = threading.Event()
-    th = threading.Thread(target=loop.run, args=(stop,), daemon=True)
-    th.start()
     try:
-        yield lk
+        with simulated_vehicle(port):
+            yield lk
     finally:
-        stop.set()
-        th.join(timeout=5.0)
         lk.close()
-        conn.close()
-    assert not th.is_alive()
 
 
 def test_the_link_flies_the_simulated_vehicle_through_the_session(link: calibrate.Link) -> None:
