@@ -31,12 +31,10 @@ import zenoh
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.support import nogps
-from deploy import procs
 from protocol import keys
-from protocol.bus import BusConfig, open_session, subscribe_decoded
+from protocol.bus import subscribe_decoded
 from protocol.codec import ENCODING, encode
 from protocol.messages import Event, Goal, NavState, Truth
-from protocol.net import free_port
 from sitl.frame import to_toml
 
 VEHICLE = "survey1"
@@ -78,24 +76,18 @@ def scenario(legs: int, leg: float, spacing: float, current: float) -> dict[str,
 def run(legs: int, leg: float, spacing: float, current: float, tmp: Path, log: Any = print) -> dict[str, Any]:
     scen = tmp / "survey.toml"
     scen.write_text(to_toml(scenario(legs, leg, spacing, current)), encoding="utf-8")
-    port = free_port()
     goals = survey_goals(legs, leg, spacing)
-    out = open(tmp / "launch.out", "wb")
-    proc = nogps.launch(port, VEHICLE, scen, tmp / "logs", out)
     lock = threading.Lock()
     truths: list[Truth] = []
     navs: list[NavState] = []
     events: list[Event] = []
     result: dict[str, Any] = {"goals": [], "legs": legs, "leg_m": leg, "spacing_m": spacing,
                               "current_m_s": current}
-    session = None
-    subs: list[Any] = []
-    try:
-        nogps.wait_listening(port, proc, 60.0)
-        session = open_session(BusConfig(connect=(f"tcp/127.0.0.1:{port}",)))
-        subs = [subscribe_decoded(session, keys.truth(VEHICLE), Truth, truths.append, lock=lock),
-                subscribe_decoded(session, keys.nav(VEHICLE), NavState, navs.append, lock=lock),
-                subscribe_decoded(session, keys.event(VEHICLE), Event, events.append, lock=lock)]
+    with nogps.launched(VEHICLE, scen, tmp, router_timeout=60.0, grace=20.0) as stack:
+        proc, session = stack.proc, stack.session
+        stack.subs += [subscribe_decoded(session, keys.truth(VEHICLE), Truth, truths.append, lock=lock),
+                       subscribe_decoded(session, keys.nav(VEHICLE), NavState, navs.append, lock=lock),
+                       subscribe_decoded(session, keys.event(VEHICLE), Event, events.append, lock=lock)]
         deadline = time.monotonic() + 240.0
         while not (navs and navs[-1].armed and navs[-1].mode == "GUIDED"):
             if time.monotonic() > deadline or proc.poll() is not None:
@@ -158,14 +150,6 @@ def run(legs: int, leg: float, spacing: float, current: float, tmp: Path, log: A
                        "cross_track_max_inner_m": xt_inner,
                        "collisions": max((t.collisions for t in truths), default=0)})
         return result
-    finally:
-        for s in subs:
-            s.undeclare()
-        if session is not None:
-            session.close()
-        if proc.poll() is None:
-            procs.stop(proc, 20.0)
-        out.close()
 
 
 def main(argv: list[str] | None = None) -> int:

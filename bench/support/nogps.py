@@ -10,12 +10,19 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
+
+import zenoh
 
 from bench.support.harness import ROOT
+from deploy import procs
+from protocol.bus import BusConfig, open_session
 from protocol.messages import NavState, Truth
+from protocol.net import free_port
 
 
 def launch(port: int, vehicle: str, scenario: Path, log_dir: Path, out: IO[bytes],
@@ -49,3 +56,35 @@ def ekf_error(nav: NavState, truths: Sequence[Truth]) -> tuple[float, Truth]:
     time, and that Truth (``truths`` not empty)."""
     truth = min(truths, key=lambda t: abs(t.stamp - nav.stamp))
     return math.dist(nav.position[:2], truth.position[:2]), truth
+
+
+@dataclass
+class Launched:
+    """The launcher's process, a session on its router, and the subscribers to undeclare at the end."""
+
+    proc: subprocess.Popen[bytes]
+    session: zenoh.Session
+    subs: list[Any] = field(default_factory=list)
+
+
+@contextmanager
+def launched(vehicle: str, scenario: Path, tmp: Path, extra: Sequence[str] = (), *, router_timeout: float,
+             grace: float) -> Iterator[Launched]:
+    """:func:`launch` on a free port (output in ``tmp/launch.out``, logs in ``tmp``), its router
+    waited for up to ``router_timeout`` [s] and a session opened on it; at the end the subscribers
+    are undeclared, the session closed and the launcher stopped by its pid (SIGINT, ``grace`` [s])."""
+    port = free_port()
+    with open(tmp / "launch.out", "wb") as out:
+        proc = launch(port, vehicle, scenario, tmp, out, extra)
+        run: Launched | None = None
+        try:
+            wait_listening(port, proc, router_timeout)
+            run = Launched(proc, open_session(BusConfig(connect=(f"tcp/127.0.0.1:{port}",))))
+            yield run
+        finally:
+            if run is not None:
+                for s in run.subs:
+                    s.undeclare()
+                run.session.close()
+            if proc.poll() is None:
+                procs.stop(proc, grace)

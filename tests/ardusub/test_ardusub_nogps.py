@@ -18,11 +18,9 @@ import pytest
 
 from bench.support import nogps
 from bench.support.harness import ROOT, ardusub_binary
-from deploy import procs
 from protocol import keys
-from protocol.bus import BusConfig, open_session, subscribe_decoded
+from protocol.bus import subscribe_decoded
 from protocol.messages import Dvl, NavState, Truth
-from protocol.net import free_port
 
 BINARY = ardusub_binary()
 VEHICLE = "nogps1"
@@ -38,10 +36,6 @@ GUIDED_WITHIN = 30.0  # [s] of the DVL's first report (issue 17's target)
 @pytest.mark.skipif(BINARY is None, reason="$ARDUSUB_SITL is not set (an ArduSub SITL binary; "
                                            "./waf configure --board sitl && ./waf sub)")
 def test_the_demo_mission_flies_without_gps_on_the_dvl(tmp_path: Path) -> None:
-    port = free_port()
-    out = open(tmp_path / "launch.out", "wb")
-    proc = nogps.launch(port, VEHICLE, ROOT / "scenarios" / "demo.toml", tmp_path, out,
-                        ("--exit-on-arrival", "--timeout", "200"))
     lock = threading.Lock()
     first_dvl: list[float] = []
     guided: list[float] = []
@@ -57,14 +51,12 @@ def test_the_demo_mission_flies_without_gps_on_the_dvl(tmp_path: Path) -> None:
         if n.armed and n.mode == "GUIDED" and not guided:
             guided.append(time.monotonic())
 
-    session = None
-    subs = []
-    try:
-        nogps.wait_listening(port, proc, 30.0)
-        session = open_session(BusConfig(connect=(f"tcp/127.0.0.1:{port}",)))
-        subs = [subscribe_decoded(session, keys.dvl(VEHICLE), Dvl, on_dvl, lock=lock),
-                subscribe_decoded(session, keys.nav(VEHICLE), NavState, on_nav, lock=lock),
-                subscribe_decoded(session, keys.truth(VEHICLE), Truth, truths.append, lock=lock)]
+    with nogps.launched(VEHICLE, ROOT / "scenarios" / "demo.toml", tmp_path,
+                        ("--exit-on-arrival", "--timeout", "200"), router_timeout=30.0, grace=15.0) as stack:
+        proc, session = stack.proc, stack.session
+        stack.subs += [subscribe_decoded(session, keys.dvl(VEHICLE), Dvl, on_dvl, lock=lock),
+                       subscribe_decoded(session, keys.nav(VEHICLE), NavState, on_nav, lock=lock),
+                       subscribe_decoded(session, keys.truth(VEHICLE), Truth, truths.append, lock=lock)]
         rc = proc.wait(timeout=240)
         text = (tmp_path / "launch.out").read_text(errors="replace")
         print(text[-3000:])
@@ -88,11 +80,3 @@ def test_the_demo_mission_flies_without_gps_on_the_dvl(tmp_path: Path) -> None:
         controller = (tmp_path / "controller.log").read_text(errors="replace")
         assert "fusing odometry" in controller  # EKF3 on the DVL's VISION_POSITION_DELTA
         assert "autopilot: GPS" not in controller  # no GPS detected: GPS1_TYPE 0
-    finally:
-        for s in subs:
-            s.undeclare()
-        if session is not None:
-            session.close()
-        if proc.poll() is None:
-            procs.stop(proc, 15.0)
-        out.close()
