@@ -1,10 +1,15 @@
-"""Stopping child processes: a signal to the pid, a grace period, then SIGKILL."""
+"""Child processes of the tools: started with their log file, stopped by their pid (a signal, a
+grace period, then SIGKILL). The launcher's use of them: docs/operating.md, "The launcher"."""
 
 from __future__ import annotations
 
 import signal
 import subprocess
-from typing import Any
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
 
 KILL_WAIT_S = 10.0  # [s] for the exit after SIGKILL
 
@@ -30,3 +35,40 @@ def stop(proc: subprocess.Popen[Any], grace: float, sig: int = signal.SIGINT) ->
     returns the exit code."""
     interrupt(proc, sig)
     return reap(proc, grace)
+
+
+@dataclass(slots=True)
+class Child:
+    """A named child process and the log file its output goes to."""
+
+    name: str
+    proc: subprocess.Popen[bytes]
+    log: IO[bytes]
+
+
+def spawn(name: str, cmd: Sequence[str], log_path: Path, *, cwd: Path, env: Mapping[str, str]) -> Child:
+    """Start ``cmd`` in ``cwd`` with ``env``, its stdout and stderr into ``log_path``."""
+    log = open(log_path, "wb")
+    proc = subprocess.Popen(list(cmd), stdout=log, stderr=subprocess.STDOUT, cwd=cwd, env=env)
+    return Child(name, proc, log)
+
+
+def stop_children(children: Sequence[Child], grace: float = 5.0) -> None:
+    """SIGINT every child, last started first (the services shut down cleanly on it), then SIGKILL
+    those still running after ``grace`` [s] in all; closes their logs."""
+    for c in reversed(children):
+        interrupt(c.proc)
+    deadline = time.monotonic() + grace
+    for c in reversed(children):
+        reap(c.proc, max(0.1, deadline - time.monotonic()))
+        c.log.close()
+
+
+def last_line(log: Path) -> str:
+    """``": LINE"``, the last line a child wrote (its one-line reason for a usage or configuration
+    error), or ``""``."""
+    try:
+        lines = [ln for ln in log.read_text(errors="replace").splitlines() if ln.strip()]
+    except OSError:
+        return ""
+    return f": {lines[-1].strip()}" if lines else ""

@@ -1,6 +1,6 @@
-"""deploy.launch --secrets with a one-vehicle folder and with a fleet folder (make_secrets
---vehicle): which router configuration, accounts and signing key each child gets; a fleet
-mission flown by the launcher through the per-vehicle router."""
+"""deploy.launch --secrets (deploy.launch_secrets, deploy.launch_children) with a one-vehicle folder
+and with a fleet folder (make_secrets --vehicle): which router configuration, accounts and signing
+key each child gets; a fleet mission flown by the launcher through the per-vehicle router."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from bench.support.harness import gone
-from deploy import launch
+from deploy import launch_children, launch_secrets
 from deploy import make_secrets as ms
 from protocol.bus import CREDENTIALS_FILE_ENV
 from protocol.scenario import load_scenario
@@ -20,8 +20,9 @@ from tests.sitl.test_launch import Launcher, scenario
 
 def commands(tmp: Path, secrets: Path, vehicle: str) -> dict[str, list[str]]:
     sc = load_scenario(scenario(tmp, None))
-    return dict(launch.child_commands(sc, endpoint="tcp/127.0.0.1:7447", vehicle=vehicle, mavlink_port=14555,
-                                      listen="tcp/127.0.0.1:7447", state_dir=tmp, secrets=secrets))
+    return dict(launch_children.child_commands(sc, endpoint="tcp/127.0.0.1:7447", vehicle=vehicle,
+                                               mavlink_port=14555, listen="tcp/127.0.0.1:7447", state_dir=tmp,
+                                               secrets=secrets))
 
 
 def arg(cmd: list[str], option: str) -> str:
@@ -31,36 +32,36 @@ def arg(cmd: list[str], option: str) -> str:
 def test_one_vehicle_folder(tmp_path: Path) -> None:
     sec = ms.make_secrets(tmp_path / "s")
     cmds = commands(tmp_path, sec.folder, "uuv1")
-    assert arg(cmds["router"], "--config") == str(launch.SECURE_CONFIG)
+    assert arg(cmds["router"], "--config") == str(launch_children.SECURE_CONFIG)
     assert arg(cmds["router"], "--usrpwd-dictionary") == str(sec.dictionary)
     key = str(sec.signing_key)
     assert arg(cmds["controller"], "--signing-key") == arg(cmds["sim"], "--signing-key") == key
-    env = launch.child_env("planner", sec.folder, "uuv1")
+    env = launch_secrets.child_env("planner", sec.folder, "uuv1")
     assert env[CREDENTIALS_FILE_ENV] == str(sec.credentials("planner"))
-    assert launch.child_env("record", sec.folder)[CREDENTIALS_FILE_ENV] == str(sec.credentials("viewer"))
+    assert launch_secrets.child_env("record", sec.folder)[CREDENTIALS_FILE_ENV] == str(sec.credentials("viewer"))
     # the router gets none (it authenticates others)
-    router_env = launch.child_env("router", sec.folder)
+    router_env = launch_secrets.child_env("router", sec.folder)
     assert router_env.get(CREDENTIALS_FILE_ENV) == os.environ.get(CREDENTIALS_FILE_ENV)
-    launch.check_secrets(sec.folder, "uuv1")
+    launch_secrets.check_secrets(sec.folder, "uuv1")
 
 
 def test_fleet_folder(tmp_path: Path) -> None:
     sec = ms.make_secrets(tmp_path / "s", vehicles=["uuv1", "uuv2"])
     assert ms.fleet_vehicles(sec.folder) == ("uuv1", "uuv2")
     cmds = commands(tmp_path, sec.folder, "uuv2")
-    assert arg(cmds["router"], "--config") == str(launch.fleet_router_file(tmp_path))
+    assert arg(cmds["router"], "--config") == str(launch_children.fleet_router_file(tmp_path))
     key = str(sec.vehicle_signing_key("uuv2"))
     assert arg(cmds["controller"], "--signing-key") == arg(cmds["sim"], "--signing-key") == key
     for name in ("planner", "estimator", "controller", "sim"):
-        env = launch.child_env(name, sec.folder, "uuv2")
+        env = launch_secrets.child_env(name, sec.folder, "uuv2")
         assert env[CREDENTIALS_FILE_ENV] == str(sec.credentials(f"uuv2-{name}"))
-    record_env = launch.child_env("record", sec.folder, "uuv2")
+    record_env = launch_secrets.child_env("record", sec.folder, "uuv2")
     assert record_env[CREDENTIALS_FILE_ENV] == str(sec.credentials("viewer"))
-    launch.check_secrets(sec.folder, "uuv2")
+    launch_secrets.check_secrets(sec.folder, "uuv2")
     with pytest.raises(ValueError, match="holds the accounts of uuv1, uuv2, not of --vehicle uuv3"):
-        launch.check_secrets(sec.folder, "uuv3")
+        launch_secrets.check_secrets(sec.folder, "uuv3")
     with pytest.raises(ValueError, match="no credentials"):
-        launch.check_secrets(tmp_path / "empty", "uuv1")
+        launch_secrets.check_secrets(tmp_path / "empty", "uuv1")
 
 
 @pytest.mark.sitl

@@ -34,7 +34,7 @@ import pytest
 
 from bench.support.harness import ROOT, scenario_toml, wait_for
 from deploy import procs
-from deploy.launch import child_commands
+from deploy.launch_children import child_commands
 from protocol import keys
 from protocol.scenario import load_scenario
 

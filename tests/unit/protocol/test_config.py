@@ -177,7 +177,7 @@ def test_the_cli_reads_vehicle_connect_and_credentials(tmp_path):
 
 
 def test_the_launcher_passes_the_file_to_every_service(tmp_path):
-    from deploy.launch import child_commands
+    from deploy.launch_children import child_commands
     from protocol.scenario import load_scenario
 
     cfg = tmp_path / "vehicle.toml"
@@ -195,7 +195,7 @@ def test_the_launcher_passes_the_file_to_every_service(tmp_path):
 
 
 def test_the_launcher_starts_the_dvl_client_on_the_simulated_dvl(tmp_path):
-    from deploy.launch import child_commands
+    from deploy.launch_children import child_commands
     from protocol.scenario import load_scenario
 
     sc = tmp_path / "dvl.toml"
@@ -209,7 +209,7 @@ def test_the_launcher_starts_the_dvl_client_on_the_simulated_dvl(tmp_path):
 
 
 def test_the_sim_takes_ground_station_links_from_the_file_or_the_command_line(tmp_path):
-    from deploy.launch import child_commands
+    from deploy.launch_children import child_commands
     from protocol.scenario import load_scenario
     from sim.__main__ import parse_args as sim
 

@@ -144,7 +144,7 @@ def test_truth_core_wind_matches_only_when_every_parameter_set_is_read_back():
 
 
 def test_child_commands_for_ardusub(tmp_path: Path):
-    from deploy.launch import ArdusubRun, child_commands, child_cwd
+    from deploy.launch_children import ArdusubRun, child_commands, child_cwd
     from protocol.scenario import load_scenario
 
     scen = tmp_path / "s.toml"
@@ -176,7 +176,7 @@ def test_child_commands_for_ardusub(tmp_path: Path):
 
 
 def test_the_json_physics_path_runs_the_json_model_and_the_projects_physics(tmp_path: Path):
-    from deploy.launch import ArdusubRun, child_commands
+    from deploy.launch_children import ArdusubRun, child_commands
     from protocol.scenario import load_scenario
 
     raw = {**RAW, "current": {"model": "vortex", "speed": 0.3, "center_x": 5.0, "center_y": 5.0}}
@@ -205,7 +205,8 @@ def test_the_json_physics_path_runs_the_json_model_and_the_projects_physics(tmp_
 
 
 def test_no_gps_sets_the_ekf_on_the_dvl_and_feeds_it_from_the_dvl_client(tmp_path: Path):
-    from deploy.launch import ArdusubRun, child_commands, parse_ekf_origin
+    from deploy.launch import parse_ekf_origin
+    from deploy.launch_children import ArdusubRun, child_commands
     from protocol.scenario import load_scenario
 
     scen = tmp_path / "s.toml"
@@ -259,7 +260,7 @@ def test_the_json_physics_dvl_sees_the_bodys_velocity_heading_and_the_current():
 def test_velocity_semantics_from_the_scenario_or_ardusub():
     from types import SimpleNamespace
 
-    from deploy.launch import velocity_semantics
+    from deploy.launch_children import velocity_semantics
     assert velocity_semantics(SimpleNamespace(), None) == "over_ground"  # a scenario without the key
     assert velocity_semantics(SimpleNamespace(velocity_semantics="water_relative"), None) == "water_relative"
     assert velocity_semantics(SimpleNamespace(velocity_semantics="over_ground"), None) == "over_ground"
