@@ -75,24 +75,27 @@ def cmd_goal(ns: argparse.Namespace) -> int:
             sub.undeclare()
 
 
+def goal_command(ns: argparse.Namespace, cls: type[Cancel | Resume], key: str, source: str, done: str) -> int:
+    """``uuv cancel`` / ``uuv resume``: ``cls`` of ``--id`` and ``--reason`` on ``key``, answered by
+    ``source`` (:func:`deploy.cli_bus.command_answered`); a bad message is a usage error."""
+    word = cls.__name__.lower()
+    try:
+        msg = cls(stamp=time.time(), goal_id=ns.id, reason=ns.reason)
+    except ProtocolError as exc:
+        raise CliError(f"bad {word}: {exc}", EXIT_USAGE) from exc
+    return command_answered(ns, key, msg, source, done, f"{word} ")
+
+
 def cmd_cancel(ns: argparse.Namespace) -> int:
     """Exit 0 when the planner confirms (``goal_cancelled``), 3 when it says there was nothing to
     cancel, 1 when it does not answer within ``--timeout``."""
-    try:
-        msg = Cancel(stamp=time.time(), goal_id=ns.id, reason=ns.reason)
-    except ProtocolError as exc:
-        raise CliError(f"bad cancel: {exc}", EXIT_USAGE) from exc
-    return command_answered(ns, keys.cancel(ns.vehicle), msg, "planner", "goal_cancelled", "cancel ")
+    return goal_command(ns, Cancel, keys.cancel(ns.vehicle), "planner", "goal_cancelled")
 
 
 def cmd_resume(ns: argparse.Namespace) -> int:
     """Exit 0 when the controller resumes (``resumed``: it engages the vehicle again), 3 when
     nothing was suspended, 1 when it does not answer within ``--timeout``."""
-    try:
-        msg = Resume(stamp=time.time(), goal_id=ns.id, reason=ns.reason)
-    except ProtocolError as exc:
-        raise CliError(f"bad resume: {exc}", EXIT_USAGE) from exc
-    return command_answered(ns, keys.resume(ns.vehicle), msg, "controller", "resumed", "resume ")
+    return goal_command(ns, Resume, keys.resume(ns.vehicle), "controller", "resumed")
 
 
 def cmd_map(ns: argparse.Namespace) -> int:

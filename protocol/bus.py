@@ -93,6 +93,30 @@ def parse_service_args(parser: argparse.ArgumentParser, service: str, argv: list
     return config.parse(parser, service, argv)
 
 
+@dataclass(frozen=True, slots=True)
+class ServiceArgs:
+    """A service's command line parsed by :func:`parse_service`: the namespace (the service's own
+    options), the bus configuration, the checked vehicle id and the logging options."""
+
+    ns: argparse.Namespace
+    bus: BusConfig
+    vehicle: str
+    log: LogOptions
+
+
+def parse_service(parser: argparse.ArgumentParser, service: str, argv: list[str]) -> ServiceArgs:
+    """Every service's shared options added to ``parser`` (:func:`add_service_arguments`), ``argv``
+    parsed over the ``--config`` file (:func:`parse_service_args`) and ``--vehicle`` checked: a bad
+    one is ``parser.error`` (one line, exit 2)."""
+    add_service_arguments(parser)
+    ns = parse_service_args(parser, service, argv)
+    try:
+        vehicle = keys.check_vehicle(ns.vehicle)
+    except ValueError as exc:
+        parser.error(str(exc))
+    return ServiceArgs(ns=ns, bus=bus_config_from_args(ns), vehicle=vehicle, log=log_options(ns))
+
+
 def log_options(ns: argparse.Namespace) -> LogOptions:
     """The logging options of a namespace parsed with :func:`add_service_arguments`."""
     return LogOptions(level=ns.log_level, json=bool(ns.log_json))

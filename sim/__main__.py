@@ -7,15 +7,7 @@ import math
 import sys
 from pathlib import Path
 
-from protocol import keys
-from protocol.bus import (
-    LogOptions,
-    add_service_arguments,
-    bus_config_from_args,
-    log_options,
-    parse_service_args,
-    run_cli,
-)
+from protocol.bus import LogOptions, parse_service, run_cli
 from protocol.cli_args import rate
 from sim.service import DEFAULT_MAVLINK, SERVICE, SimConfig, main
 
@@ -41,23 +33,19 @@ def parse_args(argv: list[str]) -> tuple[SimConfig, LogOptions]:
                         "(0: any free port); default: the scenario's [sim] dvl_port, else none")
     p.add_argument("--rate", type=rate(1.0, 1000.0), default=50.0, help="physics/MAVLink loop rate [Hz]")
     p.add_argument("--truth-hz", type=rate(1.0, 1000.0), default=20.0, help="Truth publication rate [Hz]")
-    add_service_arguments(p)
-    ns = parse_service_args(p, SERVICE, argv)
+    a = parse_service(p, SERVICE, argv)
+    ns = a.ns
     if not 1 <= ns.system_id <= 255:
         p.error("--system-id must lie in 1..255")
     if ns.ekf_delay is not None and not (math.isfinite(ns.ekf_delay) and 0.0 <= ns.ekf_delay <= 600.0):
         p.error("--ekf-delay must lie in [0, 600] s")
     if ns.dvl_port is not None and not 0 <= ns.dvl_port <= 65535:
         p.error("--dvl-port must be a TCP port in [0, 65535]")
-    try:
-        vehicle = keys.check_vehicle(ns.vehicle)
-    except ValueError as exc:
-        p.error(str(exc))
-    cfg = SimConfig(bus=bus_config_from_args(ns), vehicle=vehicle, scenario=ns.scenario,
+    cfg = SimConfig(bus=a.bus, vehicle=a.vehicle, scenario=ns.scenario,
                     mavlink=ns.mavlink, gcs=tuple(ns.gcs or ()), signing_key=ns.signing_key, rate=ns.rate,
                     truth_hz=ns.truth_hz, system_id=ns.system_id, ekf_delay=ns.ekf_delay,
                     dvl_port=ns.dvl_port)
-    return cfg, log_options(ns)
+    return cfg, a.log
 
 
 def cli(argv: list[str] | None = None) -> int:

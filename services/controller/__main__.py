@@ -8,15 +8,7 @@ import math
 import sys
 from pathlib import Path
 
-from protocol import keys
-from protocol.bus import (
-    LogOptions,
-    add_service_arguments,
-    bus_config_from_args,
-    log_options,
-    parse_service_args,
-    run_cli,
-)
+from protocol.bus import LogOptions, parse_service, run_cli
 from protocol.cli_args import mavlink_id, number
 from protocol.mavlink import companion as ml_comp
 from protocol.mavlink import link as ml_link
@@ -120,11 +112,10 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, LogOptions]:
                    help="the same autopilot STATUSTEXT becomes an event at most once per this [s]")
     p.add_argument("--tlog", type=Path, default=None, metavar="FILE",
                    help="keep every MAVLink packet sent and received in this .tlog file")
-    add_service_arguments(p)
-    ns = parse_service_args(p, SERVICE, argv)
+    a = parse_service(p, SERVICE, argv)
+    ns = a.ns
     try:
         key = ml_link.load_signing_key(ns.signing_key) if ns.signing_key else None
-        vehicle = keys.check_vehicle(ns.vehicle)
         if ns.setpoint == POSITION_VELOCITY and ns.frame != "local_ned":
             raise ValueError("--setpoint position_velocity sends its targets in local_ned; drop --frame "
                              f"{ns.frame}")
@@ -144,12 +135,12 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, LogOptions]:
     except ValueError as exc:
         p.error(str(exc))
     cfg = ControllerConfig(
-        bus=bus_config_from_args(ns), vehicle=vehicle, mavlink=ns.mavlink,
+        bus=a.bus, vehicle=a.vehicle, mavlink=ns.mavlink,
         source_system=ns.source_system, source_component=ns.source_component, signing_key=key,
         rate=ns.rate, ekf_origin=ns.ekf_origin, fs_pilot_input=ns.fs_pilot_input,
         text_period=ns.autopilot_text_period, tlog=ns.tlog, settings=settings, frame=ns.frame,
     )
-    return cfg, log_options(ns)
+    return cfg, a.log
 
 
 def cli(argv: list[str] | None = None) -> int:

@@ -5,15 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from protocol import keys
-from protocol.bus import (
-    LogOptions,
-    add_service_arguments,
-    bus_config_from_args,
-    log_options,
-    parse_service_args,
-    run_cli,
-)
+from protocol.bus import LogOptions, parse_service, run_cli
 from protocol.cli_args import positive
 from services.dvl.service import SERVICE, TRACKING, DvlClientConfig, main
 
@@ -36,18 +28,14 @@ def parse_args(argv: list[str]) -> tuple[DvlClientConfig, LogOptions]:
     p.add_argument("--no-feed-autopilot", action="store_true",
                    help="do not feed the autopilot even with --mavlink (another feeder, e.g. BlueOS's "
                         "DVL extension, does)")
-    add_service_arguments(p)
-    ns = parse_service_args(p, SERVICE, argv)
+    a = parse_service(p, SERVICE, argv)
+    ns = a.ns
     if not 1 <= ns.port <= 65535:
         p.error("--port must be a TCP port in [1, 65535]")
-    try:
-        vehicle = keys.check_vehicle(ns.vehicle)
-    except ValueError as exc:
-        p.error(str(exc))
-    cfg = DvlClientConfig(bus=bus_config_from_args(ns), vehicle=vehicle, host=ns.host, port=ns.port,
+    cfg = DvlClientConfig(bus=a.bus, vehicle=a.vehicle, host=ns.host, port=ns.port,
                           tracking=ns.tracking, silence=ns.silence, mavlink=ns.mavlink,
                           feed_autopilot=not ns.no_feed_autopilot)
-    return cfg, log_options(ns)
+    return cfg, a.log
 
 
 def cli(argv: list[str] | None = None) -> int:

@@ -8,15 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from protocol import keys
-from protocol.bus import (
-    LogOptions,
-    add_service_arguments,
-    bus_config_from_args,
-    log_options,
-    parse_service_args,
-    run_cli,
-)
+from protocol.bus import LogOptions, parse_service, run_cli
 from protocol.cli_args import non_negative, positive
 from protocol.messages import VELOCITY_SEMANTICS
 from services.estimator.service import SERVICE, EstimatorConfig, main
@@ -64,18 +56,14 @@ def parse_args(argv: list[str]) -> tuple[EstimatorConfig, LogOptions]:
     p.add_argument("--mass", type=non_negative, default=d["mass"].default,
                    help="mass [kg] of the thrust model's acceleration correction, 0 = off "
                         "(default %(default)s)")
-    add_service_arguments(p)
-    ns = parse_service_args(p, SERVICE, argv)
-    try:
-        vehicle = keys.check_vehicle(ns.vehicle)
-    except ValueError as exc:
-        p.error(str(exc))
-    cfg = EstimatorConfig(bus=bus_config_from_args(ns), vehicle=vehicle, rate=ns.rate, tau=ns.tau,
+    a = parse_service(p, SERVICE, argv)
+    ns = a.ns
+    cfg = EstimatorConfig(bus=a.bus, vehicle=a.vehicle, rate=ns.rate, tau=ns.tau,
                           q=ns.q, r=ns.r, max_speed=ns.max_speed, stale=ns.stale, ndim=ns.ndim,
                           semantics=ns.semantics, model=ns.model, dvl_sigma=ns.dvl_sigma,
                           thrust_sigma=ns.thrust_sigma, mass=ns.mass, force_rel_sigma=ns.force_rel_sigma,
                           force_sigma=ns.force_sigma, thruster_rel_sigma=ns.thruster_rel_sigma)
-    return cfg, log_options(ns)
+    return cfg, a.log
 
 
 def cli(argv: list[str] | None = None) -> int:

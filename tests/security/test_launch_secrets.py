@@ -38,7 +38,8 @@ def test_one_vehicle_folder(tmp_path: Path) -> None:
     assert arg(cmds["controller"], "--signing-key") == arg(cmds["sim"], "--signing-key") == key
     env = launch_secrets.child_env("planner", sec.folder, "uuv1")
     assert env[CREDENTIALS_FILE_ENV] == str(sec.credentials("planner"))
-    assert launch_secrets.child_env("record", sec.folder)[CREDENTIALS_FILE_ENV] == str(sec.credentials("viewer"))
+    record_env = launch_secrets.child_env("record", sec.folder)
+    assert record_env[CREDENTIALS_FILE_ENV] == str(sec.credentials("viewer"))
     # the router gets none (it authenticates others)
     router_env = launch_secrets.child_env("router", sec.folder)
     assert router_env.get(CREDENTIALS_FILE_ENV) == os.environ.get(CREDENTIALS_FILE_ENV)

@@ -39,3 +39,30 @@ def test_an_exited_child_gives_its_exit_code():
     p = subprocess.Popen([sys.executable, "-c", "raise SystemExit(3)"])
     p.wait(timeout=30)
     assert procs.stop(p, grace=1.0) == 3
+
+
+def test_a_spawned_child_writes_its_log_and_stop_children_stops_the_last_started_first(tmp_path):
+    first = procs.spawn("first", [sys.executable, "-c", IGNORES_SIGINT], tmp_path / "first.log", cwd=tmp_path,
+                        env={})
+    second = procs.spawn("second", [sys.executable, "-c", "import os, time; print(os.getcwd(), flush=True); "
+                                    "time.sleep(60)"], tmp_path / "second.log", cwd=tmp_path, env={})
+    try:
+        deadline = time.monotonic() + 20.0
+        logs = (tmp_path / "first.log", tmp_path / "second.log")
+        while any(procs.last_line(p) == "" for p in logs) and time.monotonic() < deadline:
+            # both up (the first ignores SIGINT from then on)
+            time.sleep(0.05)
+        assert procs.last_line(tmp_path / "second.log") == f": {tmp_path}"
+    finally:
+        procs.stop_children([first, second], grace=1.0)
+    assert second.proc.returncode == -signal.SIGINT and first.proc.returncode == -signal.SIGKILL
+    assert first.log.closed and second.log.closed
+
+
+def test_last_line_is_the_last_line_written_or_nothing(tmp_path):
+    log = tmp_path / "x.log"
+    assert procs.last_line(log) == ""  # no file
+    log.write_text("")
+    assert procs.last_line(log) == ""
+    log.write_text("starting\nsim: --scenario: no such file  \n\n  \n")
+    assert procs.last_line(log) == ": sim: --scenario: no such file"

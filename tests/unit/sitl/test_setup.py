@@ -255,13 +255,3 @@ def test_the_json_physics_dvl_sees_the_bodys_velocity_heading_and_the_current():
     assert x.water_velocity.tolist() == [0.4, 0.0, 0.0]  # the current acts once engaged
     core.engage()
     assert dvl_input(core).water_velocity == pytest.approx([0.4, -0.3, 0.0])
-
-
-def test_velocity_semantics_from_the_scenario_or_ardusub():
-    from types import SimpleNamespace
-
-    from deploy.launch_children import velocity_semantics
-    assert velocity_semantics(SimpleNamespace(), None) == "over_ground"  # a scenario without the key
-    assert velocity_semantics(SimpleNamespace(velocity_semantics="water_relative"), None) == "water_relative"
-    assert velocity_semantics(SimpleNamespace(velocity_semantics="over_ground"), None) == "over_ground"
-    assert velocity_semantics(SimpleNamespace(velocity_semantics="water_relative"), object()) == "over_ground"
