@@ -210,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
         rec = record_command(ns.record, endpoint=endpoint, vehicle=vehicle, vehicle_config=vehicle_config,
                              scenario=run.setup.scenario if run is not None else sc.path)
         cmds.insert(1 if listen else 0, rec)
-    def start(name: str, cmd: list[str]) -> bool:
+    def start_child(name: str, cmd: list[str]) -> bool:
         if name == "ardusub" and run is not None:  # in its folder, once its ports listen
             try:
                 sitl = run.process(cmd, log_dir / f"{name}.log").start()
@@ -230,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
     later = [(n, c) for n, c in cmds if n == "sim" and run is None]
     try:
         for name, cmd in cmds:
-            if (name, cmd) not in later and not start(name, cmd):
+            if (name, cmd) not in later and not start_child(name, cmd):
                 return 1
         operator = credentials_file(ns.secrets, vehicle, "operator") if ns.secrets else None
         with open_session(BusConfig(connect=(endpoint,), credentials_file=operator)) as session:
@@ -241,7 +241,7 @@ def main(argv: list[str] | None = None) -> int:
                 if up is not True:
                     return up
                 for name, cmd in later:
-                    if not start(name, cmd):
+                    if not start_child(name, cmd):
                         return 1
             rc = supervise(session, sc, vehicle, children, stop, ns, hold_first=True,
                            match_current=run is not None, current_origin=run.start if run else ())

@@ -161,7 +161,7 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
                 print(f"launch: distance to go {sp.distance_to_go:6.2f} m, cross-track "
                       f"{sp.cross_track:4.2f} m, v_plan "
                       + ", ".join(f"{v:+.2f}" for v in sp.v_plan) + " m/s, sent "
-                      + ", ".join(f"{v:+.2f}" for v in sp.v_sent)
+                      + ", ".join(f"{v:+.2f}" for v in (sp.v_plan if sp.v_sent is None else sp.v_sent))
                       + f" m/s ({sp.semantics.replace('_', ' ')})", flush=True)
     finally:
         for s in subs:

@@ -41,7 +41,7 @@ def test_an_exited_child_gives_its_exit_code():
     assert procs.stop(p, grace=1.0) == 3
 
 
-def test_a_spawned_child_writes_its_log_and_stop_children_stops_the_last_started_first(tmp_path):
+def test_a_spawned_child_writes_its_log_in_its_folder_and_stop_children_stops_every_one(tmp_path):
     first = procs.spawn("first", [sys.executable, "-c", IGNORES_SIGINT], tmp_path / "first.log", cwd=tmp_path,
                         env={})
     second = procs.spawn("second", [sys.executable, "-c", "import os, time; print(os.getcwd(), flush=True); "
