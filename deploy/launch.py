@@ -36,6 +36,7 @@ from deploy.launch_supervise import supervise, wait_for_services
 from deploy.procs import Child, spawn, stop_children
 from protocol import config, keys
 from protocol.bus import BusConfig, configure_logging, open_session, stop_on_signals
+from protocol.cli_args import non_negative, number, positive
 from protocol.net import free_port
 from protocol.scenario import ScenarioError, load_scenario
 from sitl import ArdusubError
@@ -68,7 +69,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--mavlink-port", type=int, default=0, help="UDP port of the vehicle link (0 = free)")
     p.add_argument("--vehicle", default=keys.DEFAULT_VEHICLE)
     p.add_argument("--exit-on-arrival", action="store_true", help="stop everything after the summary")
-    p.add_argument("--timeout", type=float, default=0.0, help="give up after S seconds (0 = never)")
+    p.add_argument("--timeout", type=non_negative, default=0.0, help="give up after S seconds (0 = never)")
     p.add_argument("--log-dir", type=Path, default=None)
     p.add_argument("--secrets", type=Path, default=None, metavar="DIR",
                    help="secure stack: authenticating router with access control, signed MAVLink; "
@@ -76,14 +77,15 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--record", type=Path, default=None, metavar="FILE.mcap",
                    help="record every key of the vehicle to this MCAP file (uuv record), and the "
                         "controller's MAVLink link beside it as FILE.tlog")
-    p.add_argument("--current-sigma", type=float, default=0.05,
+    p.add_argument("--current-sigma", type=positive, default=0.05,
                    help="send the goal once the current estimate's sigma is below this [m/s]")
     p.add_argument("--sitl", choices=("sim", "ardusub"), default="sim",
                    help="the vehicle: the project's simulator (python -m sim, default) or the ArduSub "
                         "SITL firmware")
     p.add_argument("--ardusub", type=Path, default=None, metavar="PATH",
                    help=f"ArduSub SITL binary for --sitl ardusub (default ${ARDUSUB_ENV})")
-    p.add_argument("--speedup", type=float, default=1.0, help="ArduSub SITL --speedup (1 = real time)")
+    p.add_argument("--speedup", type=number(0.1, 100.0, "x"), default=1.0,
+                   help="ArduSub SITL --speedup (1 = real time)")
     p.add_argument("--physics", choices=PHYSICS, default="sitl",
                    help="with --sitl ardusub: SITL's own submarine physics (sitl, default; the current as "
                         "SIM_WIND) or the project's (json: python -m sim.json_physics over ArduPilot's "

@@ -43,11 +43,8 @@ from protocol.bus import (
     Bus,
     BusConfig,
     LogOptions,
-    add_service_arguments,
-    bus_config_from_args,
-    log_options,
     open_session,
-    parse_service_args,
+    parse_service,
     run_cli,
     subscribe_decoded,
 )
@@ -392,8 +389,8 @@ def parse_args(argv: list[str]) -> tuple[PhysicsConfig, LogOptions]:
     p.add_argument("--dvl-port", type=int, default=None, metavar="PORT",
                    help="serve the simulated DVL A50 on this TCP port of 127.0.0.1 (0: any free one; "
                         "default the scenario's [sim] dvl_port, none without it)")
-    add_service_arguments(p)
-    ns = parse_service_args(p, SERVICE, argv)
+    a = parse_service(p, SERVICE, argv)
+    ns = a.ns
     if ns.dvl_port is not None and not 0 <= ns.dvl_port <= 65535:
         p.error("--dvl-port must be a TCP port in [0, 65535]")
     port = json_port(ns.instance) if ns.instance is not None else ns.port
@@ -402,16 +399,14 @@ def parse_args(argv: list[str]) -> tuple[PhysicsConfig, LogOptions]:
     if not 1 <= port <= 65535:
         p.error("--port must lie in 1..65535")
     try:
-        vehicle = keys.check_vehicle(ns.vehicle)
         origin = tuple(float(x) for x in ns.current_origin.split(",")) if ns.current_origin else ()
     except ValueError as exc:
-        p.error(f"--vehicle / --current-origin: {exc}")
+        p.error(f"--current-origin: {exc}")
     if not all(math.isfinite(x) for x in origin) or len(origin) not in (0, 2, 3):
         p.error("--current-origin must be 2 or 3 finite numbers X,Y[,Z] [m]")
-    return PhysicsConfig(bus=bus_config_from_args(ns), vehicle=vehicle, scenario=ns.scenario, port=port,
+    return PhysicsConfig(bus=a.bus, vehicle=a.vehicle, scenario=ns.scenario, port=port,
                          truth_hz=ns.truth_hz, stats=ns.stats, current_origin=origin,
-                         dvl_port=ns.dvl_port), log_options(ns)
-
+                         dvl_port=ns.dvl_port), a.log
 
 if __name__ == "__main__":
     sys.exit(run_cli(SERVICE, parse_args, main))

@@ -29,13 +29,11 @@ from protocol.bus import (
     Bus,
     BusConfig,
     LogOptions,
-    add_service_arguments,
-    bus_config_from_args,
-    log_options,
     open_session,
-    parse_service_args,
+    parse_service,
     run_cli,
 )
+from protocol.cli_args import rate
 from protocol.mavlink import companion as ml_comp
 from protocol.mavlink import link as ml_link
 from protocol.messages import Status, Truth
@@ -306,21 +304,15 @@ def parse_args(argv: list[str]) -> tuple[BridgeConfig, LogOptions]:
     p.add_argument("--sitl", required=True, help="connection string of a spare SITL port, e.g. "
                                                  "tcp:127.0.0.1:5762")
     p.add_argument("--home", default="47.0,8.0", help="LAT,LON of the SITL's --home [deg]")
-    p.add_argument("--truth-hz", type=float, default=20.0)
+    p.add_argument("--truth-hz", type=rate(1.0, 100.0), default=20.0, help="Truth publication rate [Hz]")
     p.add_argument("--no-current", action="store_true", help="do not PARAM_SET the scenario's current")
-    add_service_arguments(p)
-    ns = parse_service_args(p, SERVICE, argv)  # the vehicle file's [vehicle], [zenoh], [logging]
+    a = parse_service(p, SERVICE, argv)  # the vehicle file's [vehicle], [zenoh], [logging]
     try:
-        lat, lon = (float(x) for x in ns.home.split(","))
-        vehicle = keys.check_vehicle(ns.vehicle)
+        lat, lon = (float(x) for x in a.ns.home.split(","))
     except ValueError as exc:
-        p.error(f"--home LAT,LON / --vehicle: {exc}")
-    if not (math.isfinite(ns.truth_hz) and 1.0 <= ns.truth_hz <= 100.0):
-        p.error("--truth-hz must lie in [1, 100]")
-    return BridgeConfig(bus=bus_config_from_args(ns), vehicle=vehicle, scenario=ns.scenario, sitl=ns.sitl,
-                        home=(lat, lon), truth_hz=ns.truth_hz, apply_current=not ns.no_current), \
-        log_options(ns)
-
+        p.error(f"--home LAT,LON: {exc}")
+    return BridgeConfig(bus=a.bus, vehicle=a.vehicle, scenario=a.ns.scenario, sitl=a.ns.sitl,
+                        home=(lat, lon), truth_hz=a.ns.truth_hz, apply_current=not a.ns.no_current), a.log
 
 if __name__ == "__main__":
     sys.exit(run_cli(SERVICE, parse_args, main))

@@ -22,7 +22,7 @@ from typing import Any, TypeVar
 import zenoh
 
 from deploy import procs
-from deploy.launch import ArdusubRun, child_commands, child_cwd
+from deploy.launch_children import ArdusubRun, child_commands, child_cwd
 from protocol import keys
 from protocol import vehicle_session as vs
 from protocol.bus import BusConfig, open_session, subscribe_decoded, subscribe_presence
