@@ -163,3 +163,29 @@ def test_the_import_check_sees_a_clock_and_a_library():
     threading, time) and reaches zenoh."""
     reached = {d.split(".")[0] for d in reach("services.controller.service")}
     assert {"time", "threading"} & reached and "zenoh" in reached, reached
+
+
+def diagram_layers() -> list[frozenset[str]]:
+    """The layers as docs/architecture.md draws them, bottom to top: on each row of its first code block,
+    the names before the first word that is no package of the project."""
+    text = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
+    block = text.split("```")[1]
+    known = {u for layer in LAYERS for u in layer} | {
+        module_name(p.parent) for p in ROOT.glob("services/*/__init__.py")}
+    rows: list[frozenset[str]] = []
+    for line in block.splitlines():
+        names: list[str] = []
+        for word in line.split():
+            if word not in known:
+                break
+            names.append(word)
+        if names:
+            rows.append(frozenset(names))
+    return rows[::-1]
+
+
+def test_the_diagram_of_docs_architecture_is_the_layers_the_test_enforces():
+    assert diagram_layers() == list(LAYERS), (
+        "docs/architecture.md's picture and LAYERS differ:\n"
+        f"picture (bottom up): {[sorted(r) for r in diagram_layers()]}\n"
+        f"LAYERS: {[sorted(r) for r in LAYERS]}")
