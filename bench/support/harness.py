@@ -22,7 +22,7 @@ from typing import Any, TypeVar
 import zenoh
 
 from deploy import procs
-from deploy.launch import ArdusubRun, child_commands, child_cwd
+from deploy.launch_children import ArdusubRun, child_commands, child_cwd
 from protocol import keys
 from protocol import vehicle_session as vs
 from protocol.bus import BusConfig, open_session, subscribe_decoded, subscribe_presence
@@ -63,6 +63,17 @@ def wait_for(pred: Callable[[], T], timeout: float, what: str, period: float = 0
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
         time.sleep(period)
+
+
+def query_status(session: zenoh.Session, vehicle: str, service: str, timeout: float = 5.0) -> Status | None:
+    """The Status ``service`` of ``vehicle`` answers on ``uuv/{v}/status/{service}``, or None."""
+    for reply in session.get(keys.status(vehicle, service), timeout=timeout):
+        if reply.ok is not None:
+            try:
+                return decode(Status, reply.ok.payload.to_bytes())
+            except ProtocolError:
+                return None
+    return None
 
 
 def gone(pid: int) -> bool:
@@ -332,13 +343,7 @@ class Stack:
     def query_status(self, service: str, timeout: float = 5.0) -> Status | None:
         """The Status ``service`` answers on ``uuv/{v}/status/{service}``, or None."""
         assert self.session is not None
-        for reply in self.session.get(keys.status(self.vehicle, service), timeout=timeout):
-            if reply.ok is not None:
-                try:
-                    return decode(Status, reply.ok.payload.to_bytes())
-                except ProtocolError:
-                    return None
-        return None
+        return query_status(self.session, self.vehicle, service, timeout)
 
     def events_for(self, goal_id: str) -> list[Event]:
         return [e for e in self.rec.snapshot("events") if e.goal_id == goal_id]
