@@ -114,26 +114,35 @@ def test_directed_field_equals_brute_force_dijkstra(kind, shape, uniform):
 
 
 @pytest.mark.parametrize("kind", ["time", "energy"])
-def test_lazy_queries_and_climbs_are_exact_and_feasible(kind):
-    rng = np.random.default_rng(5)
-    model_v = 1.0
-    for shape in [(12, 10), (5, 6, 5)]:
-        occ, goal, cur = random_case(rng, shape, False, model_v)
-        ref = brute_field(occ, goal, kind, model_v, cur, 1.0)
-        f = NeuralField(occ, goal, cost=kind, speed=model_v, current=cur)
-        model = cost_model(kind, shape, speed=model_v, current=cur)
-        free = [tuple(int(x) for x in c) for c in np.argwhere(~occ)]
-        for k in rng.permutation(len(free))[:15]:
-            s = free[k]
-            r = f.path_from(s)
-            assert r.reached == math.isfinite(ref[s])
-            if not r.reached:
-                assert "positive over-ground speed" in r.reason
-                continue
-            assert r.cost == kind and tuple(r.path[0]) == s and tuple(r.path[-1]) == goal
-            assert r.total == pytest.approx(ref[s], rel=1e-9, abs=1e-9)
-            # the climb follows the field: its own cost is D(start), every move allowed (finite)
-            assert path_cost(model, r.path) == pytest.approx(r.total, rel=1e-9, abs=1e-9)
+@pytest.mark.parametrize("uniform", [True, False])
+@pytest.mark.parametrize("sixteen", [False, True])
+def test_lazy_queries_and_climbs_are_exact_and_feasible(kind, uniform, sixteen):
+    """Goal-directed queries (the heuristic in use), on one resumed field and on fresh ones."""
+    rng = np.random.default_rng(5 + uniform + 2 * sixteen)
+    v = 1.0
+    shapes = [(12, 10)] if sixteen else [(12, 10), (5, 6, 5)]
+    for shape in shapes:
+        for _ in range(3):
+            occ, goal, cur = random_case(rng, shape, uniform, v)
+            if uniform:
+                cur = cur * 1.6  # up to ~1.6 V: some directions cannot be made good
+            ref = brute_field(occ, goal, kind, v, cur, 1.0, sixteen=sixteen)
+            nb = 16 if sixteen else None
+            f = NeuralField(occ, goal, cost=kind, speed=v, current=cur, neighbours=nb)
+            model = cost_model(kind, shape, speed=v, current=cur)
+            free = [tuple(int(x) for x in c) for c in np.argwhere(~occ)]
+            for k in rng.permutation(len(free))[:12]:
+                s = free[k]
+                fresh = NeuralField(occ, goal, cost=kind, speed=v, current=cur, neighbours=nb).path_from(s)
+                for r in (f.path_from(s), fresh):
+                    assert r.reached == math.isfinite(ref[s])
+                    if not r.reached:
+                        assert "positive over-ground speed" in r.reason
+                        continue
+                    assert r.cost == kind and tuple(r.path[0]) == s and tuple(r.path[-1]) == goal
+                    assert r.total == pytest.approx(ref[s], rel=1e-9, abs=1e-9)
+                    # the climb follows the field: its own cost is D(start), every move allowed (finite)
+                    assert path_cost(model, r.path) == pytest.approx(r.total, rel=1e-9, abs=1e-9)
 
 
 def test_infeasible_moves_are_never_used():
