@@ -52,6 +52,19 @@ Incremental updates (:meth:`NeuralField.update`)
 * A change of the goal cell itself resets the field (if the goal is now an obstacle every query reports
   "goal is an obstacle" until it is freed again).
 
+Directed costs (``cost="time"`` / ``"energy"``)
+-----------------------------------------------
+``NeuralField(occ, goal, cost="time", speed=V, current=c, cell_size=h)`` solves the same equilibrium with the
+directed move costs of :mod:`services.planner.costs` instead of the move length: ``D(i) = min_j cost(i -> j)
++ D(j)`` (a move with no positive over-ground speed is not an input), from the goal over reversed edges, in
+order of ``D + h`` with h the cheapest cost over the empty grid (``costs.heuristic_planes``: exact for a
+uniform current; ``octile * cell / (V + max|c|)`` for a current field; none for energy in a field), admissible
+and consistent, lazy and resumable as above; the climb minimises ``cost(i -> j) + D_j``.  The distance field
+keeps its own kernels untouched.  Map updates on a directed field **reset** it (re-solved lazily on the next
+query).  ``distance`` / ``total`` are then in the cost's unit (seconds for time).  ``neighbours=16`` (2D,
+directed costs only) adds the moves of type (1, 2) (``grid.OFFSETS16``: allowed when the four cells their
+segment crosses are free); the grid is then padded by two cells.
+
 This module imports numpy and the standard library; the compiled kernels live in ``_kernels`` (the only
 module that imports numba).  It reads no clock: timing is the caller's (``api.plan(clock=...)``).  Solver
 buffers can be reused across fields through a :class:`BufferPool` the caller owns.
@@ -66,7 +79,8 @@ from collections.abc import Iterable
 import numpy as np
 
 from services.planner import _kernels as K
-from services.planner.grid import BOX_BITS, COSTS, OFFSETS, Cell, as_cell, as_occupancy
+from services.planner import costs as C
+from services.planner.grid import BOX_BITS, COSTS, NEED16, OFFSETS, OFFSETS16, Cell, as_cell, as_occupancy
 from services.planner.result import PlanningError, PlanResult, no_path
 
 #: Relative tie tolerance of the climb (path rule).
@@ -117,25 +131,49 @@ def _new_state(n: int) -> dict[str, np.ndarray]:
     return {name: np.empty(n, dtype=dt) for name, dt in _STATE_DTYPES}
 
 
+def _move_model(ndim: int, neighbours: int | None, cost: str) -> tuple[np.ndarray, np.ndarray, int]:
+    """(offset table, corner/crossing rule bits, padding) of the neighbourhood: 8 (2D) / 26 (3D), or 16 in
+    2D for a directed cost (the moves of type (1, 2) as well; padding 2)."""
+    default = 8 if ndim == 2 else 26
+    if neighbours is None or neighbours == default:
+        return OFFSETS[ndim], BOX_BITS[ndim], 1
+    if ndim == 2 and neighbours == 16 and not isinstance(neighbours, bool):
+        if cost == "distance":
+            raise PlanningError("neighbours=16 needs cost 'time' or 'energy'; the distance field has 8")
+        return OFFSETS16, NEED16, 2
+    raise PlanningError(f"neighbours={neighbours!r}; use {default}" + (" or 16" if ndim == 2 else "")
+                        + f" for a {ndim}D map")
+
+
 class NeuralField:
     """The activity field of one goal on one map; answers ``path_from(start)`` for any start cell."""
 
-    def __init__(self, occupancy: object, goal: object, *, pool: BufferPool | None = None) -> None:
+    def __init__(self, occupancy: object, goal: object, *, pool: BufferPool | None = None,
+                 cost: str = "distance", speed: object = None, current: object = None,
+                 cell_size: object = 1.0, neighbours: int | None = None) -> None:
         occ = as_occupancy(occupancy)
         self._goal: Cell = as_cell(goal, occ, "goal")
+        self._costname = C.check_kind(cost)
+        table, need, pad = _move_model(occ.ndim, neighbours, cost)
+        self._model: C.CostModel | None = None
+        if cost != "distance":
+            self._model = C.cost_model(cost, tuple(int(s) for s in occ.shape), speed=speed, current=current,
+                                       cell_size=cell_size)
         self._ndim = occ.ndim
         self._shape = tuple(int(s) for s in occ.shape)
-        pshape = tuple(s + 2 for s in self._shape)
+        self._pad = pad
+        pshape = tuple(s + 2 * pad for s in self._shape)
         self._pshape = np.array(pshape, dtype=np.int64)
         strides = np.array([int(np.prod(pshape[k + 1 :])) for k in range(self._ndim)], dtype=np.int64)
         self._strides = strides
-        self._off = (OFFSETS[self._ndim] @ strides).astype(np.int64)
+        self._off = (table @ strides).astype(np.int64)
         offc = np.zeros((len(self._off), 3), dtype=np.int64)
-        offc[:, : self._ndim] = OFFSETS[self._ndim]
+        offc[:, : self._ndim] = table
         self._offc = offc
-        self._cost = COSTS[self._ndim]
-        self._need = BOX_BITS[self._ndim]
-        self._inner = tuple(slice(1, 1 + s) for s in self._shape)
+        self._table = table
+        self._cost = COSTS[self._ndim] if pad == 1 else np.sqrt((table * table).sum(axis=1)).astype(float)
+        self._need = need
+        self._inner = tuple(slice(pad, pad + s) for s in self._shape)
         pocc = np.ones(pshape, dtype=np.uint8)
         pocc[self._inner] = occ
         self._pocc = pocc
@@ -161,6 +199,12 @@ class NeuralField:
             self._hkey, self._hg, self._hnode, self._hpos, self._hsize,
         )
         self._complete = False
+        self._directed: tuple[object, ...] = ()
+        if self._model is not None:
+            unit, step = C.move_tables(self._model, table)
+            self._directed = (C.padded_current(self._model, pad), unit, step, self._model.speed,
+                              self._model.mode)
+            self._planes = C.heuristic_planes(self._model, table)
         self.reset()
 
     # -- state -------------------------------------------------------------------------------------------
@@ -182,16 +226,27 @@ class NeuralField:
             self._hsize[0] = 1
 
     def _flat(self, cell: Cell) -> int:
-        return int(sum((c + 1) * int(s) for c, s in zip(cell, self._strides, strict=False)))
+        return int(sum((c + self._pad) * int(s) for c, s in zip(cell, self._strides, strict=False)))
 
     def _unflat(self, flat: np.ndarray) -> np.ndarray:
         return (
-            np.stack(np.unravel_index(flat, tuple(int(s) for s in self._pshape)), axis=1).astype(np.int64) - 1
+            np.stack(np.unravel_index(flat, tuple(int(s) for s in self._pshape)), axis=1).astype(np.int64)
+            - self._pad
         )
 
     @property
     def goal(self) -> Cell:
         return self._goal
+
+    @property
+    def cost(self) -> str:
+        """The planning cost: ``distance``, ``time`` or ``energy`` (services/planner/costs.py)."""
+        return self._costname
+
+    @property
+    def cost_model(self) -> C.CostModel | None:
+        """The validated current model of a directed field (None for ``distance``)."""
+        return self._model
 
     @property
     def occupancy(self) -> np.ndarray:
@@ -202,7 +257,12 @@ class NeuralField:
 
     @property
     def energy(self) -> float:
-        """E, the goal's excitation: larger than any finite path length [cells]."""
+        """E, the goal's excitation: larger than any finite path length [cells] (a directed field: larger
+        than its largest finite cost-to-goal, after completing it)."""
+        if self._model is not None:
+            d = self.distances
+            fin = d[np.isfinite(d)]
+            return float(fin.max()) + 1.0 if fin.size else 1.0
         n_free = int(np.count_nonzero(self._pocc[self._inner] == 0))
         return math.sqrt(self._ndim) * n_free + 1.0
 
@@ -231,7 +291,14 @@ class NeuralField:
     def _search(self, target: int) -> bool:
         if self._complete:
             return bool(self._closed[target]) if target >= 0 else True
-        ok = K.search(*self._state, self._pshape, self._offc, target, self._counter)
+        if self._model is not None:
+            st = self._state
+            ok = K.search_directed(  # type: ignore[call-arg]
+                st[0], st[1], st[3], *st[4:], self._pshape, self._offc, target, self._counter,
+                *self._directed, self._planes,
+            )
+        else:
+            ok = K.search(*self._state, self._pshape, self._offc, target, self._counter)
         if self._hsize[0] == 0:
             self._complete = True
         return bool(ok)
@@ -261,21 +328,37 @@ class NeuralField:
             raise PlanningError(f"start {s} is inside an obstacle; choose a free cell")
         g = self._flat(self._goal)
         if self._occ_flat[g]:
-            return no_path(self._ndim, "field", f"goal {self._goal} is an obstacle in the current map")
+            return no_path(self._ndim, "field", f"goal {self._goal} is an obstacle in the current map",
+                           cost=self._costname)
         sf = self._flat(s)
         before = self.expanded
         if not self._search(sf):
-            return no_path(self._ndim, "field", f"no path from {s} to {self._goal}: they are not connected")
+            why = "they are not connected" if self._model is None else \
+                "they are not connected by moves with a positive over-ground speed in this current"
+            return no_path(self._ndim, "field", f"no path from {s} to {self._goal}: {why}",
+                           cost=self._costname)
+        if self._model is not None:
+            return self._climb_directed(s, sf, before)
         cap = int(self._dist[sf]) + 3
         out = np.empty(cap, dtype=np.int64)
         k = K.climb(self._occ_flat, self._off, self._cost, self._need, self._dist, sf, TIE_EPS, out)
+        return self._climbed(s, out, k, before)
+
+    def _climb_directed(self, s: Cell, sf: int, before: int) -> PlanResult:
+        out = np.empty(int(np.count_nonzero(self._occ_flat == 0)) + 2, dtype=np.int64)
+        k = K.climb_directed(self._occ_flat, self._off, self._need, self._dist, sf, TIE_EPS, out,
+                             *self._directed)
+        return self._climbed(s, out, k, before, total=float(self._dist[sf]))
+
+    def _climbed(self, s: Cell, out: np.ndarray, k: int, before: int, total: float = math.nan) -> PlanResult:
+        """The result of a climb that wrote ``k`` flat cells to ``out`` (``k <= 0``: it got stuck)."""
         if k <= 0:  # cannot happen for a settled start; never return a non-path
-            raise RuntimeError(f"activity climb from {s} stopped after {-k} cells")
+            raise RuntimeError(f"{self._costname} climb from {s} stopped after {-k} cells")
         path = self._unflat(out[:k])
         steps = np.diff(path, axis=0)
         length = math.fsum(np.sqrt((steps * steps).sum(axis=1)).tolist())
         return PlanResult(reached=True, path=path, length=length, method="field",
-                          expanded=self.expanded - before)
+                          expanded=self.expanded - before, cost=self._costname, total=total)
 
     # -- map changes -------------------------------------------------------------------------------------
     def update(self, cells: Iterable[object], blocked: bool | Iterable[bool]) -> None:
@@ -298,7 +381,8 @@ class NeuralField:
         if not newly_blocked and not newly_freed:
             return
         g = self._flat(self._goal)
-        if g in newly_blocked or g in newly_freed or (newly_freed and not self._complete):
+        if self._model is not None or g in newly_blocked or g in newly_freed \
+                or (newly_freed and not self._complete):
             self.reset()
             return
         if newly_blocked:
@@ -334,6 +418,8 @@ class NeuralField:
         """
         from services.planner.grid import valid_move_masks
 
+        if self._model is not None:
+            raise PlanningError("iterate_network runs the distance network; a directed field has no sweeps")
         occ = self._pocc[self._inner].astype(bool)
         n_free = int(np.count_nonzero(~occ))
         cap = n_free + 1 if max_iters is None else min(int(max_iters), n_free + 1)

@@ -5,7 +5,8 @@
                                [--smooth] [--deviation M] [--tolerance M] [--state-file F]
                                [zenoh options]
 
-Data flow: ``uuv/{v}/goal``, ``uuv/{v}/map``, ``uuv/{v}/nav`` and ``uuv/{v}/origin`` samples
+Data flow: ``uuv/{v}/goal``, ``uuv/{v}/map``, ``uuv/{v}/nav``, ``uuv/{v}/origin`` and
+``uuv/{v}/current`` (the estimate, for time / energy plans) samples
 land in the Bus inbox; the loop decodes them (``protocol.codec``), hands them to the
 MissionPlanner and publishes its plans on ``uuv/{v}/plan`` and events on ``uuv/{v}/event``.
 The planner acts on no other service's events: it learns of arrival from ``uuv/{v}/nav``
@@ -48,6 +49,7 @@ from protocol.messages import (
     ARRIVAL_TOLERANCE,
     MAP_UPDATE_CHUNK,
     Cancel,
+    CurrentEstimate,
     Goal,
     MapUpdate,
     NavState,
@@ -208,7 +210,8 @@ class PlannerService:
         for key, tag, block in ((keys.goal(self.v), "goal", COMMAND_WAIT),
                                 (keys.map_update(self.v), "map", COMMAND_WAIT),
                                 (keys.cancel(self.v), "cancel", COMMAND_WAIT),
-                                (keys.nav(self.v), "nav", 0.0), (keys.origin(self.v), "origin", 0.0)):
+                                (keys.nav(self.v), "nav", 0.0), (keys.origin(self.v), "origin", 0.0),
+                                (keys.current(self.v), "current", 0.0)):
             self.bus.subscribe(key, tag, block=block)
         self._recover()
 
@@ -229,9 +232,11 @@ class PlannerService:
                 self._emit(self.core.handle_nav(decode(NavState, item.payload), now))
             elif item.tag == "origin":
                 self._emit(self.core.handle_origin(decode(Origin, item.payload), now))
+            elif item.tag == "current":
+                self._emit(self.core.handle_current(decode(CurrentEstimate, item.payload), now))
         except ProtocolError as exc:
             self.errors += 1
-            if item.tag in ("nav", "origin"):
+            if item.tag in ("nav", "origin", "current"):
                 self._warn_once(f"bad-{item.tag}", f"ignoring a malformed {item.tag} message: {exc}")
         except Exception as exc:  # the service never dies from a message
             self.errors += 1
