@@ -95,6 +95,9 @@ KEYS: tuple[Key, ...] = (
     Key("vehicle", "arrival_tolerance", "float", "the goal is reached within this distance of the plan's "
         "end (the planner's and the controller's --tolerance)", {"planner": "tolerance", "controller":
         "tolerance"}, unit="m", positive=True),
+    Key("vehicle", "radius", "float", "the hull's circumscribed radius: the simulator's collision rule and "
+        "the planner's inflation of the map (0: a point vehicle); default: the scenario's [vehicle] radius, "
+        "else 0", {"planner": "radius", "sim": "radius"}, unit="m", lo=0.0, hi=100.0),
     # ------------------------------------------------------------------ zenoh
     Key("zenoh", "mode", "str", "zenoh session mode", _all("mode"), choices=("client", "peer")),
     Key("zenoh", "connect", "strings", "router endpoints to connect to", _all("connect", "cli")),
@@ -121,6 +124,9 @@ KEYS: tuple[Key, ...] = (
         unit="m/s", positive=True),
     Key("planner", "smooth", "bool", "any-angle line-of-sight smoothing of the plan",
         _one("planner", "smooth")),
+    Key("planner", "clearance", "float", "margin the plan keeps beyond the vehicle's radius from every "
+        "obstacle; default: the scenario's [planner] clearance, else 0", _one("planner", "clearance"),
+        unit="m", lo=0.0, hi=100.0),
     Key("planner", "deviation", "float", "re-plan when the vehicle is farther than this from the plan",
         _one("planner", "deviation"), unit="m", positive=True),
     Key("planner", "state_file", "path", "persist the current goal here (re-adopted after a restart)",

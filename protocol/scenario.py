@@ -32,7 +32,8 @@ SIM_ORIGIN = (47.0, 8.0)  # [deg] default [sim] origin: the simulated vehicle's 
 #: The keys of each table (docs/ICD.md, "Scenario files"); any other table or key is refused.
 TABLES: dict[str, tuple[str, ...]] = {
     "map": ("file", "size", "obstacles", "cell_size", "origin", "origin_geo"),
-    "vehicle": ("start", "speed", "max_speed", "time_constant", "velocity_semantics", "hydro"),
+    "vehicle": ("start", "speed", "max_speed", "time_constant", "velocity_semantics", "hydro", "radius"),
+    "planner": ("clearance",),
     "current": ("model", "speed", "direction_deg", "elevation_deg"),  # and the model's own, below
     "controller": ("compensation",),
     "sim": ("depth", "origin", "water_density", "ekf_delay_s", "seed", "dvl_rate_hz", "dvl_noise",
@@ -108,6 +109,11 @@ class Scenario:
     velocity_semantics: VelocitySemantics = DEFAULT_VELOCITY_SEMANTICS
     #: ``[vehicle] hydro``: the simulated vehicle's hydrodynamics file (sim.hydro_file), None: nominal
     hydro: Path | None = None
+    #: ``[vehicle] radius`` [m]: the hull's circumscribed radius (the simulator's collision rule, the
+    #: planner's inflation; 0: a point vehicle, the paper's); ``[planner] clearance`` [m]: the margin the
+    #: planner keeps beyond it (docs/planner.md, "The vehicle's size")
+    radius: float = 0.0
+    clearance: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.origin:
@@ -207,6 +213,9 @@ def parse_scenario(data: dict[str, Any], *, base: Path | None = None, name: str 
     cur = data.get("current", {}) or {}
     ctl = data.get("controller", {}) or {}
     goal_t = data.get("goal")
+    pl = data.get("planner", {}) or {}
+    if not isinstance(pl, dict):
+        raise ScenarioError("[planner] must be a table")
     map_file = size = None
     obstacles: tuple[tuple[int, ...], ...] = ()
     if "file" in m:
@@ -308,6 +317,8 @@ def parse_scenario(data: dict[str, Any], *, base: Path | None = None, name: str 
         sim_origin=sim_origin,
         velocity_semantics=VelocitySemantics(semantics),
         hydro=_path("vehicle", veh, "hydro", base) if "hydro" in veh else None,
+        radius=_num("vehicle", veh, "radius", 0.0, lo=0.0, hi=100.0),
+        clearance=_num("planner", pl, "clearance", 0.0, lo=0.0, hi=100.0),
     )
 
 

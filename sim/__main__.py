@@ -40,6 +40,9 @@ def parse_args(argv: list[str]) -> tuple[SimConfig, LogOptions]:
                    help="serve the simulated DVL A50 (Water Linked TCP JSON protocol) on 127.0.0.1:PORT "
                         "(0: any free port); default: the scenario's [sim] dvl_port, else none")
     p.add_argument("--rate", type=rate(1.0, 1000.0), default=50.0, help="physics/MAVLink loop rate [Hz]")
+    p.add_argument("--radius", type=float, default=None, metavar="M",
+                   help="the hull's radius [m]: a collision when the disc/ball overlaps an obstacle cell "
+                        "(0: the point rule); default: the scenario's [vehicle] radius, else 0")
     p.add_argument("--truth-hz", type=rate(1.0, 1000.0), default=20.0, help="Truth publication rate [Hz]")
     add_service_arguments(p)
     ns = parse_service_args(p, SERVICE, argv)
@@ -47,6 +50,8 @@ def parse_args(argv: list[str]) -> tuple[SimConfig, LogOptions]:
         p.error("--system-id must lie in 1..255")
     if ns.ekf_delay is not None and not (math.isfinite(ns.ekf_delay) and 0.0 <= ns.ekf_delay <= 600.0):
         p.error("--ekf-delay must lie in [0, 600] s")
+    if ns.radius is not None and not (math.isfinite(ns.radius) and 0.0 <= ns.radius <= 100.0):
+        p.error("--radius must lie in [0, 100] m")
     if ns.dvl_port is not None and not 0 <= ns.dvl_port <= 65535:
         p.error("--dvl-port must be a TCP port in [0, 65535]")
     try:
@@ -56,7 +61,7 @@ def parse_args(argv: list[str]) -> tuple[SimConfig, LogOptions]:
     cfg = SimConfig(bus=bus_config_from_args(ns), vehicle=vehicle, scenario=ns.scenario,
                     mavlink=ns.mavlink, gcs=tuple(ns.gcs or ()), signing_key=ns.signing_key, rate=ns.rate,
                     truth_hz=ns.truth_hz, system_id=ns.system_id, ekf_delay=ns.ekf_delay,
-                    dvl_port=ns.dvl_port)
+                    dvl_port=ns.dvl_port, radius=ns.radius)
     return cfg, log_options(ns)
 
 

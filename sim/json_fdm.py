@@ -16,8 +16,9 @@ starts again.
 :class:`FdmCore` steps :mod:`sim.rigid_body` by ``1 / frame_rate`` per frame in the scenario's
 current (``current_at(p, t)``; held off until :meth:`FdmCore.engage`, as the SIM_WIND path does:
 a disarmed vehicle must not drift before its EKF sets its origin) and against its obstacle map:
-a step that enters an obstacle cell stops the body at the cell's boundary (:meth:`ObstacleMap.trace`,
-as :mod:`sim.world` does) and starts a collision when it was not in contact.
+a step that enters an obstacle cell (or whose hull comes to overlap one: the scenario's ``[vehicle]
+radius``) stops the body at the contact (:meth:`ObstacleMap.trace`, as :mod:`sim.world` does) and
+starts a collision when it was not in contact.
 """
 
 from __future__ import annotations
@@ -183,7 +184,7 @@ class FdmCore:
         hit = False
         if p0[:n] != p1[:n]:
             cell1 = self._cell(p1)
-            if cell1 != self._cell(p0) or self.grid.blocked(cell1):
+            if self.grid.radius > 0.0 or cell1 != self._cell(p0) or self.grid.blocked(cell1):
                 hit, stop = self.grid.trace(np.asarray(p0[:n]), np.asarray(p1[:n]))
                 if hit:
                     pos = [float(x) for x in stop] + list(p1[n:])

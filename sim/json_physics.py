@@ -309,7 +309,7 @@ def build_core(scenario: Path, current_origin: tuple[float, ...] = ()) -> FdmCor
     """The vehicle of a derived scenario (start at local 0), validated."""
     sc = load_scenario(scenario)
     occ = sc.occupancy()
-    grid = ObstacleMap(occ, sc.cell_size, sc.origin)
+    grid = ObstacleMap(occ, sc.cell_size, sc.origin, radius=sc.radius)
     try:
         current = make_current(sc.current, sc.ndim, **current_context(sc, occ.shape, current_origin))
         hydro = load_hydro(sc.hydro) if sc.hydro is not None else NOMINAL

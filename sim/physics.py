@@ -23,6 +23,16 @@ if it enters an obstacle cell the vehicle **stops at that cell's boundary** (bac
 :data:`STANDOFF` so it stays in the free cell), its velocity through the water is zeroed and
 the step reports a collision. A vehicle that starts a step inside an obstacle moves freely (so
 it can get out) but that step reports a collision.
+
+The hull (``ObstacleMap(radius=r)``, ``r > 0``; the scenario's ``[vehicle] radius``): the vehicle is a
+disc (2D) or ball (3D) of radius ``r`` [m] about its position, whatever its heading (the hull's
+circumscribed radius: docs/planner.md, "The vehicle's size"). It collides when the disc/ball overlaps an
+obstacle cell or leaves the map (the distance from the centre to the cell's square/cube, or to the map's
+edge, is less than ``r``: :meth:`ObstacleMap.hull_overlaps`). A step is checked at points at most
+``min(r / 2, cell_size / 4)`` apart along it (a physics step is shorter: 4 cm at 2 m/s and 50 Hz, so
+it is checked at its end), and a contact is located by bisection to within :data:`STANDOFF`; the
+vehicle then stops there as above. ``r = 0`` is the point rule, bit for bit. One rule for both simulated
+vehicles: the emulator's (``sim.world``) and the JSON physics' (``sim.json_fdm``) call :meth:`ObstacleMap.trace`.
 """
 
 from __future__ import annotations
@@ -101,10 +111,11 @@ def step(state: BodyState, dt: float, v_cmd_water: np.ndarray | tuple[float, ...
 
 
 class ObstacleMap:
-    """An occupancy grid ``occ[x, y(, z)]`` (nonzero = obstacle) with cells of ``cell_size`` [m]."""
+    """An occupancy grid ``occ[x, y(, z)]`` (nonzero = obstacle) with cells of ``cell_size`` [m], and
+    the hull's ``radius`` [m] (0: a point vehicle; module docstring)."""
 
     def __init__(self, occupancy: np.ndarray, cell_size: float = 1.0,
-                 origin: tuple[float, ...] | None = None) -> None:
+                 origin: tuple[float, ...] | None = None, radius: float = 0.0) -> None:
         occ = np.asarray(occupancy)
         if occ.ndim not in (2, 3) or min(occ.shape) < 1:
             raise ValueError(f"occupancy must be a non-empty 2D or 3D array, got shape {occ.shape}")
@@ -115,6 +126,9 @@ class ObstacleMap:
         self.ndim = occ.ndim
         self.shape = occ.shape
         self.origin = np.zeros(occ.ndim) if origin is None else np.asarray(origin, dtype=float)
+        if isinstance(radius, bool) or not (math.isfinite(radius) and radius >= 0.0):
+            raise ValueError(f"radius must be a finite number of metres >= 0, got {radius!r}")
+        self.radius = float(radius)
 
     def cell_of(self, p: np.ndarray | tuple[float, ...]) -> tuple[int, ...]:
         """The cell holding point ``p`` [m] (may lie outside the grid)."""
@@ -128,13 +142,36 @@ class ObstacleMap:
         return bool(self.occ[cell])
 
     def free_at(self, p: np.ndarray | tuple[float, ...]) -> bool:
-        return not self.blocked(self.cell_of(p))
+        """The vehicle at ``p`` [m] touches nothing: its cell is free (a point), or its hull overlaps
+        no obstacle cell and stays in the map."""
+        return not self.hull_overlaps(p) if self.radius > 0.0 else not self.blocked(self.cell_of(p))
+
+    def hull_overlaps(self, p: np.ndarray | tuple[float, ...]) -> bool:
+        """True when the hull, a disc/ball of ``radius`` centred at ``p`` [m], overlaps an obstacle
+        cell or the outside of the map (a distance below ``radius``; a touch is no overlap)."""
+        r = self.radius / self.cell_size
+        g = (np.asarray(p, dtype=float) - self.origin) / self.cell_size  # cell i spans [i - 1/2, i + 1/2]
+        size = np.asarray(self.shape, dtype=float)
+        if np.any(g + 0.5 < r) or np.any(size - 0.5 - g < r):
+            return True
+        lo = np.floor(g - r + 0.5).astype(np.int64)
+        hi = np.floor(g + r + 0.5).astype(np.int64) + 1
+        win = self.occ[tuple(slice(int(a), int(b)) for a, b in zip(lo, hi, strict=True))]
+        if not win.any():
+            return False
+        cells = np.argwhere(win) + lo
+        gap = np.maximum(np.abs(cells - g) - 0.5, 0.0)
+        return bool(np.any(np.einsum("ij,ij->i", gap, gap) < r * r))
 
     def trace(self, p0: np.ndarray, p1: np.ndarray) -> tuple[bool, np.ndarray]:
         """Trace the segment ``p0 -> p1`` [m]: ``(True, stop point)`` if it enters a blocked
-        cell (stop point on that cell's boundary less :data:`STANDOFF`), else ``(False, p1)``."""
+        cell (stop point on that cell's boundary less :data:`STANDOFF`), else ``(False, p1)``.
+        With a hull: ``(True, the last point of no overlap)`` if the hull comes to overlap an
+        obstacle cell or the map's edge along the segment (module docstring)."""
         p0 = np.asarray(p0, dtype=float)
         p1 = np.asarray(p1, dtype=float)
+        if self.radius > 0.0:
+            return self._trace_hull(p0, p1)
         cell = list(self.cell_of(p0))
         if self.blocked(tuple(cell)):
             return True, p1.copy()
@@ -165,4 +202,24 @@ class ObstacleMap:
                 back = min(t, STANDOFF / length) if length > 0.0 else 0.0
                 return True, p0 + (p1 - p0) * (t - back)
             t_max[a] += t_delta[a]
+        return False, p1.copy()
+
+    def _trace_hull(self, p0: np.ndarray, p1: np.ndarray) -> tuple[bool, np.ndarray]:
+        if self.hull_overlaps(p0):
+            return True, p1.copy()
+        d = p1 - p0
+        length = float(np.linalg.norm(d))
+        n = max(1, math.ceil(length / min(0.5 * self.radius, 0.25 * self.cell_size)))
+        free = 0.0
+        for k in range(1, n + 1):
+            hit = k / n
+            if self.hull_overlaps(p0 + d * hit):
+                while (hit - free) * length > STANDOFF:
+                    mid = 0.5 * (free + hit)
+                    if self.hull_overlaps(p0 + d * mid):
+                        hit = mid
+                    else:
+                        free = mid
+                return True, p0 + d * free
+            free = hit
         return False, p1.copy()

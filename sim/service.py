@@ -81,6 +81,7 @@ class SimConfig:
     system_id: int = ml_link.VEHICLE_SYSTEM
     ekf_delay: float | None = None  # [s] overrides the scenario's [sim] ekf_delay_s
     dvl_port: int | None = None  # overrides the scenario's [sim] dvl_port (0: any free port)
+    radius: float | None = None  # [m] the hull's radius; overrides the scenario's [vehicle] radius
 
 
 def _sim_table(sc: Scenario) -> dict[str, Any]:
@@ -90,8 +91,9 @@ def _sim_table(sc: Scenario) -> dict[str, Any]:
     return t
 
 
-def build_world(sc: Scenario) -> tuple[World, dict[str, Any]]:
-    """The physical world of scenario ``sc`` and its ``[sim]`` options (validated)."""
+def build_world(sc: Scenario, radius: float | None = None) -> tuple[World, dict[str, Any]]:
+    """The physical world of scenario ``sc`` and its ``[sim]`` options (validated); ``radius`` [m]
+    overrides the scenario's hull radius."""
     t = _sim_table(sc)
     depth = t.get("depth", 2.0)
     origin = t.get("origin", [47.0, 8.0])
@@ -113,9 +115,10 @@ def build_world(sc: Scenario) -> tuple[World, dict[str, Any]]:
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**32:
         raise ScenarioError(f"[sim] seed must be an integer in [0, 2^32), got {seed!r}")
     occ = sc.occupancy()
-    grid = ObstacleMap(occ, sc.cell_size, sc.origin)
+    grid = ObstacleMap(occ, sc.cell_size, sc.origin, radius=sc.radius if radius is None else radius)
     if not grid.free_at(sc.start):
-        raise ScenarioError(f"[vehicle] start {list(sc.start)} is in an obstacle or outside the map")
+        hull = f" (or its hull of radius {grid.radius:g} m overlaps one)" if grid.radius > 0 else ""
+        raise ScenarioError(f"[vehicle] start {list(sc.start)} is in an obstacle{hull} or outside the map")
     try:
         current = scenario_current(sc, float(depth))
         body = load_hydro(sc.hydro) if sc.hydro is not None else NOMINAL
@@ -271,7 +274,7 @@ def main(cfg: SimConfig, stop: threading.Event) -> int:
     """Run the simulator until ``stop`` is set; 0 on a clean shutdown, 2 on a bad scenario/key."""
     try:
         scenario = load_scenario(cfg.scenario)
-        world, opts = build_world(scenario)
+        world, opts = build_world(scenario, cfg.radius)
         log.info("current: %s", world.current.describe())
         log.info("vehicle body: %s", describe_body(world))
         dvl = build_dvl(scenario, world, cfg.dvl_port)

@@ -31,6 +31,12 @@ pushed back, e.g. by a current it cannot beat) doubles the gap, up to ``replan_b
 the reference length. A vehicle drifting away in a 2.4 m/s current against 2 m/s gets its plans
 after 0, ~1, 2, 4, 8, 16, 24 ... s instead of one a second, each longer than the last.
 
+The vehicle's size (docs/planner.md, "The vehicle's size"): the field is built on the map inflated
+by ``radius + clearance`` (:mod:`services.planner.inflate`), kept in step with map updates by
+re-inflating the neighbourhood of each changed cell; ``occ`` is that configuration-space grid and
+``cspace.raw`` the map as received. A goal in an inflated cell is rejected naming the obstacle it
+is too near; a vehicle in one plans from the nearest free cell within ``2 + ceil(R)`` cells.
+
 The neural field of the current goal (:class:`services.planner.field.NeuralField`) is kept, so
 that re-planning from wherever the vehicle has drifted is a climb of the kept activity
 landscape, not a new search.
@@ -49,6 +55,7 @@ from protocol.frames import map_origin_local
 from protocol.messages import ARRIVAL_TOLERANCE, Cancel, Goal, MapUpdate, NavState, Notice, Origin, Plan
 from services.geometry import polyline_distance, remaining_length
 from services.planner.field import BufferPool, NeuralField
+from services.planner.inflate import Inflation, radius_cells
 from services.planner.result import PlanResult
 from services.planner.smooth import smooth_path
 
@@ -77,6 +84,10 @@ class PlannerSettings:
     #: (lat, lon[, depth]) [deg, deg, m] of cell 0 for a georeferenced map (then ``origin`` is
     #: unused and the vehicle's EKF origin, message Origin, places the map)
     origin_geo: tuple[float, ...] | None = None
+    #: [m] the hull's radius (``[vehicle] radius``) and the margin kept beyond it (``[planner]
+    #: clearance``): the field plans on the map inflated by their sum (0: the point vehicle)
+    radius: float = 0.0
+    clearance: float = 0.0
 
 
 @dataclass(slots=True)
@@ -108,7 +119,9 @@ class MissionPlanner:
                 raise ValueError(f"{name} needs {' or '.join(map(str, dims))} finite numbers, got {v!r}")
         if settings.origin is not None and settings.origin_geo is not None:
             raise ValueError("give origin (local metres) or origin_geo (degrees), not both")
-        self.occ = occ
+        #: the map as received and its configuration space; ``occ`` is the latter (the field's map)
+        self.cspace = Inflation(occ, radius_cells(settings.radius, settings.clearance, settings.cell_size))
+        self.occ = self.cspace.grid
         self.s = settings
         self.vehicle = vehicle
         self._clock = clock
@@ -182,7 +195,8 @@ class MissionPlanner:
         if self.inside(c0) and not self.occ[c0]:
             return c0
         best: tuple[float, tuple[int, ...]] | None = None
-        for off in itertools.product(range(-2, 3), repeat=self.ndim):
+        reach = 2 + math.ceil(self.cspace.r)  # out of the inflated band around an obstacle
+        for off in itertools.product(range(-reach, reach + 1), repeat=self.ndim):
             c = tuple(a + b for a, b in zip(c0, off, strict=True))
             if self.inside(c) and not self.occ[c]:
                 d = math.dist(self.to_local(c), position)
@@ -248,9 +262,16 @@ class MissionPlanner:
         if not self.inside(cell):
             return (f"field 'position': {_fmt(goal.position)} m is outside the map {self._extent()} m; "
                     "send a position inside it")
-        if self.occ[cell]:
+        if self.cspace.raw[cell]:
             return (f"field 'position': {_fmt(goal.position)} m lies in obstacle cell {list(cell)}; "
                     "send a position in free water")
+        if self.occ[cell]:
+            near = self.cspace.why_blocked(cell)
+            what = (f"obstacle cell {list(near)}" if near is not None and self.inside(near)
+                    else "the map's edge")
+            return (f"field 'position': {_fmt(goal.position)} m is closer to {what} than the vehicle's "
+                    f"radius + clearance ({self.s.radius + self.s.clearance:g} m); send a position "
+                    "farther from it")
         return None
 
     def _reject(self, gid: str, message: str) -> list[Notice | Plan]:
@@ -440,19 +461,19 @@ class MissionPlanner:
                                         "inside it")]
                 changes[c] = blocked
         a = self.active
+        changed = sum(bool(self.cspace.raw[c]) != b for c, b in changes.items())
+        changes = self._apply(changes)  # from here on: the configuration space's changes
         if a is not None and changes.get(a.cell) is True:  # one ending: no_path, and a stop plan
             self.active = None
-            outs = [*self._stop_plan(a, now),
+            what = "an obstacle" if self.cspace.raw[a.cell] else "too near an obstacle for the vehicle's size"
+            return [*self._stop_plan(a, now),
                     Notice(kind="no_path", level="warning", goal_id=a.goal_id,
-                           message=f"goal {a.goal_id}: the goal cell became an obstacle; the goal is "
+                           message=f"goal {a.goal_id}: the goal cell became {what}; the goal is "
                                    "dropped, send a new one")]
-            self._apply(changes)
-            return outs
-        changed = self._apply(changes)
         self.stats["map_updates"] += 1
         outs = [Notice(kind="map_updated", message=f"map update: {changed} cell(s) changed",
                     data={"changed": changed, "id": update.id})]
-        if a is None or a.plan is None or not changed:
+        if a is None or a.plan is None or not changes:
             return outs
         pos = self._vehicle_position(now)
         if pos is None:
@@ -462,17 +483,12 @@ class MissionPlanner:
             outs += self._replan(now, "map")
         return outs
 
-    def _apply(self, changes: dict[tuple[int, ...], bool]) -> int:
-        real = {c: b for c, b in changes.items() if bool(self.occ[c]) != b}
-        if not real:
-            return 0
-        cells = list(real)
-        blocked = [real[c] for c in cells]
-        for c, b in real.items():
-            self.occ[c] = b
-        if self.active is not None:
+    def _apply(self, changes: dict[tuple[int, ...], bool]) -> dict[tuple[int, ...], bool]:
+        """Apply the map's ``changes``; the configuration-space cells that changed (the field's)."""
+        cells, blocked = self.cspace.update(changes)
+        if cells and self.active is not None:
             self.active.field.update(cells, blocked)
-        return len(real)
+        return dict(zip(cells, blocked, strict=True))
 
     def _plan_affected(self, a: _Active, changes: dict[tuple[int, ...], bool],
                        pos: tuple[float, ...]) -> bool:

@@ -3,6 +3,7 @@
     python -m services.planner (--map FILE | --scenario FILE) [--cell-size M] [--speed M/S]
                                [--map-origin N,E[,D] | --map-origin-geo LAT,LON[,DEPTH]]
                                [--smooth] [--deviation M] [--tolerance M] [--state-file F]
+                               [--radius M] [--clearance M]
                                [zenoh options]
 
 Data flow: ``uuv/{v}/goal``, ``uuv/{v}/map``, ``uuv/{v}/nav`` and ``uuv/{v}/origin`` samples
@@ -98,6 +99,11 @@ def parse_cli(argv: list[str]) -> tuple[PlannerConfig, LogOptions]:
     p.add_argument("--speed", type=float, default=None, help="default |v_d| [m/s]")
     p.add_argument("--max-speed", type=float, default=None, help="fastest goal speed accepted [m/s]")
     p.add_argument("--smooth", action="store_true", help="any-angle line-of-sight smoothing")
+    p.add_argument("--radius", type=float, default=None,
+                   help="[m] the hull's circumscribed radius: the map is inflated by radius + clearance "
+                        "(default: the scenario's [vehicle] radius, else 0)")
+    p.add_argument("--clearance", type=float, default=None,
+                   help="[m] margin kept beyond the radius (default: the scenario's [planner] clearance, else 0)")
     p.add_argument("--deviation", type=float, default=1.0, help="re-plan beyond this distance [m]")
     p.add_argument("--tolerance", type=float, default=ARRIVAL_TOLERANCE,
                    help="the goal is reached within this distance of the plan's end [m]; the "
@@ -114,7 +120,7 @@ def parse_cli(argv: list[str]) -> tuple[PlannerConfig, LogOptions]:
     add_service_arguments(p)
     ns = parse_service_args(p, SERVICE, _join_vectors(argv))
     configure_logging(SERVICE, ns.log_level, json=ns.log_json, vehicle=ns.vehicle)
-    cell, speed, vmax = 1.0, 1.0, 2.0
+    cell, speed, vmax, radius, clearance = 1.0, 1.0, 2.0, 0.0, 0.0
     origin: tuple[float, ...] | None = None
     origin_geo: tuple[float, ...] | None = None
     try:
@@ -124,7 +130,7 @@ def parse_cli(argv: list[str]) -> tuple[PlannerConfig, LogOptions]:
         if ns.scenario is not None:
             sc = load_scenario(ns.scenario)
             occ = sc.occupancy()
-            cell, speed, vmax = sc.cell_size, sc.speed, sc.max_speed
+            cell, speed, vmax, radius, clearance = sc.cell_size, sc.speed, sc.max_speed, sc.radius, sc.clearance
             if sc.origin_geo is not None:
                 origin_geo = sc.origin_geo
             else:
@@ -142,10 +148,16 @@ def parse_cli(argv: list[str]) -> tuple[PlannerConfig, LogOptions]:
             p.error("--map-origin-geo: latitude must lie within +-89 and longitude within +-180 degrees")
     if not ns.tolerance > 0:
         p.error("--tolerance must be a positive distance [m]")
+    # the vehicle's size: the map as received -> the configuration space the field is built on
+    radius = radius if ns.radius is None else ns.radius
+    clearance = clearance if ns.clearance is None else ns.clearance
+    for name, v in (("--radius", radius), ("--clearance", clearance)):
+        if not (math.isfinite(v) and v >= 0.0):
+            p.error(f"{name} must be a finite distance >= 0 [m], got {v:g}")
     settings = PlannerSettings(
         cell_size=ns.cell_size or cell, speed=ns.speed or speed, max_speed=ns.max_speed or vmax,
         smooth=ns.smooth, deviation=ns.deviation, tolerance=ns.tolerance, origin=origin,
-        origin_geo=origin_geo,
+        origin_geo=origin_geo, radius=radius, clearance=clearance,
     )
     cfg = PlannerConfig(bus=bus_config_from_args(ns), vehicle=keys.check_vehicle(ns.vehicle),
                         occupancy=occ, settings=settings, state_file=ns.state_file,
@@ -197,7 +209,10 @@ class PlannerService:
                                "goal": list(a.goal.position) if a else None,
                                "plan_seq": a.seq if a else None,
                                "map_shape": list(self.core.occ.shape),
-                               "obstacles": int(np.count_nonzero(self.core.occ)),
+                               "obstacles": int(np.count_nonzero(self.core.cspace.raw)),
+                               "inflated": int(np.count_nonzero(self.core.occ)),
+                               "radius": self.cfg.settings.radius,
+                               "clearance": self.cfg.settings.clearance,
                                "cell_size": self.cfg.settings.cell_size,
                                "origin": list(self.core.origin) if self.core.origin is not None else None,
                                "origin_geo": (list(self.cfg.settings.origin_geo)
@@ -366,8 +381,10 @@ def run(cfg: PlannerConfig, stop: object) -> int:
         bus.set_status(svc.status)
         svc.start()
         bus.announce()  # presence only once goals can be received
-        log.info("planner up: map %s, cell %.3g m, vehicle %s", cfg.occupancy.shape,
-                 cfg.settings.cell_size, cfg.vehicle)
+        log.info("planner up: map %s, cell %.3g m, vehicle %s, radius %.3g m + clearance %.3g m "
+                 "(%d cells inflated)", cfg.occupancy.shape, cfg.settings.cell_size, cfg.vehicle,
+                 cfg.settings.radius, cfg.settings.clearance,
+                 int(np.count_nonzero(svc.core.occ)) - int(np.count_nonzero(svc.core.cspace.raw)))
         try:
             while not stop.is_set():  # type: ignore[attr-defined]
                 item = bus.get(timeout=0.1)

@@ -29,12 +29,13 @@ def test_a_typo_under_vehicle_is_refused_in_one_line_naming_file_table_and_key(t
     with pytest.raises(ScenarioError) as exc:
         load_scenario(p)
     assert str(exc.value) == (f"{p.resolve()}: [vehicle] sped: unknown key "
-                              "(known: start, speed, max_speed, time_constant, velocity_semantics, hydro)")
+                              "(known: start, speed, max_speed, time_constant, velocity_semantics, hydro, radius)")
 
 
 @pytest.mark.parametrize("table", list(TABLES))
 def test_every_table_refuses_an_unknown_key(tmp_path, table):
-    extra = {"controller": "[controller]\n", "sim": "[sim]\n", "goal": "[goal]\nposition = [2.0, 2.0]\n"}
+    extra = {"controller": "[controller]\n", "sim": "[sim]\n", "goal": "[goal]\nposition = [2.0, 2.0]\n",
+             "planner": "[planner]\n"}
     text = BASE + "\n" + extra.get(table, "")
     text = text.replace(f"[{table}]\n", f"[{table}]\nsomething_else = 1\n")
     with pytest.raises(ScenarioError) as exc:
@@ -86,4 +87,4 @@ def test_the_launcher_stops_on_a_typo_with_that_line(tmp_path):
     assert r.returncode == 2 and r.stdout == ""
     assert r.stderr.strip().splitlines() == [
         f"launch: {p.resolve()}: [vehicle] sped: unknown key "
-        "(known: start, speed, max_speed, time_constant, velocity_semantics, hydro)"]
+        "(known: start, speed, max_speed, time_constant, velocity_semantics, hydro, radius)"]
