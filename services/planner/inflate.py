@@ -170,12 +170,12 @@ class Inflation:
         """Apply ``changes`` (cell -> obstacle?) to the raw map; the configuration-space cells that
         changed and their new values (for ``NeuralField.update``). Cells must lie inside the map."""
         shape = self.shape
-        real = {c: b for c, b in changes.items() if bool(self.raw[c]) != b}
-        if not real:
-            return [], []
-        for c, b in real.items():
+        for c in changes:  # all checked before anything changes
             if len(c) != len(shape) or not all(0 <= x < n for x, n in zip(c, shape, strict=True)):
                 raise ValueError(f"cell {list(c)} is outside the map {list(shape)}")
+        real = {c: bool(b) for c, b in changes.items() if bool(self.raw[c]) != bool(b)}
+        if not real:
+            return [], []
         for c, b in real.items():
             self.raw[c] = b
         if not self.rows:
