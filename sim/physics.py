@@ -32,15 +32,19 @@ edge, is less than ``r``: :meth:`ObstacleMap.hull_overlaps`). A step is checked 
 ``min(r / 2, cell_size / 4)`` apart along it (a physics step is shorter: 4 cm at 2 m/s and 50 Hz, so
 it is checked at its end), and a contact is located by bisection to within :data:`STANDOFF`; the
 vehicle then stops there as above. ``r = 0`` is the point rule, bit for bit. One rule for both simulated
-vehicles: the emulator's (``sim.world``) and the JSON physics' (``sim.json_fdm``) call :meth:`ObstacleMap.trace`.
+vehicles: the emulator's (``sim.world``) and the JSON physics' (``sim.json_fdm``) call
+:meth:`ObstacleMap.trace`.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from services.planner.inflate import inflate
 
 STANDOFF = 1e-6  # [m] distance kept from an obstacle boundary after a collision
 
@@ -129,6 +133,11 @@ class ObstacleMap:
         if isinstance(radius, bool) or not (math.isfinite(radius) and radius >= 0.0):
             raise ValueError(f"radius must be a finite number of metres >= 0, got {radius!r}")
         self.radius = float(radius)
+        #: cells where a hull centred anywhere in them may overlap something (their centre is within
+        #: radius + half a cell diagonal of an obstacle or the edge): elsewhere no exact check is needed
+        self._near = (inflate(self.occ, self.radius / self.cell_size + 0.5 * math.sqrt(self.ndim))
+                      if self.radius > 0.0 else self.occ)
+        self._o = tuple(float(x) for x in self.origin)
 
     def cell_of(self, p: np.ndarray | tuple[float, ...]) -> tuple[int, ...]:
         """The cell holding point ``p`` [m] (may lie outside the grid)."""
@@ -149,19 +158,23 @@ class ObstacleMap:
     def hull_overlaps(self, p: np.ndarray | tuple[float, ...]) -> bool:
         """True when the hull, a disc/ball of ``radius`` centred at ``p`` [m], overlaps an obstacle
         cell or the outside of the map (a distance below ``radius``; a touch is no overlap)."""
-        r = self.radius / self.cell_size
-        g = (np.asarray(p, dtype=float) - self.origin) / self.cell_size  # cell i spans [i - 1/2, i + 1/2]
-        size = np.asarray(self.shape, dtype=float)
-        if np.any(g + 0.5 < r) or np.any(size - 0.5 - g < r):
-            return True
-        lo = np.floor(g - r + 0.5).astype(np.int64)
-        hi = np.floor(g + r + 0.5).astype(np.int64) + 1
-        win = self.occ[tuple(slice(int(a), int(b)) for a, b in zip(lo, hi, strict=True))]
-        if not win.any():
+        cs = self.cell_size
+        cell = tuple(math.floor((float(x) - o) / cs + 0.5) for x, o in zip(p, self._o, strict=True))
+        if any(i < 0 or i >= n for i, n in zip(cell, self.shape, strict=True)):
+            return True  # the centre is outside the map
+        if not self._near[cell]:
             return False
-        cells = np.argwhere(win) + lo
-        gap = np.maximum(np.abs(cells - g) - 0.5, 0.0)
-        return bool(np.any(np.einsum("ij,ij->i", gap, gap) < r * r))
+        r = self.radius / self.cell_size
+        rr = r * r
+        # grid coordinates: cell i spans [i - 1/2, i + 1/2]
+        g = [(float(x) - o) / self.cell_size for x, o in zip(p, self._o, strict=True)]
+        if any(x + 0.5 < r or n - 0.5 - x < r for x, n in zip(g, self.shape, strict=True)):
+            return True  # the hull leaves the map
+        occ = self.occ
+        for c in itertools.product(*(range(math.floor(x - r + 0.5), math.floor(x + r + 0.5) + 1) for x in g)):
+            if occ[c] and sum(max(abs(x - i) - 0.5, 0.0) ** 2 for x, i in zip(g, c, strict=True)) < rr:
+                return True
+        return False
 
     def trace(self, p0: np.ndarray, p1: np.ndarray) -> tuple[bool, np.ndarray]:
         """Trace the segment ``p0 -> p1`` [m]: ``(True, stop point)`` if it enters a blocked

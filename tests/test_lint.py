@@ -11,7 +11,7 @@ TYPED = [
     "protocol",
     "services/planner/api.py", "services/planner/grid.py", "services/planner/field.py",
     "services/planner/paper.py", "services/planner/smooth.py", "services/planner/mission.py",
-    "services/planner/result.py", "services/geometry.py",
+    "services/planner/result.py", "services/planner/inflate.py", "services/geometry.py",
     "services/controller/core.py", "services/controller/compensation.py", "services/controller/guidance.py",
     "services/estimator/filter.py", "services/estimator/thrust_model.py", "services/estimator/sources.py",
     "services/dvl/core.py", "services/dvl/feed.py",

@@ -15,6 +15,7 @@ measurements.
 from __future__ import annotations
 
 import math
+
 import numpy as np
 
 #: a change of more cells than this is re-inflated over one bounding box, not cell by cell

@@ -471,8 +471,9 @@ class MissionPlanner:
                            message=f"goal {a.goal_id}: the goal cell became {what}; the goal is "
                                    "dropped, send a new one")]
         self.stats["map_updates"] += 1
-        outs = [Notice(kind="map_updated", message=f"map update: {changed} cell(s) changed",
-                    data={"changed": changed, "id": update.id})]
+        outs: list[Notice | Plan] = [
+            Notice(kind="map_updated", message=f"map update: {changed} cell(s) changed",
+                   data={"changed": changed, "id": update.id})]
         if a is None or a.plan is None or not changes:
             return outs
         pos = self._vehicle_position(now)

@@ -103,7 +103,8 @@ def parse_cli(argv: list[str]) -> tuple[PlannerConfig, LogOptions]:
                    help="[m] the hull's circumscribed radius: the map is inflated by radius + clearance "
                         "(default: the scenario's [vehicle] radius, else 0)")
     p.add_argument("--clearance", type=float, default=None,
-                   help="[m] margin kept beyond the radius (default: the scenario's [planner] clearance, else 0)")
+                   help="[m] margin kept beyond the radius (default: the scenario's [planner] "
+                        "clearance, else 0)")
     p.add_argument("--deviation", type=float, default=1.0, help="re-plan beyond this distance [m]")
     p.add_argument("--tolerance", type=float, default=ARRIVAL_TOLERANCE,
                    help="the goal is reached within this distance of the plan's end [m]; the "
@@ -130,7 +131,8 @@ def parse_cli(argv: list[str]) -> tuple[PlannerConfig, LogOptions]:
         if ns.scenario is not None:
             sc = load_scenario(ns.scenario)
             occ = sc.occupancy()
-            cell, speed, vmax, radius, clearance = sc.cell_size, sc.speed, sc.max_speed, sc.radius, sc.clearance
+            cell, speed, vmax = sc.cell_size, sc.speed, sc.max_speed
+            radius, clearance = sc.radius, sc.clearance
             if sc.origin_geo is not None:
                 origin_geo = sc.origin_geo
             else:

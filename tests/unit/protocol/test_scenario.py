@@ -28,8 +28,8 @@ def test_a_typo_under_vehicle_is_refused_in_one_line_naming_file_table_and_key(t
     p = write(tmp_path, BASE.replace("[vehicle]\n", "[vehicle]\nsped = 1\n"))
     with pytest.raises(ScenarioError) as exc:
         load_scenario(p)
-    assert str(exc.value) == (f"{p.resolve()}: [vehicle] sped: unknown key "
-                              "(known: start, speed, max_speed, time_constant, velocity_semantics, hydro, radius)")
+    assert str(exc.value) == (f"{p.resolve()}: [vehicle] sped: unknown key (known: start, speed, "
+                              "max_speed, time_constant, velocity_semantics, hydro, radius)")
 
 
 @pytest.mark.parametrize("table", list(TABLES))
