@@ -57,6 +57,8 @@ def test_unknown_section_names_it_and_the_file(tmp_path):
     ("[vehicle]\nid = 7\n", "[vehicle] id", "expected a non-empty string"),
     ('[vehicle]\nid = "uuv/1"\n', "[vehicle] id", "is not one key segment"),
     ("[logging]\nlevel = \"loud\"\n", "[logging] level", "must be one of DEBUG"),
+    ("[vehicle]\nradius = -0.1\n", "[vehicle] radius", "must be >= 0 m"),
+    ('[planner]\nclearance = "wide"\n', "[planner] clearance", "expected a finite number"),
     ("controller = 3\n", "controller", "must be a table"),
 ])
 def test_bad_value_names_the_key_and_the_file(tmp_path, text, key, what):
@@ -392,3 +394,34 @@ def test_one_arrival_radius_for_the_planner_and_the_controller(tmp_path, capsys)
     with pytest.raises(SystemExit):
         controller(["--config", str(write(tmp_path, "[vehicle]\narrival_tolerance = 0\n", "zero.toml"))])
     assert "[vehicle] arrival_tolerance" in capsys.readouterr().err
+
+
+def test_the_vehicle_size_from_the_file_the_scenario_or_the_command_line(tmp_path, capsys):
+    """[vehicle] radius reaches the planner and the simulator, [planner] clearance the planner; the
+    command line wins over the file, the file over the scenario's [vehicle] radius / [planner] clearance."""
+    from services.planner.service import parse_args as planner
+    from sim.__main__ import parse_args as sim
+
+    text = SCENARIO.read_text().replace('"../maps/demo.npy"', f'"{ROOT / "maps" / "demo.npy"}"')
+    scen = write(tmp_path, text.replace("[vehicle]\n", "[vehicle]\nradius = 0.2\n")
+                 + "\n[planner]\nclearance = 0.05\n", "scenario.toml")
+    s = planner(["--scenario", str(scen)]).settings
+    assert (s.radius, s.clearance) == (0.2, 0.05)
+    p = write(tmp_path, "[vehicle]\nradius = 0.29\n[planner]\nclearance = 0.1\n")
+    s = planner(["--config", str(p), "--scenario", str(scen)]).settings
+    assert (s.radius, s.clearance) == (0.29, 0.1)
+    s = planner(["--config", str(p), "--scenario", str(scen), "--radius", "0.3", "--clearance", "0"]).settings
+    assert (s.radius, s.clearance) == (0.3, 0.0)
+    assert planner(["--scenario", str(SCENARIO)]).settings.radius == 0.0  # the demo: a point vehicle
+    si, _ = sim(["--config", str(p), "--scenario", str(SCENARIO)])
+    assert si.radius == 0.29
+    assert sim(["--scenario", str(SCENARIO)])[0].radius is None  # the scenario's then
+    typo = write(tmp_path, "[planner]\nclearence = 0.1\n", "typo.toml")
+    with pytest.raises(SystemExit):
+        planner(["--config", str(typo)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"python -m services.planner: {typo}: [planner] clearence: unknown key (known: "
+                   + ", ".join(config.SECTIONS["planner"]) + ")"]
+    with pytest.raises(SystemExit):
+        planner(["--scenario", str(SCENARIO), "--radius", "-1"])
+    assert "--radius must be a finite distance >= 0" in capsys.readouterr().err

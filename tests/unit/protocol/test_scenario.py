@@ -88,3 +88,24 @@ def test_the_launcher_stops_on_a_typo_with_that_line(tmp_path):
     assert r.stderr.strip().splitlines() == [
         f"launch: {p.resolve()}: [vehicle] sped: unknown key "
         "(known: start, speed, max_speed, time_constant, velocity_semantics, hydro, radius)"]
+
+
+def test_the_vehicle_size_keys_and_their_refusals(tmp_path):
+    sc = load_scenario(write(tmp_path, BASE.replace("[vehicle]\n", "[vehicle]\nradius = 0.29\n")
+                             + "\n[planner]\nclearance = 0.1\n"))
+    assert (sc.radius, sc.clearance) == (0.29, 0.1)
+    assert (load_scenario(write(tmp_path, BASE)).radius, load_scenario(write(tmp_path, BASE)).clearance) == (0, 0)
+    for text, what in ((BASE.replace("[vehicle]\n", "[vehicle]\nradius = -0.5\n"), "[vehicle] radius must lie"),
+                       (BASE + "\n[planner]\nclearance = true\n", "[planner] clearance must be a finite"),
+                       (BASE + "\n[planner]\nclearence = 0.1\n", "[planner] clearence: unknown key")):
+        with pytest.raises(ScenarioError) as exc:
+            load_scenario(write(tmp_path, text))
+        assert what in str(exc.value) and "\n" not in str(exc.value)
+    # the simulator takes the hull from the scenario, and refuses a start where it overlaps an obstacle
+    world, _ = build_world(sc)
+    assert world.grid.radius == 0.29
+    near = parse_scenario({"map": {"size": [10, 10], "obstacles": [[5, 5]]},
+                           "vehicle": {"start": [4.3, 5.0], "radius": 0.29}})
+    with pytest.raises(ScenarioError, match="its hull of radius 0.29 m overlaps one"):
+        build_world(near)
+    assert build_world(near, radius=0.0)[0].grid.radius == 0.0
