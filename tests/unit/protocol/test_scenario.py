@@ -94,8 +94,10 @@ def test_the_vehicle_size_keys_and_their_refusals(tmp_path):
     sc = load_scenario(write(tmp_path, BASE.replace("[vehicle]\n", "[vehicle]\nradius = 0.29\n")
                              + "\n[planner]\nclearance = 0.1\n"))
     assert (sc.radius, sc.clearance) == (0.29, 0.1)
-    assert (load_scenario(write(tmp_path, BASE)).radius, load_scenario(write(tmp_path, BASE)).clearance) == (0, 0)
-    for text, what in ((BASE.replace("[vehicle]\n", "[vehicle]\nradius = -0.5\n"), "[vehicle] radius must lie"),
+    plain = load_scenario(write(tmp_path, BASE))
+    assert (plain.radius, plain.clearance) == (0.0, 0.0)
+    for text, what in ((BASE.replace("[vehicle]\n", "[vehicle]\nradius = -0.5\n"),
+                        "[vehicle] radius must lie"),
                        (BASE + "\n[planner]\nclearance = true\n", "[planner] clearance must be a finite"),
                        (BASE + "\n[planner]\nclearence = 0.1\n", "[planner] clearence: unknown key")):
         with pytest.raises(ScenarioError) as exc:
