@@ -176,6 +176,18 @@ class ObstacleMap:
                 return True
         return False
 
+    def clearance(self, p: np.ndarray | tuple[float, ...]) -> float:
+        """[m] how far the hull at ``p`` is from the nearest obstacle cell or the map's edge: the
+        distance from ``p`` to them less ``radius`` (negative: overlapping). For analysis (every
+        obstacle cell is measured), not for the physics loop."""
+        g = (np.asarray(p, dtype=float) - self.origin) / self.cell_size
+        d = float(min(np.min(g + 0.5), np.min(np.asarray(self.shape) - 0.5 - g)))
+        cells = np.argwhere(self.occ)
+        if len(cells):
+            gap = np.maximum(np.abs(cells - g) - 0.5, 0.0)
+            d = min(d, float(np.sqrt(np.einsum("ij,ij->i", gap, gap)).min()))
+        return d * self.cell_size - self.radius
+
     def trace(self, p0: np.ndarray, p1: np.ndarray) -> tuple[bool, np.ndarray]:
         """Trace the segment ``p0 -> p1`` [m]: ``(True, stop point)`` if it enters a blocked
         cell (stop point on that cell's boundary less :data:`STANDOFF`), else ``(False, p1)``.

@@ -40,6 +40,7 @@ def test_hull_overlap_is_the_distance_to_the_nearest_obstacle_below_the_radius(s
         for _ in range(300):
             p = grid.origin + rng.uniform(-0.3, np.asarray(shape) * 0.5 - 0.2)
             d = hull_distance(grid, p)
+            assert grid.clearance(p) == pytest.approx(d - radius, abs=1e-12)
             if abs(d - radius) > 1e-9:
                 assert grid.hull_overlaps(p) == (d < radius), (p, d, radius)
                 assert grid.free_at(p) == (d >= radius)
