@@ -171,19 +171,25 @@ class Inflation:
         """Apply ``changes`` (cell -> obstacle?) to the raw map; the configuration-space cells that
         changed and their new values (for ``NeuralField.update``). Cells must lie inside the map."""
         shape = self.shape
-        for c in changes:  # all checked before anything changes
-            if len(c) != len(shape) or not all(0 <= x < n for x, n in zip(c, shape, strict=True)):
-                raise ValueError(f"cell {list(c)} is outside the map {list(shape)}")
-        real = {c: bool(b) for c, b in changes.items() if bool(self.raw[c]) != bool(b)}
-        if not real:
+        if not changes:
             return [], []
-        for c, b in real.items():
-            self.raw[c] = b
+        for c in changes:  # every cell checked before anything changes
+            if len(c) != len(shape):
+                raise ValueError(f"cell {list(c)} is outside the map {list(shape)}")
+        pts = np.asarray(list(changes), dtype=np.int64).reshape(len(changes), len(shape))
+        outside = np.flatnonzero(np.any((pts < 0) | (pts >= np.asarray(shape)), axis=1))
+        if len(outside):
+            raise ValueError(f"cell {pts[outside[0]].tolist()} is outside the map {list(shape)}")
+        vals = np.fromiter((bool(b) for b in changes.values()), dtype=bool, count=len(changes))
+        raw = self.raw
+        keep = raw[tuple(pts.T)] != vals
+        pts, vals = pts[keep], vals[keep]
+        if not len(pts):
+            return [], []
+        raw[tuple(pts.T)] = vals
         if not self.rows:
-            cells = list(real)
-            self.grid[tuple(np.asarray(cells).T)] = [real[c] for c in cells]
-            return cells, [real[c] for c in cells]
-        pts = np.asarray(list(real), dtype=np.int64)
+            self.grid[tuple(pts.T)] = vals
+            return [tuple(c) for c in pts.tolist()], vals.tolist()
         boxes = ([(p, p + 1) for p in pts] if len(pts) <= _PER_CELL
                  else [(pts.min(axis=0), pts.max(axis=0) + 1)])
         out_cells: list[tuple[int, ...]] = []
@@ -200,9 +206,7 @@ class Inflation:
             old = self.grid[win]
             diff = np.argwhere(new != old)
             if len(diff):  # windows are done one after the other: a cell is reported once
+                out_vals += new[tuple(diff.T)].tolist()
+                out_cells += [tuple(c) for c in (diff + a).tolist()]
                 old[...] = new
-                for d in diff:
-                    c = tuple(int(x) for x in d + a)
-                    out_cells.append(c)
-                    out_vals.append(bool(new[tuple(d)]))
         return out_cells, out_vals
