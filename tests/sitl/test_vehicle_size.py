@@ -45,16 +45,19 @@ def test_the_inflated_plan_flies_clear_where_the_point_plan_grazes(tmp_path):
     path = scenario(tmp_path / "size.toml", radius=RADIUS, clearance=CLEARANCE)
     sc = load_scenario(path)
     hull = ObstacleMap(sc.occupancy(), CELL, radius=RADIUS)
-    point = MissionPlanner(sc.occupancy(), PlannerSettings(cell_size=CELL))  # the point vehicle's planner
-    point.handle_nav(NavState(stamp=0.0, position=(*START, 0.0), velocity=(0.0, 0.0, 0.0)), 0.0)
-    (point_plan,) = [o for o in point.handle_goal(Goal(stamp=0.0, position=GOAL, id="p"), 0.0)
-                     if isinstance(o, Plan)]
-    assert plan_clearance(hull, point_plan) < -0.1  # its hull would cut 0.1 m into the block
     with running(tmp_path, path) as st:
         wait_for(lambda: converged_current(st), 30, "the current estimate to converge")
         outcome, plan, track, collided = fly(st, "sized", goal=list(GOAL))
         assert outcome == "reached"
         assert plan_clearance(hull, plan) >= CLEARANCE - 1e-6  # the plan: radius + clearance away
+        # the point vehicle's planner from where the flight's plan starts (the vehicle drifts a little
+        # while the current estimate converges)
+        point = MissionPlanner(sc.occupancy(), PlannerSettings(cell_size=CELL))
+        start = plan.waypoints[0]
+        point.handle_nav(NavState(stamp=0.0, position=(*start, 0.0), velocity=(0.0, 0.0, 0.0)), 0.0)
+        (point_plan,) = [o for o in point.handle_goal(Goal(stamp=0.0, position=GOAL, id="p"), 0.0)
+                         if isinstance(o, Plan)]
+        assert plan_clearance(hull, point_plan) < -0.1  # its hull would cut 0.1 m into the block
         assert plan.length > point_plan.length
         truth = [t for t in st.rec.snapshot("truth") if t.armed]
         assert truth and not collided and truth[-1].collisions == 0
