@@ -125,3 +125,17 @@ def test_both_simulated_vehicles_stop_with_the_hull_off_the_wall():
     for n in range(1, 4000):
         point.on_frame(jf.ServoFrame(400, n, fwd + (0,) * 10))
     assert 7.4 < point.truth().position[0] < 7.5
+
+
+def test_the_json_physics_takes_the_hull_from_the_scenario(tmp_path):
+    from protocol.scenario import ScenarioError
+    from sim.json_physics import build_core
+
+    text = ('[map]\nsize = [12, 12]\nobstacles = [[8, 5]]\n\n[vehicle]\nstart = [{x}, 5.0]\nradius = 0.3\n\n'
+            '[current]\nmodel = "uniform"\nspeed = 0.0\n')
+    path = tmp_path / "s.toml"
+    path.write_text(text.format(x=5.0))
+    assert build_core(path).grid.radius == 0.3
+    path.write_text(text.format(x=7.3))  # 0.2 m from the obstacle cell: the hull overlaps it
+    with pytest.raises(ScenarioError, match="is in an obstacle"):
+        build_core(path)
