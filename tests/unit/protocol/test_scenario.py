@@ -28,13 +28,14 @@ def test_a_typo_under_vehicle_is_refused_in_one_line_naming_file_table_and_key(t
     p = write(tmp_path, BASE.replace("[vehicle]\n", "[vehicle]\nsped = 1\n"))
     with pytest.raises(ScenarioError) as exc:
         load_scenario(p)
-    assert str(exc.value) == (f"{p.resolve()}: [vehicle] sped: unknown key "
-                              "(known: start, speed, max_speed, time_constant, velocity_semantics, hydro)")
+    assert str(exc.value) == (f"{p.resolve()}: [vehicle] sped: unknown key (known: start, speed, "
+                              "max_speed, time_constant, velocity_semantics, hydro, radius)")
 
 
 @pytest.mark.parametrize("table", list(TABLES))
 def test_every_table_refuses_an_unknown_key(tmp_path, table):
-    extra = {"controller": "[controller]\n", "sim": "[sim]\n", "goal": "[goal]\nposition = [2.0, 2.0]\n"}
+    extra = {"controller": "[controller]\n", "sim": "[sim]\n", "goal": "[goal]\nposition = [2.0, 2.0]\n",
+             "planner": "[planner]\n"}
     text = BASE + "\n" + extra.get(table, "")
     text = text.replace(f"[{table}]\n", f"[{table}]\nsomething_else = 1\n")
     with pytest.raises(ScenarioError) as exc:
@@ -86,4 +87,27 @@ def test_the_launcher_stops_on_a_typo_with_that_line(tmp_path):
     assert r.returncode == 2 and r.stdout == ""
     assert r.stderr.strip().splitlines() == [
         f"launch: {p.resolve()}: [vehicle] sped: unknown key "
-        "(known: start, speed, max_speed, time_constant, velocity_semantics, hydro)"]
+        "(known: start, speed, max_speed, time_constant, velocity_semantics, hydro, radius)"]
+
+
+def test_the_vehicle_size_keys_and_their_refusals(tmp_path):
+    sc = load_scenario(write(tmp_path, BASE.replace("[vehicle]\n", "[vehicle]\nradius = 0.29\n")
+                             + "\n[planner]\nclearance = 0.1\n"))
+    assert (sc.radius, sc.clearance) == (0.29, 0.1)
+    plain = load_scenario(write(tmp_path, BASE))
+    assert (plain.radius, plain.clearance) == (0.0, 0.0)
+    for text, what in ((BASE.replace("[vehicle]\n", "[vehicle]\nradius = -0.5\n"),
+                        "[vehicle] radius must lie"),
+                       (BASE + "\n[planner]\nclearance = true\n", "[planner] clearance must be a finite"),
+                       (BASE + "\n[planner]\nclearence = 0.1\n", "[planner] clearence: unknown key")):
+        with pytest.raises(ScenarioError) as exc:
+            load_scenario(write(tmp_path, text))
+        assert what in str(exc.value) and "\n" not in str(exc.value)
+    # the simulator takes the hull from the scenario, and refuses a start where it overlaps an obstacle
+    world, _ = build_world(sc)
+    assert world.grid.radius == 0.29
+    near = parse_scenario({"map": {"size": [10, 10], "obstacles": [[5, 5]]},
+                           "vehicle": {"start": [4.3, 5.0], "radius": 0.29}})
+    with pytest.raises(ScenarioError, match="its hull of radius 0.29 m overlaps one"):
+        build_world(near)
+    assert build_world(near, radius=0.0)[0].grid.radius == 0.0
