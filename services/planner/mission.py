@@ -103,7 +103,6 @@ class PlannerSettings:
     #: (lat, lon[, depth]) [deg, deg, m] of cell 0 for a georeferenced map (then ``origin`` is
     #: unused and the vehicle's EKF origin, message Origin, places the map)
     origin_geo: tuple[float, ...] | None = None
-<<<<<<< HEAD
     cost: str = "distance"  # the planning cost of a goal without one (costs.COST_KINDS)
     #: [m/s] a time / energy plan is reconsidered when the estimate moves farther than this from the
     #: current last checked
@@ -111,12 +110,10 @@ class PlannerSettings:
     current_interval: float = 5.0  # [s] at most one reconsideration for the current per interval
     #: a reconsidered plan replaces the current one only when it is cheaper by more than this fraction
     current_gain: float = 0.02
-=======
     #: [m] the hull's radius (``[vehicle] radius``) and the margin kept beyond it (``[planner]
     #: clearance``): the field plans on the map inflated by their sum (0: the point vehicle)
     radius: float = 0.0
     clearance: float = 0.0
->>>>>>> vehicle-size
 
 
 @dataclass(slots=True)
