@@ -50,12 +50,19 @@ def non_negative(text: str) -> float:
     return x
 
 
+def integer(lo: int, hi: int, unit: str = "") -> Callable[[str], int]:
+    """An integer in ``lo..hi``, ``unit`` named in the error."""
+    def parse(text: str) -> int:
+        try:
+            x = int(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from exc
+        if not lo <= x <= hi:
+            raise argparse.ArgumentTypeError(f"must lie in {lo}..{hi}{' ' + unit if unit else ''}, got {x}")
+        return x
+    return parse
+
+
 def mavlink_id(text: str) -> int:
     """A MAVLink system or component id, 1..255."""
-    try:
-        x = int(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from exc
-    if not 1 <= x <= 255:
-        raise argparse.ArgumentTypeError(f"must lie in 1..255, got {x}")
-    return x
+    return integer(1, 255)(text)

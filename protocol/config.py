@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from protocol import keys
-from protocol.messages import VELOCITY_SEMANTICS
+from protocol.messages import PLAN_COSTS, VELOCITY_SEMANTICS
 
 try:
     import tomllib
@@ -124,6 +124,8 @@ KEYS: tuple[Key, ...] = (
         unit="m/s", positive=True),
     Key("planner", "smooth", "bool", "any-angle line-of-sight smoothing of the plan",
         _one("planner", "smooth")),
+    Key("planner", "cost", "str", "planning cost of a goal without one: distance, time or energy (in the "
+        "estimated current; docs/planner.md)", _one("planner", "cost"), choices=PLAN_COSTS),
     Key("planner", "clearance", "float", "margin the plan keeps beyond the vehicle's radius from every "
         "obstacle; default: the scenario's [planner] clearance, else 0", _one("planner", "clearance"),
         unit="m", lo=0.0, hi=100.0),

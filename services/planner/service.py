@@ -36,19 +36,18 @@ from protocol.bus import (
     BusConfig,
     Inbound,
     LogOptions,
-    add_service_arguments,
-    bus_config_from_args,
     configure_logging,
-    log_options,
     open_session,
-    parse_service_args,
+    parse_service,
 )
+from protocol.cli_args import integer, non_negative, positive
 from protocol.codec import MAX_PAYLOAD, decode
 from protocol.errors import ProtocolError
 from protocol.mapfile import MapFileError, load_map
 from protocol.messages import (
     ARRIVAL_TOLERANCE,
     MAP_UPDATE_CHUNK,
+    PLAN_COSTS,
     Cancel,
     CurrentEstimate,
     Goal,
@@ -97,18 +96,21 @@ def parse_cli(argv: list[str]) -> tuple[PlannerConfig, LogOptions]:
     src.add_argument("--scenario", type=Path,
                      help=f"scenario TOML (map, cell size, speed); default {DEFAULT_SCENARIO.name} "
                           "when neither --map nor --scenario is given")
-    p.add_argument("--cell-size", type=float, default=None, help="[m] per cell (default 1, or scenario)")
-    p.add_argument("--speed", type=float, default=None, help="default |v_d| [m/s]")
-    p.add_argument("--max-speed", type=float, default=None, help="fastest goal speed accepted [m/s]")
+    p.add_argument("--cell-size", type=positive, default=None, help="[m] per cell (default 1, or scenario)")
+    p.add_argument("--speed", type=positive, default=None, help="default |v_d| [m/s]")
+    p.add_argument("--max-speed", type=positive, default=None, help="fastest goal speed accepted [m/s]")
     p.add_argument("--smooth", action="store_true", help="any-angle line-of-sight smoothing")
-    p.add_argument("--radius", type=float, default=None,
+    p.add_argument("--radius", type=non_negative, default=None,
                    help="[m] the hull's circumscribed radius: the map is inflated by radius + clearance "
                         "(default: the scenario's [vehicle] radius, else 0)")
-    p.add_argument("--clearance", type=float, default=None,
+    p.add_argument("--clearance", type=non_negative, default=None,
                    help="[m] margin kept beyond the radius (default: the scenario's [planner] "
                         "clearance, else 0)")
-    p.add_argument("--deviation", type=float, default=1.0, help="re-plan beyond this distance [m]")
-    p.add_argument("--tolerance", type=float, default=ARRIVAL_TOLERANCE,
+    p.add_argument("--cost", choices=PLAN_COSTS, default=PlannerSettings.__dataclass_fields__["cost"].default,
+                   help="planning cost of a goal without one: distance (the shortest path), time (the "
+                        "fastest in the estimated current) or energy (docs/planner.md) (default %(default)s)")
+    p.add_argument("--deviation", type=positive, default=1.0, help="re-plan beyond this distance [m]")
+    p.add_argument("--tolerance", type=positive, default=ARRIVAL_TOLERANCE,
                    help="the goal is reached within this distance of the plan's end [m]; the "
                         "controller's --tolerance (default %(default)s)")
     org = p.add_mutually_exclusive_group()
@@ -118,11 +120,12 @@ def parse_cli(argv: list[str]) -> tuple[PlannerConfig, LogOptions]:
                      help="[deg, deg, m] georeference map cell 0 (the vehicle's EKF origin, "
                           "uuv/{v}/origin, then places the map)")
     p.add_argument("--state-file", type=Path, default=None, help="persist the current goal here")
-    p.add_argument("--republish", type=float, default=1.0, help="re-send the plan every S seconds")
-    p.add_argument("--max-payload", type=int, default=MAX_PAYLOAD, help="input size limit [bytes]")
-    add_service_arguments(p)
-    ns = parse_service_args(p, SERVICE, _join_vectors(argv))
-    configure_logging(SERVICE, ns.log_level, json=ns.log_json, vehicle=ns.vehicle)
+    p.add_argument("--republish", type=positive, default=1.0, help="re-send the plan every S seconds")
+    p.add_argument("--max-payload", type=integer(1024, 1 << 28, "bytes"), default=MAX_PAYLOAD,
+                   help="input size limit [bytes]")
+    a = parse_service(p, SERVICE, _join_vectors(argv))
+    ns = a.ns
+    configure_logging(SERVICE, a.log.level, json=a.log.json, vehicle=a.vehicle)
     cell, speed, vmax, radius, clearance = 1.0, 1.0, 2.0, 0.0, 0.0
     origin: tuple[float, ...] | None = None
     origin_geo: tuple[float, ...] | None = None
@@ -150,23 +153,18 @@ def parse_cli(argv: list[str]) -> tuple[PlannerConfig, LogOptions]:
         origin = None
         if not (-89.0 <= origin_geo[0] <= 89.0 and -180.0 <= origin_geo[1] <= 180.0):
             p.error("--map-origin-geo: latitude must lie within +-89 and longitude within +-180 degrees")
-    if not ns.tolerance > 0:
-        p.error("--tolerance must be a positive distance [m]")
     # the vehicle's size: the map as received -> the configuration space the field is built on
     radius = radius if ns.radius is None else ns.radius
     clearance = clearance if ns.clearance is None else ns.clearance
-    for name, v in (("--radius", radius), ("--clearance", clearance)):
-        if not (math.isfinite(v) and v >= 0.0):
-            p.error(f"{name} must be a finite distance >= 0 [m], got {v:g}")
     settings = PlannerSettings(
         cell_size=ns.cell_size or cell, speed=ns.speed or speed, max_speed=ns.max_speed or vmax,
-        smooth=ns.smooth, deviation=ns.deviation, tolerance=ns.tolerance, origin=origin,
+        smooth=ns.smooth, cost=ns.cost, deviation=ns.deviation, tolerance=ns.tolerance, origin=origin,
         origin_geo=origin_geo, radius=radius, clearance=clearance,
     )
-    cfg = PlannerConfig(bus=bus_config_from_args(ns), vehicle=keys.check_vehicle(ns.vehicle),
+    cfg = PlannerConfig(bus=a.bus, vehicle=a.vehicle,
                         occupancy=occ, settings=settings, state_file=ns.state_file,
                         republish=ns.republish, max_payload=ns.max_payload)
-    return cfg, log_options(ns)
+    return cfg, a.log
 
 
 def _join_vectors(argv: list[str]) -> list[str]:

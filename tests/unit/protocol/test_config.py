@@ -424,4 +424,4 @@ def test_the_vehicle_size_from_the_file_the_scenario_or_the_command_line(tmp_pat
                    + ", ".join(config.SECTIONS["planner"]) + ")"]
     with pytest.raises(SystemExit):
         planner(["--scenario", str(SCENARIO), "--radius", "-1"])
-    assert "--radius must be a finite distance >= 0" in capsys.readouterr().err
+    assert "argument --radius: must be a finite number >= 0" in capsys.readouterr().err
