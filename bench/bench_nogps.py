@@ -2,6 +2,7 @@
 simulated DVL A50 (``deploy.launch --sitl ardusub --physics json --no-gps``), in a uniform current.
 
     python bench/bench_nogps.py [--legs N] [--leg M] [--spacing M] [--current M/S] [--json OUT]
+                                [--plot FILE.png]
 
 The launcher runs the stack (no goal of its own); this script, on the launcher's router, sends the
 survey's goals one after the other once the vehicle is engaged (armed in GUIDED) and records the truth
@@ -9,7 +10,9 @@ survey's goals one after the other once the vehicle is engaged (armed in GUIDED)
 true distance to the goal then; over the survey: the true cross-track (every Truth sample against the
 straight leg it flies; the map is open, so the plan is that leg; also without the metre at either end,
 the turns), and the EKF's horizontal drift against
-the truth at the end as a percentage of the true distance travelled. Times are the physics' sim time
+the truth at the end as a percentage of the true distance travelled, and its growth (``drift``: once a
+second of sim time, the EKF's error against the true distance travelled so far; ``--plot`` draws it,
+needs ``.[plot]``). Times are the physics' sim time
 (SITL runs in lock-step with it, slower than real time on a loaded machine) and wall time.
 docs/dvl.md, "Flying without GPS", has the numbers measured with it. Needs ``$ARDUSUB_SITL``.
 """
@@ -63,6 +66,52 @@ def segment_distance(p: Point, a: Point, b: Point) -> tuple[float, float]:
     n2 = dx * dx + dy * dy
     s = 0.0 if n2 == 0 else max(0.0, min(1.0, ((p[0] - ax) * dx + (p[1] - ay) * dy) / n2))
     return math.hypot(p[0] - ax - s * dx, p[1] - ay - s * dy), s * math.sqrt(n2)
+
+
+def drift_series(navs: list[NavState], truths: list[Truth],
+                 every_s: float = 1.0) -> list[tuple[float, float, float]]:
+    """(sim time since the first Truth [s], true distance travelled by then [m], the EKF's horizontal error
+    then [m]) once every ``every_s`` of sim time: each Truth sample paired with the NavState nearest it in
+    time (both lists in arrival order)."""
+    out: list[tuple[float, float, float]] = []
+    if not navs or not truths:
+        return out
+    t0, travelled, j = truths[0].sim_time or 0.0, 0.0, 0
+    next_t = t0
+    for k, t in enumerate(truths):
+        if k:
+            travelled += math.dist(truths[k - 1].position[:2], t.position[:2])
+        st = t.sim_time or 0.0
+        if st < next_t:
+            continue
+        next_t = st + every_s
+        while j + 1 < len(navs) and abs(navs[j + 1].stamp - t.stamp) <= abs(navs[j].stamp - t.stamp):
+            j += 1
+        out.append((st - t0, travelled, math.dist(navs[j].position[:2], t.position[:2])))
+    return out
+
+
+def plot_drift(result: dict[str, Any], path: Path) -> None:
+    """The EKF's error against the distance travelled, with the 1 % line (the target)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sim.plotstyle import SERIES
+
+    _, dist, err = zip(*result["drift"], strict=True)
+    fig, ax = plt.subplots(figsize=(7.0, 3.6), dpi=120)
+    ax.plot(dist, err, label="EKF3 on the DVL: horizontal error", **SERIES[0])
+    ax.plot([0.0, dist[-1]], [0.0, 0.01 * dist[-1]], label="1 % of the distance travelled", **SERIES[1])
+    ax.set_xlabel("true distance travelled [m]")
+    ax.set_ylabel("EKF position error [m]")
+    ax.set_title(f"Survey without GPS: {result['legs']} legs of {result['leg_m']:g} m in "
+                 f"{result['current_m_s']:g} m/s, {result['sim_s'] / 60:.1f} min")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
 
 
 def scenario(legs: int, leg: float, spacing: float, current: float) -> dict[str, Any]:
@@ -142,6 +191,7 @@ def run(legs: int, leg: float, spacing: float, current: float, tmp: Path, log: A
         with lock:
             track = [t.position[:2] for t in truths[t0:]]
             drift, _ = nogps.ekf_error(navs[-1], truths)
+            result["drift"] = drift_series(list(navs), truths[t0:])
         travelled = sum(math.dist(p, q) for p, q in zip(track, track[1:], strict=False))
         sim_s = (truths[-1].sim_time or 0.0) - (truths[t0].sim_time or 0.0)
         result.update({"sim_s": sim_s, "travelled_m": travelled, "ekf_error_m": drift,
@@ -159,10 +209,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--spacing", type=float, default=4.0, help="[m]")
     p.add_argument("--current", type=float, default=0.3, help="[m/s] towards east")
     p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--plot", type=Path, default=None, metavar="FILE.png",
+                   help="draw the EKF's error against the distance travelled (needs .[plot])")
     ns = p.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="bench-nogps-") as d:
         res = run(ns.legs, ns.leg, ns.spacing, ns.current, Path(d))
-    print(json.dumps(res, indent=1))
+    print(json.dumps({k: v for k, v in res.items() if k != "drift"}, indent=1))
+    if ns.plot is not None:
+        plot_drift(res, ns.plot)
     if ns.json is not None:
         ns.json.write_text(json.dumps(res, indent=1), encoding="utf-8")
     return 0
