@@ -37,7 +37,7 @@ from bench.support import nogps
 from protocol import keys
 from protocol.bus import subscribe_decoded
 from protocol.codec import ENCODING, encode
-from protocol.messages import Event, Goal, NavState, Truth
+from protocol.messages import CurrentEstimate, Event, Goal, NavState, Setpoint, Truth
 from sitl.frame import to_toml
 
 VEHICLE = "survey1"
@@ -130,13 +130,19 @@ def run(legs: int, leg: float, spacing: float, current: float, tmp: Path, log: A
     truths: list[Truth] = []
     navs: list[NavState] = []
     events: list[Event] = []
+    setpoints: list[Setpoint] = []
+    estimates: list[CurrentEstimate] = []
     result: dict[str, Any] = {"goals": [], "legs": legs, "leg_m": leg, "spacing_m": spacing,
                               "current_m_s": current}
     with nogps.launched(VEHICLE, scen, tmp, router_timeout=60.0, grace=20.0) as stack:
         proc, session = stack.proc, stack.session
         stack.subs += [subscribe_decoded(session, keys.truth(VEHICLE), Truth, truths.append, lock=lock),
                        subscribe_decoded(session, keys.nav(VEHICLE), NavState, navs.append, lock=lock),
-                       subscribe_decoded(session, keys.event(VEHICLE), Event, events.append, lock=lock)]
+                       subscribe_decoded(session, keys.event(VEHICLE), Event, events.append, lock=lock),
+                       subscribe_decoded(session, keys.setpoint(VEHICLE), Setpoint, setpoints.append,
+                                         lock=lock),
+                       subscribe_decoded(session, keys.current(VEHICLE), CurrentEstimate, estimates.append,
+                                         lock=lock)]
         deadline = time.monotonic() + 240.0
         while not (navs and navs[-1].armed and navs[-1].mode == "GUIDED"):
             if time.monotonic() > deadline or proc.poll() is not None:
@@ -158,7 +164,7 @@ def run(legs: int, leg: float, spacing: float, current: float, tmp: Path, log: A
             session.put(keys.goal(VEHICLE), encode(Goal(stamp=time.time(), position=g, id=gid)),
                         encoding=zenoh.Encoding(ENCODING))
             with lock:
-                k0 = len(truths)
+                k0, s0, e0 = len(truths), len(setpoints), len(estimates)
                 sim0 = truths[-1].sim_time
             while True:
                 with lock:
@@ -166,12 +172,13 @@ def run(legs: int, leg: float, spacing: float, current: float, tmp: Path, log: A
                             ("goal_reached", "no_path", "goal_rejected")]
                 if done:
                     break
-                if time.monotonic() - sent > 180.0 or proc.poll() is not None:
+                if time.monotonic() - sent > 120.0 + 8.0 * math.dist(a, g) or proc.poll() is not None:
                     raise RuntimeError(f"goal {gid} not reached")
                 time.sleep(0.05)
             with lock:
                 seg = truths[k0:]
                 last = truths[-1]
+                sps, ests = setpoints[s0:], estimates[e0:]
             length = math.dist(a, g)
             for t in seg:
                 d, along = segment_distance((t.position[0], t.position[1]), a, g)
@@ -183,10 +190,20 @@ def run(legs: int, leg: float, spacing: float, current: float, tmp: Path, log: A
             arrival = math.dist(last.position[:2], g)
             took = time.monotonic() - sent
             sim_took = (last.sim_time or 0.0) - (sim0 or 0.0)
+            # what the controller asked (over ground) and the estimate's uncertainty it slowed for
+            asked = [math.hypot(*sp.v_desired[:2]) for sp in sps]
+            sent_ = [math.hypot(*(sp.v_sent or sp.v_plan)[:2]) for sp in sps]
+            sig = [math.hypot(*e.sigma[:2]) for e in ests]
             result["goals"].append({"goal": list(g), "event": done[0].kind, "wall_s": took, "sim_s": sim_took,
-                                    "true_distance_m": arrival})
+                                    "true_distance_m": arrival,
+                                    "true_speed_m_s": length / sim_took if sim_took > 0 else math.nan,
+                                    "v_desired_mean_m_s": sum(asked) / max(len(asked), 1),
+                                    "v_sent_mean_m_s": sum(sent_) / max(len(sent_), 1),
+                                    "sigma_mean_m_s": sum(sig) / max(len(sig), 1)})
             log(f"goal {i} {g}: {done[0].kind} in {sim_took:.1f} s of sim time ({took:.1f} s wall), "
-                f"truth {arrival:.2f} m from it")
+                f"truth {arrival:.2f} m from it; v_desired {result['goals'][-1]['v_desired_mean_m_s']:.2f}, "
+                f"sent {result['goals'][-1]['v_sent_mean_m_s']:.2f} m/s, sigma "
+                f"{result['goals'][-1]['sigma_mean_m_s']:.3f} m/s (means)")
             a = g
         with lock:
             track = [t.position[:2] for t in truths[t0:]]
