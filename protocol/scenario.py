@@ -31,7 +31,8 @@ TABLES: dict[str, tuple[str, ...]] = {
     "current": ("model", "speed", "direction_deg", "elevation_deg"),  # and the model's own, below
     "controller": ("compensation",),
     "sim": ("depth", "origin", "water_density", "ekf_delay_s", "seed", "dvl_rate_hz", "dvl_noise",
-            "dvl_lock_loss", "dvl_port", "dvl_ping_hz", "dvl_water_tracking", "seafloor_depth"),
+            "dvl_lock_loss", "dvl_port", "dvl_ping_hz", "dvl_water_tracking", "seafloor_depth",
+            "dvl_link_cut"),
     "goal": ("position",),
 }
 #: ``[current]`` keys of each model (their meaning and defaults: sim/currents.py).

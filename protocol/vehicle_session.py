@@ -34,6 +34,8 @@ SERVO_HZ = 10.0  # [Hz] SERVO_OUTPUT_RAW (NavState.motor_pwm)
 REASON_WAIT = 0.3  # [s] after a refusing COMMAND_ACK, for the STATUSTEXT that explains it
 POSITION_FRESH = 1.0  # [s] a LOCAL_POSITION_NED this recent: the vehicle has a position estimate
 DVL_MAX_AGE = 0.5  # [s] a DVL water track older than this is not forwarded (no water lock)
+EKF_STATUS_HZ = 2.0  # [Hz] EKF_STATUS_REPORT (ArduSub SITL streams it at about 3 Hz unasked)
+EKF_MAX_AGE = 3.0  # [s] an EKF_STATUS_REPORT older than this: the EKF's health is unknown
 MAX_CHUNKED = 16  # STATUSTEXT ids whose end has not come yet
 MAX_CHUNKS = 8  # chunks of one STATUSTEXT
 
@@ -148,9 +150,24 @@ class SimState:
     yaw: float  # [rad]
 
 
+@dataclass(frozen=True, slots=True, kw_only=True)
+class EkfStatus:
+    """EKF_STATUS_REPORT. ArduPilot's EKF3 (``NavEKF3_core::send_status_report``, ``getVariances``)
+    sends in the ``*_variance`` fields the square roots of its innovation test ratios, not
+    variances: 0 is a measurement that agrees with the filter, 1 the gate past which it is
+    rejected; ``flags`` is MAV's EKF_STATUS_FLAGS (docs/faults.md, "Navigation quality")."""
+
+    flags: int
+    velocity_variance: float
+    pos_horiz_variance: float
+    pos_vert_variance: float
+    compass_variance: float
+    terrain_alt_variance: float
+
+
 Event = (VehicleFound | VehicleMoved | LinkUp | Heartbeat | ModeChanged | ArmingChanged | CommandAck
          | StatusText | EkfOrigin | Position | Attitude | Depth | MotorOutputs | WaterTrack | ParamValue
-         | SimState)
+         | SimState | EkfStatus)
 
 
 @dataclass(frozen=True, slots=True)
@@ -168,6 +185,7 @@ class VehicleState:
     have_position: bool
     motor_pwm: tuple[int, ...] | None = None  # SERVO_OUTPUT_RAW [us]
     dvl_water_velocity: tuple[float, float, float] | None = None  # NED [m/s], at most 0.5 s old
+    ekf: EkfStatus | None = None  # the last EKF_STATUS_REPORT, at most EKF_MAX_AGE old
 
 
 # --------------------------------------------------------------------------- readers
@@ -195,11 +213,28 @@ def telemetry_plan(telemetry_hz: float) -> dict[str, float]:
     slow = max(fast, 1.0 / SLOW_TELEMETRY_HZ)
     return {"LOCAL_POSITION_NED": fast, "ATTITUDE": fast, "SCALED_PRESSURE2": fast,
             "SYS_STATUS": slow, "VFR_HUD": slow, "GLOBAL_POSITION_INT": slow,
-            "SERVO_OUTPUT_RAW": 1.0 / SERVO_HZ}
+            "SERVO_OUTPUT_RAW": 1.0 / SERVO_HZ, "EKF_STATUS_REPORT": 1.0 / EKF_STATUS_HZ}
 
 
-#: Telemetry a vehicle may refuse (the project's simulator does not stream SERVO_OUTPUT_RAW).
-OPTIONAL_TELEMETRY = frozenset({"SERVO_OUTPUT_RAW"})
+#: Telemetry a vehicle may refuse (the project's simulator does not stream SERVO_OUTPUT_RAW; without
+#: EKF_STATUS_REPORT the controller's navigation quality is "unknown" and costs no speed).
+OPTIONAL_TELEMETRY = frozenset({"SERVO_OUTPUT_RAW", "EKF_STATUS_REPORT"})
+
+
+def parse_ekf_status(msg: Any) -> EkfStatus | None:
+    """The :class:`EkfStatus` of an EKF_STATUS_REPORT; None when a ratio is not finite or negative."""
+    try:
+        vals = tuple(float(getattr(msg, n)) for n in _EKF_FIELDS)
+        flags = int(msg.flags)
+    except (AttributeError, TypeError, ValueError, OverflowError):
+        return None
+    if not all(math.isfinite(v) and v >= 0.0 for v in vals) or not 0 <= flags <= 0xFFFF:
+        return None
+    return EkfStatus(flags=flags, **dict(zip(_EKF_FIELDS, vals, strict=True)))
+
+
+_EKF_FIELDS = ("velocity_variance", "pos_horiz_variance", "pos_vert_variance", "compass_variance",
+               "terrain_alt_variance")
 
 
 # --------------------------------------------------------------------------- commands
@@ -243,6 +278,8 @@ class VehicleSession:
     pwm: tuple[int, ...] | None = None
     dvl: tuple[float, float, float] | None = None
     dvl_time: float = -math.inf  # [s] last DVL water track
+    ekf: EkfStatus | None = None
+    ekf_time: float = -math.inf  # [s] last EKF_STATUS_REPORT
     origin: tuple[float, float, float] | None = None  # EKF origin [deg, deg, m]
     params: dict[str, float] = field(default_factory=dict)
     acks: dict[int, tuple[int, float]] = field(default_factory=dict)  # command -> (result, time [s])
@@ -411,6 +448,15 @@ class VehicleSession:
                             velocity=vel, yaw=float(msg.yaw)))
         return True
 
+    def _on_ekf_status(self, msg: Any, now: float, address: Address, out: list[Event]) -> bool:
+        ekf = parse_ekf_status(msg)
+        if ekf is None:
+            self.counts["non_finite"] += 1
+            return False
+        self.ekf, self.ekf_time = ekf, now
+        out.append(ekf)
+        return True
+
     # ----------------------------------------------------------------- send
     def begin_command(self, command: int, build: Callable[[int], Any], deadline: float) -> None:
         """Send the COMMAND_LONG ``build(confirmation)`` (from the next :meth:`due`) until a
@@ -503,7 +549,8 @@ class VehicleSession:
                             depth=self.depth if self.depth is not None else self.position[2],
                             armed=self.armed, mode=self.mode, heartbeat_age=now - self.hb_time,
                             have_position=self.have_position, motor_pwm=self.pwm,
-                            dvl_water_velocity=fresh(self.dvl, self.dvl_time, now))
+                            dvl_water_velocity=fresh(self.dvl, self.dvl_time, now),
+                            ekf=fresh(self.ekf, self.ekf_time, now, EKF_MAX_AGE))
 
 
 _Handler = Callable[[VehicleSession, Any, float, Address, list[Event]], bool]
@@ -521,4 +568,5 @@ _HANDLERS: dict[str, _Handler] = {
     "GPS_GLOBAL_ORIGIN": VehicleSession._on_origin,
     "PARAM_VALUE": VehicleSession._on_param_value,
     "SIM_STATE": VehicleSession._on_sim_state,
+    "EKF_STATUS_REPORT": VehicleSession._on_ekf_status,
 }

@@ -48,7 +48,9 @@ class DvlConfig:
     ``noise_floor`` + ``noise_share`` x speed [m/s] (bottom track) and ``water_noise`` [m/s]
     (water track); ``ping_hz`` 0: by range mode (A50's rate for the altitude), else fixed in
     [2, 15]; an obstacle echo nearer than ``obstacle_min_range`` [m] (slant) spoils that beam;
-    ``lock_loss`` sim-time windows [(start, end)] [s] without any lock (``[sim] dvl_lock_loss``)."""
+    ``lock_loss`` sim-time windows [(start, end)] [s] without any lock (``[sim] dvl_lock_loss``);
+    ``link_cut`` sim-time windows in which the TCP side (sim.dvl_server) closes every connection and
+    refuses new ones (``[sim] dvl_link_cut``)."""
 
     beam_angle_deg: float = 22.5
     noise_floor: float = 0.001
@@ -57,6 +59,7 @@ class DvlConfig:
     ping_hz: float = 0.0
     obstacle_min_range: float = 0.3
     lock_loss: tuple[tuple[float, float], ...] = ()
+    link_cut: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self) -> None:
         if not (self.ping_hz == 0.0 or 2.0 <= self.ping_hz <= 15.0):
@@ -128,6 +131,11 @@ class Seabed:
             else:
                 out.append((math.inf, False))
         return out
+
+
+def in_windows(windows: tuple[tuple[float, float], ...], t: float) -> bool:
+    """``t`` lies in one of the [start, end) ``windows``."""
+    return any(a <= t < b for a, b in windows)
 
 
 def beam_directions(angle_deg: float) -> Array:
@@ -209,7 +217,11 @@ class SimDvl:
         return (self.acoustic_enabled or self.triggers > 0) and t >= self.next_ping
 
     def _lock_lost(self, t: float) -> bool:
-        return any(a <= t < b for a, b in self.cfg.lock_loss)
+        return in_windows(self.cfg.lock_loss, t)
+
+    def link_cut(self, t: float) -> bool:
+        """The TCP link is cut at ``t`` [s] (``[sim] dvl_link_cut``)."""
+        return in_windows(self.cfg.link_cut, t)
 
     # ----------------------------------------------------------------- measurement
     def ping(self, x: DvlInput, unix_us: int) -> wl.VelocityReport:

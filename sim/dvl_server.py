@@ -61,11 +61,15 @@ class DvlServer:
         """:meth:`poll` for a vehicle given as what the DVL measures of it (``x``, at ``x.t`` [s]
         of sim time; ``unix`` [s] the reports' time stamps): any simulator's, e.g. the JSON
         physics' rigid body (sim.json_physics)."""
-        self._accept()
-        for c in list(self.clients):
-            self._read(c)
         t = x.t
         dev = self.device
+        cut = dev.link_cut(t)
+        if cut:
+            for c in list(self.clients):
+                self._drop(c, "link cut ([sim] dvl_link_cut)")
+        self._accept(refuse=cut)
+        for c in list(self.clients):
+            self._read(c)
         if dev.due(t):
             self._broadcast(wl.encode(dev.ping(x, int(unix * 1e6))))
             self.counts["reports"] += 1
@@ -74,7 +78,7 @@ class DvlServer:
         for c in list(self.clients):
             self._flush(c)
 
-    def _accept(self) -> None:
+    def _accept(self, refuse: bool = False) -> None:
         for _ in range(MAX_CLIENTS):
             try:
                 sock, addr = self.listener.accept()
@@ -84,7 +88,7 @@ class DvlServer:
                 log.warning("DVL accept failed: %s", exc)
                 return
             sock.setblocking(False)
-            if len(self.clients) >= MAX_CLIENTS:
+            if refuse or len(self.clients) >= MAX_CLIENTS:
                 sock.close()
                 self.counts["dropped"] += 1
                 continue

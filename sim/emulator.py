@@ -36,6 +36,7 @@ DEFAULT_INTERVALS: dict[int, float] = {
     ml_sub.TELEMETRY["VFR_HUD"]: 0.25,
     ml_sub.TELEMETRY["GLOBAL_POSITION_INT"]: 0.2,
     ml_sub.SERVO_OUTPUT_RAW: 0.5,
+    mav2.MAVLINK_MSG_ID_EKF_STATUS_REPORT: 0.33,  # ArduSub SITL: about 3 Hz unasked (SRx_EXTRA3)
 }
 #: REQUEST_DATA_STREAM stream id -> messages (ArduPilot's grouping).
 DATA_STREAMS: dict[int, tuple[int, ...]] = {
@@ -45,10 +46,17 @@ DATA_STREAMS: dict[int, tuple[int, ...]] = {
                                     ml_sub.TELEMETRY["GLOBAL_POSITION_INT"]),
     mav2.MAV_DATA_STREAM_EXTRA1: (ml_sub.TELEMETRY["ATTITUDE"],),
     mav2.MAV_DATA_STREAM_EXTRA2: (ml_sub.TELEMETRY["VFR_HUD"],),
+    mav2.MAV_DATA_STREAM_EXTRA3: (mav2.MAVLINK_MSG_ID_EKF_STATUS_REPORT,),
     mav2.MAV_DATA_STREAM_RC_CHANNELS: (ml_sub.SERVO_OUTPUT_RAW,),
 }
 MIN_INTERVAL = 0.01  # [s] fastest stream (the loop runs at 50 Hz, so 20 ms in practice)
 HEARTBEAT_PERIOD = 1.0  # [s]
+#: EKF_STATUS_REPORT: this vehicle navigates on its true position (as ArduSub on GPS), so its EKF is
+#: healthy constants: the flags and test ratios ArduSub SITL reported on GPS at rest, and before the
+#: EKF is ready the constant-position mode it reports at boot (flags 167, read off the real SITL)
+EKF_FLAGS_READY = 1 | 2 | 4 | 8 | 16 | 32 | 256 | 512  # attitude, velocities, positions, predicted
+EKF_FLAGS_BOOT = 1 | 2 | 4 | 32 | 128  # ... and constant-position mode: no horizontal position
+EKF_RATIOS = (0.0, 0.01, 0.05, 0.008)  # velocity, horizontal position, vertical position, compass
 
 
 # --------------------------------------------------------------------------- ArduSub's tables
@@ -758,6 +766,8 @@ class ArduSub:
             return ml_veh.global_position_int(t_ms, self.origin, pos, vel, heading)
         if mid == ml_sub.SERVO_OUTPUT_RAW:
             return ml_veh.servo_output_raw(int(now * 1e6), w.pwm)
+        if mid == mav2.MAVLINK_MSG_ID_EKF_STATUS_REPORT:
+            return ml_veh.ekf_status_report(EKF_FLAGS_READY if self.ekf_ready else EKF_FLAGS_BOOT, *EKF_RATIOS)
         if mid == ml_sub.DEBUG_VECT:
             track = w.dvl_water_track()
             return None if track is None else ml_veh.dvl_water_track(int(now * 1e6), track)

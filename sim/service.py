@@ -26,7 +26,8 @@ The simulated Water Linked DVL A50 on TCP (sim.dvl, sim.dvl_server; docs/dvl.md)
 (or ``--dvl-port``; absent: none), ``seafloor_depth`` [m] (NED z of the seafloor; default a 3D map's
 lowest free layer, 10 m for a 2D map), ``dvl_ping_hz`` (0, the default: the A50's rate for the
 altitude; else in [2, 15]) and ``dvl_water_tracking`` (start in water-track mode, default false);
-``dvl_lock_loss`` windows apply to it too.
+``dvl_lock_loss`` windows apply to it too, and ``dvl_link_cut`` = [[start, end], ...] sim-time windows
+in which its TCP side closes every connection and refuses new ones (a cut cable, for the tests).
 
 ``[vehicle] velocity_semantics`` (protocol.scenario) chooses the vehicle: ``water_relative``
 (sim.physics, the paper's first-order vehicle) or ``over_ground`` (ArduSub GUIDED: sim.autopilot
@@ -151,18 +152,23 @@ def dvl_spec(t: dict[str, Any]) -> DvlSpec:
         return float(x)
     rate = num("dvl_rate_hz", 0.0, 0.0, 50.0)
     noise = num("dvl_noise", 0.01, 0.0, 1.0)
-    windows = t.get("dvl_lock_loss", [])
+    return DvlSpec(rate_hz=rate, noise=noise, lock_loss=sim_windows(t, "dvl_lock_loss"))
+
+
+def sim_windows(t: dict[str, Any], key: str) -> tuple[tuple[float, float], ...]:
+    """The ``[sim] key`` list of [start, end] sim-time windows [s], validated (none when absent)."""
+    windows = t.get(key, [])
     if not isinstance(windows, list):
-        raise ScenarioError("[sim] dvl_lock_loss must be a list of [start, end] windows [s]")
+        raise ScenarioError(f"[sim] {key} must be a list of [start, end] windows [s]")
     out = []
     for i, w in enumerate(windows):
         numbers = isinstance(w, list) and all(
             isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in w)
         if not numbers or len(w) != 2 or not 0.0 <= w[0] < w[1]:
-            raise ScenarioError(f"[sim] dvl_lock_loss[{i}] must be [start, end] with 0 <= start < end [s], "
+            raise ScenarioError(f"[sim] {key}[{i}] must be [start, end] with 0 <= start < end [s], "
                                 f"got {w!r}")
         out.append((float(w[0]), float(w[1])))
-    return DvlSpec(rate_hz=rate, noise=noise, lock_loss=tuple(out))
+    return tuple(out)
 
 
 def build_dvl(sc: Scenario, world: World, port: int | None) -> SimDvl | None:
@@ -190,7 +196,8 @@ def dvl_device(sc: Scenario, grid: ObstacleMap, spec: DvlSpec, seed: int, port: 
     wt = t.get("dvl_water_tracking", False)
     if not isinstance(wt, bool):
         raise ScenarioError(f"[sim] dvl_water_tracking must be true or false, got {wt!r}")
-    cfg = DvlConfig(water_noise=spec.noise, ping_hz=float(hz), lock_loss=spec.lock_loss)
+    cfg = DvlConfig(water_noise=spec.noise, ping_hz=float(hz), lock_loss=spec.lock_loss,
+                    link_cut=sim_windows(t, "dvl_link_cut"))
     dev = SimDvl(Seabed.of(grid, None if floor is None else float(floor)), cfg, seed=seed + 17)
     if wt:
         dev.handle(wl.water_tracking(True))

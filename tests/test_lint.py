@@ -13,6 +13,7 @@ TYPED = [
     "services/planner/paper.py", "services/planner/smooth.py", "services/planner/mission.py",
     "services/planner/result.py", "services/geometry.py",
     "services/controller/core.py", "services/controller/compensation.py", "services/controller/guidance.py",
+    "services/controller/navquality.py",
     "services/estimator/filter.py", "services/estimator/thrust_model.py", "services/estimator/sources.py",
     "services/dvl/core.py", "services/dvl/feed.py",
     "sim/physics.py", "sim/currents.py", "sim/current_models.py", "sim/autopilot.py", "sim/hydro.py",

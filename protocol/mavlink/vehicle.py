@@ -306,3 +306,13 @@ def dvl_water_track(time_usec: int, v_body: Sequence[float]) -> Message:
     water [m/s] in the body frame (forward, right, down)."""
     x, y, z = finite3("water track", v_body)
     return mav2.MAVLink_debug_vect_message(DVL_WATER_TRACK_NAME.encode(), int(time_usec), x, y, z)
+
+
+def ekf_status_report(flags: int, velocity: float, pos_horiz: float, pos_vert: float, compass: float,
+                      terrain: float = 0.0) -> Message:
+    """EKF_STATUS_REPORT as ArduPilot's EKF3 sends it: ``flags`` EKF_STATUS_FLAGS, the other fields
+    the square roots of its innovation test ratios (0 agrees, 1 the gate)."""
+    vals = (velocity, pos_horiz, pos_vert, compass, terrain)
+    if not all(math.isfinite(v) and v >= 0.0 for v in vals):
+        raise MavlinkError(f"EKF_STATUS_REPORT ratios must be finite and >= 0, got {vals}")
+    return mav2.MAVLink_ekf_status_report_message(int(flags) & 0xFFFF, *map(float, vals), 0.0)

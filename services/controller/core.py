@@ -22,6 +22,9 @@ Degraded inputs:
   position target, the path follower's progress point (2D plans at the depth latched when sending
   began), which the adapter sends with the velocity as its feed-forward; velocity only while an
   infeasible current's action is being sent (docs/ICD.md, "MAVLink");
+* the autopilot's navigation degraded (its EKF_STATUS_REPORT, ``tick(ekf=...)``): the velocity is
+  scaled by :mod:`services.controller.navquality`'s speed law, zero (a velocity-only hold, the goal
+  kept) while the EKF's horizontal position is not usable; never a mode change or a disarm;
 * planner gone: nothing special, the current plan is finished, then the vehicle holds;
 * vehicle link lost (no HEARTBEAT for ``link_timeout`` [s], default 3): ``failsafe`` event,
   nothing is sent; when the link returns the controller flies on only if the vehicle is still
@@ -62,6 +65,7 @@ from protocol.messages import (
 )
 from services.controller.compensation import Feasibility, best_reachable, compensate, feasibility
 from services.controller.guidance import PathFollower
+from services.controller.navquality import NavQuality, NavQualityMonitor, NavQualitySettings
 
 Vec = tuple[float, ...]
 STOP = "stop"  # Plan.reason of a one-waypoint plan: stop following, hold there
@@ -109,6 +113,8 @@ class ControllerSettings:
     # someone else changed the mode or disarmed while the controller had the vehicle: "suspend"
     # the goal until a Resume (or a new goal), or "abort" it (cancelled with the planner)
     on_override: str = "suspend"
+    # the navigation-quality speed law's thresholds (services.controller.navquality, docs/faults.md)
+    nav: NavQualitySettings = NavQualitySettings()
 
     def __post_init__(self) -> None:
         if self.on_override not in OVERRIDE_ACTIONS:
@@ -340,6 +346,7 @@ class ControllerCore:
         self.heading: float | None = None  # [deg] the last heading commanded (kept while holding)
         self.arrived: tuple[str, float] | None = None  # (goal id, distance [m]) of the last plan flown
         self._depth: float | None = None  # [m] the depth a 2D plan's position targets hold (latched)
+        self.nav = NavQualityMonitor(settings.nav)
 
     @property
     def cross_gain(self) -> tuple[float, float]:
@@ -534,10 +541,12 @@ class ControllerCore:
     # ----------------------------------------------------------------- a tick
     def tick(self, now: float, position: Vec, link_ok: bool, engaged: bool, *,
              mode: str | None = None, armed: bool | None = None,
-             have_position: bool = True) -> TickResult:
+             have_position: bool = True, ekf: tuple[int, float] | None = None) -> TickResult:
         """One control step at ``position`` (NED [m], 3 components). ``engaged``: the vehicle
         is GUIDED and armed (``mode`` / ``armed``, when given, say what it is instead, for the
-        events); ``have_position``: ``position`` is a fresh estimate (else nothing is sent)."""
+        events); ``have_position``: ``position`` is a fresh estimate (else nothing is sent);
+        ``ekf``: the autopilot's latest fresh EKF_STATUS_REPORT as (flags, pos_horiz_variance),
+        None when there is none (the speed law of :mod:`services.controller.navquality`)."""
         notes: list[Notice] = []
         nxt, notice = LINK_TRANSITIONS.get((self.link_state, bool(link_ok)), (self.link_state, None))
         self.link_state = nxt
@@ -573,6 +582,7 @@ class ControllerCore:
             follower = self.hold
         v_cur, cn = self._current(ndim, now)
         notes += cn
+        notes += self.nav.update(ekf, goal_id)
         if follower is self.follower and self.current_state is CurrentState.ZERO:
             if self._blind_hold is None:  # the current is unknown: hold here, resume when known
                 self._blind_hold = self._follower([pos], self.s.hold_speed)
@@ -586,6 +596,8 @@ class ControllerCore:
             v_d = tuple(x * MAX_SPEED / n_d for x in v_d)
         if follower is self.follower and self.s.compensation:  # BNNP ignores the current
             v_d = tuple(self.uncertainty_scale(now) * x for x in v_d)
+        nav_hold = self.nav.state is NavQuality.HOLD
+        v_d = tuple(self.nav.scale * x for x in v_d)
         c = compensate(v_d, v_cur, max_speed=self.s.max_speed)  # the paper's v_plan
         sent, saturated, on_path, fn = self._choose(v_d, v_cur, c.v_plan, c.saturated, goal_id)
         notes += fn
@@ -598,7 +610,7 @@ class ControllerCore:
             self.hold_point = tuple(self._goal_point(follower))
             # from now on the position target is the goal point
             follower = self.hold = self._follower([self.hold_point], self.s.hold_speed)
-        target = self._position_target(follower, g.progress, on_path, position)
+        target = self._position_target(follower, g.progress, on_path and not nav_hold, position)
         cmd = tuple(sent) + (0.0,) * (3 - ndim)
         self.last_command = cmd
         heading = self._heading(v_d, goal_heading)

@@ -225,6 +225,7 @@ class ControllerService:
                                "plan_seq": c.plan.seq if c.plan else None,
                                "setpoints_sent": self.sent, "link": c.link_state.value,
                                "current": c.current_state.value, "errors": self.errors,
+                               "nav_quality": c.nav.details(),
                                "compensation": self.cfg.settings.compensation,
                                "setpoint": self.cfg.settings.setpoint_kind,
                                "preflight": self.link.preflight() if self.link else None,
@@ -299,8 +300,9 @@ class ControllerService:
         # no position yet (e.g. a restarted controller, the vehicle still GUIDED): st.position is
         # a placeholder (0, 0, 0), which must not be followed or taken as arrival at (0, 0)
         engaged = st.armed and st.mode == "GUIDED"
+        ekf = None if st.ekf is None else (st.ekf.flags, st.ekf.pos_horiz_variance)
         res: TickResult = self.core.tick(now, st.position, link_ok, engaged, mode=st.mode, armed=st.armed,
-                                         have_position=st.have_position)
+                                         have_position=st.have_position, ekf=ekf)
         for n in res.notes:
             if n.kind == "override":  # sent once the autopilot's reason had a moment to arrive
                 self._overrides.append((time.monotonic(), time.monotonic() + REASON_WAIT, n))

@@ -63,7 +63,8 @@ def test_every_sim_key_the_simulator_reads_is_known():
     doc = {"map": {"size": [10, 10]}, "vehicle": {"start": [1.0, 1.0]},
            "sim": {"depth": 3.0, "origin": [46.0, 7.0], "water_density": 1025.0, "ekf_delay_s": 1.0,
                    "seed": 3, "dvl_rate_hz": 5.0, "dvl_noise": 0.02, "dvl_lock_loss": [[1.0, 2.0]],
-                   "dvl_port": 0, "dvl_ping_hz": 8.0, "dvl_water_tracking": True, "seafloor_depth": 12.0}}
+                   "dvl_port": 0, "dvl_ping_hz": 8.0, "dvl_water_tracking": True, "seafloor_depth": 12.0,
+                   "dvl_link_cut": [[3.0, 4.0]]}}
     assert set(doc["sim"]) == set(TABLES["sim"])
     sc = parse_scenario(doc)
     world, opts = build_world(sc)
@@ -71,6 +72,7 @@ def test_every_sim_key_the_simulator_reads_is_known():
     dvl = build_dvl(sc, world, None)
     assert dvl is not None and dvl.water_tracking and dvl.cfg.ping_hz == 8.0 and dvl.seabed.floor == 12.0
     assert dvl.cfg.water_noise == 0.02 and dvl.cfg.lock_loss == ((1.0, 2.0),)
+    assert dvl.cfg.link_cut == ((3.0, 4.0),)
 
 
 @pytest.mark.parametrize("path", sorted((ROOT / "scenarios").glob("*.toml")), ids=lambda p: p.name)
