@@ -13,7 +13,7 @@ import numpy as np
 
 from protocol import dvl as wl
 from protocol.scenario import parse_scenario
-from sim.dvl import Seabed, SimDvl
+from sim.dvl import DvlConfig, Seabed, SimDvl
 from sim.dvl_server import DvlServer
 from sim.service import build_world
 
@@ -72,4 +72,52 @@ def test_reports_commands_and_refusals_over_tcp():
     finally:
         for c in (a, b):
             c.close()
+        server.close()
+
+
+def closed(c: socket.socket, deadline: float, server: DvlServer, world) -> bool:
+    """Whether the server closed ``c`` (EOF or reset) before ``deadline``, polling it meanwhile
+    (sim time following wall time, as in :func:`pump`)."""
+    last = time.monotonic()
+    while (now := time.monotonic()) < deadline:
+        world.advance(now - last, np.zeros(2), False)
+        last = now
+        server.poll(world, time.time())
+        try:
+            if c.recv(65536) == b"":
+                return True
+        except BlockingIOError:
+            pass
+        except OSError:
+            return True
+        time.sleep(0.005)  # the loop's tick
+    return False
+
+
+def test_a_link_cut_window_closes_connections_and_refuses_new_ones_until_it_ends():
+    world, _ = build_world(parse_scenario(DOC))
+    t0 = world.state.t
+    dev = SimDvl(Seabed.of(world.grid, 6.0), DvlConfig(link_cut=((t0 + 0.3, t0 + 0.9),)))
+    server = DvlServer(dev, port=0)
+    a = socket.create_connection(("127.0.0.1", server.port), timeout=5.0)
+    a.setblocking(False)
+    socks = [a]
+    try:
+        got = pump(server, world, [a], [wl.Parser()], time.monotonic() + 0.25)
+        assert any(isinstance(r, wl.VelocityReport) for r in got[0])  # before the cut: it streams
+        assert closed(a, time.monotonic() + 2.0, server, world)  # the cut closes it
+        assert world.state.t < t0 + 0.9
+        b = socket.create_connection(("127.0.0.1", server.port), timeout=5.0)  # during the cut
+        b.setblocking(False)
+        socks.append(b)
+        assert closed(b, time.monotonic() + 2.0, server, world) and world.state.t < t0 + 0.9
+        pump(server, world, [], [], time.monotonic() + max(0.0, t0 + 0.95 - world.state.t))
+        c = socket.create_connection(("127.0.0.1", server.port), timeout=5.0)  # after it: served again
+        c.setblocking(False)
+        socks.append(c)
+        got = pump(server, world, [c], [wl.Parser()], time.monotonic() + 0.6)
+        assert any(isinstance(r, wl.VelocityReport) for r in got[0]) and len(server.clients) == 1
+    finally:
+        for s in socks:
+            s.close()
         server.close()

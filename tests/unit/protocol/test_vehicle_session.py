@@ -219,3 +219,36 @@ def test_events_are_frozen_and_keyword_only() -> None:
         e.result = 4  # type: ignore[misc]
     with pytest.raises(TypeError):
         vs.CommandAck(176, 0)  # type: ignore[misc]
+
+
+def ekf_report(flags: int, vel: float, pos: float) -> ml_link.Message:
+    return wire(mav2.MAVLink_ekf_status_report_message(flags, vel, pos, 0.05, 0.008, 0.0, 0.0))
+
+
+def test_ekf_status_report_is_an_event_and_in_the_state_while_fresh() -> None:
+    s = found()
+    # the report ArduSub SITL sent at boot (flags 167: constant-position mode), values as measured
+    (ev,) = s.handle(ekf_report(167, 0.0, 0.0101), 1.0, A)
+    assert ev == vs.EkfStatus(flags=167, velocity_variance=0.0, pos_horiz_variance=pytest.approx(0.0101),
+                              pos_vert_variance=pytest.approx(0.05), compass_variance=pytest.approx(0.008),
+                              terrain_alt_variance=0.0)
+    assert s.state(1.0 + vs.EKF_MAX_AGE, 0.0).ekf == ev
+    assert s.state(1.1 + vs.EKF_MAX_AGE, 0.0).ekf is None  # stale: the EKF's health is unknown
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -0.1])
+def test_a_non_finite_or_negative_ekf_ratio_is_refused_and_changes_nothing(bad: float) -> None:
+    s = found()
+    s.handle(ekf_report(831, 0.0, 0.02), 1.0, A)
+    assert s.handle(ekf_report(831, 0.0, bad), 1.1, A) == []
+    assert s.counts["non_finite"] == 1 and s.ekf is not None and s.ekf.pos_horiz_variance == pytest.approx(0.02)
+    assert vs.parse_ekf_status(object()) is None
+
+
+def test_the_controller_asks_for_ekf_status_report_and_may_do_without() -> None:
+    plan = vs.telemetry_plan(20.0)
+    assert plan["EKF_STATUS_REPORT"] == 1.0 / vs.EKF_STATUS_HZ and "EKF_STATUS_REPORT" in vs.OPTIONAL_TELEMETRY
+    msg = ml_veh.ekf_status_report(831, 0.0, 0.01, 0.05, 0.008)
+    assert (msg.flags, msg.pos_horiz_variance) == (831, pytest.approx(0.01))
+    with pytest.raises(ml_link.MavlinkError):
+        ml_veh.ekf_status_report(831, math.nan, 0.01, 0.05, 0.008)
