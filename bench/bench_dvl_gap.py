@@ -1,0 +1,97 @@
+"""What ArduSub's EKF3 reports, and what the controller does, during a 10 s bottom-lock gap of the DVL
+with GPS off: the demo mission on ArduSub SITL on the project's physics (``deploy.launch --sitl ardusub
+--physics json --no-gps``), the simulated A50 without lock for ``--gap`` [s] of sim time from
+``--at`` (``[sim] dvl_lock_loss``). Every 0.2 s it reads the controller's ``details.nav_quality``
+(the EKF_STATUS_REPORT's horizontal position ratio and flags) and prints the ratio's course, the flags
+seen, the events (``dvl``, the navigation-quality Notices, any override: ArduSub's EKF failsafe), the
+EKF's error against the truth, and whether the goal was reached. Measured numbers: docs/faults.md,
+"Navigation quality". Needs ``$ARDUSUB_SITL``.
+
+    python bench/bench_dvl_gap.py [--at 35] [--gap 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.support import nogps  # noqa: E402
+from bench.support.harness import ROOT, ardusub_binary, query_status  # noqa: E402
+from protocol import keys  # noqa: E402
+from protocol.bus import subscribe_decoded  # noqa: E402
+from protocol.messages import Event, NavState, Truth  # noqa: E402
+
+VEHICLE = "gap1"
+
+
+def scenario(tmp: Path, at: float, gap: float) -> Path:
+    """The demo scenario with the lock gap, its map path made absolute."""
+    text = (ROOT / "scenarios" / "demo.toml").read_text()
+    text = text.replace('file = "../maps/demo.npy"', f'file = "{ROOT / "maps" / "demo.npy"}"')
+    text = text.replace("[sim]\n", f"[sim]\ndvl_lock_loss = [[{at}, {at + gap}]]\n")
+    p = tmp / "demo-gap.toml"
+    p.write_text(text)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--at", type=float, default=35.0, help="gap start [s of sim time]")
+    ap.add_argument("--gap", type=float, default=10.0, help="gap length [s]")
+    ns = ap.parse_args(argv)
+    if ardusub_binary() is None:
+        print("bench_dvl_gap: $ARDUSUB_SITL is not set", file=sys.stderr)
+        return 2
+    lock = threading.Lock()
+    events: list[Event] = []
+    navs: list[NavState] = []
+    truths: list[Truth] = []
+    samples: list[tuple[float, float, dict[str, object], str]] = []  # (UNIX, sim time, nav_quality, mode)
+    with tempfile.TemporaryDirectory(prefix="bench-dvl-gap-") as d:
+        tmp = Path(d)
+        with nogps.launched(VEHICLE, scenario(tmp, ns.at, ns.gap), tmp, ("--exit-on-arrival", "--timeout", "240"),
+                            router_timeout=30.0, grace=15.0) as stack:
+            s = stack.session
+            stack.subs += [subscribe_decoded(s, keys.event(VEHICLE), Event, events.append, lock=lock),
+                           subscribe_decoded(s, keys.nav(VEHICLE), NavState, navs.append, lock=lock),
+                           subscribe_decoded(s, keys.truth(VEHICLE), Truth, truths.append, lock=lock)]
+            while stack.proc.poll() is None:
+                st = query_status(s, VEHICLE, "controller", timeout=1.0)
+                with lock:
+                    sim_t = truths[-1].sim_time if truths else math.nan
+                    mode = navs[-1].mode if navs else "?"
+                if st is not None and isinstance(st.details.get("nav_quality"), dict):
+                    samples.append((time.time(), sim_t, st.details["nav_quality"], mode))
+                time.sleep(0.2)  # the sampling period
+            rc = stack.proc.returncode
+            out = (tmp / "launch.out").read_text(errors="replace")
+    gap = [x for x in samples if ns.at <= x[1] <= ns.at + ns.gap + 15.0]
+    ratios = [(round(x[1], 1), x[2].get("pos_horiz_ratio"), x[2].get("flags"), x[2].get("state"), x[3])
+              for x in gap]
+    print(f"launcher rc {rc}; goal reached: {'goal_reached: goal scenario-goal' in out}")
+    print("sim t, pos_horiz ratio, flags, nav_quality, mode (from the gap's start to 15 s after its end):")
+    for r in ratios[::2]:
+        print("  ", r)
+    finite = [r[1] for r in ratios if isinstance(r[1], (int, float))]
+    print(f"max ratio in/after the gap {max(finite) if finite else None}; "
+          f"flags seen {sorted({r[2] for r in ratios if r[2] is not None})}")
+    for e in events:
+        if e.kind in ("dvl", "failsafe", "warning", "override", "autopilot", "goal_reached"):
+            print(f"  event {e.kind:9s} {e.level:7s} {e.message[:110]}")
+    with lock:
+        if navs and truths:
+            err, _ = nogps.ekf_error(navs[-1], truths)
+            print(f"EKF horizontal error against the truth at the end: {err:.3f} m")
+    return 0 if rc == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
