@@ -23,11 +23,11 @@ from pathlib import Path
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.support import nogps  # noqa: E402
-from bench.support.harness import ROOT, ardusub_binary, query_status  # noqa: E402
-from protocol import keys  # noqa: E402
-from protocol.bus import subscribe_decoded  # noqa: E402
-from protocol.messages import Event, NavState, Truth  # noqa: E402
+from bench.support import nogps
+from bench.support.harness import ROOT, ardusub_binary, query_status
+from protocol import keys
+from protocol.bus import subscribe_decoded
+from protocol.messages import Event, NavState, Truth
 
 VEHICLE = "gap1"
 
@@ -57,8 +57,9 @@ def main(argv: list[str] | None = None) -> int:
     samples: list[tuple[float, float, dict[str, object], str]] = []  # (UNIX, sim time, nav_quality, mode)
     with tempfile.TemporaryDirectory(prefix="bench-dvl-gap-") as d:
         tmp = Path(d)
-        with nogps.launched(VEHICLE, scenario(tmp, ns.at, ns.gap), tmp, ("--exit-on-arrival", "--timeout", "240"),
-                            router_timeout=30.0, grace=15.0) as stack:
+        opts = ("--exit-on-arrival", "--timeout", "240")
+        with nogps.launched(VEHICLE, scenario(tmp, ns.at, ns.gap), tmp, opts, router_timeout=30.0,
+                            grace=15.0) as stack:
             s = stack.session
             stack.subs += [subscribe_decoded(s, keys.event(VEHICLE), Event, events.append, lock=lock),
                            subscribe_decoded(s, keys.nav(VEHICLE), NavState, navs.append, lock=lock),

@@ -767,7 +767,8 @@ class ArduSub:
         if mid == ml_sub.SERVO_OUTPUT_RAW:
             return ml_veh.servo_output_raw(int(now * 1e6), w.pwm)
         if mid == mav2.MAVLINK_MSG_ID_EKF_STATUS_REPORT:
-            return ml_veh.ekf_status_report(EKF_FLAGS_READY if self.ekf_ready else EKF_FLAGS_BOOT, *EKF_RATIOS)
+            flags = EKF_FLAGS_READY if self.ekf_ready else EKF_FLAGS_BOOT
+            return ml_veh.ekf_status_report(flags, *EKF_RATIOS)
         if mid == ml_sub.DEBUG_VECT:
             track = w.dvl_water_track()
             return None if track is None else ml_veh.dvl_water_track(int(now * 1e6), track)

@@ -59,7 +59,8 @@ def test_bottom_lock_gap_and_link_cut_are_announced_and_the_goal_is_reached(tmp_
             sent = time.time()
             st.send_goal([63.0, 4.0], "survey")
             reached = st.wait_event("goal_reached", "survey", timeout=150.0)
-            ends = [e for e in st.events_for("survey") if e.kind in ("goal_cancelled", "no_path", "goal_rejected")]
+            ends = [e for e in st.events_for("survey")
+                    if e.kind in ("goal_cancelled", "no_path", "goal_rejected")]
             assert not ends, [(e.kind, e.message) for e in ends]
             assert not [e for e in st.rec.snapshot("events") if e.kind == "override"]
             moved = [e for e in st.events_for("survey") if e.kind == "plan_ready"][0].stamp
@@ -69,7 +70,7 @@ def test_bottom_lock_gap_and_link_cut_are_announced_and_the_goal_is_reached(tmp_
                 starts = [(wall_of(st, a + PERIOD * k), wall_of(st, b + PERIOD * k)) for k in range(6)]
                 inside = [(s, e) for s, e in starts if s is not None and e is not None
                           and moved + 1.0 <= s and e <= reached.stamp]
-                assert inside, f"no whole {name} window during the mission (plan {moved}, reached {reached.stamp})"
+                assert inside, (name, moved, reached.stamp)  # no whole window during the mission
                 s, e = inside[0]
                 first_lost = dvl_events(st, lost, s - 0.5)
                 assert first_lost and first_lost[0].stamp - s <= ANNOUNCED, (name, s, first_lost[:1])

@@ -241,13 +241,15 @@ def test_a_non_finite_or_negative_ekf_ratio_is_refused_and_changes_nothing(bad: 
     s = found()
     s.handle(ekf_report(831, 0.0, 0.02), 1.0, A)
     assert s.handle(ekf_report(831, 0.0, bad), 1.1, A) == []
-    assert s.counts["non_finite"] == 1 and s.ekf is not None and s.ekf.pos_horiz_variance == pytest.approx(0.02)
+    assert s.counts["non_finite"] == 1
+    assert s.ekf is not None and s.ekf.pos_horiz_variance == pytest.approx(0.02)
     assert vs.parse_ekf_status(object()) is None
 
 
 def test_the_controller_asks_for_ekf_status_report_and_may_do_without() -> None:
     plan = vs.telemetry_plan(20.0)
-    assert plan["EKF_STATUS_REPORT"] == 1.0 / vs.EKF_STATUS_HZ and "EKF_STATUS_REPORT" in vs.OPTIONAL_TELEMETRY
+    assert plan["EKF_STATUS_REPORT"] == 1.0 / vs.EKF_STATUS_HZ
+    assert "EKF_STATUS_REPORT" in vs.OPTIONAL_TELEMETRY
     msg = ml_veh.ekf_status_report(831, 0.0, 0.01, 0.05, 0.008)
     assert (msg.flags, msg.pos_horiz_variance) == (831, pytest.approx(0.01))
     with pytest.raises(ml_link.MavlinkError):

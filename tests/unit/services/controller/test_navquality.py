@@ -33,7 +33,8 @@ def test_flags_say_whether_the_horizontal_position_is_usable():
     assert position_usable(1 | 8)  # relative only (e.g. DVL deltas without an origin)
 
 
-@pytest.mark.parametrize(("ratio", "scale"), [(0.0, 1.0), (0.5, 1.0), (0.65, 0.65), (0.79, 0.3 + 0.7 * 0.01 / 0.3)])
+@pytest.mark.parametrize(("ratio", "scale"),
+                         [(0.0, 1.0), (0.5, 1.0), (0.65, 0.65), (0.79, 0.3 + 0.7 * 0.01 / 0.3)])
 def test_the_scale_falls_linearly_from_slow_to_hold(ratio, scale):
     assert speed_scale(NavQuality.DEGRADED, ratio, S) == pytest.approx(scale)
     assert speed_scale(NavQuality.HOLD, ratio, S) == 0.0
@@ -65,7 +66,8 @@ def test_the_monitor_raises_one_notice_per_change():
     m = NavQualityMonitor()
     assert m.update((GOOD, 0.01), "g") == [] and m.state is NavQuality.GOOD
     n = m.update((GOOD, 0.6), "g")
-    assert [(x.kind, x.level) for x in n] == [("warning", "warning")] and m.scale == pytest.approx(0.3 + 0.7 * 2 / 3)
+    assert [(x.kind, x.level) for x in n] == [("warning", "warning")]
+    assert m.scale == pytest.approx(0.3 + 0.7 * 2 / 3)
     assert m.update((GOOD, 0.62), "g") == []
     n = m.update((BOOT, 0.62), "g")
     assert [(x.kind, x.level) for x in n] == [("failsafe", "error")] and m.scale == 0.0
@@ -99,7 +101,8 @@ def test_the_core_slows_holds_and_flies_on_with_the_goal_kept():
     assert hold.command == (0.0, 0.0, 0.0) and hold.position is None  # a velocity-only hold
     assert [n.kind for n in hold.notes] == ["failsafe"] and not hold.want_engaged  # never re-engages
     assert c.plan is not None and c.plan.goal_id == "g" and c.follower is not None  # the goal kept
-    assert c.tick(1.4, (2.0, 0.0, 0.0), link_ok=True, engaged=True, ekf=(GOOD, 0.6)).command == (0.0, 0.0, 0.0)
+    still = c.tick(1.4, (2.0, 0.0, 0.0), link_ok=True, engaged=True, ekf=(GOOD, 0.6))
+    assert still.command == (0.0, 0.0, 0.0)  # above resume_ratio: still holding
     back = c.tick(1.5, (2.0, 0.0, 0.0), link_ok=True, engaged=True, ekf=(GOOD, 0.2))
     assert back.command is not None and back.command[0] == pytest.approx(full.command[0], rel=1e-6)
     assert [(n.kind, n.level) for n in back.notes] == [("failsafe", "info")]
