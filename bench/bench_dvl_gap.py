@@ -1,13 +1,14 @@
 """What ArduSub's EKF3 reports, and what the controller does, during a 10 s bottom-lock gap of the DVL
 with GPS off: the demo mission on ArduSub SITL on the project's physics (``deploy.launch --sitl ardusub
 --physics json --no-gps``), the simulated A50 without lock for ``--gap`` [s] of sim time from
-``--at`` (``[sim] dvl_lock_loss``). Every 0.2 s it reads the controller's ``details.nav_quality``
+``--at`` (``[sim] dvl_lock_loss``), or with ``--fault cut`` its TCP link cut for as long
+(``[sim] dvl_link_cut``). Every 0.2 s it reads the controller's ``details.nav_quality``
 (the EKF_STATUS_REPORT's horizontal position ratio and flags) and prints the ratio's course, the flags
 seen, the events (``dvl``, the navigation-quality Notices, any override: ArduSub's EKF failsafe), the
 EKF's error against the truth, and whether the goal was reached. Measured numbers: docs/faults.md,
 "Navigation quality". Needs ``$ARDUSUB_SITL``.
 
-    python bench/bench_dvl_gap.py [--at 35] [--gap 10]
+    python bench/bench_dvl_gap.py [--fault lock|cut] [--at 35] [--gap 10]
 """
 
 from __future__ import annotations
@@ -32,11 +33,12 @@ from protocol.messages import Event, NavState, Truth
 VEHICLE = "gap1"
 
 
-def scenario(tmp: Path, at: float, gap: float) -> Path:
-    """The demo scenario with the lock gap, its map path made absolute."""
+def scenario(tmp: Path, at: float, gap: float, fault: str = "lock") -> Path:
+    """The demo scenario with the lock gap (or the link cut), its map path made absolute."""
     text = (ROOT / "scenarios" / "demo.toml").read_text()
     text = text.replace('file = "../maps/demo.npy"', f'file = "{ROOT / "maps" / "demo.npy"}"')
-    text = text.replace("[sim]\n", f"[sim]\ndvl_lock_loss = [[{at}, {at + gap}]]\n")
+    key = {"lock": "dvl_lock_loss", "cut": "dvl_link_cut"}[fault]
+    text = text.replace("[sim]\n", f"[sim]\n{key} = [[{at}, {at + gap}]]\n")
     p = tmp / "demo-gap.toml"
     p.write_text(text)
     return p
@@ -44,6 +46,7 @@ def scenario(tmp: Path, at: float, gap: float) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--fault", choices=("lock", "cut"), default="lock", help="lock gap or link cut")
     ap.add_argument("--at", type=float, default=35.0, help="gap start [s of sim time]")
     ap.add_argument("--gap", type=float, default=10.0, help="gap length [s]")
     ns = ap.parse_args(argv)
@@ -58,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="bench-dvl-gap-") as d:
         tmp = Path(d)
         opts = ("--exit-on-arrival", "--timeout", "240")
-        with nogps.launched(VEHICLE, scenario(tmp, ns.at, ns.gap), tmp, opts, router_timeout=30.0,
+        with nogps.launched(VEHICLE, scenario(tmp, ns.at, ns.gap, ns.fault), tmp, opts, router_timeout=30.0,
                             grace=15.0) as stack:
             s = stack.session
             stack.subs += [subscribe_decoded(s, keys.event(VEHICLE), Event, events.append, lock=lock),
