@@ -186,6 +186,11 @@ KEYS: tuple[Key, ...] = (
         _one("controller", "uncertainty_floor"), unit="m/s"),
     Key("controller", "sigma_growth", "float", "the estimate's sigma grows this much per second of its age",
         _one("controller", "sigma_growth"), unit="m/s per s"),
+    Key("controller", "nav_slow_ratio", "float", "the autopilot EKF's horizontal position test ratio above "
+        "which the controller slows (docs/faults.md, Navigation quality)",
+        _one("controller", "nav_slow_ratio")),
+    Key("controller", "nav_hold_ratio", "float", "the ratio at which it holds (zero velocity, the goal kept)",
+        _one("controller", "nav_hold_ratio")),
     Key("controller", "link_timeout", "float", "no vehicle HEARTBEAT for this long: link lost",
         _one("controller", "link_timeout"), unit="s"),
     Key("controller", "ekf_origin", "floats", "EKF origin to set when the vehicle has none "

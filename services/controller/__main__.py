@@ -30,6 +30,7 @@ from services.controller.core import (
     SETPOINT_KINDS,
     ControllerSettings,
 )
+from services.controller.navquality import NavQualitySettings
 from services.controller.service import SERVICE, ControllerConfig, main
 
 
@@ -107,6 +108,11 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, LogOptions]:
     p.add_argument("--sigma-growth", type=number(0.0, 10.0, "m/s per s"), default=d.sigma_growth,
                    help="the estimate's sigma grows this much per second of its age [m/s per s] "
                         "(default %(default)s)")
+    p.add_argument("--nav-slow-ratio", type=number(0.0, 10.0, ""), default=d.nav.slow_ratio,
+                   help="the autopilot EKF's horizontal position test ratio (EKF_STATUS_REPORT) above which "
+                        "the controller slows; a hold ends at or below it (default %(default)s)")
+    p.add_argument("--nav-hold-ratio", type=number(0.0, 10.0, "", open_lo=True), default=d.nav.hold_ratio,
+                   help="the ratio at which it holds: zero velocity, the goal kept (default %(default)s)")
     p.add_argument("--link-timeout", type=number(0.0, 60.0, "s", open_lo=True), default=d.link_timeout,
                    help="no vehicle HEARTBEAT for this long: link lost, no setpoints [s] "
                         "(default %(default)s)")
@@ -128,6 +134,9 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, LogOptions]:
         if ns.setpoint == POSITION_VELOCITY and ns.frame != "local_ned":
             raise ValueError("--setpoint position_velocity sends its targets in local_ned; drop --frame "
                              f"{ns.frame}")
+        if not ns.nav_slow_ratio < ns.nav_hold_ratio:
+            raise ValueError(f"--nav-slow-ratio {ns.nav_slow_ratio:g} must be below --nav-hold-ratio "
+                             f"{ns.nav_hold_ratio:g}")
         if ns.tlog is not None and not ns.tlog.resolve().parent.is_dir():
             raise ValueError(f"--tlog {ns.tlog}: its folder does not exist; create it or give another path")
     except (OSError, ValueError) as exc:
@@ -140,7 +149,11 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, LogOptions]:
                                     uncertainty_gain=ns.uncertainty_gain,
                                     sigma_growth=ns.sigma_growth, heading=ns.heading,
                                     uncertainty_floor=ns.uncertainty_floor,
-                                    on_override=ns.on_override, setpoint=ns.setpoint)
+                                    on_override=ns.on_override, setpoint=ns.setpoint,
+                                    nav=NavQualitySettings(slow_ratio=ns.nav_slow_ratio,
+                                                           hold_ratio=ns.nav_hold_ratio,
+                                                           resume_ratio=ns.nav_slow_ratio,
+                                                           good_ratio=0.8 * ns.nav_slow_ratio))
     except ValueError as exc:
         p.error(str(exc))
     cfg = ControllerConfig(
