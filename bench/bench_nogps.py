@@ -230,7 +230,14 @@ def main(argv: list[str] | None = None) -> int:
                    help="draw the EKF's error against the distance travelled (needs .[plot])")
     ns = p.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="bench-nogps-") as d:
-        res = run(ns.legs, ns.leg, ns.spacing, ns.current, Path(d))
+        try:
+            res = run(ns.legs, ns.leg, ns.spacing, ns.current, Path(d))
+        except RuntimeError as exc:  # the launcher's last words say why
+            out = Path(d) / "launch.out"
+            tail = out.read_text(errors="replace").splitlines()[-15:] if out.exists() else []
+            print("\n".join(tail), file=sys.stderr)
+            print(f"bench_nogps: {exc}", file=sys.stderr)
+            return 1
     print(json.dumps({k: v for k, v in res.items() if k != "drift"}, indent=1))
     if ns.plot is not None:
         plot_drift(res, ns.plot)
