@@ -51,6 +51,9 @@ from sitl.wind import wind_params
 
 ROOT = Path(__file__).resolve().parents[2]
 T = TypeVar("T")
+#: ArduSub SITL's speed-up while it boots (``Stack(boot_speedup=...)``): GUIDED accepted 4.5 s after
+#: the start instead of 30-40 s (measured on 2 shared cores at load 3.5)
+BOOT_SPEEDUP = 10.0
 
 
 def wait_for(pred: Callable[[], T], timeout: float, what: str, period: float = 0.05) -> T:
@@ -138,21 +141,31 @@ class Stack:
     ``pilot=True`` gives the simulator a ground station's endpoint (``--gcs``); :attr:`pilot_url`
     is where a :class:`tests.support.pilot.Pilot` connects, to the simulator or to ArduSub SITL's
     SERIAL2 (which :class:`SitlLink` also uses: one client at a time).
+
+    ``boot_speedup`` (ArduSub SITL on its own physics only): the SITL boots at that speed-up (its
+    ``--speedup``), and :func:`engage_at_start` sets ``SIM_SPEEDUP`` back to ``speedup`` once the
+    vehicle is GUIDED and armed, before any mission: its EKF takes 30-40 s of SITL time to accept
+    GUIDED, while the services run on wall time (docs/ardusub.md, "Its tests").
+    :attr:`sim_speedup` is the speed-up the SITL runs at now.
     """
 
     def __init__(self, tmp: Path, scenario: Path, *, vehicle: str = "uuv1", sitl: str = "sim",
                  ardusub: Path | None = None, speedup: float = 1.0, pilot: bool = False,
-                 physics: str = "sitl") -> None:
+                 physics: str = "sitl", boot_speedup: float | None = None) -> None:
         self.tmp = tmp
         self.scenario = scenario
         self.vehicle = vehicle
         self.sitl = sitl
         self.ardusub: ArdusubRun | None = None
+        self.speedup = speedup
+        self.sim_speedup = speedup if boot_speedup is None else boot_speedup
+        if boot_speedup is not None and (sitl != "ardusub" or physics != "sitl"):
+            raise ValueError("boot_speedup is ArduSub SITL's on its own physics (sitl='ardusub', physics='sitl')")
         if sitl == "ardusub":
             sc = load_scenario(scenario)
             setup = prepare(sc.raw, scenario.parent, tmp / "ardusub", instance=free_instance(), name=sc.name,
                             physics=physics)
-            self.ardusub = ArdusubRun(binary=resolve_binary(ardusub), setup=setup, speedup=speedup)
+            self.ardusub = ArdusubRun(binary=resolve_binary(ardusub), setup=setup, speedup=self.sim_speedup)
             self.start_position = sc.start
         elif sitl != "sim":
             raise ValueError(f"sitl must be 'sim' or 'ardusub', got {sitl!r}")
@@ -431,10 +444,24 @@ def set_current(st: Stack, speed: float, direction_deg: float, timeout: float = 
     wait_for(on, timeout, f"the truth bridge to report the current {speed} m/s towards {direction_deg} deg")
 
 
+def set_sim_speedup(st: Stack, speedup: float) -> None:
+    """ArduSub SITL's speed-up by PARAM_SET of ``SIM_SPEEDUP`` (SITL's own physics), at run time;
+    returns once the SITL echoes it (libraries/SITL/SIM_Aircraft.cpp applies it at its next step)."""
+    if st.ardusub is None or st.ardusub.setup.physics != "sitl":
+        raise ValueError("SIM_SPEEDUP is ArduSub SITL's on its own physics")
+    link = SitlLink(st)
+    try:
+        link.set_params({"SIM_SPEEDUP": speedup})
+    finally:
+        link.close()
+    st.sim_speedup = speedup
+
+
 def engage_at_start(st: Stack, goal_id: str = "hold", timeout: float = 120.0) -> None:
     """ArduSub SITL: a goal where the vehicle is, so that the controller engages it (GUIDED is
     refused for ~30-40 s after boot), then wait for GUIDED + armed and for the truth bridge's
-    current."""
+    current. A SITL booted faster than :attr:`Stack.speedup` (``boot_speedup``,
+    :func:`set_sim_speedup`) is set back to it once engaged."""
     nav = st.wait_nav(timeout=timeout)
     st.send_goal(list(nav.position[: load_scenario(st.scenario).ndim]), goal_id)
 
@@ -443,6 +470,8 @@ def engage_at_start(st: Stack, goal_id: str = "hold", timeout: float = 120.0) ->
         navs = st.rec.snapshot("nav")
         return bool(navs) and navs[-1].armed and navs[-1].mode == "GUIDED"
     wait_for(engaged, timeout, "the vehicle GUIDED and armed")
+    if st.ardusub is not None and st.sim_speedup != st.speedup:
+        set_sim_speedup(st, st.speedup)
 
 
 @contextlib.contextmanager

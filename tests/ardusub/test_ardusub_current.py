@@ -31,6 +31,7 @@ from pathlib import Path
 import pytest
 
 from bench.support.harness import (
+    BOOT_SPEEDUP,
     Stack,
     ardusub_binary,
     engage_at_start,
@@ -76,7 +77,7 @@ def stack(tmp_path_factory: pytest.TempPathFactory):
     scen = tmp / "current.toml"
     scen.write_text(scenario_toml(size=[50, 14], obstacles=[], start=[4.0, 7.0], current_speed=0.0,
                                   direction_deg=0.0, speed=SPEED, velocity_semantics="over_ground"))
-    st = Stack(tmp, scen, sitl="ardusub", ardusub=BINARY)
+    st = Stack(tmp, scen, sitl="ardusub", ardusub=BINARY, boot_speedup=BOOT_SPEEDUP)
     st.extra["controller"] = list(CONTROLLER)
     try:
         st.start_all()

@@ -12,6 +12,7 @@ those docs/dvl.md lists ("Feeding the autopilot").
 
 from __future__ import annotations
 
+import math
 import socket
 import subprocess
 import sys
@@ -21,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from bench.support.harness import ardusub_binary
+from bench.support.harness import BOOT_SPEEDUP, ardusub_binary
 from deploy import procs
 from protocol import dvl as wl
 from protocol.mavlink import companion as ml_comp
@@ -41,6 +42,7 @@ ROOT = Path(__file__).resolve().parents[2]
 NO_GPS_DVL = {"GPS1_TYPE": 0, "AHRS_EKF_TYPE": 3, "EK3_ENABLE": 1, "EK2_ENABLE": 0, "VISO_TYPE": 1,
               "EK3_SRC1_POSXY": 6, "EK3_SRC1_VELXY": 6, "EK3_SRC1_POSZ": 1, "RNGFND1_TYPE": 10}
 GUIDED_CMD = ml_link.mav2.MAV_CMD_DO_SET_MODE
+REFUSED_S = 45.0  # [s] of the SITL's clock without the DVL feed, GUIDED refused throughout
 
 
 def still_report() -> bytes:
@@ -63,24 +65,28 @@ class GroundStation:
         self.acks: list[tuple[float, int]] = []
         self.texts: list[str] = []
         self.gps_fixes: list[int] = []
+        self.boot_ms = 0.0  # the SITL's clock: the latest time_boot_ms it sent [ms]
 
-    def fly(self, until: float) -> bool:
-        """Until ``until`` (monotonic) or GUIDED is accepted (True)."""
-        hb = origin = ask = 0.0
-        while (now := time.monotonic()) < until:
-            if now - hb >= 1.0:
+    def fly(self, until: float, *, speedup: float = 1.0, boot_s: float = math.inf) -> bool:
+        """Until ``until`` (monotonic), the SITL's own clock at ``boot_s`` [s] (its ``time_boot_ms``)
+        or GUIDED accepted (True). ``speedup``: the SITL's, the periods above are of its clock."""
+        hb = origin = ask = -math.inf
+        while (now := time.monotonic()) < until and self.boot_ms < 1000.0 * boot_s:
+            if now - hb >= 1.0 / speedup:
                 self.conn.mav.send(ml_comp.ground_station_heartbeat())
                 hb = now
-            if now - origin >= 5.0:
+            if now - origin >= 5.0 / speedup:
                 self.conn.mav.send(ml_comp.set_gps_global_origin(1, 47.0, 8.0, 0.0))
                 origin = now
-            if now - ask >= 2.0:
+            if now - ask >= 2.0 / speedup:
                 self.conn.mav.send(ml_comp.set_mode_command(1, 1, "GUIDED"))
                 ask = now
-            m = self.conn.recv_match(blocking=True, timeout=0.2)
+            m = self.conn.recv_match(blocking=True, timeout=0.2 / speedup)
             if m is None:
                 continue
             kind = m.get_type()
+            if getattr(m, "time_boot_ms", None) is not None and m.get_srcSystem() == 1:
+                self.boot_ms = max(self.boot_ms, float(m.time_boot_ms))
             if kind == "STATUSTEXT":
                 self.texts.append(m.text)
             elif kind == "GPS_RAW_INT":
@@ -93,10 +99,13 @@ class GroundStation:
 
 
 def test_without_the_dvl_feed_guided_is_refused(tmp_path: Path) -> None:
-    sp = sitl_process.start(BINARY, params=NO_GPS_DVL, parent=tmp_path)
+    """Refused through REFUSED_S of the SITL's clock (longer than a GPS vehicle's 30-40 s to GUIDED),
+    run at BOOT_SPEEDUP (nothing here runs on wall time but the ground station, paced to the SITL)."""
+    sp = sitl_process.start(BINARY, params=NO_GPS_DVL, parent=tmp_path, speedup=BOOT_SPEEDUP)
     gcs = GroundStation(sp)
     try:
-        assert not gcs.fly(time.monotonic() + 20.0)
+        assert not gcs.fly(time.monotonic() + 60.0, speedup=BOOT_SPEEDUP, boot_s=REFUSED_S)
+        assert gcs.boot_ms >= 1000.0 * REFUSED_S, gcs.boot_ms  # the whole window, not the wall deadline
         assert gcs.acks and all(r != ml_link.mav2.MAV_RESULT_ACCEPTED for _, r in gcs.acks)
         assert any("requires position" in t for t in gcs.texts), gcs.texts[-10:]
         assert all(f < 2 for f in gcs.gps_fixes)  # GPS off: never a fix

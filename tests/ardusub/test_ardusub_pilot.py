@@ -21,7 +21,7 @@ import pytest
 
 from bench.support import ardusub_failsafes as fs
 from bench.support import missions
-from bench.support.harness import Stack, ardusub_binary, engage_at_start
+from bench.support.harness import BOOT_SPEEDUP, Stack, ardusub_binary, engage_at_start
 from tests.support.override import assert_taken_over, controller_commands, cruising, events, uuv
 from tests.support.pilot import ACCEPTED, Pilot
 
@@ -37,17 +37,20 @@ pytestmark = [
 def stack(tmp_path_factory: pytest.TempPathFactory):
     tmp: Path = tmp_path_factory.mktemp("ardusub-pilot")
     scen = missions.write_scenario(tmp, "ardusub", current_speed=0.0)
-    st = Stack(tmp, scen, sitl="ardusub", ardusub=BINARY, pilot=True)
+    st = Stack(tmp, scen, sitl="ardusub", ardusub=BINARY, pilot=True, boot_speedup=BOOT_SPEEDUP)
     st.tlog = tmp / "controller.tlog"  # type: ignore[attr-defined]
     st.extra["controller"] = ["--tlog", str(st.tlog)]  # type: ignore[attr-defined]
     try:
         st.start_all()
         st.connect()
         st.wait_alive(timeout=60)
+        # engaged (booted at BOOT_SPEEDUP, then back to real time) before the pilot connects: the
+        # pilot takes SERIAL2, which setting SIM_SPEEDUP back needs, and its 1 Hz heartbeats would
+        # be 0.1 Hz to a SITL running 10 times faster
+        engage_at_start(st)
         with Pilot(st.pilot_url) as pilot:
             pilot.wait_heartbeat_state(timeout=30)
             st.pilot = pilot  # type: ignore[attr-defined]
-            engage_at_start(st)
             yield st
     finally:
         st.close()

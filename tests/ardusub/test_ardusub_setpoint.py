@@ -14,7 +14,14 @@ from pathlib import Path
 import pytest
 
 from bench.support import missions
-from bench.support.harness import Stack, ardusub_binary, engage_at_start, set_current, to_local
+from bench.support.harness import (
+    BOOT_SPEEDUP,
+    Stack,
+    ardusub_binary,
+    engage_at_start,
+    set_current,
+    to_local,
+)
 from bench.support.vehicle_missions import fly_measured
 
 BINARY = ardusub_binary()
@@ -28,7 +35,7 @@ MAX_XTRACK = 0.25  # [m] largest distance of the true track from the plan
 
 def test_position_velocity_mission_around_the_block_in_a_current(tmp_path: Path, record_property):
     scen = missions.write_scenario(tmp_path, "posvel", current_speed=0.0)
-    st = Stack(tmp_path, scen, sitl="ardusub", ardusub=BINARY)
+    st = Stack(tmp_path, scen, sitl="ardusub", ardusub=BINARY, boot_speedup=BOOT_SPEEDUP)
     st.extra["controller"] = ["--setpoint", "position_velocity"]
     st.extra["sim"] = ["--no-current"]  # the current is this test's (PARAM_SET), not the scenario's
     try:

@@ -21,11 +21,13 @@ import pytest
 
 from bench.support import missions
 from bench.support.harness import (
+    BOOT_SPEEDUP,
     SitlLink,
     Stack,
     ardusub_binary,
     engage_at_start,
     set_current,
+    set_sim_speedup,
     to_local,
     wait_for,
 )
@@ -60,6 +62,8 @@ def stack(tmp_path_factory: pytest.TempPathFactory):
                           and s.details.get("preflight", {}).get("gcs_sysid") is not None),
                  60, "the controller's two-way link with ArduSub")
         st.refusal = ask_guided_too_early(st)  # type: ignore[attr-defined]
+        # refused at real time; the rest of the EKF's 30-40 s at BOOT_SPEEDUP, back to 1 once engaged
+        set_sim_speedup(st, BOOT_SPEEDUP)
         engage_at_start(st)
         yield st
     finally:
