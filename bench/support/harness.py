@@ -160,7 +160,8 @@ class Stack:
         self.speedup = speedup
         self.sim_speedup = speedup if boot_speedup is None else boot_speedup
         if boot_speedup is not None and (sitl != "ardusub" or physics != "sitl"):
-            raise ValueError("boot_speedup is ArduSub SITL's on its own physics (sitl='ardusub', physics='sitl')")
+            raise ValueError("boot_speedup is ArduSub SITL's on its own physics "
+                             "(sitl='ardusub', physics='sitl')")
         if sitl == "ardusub":
             sc = load_scenario(scenario)
             setup = prepare(sc.raw, scenario.parent, tmp / "ardusub", instance=free_instance(), name=sc.name,
