@@ -30,7 +30,7 @@ from typing import Any
 
 import pytest
 
-from bench.support.harness import ardusub_binary
+from bench.support.harness import BOOT_SPEEDUP, ardusub_binary
 from protocol.mavlink import ardusub as ml_sub
 from protocol.mavlink import companion as ml_comp
 from protocol.mavlink import link as ml_link
@@ -127,6 +127,7 @@ class Link:
         self.companion = ml_link.Codec(1, 191)
         self.gcs_heartbeat = True
         self.next_heartbeat = 0.0
+        self.speedup = 1.0  # the vehicle's clock against the wall's: the heartbeats are 1 Hz of its clock
         self.t0 = time.monotonic()
         self.lp: Any = None  # last LOCAL_POSITION_NED
         self.att: Any = None
@@ -145,7 +146,7 @@ class Link:
         now = time.monotonic()
         if now < self.next_heartbeat or not self.conn.clients:  # udpin: it has heard the vehicle
             return
-        self.next_heartbeat = now + 1.0
+        self.next_heartbeat = now + 1.0 / self.speedup
         self.send(ml_comp.companion_heartbeat())
         if self.gcs_heartbeat:
             self.send(mav2.MAVLink_heartbeat_message(mav2.MAV_TYPE_GCS, mav2.MAV_AUTOPILOT_INVALID, 0, 0,
@@ -232,8 +233,11 @@ def near(lat_e7: int, lon_e7: int, latlon: tuple[float, float], tol_m: float = 1
     return math.hypot(dn, de) < tol_m
 
 
-def converse(link: Link, *, position_timeout: float) -> dict[str, Any]:
-    """The conversation; every answer reduced to comparable fields."""
+def converse(link: Link, *, position_timeout: float,
+             speedup: Callable[[Link, float], None] | None = None) -> dict[str, Any]:
+    """The conversation; every answer reduced to comparable fields. ``speedup``: how to run the
+    vehicle's clock faster while it waits for a position (ArduSub SITL: :func:`set_speedup`; the
+    simulator's EKF is ready after 4 s)."""
     a: dict[str, Any] = {}
     got = link.pump(30.0, until=lambda m: m.get_type() == "HEARTBEAT")
     hb = first(got, "HEARTBEAT")
@@ -296,6 +300,8 @@ def converse(link: Link, *, position_timeout: float) -> dict[str, Any]:
     a["unknown_command"] = {"ack": res}
 
     # ---- wait for a position: GUIDED once a second until accepted
+    if speedup is not None:
+        speedup(link, BOOT_SPEEDUP)
     guided = None
     deadline = time.monotonic() + position_timeout
     while time.monotonic() < deadline:
@@ -306,6 +312,8 @@ def converse(link: Link, *, position_timeout: float) -> dict[str, Any]:
         link.pump(0.7)
     seen = list(link.log)  # from boot until GUIDED was accepted
     assert guided is not None, f"GUIDED still refused after {position_timeout:g} s: {texts(seen)[-5:]}"
+    if speedup is not None:
+        speedup(link, 1.0)
     got = link.pump(1.0, until=lambda m: m.get_type() == "HEARTBEAT")
     a["guided"] = {"ack": guided, "mode": link.hb.custom_mode}
     a["ekf"] = {"origin_text": any("origin set" in t for t in texts(seen)),
@@ -459,12 +467,26 @@ def run_simulator(tmp: Path) -> dict[str, Any]:
         link.close()
 
 
+def set_speedup(link: Link, speedup: float) -> None:
+    """ArduSub SITL's clock ``speedup`` times the wall's (PARAM_SET SIM_SPEEDUP until echoed: its own
+    physics applies it at the next step, libraries/SITL/SIM_Aircraft.cpp); the heartbeats keep pace."""
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline:
+        link.send(mav2.MAVLink_param_set_message(1, 1, b"SIM_SPEEDUP", speedup, ml_sub.PARAM_REAL32),
+                  as_gcs=True)
+        got = link.pump(1.0, until=lambda m: is_param(m, "SIM_SPEEDUP"))
+        if any(is_param(m, "SIM_SPEEDUP") and abs(float(m.param_value) - speedup) < 1e-4 for m in got):
+            link.speedup = speedup
+            return
+    raise AssertionError(f"ArduSub SITL did not take SIM_SPEEDUP {speedup:g}")
+
+
 def run_ardusub(tmp: Path) -> dict[str, Any]:
     port = free_port(socket.SOCK_DGRAM)
     link = Link(port)
     try:
         with process.start(serial0_udp_port=port, parent=tmp):
-            return converse(link, position_timeout=75.0)
+            return converse(link, position_timeout=75.0, speedup=set_speedup)
     finally:
         link.close()
 
