@@ -60,9 +60,12 @@ def setpoints_between(st: Stack, t0: float, t1: float) -> list[Setpoint]:
 
 
 def failsafes(st: Stack, since: int, level: str | None = None) -> list[Event]:
-    """The controller's ``failsafe`` events after event index ``since`` (of ``level``, if given)."""
+    """The controller's ``failsafe`` events of the current's feasibility after event index ``since`` (of
+    ``level``, if given); not the navigation-quality law's (their data name ``nav_quality``: e.g. the hold
+    while the vehicle's EKF is still in its boot-time constant-position mode, and its end)."""
     return [e for e in st.rec.snapshot("events")[since:]
-            if e.kind == "failsafe" and e.source == "controller" and (level is None or e.level == level)]
+            if e.kind == "failsafe" and e.source == "controller" and (level is None or e.level == level)
+            and "nav_quality" not in (e.data or {})]
 
 
 def infeasible_failsafes(st: Stack, since: int) -> list[Event]:
