@@ -1,5 +1,6 @@
 """The simulated vehicle's IO: the ArduSub emulator (:mod:`sim.emulator`) on its MAVLink links, and
-the loop that runs it with its world (:mod:`sim.world`) at a fixed rate, sim time equal to wall time.
+the loop that runs it with its world (:mod:`sim.world`) at a fixed rate, sim time equal to wall time
+(behind it only while the machine cannot run the loop as fast as wall time passes).
 
 What the vehicle answers is docs/conformance.md; the Zenoh side is :mod:`sim.service`.
 """
@@ -27,6 +28,12 @@ log = logging.getLogger(__name__)
 MAX_MESSAGES_PER_POLL = 500
 MAX_CATCH_UP = 2.0  # [s] a longer stall is skipped (counted), not integrated
 LATE_TICKS = 2.0  # a tick later than this many periods replays a position + velocity target stream
+#: An overloaded loop (the tick after a tick that overran its deadline) integrates at most this many
+#: periods; the rest of the elapsed time is dropped (``slipped``). Integrating all of it costs in
+#: proportion to it, so a loop that got less CPU than its physics needs fell further behind at every
+#: tick: ticks of 0.5, 1, 1.6, 3 s, the vehicle flying each open loop, its telemetry silent meanwhile
+#: (on a busy 2-core machine the companion lost the link and the vehicle left its path by 1 m).
+OVERLOAD_TICKS = 2
 SETPOINT = "SET_POSITION_TARGET_LOCAL_NED"
 
 
@@ -148,7 +155,10 @@ class SimLoop:
     Ticks are scheduled on absolute deadlines ``t0 + k / rate_hz`` of ``time.monotonic`` (no
     drift); each tick integrates exactly the wall time elapsed since the previous one (in
     substeps), so a late tick does not slow the simulated clock. A stall longer than
-    :data:`MAX_CATCH_UP` is skipped and counted.
+    :data:`MAX_CATCH_UP` is skipped and counted. A tick that follows an overrun (the loop itself is
+    behind: the machine gives it less CPU than it needs) integrates at most :data:`OVERLOAD_TICKS`
+    periods, and the simulated clock falls behind wall time by the rest (``slipped`` [s]): slower,
+    never silent.
     """
 
     def __init__(self, vehicle: MavlinkVehicle, *, rate_hz: float = 50.0,
@@ -164,6 +174,9 @@ class SimLoop:
         self.overruns = 0
         self.stalls = 0
         self.replays = 0  # late ticks whose queued position + velocity targets were replayed
+        self.behind = False  # the previous tick overran its deadline (set by run)
+        self.slipped = 0.0  # [s] elapsed time not integrated because the loop was overloaded
+        self.overloaded = 0  # ticks whose integration was cut to OVERLOAD_TICKS periods
         self.lock = threading.Lock()  # held while a tick changes the state
 
     @property
@@ -174,6 +187,10 @@ class SimLoop:
         now = self.clock()
         dt = now - self.last
         self.last = now
+        if self.behind and dt > OVERLOAD_TICKS * self.period:
+            self.overloaded += 1
+            self.slipped += dt - OVERLOAD_TICKS * self.period
+            dt = OVERLOAD_TICKS * self.period
         v, emu, world = self.vehicle, self.vehicle.emulator, self.vehicle.world
         if (emu.position_target is not None and LATE_TICKS * self.period < dt <= MAX_CATCH_UP):
             return self._replay(dt)
@@ -225,6 +242,7 @@ class SimLoop:
                 on_tick(tk)
             deadline = self.t0 + k * self.period
             delay = deadline - self.clock()
+            self.behind = delay < 0.0
             if delay < 0.0:
                 self.overruns += 1
                 if delay < -10 * self.period:  # far behind: re-anchor instead of bursting

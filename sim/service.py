@@ -234,7 +234,8 @@ class SimService:
                 "mavlink_counts": v.stats(), "links": v.link_stats(),
                 "ekf_ready": emu.ekf_ready, "failsafe_gcs": emu.failsafe_gcs,
                 "ticks": self.loop.ticks, "overruns": self.loop.overruns, "stalls": self.loop.stalls,
-                "replays": self.loop.replays,
+                "replays": self.loop.replays, "overloaded": self.loop.overloaded,
+                "slipped_s": round(self.loop.slipped, 3),
                 "truth_published": self.published, "publish_errors": self.publish_errors,
                 "dvl": None if self.dvl is None else self.dvl.stats(),
             }
@@ -328,8 +329,10 @@ def main(cfg: SimConfig, stop: threading.Event) -> int:
                           + "".join(f", {url}" for url in cfg.gcs)
                           + (" with MAVLink signing" if key else ""))
                 loop.run(stop, on_tick=svc.on_tick)
+                behind = (f"; the machine was too busy for the loop: {loop.slipped:.1f} s of wall time not "
+                          f"simulated over {loop.overloaded} ticks" if loop.slipped > 0.0 else "")
                 bus.event("stopped", f"simulator stopped after {loop.sim_time:.1f} s, "
-                          f"{world.collisions} collision(s)")
+                          f"{world.collisions} collision(s){behind}")
             finally:
                 bus.close()
                 if server is not None:

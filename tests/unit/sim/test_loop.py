@@ -110,3 +110,48 @@ def test_a_late_tick_takes_queued_position_targets_one_per_period() -> None:
     # the last target (5.45 m, taken in period 9 of 25) moved on by its velocity for the 17 periods
     # from then (twice per loop, and once more on arrival: 2.5 ms), not for the whole 0.5 s (6.45 m)
     assert ahead == pytest.approx(5.45 + 2 * 1.0 * 17 * 0.02 + 0.0025, abs=1e-6)
+
+
+def test_an_overloaded_loop_slows_its_clock_instead_of_falling_further_behind() -> None:
+    """A machine that gives the loop less CPU than its physics needs: every tick overruns. Each tick
+    after an overrun integrates at most two periods (the rest is dropped, counted as ``slipped``),
+    so no tick flies the vehicle open loop for longer and longer (0.5, 1, 1.6, 3 s before)."""
+    import threading
+
+    from sim.loop import OVERLOAD_TICKS, SimLoop
+
+    emu = emulator(1)
+    wall = [0.0]
+
+    def clock() -> float:  # every reading of the clock finds 60 ms gone: three periods per tick
+        wall[0] += 0.03
+        return wall[0]
+
+    loop = SimLoop(MavlinkVehicle(FakeConn(), emu), rate_hz=50.0, clock=clock)
+    steps: list[float] = []
+    last = [loop.sim_time]
+
+    def on_tick(tk: Any) -> None:
+        steps.append(tk.sim_time - last[0])
+        last[0] = tk.sim_time
+
+    loop.run(threading.Event(), on_tick=on_tick, max_ticks=2000)  # its count re-anchored when far behind
+    assert steps[0] == pytest.approx(0.03)  # on time so far: all of it
+    assert max(steps) <= OVERLOAD_TICKS * loop.period + 1e-9
+    assert len(steps) > 100 and loop.overloaded == len(steps) - 1 and loop.stalls == 0
+    # 40 ms integrated a tick, the rest of each 60-90 ms dropped: a slower clock, never a silent one
+    assert loop.sim_time == pytest.approx(0.03 + 0.04 * (len(steps) - 1), abs=1e-9)
+    assert loop.slipped >= 0.5 * loop.sim_time
+
+
+def test_one_stall_is_integrated_whole() -> None:
+    """A loop that was on time and then stalled once (the process stopped for 0.5 s) integrates
+    the whole stall: the simulated clock stays equal to wall time."""
+    from sim.loop import SimLoop
+
+    emu = emulator(1)
+    clock = iter([0.0, 0.02, 0.52])
+    loop = SimLoop(MavlinkVehicle(FakeConn(), emu), rate_hz=50.0, clock=lambda: next(clock))
+    loop.tick()
+    loop.tick()
+    assert loop.sim_time == pytest.approx(0.52) and loop.slipped == 0.0 and loop.overloaded == 0
