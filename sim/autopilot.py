@@ -59,6 +59,7 @@ mixes them like ``AP_Motors6DOF::output_armed_stabilizing_vectored``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -197,19 +198,27 @@ def shape_pos_vel_accel_xy(pos_in: Array, vel_in: Array, pos: Array, vel: Array,
 def limit_accel_xy(vel: Array, accel: Array, accel_max: float) -> tuple[Array, bool]:
     """AP_Math/control.cpp ``limit_accel_xy``: ``accel`` [m/s^2] limited to ``accel_max``,
     keeping the component across ``vel`` first. Returns (accel, limited)."""
-    if accel_max <= 0.0 or float(accel @ accel) <= accel_max * accel_max:
-        return accel, False
-    n = float(np.linalg.norm(vel))
+    ax, ay, limited = _limit_accel(float(vel[0]), float(vel[1]), float(accel[0]), float(accel[1]), accel_max)
+    return (np.array([ax, ay]) if limited else accel), limited
+
+
+def _limit_accel(vx: float, vy: float, ax: float, ay: float, accel_max: float) -> tuple[float, float, bool]:
+    """:func:`limit_accel_xy` in plain floats: (a_x, a_y, limited)."""
+    if accel_max <= 0.0 or ax * ax + ay * ay <= accel_max * accel_max:
+        return ax, ay, False
+    n = math.sqrt(vx * vx + vy * vy)
     if n == 0.0:
-        return accel * (accel_max / float(np.linalg.norm(accel))), True
-    u = vel / n
-    along = float(u @ accel)
-    cross = accel - u * along
-    c = float(np.linalg.norm(cross))
+        f = accel_max / math.sqrt(ax * ax + ay * ay)
+        return ax * f, ay * f, True
+    ux, uy = vx / n, vy / n
+    along = ux * ax + uy * ay
+    cx, cy = ax - ux * along, ay - uy * along
+    c = math.sqrt(cx * cx + cy * cy)
     if c > accel_max:
-        return cross * (accel_max / c), True
+        return cx * (accel_max / c), cy * (accel_max / c), True
     lim = math.sqrt(max(0.0, accel_max * accel_max - c * c))
-    return cross + u * min(lim, max(-lim, along)), True
+    along = min(lim, max(-lim, along))
+    return cx + ux * along, cy + uy * along, True
 
 
 class GuidedVelocity:
@@ -314,66 +323,69 @@ class GuidedVelocity:
         Returns (forward, lateral, vertical-up) in [-1, 1]."""
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f"dt must be a positive number of seconds, got {dt}")
-        vt = np.asarray(v_target_ned, dtype=float)
-        ve = np.asarray(v_ekf_ned, dtype=float)
-        if vt.shape not in ((2,), (3,)) or ve.shape != vt.shape:
+        vt = [float(x) for x in v_target_ned]
+        ve = [float(x) for x in v_ekf_ned]
+        if len(vt) not in (2, 3) or len(ve) != len(vt):
             raise ValueError(f"targets and velocity need 2 or 3 matching components, "
-                             f"got {vt.shape}, {ve.shape}")
-        if not (np.all(np.isfinite(vt)) and np.all(np.isfinite(ve)) and math.isfinite(yaw)):
+                             f"got {(len(vt),)}, {(len(ve),)}")
+        if not (all(map(math.isfinite, vt)) and all(map(math.isfinite, ve)) and math.isfinite(yaw)):
             raise ValueError("inputs must be finite")
         p = self.p
-        acc_ff = np.zeros(2)
-        v_limit = vt[:2]  # the velocity limit_accel_xy keeps the cross-track share across
+        ffx = ffy = 0.0
+        lvx, lvy = vt[0], vt[1]  # the velocity limit_accel_xy keeps the cross-track share across
         if self.posvel is not None:
             if p_ekf is None:
                 raise ValueError("a position + velocity target needs the EKF position")
             pv = self.posvel[1]
             ne, acc_ff, v_limit = self._posvel_targets(np.asarray(p_ekf, dtype=float), dt)
-            vt = vt.copy()
-            vt[:2] = ne
-            if vt.shape == (3,) and pv.shape == (3,):
-                vt[2] = pv[2]
-        # --- AC_PID_2D::update_all on the NE velocity
-        raw = vt[:2] - ve[:2]
+            ffx, ffy, lvx, lvy = float(acc_ff[0]), float(acc_ff[1]), float(v_limit[0]), float(v_limit[1])
+            vt[0], vt[1] = float(ne[0]), float(ne[1])
+            if len(vt) == 3 and pv.shape == (3,):
+                vt[2] = float(pv[2])
+        # --- AC_PID_2D::update_all on the NE velocity (in plain floats: 400 calls a second)
+        rx, ry = vt[0] - ve[0], vt[1] - ve[1]
         if self._fresh:
-            self.error = raw.copy()
-            self.derivative = np.zeros(2)
+            ex, ey, dx, dy = rx, ry, 0.0, 0.0
         else:
-            last = self.error.copy()
-            self.error = self.error + (raw - self.error) * _alpha(dt, p.vel_xy_filt_e)
-            self.derivative = self.derivative + ((self.error - last) / dt - self.derivative) \
-                * _alpha(dt, p.vel_xy_filt_d)
-        delta = self.error * p.vel_xy_i * dt  # AC_PID_2D::update_i
-        before = float(np.linalg.norm(self.integrator))
-        self.integrator = self.integrator + delta
-        if float(delta @ self.limit) > 0.0:
-            n = float(np.linalg.norm(self.integrator))
+            lx, ly = float(self.error[0]), float(self.error[1])
+            ae, ad = _alpha(dt, p.vel_xy_filt_e), _alpha(dt, p.vel_xy_filt_d)
+            ex, ey = lx + (rx - lx) * ae, ly + (ry - ly) * ae
+            dx, dy = float(self.derivative[0]), float(self.derivative[1])
+            dx, dy = dx + ((ex - lx) / dt - dx) * ad, dy + ((ey - ly) / dt - dy) * ad
+        self.error, self.derivative = np.array([ex, ey]), np.array([dx, dy])
+        gx, gy = ex * p.vel_xy_i * dt, ey * p.vel_xy_i * dt  # AC_PID_2D::update_i
+        ix, iy = float(self.integrator[0]), float(self.integrator[1])
+        before = math.sqrt(ix * ix + iy * iy)
+        ix, iy = ix + gx, iy + gy
+        if gx * float(self.limit[0]) + gy * float(self.limit[1]) > 0.0:
+            n = math.sqrt(ix * ix + iy * iy)
             if n > before:
-                self.integrator *= before / n
+                ix, iy = ix * (before / n), iy * (before / n)
         imax = p.vel_xy_imax / 100.0
-        n = float(np.linalg.norm(self.integrator))
+        n = math.sqrt(ix * ix + iy * iy)
         if n > imax:
-            self.integrator *= imax / n
-        accel = (self.error * p.vel_xy_p + self.integrator + self.derivative * p.vel_xy_d
-                 + vt[:2] * p.vel_xy_ff) + acc_ff
+            ix, iy = ix * (imax / n), iy * (imax / n)
+        self.integrator = np.array([ix, iy])
+        ax = (ex * p.vel_xy_p + ix + dx * p.vel_xy_d + vt[0] * p.vel_xy_ff) + ffx
+        ay = (ey * p.vel_xy_p + iy + dy * p.vel_xy_d + vt[1] * p.vel_xy_ff) + ffy
         # --- limit_accel_xy with the lean-angle limit
-        limited_accel, limited = limit_accel_xy(v_limit, accel, p.accel_max(self.throttle))
-        self.limit = accel.copy() if limited else np.zeros(2)
-        self.accel_target = limited_accel
+        lax, lay, limited = _limit_accel(lvx, lvy, ax, ay, p.accel_max(self.throttle))
+        self.limit = np.array([ax, ay] if limited else [0.0, 0.0])
+        self.accel_target = np.array([lax, lay])
         # --- accel_NE_mss_to_lean_angles_rad and translate_pos_control_rp
         cy, sy = math.cos(yaw), math.sin(yaw)
-        a_fwd = limited_accel[0] * cy + limited_accel[1] * sy
-        a_right = -limited_accel[0] * sy + limited_accel[1] * cy
+        a_fwd = lax * cy + lay * sy
+        a_right = -lax * sy + lay * cy
         pitch = math.atan(-a_fwd / GRAVITY)
         roll = math.atan(a_right * math.cos(pitch) / GRAVITY)
         amax_cd = p.angle_max
         fwd_cd = max(-amax_cd, min(amax_cd, float(int(-math.degrees(pitch) * 100.0))))
         lat_cd = max(-amax_cd, min(amax_cd, float(int(math.degrees(roll) * 100.0))))
-        vertical = self._vertical(vt, ve, dt, z) if vt.shape == (3,) else 0.0
+        vertical = self._vertical(vt, ve, dt, z) if len(vt) == 3 else 0.0
         self._fresh = False
         return fwd_cd / amax_cd, lat_cd / amax_cd, vertical
 
-    def _vertical(self, vt: Array, ve: Array, dt: float, z: float | None) -> float:
+    def _vertical(self, vt: Sequence[float], ve: Sequence[float], dt: float, z: float | None) -> float:
         """update_U_controller (module docstring); up positive, returns 2 (throttle - 0.5)."""
         p = self.p
         vz_d_up, vz_up = -float(vt[2]), -float(ve[2])

@@ -50,6 +50,7 @@ velocity: no EKF model). The paper's idealised first-order vehicle stays in :mod
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -295,18 +296,54 @@ def _current3(current: tuple[float, ...] | Array) -> Array:
 
 def acceleration(state: HydroState, pwm: tuple[int, ...], current: Array, params: HydroParams) -> Array:
     """``a_ned`` [m/s^2] (module docstring); the thrust is ``state.thrusts`` when set."""
-    rot = rotation(state.yaw)
-    w = state.velocity - current
-    u = rot.T @ w
-    f = body_force(pwm, params, state.thrusts) - drag_force(u, params)
-    if params.tether_pull or params.tether_drag:
-        f = f + rot.T @ params.tether_force(w)
-    if any(params.added_mass):
-        a = rot @ (f / (params.weight + np.asarray(params.added_mass, dtype=float)))
+    pz = float(state.position[2])
+    v = state.velocity
+    c = current
+    return np.array(_accel(pz, float(v[0]), float(v[1]), float(v[2]), state.yaw, pwm,
+                           float(c[0]), float(c[1]), float(c[2]), params, state.thrusts))
+
+
+@functools.lru_cache(maxsize=64)
+def _coefficients(p: HydroParams) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...], bool]:
+    """What every step of ``p`` needs, computed once per parameter set: the quadratic and linear
+    drag per body axis, the mass divisor per body axis, and whether a tether acts."""
+    k = tuple(float(x) for x in p.drag_k)
+    lin = tuple(float(x) for x in p.drag_linear)
+    div = tuple(p.weight + float(m) for m in p.added_mass) if any(p.added_mass) else ()
+    return k, lin, div, bool(p.tether_pull or p.tether_drag)
+
+
+def _accel(pz: float, vx: float, vy: float, vz: float, yaw: float, pwm: tuple[int, ...] | list[int],
+           cx: float, cy: float, cz: float, p: HydroParams,
+           thrusts: Array | None) -> tuple[float, float, float]:
+    """:func:`acceleration` in plain floats (the emulator takes 400 of them a simulated second)."""
+    k, lin, div, tether = _coefficients(p)
+    co, si = math.cos(yaw), math.sin(yaw)
+    wx, wy, wz = vx - cx, vy - cy, vz - cz
+    ux, uy, uz = co * wx + si * wy, -si * wx + co * wy, wz  # rot.T @ w
+    fx = fy = fz = 0.0  # body_force: the thrusters in servo order
+    for i, (lx, ly, lz) in enumerate(VECTORED_LINEAR):
+        if thrusts is not None:
+            t = float(thrusts[i])
+        else:
+            t = motor_thrust(int(pwm[i]), p)
+            if p.efficiency[i] != 1.0:
+                t *= p.efficiency[i]
+        fx, fy, fz = fx + lx * t, fy + ly * t, fz + lz * t
+    dx, dy, dz = k[0] * ux * abs(ux), k[1] * uy * abs(uy), k[2] * uz * abs(uz)  # drag_force
+    if lin[0] or lin[1] or lin[2]:
+        dx, dy, dz = dx + lin[0] * ux, dy + lin[1] * uy, dz + lin[2] * uz
+    fx, fy, fz = fx - dx, fy - dy, fz - dz
+    if tether:
+        tn = p.tether_force(np.array([wx, wy, wz]))
+        fx, fy, fz = fx + (co * tn[0] + si * tn[1]), fy + (-si * tn[0] + co * tn[1]), fz + float(tn[2])
+    if div:
+        fx, fy, fz = fx / div[0], fy / div[1], fz / div[2]
+        ax, ay, az = co * fx - si * fy, si * fx + co * fy, fz  # rot @ f
     else:
-        a = rot @ f / params.weight
-    a[2] -= _buoyancy_accel(float(state.position[2]), params)
-    return np.asarray(a)
+        w = p.weight
+        ax, ay, az = (co * fx - si * fy) / w, (si * fx + co * fy) / w, fz / w
+    return ax, ay, az - _buoyancy_accel(pz, p)
 
 
 def step(state: HydroState, dt: float, pwm: tuple[int, ...] | list[int],
@@ -319,25 +356,31 @@ def step(state: HydroState, dt: float, pwm: tuple[int, ...] | list[int],
         raise ValueError(f"dt must be a finite, non-negative number of seconds, got {dt}")
     if len(pwm) < 6:
         raise ValueError(f"need the PWMs of 6 motors, got {len(pwm)}")
-    c = _current3(current)
+    return _step(state, dt, tuple(int(x) for x in pwm[:6]), _current3(current), p)
+
+
+def _step(state: HydroState, dt: float, pw: tuple[int, ...], c: Array, p: HydroParams) -> HydroState:
+    """:func:`step` on checked inputs: six integer PWMs, a finite 3-component current."""
     n = max(1, math.ceil(dt / p.step - 1e-9)) if dt > 0.0 else 0
     if n > p.max_substeps:
         raise ValueError(f"dt {dt} s needs {n} steps of {p.step} s, more than {p.max_substeps}")
     h = dt / n if n else 0.0
-    pos, vel = state.position.copy(), state.velocity.copy()
-    pw = tuple(int(x) for x in pwm[:6])
     thrusts = None
     if p.thrust_lag > 0.0:
         target = motor_thrusts(pw, p)
         thrusts = np.zeros(len(target)) if state.thrusts is None else np.array(state.thrusts, dtype=float)
         gain = 1.0 - math.exp(-h / p.thrust_lag) if n else 0.0
+    px, py, pz = (float(x) for x in state.position)
+    vx, vy, vz = (float(x) for x in state.velocity)
+    cx, cy, cz = (float(x) for x in c)
     for _ in range(n):
         if thrusts is not None:
             thrusts = thrusts + (target - thrusts) * gain
-        a = acceleration(HydroState(pos, vel, state.yaw, state.t, thrusts), pw, c, p)
-        vel = vel + a * h
-        pos = pos + vel * h
-    return HydroState(position=pos, velocity=vel, yaw=state.yaw, t=state.t + dt, thrusts=thrusts)
+        ax, ay, az = _accel(pz, vx, vy, vz, state.yaw, pw, cx, cy, cz, p, thrusts)
+        vx, vy, vz = vx + ax * h, vy + ay * h, vz + az * h
+        px, py, pz = px + vx * h, py + vy * h, pz + vz * h
+    return HydroState(position=np.array([px, py, pz]), velocity=np.array([vx, vy, vz]), yaw=state.yaw,
+                      t=state.t + dt, thrusts=thrusts)
 
 
 @dataclass(frozen=True, slots=True)
@@ -384,6 +427,7 @@ class ArduSubVehicle:
         if n > self.hydro.max_substeps:
             raise ValueError(f"dt {dt} s is more than {self.hydro.max_substeps} loops")
         h = dt / n
+        c3 = _current3(current)
         for _ in range(n):
             s = self.state
             if posvel is not None:
@@ -396,5 +440,5 @@ class ArduSubVehicle:
                                                  p_ekf=s.position)
             out = mix_vectored(fwd, lat, up, fv_coupling=self.hydro.fv_coupling)
             self.pwm = pwm_from_outputs(out, self.hydro)
-            self.state = step(s, h, self.pwm, current, self.hydro)
+            self.state = _step(s, h, self.pwm, c3, self.hydro)
         return self.state
