@@ -199,6 +199,9 @@ KEYS: tuple[Key, ...] = (
         _one("controller", "nav_slow_ratio")),
     Key("controller", "nav_hold_ratio", "float", "the ratio at which it holds (zero velocity, the goal kept)",
         _one("controller", "nav_hold_ratio")),
+    Key("controller", "dvl_timeout", "float", "when the autopilot navigates on a DVL (EK3 external "
+        "navigation): no valid bottom track for this long holds the vehicle, 0 = never",
+        _one("controller", "dvl_timeout"), unit="s"),
     Key("controller", "link_timeout", "float", "no vehicle HEARTBEAT for this long: link lost",
         _one("controller", "link_timeout"), unit="s"),
     Key("controller", "ekf_origin", "floats", "EKF origin to set when the vehicle has none "

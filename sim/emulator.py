@@ -74,6 +74,8 @@ ARDUSUB_PARAMS: dict[str, tuple[float, int]] = {
     "FS_PILOT_TIMEOUT": (3.0, ml_sub.PARAM_REAL32),  # [s]
     "FS_EKF_ACTION": (0.0, ml_sub.PARAM_INT8),
     "FS_EKF_THRESH": (0.8, ml_sub.PARAM_REAL32),
+    "EK3_SRC1_POSXY": (3.0, ml_sub.PARAM_INT8),  # 3 GPS (6: external navigation, a DVL)
+    "EK3_SRC1_VELXY": (3.0, ml_sub.PARAM_INT8),
     "FS_LEAK_ENABLE": (1.0, ml_sub.PARAM_INT8),
     "FS_PRESS_ENABLE": (0.0, ml_sub.PARAM_INT8),
     "FS_TEMP_ENABLE": (0.0, ml_sub.PARAM_INT8),

@@ -105,6 +105,10 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, LogOptions]:
                         "the controller slows; a hold ends at or below it (default %(default)s)")
     p.add_argument("--nav-hold-ratio", type=number(0.0, 10.0, "", open_lo=True), default=d.nav.hold_ratio,
                    help="the ratio at which it holds: zero velocity, the goal kept (default %(default)s)")
+    p.add_argument("--dvl-timeout", type=number(0.0, 60.0, "s"), default=d.dvl_timeout,
+                   help="when the autopilot navigates on a DVL (EK3_SRC1_POSXY or _VELXY 6, external "
+                        "navigation): no valid bottom track on the bus for this long holds the vehicle "
+                        "[s] (0 = never; default %(default)s)")
     p.add_argument("--link-timeout", type=number(0.0, 60.0, "s", open_lo=True), default=d.link_timeout,
                    help="no vehicle HEARTBEAT for this long: link lost, no setpoints [s] "
                         "(default %(default)s)")
@@ -136,6 +140,7 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, LogOptions]:
         settings = ControllerSettings(compensation=not ns.no_compensation, max_speed=ns.max_speed,
                                     tolerance=ns.tolerance, current_stale=ns.current_stale,
                                     current_hold=ns.current_hold, link_timeout=ns.link_timeout,
+                                    dvl_timeout=ns.dvl_timeout,
                                     semantics=ns.velocity_semantics, infeasible=ns.infeasible,
                                     uncertainty_gain=ns.uncertainty_gain,
                                     sigma_growth=ns.sigma_growth, heading=ns.heading,

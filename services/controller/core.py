@@ -58,6 +58,7 @@ from protocol.messages import (
     MAX_SPEED,
     VELOCITY_SEMANTICS,
     CurrentEstimate,
+    Dvl,
     Notice,
     Plan,
     Setpoint,
@@ -82,6 +83,8 @@ class ControllerSettings:
     current_stale: float = 2.0  # [s] estimate age that raises a warning
     current_hold: float = 10.0  # [s] after that, v_cur falls back to zero
     link_timeout: float = 3.0  # [s] without a vehicle HEARTBEAT: the link is lost
+    # [s] without a valid bottom track from the DVL the autopilot navigates on: hold (0 = never)
+    dvl_timeout: float = 1.0
     # what the vehicle takes a velocity setpoint to mean: over_ground (ArduSub's GUIDED, and the
     # default for MAVLink autopilots: the controller sends the feasible over-ground velocity along
     # the path) or water_relative (the paper's idealised vehicle: it sends v_plan = v_d - v_cur)
@@ -127,6 +130,9 @@ class ControllerSettings:
         if self.infeasible not in INFEASIBLE_ACTIONS:
             raise ValueError(f"infeasible must be one of {', '.join(INFEASIBLE_ACTIONS)}, "
                              f"got {self.infeasible!r}")
+        if isinstance(self.dvl_timeout, bool) or not isinstance(self.dvl_timeout, (int, float)) or not (
+                math.isfinite(self.dvl_timeout) and self.dvl_timeout >= 0.0):
+            raise ValueError(f"dvl_timeout must be a finite number of seconds >= 0, got {self.dvl_timeout!r}")
         for name in ("cross_gain", "cross_gain_z"):
             x = getattr(self, name)
             if x is not None and (isinstance(x, bool) or not isinstance(x, (int, float))
@@ -347,6 +353,11 @@ class ControllerCore:
         self.arrived: tuple[str, float] | None = None  # (goal id, distance [m]) of the last plan flown
         self._depth: float | None = None  # [m] the depth a 2D plan's position targets hold (latched)
         self.nav = NavQualityMonitor(settings.nav)
+        # the DVL watch: does the autopilot navigate on external navigation (its EKF3 source
+        # parameters; None: not known yet), is a bottom-tracking DVL on the bus, its last valid report
+        self.external_nav: bool | None = None
+        self._dvl_rx: float | None = None  # [s] the first bottom-tracking report, then each valid one
+        self._dvl_valid = False  # a valid bottom track since the watch began
 
     @property
     def cross_gain(self) -> tuple[float, float]:
@@ -489,6 +500,30 @@ class ControllerCore:
             self.estimate = est
             self.estimate_rx = now
 
+    def on_dvl(self, msg: Dvl, now: float) -> None:
+        """A DVL report: bottom tracking arms the watch, each valid bottom velocity feeds it; a
+        water-tracking DVL gives the autopilot no navigation, so it stops the watch."""
+        if msg.tracking != "bottom":
+            self._dvl_rx, self._dvl_valid = None, False
+            return
+        if msg.valid and msg.bottom_velocity is not None:
+            self._dvl_rx, self._dvl_valid = now, True
+        elif self._dvl_rx is None:
+            self._dvl_rx = now
+
+    def dvl_lost(self, now: float) -> str | None:
+        """Why the DVL the autopilot navigates on is not usable at ``now``, or None: it is, no
+        DVL is on the bus, the autopilot does not navigate on external navigation (or that is not
+        known yet), or the watch is off (``dvl_timeout`` 0)."""
+        t = self.s.dvl_timeout
+        if t <= 0.0 or not self.external_nav or self._dvl_rx is None:
+            return None
+        age = now - self._dvl_rx
+        if age <= t:
+            return None
+        return (f"had no valid bottom track for {age:.1f} s" if self._dvl_valid
+                else f"given no valid bottom track in {age:.1f} s")
+
     def on_estimator_presence(self, alive: bool) -> None:
         self.estimator_alive = alive
 
@@ -582,7 +617,7 @@ class ControllerCore:
             follower = self.hold
         v_cur, cn = self._current(ndim, now)
         notes += cn
-        notes += self.nav.update(ekf, goal_id)
+        notes += self.nav.update(ekf, goal_id, self.dvl_lost(now))
         if follower is self.follower and self.current_state is CurrentState.ZERO:
             if self._blind_hold is None:  # the current is unknown: hold here, resume when known
                 self._blind_hold = self._follower([pos], self.s.hold_speed)

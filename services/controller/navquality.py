@@ -4,6 +4,9 @@ own trust in its horizontal position (its EKF_STATUS_REPORT), and the Notices of
 Full speed while the EKF's horizontal position is healthy; slower as its test ratio grows; hold
 (zero velocity, the goal kept) when the EKF says its horizontal position is no longer usable (its
 flags) or the ratio reaches ``hold_ratio``; back on the path once it recovers, with hysteresis.
+A vehicle whose autopilot navigates on a DVL (its EKF3 takes position or velocity from external
+navigation) holds too while that DVL has no valid bottom track: its EKF keeps a healthy ratio for
+seconds after the aiding is gone while its position drifts (measured on ArduSub SITL).
 It never changes the mode or arms: an EKF failsafe of the autopilot is the autopilot's override.
 The law, its thresholds and what was measured: docs/faults.md, "Navigation quality".
 """
@@ -104,30 +107,50 @@ class NavQualityMonitor:
         self.ratio: float | None = None
         self.flags: int | None = None
         self.scale = 1.0
+        self.dvl_lost: str | None = None  # why the DVL the autopilot navigates on is not usable
 
-    def update(self, ekf: tuple[int, float] | None, goal_id: str | None = None) -> list[Notice]:
-        """Take the latest (flags, horizontal position ratio) of the EKF, or None (no fresh report)."""
+    def update(self, ekf: tuple[int, float] | None, goal_id: str | None = None,
+               dvl_lost: str | None = None) -> list[Notice]:
+        """Take the latest (flags, horizontal position ratio) of the EKF, or None (no fresh report);
+        ``dvl_lost``: why the DVL the autopilot navigates on gives no bottom track (None: it does,
+        or the autopilot does not navigate on one), which holds whatever the EKF says."""
         if ekf is not None and not (isinstance(ekf[1], (int, float)) and math.isfinite(ekf[1])):
             ekf = None
         flags, ratio = (None, None) if ekf is None else (int(ekf[0]), float(ekf[1]))
-        old = self.state
-        self.state = next_quality(old, ratio, flags is not None and position_usable(flags), self.s)
+        old, was_dvl = self.state, self.dvl_lost is not None
+        if dvl_lost is not None:
+            self.state = NavQuality.HOLD
+        else:  # out of a DVL hold the EKF decides, with the hold's hysteresis
+            self.state = next_quality(old, ratio, flags is not None and position_usable(flags), self.s)
         self.ratio, self.flags = ratio, flags
         self.scale = speed_scale(self.state, ratio, self.s)
-        return [] if self.state is old else self._notices(old, goal_id)
+        self.dvl_lost = dvl_lost
+        if dvl_lost is not None and not was_dvl:
+            data = {**self._data(old), "dvl": dvl_lost}
+            return [Notice(kind="failsafe", level="error", goal_id=goal_id, data=data,
+                           message=f"the autopilot navigates on its DVL, which has {dvl_lost}: holding, "
+                                   "the goal kept")]
+        if was_dvl and dvl_lost is None and self.state is not NavQuality.HOLD:
+            return [Notice(kind="failsafe", level="info", goal_id=goal_id, data=self._data(old),
+                           message=f"DVL bottom track back: on at speed x{self.scale:.2f}")]
+        if self.state is old or (was_dvl and dvl_lost is None):
+            return []
+        return self._notices(old, goal_id)
 
     def details(self) -> dict[str, object]:
         """For the controller's Status (``details.nav_quality``)."""
         return {"state": self.state.value, "scale": round(self.scale, 3),
                 "pos_horiz_ratio": None if self.ratio is None else round(self.ratio, 4),
                 "flags": self.flags, "slow_ratio": self.s.slow_ratio, "hold_ratio": self.s.hold_ratio,
-                "resume_ratio": self.s.resume_ratio}
+                "resume_ratio": self.s.resume_ratio, "dvl_lost": self.dvl_lost}
+
+    def _data(self, old: NavQuality) -> dict[str, object]:
+        return {"nav_quality": self.state.value, "previous": old.value, "pos_horiz_ratio": self.ratio,
+                "flags": self.flags, "scale": round(self.scale, 3)}
 
     def _notices(self, old: NavQuality, goal_id: str | None) -> list[Notice]:
         new = self.state
-        data: dict[str, object] = {"nav_quality": new.value, "previous": old.value,
-                                   "pos_horiz_ratio": self.ratio, "flags": self.flags,
-                                   "scale": round(self.scale, 3)}
+        data = self._data(old)
         r = "no report" if self.ratio is None else f"horizontal position ratio {self.ratio:.2f}"
         if new is NavQuality.HOLD:
             why = "its flags say no usable horizontal position" if (

@@ -34,7 +34,7 @@ from protocol import keys
 from protocol.bus import Bus, BusConfig, Inbound, open_session
 from protocol.codec import decode
 from protocol.errors import ProtocolError
-from protocol.messages import Cancel, CurrentEstimate, NavState, Notice, Origin, Plan, Resume, Status
+from protocol.messages import Cancel, CurrentEstimate, Dvl, NavState, Notice, Origin, Plan, Resume, Status
 from services.controller.autopilot import RETRY_FIRST, RefusalLog, TextFilter
 from services.controller.core import ControllerCore, ControllerSettings, TickResult
 from services.controller.vehicle import Engagement, VehicleLink
@@ -43,7 +43,10 @@ log = logging.getLogger("services.controller")
 SERVICE = "controller"
 ENGAGE_TIMEOUT = 5.0  # [s] one attempt at GUIDED + arming
 ORIGIN_PERIOD = 5.0  # [s] Origin re-published (and a missing EKF origin asked for / set again)
-FAILSAFE_PARAMS = ("FS_GCS_ENABLE", "FS_PILOT_INPUT", "MAV_GCS_SYSID", "SYSID_MYGCS")
+FAILSAFE_PARAMS = ("FS_GCS_ENABLE", "FS_PILOT_INPUT", "MAV_GCS_SYSID", "SYSID_MYGCS", "EK3_SRC1_POSXY",
+                   "EK3_SRC1_VELXY")
+#: EK3_SRC*_POSXY / _VELXY value of external navigation (AP_NavEKF_Source: a DVL through VISO_TYPE MAVLink)
+EKF_SOURCE_EXTNAV = 6
 PARAM_ATTEMPTS = 3  # PARAM_REQUEST_READ / PARAM_SET rounds, one second apart
 REASON_BEFORE = 3.0  # [s] an autopilot STATUSTEXT this long before an override explains it
 REASON_WAIT = 0.5  # [s] an override event waits this long for the autopilot's STATUSTEXT
@@ -160,7 +163,7 @@ class VehicleWorker:
         if pr is None:
             return
         have = {n: v for n in FAILSAFE_PARAMS if (v := link.param(n)) is not None}
-        complete = {"FS_GCS_ENABLE", "FS_PILOT_INPUT"} <= set(have) and (
+        complete = {"FS_GCS_ENABLE", "FS_PILOT_INPUT", "EK3_SRC1_POSXY", "EK3_SRC1_VELXY"} <= set(have) and (
             "MAV_GCS_SYSID" in have or "SYSID_MYGCS" in have)
         if not pr.reported:
             if complete or pr.reads >= PARAM_ATTEMPTS:
@@ -225,7 +228,8 @@ class ControllerService:
                                "plan_seq": c.plan.seq if c.plan else None,
                                "setpoints_sent": self.sent, "link": c.link_state.value,
                                "current": c.current_state.value, "errors": self.errors,
-                               "nav_quality": c.nav.details(),
+                               "nav_quality": {**c.nav.details(), "external_nav": c.external_nav,
+                                               "dvl_timeout": c.s.dvl_timeout},
                                "compensation": self.cfg.settings.compensation,
                                "setpoint": self.cfg.settings.setpoint_kind,
                                "preflight": self.link.preflight() if self.link else None,
@@ -237,6 +241,7 @@ class ControllerService:
         self.bus.subscribe(keys.plan(self.v), "plan")
         self.bus.subscribe(keys.current(self.v), "current")
         self.bus.subscribe(keys.resume(self.v), "resume")
+        self.bus.subscribe(keys.dvl(self.v), "dvl")
         self.bus.subscribe_liveliness(keys.alive(self.v, "estimator"), "alive")
         self.worker = VehicleWorker(self.link, self.cfg)
         self.worker.start()
@@ -259,6 +264,8 @@ class ControllerService:
                     return True
             elif item.tag == "current":
                 self.core.on_current(decode(CurrentEstimate, item.payload), now)
+            elif item.tag == "dvl":
+                self.core.on_dvl(decode(Dvl, item.payload), now)
             elif item.tag == "alive":
                 self.core.on_estimator_presence(bool(item.payload))
             elif item.tag == "resume":
@@ -408,6 +415,13 @@ class ControllerService:
         elif what == "params":
             gcs = value.get("MAV_GCS_SYSID", value.get("SYSID_MYGCS"))
             log.info("vehicle failsafe parameters: %s", value)
+            src = [value.get(n) for n in ("EK3_SRC1_POSXY", "EK3_SRC1_VELXY")]
+            if any(x is not None for x in src):
+                self.core.external_nav = EKF_SOURCE_EXTNAV in [None if x is None else int(x) for x in src]
+                if self.core.external_nav:
+                    log.info("the autopilot navigates on external navigation (EK3_SRC1_POSXY/VELXY %s): "
+                             "no valid DVL bottom track for %g s holds the vehicle", src,
+                             self.cfg.settings.dvl_timeout)
             if gcs is not None and int(gcs) == self.cfg.source_system and not self._gcs_warned:
                 self._gcs_warned = True
                 self.bus.event("warning", f"the controller uses system id {self.cfg.source_system}, the "

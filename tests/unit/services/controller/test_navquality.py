@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from protocol.messages import CurrentEstimate, Plan
+from protocol.messages import CurrentEstimate, Dvl, Plan
 from services.controller.core import ControllerCore, ControllerSettings
 from services.controller.navquality import (
     EKF_CONST_POS_MODE,
@@ -122,3 +122,52 @@ def test_a_water_relative_hold_stems_the_current():
     assert c.on_plan(plan(), 1.0)
     r = c.tick(1.1, (2.0, 0.0, 0.0), link_ok=True, engaged=True, ekf=(BOOT, 0.0))
     assert r.command is not None and r.command[:2] == pytest.approx((-0.2, -0.1))
+
+
+def dvl(valid: bool, tracking: str = "bottom") -> Dvl:
+    v = (0.5, 0.0, 0.0) if valid else None
+    return Dvl(stamp=0.0, tracking=tracking, valid=valid, bottom_velocity=v if tracking == "bottom" else None,
+               water_velocity=v if tracking == "water" else None, fom=0.01)
+
+
+def test_the_dvl_the_autopilot_navigates_on_holds_when_its_bottom_track_lapses():
+    """ArduSub's EKF3 keeps a healthy ratio for seconds after its DVL aiding is gone (its position
+    drifting): with external navigation the lapse itself holds, and the EKF decides the way back."""
+    c = flying()
+    c.external_nav = True  # EK3_SRC1_POSXY / VELXY 6, read off the vehicle
+    c.on_dvl(dvl(True), 1.0)
+    ok = c.tick(1.5, (2.0, 0.0, 0.0), link_ok=True, engaged=True, ekf=(GOOD, 0.01))
+    assert ok.command is not None and ok.command[0] > 0.9 and ok.notes == ()
+    c.on_dvl(dvl(False), 1.6)  # lock lost: the reports go on, without a bottom velocity
+    still = c.tick(1.9, (2.0, 0.0, 0.0), link_ok=True, engaged=True, ekf=(GOOD, 0.01))
+    assert still.command is not None and still.command[0] > 0.9  # within dvl_timeout (1 s)
+    hold = c.tick(2.1, (2.0, 0.0, 0.0), link_ok=True, engaged=True, ekf=(GOOD, 0.01))
+    assert hold.command == (0.0, 0.0, 0.0) and not hold.want_engaged
+    (n,) = hold.notes
+    assert n.kind == "failsafe" and n.level == "error" and "bottom track for 1.1 s" in n.message
+    assert n.data["nav_quality"] == "hold" and c.plan is not None and c.follower is not None
+    assert c.tick(2.2, (2.0, 0.0, 0.0), link_ok=True, engaged=True, ekf=(GOOD, 0.01)).notes == ()
+    c.on_dvl(dvl(True), 2.3)
+    drifted = c.tick(2.35, (2.0, 0.0, 0.0), link_ok=True, engaged=True, ekf=(GOOD, 0.7))
+    assert drifted.command == (0.0, 0.0, 0.0) and drifted.notes == ()  # the EKF not settled yet
+    back = c.tick(2.4, (2.0, 0.0, 0.0), link_ok=True, engaged=True, ekf=(GOOD, 0.2))
+    assert back.command is not None and back.command[0] > 0.9
+    assert [(n.kind, n.level) for n in back.notes] == [("failsafe", "info")]
+
+
+def test_the_dvl_watch_needs_external_navigation_and_a_bottom_tracking_dvl():
+    for external, tracking, timeout in ((False, "bottom", 1.0), (None, "bottom", 1.0),
+                                        (True, "water", 1.0), (True, "bottom", 0.0)):
+        c = ControllerCore(ControllerSettings(dvl_timeout=timeout))
+        c.on_estimator_presence(True)
+        assert c.on_plan(plan(), 1.0)
+        c.external_nav = external
+        c.on_dvl(dvl(False, tracking), 1.0)
+        r = c.tick(5.0, (2.0, 0.0, 0.0), link_ok=True, engaged=True, ekf=(GOOD, 0.01))
+        assert r.command is not None and r.command[0] > 0.9, (external, tracking, timeout)
+    c = flying()
+    c.external_nav = True  # the DVL client gone: no report at all after the last valid one
+    c.on_dvl(dvl(True), 1.0)
+    assert c.tick(3.0, (2.0, 0.0, 0.0), link_ok=True, engaged=True, ekf=None).command == (0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="dvl_timeout"):
+        ControllerSettings(dvl_timeout=-1.0)
