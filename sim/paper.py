@@ -43,12 +43,18 @@ Maps: ``sim/paper_maps/paper2d.map`` (10 x 10, Moving AI format) and ``paper3d.3
 obstacles near, but not on, the optimal path (the paper's maps are only shown as figures).
 
 ``--json`` prints the tables as JSON; ``--plot DIR`` writes Figs. 7-12 style PNGs (needs ``.[plot]``).
+
+``--loop sim`` flies the same tables in the closed loop instead (the real router, planner, estimator,
+controller and simulator as processes): that runner is ``python -m bench.paper_loop`` (it needs the
+stack harness of ``bench/``, a layer above ``sim``), and ``--loop sim`` hands it the other options by
+running it as a program, without importing it.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -258,12 +264,20 @@ def format_table(t: dict[str, object]) -> str:
     return "\n".join(lines)
 
 
+LOOP_RUNNER = "bench.paper_loop"  # the closed-loop runner (a program: sim does not import bench)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m sim.paper", description="Reproduce the paper's Tables I-IV.")
+    args_in = list(sys.argv[1:] if argv is None else argv)
+    if any(a == "--loop" or a.startswith("--loop=") for a in args_in):
+        return _loop(args_in)
+    p = argparse.ArgumentParser(prog="python -m sim.paper", description="Reproduce the paper's Tables I-IV.",
+                                epilog=f"--loop sim: the tables in the closed loop (python -m {LOOP_RUNNER} "
+                                       "--help)")
     p.add_argument("--table", type=int, choices=(1, 2, 3, 4), help="one table (default: all)")
     p.add_argument("--json", action="store_true", help="machine-readable tables")
     p.add_argument("--plot", metavar="DIR", help="write Figs. 7-12 style PNGs to DIR (needs matplotlib)")
-    args = p.parse_args(argv)
+    args = p.parse_args(args_in)
     numbers = [args.table] if args.table else [1, 2, 3, 4]
     tables = [table(n) for n in numbers]
     if args.json:
@@ -292,6 +306,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         for path in paper_plot.write_figures(tables, Path(args.plot)):
             print(f"wrote {path}", file=sys.stderr)
     return 0
+
+
+def _loop(argv: list[str]) -> int:
+    """``--loop sim``: run ``python -m bench.paper_loop`` with the same options in this process's place."""
+    root = Path(__file__).resolve().parents[1]
+    if not (root / "bench" / "paper_loop.py").is_file():
+        print(f"sim.paper: error: --loop needs the checkout's bench/ ({LOOP_RUNNER} not found under {root})",
+              file=sys.stderr)
+        return 2
+    sys.stdout.flush()
+    sys.stderr.flush()
+    path = os.pathsep.join(p for p in (str(root), os.environ.get("PYTHONPATH", "")) if p)
+    os.execve(sys.executable, [sys.executable, "-m", LOOP_RUNNER, *argv], {**os.environ, "PYTHONPATH": path})
+    return 0  # not reached
 
 
 if __name__ == "__main__":
