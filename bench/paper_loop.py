@@ -193,8 +193,10 @@ def fly(st: Stack, g: Geometry, goal_id: str, cost: str | None, timeout: float =
 
 
 def run_table(n: int, tmp: Path, *, cols: Sequence[int] | None = None, rows: Sequence[str] = ROWS,
-              log=print) -> dict[str, object]:
-    """Every selected cell of Table ``n`` (``cols``: 0-based column indices; None: all) on one stack."""
+              log=print, flight_timeout: float = FLIGHT_TIMEOUT, hold_timeout: float = 12.0
+              ) -> dict[str, object]:
+    """Every selected cell of Table ``n`` (``cols``: 0-based column indices; None: all) on one stack;
+    a flight not arrived after ``flight_timeout`` [s] is F; :func:`hold_at_start` waits ``hold_timeout``."""
     header, all_cols = columns(n)
     idx = list(range(len(all_cols))) if cols is None else list(cols)
     g = geometry(n)
@@ -216,9 +218,9 @@ def run_table(n: int, tmp: Path, *, cols: Sequence[int] | None = None, rows: Seq
                     compensation = ROW_COMPENSATION[row]
                 t0 = time.monotonic()
                 restart_sim(st, scen)
-                notes = hold_at_start(st, g, f"{name}-hold")
+                notes = hold_at_start(st, g, f"{name}-hold", timeout=hold_timeout)
                 try:
-                    f = fly(st, g, name, ROW_COST[row])
+                    f = fly(st, g, name, ROW_COST[row], timeout=flight_timeout)
                 except AssertionError as exc:  # no acceptance or no plan: an F with the reason
                     st.check_running()
                     f = Flight(cell=Cell(planned=math.nan, travelled=0.0, reached=False, collided=False,
