@@ -251,10 +251,10 @@ def _indices(text: str | None, n_max: int, what: str) -> list[int] | None:
     try:
         out = [int(x) for x in text.split(",") if x.strip()]
     except ValueError:
-        raise SystemExit(f"paper_loop: error: {what} must be comma-separated numbers, got {text!r}") from None
+        raise ValueError(f"{what} must be comma-separated numbers, got {text!r}") from None
     bad = [x for x in out if not 1 <= x <= n_max]
     if bad or not out:
-        raise SystemExit(f"paper_loop: error: {what} {text!r}: choose from 1..{n_max}")
+        raise ValueError(f"{what} {text!r}: choose from 1..{n_max}")
     return out
 
 
@@ -271,7 +271,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--from-json", metavar="FILE", help="fly nothing: print (and --plot) the tables of an "
                    "earlier --json FILE")
     args = p.parse_args(argv)
-    tables = _indices(args.tables, 4, "--tables") or [1, 2, 3, 4]
+    try:
+        tables = _indices(args.tables, 4, "--tables") or [1, 2, 3, 4]
+        if args.columns is not None:  # checked against the smallest selected table before flying
+            _indices(args.columns, min(len(columns(n)[1]) for n in tables), "--columns")
+    except ValueError as exc:
+        print(f"paper_loop: error: {exc}", file=sys.stderr)
+        return 2
     rows = tuple(ROWS) if args.rows is None else tuple(r.strip() for r in args.rows.split(",") if r.strip())
     if not rows or any(r not in ROWS for r in rows):
         print(f"paper_loop: error: --rows {args.rows!r}: choose from {', '.join(ROWS)}", file=sys.stderr)
@@ -299,7 +305,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="paper-loop-") as d:
         for n in tables:
             n_cols = len(columns(n)[1])
-            cols = _indices(args.columns, n_cols, "--columns")
+            cols = _indices(args.columns, n_cols, "--columns")  # checked above
             cols = None if cols is None else [c - 1 for c in cols]
             tmp = Path(d) / f"table{n}"
             tmp.mkdir()

@@ -21,7 +21,7 @@ TYPED = [
     "sim/hydro_file.py",
     "sim/world.py", "sim/emulator.py", "sim/rigid_body.py", "sim/json_fdm.py", "sim/dvl.py",
     "sitl/frame.py", "sitl/wind.py", "sitl/setup.py",
-    "deploy/goal_summary.py",
+    "deploy/goal_summary.py", "sim/paper_cells.py",
 ]
 #: the contract's own pure modules (mypy checks them as part of ``protocol``); with the modules of TYPED
 #: they are the pure cores that tests/test_layers.py checks
