@@ -70,11 +70,21 @@ def columns(n: int) -> tuple[str, list[Column]]:
         return "Velocity of currents (m/s)", [Column(f"{s:g}", s, 0.0) for s in paper.SPEEDS]
     if n == 3:
         return ("Degree to X-Y plane / degree to X-Z plane",
-                [Column(f"{a:g}/{b:g}", 0.05, b, a) for a, b in paper.TABLE3_ANGLES])
+                [column_3d(f"{a:g}/{b:g}", 0.05, a, b) for a, b in paper.TABLE3_ANGLES])
     if n == 4:
         a, b = paper.TABLE4_ANGLES
-        return "Velocity of currents (m/s)", [Column(f"{s:g}", s, b, a) for s in paper.SPEEDS]
+        return "Velocity of currents (m/s)", [column_3d(f"{s:g}", s, a, b) for s in paper.SPEEDS]
     raise ValueError(f"table {n} does not exist; choose 1, 2, 3 or 4")
+
+
+def column_3d(label: str, speed: float, alpha_deg: float, beta_deg: float) -> Column:
+    """The paper's 3D current (``sim.paper.current_3d``: elevation ``alpha``, azimuth ``beta``) as a
+    scenario's direction and elevation; a scenario's elevation lies in [-90, 90] deg, so an ``alpha``
+    beyond 90 deg (Table III's 135 and 180) is the same vector as elevation ``180 - alpha`` towards
+    ``beta + 180``."""
+    if alpha_deg > 90.0:
+        return Column(label, speed, (beta_deg + 180.0) % 360.0, 180.0 - alpha_deg)
+    return Column(label, speed, beta_deg, alpha_deg)
 
 
 @dataclass(frozen=True, slots=True)
@@ -312,9 +322,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             results.append(run_table(n, tmp, cols=cols, rows=rows,
                                      log=lambda s: print(s, file=sys.stderr, flush=True)))
             print(table_text(results[-1]) + "\n", flush=True)
+            if args.json:  # after every table: a later table's failure keeps the earlier ones
+                Path(args.json).write_text(json.dumps([_as_json(t) for t in results], indent=1))
     print(f"wall time {time.monotonic() - t_start:.0f} s", flush=True)
-    if args.json:
-        Path(args.json).write_text(json.dumps([_as_json(t) for t in results], indent=1))
     if args.plot:
         for path in paper_plot.write_loop_figures(results, Path(args.plot)):
             print(f"wrote {path}", file=sys.stderr)
