@@ -19,7 +19,7 @@ def test_table2_strongest_current_cbnnp_arrives_bnnp_does_not(tmp_path):
     (cb,), (bn,) = t["flights"]["CBNNP"], t["flights"]["BNNP"]
     c = cb.cell
     assert c.reached and not c.collided, c
-    # the target is 0.2 m: measured 0.158-0.170 m in every column of the full run, 0.166 m here on a
+    # the target is 0.2 m: measured 0.158-0.171 m in every 2D column of the full run, 0.166 m here on a
     # quiet machine and 0.255 m once beside the whole suite (load 6 on 2 cores); the test allows 0.3 m
     assert c.cross_track <= 0.3, f"CBNNP's true track left the plan by {c.cross_track:.3f} m"
     # the goal ends within 0.25 m of the plan's end: travelled / (planned - remaining) is the
