@@ -187,17 +187,22 @@ def body_force(pwm: tuple[int, ...] | list[int], params: HydroParams | None = No
                thrusts: Array | None = None) -> Array:
     """Sum of the thrusters' forces in the body frame (forward, right, down) [N]: of the PWMs, or of
     the thrusts [N] given (a lagged thruster's)."""
-    p = params or HydroParams()
-    f = np.zeros(3)
-    for i, lin in enumerate(VECTORED_LINEAR):
+    return np.array(_thrust_force(pwm, params or HydroParams(), thrusts))
+
+
+def _thrust_force(pwm: tuple[int, ...] | list[int], p: HydroParams,
+                  thrusts: Array | None) -> tuple[float, float, float]:
+    """:func:`body_force` in plain floats, the thrusters summed in servo order."""
+    fx = fy = fz = 0.0
+    for i, (lx, ly, lz) in enumerate(VECTORED_LINEAR):
         if thrusts is not None:
             t = float(thrusts[i])
         else:
             t = motor_thrust(int(pwm[i]), p)
             if p.efficiency[i] != 1.0:
                 t *= p.efficiency[i]
-        f += np.asarray(lin) * t
-    return f
+        fx, fy, fz = fx + lx * t, fy + ly * t, fz + lz * t
+    return fx, fy, fz
 
 
 def rest_force(params: HydroParams | None = None) -> Array:
@@ -321,15 +326,7 @@ def _accel(pz: float, vx: float, vy: float, vz: float, yaw: float, pwm: tuple[in
     co, si = math.cos(yaw), math.sin(yaw)
     wx, wy, wz = vx - cx, vy - cy, vz - cz
     ux, uy, uz = co * wx + si * wy, -si * wx + co * wy, wz  # rot.T @ w
-    fx = fy = fz = 0.0  # body_force: the thrusters in servo order
-    for i, (lx, ly, lz) in enumerate(VECTORED_LINEAR):
-        if thrusts is not None:
-            t = float(thrusts[i])
-        else:
-            t = motor_thrust(int(pwm[i]), p)
-            if p.efficiency[i] != 1.0:
-                t *= p.efficiency[i]
-        fx, fy, fz = fx + lx * t, fy + ly * t, fz + lz * t
+    fx, fy, fz = _thrust_force(pwm, p, thrusts)
     dx, dy, dz = k[0] * ux * abs(ux), k[1] * uy * abs(uy), k[2] * uz * abs(uz)  # drag_force
     if lin[0] or lin[1] or lin[2]:
         dx, dy, dz = dx + lin[0] * ux, dy + lin[1] * uy, dz + lin[2] * uz
