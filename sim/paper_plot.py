@@ -16,11 +16,19 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
 from sim import plotstyle as ps
 from sim.currents import direction_vector
 
 FIGURE = {1: 7, 2: 8, 3: 11, 4: 12}
+
+
+def _panels(n: int, size: float) -> tuple[Figure, int, int]:
+    """A figure for ``n`` panels, at most five a row, ``size`` [in] each: (figure, rows, columns)."""
+    ncol = min(5, n)
+    nrow = -(-n // ncol)
+    return plt.figure(figsize=(size * ncol, size * nrow)), nrow, ncol
 
 
 def write_figures(tables: list[dict[str, object]], outdir: Path) -> list[Path]:
@@ -33,9 +41,7 @@ def write_figures(tables: list[dict[str, object]], outdir: Path) -> list[Path]:
         cols: list[str] = t["columns"]  # type: ignore[assignment]
         runs = t["runs"]
         three_d = occ.ndim == 3
-        ncol = min(5, len(cols))
-        nrow = -(-len(cols) // ncol)
-        fig = plt.figure(figsize=(3.2 * ncol, 3.2 * nrow))
+        fig, nrow, ncol = _panels(len(cols), 3.2)
         obs = np.argwhere(occ) + 1
         start = np.array(t["start"]) + 1  # type: ignore[call-overload]
         goal = np.array(t["goal"]) + 1  # type: ignore[call-overload]
@@ -86,9 +92,7 @@ def write_loop_figures(tables: list[dict[str, object]], outdir: Path) -> list[Pa
         flights: dict = t["flights"]  # type: ignore[assignment]
         currents = t["currents"]
         three_d = occ.ndim == 3
-        ncol = min(5, len(cols))
-        nrow = -(-len(cols) // ncol)
-        fig = plt.figure(figsize=(3.4 * ncol, 3.4 * nrow))
+        fig, nrow, ncol = _panels(len(cols), 3.4)
         obs = np.argwhere(occ) + 1
         start = np.asarray(g.start) + shift  # type: ignore[attr-defined]
         goal = np.asarray(g.goal) + shift  # type: ignore[attr-defined]
