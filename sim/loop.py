@@ -34,6 +34,10 @@ LATE_TICKS = 2.0  # a tick later than this many periods replays a position + vel
 #: tick: ticks of 0.5, 1, 1.6, 3 s, the vehicle flying each open loop, its telemetry silent meanwhile
 #: (on a busy 2-core machine the companion lost the link and the vehicle left its path by 1 m).
 OVERLOAD_TICKS = 2
+#: A tick is late when more than this many periods passed since the previous one; the loop is
+#: behind (overloaded) when a late tick overran its deadline too. A tick of one period that overran
+#: was stopped (SIGSTOP, a GC pause) while it ran, not overloaded: the next tick integrates the stall.
+LATE_TICK = 1.25
 SETPOINT = "SET_POSITION_TARGET_LOCAL_NED"
 
 
@@ -155,10 +159,10 @@ class SimLoop:
     Ticks are scheduled on absolute deadlines ``t0 + k / rate_hz`` of ``time.monotonic`` (no
     drift); each tick integrates exactly the wall time elapsed since the previous one (in
     substeps), so a late tick does not slow the simulated clock. A stall longer than
-    :data:`MAX_CATCH_UP` is skipped and counted. A tick that follows an overrun (the loop itself is
-    behind: the machine gives it less CPU than it needs) integrates at most :data:`OVERLOAD_TICKS`
-    periods, and the simulated clock falls behind wall time by the rest (``slipped`` [s]): slower,
-    never silent.
+    :data:`MAX_CATCH_UP` is skipped and counted. A tick that follows a late tick that overran (the
+    loop itself is behind: the machine gives it less CPU than it needs) integrates at most
+    :data:`OVERLOAD_TICKS` periods, and the simulated clock falls behind wall time by the rest
+    (``slipped`` [s]): slower, never silent.
     """
 
     def __init__(self, vehicle: MavlinkVehicle, *, rate_hz: float = 50.0,
@@ -174,7 +178,8 @@ class SimLoop:
         self.overruns = 0
         self.stalls = 0
         self.replays = 0  # late ticks whose queued position + velocity targets were replayed
-        self.behind = False  # the previous tick overran its deadline (set by run)
+        self.behind = False  # the previous tick was late and overran its deadline (set by run)
+        self.late = False  # more than LATE_TICK periods passed before the last tick
         self.slipped = 0.0  # [s] elapsed time not integrated because the loop was overloaded
         self.overloaded = 0  # ticks whose integration was cut to OVERLOAD_TICKS periods
         self.lock = threading.Lock()  # held while a tick changes the state
@@ -187,6 +192,7 @@ class SimLoop:
         now = self.clock()
         dt = now - self.last
         self.last = now
+        self.late = dt > LATE_TICK * self.period
         if self.behind and dt > OVERLOAD_TICKS * self.period:
             self.overloaded += 1
             self.slipped += dt - OVERLOAD_TICKS * self.period
@@ -242,7 +248,7 @@ class SimLoop:
                 on_tick(tk)
             deadline = self.t0 + k * self.period
             delay = deadline - self.clock()
-            self.behind = delay < 0.0
+            self.behind = delay < 0.0 and self.late
             if delay < 0.0:
                 self.overruns += 1
                 if delay < -10 * self.period:  # far behind: re-anchor instead of bursting

@@ -155,3 +155,21 @@ def test_one_stall_is_integrated_whole() -> None:
     loop.tick()
     loop.tick()
     assert loop.sim_time == pytest.approx(0.52) and loop.slipped == 0.0 and loop.overloaded == 0
+
+
+def test_a_stall_inside_an_on_time_tick_is_integrated_whole() -> None:
+    """The process stopped for 0.6 s while an on-time tick ran (not between ticks): that tick
+    overran, but it was not late, so the loop is not behind and the next tick integrates the stall
+    (before, it was dropped as overload, and position targets queued meanwhile were never replayed)."""
+    import threading
+
+    from sim.loop import SimLoop
+
+    emu = emulator(1)
+    # t0, tick 1 (on time), its deadline check (0.6 s late: stopped), the re-anchoring, tick 2
+    readings = iter([0.0, 0.02, 0.62, 0.62, 0.64])
+    loop = SimLoop(MavlinkVehicle(FakeConn(), emu), rate_hz=50.0, clock=lambda: next(readings))
+    loop.run(threading.Event(), max_ticks=2)  # one tick: the re-anchored count ends the run
+    assert loop.overruns == 1 and not loop.behind
+    loop.tick()  # 0.62 s after tick 1: the whole stall
+    assert loop.sim_time == pytest.approx(0.64) and loop.slipped == 0.0 and loop.overloaded == 0
