@@ -74,7 +74,7 @@ def run(goals: int = 10, size: int = 100, seed: int = 3, rate_s: float = 30.0,
         st.wait_alive()
         st.wait_nav()
         wait_for(lambda: st.rec.snapshot("current") and st.rec.snapshot("current")[-1].valid
-                 and max(st.rec.snapshot("current")[-1].sigma) < 0.05, 30, "current estimate")
+                 and max(st.rec.snapshot("current")[-1].filter_sigma) < 0.05, 30, "current estimate")
         rng = np.random.default_rng(seed)
         free = np.argwhere(~occ)
         with ProcSampler({p: st.pid(p) for p in PROCESSES}) as sampler:

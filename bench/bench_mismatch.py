@@ -9,10 +9,11 @@ Per case (scenarios/vehicles/*.toml as ``[vehicle] hydro``; the stack's models s
 (``uniform``: 0.4 m/s towards 135 deg; ``gauss_markov``: mean 0.5 m/s towards 135 deg, sigma 0.1 m/s,
 tau 30 s), the demo mission (30 x 30 m, five blocks, (3, 3) -> (26, 26) m at 1 m/s): a fresh stack, the
 estimator at 5 Hz (``--semantics over_ground``), the goal sent once the estimate has settled (or after
-20 s anyway), with ``--estimator`` options (default :data:`HONEST`: the thrust model's systematic error
-reported). Measured during the flight: the estimate's error against the true current (window mean and
-max), its sigma coverage (the fraction of the 5 Hz estimates with ``|error| <= 2 sigma``, per axis; the
-target is >= 95 %), the largest true cross-track, the arrival and the flight time. docs/currents.md
+20 s anyway), with ``--estimator`` options (default none: the estimator reports the thrust model's
+systematic error by default; :data:`FILTER_ONLY` turns it off). Measured during the flight: the
+estimate's error against the true current (window mean and max), its sigma coverage (the fraction of
+the 5 Hz estimates with ``|error| <= 2 sigma``, per axis; the target is >= 95 %), the largest true
+cross-track, the arrival and the flight time. docs/currents.md
 ("Measured") has a run's table.
 """
 
@@ -51,8 +52,8 @@ CURRENTS = {
                      "tau_s = 30.0\nseed = 1\n"),
 }
 START, GOAL = [3.0, 3.0], [26.0, 26.0]
-#: the estimator's options for the thrust model's systematic error (services/estimator/sources.py)
-HONEST = "--force-rel-sigma 0.2 --force-sigma 0.94 --thruster-rel-sigma 0.05"
+#: the estimator's options that turn the thrust model's systematic error off (the sigma is the filter's)
+FILTER_ONLY = "--force-rel-sigma 0 --force-sigma 0 --thruster-rel-sigma 0"
 
 
 def scenario(tmp: Path, case: str, current: str) -> Path:
@@ -214,9 +215,8 @@ def main() -> int:
                    help=f"among {', '.join(VEHICLES)} (ardusub-*: $ARDUSUB_SITL)")
     p.add_argument("--matrix", action="store_true", help="the rows of python -m bench's table (MATRIX)")
     p.add_argument("--json", type=Path)
-    p.add_argument("--estimator", default=HONEST,
-                   help="more estimator options (default %(default)r: the thrust model's systematic error; "
-                        "'' for none)")
+    p.add_argument("--estimator", default="",
+                   help=f"more estimator options (default none; {FILTER_ONLY!r}: the filter's sigma only)")
     args = p.parse_args()
     rows = list(MATRIX) if args.matrix else [
         (v, c, cur) for cur in args.currents.split(",") for c in args.cases.split(",")

@@ -120,7 +120,9 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
             for name in sorted(alive - announced):
                 print(f"launch: {name} up", flush=True)
             announced |= alive
-            settled = cur is not None and cur.valid and max(cur.sigma) <= ns.current_sigma
+            # settled: the filter converged (its own sigma); the thrust model's systematic part
+            # (model_sigma) does not shrink by waiting, so it is not waited for
+            settled = cur is not None and cur.valid and max(cur.filter_sigma) <= ns.current_sigma
             if not hold_sent and set(SERVICES) <= alive and nav is not None and origin_ok:
                 hold = Goal(stamp=time.time(), position=tuple(nav.position[: sc.ndim]), id=HOLD_GOAL,
                             speed=sc.speed)
@@ -137,7 +139,7 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
             if not goal_sent and set(SERVICES) <= alive and nav is not None and settled:
                 assert sc.goal is not None and cur is not None
                 print("launch: current estimate " + ", ".join(f"{c:+.3f}" for c in cur.velocity)
-                      + f" m/s (sigma {max(cur.sigma):.3f})", flush=True)
+                      + f" m/s (sigma {max(cur.sigma):.3f}, filter {max(cur.filter_sigma):.3f})", flush=True)
                 goal = Goal(stamp=time.time(), position=sc.goal, id="scenario-goal", speed=sc.speed)
                 send_goal(session, vehicle, goal)
                 goal_sent = True

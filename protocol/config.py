@@ -160,9 +160,10 @@ KEYS: tuple[Key, ...] = (
     Key("estimator", "mass", "float", "mass of the thrust model's acceleration correction, 0 = off",
         _one("estimator", "mass"), unit="kg"),
     Key("estimator", "force_rel_sigma", "float", "the thrust model's force balance trusted to this fraction "
-        "of the force, 1-sigma (its bias, added to the reported sigma), 0 = off",
+        "of the force, 1-sigma (its bias, added to the reported sigma), 0 = off; default 0.2",
         _one("estimator", "force_rel_sigma")),
-    Key("estimator", "force_sigma", "float", "... and to this force, 0 = off",
+    Key("estimator", "force_sigma", "float", "... and to this force, 0 = off; default the thrust model's "
+        "calibration residual",
         _one("estimator", "force_sigma"), unit="N"),
     Key("estimator", "thruster_rel_sigma", "float", "each thruster's thrust trusted to this fraction, "
         "1-sigma, on every axis it pushes along, 0 = off", _one("estimator", "thruster_rel_sigma")),

@@ -484,7 +484,9 @@ class CurrentEstimate(Message):
     (:class:`EstimateSource`: a DVL water track, the thrust-drag model from the motor PWMs, the
     commanded velocity of a water-relative vehicle, or ``none``: nothing fused recently; a
     sender that predates the field is read as ``none``); ``covariance`` [m^2/s^2] the full
-    covariance of ``velocity`` (rows; its diagonal is ``sigma`` squared), or None.
+    covariance of ``velocity`` (rows; its diagonal is ``sigma`` squared), or None; ``model_sigma``
+    [m/s] per axis the part of ``sigma`` that is the thrust model's systematic error (a bias that
+    waiting does not shrink; None: none, e.g. a DVL water track). :attr:`filter_sigma` is the rest.
     """
 
     KIND: ClassVar[str] = "CurrentEstimate"
@@ -494,6 +496,7 @@ class CurrentEstimate(Message):
     valid: bool = True
     source: EstimateSource = EstimateSource.NONE
     covariance: tuple[tuple[float, ...], ...] | None = None
+    model_sigma: Vec | None = None
 
     def __post_init__(self) -> None:
         Message.__post_init__(self)
@@ -510,10 +513,24 @@ class CurrentEstimate(Message):
                                                                         ESTIMATE_SOURCES)))
         if self.covariance is not None:
             object.__setattr__(self, "covariance", check_matrix("covariance", self.covariance, len(v)))
+        if self.model_sigma is not None:
+            m = check_vec("model_sigma", self.model_sigma, (len(v),))
+            if min(m) < 0 or any(a > b * (1.0 + 1e-9) + 1e-12 for a, b in zip(m, s, strict=True)):
+                raise _fail("model_sigma", "must be >= 0 and at most sigma on every axis")
+            object.__setattr__(self, "model_sigma", m)
 
     @property
     def speed(self) -> float:
         return math.sqrt(sum(c * c for c in self.velocity))
+
+    @property
+    def filter_sigma(self) -> Vec:
+        """[m/s] the filter's own 1-sigma per axis: ``sigma`` without ``model_sigma`` (what
+        averaging and waiting reduce)."""
+        if self.model_sigma is None:
+            return self.sigma
+        pairs = zip(self.sigma, self.model_sigma, strict=True)
+        return tuple(math.sqrt(max(0.0, a * a - b * b)) for a, b in pairs)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

@@ -92,8 +92,8 @@ class ControllerSettings:
     infeasible: str = "hold"  # no positive speed along the path: hold | continue | abort
     feasible_margin: float = 0.05  # feasibility returns only within max_speed * (1 - this)
     # slow down for an uncertain current: the plan's v_d is scaled by
-    # max(0, 1 - k max(0, sigma - floor) / v) (v the plan's speed, sigma the estimate's 1-sigma
-    # magnitude grown by sigma_growth per second of its age, floor the uncertainty of a settled
+    # max(0, 1 - k max(0, sigma - floor) / v) (v the plan's speed, sigma the estimate's filter
+    # 1-sigma magnitude grown by sigma_growth per second of its age, floor the uncertainty of a settled
     # estimate, which costs no speed: a 0.1 m/s survey is not slowed by sigma 0.03); k = 0 turns
     # it off
     uncertainty_gain: float = 1.0
@@ -553,13 +553,14 @@ class ControllerCore:
         return v, notes
 
     def sigma(self, now: float) -> float | None:
-        """The current estimate's uncertainty at ``now``: the magnitude of its 1-sigma [m/s]
-        plus ``sigma_growth`` per second since it arrived; None while the current is unknown
-        (no estimate, or older than ``current_hold``)."""
+        """The current estimate's uncertainty at ``now``: the magnitude of its filter's 1-sigma
+        [m/s] (``filter_sigma``: without the thrust model's systematic part, a bias that slowing
+        down does not reduce) plus ``sigma_growth`` per second since it arrived; None while the
+        current is unknown (no estimate, or older than ``current_hold``)."""
         est = self.estimate
         if est is None or self.current_state is CurrentState.ZERO:
             return None
-        base = math.sqrt(sum(x * x for x in est.sigma))
+        base = math.sqrt(sum(x * x for x in est.filter_sigma))
         return base + self.s.sigma_growth * max(0.0, now - self.estimate_rx)
 
     def uncertainty_scale(self, now: float) -> float:

@@ -45,14 +45,14 @@ def parse_args(argv: list[str]) -> tuple[EstimatorConfig, LogOptions]:
                    help="thrust model error, 1-sigma per axis [m/s] (default %(default)s)")
     p.add_argument("--force-rel-sigma", type=non_negative, default=d["force_rel_sigma"].default,
                    help="the thrust model's force balance is trusted to this fraction of the force, "
-                        "1-sigma: its bias, added to the reported sigma (0 = off, default %(default)s; "
-                        "docs/currents.md measured 0.2)")
+                        "1-sigma: its bias, added to the reported sigma (0 = off; default %(default)s, "
+                        "docs/currents.md)")
     p.add_argument("--force-sigma", type=non_negative, default=d["force_sigma"].default,
-                   help="... and to this force [N] (0 = off, default %(default)s; the shipped model's "
-                        "calibration residual is 0.94)")
+                   help="... and to this force [N] (0 = off; default: the thrust model's calibration "
+                        "residual, 0.94 N for the shipped model)")
     p.add_argument("--thruster-rel-sigma", type=non_negative, default=d["thruster_rel_sigma"].default,
                    help="each thruster's thrust trusted to this fraction, 1-sigma, on every axis it "
-                        "pushes along (0 = off, default %(default)s; docs/currents.md measured 0.05)")
+                        "pushes along (0 = off; default %(default)s, docs/currents.md)")
     p.add_argument("--mass", type=non_negative, default=d["mass"].default,
                    help="mass [kg] of the thrust model's acceleration correction, 0 = off "
                         "(default %(default)s)")

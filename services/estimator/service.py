@@ -74,9 +74,12 @@ class EstimatorConfig:
     dvl_sigma: float = 0.02  # [m/s] DVL water-track noise, 1-sigma per axis
     thrust_sigma: float = 0.02  # [m/s] steady thrust model, 1-sigma per axis
     mass: float = 10.5  # [kg] acceleration correction of the thrust model (0: off)
-    force_rel_sigma: float = 0.0  # thrust model's force balance trusted to this fraction (1-sigma; 0: off)
-    force_sigma: float = 0.0  # [N] and this force (0: off)
-    thruster_rel_sigma: float = 0.0  # each thruster's thrust trusted to this fraction (0: off)
+    # the thrust model's systematic error, added to the reported sigma (docs/currents.md): its force
+    # balance trusted to this fraction (1-sigma; 0: off) and this force [N] (None: the model's
+    # calibration residual, 0.94 N for the shipped one), each thruster to thruster_rel_sigma
+    force_rel_sigma: float = 0.2
+    force_sigma: float | None = None
+    thruster_rel_sigma: float = 0.05
 
 
 class EstimatorService:
@@ -90,7 +93,8 @@ class EstimatorService:
         self.selector = src.SourceSelector(src.SourceConfig(
             semantics=cfg.semantics, model=self.model, dvl_sigma=cfg.dvl_sigma,
             thrust_sigma=cfg.thrust_sigma, mass=cfg.mass, force_rel_sigma=cfg.force_rel_sigma,
-            force_sigma=cfg.force_sigma, thruster_rel_sigma=cfg.thruster_rel_sigma))
+            force_sigma=self.model.fit_rms if cfg.force_sigma is None else cfg.force_sigma,
+            thruster_rel_sigma=cfg.thruster_rel_sigma))
         self.source = EstimateSource.NONE  # of the last fused measurement
         #: [m^2/s^2] the thrust model's systematic error at the last fused sample (sources.py), added
         #: to the reported covariance; None when the last fused sample was not the thrust model's
@@ -212,11 +216,13 @@ class EstimatorService:
         est = f.estimate(now)
         valid = f.samples > 0 and f.age(now) <= self.cfg.stale
         cov = f.covariance(now)
-        sigma = est.sigma
+        sigma, model_sigma = est.sigma, None
         if self.systematic is not None and self.systematic.shape == cov.shape:
             cov = cov + self.systematic  # a bias of the thrust model: not averaged down by the filter
             sigma = tuple(float(math.sqrt(max(0.0, cov[i, i]))) for i in range(cov.shape[0]))
-        return CurrentEstimate(stamp=now, velocity=est.velocity, sigma=sigma,
+            model_sigma = tuple(min(s, float(math.sqrt(max(0.0, self.systematic[i, i]))))
+                                for i, s in enumerate(sigma))
+        return CurrentEstimate(stamp=now, velocity=est.velocity, sigma=sigma, model_sigma=model_sigma,
                                samples=est.samples, valid=valid,
                                source=self.source if valid else EstimateSource.NONE,
                                covariance=tuple(tuple(float(x) for x in row) for row in cov))

@@ -4,7 +4,7 @@ model, added mass, linear drag and a lagging thrust (scenarios/gauss_markov.toml
 scenarios/vehicles/drag_plus30.toml). The whole stack runs as processes; the vehicle arrives
 without collision, near its plan, and the estimate's sigma stays honest: |error| <= 2 sigma in at
 least 95 % of the 5 Hz estimates per axis although its error is larger than the nominal one (with
-the estimator's options for the thrust model's systematic error, bench.bench_mismatch.HONEST).
+the estimator's defaults, which report the thrust model's systematic error).
 """
 
 from __future__ import annotations
@@ -14,7 +14,6 @@ import statistics
 
 import pytest
 
-from bench.bench_mismatch import HONEST
 from bench.support.harness import ROOT, running, wait_for
 from bench.support.vehicle_missions import fly_measured
 
@@ -25,7 +24,7 @@ GOAL = [26.0, 26.0]
 
 def test_gauss_markov_current_on_a_mismatched_vehicle_arrives_with_honest_sigma(tmp_path):
     scenario = ROOT / "scenarios" / "gauss_markov.toml"
-    extra = {"estimator": ["--semantics", "over_ground", "--rate", "5", *HONEST.split()]}
+    extra = {"estimator": ["--semantics", "over_ground", "--rate", "5"]}
     with running(tmp_path, scenario, extra=extra) as st:
         st.wait_vehicle_ready()
         st.send_goal([3.0, 3.0], "hold")  # engaged at the start: the estimator sees the thrust

@@ -104,7 +104,7 @@ def check_estimator_stopped_mid_mission(st: Stack, goal_id: str, goal: list[floa
     assert st.stop("estimator") is not None  # SIGINT by its pid; waits for the exit
     t_stop = time.time()
     last = [c for c in st.rec.snapshot("current") if c.valid][-1]
-    sigma0 = math.sqrt(sum(x * x for x in last.sigma))
+    sigma0 = math.sqrt(sum(x * x for x in last.filter_sigma))
 
     def held() -> list[Event]:
         return [e for e in failsafes(st, since) if "no current estimate" in e.message]

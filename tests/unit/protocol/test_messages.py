@@ -164,3 +164,14 @@ def test_split_map_update_keeps_order_and_names_each_part():
         split_map_update(stamp=1.0, id="x")
     with pytest.raises(ProtocolError, match="chunk"):
         split_map_update(stamp=1.0, add=add, id="x", chunk=0)
+
+
+def test_current_estimate_model_sigma_is_the_systematic_part_of_sigma():
+    e = CurrentEstimate(stamp=1.0, velocity=(0.5, -0.5), sigma=(0.05, 0.13), model_sigma=(0.03, 0.12))
+    assert e.filter_sigma == pytest.approx((0.04, 0.05))
+    assert decode(CurrentEstimate, encode(e)) == e
+    old = CurrentEstimate(stamp=1.0, velocity=(0.5, -0.5), sigma=(0.05, 0.13))  # a sender before the field
+    assert old.model_sigma is None and old.filter_sigma == old.sigma
+    for bad in ((0.06, 0.1), (-0.01, 0.1), (0.01,), (math.nan, 0.1)):
+        with pytest.raises(ProtocolError, match="model_sigma"):
+            CurrentEstimate(stamp=1.0, velocity=(0.5, -0.5), sigma=(0.05, 0.13), model_sigma=bad)

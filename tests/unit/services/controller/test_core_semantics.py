@@ -219,6 +219,19 @@ def test_a_settled_estimate_does_not_slow_a_slow_survey():
     assert c.tick(1.0, (0.0, 0.0, 0.0), True, True).command[0] == pytest.approx(0.1 * (1 - 0.28284), abs=1e-5)
 
 
+def test_the_thrust_models_bias_costs_no_speed():
+    """sigma 0.5 of which 0.4 x 0.3 is the thrust model's systematic part (model_sigma): slowing
+    down does not reduce a bias, so only the filter's own 0.1 (over the 0.05 floor) slows the plan."""
+    c = ControllerCore(ControllerSettings(max_speed=2.0, semantics="over_ground"))
+    c.on_estimator_presence(True)
+    c.on_plan(plan(wps=((0.0, 0.0), (100.0, 0.0))), 0.0)
+    e = CurrentEstimate(stamp=0.0, velocity=(0.0, 0.0), sigma=(0.3, 0.4), model_sigma=(0.24, 0.32), samples=5)
+    assert e.filter_sigma == pytest.approx((0.18, 0.24))
+    c.on_current(e, 0.0)
+    r = c.tick(0.0, (0.0, 0.0, 0.0), link_ok=True, engaged=True)
+    assert r.command == pytest.approx((0.75, 0.0, 0.0))  # 1 m/s * (1 - (0.3 - 0.05) / 1)
+
+
 def test_holds_while_the_current_is_unknown_then_resumes():
     c = core(semantics="over_ground")  # current_hold 10 s
     c.on_current(est((0.3, 0.0, 0.0), t=0.0), 0.0)

@@ -107,3 +107,22 @@ def test_a_plan_of_another_dimension_sets_it():
     assert len(svc.estimate(1001.0).velocity) == 3
     svc.handle(inbound("plan", plan3))  # the same dimension again: nothing restarts
     assert svc.filter is not None and svc.filter.samples > 0
+
+
+def test_by_default_the_thrust_models_bias_is_in_the_sigma_and_said_apart():
+    """The estimator's defaults report the thrust model's systematic error (docs/currents.md): sigma
+    is the filter's and the model's together, model_sigma the model's part, filter_sigma the rest
+    (what the launcher waits for); with the three options at 0 the sigma is the filter's alone."""
+    navs = list(fly(world_2d(), 30.0))
+    honest, plain = service(2), EstimatorService(
+        Bus(), EstimatorConfig(bus=BusConfig(), vehicle="uuv1", ndim=2, force_rel_sigma=0.0, force_sigma=0.0,
+                               thruster_rel_sigma=0.0), MODEL)  # type: ignore[arg-type]
+    for nav in navs:
+        honest.handle(inbound("nav", nav))
+        plain.handle(inbound("nav", nav))
+    h, p = honest.estimate(navs[-1].stamp), plain.estimate(navs[-1].stamp)
+    assert h.source == p.source == "thrust_model" and h.velocity == p.velocity
+    assert h.model_sigma is not None and p.model_sigma is None
+    assert min(h.model_sigma) > 0.05  # [m/s] 20 % of the force balance and the 0.94 N residual
+    assert h.filter_sigma == pytest.approx(p.sigma, abs=1e-9) and max(p.sigma) < 0.05
+    assert all(s > m for s, m in zip(h.sigma, h.model_sigma, strict=True))
