@@ -33,10 +33,10 @@ from deploy.launch_children import (
 )
 from deploy.launch_secrets import check_secrets, child_env, credentials_file, write_fleet_router_file
 from deploy.launch_supervise import supervise, wait_for_services
-from deploy.procs import Child, spawn, stop_children
+from deploy.procs import Child, set_realtime, spawn, stop_children
 from protocol import config, keys
 from protocol.bus import BusConfig, configure_logging, open_session, stop_on_signals
-from protocol.cli_args import non_negative, number, positive
+from protocol.cli_args import integer, non_negative, number, positive
 from protocol.net import free_port
 from protocol.scenario import ScenarioError, load_scenario
 from sitl import ArdusubError
@@ -56,6 +56,10 @@ def parse_ekf_origin(text: str | None) -> tuple[float, ...] | None:
             or not (-90 <= v[0] <= 90 and -180 <= v[1] <= 180)):
         raise ValueError(f"must be LAT,LON[,ALT] in degrees (and metres), got {text!r}")
     return v
+
+
+#: the children that play the vehicle: ``--realtime`` gives them a real-time priority
+REALTIME_CHILDREN = ("sim", "ardusub")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -96,6 +100,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--ekf-origin", default=None, metavar="LAT,LON[,ALT]",
                    help="with --no-gps: the EKF origin the controller sets (default the SITL's home, "
                         "the scenario's [sim] origin)")
+    p.add_argument("--realtime", type=integer(1, 99), default=None, metavar="PRIO",
+                   help="run the simulated vehicle (the simulator, or ArduSub SITL and its JSON physics) "
+                        "at the real-time priority PRIO (SCHED_FIFO, 1-99; needs root or CAP_SYS_NICE), "
+                        "so a busy machine does not make it late (docs/ardusub.md, \"The physics backend\")")
     p.add_argument("--gcs", action="append", default=None, metavar="URL",
                    help="a ground station's MAVLink endpoint on the simulator (passed to python -m sim "
                         "--gcs), e.g. udpin:127.0.0.1:14551; repeatable. Not with --sitl ardusub, "
@@ -225,6 +233,14 @@ def main(argv: list[str] | None = None) -> int:
             children.append(spawn(name, cmd, log_dir / f"{name}.log", cwd=child_cwd(name, run),
                                   env=child_env(name, ns.secrets, vehicle)))
         print(f"launch: started {name} (pid {children[-1].proc.pid})", flush=True)
+        if ns.realtime is not None and name in REALTIME_CHILDREN:
+            try:
+                set_realtime(children[-1].proc.pid, ns.realtime)
+            except (PermissionError, ValueError) as exc:
+                print(f"launch: --realtime {ns.realtime}: {name}: {exc} (needs root or CAP_SYS_NICE)",
+                      file=sys.stderr, flush=True)
+                return False
+            print(f"launch: {name} runs at real-time priority {ns.realtime} (SCHED_FIFO)", flush=True)
         return True
 
     # the simulated vehicle drifts with the current until the controller engages it: it starts once

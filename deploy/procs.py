@@ -3,6 +3,7 @@ grace period, then SIGKILL). The launcher's use of them: docs/operating.md, "The
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import time
@@ -51,6 +52,27 @@ def spawn(name: str, cmd: Sequence[str], log_path: Path, *, cwd: Path, env: Mapp
     log = open(log_path, "wb")
     proc = subprocess.Popen(list(cmd), stdout=log, stderr=subprocess.STDOUT, cwd=cwd, env=env)
     return Child(name, proc, log)
+
+
+def set_realtime(pid: int, priority: int) -> int:
+    """Every thread of process ``pid`` to the real-time policy SCHED_FIFO at ``priority`` (1-99; the
+    threads it starts later inherit it); returns how many threads were set. Raises PermissionError
+    without root or CAP_SYS_NICE, ValueError for a priority out of range."""
+    lo, hi = os.sched_get_priority_min(os.SCHED_FIFO), os.sched_get_priority_max(os.SCHED_FIFO)
+    if isinstance(priority, bool) or not isinstance(priority, int) or not lo <= priority <= hi:
+        raise ValueError(f"real-time priority must be an integer in {lo}..{hi}, got {priority!r}")
+    try:
+        tids = sorted(int(t) for t in os.listdir(f"/proc/{pid}/task"))
+    except FileNotFoundError:
+        tids = [pid]
+    done = 0
+    for tid in tids:
+        try:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+            done += 1
+        except ProcessLookupError:
+            continue  # a thread that ended meanwhile
+    return done
 
 
 def stop_children(children: Sequence[Child], grace: float = 5.0) -> None:

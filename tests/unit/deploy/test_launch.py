@@ -11,6 +11,7 @@ from deploy.launch import parser
 @pytest.mark.parametrize(("option", "value"), [
     ("--timeout", "-1"), ("--timeout", "nan"), ("--current-sigma", "0"), ("--current-sigma", "inf"),
     ("--speedup", "0"), ("--speedup", "1e9"), ("--speedup", "fast"),
+    ("--realtime", "0"), ("--realtime", "100"), ("--realtime", "1.5"),
 ])
 def test_a_number_it_cannot_use_is_refused_with_one_line(option: str, value: str,
                                                          capsys: pytest.CaptureFixture[str]) -> None:

@@ -66,3 +66,28 @@ def test_last_line_is_the_last_line_written_or_nothing(tmp_path):
     assert procs.last_line(log) == ""
     log.write_text("starting\nsim: --scenario: no such file  \n\n  \n")
     assert procs.last_line(log) == ": sim: --scenario: no such file"
+
+
+THREADS = ("import threading, time; threading.Thread(target=time.sleep, args=(60,), daemon=True).start(); "
+           "print('up', flush=True); time.sleep(60)")
+
+
+def test_set_realtime_puts_every_thread_of_a_child_on_sched_fifo():
+    import os
+
+    p = child(THREADS)
+    try:
+        try:
+            n = procs.set_realtime(p.pid, 5)
+        except PermissionError:
+            pytest.skip("needs root or CAP_SYS_NICE")
+        tids = [int(t) for t in os.listdir(f"/proc/{p.pid}/task")]
+        assert n == len(tids) >= 2
+        assert all(os.sched_getscheduler(t) == os.SCHED_FIFO for t in tids)
+        assert all(os.sched_getparam(t).sched_priority == 5 for t in tids)
+        for bad in (0, 100, 1.5, True):
+            with pytest.raises(ValueError, match="priority"):
+                procs.set_realtime(p.pid, bad)  # type: ignore[arg-type]
+        assert os.sched_getparam(p.pid).sched_priority == 5  # unchanged
+    finally:
+        procs.stop(p, 2.0)
