@@ -1,6 +1,6 @@
 """ArduSub SITL on the project's physics (``--physics json``) against SITL's own (``--physics sitl``).
 
-    python bench/bench_json_physics.py [--physics json,sitl] [--scenario FILE] [--json OUT]
+    python bench/bench_json_physics.py [--physics json,sitl] [--scenario FILE] [--json OUT] [--realtime PRIO]
 
 1. The physics alone: the frames per second one core steps :class:`sim.json_fdm.FdmCore` (decode, the
    6-DOF step, the JSON answer; no socket), against the 400 Hz it must hold.
@@ -77,11 +77,12 @@ def still_water(scenario: Path, out: Path) -> Path:
     return out
 
 
-def fly(physics: str, scenario: Path, log_dir: Path, timeout: float = 300.0) -> dict[str, Any]:
+def fly(physics: str, scenario: Path, log_dir: Path, timeout: float = 300.0,
+        realtime: int | None = None) -> dict[str, Any]:
     port = free_port()
     cmd = [sys.executable, "-m", "deploy.launch", "--port", str(port), "--scenario", str(scenario), "--sitl",
            "ardusub", "--physics", physics, "--exit-on-arrival", "--timeout", str(timeout - 30),
-           "--log-dir", str(log_dir)]
+           "--log-dir", str(log_dir), *(["--realtime", str(realtime)] if realtime is not None else [])]
     lines: list[str] = []
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
@@ -152,6 +153,8 @@ def main() -> int:
     p.add_argument("--physics", default="json,sitl")
     p.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "demo.toml")
     p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--realtime", type=int, default=None, metavar="PRIO",
+                   help="deploy.launch --realtime PRIO: the firmware and the physics on SCHED_FIFO")
     ns = p.parse_args()
     res: dict[str, Any] = {"core": core_rate()}
     c = res["core"]
@@ -161,7 +164,7 @@ def main() -> int:
         scen = still_water(ns.scenario, Path(tmp) / f"{ns.scenario.stem}-still.toml")
         for phys in ns.physics.split(","):
             log_dir = Path(tmp) / phys
-            r = fly(phys, scen, log_dir)
+            r = fly(phys, scen, log_dir, realtime=ns.realtime)
             res[phys] = r
             print(f"{phys}: arrived {r['arrived']} in {r['time_s']:.2f} s, collision {r['collision']}, "
                   f"cross-track EKF {r['ekf_cross_track_m']:.3f} m, true {r['true_cross_track_m']:.3f} m "
