@@ -1,4 +1,7 @@
-"""Compiled kernels of the neural field's exact equilibrium solver (the only module that imports numba).
+"""Kernels of the neural field's exact equilibrium solver, written once for two forms: plain Python (this
+module: it imports no numba) and numba's compiled dispatchers built from it (``_jit.compile_module``); which
+form runs is ``services.planner.kernels``' choice (docs/planner.md, "Cold start and memory").  Both forms
+run the same code: only numba-compilable Python here, and plain-``math`` scalars.
 
 All arrays are flat views of a grid padded by one obstacle cell on every side, so a neighbour of an interior
 cell is always a valid index.  Per cell: ``occ`` (uint8, 1 = obstacle), ``dist`` (float64, D = distance to the
@@ -18,23 +21,26 @@ services/planner/costs.py) evaluate a move's cost where they relax it, from the 
 and the planning speed, with the crab law compiled from ``services.geometry.crab_ground_speed`` itself (one
 formula for planner and kernels).
 
-Every helper is inlined into its kernel (``inline="always"``): a call between compiled functions passes each
-array as a struct and adjusts its reference count, which cost more than the heap operation itself.
+Compiled, every helper (``@inline``) is inlined into its kernel (``inline="always"``): a call between compiled
+functions passes each array as a struct and adjusts its reference count, which cost more than the heap
+operation itself.  Uncompiled, the arrays are passed as memoryviews (their elements are Python numbers).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from numba import njit
 
-from services.geometry import crab_ground_speed
+from services import geometry
+from services.planner._jit import inline, kernel
 
-SQRT2 = np.sqrt(2.0)
-SQRT3 = np.sqrt(3.0)
-INF = np.inf
+SQRT2 = math.sqrt(2.0)
+SQRT3 = math.sqrt(3.0)
+INF = math.inf
 
 
-@njit(cache=True, inline="always")
+@inline
 def _free_bits(occ, off, c):
     bits = 0
     for k in range(off.shape[0]):
@@ -43,7 +49,7 @@ def _free_bits(occ, off, c):
     return bits
 
 
-@njit(cache=True, inline="always")
+@inline
 def _coords(c, shp):
     """(x, y, z) of flat padded cell c (z = 0 in 2D)."""
     if shp.shape[0] == 2:
@@ -54,7 +60,7 @@ def _coords(c, shp):
     return q // shp[1], q % shp[1], c % s2
 
 
-@njit(cache=True, inline="always")
+@inline
 def _octile(a, b, d):
     """3D-octile length of the coordinate differences |a|, |b|, |d| [cells] (2D octile for d = 0)."""
     a = abs(a)
@@ -69,7 +75,7 @@ def _octile(a, b, d):
     return (a - b) + SQRT2 * (b - d) + SQRT3 * d
 
 
-@njit(cache=True, inline="always")
+@inline
 def _heur(c, t, shp):
     """Octile / 3D-octile distance between flat cells c and t [cells] (consistent for these moves)."""
     cx, cy, cz = _coords(c, shp)
@@ -77,10 +83,10 @@ def _heur(c, t, shp):
     return _octile(cx - tx, cy - ty, cz - tz)
 
 
-_crab = njit(cache=True, inline="always")(crab_ground_speed)
+_crab = inline(geometry.crab_ground_speed)
 
 
-@njit(cache=True, inline="always")
+@inline
 def _move_cost(a, m, off, cur, unit, step, speed, mode):
     """Directed cost of move m from flat cell a (costs.move_cost); the current is the mean of its ends'."""
     if cur.shape[0] == 1:
@@ -106,19 +112,19 @@ def _move_cost(a, m, off, cur, unit, step, speed, mode):
     wy = s * uy - cy
     wz = s * uz - cz
     w2 = wx * wx + wy * wy + wz * wz
-    return w2 * np.sqrt(w2) * step[m] / s
+    return w2 * math.sqrt(w2) * step[m] / s
 
 
 # -- the open set: an indexed 4-ary min-heap, moved by holes (one store per level) --------------------------
 
 
-@njit(cache=True, inline="always")
+@inline
 def _before(ka, ga, kb, gb):
     """Heap order: smaller key first; on equal keys the larger D (nearer the target) first."""
     return (ka < kb) | ((ka == kb) & (ga > gb))
 
 
-@njit(cache=True, inline="always")
+@inline
 def _place(i, key, g, node, hkey, hg, hnode, hpos):
     hkey[i] = key
     hg[i] = g
@@ -126,7 +132,7 @@ def _place(i, key, g, node, hkey, hg, hnode, hpos):
     hpos[node] = i
 
 
-@njit(cache=True, inline="always")
+@inline
 def _sift_up(i, key, g, node, hkey, hg, hnode, hpos):
     """Move the hole at i towards the root until (key, g, node) fits there, then store it."""
     while i > 0:
@@ -140,7 +146,7 @@ def _sift_up(i, key, g, node, hkey, hg, hnode, hpos):
     _place(i, key, g, node, hkey, hg, hnode, hpos)
 
 
-@njit(cache=True, inline="always")
+@inline
 def _sift_down(i, size, key, g, node, hkey, hg, hnode, hpos):
     """Move the hole at i towards the leaves until (key, g, node) fits there, then store it."""
     while True:
@@ -173,7 +179,7 @@ def _sift_down(i, size, key, g, node, hkey, hg, hnode, hpos):
     _place(i, key, g, node, hkey, hg, hnode, hpos)
 
 
-@njit(cache=True, inline="always")
+@inline
 def _insert(u, key, g, hkey, hg, hnode, hpos, size):
     """Insert u with (key, g), or lower its key (keys only ever decrease here); returns the new size."""
     i = hpos[u]
@@ -184,7 +190,7 @@ def _insert(u, key, g, hkey, hg, hnode, hpos, size):
     return size
 
 
-@njit(cache=True, inline="always")
+@inline
 def _remove_min(hkey, hg, hnode, hpos, size):
     """Remove and return the first cell of a heap of ``size`` entries (the caller's size becomes size - 1)."""
     c = hnode[0]
@@ -195,19 +201,19 @@ def _remove_min(hkey, hg, hnode, hpos, size):
     return c
 
 
-@njit(cache=True, inline="always")
+@inline
 def _push_or_decrease(u, key, g, hkey, hg, hnode, hpos, hsize):
     hsize[0] = _insert(u, key, g, hkey, hg, hnode, hpos, hsize[0])
 
 
-@njit(cache=True, inline="always")
+@inline
 def _pop(hkey, hg, hnode, hpos, hsize):
     c = _remove_min(hkey, hg, hnode, hpos, hsize[0])
     hsize[0] -= 1
     return c
 
 
-@njit(cache=True, inline="always")
+@inline
 def _heapify(hkey, hg, hnode, hpos, hsize):
     size = hsize[0]
     for i in range((size - 2) // 4, -1, -1):
@@ -225,26 +231,25 @@ _DEBRUIJN = np.array(
 )
 
 
-@njit(cache=True, inline="always")
-def _valid_from_free(need, bits):
-    """Bit m set iff move m is valid (corner rule) given the free-neighbour mask ``bits``."""
-    vm = 0
-    for m in range(need.shape[0]):
-        nb = need[m]
-        vm |= np.int64((bits & nb) == nb) << m
-    return vm
+def valid_table(need):
+    """``table[bits]``: bit m set iff move m is valid (corner rule) given the free-neighbour mask ``bits``
+    (2D: 256 entries; numpy, built once per field)."""
+    bits = np.arange(1 << need.shape[0], dtype=np.int64)[:, None]
+    ok = (bits & need[None, :]) == need[None, :]
+    return (ok.astype(np.int64) << np.arange(need.shape[0], dtype=np.int64)).sum(axis=1)
 
 
-@njit(cache=True)
+@kernel
 def search(
-    occ, off, cost, need, dist, closed, parent, hkey, hg, hnode, hpos, hsize, shp, offc, target, counter
+    occ, off, cost, need, dist, closed, parent, hkey, hg, hnode, hpos, hsize, shp, offc, target, counter, vtab
 ):
     """Settle cells in order of D + h(target) until ``target`` is settled (or, target < 0, to exhaustion).
 
     Each settled cell applies the network update x_j - d_ij (here: D_i + d_ij) to its neighbours -- the
     ordered relaxation of the field's equilibrium equation.  The open set is re-keyed for the current target
     first, so a field can be resumed for a new start.  Returns 1 if the target is settled, 0 if it is
-    unreachable.  ``off`` has 8 (2D) or 26 (3D) moves.
+    unreachable.  ``off`` has 8 (2D) or 26 (3D) moves; in 2D ``vtab`` is the valid-move mask of every
+    free-neighbour mask (256 entries, :func:`valid_table`), 3D evaluates the 26 boxes per cell.
     """
     nm = off.shape[0]
     debruijn = _DEBRUIJN
@@ -263,11 +268,6 @@ def search(
     pk = 0.0
     size = hsize[0]
     settled = 0
-    # 2D: valid-move mask of every free-neighbour mask (256 entries); 3D evaluates the 26 boxes per cell
-    vtab = np.zeros(256 if nm == 8 else 1, dtype=np.int64)
-    if nm == 8:
-        for bits in range(256):
-            vtab[bits] = _valid_from_free(need, bits)
     done = goal_directed and closed[target] == 1
     for _ in range(n):
         if done:
@@ -293,19 +293,19 @@ def search(
             free = 0
             shut = 0
             for k in range(8):
-                free |= np.int64(occ[c + off[k]] == 0) << k
-                shut |= np.int64(closed[c + off[k]]) << k
+                free |= int(occ[c + off[k]] == 0) << k
+                shut |= int(closed[c + off[k]]) << k
             cand = vtab[free] & ~shut
         else:
             free = 0
             shut = 0
             for k in range(26):
-                free |= np.int64(occ[c + off[k]] == 0) << k
-                shut |= np.int64(closed[c + off[k]]) << k
+                free |= int(occ[c + off[k]] == 0) << k
+                shut |= int(closed[c + off[k]]) << k
             cand = 0
             for m in range(26):
                 nb = need[m]
-                cand |= np.int64((free & nb) == nb) << m
+                cand |= int((free & nb) == nb) << m
             cand &= ~shut
         while cand != 0:
             low = cand & -cand
@@ -338,7 +338,7 @@ def search(
     return 1
 
 
-@njit(cache=True)
+@kernel
 def climb(occ, off, cost, need, dist, start, eps_rel, out):
     """Gradient climb of the activity (descent of D) from ``start``: step to the valid neighbour j minimising
     D_j + d_ij, the first in offset order within ``eps_rel * max(1, D_i)`` of the minimum.
@@ -380,7 +380,7 @@ def climb(occ, off, cost, need, dist, start, eps_rel, out):
     return k if dist[c] == 0.0 else -k
 
 
-@njit(cache=True)
+@kernel
 def invalidate(occ, off, need, dist, closed, parent, roots, queue):
     """Unsettle every settled root whose cell is now an obstacle or whose parent move is no longer valid,
     and all its descendants in the parent tree (their D was derived through the broken move).  Returns the
@@ -414,7 +414,7 @@ def invalidate(occ, off, need, dist, closed, parent, roots, queue):
     return qn
 
 
-@njit(cache=True)
+@kernel
 def rebuild_frontier(occ, off, cost, need, dist, closed, parent, hkey, hg, hnode, hpos, hsize):
     """Recompute the open set from the settled cells: tentative D of each unsettled cell = min over settled
     valid neighbours of D_j + d_ij (the field equation restricted to settled inputs).
@@ -443,7 +443,7 @@ def rebuild_frontier(occ, off, cost, need, dist, closed, parent, hkey, hg, hnode
             _push_or_decrease(c, dist[c], dist[c], hkey, hg, hnode, hpos, hsize)
 
 
-@njit(cache=True)
+@kernel
 def decrease(occ, off, cost, need, dist, closed, parent, hkey, hg, hnode, hpos, hsize, seeds, counter):
     """Decrease propagation on a complete field after cells became free: seeds (cells next to a freed cell)
     take their best value over now-valid moves, then lower distances spread in Dijkstra order."""
@@ -490,7 +490,7 @@ def decrease(occ, off, cost, need, dist, closed, parent, hkey, hg, hnode, hpos, 
 # -- directed costs (time / energy) ----------------------------------------------------------------------
 
 
-@njit(cache=True, inline="always")
+@inline
 def _planes_h(dx, dy, dz, planes):
     """max(0, max_k planes[k] . (dx, dy, dz)): the heuristic of ``costs.heuristic_planes``."""
     h = 0.0
@@ -501,7 +501,7 @@ def _planes_h(dx, dy, dz, planes):
     return h
 
 
-@njit(cache=True)
+@kernel
 def search_directed(
     occ, off, need, dist, closed, parent, hkey, hg, hnode, hpos, hsize, shp, offc, target, counter,
     cur, unit, step, speed, mode, planes,
@@ -573,7 +573,7 @@ def search_directed(
     return 1
 
 
-@njit(cache=True)
+@kernel
 def climb_directed(occ, off, need, dist, start, eps_rel, out, cur, unit, step, speed, mode):
     """``climb`` for directed costs: step to the valid neighbour j minimising cost(i -> j) + D_j, the first in
     offset order within ``eps_rel * max(1, D_i)`` of the minimum with D_j < D_i."""

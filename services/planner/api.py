@@ -44,6 +44,7 @@ def plan(
     current: object = None,
     cell_size: object = 1.0,
     neighbours: int | None = None,
+    compile_above: int | None = None,
 ) -> PlanResult:
     """Plan a path from ``start`` to ``goal`` (cell indices) on ``occupancy`` (``occ[x, y(, z)]``, nonzero =
     obstacle).
@@ -55,7 +56,8 @@ def plan(
     ``cost`` is ``distance`` (the move length), ``time`` or ``energy`` (method ``field`` only; these need
     ``speed`` V [m/s] through the water, the water ``current`` [m/s], uniform or per cell, and ``cell_size``
     [m]; services/planner/costs.py); ``neighbours=16`` adds the (1, 2)-type moves in 2D for them.  Smoothing
-    keeps a directed plan's ``total`` of the grid path.
+    keeps a directed plan's ``total`` of the grid path.  ``compile_above`` [cells]: a larger map runs the
+    field's numba-compiled kernels, a smaller one the plain ones (services/planner/kernels.py).
     """
     from services.planner import costs, grid, paper
     from services.planner import smooth as smoothing
@@ -76,10 +78,11 @@ def plan(
     s = grid.as_cell(start, occ, "start")
     g = grid.as_cell(goal, occ, "goal")
     if method == "field":
-        from services.planner import field as field_method  # numba: only the field needs it
+        from services.planner import field as field_method
 
         result = field_method.NeuralField(occ, g, pool=pool, cost=cost, speed=speed, current=current,
-                                          cell_size=cell_size, neighbours=neighbours).path_from(s)
+                                          cell_size=cell_size, neighbours=neighbours,
+                                          compile_above=compile_above).path_from(s)
     else:
         result = paper.paper_plan(occ, s, g, k_g=float(k_g), max_steps=max_steps)
     path, length = result.path, result.length

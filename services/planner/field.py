@@ -65,8 +65,9 @@ query).  ``distance`` / ``total`` are then in the cost's unit (seconds for time)
 directed costs only) adds the moves of type (1, 2) (``grid.OFFSETS16``: allowed when the four cells their
 segment crosses are free); the grid is then padded by two cells.
 
-This module imports numpy and the standard library; the compiled kernels live in ``_kernels`` (the only
-module that imports numba).  It reads no clock: timing is the caller's (``api.plan(clock=...)``).  Solver
+This module imports numpy and the standard library; the kernels live in ``_kernels`` and run plain or
+compiled by numba as ``services.planner.kernels`` chooses (by map size, ``compile_above``; numba is imported
+only for the compiled form).  It reads no clock: timing is the caller's (``api.plan(clock=...)``).  Solver
 buffers can be reused across fields through a :class:`BufferPool` the caller owns.
 """
 
@@ -75,10 +76,11 @@ from __future__ import annotations
 import math
 import weakref
 from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
 
-from services.planner import _kernels as K
+from services.planner import _kernels, kernels
 from services.planner import costs as C
 from services.planner.grid import BOX_BITS, COSTS, NEED16, OFFSETS, OFFSETS16, Cell, as_cell, as_occupancy
 from services.planner.result import PlanningError, PlanResult, no_path
@@ -95,6 +97,11 @@ _STATE_DTYPES = (
     ("hnode", np.int32),
     ("hpos", np.int32),
 )
+
+
+#: The 2D valid-move table of the search kernel (every free-neighbour mask), and a stand-in in 3D.
+_VALID8 = _kernels.valid_table(BOX_BITS[2])
+_NO_TABLE = np.zeros(1, dtype=np.int64)
 
 
 class BufferPool:
@@ -150,8 +157,13 @@ class NeuralField:
 
     def __init__(self, occupancy: object, goal: object, *, pool: BufferPool | None = None,
                  cost: str = "distance", speed: object = None, current: object = None,
-                 cell_size: object = 1.0, neighbours: int | None = None) -> None:
+                 cell_size: object = 1.0, neighbours: int | None = None,
+                 compile_above: int | None = None) -> None:
         occ = as_occupancy(occupancy)
+        try:
+            self._compile_above = None if compile_above is None else kernels.check_threshold(compile_above)
+        except ValueError as exc:
+            raise PlanningError(str(exc)) from None
         self._goal: Cell = as_cell(goal, occ, "goal")
         self._costname = C.check_kind(cost)
         table, need, pad = _move_model(occ.ndim, neighbours, cost)
@@ -173,6 +185,8 @@ class NeuralField:
         self._table = table
         self._cost = COSTS[self._ndim] if pad == 1 else np.sqrt((table * table).sum(axis=1)).astype(float)
         self._need = need
+        self._vtab = _VALID8 if len(self._off) == 8 else _NO_TABLE
+        self._cells = int(np.prod(self._shape))
         self._inner = tuple(slice(pad, pad + s) for s in self._shape)
         pocc = np.ones(pshape, dtype=np.uint8)
         pocc[self._inner] = occ
@@ -288,17 +302,31 @@ class NeuralField:
         return np.where(np.isfinite(d), self.energy - d, 0.0)
 
     # -- solver ------------------------------------------------------------------------------------------
+    @property
+    def compiled(self) -> bool:
+        """Whether this field's next kernel call runs numba's compiled form (services/planner/kernels.py)."""
+        return kernels.choose(self._cells, self._compile_above) is not kernels.PLAIN
+
+    def _run(self, name: str, *args: object) -> Any:
+        """Kernel ``name`` in the form :func:`kernels.choose` picks; the plain form gets memoryviews."""
+        k = kernels.choose(self._cells, self._compile_above)
+        if k is kernels.PLAIN:
+            args = tuple(memoryview(a) if isinstance(a, np.ndarray) else a  # type: ignore[arg-type]
+                         for a in args)
+        return getattr(k, name)(*args)
+
     def _search(self, target: int) -> bool:
         if self._complete:
             return bool(self._closed[target]) if target >= 0 else True
         if self._model is not None:
             st = self._state
-            ok = K.search_directed(  # type: ignore[call-arg]
-                st[0], st[1], st[3], *st[4:], self._pshape, self._offc, target, self._counter,
-                *self._directed, self._planes,
+            ok = self._run(
+                "search_directed", st[0], st[1], st[3], *st[4:], self._pshape, self._offc, target,
+                self._counter, *self._directed, self._planes,
             )
         else:
-            ok = K.search(*self._state, self._pshape, self._offc, target, self._counter)
+            ok = self._run("search", *self._state, self._pshape, self._offc, target, self._counter,
+                           self._vtab)
         if self._hsize[0] == 0:
             self._complete = True
         return bool(ok)
@@ -341,13 +369,14 @@ class NeuralField:
             return self._climb_directed(s, sf, before)
         cap = int(self._dist[sf]) + 3
         out = np.empty(cap, dtype=np.int64)
-        k = K.climb(self._occ_flat, self._off, self._cost, self._need, self._dist, sf, TIE_EPS, out)
+        k = self._run("climb", self._occ_flat, self._off, self._cost, self._need, self._dist, sf, TIE_EPS,
+                      out)
         return self._climbed(s, out, k, before)
 
     def _climb_directed(self, s: Cell, sf: int, before: int) -> PlanResult:
         out = np.empty(int(np.count_nonzero(self._occ_flat == 0)) + 2, dtype=np.int64)
-        k = K.climb_directed(self._occ_flat, self._off, self._need, self._dist, sf, TIE_EPS, out,
-                             *self._directed)
+        k = self._run("climb_directed", self._occ_flat, self._off, self._need, self._dist, sf, TIE_EPS, out,
+                      *self._directed)
         return self._climbed(s, out, k, before, total=float(self._dist[sf]))
 
     def _climbed(self, s: Cell, out: np.ndarray, k: int, before: int, total: float = math.nan) -> PlanResult:
@@ -388,19 +417,20 @@ class NeuralField:
         if newly_blocked:
             roots = self._around(newly_blocked)
             queue = np.empty(self._dist.shape[0], dtype=np.int64)
-            K.invalidate(
-                self._occ_flat, self._off, self._need, self._dist, self._closed, self._parent, roots, queue
+            self._run(
+                "invalidate", self._occ_flat, self._off, self._need, self._dist, self._closed, self._parent,
+                roots, queue,
             )
             unsettled = self._closed == 0
             self._dist[unsettled] = np.inf
             self._parent[unsettled] = -1
             self._hpos.fill(-1)
             self._dist[g] = 0.0  # the goal's excitation (it is unsettled only in a fresh field)
-            K.rebuild_frontier(*self._state)
+            self._run("rebuild_frontier", *self._state)
             self._complete = self._hsize[0] == 0
         if newly_freed:
             self.complete()
-            K.decrease(*self._state, self._around(newly_freed), self._counter)
+            self._run("decrease", *self._state, self._around(newly_freed), self._counter)
 
     def _around(self, flats: list[int]) -> np.ndarray:
         """The changed cells and their neighbours (every endpoint of a move whose corner box they touch)."""

@@ -16,13 +16,16 @@ from services.geometry import closest_on_polyline, polyline_distance, remaining_
 
 
 def test_grid_imports_without_numba() -> None:
-    """``services.planner.grid`` (and the package, paper, smooth) are pure numpy: numba is only
-    loaded with the field's compiled kernels."""
+    """``services.planner.grid`` (and the package, paper, smooth, the field) are pure numpy: numba is only
+    loaded with the field's compiled kernels, for a map above ``compile_above`` cells."""
     code = ("import sys; import services.planner.grid, services.planner.paper, services.planner.smooth; "
             "import services.planner as p; assert 'numba' not in sys.modules, 'numba imported'; "
             "p.plan([[0, 0], [0, 0]], (0, 0), (1, 1), method='paper'); "
             "assert 'numba' not in sys.modules, 'numba imported by the paper method'; "
-            "p.NeuralField; assert 'numba' in sys.modules; print('ok')")
+            "p.NeuralField([[0, 0], [0, 0]], (0, 0)).path_from((1, 1)); "
+            "assert 'numba' not in sys.modules, 'numba imported by a small field'; "
+            "p.plan([[0, 0], [0, 0]], (0, 0), (1, 1), compile_above=3); "
+            "assert 'numba' in sys.modules; print('ok')")
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr
 

@@ -1,0 +1,82 @@
+"""Which form of the field's kernels runs: plain Python for small maps, numba's compiled form for large ones.
+
+The kernels (``services.planner._kernels``) are one source in two forms with the same semantics and the same
+results: run as written (no numba imported, no compilation, no LLVM in memory; about 100x slower per settled
+cell) or compiled by numba (``_jit.compile_module``; a first compile takes seconds, loading numba's on-disk
+cache about one second, and numba with LLVM takes about 100 MiB).  A field of a map of more than
+``compile_above`` cells uses the compiled form, which is built (and numba imported) on that first use; a map
+of at most that many cells uses the plain form unless a warm-up (:func:`warm_up`, e.g. in a background thread
+started at boot by the planner service) has compiled every kernel already.  The threshold, its measurement
+and the memory it saves: docs/planner.md, "Cold start and memory".
+"""
+
+from __future__ import annotations
+
+import types
+
+from services.planner import _kernels
+
+#: Maps of more cells than this run the compiled kernels (``[planner] compile_above``, ``--compile-above``).
+DEFAULT_COMPILE_ABOVE = 40_000
+
+#: The plain form: the kernels as written.
+PLAIN: types.ModuleType = _kernels
+
+_ready = False  # set once warm_up has run every kernel compiled
+
+
+def check_threshold(value: object) -> int:
+    """``compile_above`` as an int >= 0; ``ValueError`` naming what is wrong otherwise."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise ValueError(f"compile_above = {value!r}; give a number of cells >= 0 (0: always compiled)")
+    return value
+
+
+def compiled() -> types.SimpleNamespace:
+    """The compiled form (numba imported and the dispatchers built on the first call, thread-safely; each
+    kernel is compiled, or loaded from numba's cache, on its first call)."""
+    from services.planner._compiled import K
+
+    return K
+
+
+def loaded() -> bool:
+    """Whether the compiled form has been built (numba is then in memory)."""
+    import sys
+
+    return "services.planner._compiled" in sys.modules
+
+
+def ready() -> bool:
+    """Whether :func:`warm_up` has compiled (or loaded) every kernel."""
+    return _ready
+
+
+def choose(cells: int, compile_above: int | None = None) -> types.ModuleType | types.SimpleNamespace:
+    """The kernels a field of ``cells`` cells runs: compiled if it has more than ``compile_above`` cells
+    (default :data:`DEFAULT_COMPILE_ABOVE`) or if they are warm already, else plain."""
+    limit = DEFAULT_COMPILE_ABOVE if compile_above is None else compile_above
+    if _ready or cells > limit:
+        return compiled()
+    return PLAIN
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel, on tiny 2D fields (the 3D and directed variants
+    have the same argument types); from then on every field runs them.  The planner service runs it in a
+    background thread at boot when its map is above the threshold."""
+    global _ready
+    import numpy as np
+
+    from services.planner.field import NeuralField
+
+    if _ready:
+        return
+    occ = np.zeros((5, 5), dtype=bool)
+    f = NeuralField(occ, (0, 0), compile_above=0)
+    f.path_from((4, 4))  # search, climb
+    f.update([(2, 2)], True)  # invalidate, rebuild_frontier
+    f.update([(2, 2)], False)  # complete (search to exhaustion), decrease
+    t = NeuralField(occ, (0, 0), compile_above=0, cost="time", speed=1.0, current=(0.1, 0.0))
+    t.path_from((4, 4))  # search_directed, climb_directed
+    _ready = True

@@ -1,0 +1,159 @@
+"""The field's kernels plain and compiled give the same fields and paths (services/planner/kernels.py):
+random 2D and 3D maps, resumed starts, incremental updates (invalidate / decrease), climbs, directed costs,
+and a field that changes form mid-life; small maps never import numba (docs/planner.md, "Cold start and
+memory")."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from bench.support.harness import ROOT
+from services.planner import PlanningError, plan
+from services.planner.field import NeuralField
+
+PLAIN = 10**12  # compile_above: this field runs the plain kernels
+COMPILED = 0  # ... the compiled ones
+
+
+def free_cells(occ: np.ndarray, rng: np.random.Generator, k: int) -> list[tuple[int, ...]]:
+    free = np.argwhere(~occ)
+    pick = rng.choice(len(free), size=min(k, len(free)), replace=False)
+    return [tuple(int(v) for v in free[i]) for i in pick]
+
+
+def random_case(seed: int) -> tuple[np.ndarray, np.random.Generator]:
+    rng = np.random.default_rng(seed)
+    shape = (tuple(int(v) for v in rng.integers(8, 40, size=2)) if seed % 2 == 0
+             else tuple(int(v) for v in rng.integers(4, 11, size=3)))
+    return rng.random(shape) < rng.uniform(0.1, 0.35), rng
+
+
+def same(a: NeuralField, b: NeuralField, starts: list[tuple[int, ...]]) -> None:
+    """Both fields answer every start with the same path, length and D (to 1e-9), and agree on the
+    completed distance array."""
+    for s in starts:
+        ra, rb = a.path_from(s), b.path_from(s)
+        assert ra.reached == rb.reached
+        if ra.reached:
+            assert ra.length == pytest.approx(rb.length, abs=1e-9)
+            assert a.distance(s) == pytest.approx(b.distance(s), abs=1e-9)
+            assert np.array_equal(ra.path, rb.path), s
+    da, db = a.distances, b.distances
+    assert np.array_equal(np.isfinite(da), np.isfinite(db))
+    assert np.allclose(da[np.isfinite(da)], db[np.isfinite(db)], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_plain_and_compiled_fields_are_the_same(seed: int) -> None:
+    occ, rng = random_case(seed)
+    goal, *starts = free_cells(occ, rng, 9)
+    a = NeuralField(occ, goal, compile_above=PLAIN)
+    b = NeuralField(occ, goal, compile_above=COMPILED)
+    assert not a.compiled and b.compiled
+    same(a, b, starts)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_incremental_updates_are_the_same(seed: int) -> None:
+    """invalidate + rebuild_frontier (cells blocked) and decrease (cells freed on a complete field), each
+    followed by climbs from random starts, on both forms."""
+    occ, rng = random_case(100 + seed)
+    goal, *starts = free_cells(occ, rng, 6)
+    a = NeuralField(occ, goal, compile_above=PLAIN)
+    b = NeuralField(occ, goal, compile_above=COMPILED)
+    for step in range(6):
+        a.path_from(starts[step % len(starts)])
+        b.path_from(starts[step % len(starts)])
+        cur = a.occupancy
+        cells = [tuple(int(v) for v in c) for c in np.argwhere(np.ones_like(cur))]
+        pick = [cells[i] for i in rng.choice(len(cells), size=max(1, len(cells) // 25), replace=False)]
+        pick = [c for c in pick if c != goal and c not in starts]
+        blocked = step % 2 == 0
+        if not blocked:
+            a.complete()
+            b.complete()
+        a.update(pick, blocked)
+        b.update(pick, blocked)
+        same(a, b, starts)
+
+
+@pytest.mark.parametrize("cost", ["time", "energy"])
+@pytest.mark.parametrize("seed", range(4))
+def test_directed_costs_are_the_same(cost: str, seed: int) -> None:
+    occ, rng = random_case(200 + seed)
+    goal, *starts = free_cells(occ, rng, 6)
+    currents: list[object] = [tuple(rng.uniform(-0.6, 0.6, size=occ.ndim)),
+                              rng.uniform(-0.8, 0.8, size=occ.shape + (occ.ndim,))]
+    for current in currents:
+        for nb in ([None, 16] if occ.ndim == 2 else [None]):
+            kw = dict(cost=cost, speed=1.0, current=current, cell_size=1.5, neighbours=nb)
+            a = NeuralField(occ, goal, compile_above=PLAIN, **kw)  # type: ignore[arg-type]
+            b = NeuralField(occ, goal, compile_above=COMPILED, **kw)  # type: ignore[arg-type]
+            same(a, b, starts)
+
+
+def test_a_field_that_changes_form_mid_life() -> None:
+    """Solved partly plain, then resumed compiled (as after the service's warm-up): the same as plain
+    throughout."""
+    occ, rng = random_case(300)
+    goal, *starts = free_cells(occ, rng, 8)
+    ref = NeuralField(occ, goal, compile_above=PLAIN)
+    mixed = NeuralField(occ, goal, compile_above=PLAIN)
+    mixed.path_from(starts[0])
+    mixed.update(starts[-2:], True)
+    ref.update(starts[-2:], True)
+    mixed._compile_above = COMPILED  # the form is chosen per kernel call
+    assert mixed.compiled
+    same(ref, mixed, starts[:-2])
+
+
+def test_plan_takes_the_threshold_and_refuses_a_bad_one() -> None:
+    occ = np.zeros((6, 6), dtype=bool)
+    r1 = plan(occ, (0, 0), (5, 4), compile_above=PLAIN)
+    r2 = plan(occ, (0, 0), (5, 4), compile_above=COMPILED)
+    assert r1.length == pytest.approx(r2.length, abs=1e-12)
+    for bad in (-1, 1.5, True, "many"):
+        with pytest.raises(PlanningError, match="compile_above"):
+            NeuralField(occ, (0, 0), compile_above=bad)  # type: ignore[arg-type]
+
+
+def run_python(code: str) -> str:
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    return r.stdout.strip()
+
+
+@pytest.mark.process
+def test_a_small_map_never_imports_numba() -> None:
+    """A field at or below the threshold plans, updates and climbs with numba never imported; one above
+    it imports numba."""
+    out = run_python(
+        "import sys, numpy as np\n"
+        "from services.planner import plan\n"
+        "from services.planner.field import NeuralField\n"
+        "occ = np.zeros((30, 30), dtype=bool); occ[10:20, 5:25] = True\n"
+        "f = NeuralField(occ, (29, 29), compile_above=900)\n"
+        "r = f.path_from((0, 0)); f.update([(25, 25)], True); f.complete(); f.update([(25, 25)], False)\n"
+        "t = NeuralField(occ, (29, 29), compile_above=900, cost='time', speed=1.0, current=(0.3, 0.1))\n"
+        "t.path_from((0, 0))\n"
+        "print('numba' in sys.modules, round(r.length, 6))\n"
+        "plan(occ, (0, 0), (29, 29), compile_above=899)\n"
+        "print('numba' in sys.modules)\n")
+    assert out.splitlines() == ["False 50.384776", "True"]
+
+
+@pytest.mark.process
+def test_after_the_warm_up_every_field_runs_compiled() -> None:
+    out = run_python(
+        "from services.planner import kernels\n"
+        "from services.planner.field import NeuralField\n"
+        "import numpy as np\n"
+        "f = NeuralField(np.zeros((4, 4), bool), (0, 0))\n"
+        "a = f.compiled\n"
+        "kernels.warm_up()\n"
+        "print(a, kernels.ready(), f.compiled, NeuralField(np.zeros((4, 4), bool), (0, 0)).compiled)\n")
+    assert out == "False True True True"
