@@ -137,6 +137,10 @@ KEYS: tuple[Key, ...] = (
         _one("planner", "republish"), unit="s", positive=True),
     Key("planner", "max_payload", "int", "size limit of a goal or map update", _one("planner", "max_payload"),
         unit="bytes", lo=1),
+    Key("planner", "compile_above", "int", "a map of more cells plans with the numba-compiled kernels (their "
+        "compilation or cache load started at boot), a smaller one with the plain ones, numba never "
+        "loaded (docs/planner.md, \"Cold start and memory\")", _one("planner", "compile_above"),
+        unit="cells", lo=0),
     # ------------------------------------------------------------------ estimator
     Key("estimator", "rate", "float", "CurrentEstimate publication rate", _one("estimator", "rate"),
         unit="Hz"),

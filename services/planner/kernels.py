@@ -23,6 +23,7 @@ DEFAULT_COMPILE_ABOVE = 40_000
 PLAIN: types.ModuleType = _kernels
 
 _ready = False  # set once warm_up has run every kernel compiled
+_warming = False  # warm_up has started
 
 
 def check_threshold(value: object) -> int:
@@ -52,6 +53,14 @@ def ready() -> bool:
     return _ready
 
 
+def status() -> str:
+    """``plain`` (numba not loaded), ``compiling`` (loaded, or a warm-up under way, not every kernel
+    compiled yet) or ``compiled`` (:func:`warm_up` done): the planner's status field ``kernels``."""
+    if _ready:
+        return "compiled"
+    return "compiling" if _warming or loaded() else "plain"
+
+
 def choose(cells: int, compile_above: int | None = None) -> types.ModuleType | types.SimpleNamespace:
     """The kernels a field of ``cells`` cells runs: compiled if it has more than ``compile_above`` cells
     (default :data:`DEFAULT_COMPILE_ABOVE`) or if they are warm already, else plain."""
@@ -65,18 +74,20 @@ def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel, on tiny 2D fields (the 3D and directed variants
     have the same argument types); from then on every field runs them.  The planner service runs it in a
     background thread at boot when its map is above the threshold."""
-    global _ready
+    global _ready, _warming
     import numpy as np
 
     from services.planner.field import NeuralField
 
     if _ready:
         return
+    _warming = True
     occ = np.zeros((5, 5), dtype=bool)
     f = NeuralField(occ, (0, 0), compile_above=0)
-    f.path_from((4, 4))  # search, climb
+    f.path_from((4, 4))  # search, climb: what a goal needs, first
     f.update([(2, 2)], True)  # invalidate, rebuild_frontier
-    f.update([(2, 2)], False)  # complete (search to exhaustion), decrease
+    f.complete()
+    f.update([(2, 2)], False)  # decrease (on a complete field)
     t = NeuralField(occ, (0, 0), compile_above=0, cost="time", speed=1.0, current=(0.1, 0.0))
     t.path_from((4, 4))  # search_directed, climb_directed
     _ready = True

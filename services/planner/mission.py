@@ -75,6 +75,7 @@ from services.geometry import polyline_distance, remaining_length
 from services.planner.costs import cost_model, path_cost
 from services.planner.field import BufferPool, NeuralField
 from services.planner.inflate import Inflation, radius_cells
+from services.planner.kernels import DEFAULT_COMPILE_ABOVE
 from services.planner.result import PlanResult
 from services.planner.smooth import smooth_path
 
@@ -114,6 +115,9 @@ class PlannerSettings:
     #: clearance``): the field plans on the map inflated by their sum (0: the point vehicle)
     radius: float = 0.0
     clearance: float = 0.0
+    #: [cells] a larger map runs the field's compiled kernels, a smaller one the plain ones
+    #: (services/planner/kernels.py; ``[planner] compile_above``)
+    compile_above: int = DEFAULT_COMPILE_ABOVE
 
 
 @dataclass(slots=True)
@@ -291,9 +295,9 @@ class MissionPlanner:
     def _field(self, cell: tuple[int, ...], cost: str, speed: float,
                current: tuple[float, ...] | None) -> NeuralField:
         if cost == "distance":
-            return NeuralField(self.occ, cell, pool=self._pool)
+            return NeuralField(self.occ, cell, pool=self._pool, compile_above=self.s.compile_above)
         return NeuralField(self.occ, cell, pool=self._pool, cost=cost, speed=speed, current=current,
-                           cell_size=self.s.cell_size)
+                           cell_size=self.s.cell_size, compile_above=self.s.compile_above)
 
     def handle_current(self, est: CurrentEstimate, now: float) -> list[Notice | Plan]:
         """Keep the latest valid estimate; reconsider a time / energy plan when it has changed (module

@@ -24,6 +24,7 @@ import json
 import logging
 import math
 import os
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -60,6 +61,7 @@ from protocol.messages import (
     unknown_fields,
 )
 from protocol.scenario import ScenarioError, load_scenario
+from services.planner import kernels
 from services.planner.mission import MissionPlanner, PlannerSettings
 
 log = logging.getLogger("services.planner")
@@ -123,6 +125,11 @@ def parse_cli(argv: list[str]) -> tuple[PlannerConfig, LogOptions]:
     p.add_argument("--republish", type=positive, default=1.0, help="re-send the plan every S seconds")
     p.add_argument("--max-payload", type=integer(1024, 1 << 28, "bytes"), default=MAX_PAYLOAD,
                    help="input size limit [bytes]")
+    p.add_argument("--compile-above", type=integer(0, 1 << 62, "cells"), metavar="CELLS",
+                   default=kernels.DEFAULT_COMPILE_ABOVE,
+                   help="a map of more cells plans with the numba-compiled kernels, loaded in the background "
+                        "at boot; a smaller one with the plain kernels, numba never imported (default "
+                        "%(default)s; docs/planner.md, \"Cold start and memory\")")
     a = parse_service(p, SERVICE, _join_vectors(argv))
     ns = a.ns
     configure_logging(SERVICE, a.log.level, json=a.log.json, vehicle=a.vehicle)
@@ -159,7 +166,7 @@ def parse_cli(argv: list[str]) -> tuple[PlannerConfig, LogOptions]:
     settings = PlannerSettings(
         cell_size=ns.cell_size or cell, speed=ns.speed or speed, max_speed=ns.max_speed or vmax,
         smooth=ns.smooth, cost=ns.cost, deviation=ns.deviation, tolerance=ns.tolerance, origin=origin,
-        origin_geo=origin_geo, radius=radius, clearance=clearance,
+        origin_geo=origin_geo, radius=radius, clearance=clearance, compile_above=ns.compile_above,
     )
     cfg = PlannerConfig(bus=a.bus, vehicle=a.vehicle,
                         occupancy=occ, settings=settings, state_file=ns.state_file,
@@ -219,6 +226,7 @@ class PlannerService:
                                "origin": list(self.core.origin) if self.core.origin is not None else None,
                                "origin_geo": (list(self.cfg.settings.origin_geo)
                                               if self.cfg.settings.origin_geo is not None else None),
+                               "kernels": kernels.status(),
                                "errors": self.errors, "dropped": self.bus.dropped, **self.core.stats})
 
     def start(self) -> None:
@@ -375,11 +383,10 @@ class PlannerService:
 
 
 def run(cfg: PlannerConfig, stop: object) -> int:
-    from services.planner.field import NeuralField
-
-    # compile / warm the field kernels before announcing presence
-    NeuralField(np.zeros((4,) * cfg.occupancy.ndim, dtype=bool), (0,) * cfg.occupancy.ndim).path_from(
-        (3,) * cfg.occupancy.ndim)
+    if cfg.occupancy.size > cfg.settings.compile_above:
+        # a large map: compile (or load from numba's cache) the kernels while the rest boots; a goal that
+        # comes first waits only for the kernels it needs (docs/planner.md, "Cold start and memory")
+        threading.Thread(target=kernels.warm_up, name="kernels-warm-up", daemon=True).start()
     with open_session(cfg.bus) as session:
         bus = Bus(session, cfg.vehicle, SERVICE, announce=False)
         svc = PlannerService(bus, cfg)
