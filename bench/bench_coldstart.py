@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import shutil
 import statistics
 import subprocess
@@ -50,14 +51,14 @@ from protocol.net import free_port
 
 NAME = "coldstart"
 #: what a fresh clone needs to run the planner
-TREE = ("protocol", "services", "deploy", "scenarios", "maps", "pyproject.toml")
+TREE = ("protocol", "services", "deploy", "sim", "sitl", "scenarios", "maps", "pyproject.toml")
 
 
-def fresh_clone(dst: Path) -> Path:
-    """A copy of the source tree without any ``__pycache__`` (bytecode, numba's cache)."""
+def fresh_clone(dst: Path, tree: Path = ROOT) -> Path:
+    """A copy of the source ``tree`` without any ``__pycache__`` (bytecode, numba's cache)."""
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.nbi", "*.nbc")
     for name in TREE:
-        src = ROOT / name
+        src = tree / name
         if src.is_dir():
             shutil.copytree(src, dst / name, ignore=ignore)
         else:
@@ -156,7 +157,8 @@ class Bench:
             if wait_compiled:
                 def compiled() -> bool:
                     st = query_status(self.session, vehicle, "planner", timeout=2.0)
-                    return st is not None and st.details.get("kernels") == "compiled"
+                    # a planner without the field (an older tree) compiles before it announces itself
+                    return st is not None and st.details.get("kernels", "compiled") == "compiled"
                 wait_for(compiled, timeout, "the compiled kernels", period=0.2)
                 out["compiled_s"] = time.monotonic() - t0
                 out["compiled"] = proc_status(p.pid)
@@ -244,6 +246,76 @@ def threshold_rows() -> list[Row]:
     return rows
 
 
+# -- the demo's onboard services -------------------------------------------------------------------------
+
+
+ONBOARD = ("router", "planner", "estimator", "controller")
+
+
+def demo_memory(tree: Path = ROOT, timeout: float = 240.0) -> dict[str, dict[str, float]]:
+    """The README's demo (``deploy.launch --scenario scenarios/demo.toml --exit-on-arrival``) from ``tree``:
+    per child process (named by the launcher's ``started NAME (pid N)`` lines), the peak VmRSS sampled every
+    0.2 s, its VmHWM at the last sample, its CPU time [s] and how long it was seen [s]."""
+    env = {**os.environ, "PYTHONPATH": str(tree), "PYTHONUNBUFFERED": "1"}
+    p = subprocess.Popen([sys.executable, "-m", "deploy.launch", "--scenario", "scenarios/demo.toml",
+                          "--exit-on-arrival"], cwd=tree, env=env, stdout=subprocess.PIPE,
+                         stderr=subprocess.STDOUT, text=True)
+    pids: dict[str, int] = {}
+    peak: dict[str, dict[str, float]] = {}
+    lines: list[str] = []
+
+    def read() -> None:
+        assert p.stdout is not None
+        for line in p.stdout:
+            lines.append(line)
+            m = re.search(r"started (\w+) \(pid (\d+)\)", line)
+            if m:
+                pids[m.group(1)] = int(m.group(2))
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    hz = os.sysconf("SC_CLK_TCK")
+    deadline = time.monotonic() + timeout
+    try:
+        while p.poll() is None and time.monotonic() < deadline:
+            for name, pid in list(pids.items()):
+                st = proc_status(pid)
+                try:
+                    f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+                    cpu = (int(f[11]) + int(f[12])) / hz
+                except (OSError, IndexError):
+                    continue
+                if st:
+                    d = peak.setdefault(name, {"VmRSS": 0.0, "VmHWM": 0.0, "cpu_s": 0.0,
+                                               "t0": time.monotonic()})
+                    d["wall_s"] = time.monotonic() - d["t0"]
+                    d["VmRSS"] = max(d["VmRSS"], st.get("VmRSS", 0.0))
+                    d["VmHWM"] = max(d["VmHWM"], st.get("VmHWM", 0.0))
+                    d["cpu_s"] = cpu
+            time.sleep(0.2)
+    finally:
+        if p.poll() is None:
+            from deploy import procs
+            procs.stop(p, 20.0)
+        reader.join(5)
+    if p.returncode != 0:
+        raise RuntimeError(f"the demo exited {p.returncode}: {''.join(lines[-20:])}")
+    return peak
+
+
+def demo_rows(tree: Path = ROOT) -> list[Row]:
+    peak = demo_memory(tree)
+    rows = [Row(NAME, f"demo: {name} peak VmRSS", peak[name]["VmRSS"], "MiB",
+                note=f"VmHWM {peak[name]['VmHWM']:.1f} MiB, CPU {peak[name]['cpu_s']:.2f} s in "
+                f"{peak[name]['wall_s']:.0f} s = {100 * peak[name]['cpu_s'] / peak[name]['wall_s']:.1f} % "
+                "of a core (start-up included)")
+            for name in (*ONBOARD, "sim") if name in peak]
+    total = sum(peak[n]["VmRSS"] for n in ONBOARD if n in peak)
+    rows.append(Row(NAME, "demo: onboard services (router, planner, estimator, controller) together, "
+                    "sum of peak VmRSS", total, "MiB", "<= 200", note=verdict(total, 200.0)))
+    return rows
+
+
 # -- the whole benchmark ---------------------------------------------------------------------------------
 
 
@@ -252,7 +324,8 @@ def verdict(value: float, limit: float) -> str:
 
 
 def run(repeats: int = 2, size: int = 1000, quick: bool = False,
-        log: Callable[[str], None] = print) -> list[Row]:
+        log: Callable[[str], None] = print, tree: Path = ROOT) -> list[Row]:
+    """Every row; ``tree``: the source tree measured (a copy of it: e.g. an older checkout)."""
     tmp = Path(tempfile.mkdtemp(prefix="bench-coldstart-"))
     b = Bench(tmp)
     rows: list[Row] = []
@@ -261,7 +334,7 @@ def run(repeats: int = 2, size: int = 1000, quick: bool = False,
         for name, (args, start, goal, wait) in scenarios(tmp, size).items():
             runs: dict[str, list[dict[str, Any]]] = {"fresh": [], "warm": []}
             for i in range(1 if quick and name != "demo" else repeats):
-                clone = fresh_clone(tmp / f"clone{k}")
+                clone = fresh_clone(tmp / f"clone{k}", tree)
                 for state in ("fresh", "warm"):
                     k += 1
                     r = b.run(clone, f"cold{k}", args, start, goal, wait)
@@ -294,7 +367,12 @@ def run(repeats: int = 2, size: int = 1000, quick: bool = False,
                                 f"{statistics.median(r['compiled_s'] for r in runs['fresh']):.1f} s (fresh) "
                                 f"/ {statistics.median(r['compiled_s'] for r in runs['warm']):.1f} s (warm) "
                                 "after the start"))
-        rows += threshold_rows()
+        if tree == ROOT:
+            rows += threshold_rows()
+        if not quick:
+            clone = fresh_clone(tmp / "demo-clone", tree)
+            demo_memory(clone)  # numba's cache filled (an older tree compiles for any map)
+            rows += demo_rows(clone)
     finally:
         b.close()
         shutil.rmtree(tmp, ignore_errors=True)
@@ -307,12 +385,14 @@ def main() -> int:
                     help="fresh clones per map (each: a fresh and a warm run)")
     ap.add_argument("--size", type=int, default=1000, help="side of the large map [cells]")
     ap.add_argument("--quick", action="store_true", help="one clone for the large map")
+    ap.add_argument("--tree", type=Path, default=ROOT,
+                    help="measure a copy of this source tree (default: this one), e.g. an older checkout")
     ap.add_argument("--probe", choices=("plain", "compiled"), help=argparse.SUPPRESS)
     ns = ap.parse_args()
     if ns.probe:
         print(json.dumps(probe(ns.probe)))
         return 0
-    print(rows_table(run(ns.repeats, ns.size, ns.quick)))
+    print(rows_table(run(ns.repeats, ns.size, ns.quick, tree=ns.tree.resolve())))
     return 0
 
 
