@@ -9,6 +9,8 @@ Benchmarks (``--only`` names; ``--list`` prints them):
 - time_field: the neural field with cost "time" vs the distance field (1000^2, 100^3; uniform current and a
            double gyre), Zermelo's shear against its closed-form minimum, a jet crossing's arrival times
            (bench_time_field.py)
+- coldstart: the planner process from start to its first Plan after a fresh install and warm, its RSS, the
+           plain vs compiled kernels' threshold, the demo's onboard RSS per process (bench_coldstart.py)
 - step:    1 m/s step response of the simulated vehicle, both velocity semantics (bench_semantics_step.py)
 - zenoh:   round trip of a small msgpack message through a real router, two sessions (bench_zenoh.py)
 - dvl:     Water Linked report lines parsed per second, one ping of the simulated A50 (bench_dvl.py)
@@ -72,6 +74,11 @@ def b_planner(quick: bool, res: Results) -> None:
 def b_time_field(quick: bool, res: Results) -> None:
     from bench import bench_time_field
     res.rows += bench_time_field.run(repeats=3 if quick else 5, quick=quick)
+
+
+def b_coldstart(quick: bool, res: Results) -> None:
+    from bench import bench_coldstart
+    res.rows += bench_coldstart.run(repeats=1 if quick else 2, quick=quick, log=log)
 
 
 def b_step(quick: bool, res: Results) -> None:
@@ -162,6 +169,7 @@ def from_json(path: Path, markdown: bool) -> int:
 BENCHES: dict[str, tuple[str, Callable[[bool, Results], None]]] = {
     "planner": ("plan() vs skimage MCP_Geometric and python-tcod, 2D and 3D", b_planner),
     "time_field": ("time-cost field vs distance field, Zermelo shear, jet crossing", b_time_field),
+    "coldstart": ("planner start -> first Plan (fresh, warm), RSS, kernel threshold, demo RSS", b_coldstart),
     "step": ("1 m/s step response of the simulator, both velocity semantics", b_step),
     "zenoh": ("Zenoh round trip through a router, put/subscribe and get/queryable", b_zenoh),
     "dvl": ("DVL report parsing and the simulated A50's ping", b_dvl),

@@ -91,6 +91,14 @@ def proc_status(pid: int) -> dict[str, float]:
     return out
 
 
+def llvm_mapped(pid: int) -> bool:
+    """Whether numba's LLVM (llvmlite's shared library) is mapped into ``pid``."""
+    try:
+        return "llvmlite" in Path(f"/proc/{pid}/maps").read_text()
+    except OSError:
+        return False
+
+
 class Bench:
     """A router and an observing session shared by the runs."""
 
@@ -164,6 +172,7 @@ class Bench:
                 out["compiled"] = proc_status(p.pid)
             st = query_status(self.session, vehicle, "planner", timeout=2.0)
             out["kernels"] = st.details.get("kernels") if st is not None else None
+            out["llvm"] = llvm_mapped(p.pid)
         finally:
             stop.set()
             nav.join(2)
@@ -341,7 +350,7 @@ def run(repeats: int = 2, size: int = 1000, quick: bool = False,
                     log(f"{name} {state} #{i + 1}: up {r['up_s']:.2f} s, plan {r['plan_s']:.2f} s, "
                         f"RSS idle {r['idle'].get('VmRSS', 0):.0f} MiB, after the plan "
                         f"{r['planned'].get('VmRSS', 0):.0f} MiB (HWM {r['planned'].get('VmHWM', 0):.0f}), "
-                        f"kernels {r['kernels']}"
+                        f"kernels {r['kernels']}, LLVM mapped {r['llvm']}"
                         + (f"; compiled at {r['compiled_s']:.1f} s, RSS {r['compiled'].get('VmRSS', 0):.0f}"
                            f" MiB" if 'compiled_s' in r else ""))
                     runs[state].append(r)
