@@ -4,14 +4,15 @@
 
 Runs the planner service as a process (``python -m services.planner``, as the launcher does) against a
 router on a free loopback port, from a fresh copy of the source tree (no ``__pycache__``: the state of a
-fresh clone after ``pip install -e .``; numba's cache then lives in the copy's
-``services/planner/__pycache__``, the default for an installed package, so the first run is a fresh install
-and the second on the same copy a warm start).  A navigation publisher puts the vehicle at the start at
-20 Hz from before the process starts; once the planner announces itself one goal is sent.  Measured: the
-time from ``Popen`` to the planner's presence and to its first Plan of the goal; VmRSS when it is up (idle)
-and VmRSS / VmHWM after the plan (/proc/PID/status), and for a map above ``compile_above`` again once its
-status says ``kernels: compiled``.  Maps: the demo scenario (30 x 30 cells: the plain kernels, numba never
-loaded) and a ``--size`` square map with 20 % random 3 x 3 blocks (the compiled kernels).
+fresh clone after ``pip install -e .``).  numba's cache then lives in the copy's
+``services/planner/__pycache__`` (the default for an installed package) and Python writes its bytecode
+next to the sources, so the first run is a fresh install and the second on the same copy a warm start.  A
+navigation publisher puts the vehicle at the start at 20 Hz from before the process starts; once the planner
+announces itself one goal is sent.  Measured: the time from ``Popen`` to the planner's presence and to its
+first Plan of the goal; VmRSS when it is up (idle) and VmRSS / VmHWM after the plan (/proc/PID/status), and
+for a map above ``compile_above`` again once its status says ``kernels: compiled``.  Maps: the demo scenario
+(30 x 30 cells: the plain kernels, numba never loaded) and a ``--size`` square map with 20 % random 3 x 3
+blocks (the compiled kernels).  The README's demo (``deploy.launch``): peak VmRSS and CPU of each process.
 
 The threshold between the two forms (``--probe``, a child process per form): the plain kernels' time per
 settled cell, and the compiled ones' per cell plus their load (numba import and cache load in a new
@@ -91,6 +92,17 @@ def proc_status(pid: int) -> dict[str, float]:
     return out
 
 
+#: variables that would make a run unlike an installed package's: numba's cache elsewhere, no bytecode
+#: written (a real first start writes it, the next one reads it)
+UNSET = ("NUMBA_CACHE_DIR", "PYTHONPYCACHEPREFIX", "PYTHONDONTWRITEBYTECODE")
+
+
+def child_env(tree: Path) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k not in UNSET}
+    env.update(PYTHONPATH=str(tree), PYTHONUNBUFFERED="1")
+    return env
+
+
 def llvm_mapped(pid: int) -> bool:
     """Whether numba's LLVM (llvmlite's shared library) is mapped into ``pid``."""
     try:
@@ -137,8 +149,7 @@ class Bench:
 
         nav = threading.Thread(target=navigate, daemon=True)
         nav.start()
-        env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "PYTHONPYCACHEPREFIX")}
-        env.update(PYTHONPATH=str(clone), PYTHONUNBUFFERED="1")
+        env = child_env(clone)
         log = open(self.tmp / f"{vehicle}.log", "ab")
         t0 = time.monotonic()
         p = subprocess.Popen([sys.executable, "-m", "services.planner", *args, "--vehicle", vehicle,
@@ -265,7 +276,7 @@ def demo_memory(tree: Path = ROOT, timeout: float = 240.0) -> dict[str, dict[str
     """The README's demo (``deploy.launch --scenario scenarios/demo.toml --exit-on-arrival``) from ``tree``:
     per child process (named by the launcher's ``started NAME (pid N)`` lines), the peak VmRSS sampled every
     0.2 s, its VmHWM at the last sample, its CPU time [s] and how long it was seen [s]."""
-    env = {**os.environ, "PYTHONPATH": str(tree), "PYTHONUNBUFFERED": "1"}
+    env = child_env(tree)
     p = subprocess.Popen([sys.executable, "-m", "deploy.launch", "--scenario", "scenarios/demo.toml",
                           "--exit-on-arrival"], cwd=tree, env=env, stdout=subprocess.PIPE,
                          stderr=subprocess.STDOUT, text=True)
