@@ -148,12 +148,20 @@ def test_a_small_map_never_imports_numba() -> None:
 
 @pytest.mark.process
 def test_after_the_warm_up_every_field_runs_compiled() -> None:
+    """The warm-up compiles every kernel; the helpers are inlined into them (never compiled on their own:
+    their dispatchers have no signature); then even a small field runs compiled."""
     out = run_python(
-        "from services.planner import kernels\n"
+        "from services.planner import kernels, _jit, _kernels\n"
         "from services.planner.field import NeuralField\n"
         "import numpy as np\n"
         "f = NeuralField(np.zeros((4, 4), bool), (0, 0))\n"
-        "a = f.compiled\n"
+        "a = (f.compiled, kernels.status())\n"
         "kernels.warm_up()\n"
-        "print(a, kernels.ready(), f.compiled, NeuralField(np.zeros((4, 4), bool), (0, 0)).compiled)\n")
-    assert out == "False True True True"
+        "K = kernels.compiled()\n"
+        "tags = {n: _jit.options(o) for n, o in vars(_kernels).items() if _jit.options(o) is not None}\n"
+        "kern = [n for n, o in tags.items() if not o]\n"
+        "inl = [n for n, o in tags.items() if o.get('inline') == 'always']\n"
+        "print(*a, kernels.status(), f.compiled, NeuralField(np.zeros((4, 4), bool), (0, 0)).compiled)\n"
+        "print(len(kern), all(getattr(K, n).signatures for n in kern), len(inl) > 10,\n"
+        "      any(getattr(K, n).signatures for n in inl))\n")
+    assert out.splitlines() == ["False plain compiled True True", "7 True True False"]
