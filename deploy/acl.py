@@ -6,7 +6,8 @@
 (and any more given), and each of them may watch and inject only under ``uuv/V/**``, exactly
 the keys its job needs (the same per-key rights as deploy/zenohd-secure.json5, with the
 vehicle id spelled out instead of ``*``). Viewers and fleet operators are fleet-wide: viewers
-watch every vehicle, fleet operators also send goals, map updates, cancels and resumes to every vehicle.
+watch every vehicle, fleet operators also send goals, map updates, cancels, resumes and current
+fields to every vehicle.
 
 :func:`fleet_router_config` wraps it into a whole router configuration (zenohd json5; JSON is
 valid json5), written by ``python -m deploy.make_secrets DIR --vehicle uuv1 ... --acl FILE``.
@@ -31,7 +32,7 @@ SERVICE_PUTS: dict[str, Callable[[str], list[str]]] = {
     "dvl": lambda v: [keys.dvl(v)],
 }
 OPERATOR_PUTS: Callable[[str], list[str]] = lambda v: [  # noqa: E731
-    keys.goal(v), keys.map_update(v), keys.cancel(v), keys.resume(v)]
+    keys.goal(v), keys.map_update(v), keys.cancel(v), keys.resume(v), keys.current_field(v)]
 WATCH = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query", "query"]
 DELIVER = ["put", "delete", "reply", "query", "declare_subscriber", "declare_queryable",
            "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"]

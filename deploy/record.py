@@ -16,6 +16,7 @@ recorded order, with the recorded gaps divided by ``speed``.
 
 from __future__ import annotations
 
+import base64
 import json
 import math
 import queue
@@ -35,9 +36,9 @@ from mcap.writer import Writer
 from deploy.foxglove_map import SCHEMAS as FOXGLOVE_SCHEMAS
 from deploy.foxglove_map import FoxgloveMapper
 from protocol import keys
-from protocol.codec import ENCODING, decode, encode
+from protocol.codec import ENCODING, MAX_PAYLOAD, decode, encode
 from protocol.errors import ProtocolError
-from protocol.messages import Message
+from protocol.messages import FIELD_MAX_PAYLOAD, CurrentField, Message
 from protocol.scenario import Scenario
 
 
@@ -73,7 +74,7 @@ def decode_keyed(key: str, payload: bytes) -> Message | None:
     if cls is None:
         return None
     try:
-        return decode(cls, payload)
+        return decode(cls, payload, max_bytes=FIELD_MAX_PAYLOAD if cls is CurrentField else MAX_PAYLOAD)
     except ProtocolError:
         return None
 
@@ -94,6 +95,8 @@ def _json_type(tp: Any) -> dict[str, Any]:
         return {"type": "boolean"}
     if tp is str:
         return {"type": "string"}
+    if tp is bytes:  # CurrentField.data: base64 text in JSON
+        return {"type": "string", "contentEncoding": "base64"}
     if origin is tuple:
         item = args[0] if args else Any
         return {"type": "array", "items": _json_type(item)}
@@ -113,6 +116,13 @@ def json_schema(cls: type[Message]) -> dict[str, Any]:
             required.append(f.name)
     return {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": cls.KIND,
             "type": "object", "properties": props, "required": required}
+
+
+def _json_bytes(v: Any) -> str:
+    """Bytes in a message (CurrentField.data) as base64 text, the form the message reads back."""
+    if isinstance(v, (bytes, bytearray, memoryview)):
+        return base64.b64encode(bytes(v)).decode("ascii")
+    raise TypeError(f"{type(v).__name__} is not JSON serialisable")
 
 
 # --------------------------------------------------------------------------- writing
@@ -148,7 +158,7 @@ class McapRecorder:
 
     def _add(self, ch: int, obj: dict[str, Any], log_time: float, publish_time: float) -> None:
         self._seq += 1
-        data = json.dumps(obj, separators=(",", ":")).encode()
+        data = json.dumps(obj, separators=(",", ":"), default=_json_bytes).encode()
         self._w.add_message(ch, log_time=int(log_time * 1e9), data=data,
                             publish_time=int(publish_time * 1e9), sequence=self._seq)
 

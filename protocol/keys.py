@@ -69,6 +69,12 @@ def current(vehicle: str) -> str:
     return _k(vehicle, "current")
 
 
+def current_field(vehicle: str) -> str:
+    """A water-current field (CurrentField: a forecast, a model, a file) for the planner's time / energy
+    goals, put by an operator's tool (``python -m deploy.current_field``)."""
+    return _k(vehicle, "current_field")
+
+
 def setpoint(vehicle: str) -> str:
     return _k(vehicle, "setpoint")
 
@@ -92,7 +98,8 @@ def dvl(vehicle: str) -> str:
 #: and ``alive`` (liveliness tokens, no payload). A new key gets its entry here or a test fails.
 PAYLOADS: dict[Callable[[str], str], str] = {
     goal: "Goal", map_update: "MapUpdate", cancel: "Cancel", resume: "Resume", plan: "Plan",
-    nav: "NavState", origin: "Origin", current: "CurrentEstimate", setpoint: "Setpoint",
+    nav: "NavState", origin: "Origin", current: "CurrentEstimate", current_field: "CurrentField",
+    setpoint: "Setpoint",
     event: "Event", truth: "Truth", dvl: "Dvl",
 }
 

@@ -12,10 +12,14 @@ compatibility); :func:`unknown_fields` lists them so a service can warn once.
 
 from __future__ import annotations
 
+import base64
+import binascii
 import math
 from dataclasses import dataclass, field, fields
 from enum import Enum
 from typing import Any, ClassVar, TypeVar
+
+import numpy as np
 
 from protocol.errors import ProtocolError
 
@@ -102,6 +106,7 @@ EVENT_KINDS = (
     "override",
     "resumed",
     "dvl",
+    "current_field",
 )
 
 T = TypeVar("T", bound="Message")
@@ -383,9 +388,14 @@ class Plan(Message):
     heading: float | None = None  # [deg] the goal's heading, None: the vehicle keeps its own
     cost: str | None = None  # the planning cost (PLAN_COSTS); None: distance (a sender before the field)
     current: Vec | None = None  # [m/s] the uniform current a time / energy plan assumed
+    #: the id of the CurrentField a time / energy plan was solved in (``current`` is then the field's value
+    #: at the plan's start); None: the uniform ``current`` (a reader before the field ignores it)
+    current_field: str | None = None
 
     def __post_init__(self) -> None:
         Message.__post_init__(self)
+        if self.current_field is not None:
+            check_str("current_field", self.current_field)
         if self.heading is not None:
             object.__setattr__(self, "heading", check_heading("heading", self.heading))
         if self.cost is not None:
@@ -717,3 +727,94 @@ class Dvl(Message):
             raise _fail("status", f"expected an integer, got {self.status!r:.40}")
         if self.position_std is not None:
             object.__setattr__(self, "position_std", check_float("position_std", self.position_std, lo=0.0))
+
+
+#: CurrentField limits (docs/ICD.md, "CurrentField"): float32 values in all (nodes x components), i.e. a
+#: payload of up to 16 MiB; the fastest current accepted [m/s]; nodes per axis at least
+MAX_FIELD_VALUES = 1 << 22
+MAX_FIELD_SPEED = 10.0
+#: [bytes] the input limit the planner applies to a CurrentField (its values plus the other fields)
+FIELD_MAX_PAYLOAD = 4 * MAX_FIELD_VALUES + 65536
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class CurrentField(Message):
+    """A water-current field for the planner's ``time`` / ``energy`` goals (docs/ICD.md, "CurrentField").
+
+    A regular grid of ``shape`` nodes (2 or 3 axes, each >= 2; the map's axes x north, y east[, z down]),
+    node ``(i, j[, k])`` at ``origin + (i, j[, k]) * spacing`` [m] in the local NED frame (its own grid,
+    placed like a map; the planner resamples it onto its cells); ``data`` the current at every node
+    [m/s], components along the same axes, as float32 little-endian bytes in C order of shape
+    ``shape + (len(shape),)``; ``id`` names it (echoed as ``Plan.current_field``); ``source`` where it
+    comes from (``forecast``, ``model``, ``file``, ...); ``valid_until`` [UNIX s] after which it is not
+    used (None: until replaced). In a JSON recording ``data`` is base64 text (read back as bytes)."""
+
+    KIND: ClassVar[str] = "CurrentField"
+    id: str
+    shape: tuple[int, ...]
+    origin: Vec
+    spacing: Vec
+    data: bytes
+    source: str = "forecast"
+    valid_until: float | None = None
+
+    def __post_init__(self) -> None:
+        Message.__post_init__(self)
+        check_str("id", self.id)
+        check_str("source", self.source, max_len=64)
+        if self.valid_until is not None:
+            object.__setattr__(self, "valid_until", check_float("valid_until", self.valid_until, lo=0.0))
+        shp = self.shape
+        if isinstance(shp, (str, bytes)) or not isinstance(shp, (list, tuple)) or len(shp) not in (2, 3):
+            raise _fail("shape", f"expected 2 or 3 node counts such as [50, 40], got {shp!r:.40}")
+        if not all(isinstance(n, int) and not isinstance(n, bool) and 2 <= n <= MAX_FIELD_VALUES
+                   for n in shp):
+            raise _fail("shape", f"every axis needs an integer of at least 2 nodes, got {list(shp)!r:.60}")
+        shp = tuple(int(n) for n in shp)
+        ndim = len(shp)
+        count = math.prod(shp) * ndim
+        if count > MAX_FIELD_VALUES:
+            raise _fail("shape", f"{' x '.join(map(str, shp))} nodes x {ndim} components = {count} values "
+                                 f"exceed the limit of {MAX_FIELD_VALUES}; send a coarser grid")
+        object.__setattr__(self, "shape", shp)
+        object.__setattr__(self, "origin", check_vec("origin", self.origin, (ndim,)))
+        spacing = check_vec("spacing", self.spacing, (ndim,))
+        if min(spacing) <= 0.0:
+            raise _fail("spacing", f"node spacings must be > 0 [m], got {list(spacing)}")
+        object.__setattr__(self, "spacing", spacing)
+        raw = self.data
+        if isinstance(raw, str):  # a JSON recording's base64 text
+            try:
+                raw = base64.b64decode(raw, validate=True)
+            except (binascii.Error, ValueError):
+                raise _fail("data", "text is not base64 (a JSON recording's form)") from None
+        if not isinstance(raw, (bytes, bytearray, memoryview)):
+            raise _fail("data", f"expected bytes (float32 little-endian), got {type(raw).__name__}")
+        raw = bytes(raw)
+        if len(raw) != 4 * count:
+            raise _fail("data", f"expected {4 * count} bytes ({count} float32: {' x '.join(map(str, shp))} "
+                                f"nodes x {ndim} components), got {len(raw)}")
+        vals = np.frombuffer(raw, dtype="<f4").reshape(shp + (ndim,))
+        if not np.all(np.isfinite(vals)):
+            bad = np.argwhere(~np.isfinite(vals))[0]
+            raise _fail("data", f"non-finite value (NaN or inf) at node {bad[:-1].tolist()}; every "
+                                "component must be a finite number (fill land with 0)")
+        top = float(np.sqrt((vals.astype(np.float64) ** 2).sum(axis=-1)).max())
+        if top > MAX_FIELD_SPEED:
+            raise _fail("data", f"a current of {top:.3g} m/s exceeds the limit of {MAX_FIELD_SPEED:g} m/s")
+        object.__setattr__(self, "data", raw)
+
+    def values(self) -> np.ndarray:
+        """The field as a read-only float32 array of shape ``shape + (ndim,)`` [m/s]."""
+        return np.frombuffer(self.data, dtype="<f4").reshape(self.shape + (len(self.shape),))
+
+    @classmethod
+    def from_array(cls, values: object, *, stamp: float, id: str, origin: Vec, spacing: Vec,
+                   source: str = "forecast", valid_until: float | None = None) -> CurrentField:
+        """A CurrentField from an array of shape ``nodes + (ndim,)`` [m/s] (converted to float32)."""
+        a = np.asarray(values, dtype=np.float64)
+        if a.ndim not in (3, 4) or a.shape[-1] != a.ndim - 1:
+            raise _fail("data", f"expected an array of shape nodes + (ndim,), got {a.shape}")
+        return cls(stamp=stamp, id=id, shape=tuple(int(n) for n in a.shape[:-1]), origin=tuple(origin),
+                   spacing=tuple(spacing), data=a.astype("<f4").tobytes(), source=source,
+                   valid_until=valid_until)

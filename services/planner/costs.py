@@ -211,3 +211,44 @@ def heuristic_planes(model: CostModel, offsets: NDArray[np.int64]) -> NDArray[np
     out[:, :ndim] = lam
     return out
 
+
+
+def field_on_grid(values: object, origin: object, spacing: object, shape: tuple[int, ...],
+                  grid_origin: object, cell_size: float) -> NDArray[np.float64]:
+    """A current field given on its own regular grid resampled onto a map's cell centres (multilinear).
+
+    ``values`` has shape ``nodes + (ndim,)`` [m/s], node n at ``origin + n * spacing`` [m]; the map has
+    ``shape`` cells, cell c centred at ``grid_origin + c * cell_size`` [m]. Returns ``shape + (ndim,)``
+    (float64). Raises :class:`PlanningError` when the dimensions differ or the field's nodes do not cover
+    every cell centre (the map's extent and the field's, axis by axis, in the message)."""
+    v = np.asarray(values, dtype=np.float64)
+    ndim = len(shape)
+    if v.ndim != ndim + 1 or v.shape[-1] != ndim:
+        raise PlanningError(f"the field is {v.ndim - 1}D with {v.shape[-1]} components, the map {ndim}D; "
+                            f"send a {ndim}D field")
+    o = np.asarray(origin, dtype=np.float64)
+    sp = np.asarray(spacing, dtype=np.float64)
+    g0 = np.asarray(grid_origin, dtype=np.float64)
+    axes: list[tuple[NDArray[np.int64], NDArray[np.float64]]] = []
+    for k in range(ndim):
+        centres = g0[k] + np.arange(shape[k]) * cell_size
+        f = (centres - o[k]) / sp[k]  # fractional node coordinate of each cell centre
+        top = v.shape[k] - 1
+        lo, hi = float(centres[0]), float(centres[-1])
+        if f[0] < -1e-6 or f[-1] > top + 1e-6:
+            raise PlanningError(
+                f"the field does not cover the map: along axis {k} the map's cell centres span "
+                f"[{lo:g}, {hi:g}] m, the field's nodes [{o[k]:g}, {o[k] + top * sp[k]:g}] m")
+        f = np.clip(f, 0.0, float(top))
+        i0 = np.minimum(np.floor(f).astype(np.int64), top - 1)
+        axes.append((i0, f - i0))
+    out = np.zeros(tuple(shape) + (ndim,))
+    for corner in itertools.product((0, 1), repeat=ndim):
+        idx = np.ix_(*[i0 + c for (i0, _), c in zip(axes, corner, strict=True)])
+        w = np.ones(tuple(shape))
+        for k, ((_, a), c) in enumerate(zip(axes, corner, strict=True)):
+            shp = [1] * ndim
+            shp[k] = shape[k]
+            w = w * (a if c else 1.0 - a).reshape(shp)
+        out += w[..., None] * v[idx]
+    return out

@@ -48,6 +48,13 @@ and the current it assumed. Re-planning for the current (:meth:`MissionPlanner.h
 estimate has moved more than ``current_threshold`` from the one last checked, at most once per
 ``current_interval``; the new plan is adopted only if it is cheaper, under the new estimate, than the
 current plan's path by more than ``current_gain`` (a fraction) -- so two near-equal plans never flip.
+
+A current field (:meth:`MissionPlanner.handle_field`, message CurrentField; docs/planner.md, "A current
+field"): resampled onto the map's cells, it replaces the uniform estimate for time / energy goals while it
+is valid (until its ``valid_until``); one that does not match the map's dimension or does not cover the map
+is refused with one event and changes nothing. A new field, or its expiry, is reconsidered by the same rules
+(the largest change over the cells against ``current_threshold``, ``current_interval``, ``current_gain``);
+a reconsideration the interval holds back is made by :meth:`MissionPlanner.tick` once it has passed.
 """
 
 from __future__ import annotations
@@ -64,6 +71,7 @@ from protocol.messages import (
     ARRIVAL_TOLERANCE,
     Cancel,
     CurrentEstimate,
+    CurrentField,
     Goal,
     MapUpdate,
     NavState,
@@ -72,10 +80,10 @@ from protocol.messages import (
     Plan,
 )
 from services.geometry import polyline_distance, remaining_length
-from services.planner.costs import cost_model, path_cost
+from services.planner.costs import cost_model, field_on_grid, path_cost
 from services.planner.field import BufferPool, NeuralField
 from services.planner.inflate import Inflation, radius_cells
-from services.planner.result import PlanResult
+from services.planner.result import PlanningError, PlanResult
 from services.planner.smooth import smooth_path
 
 _goal_ids = itertools.count(1)
@@ -116,6 +124,20 @@ class PlannerSettings:
     clearance: float = 0.0
 
 
+@dataclass(frozen=True, slots=True)
+class _Field:
+    """A CurrentField in force, resampled onto the map's cells (``values``: grid + (ndim,) [m/s])."""
+
+    id: str
+    stamp: float
+    source: str
+    valid_until: float | None
+    values: np.ndarray
+
+
+Assumed = tuple[float, ...] | np.ndarray  # a uniform current (ndim,) or a field grid + (ndim,) [m/s]
+
+
 @dataclass(slots=True)
 class _Active:
     goal: Goal
@@ -130,8 +152,10 @@ class _Active:
     backoff: float = 0.0
     best_length: float = math.inf  # [m] the shortest plan for this goal since the last reset
     cost: str = "distance"
-    assumed: tuple[float, ...] | None = None  # [m/s] the current the field was solved in (time / energy)
-    checked: tuple[float, ...] | None = None  # [m/s] the estimate last reconsidered against
+    assumed: Assumed | None = None  # [m/s] the current the field was solved in (time / energy)
+    field_id: str | None = None  # the CurrentField ``assumed`` is (None: the uniform estimate)
+    checked: Assumed | None = None  # [m/s] the current (estimate or field) last reconsidered against
+    checked_field: str | None = None  # the CurrentField id last reconsidered against (None: the estimate)
     last_current: float = -math.inf  # [s] when the plan was last reconsidered for the current
     total: float = math.nan  # the plan's cost when published (time [s], energy, or length [cells])
 
@@ -167,6 +191,8 @@ class MissionPlanner:
         self.ekf_origin: Origin | None = None
         #: [m/s] the latest valid current estimate (map axes, ndim components); None before the first
         self.current: tuple[float, ...] | None = None
+        #: the latest valid CurrentField, resampled onto the map (None: none, or it expired)
+        self.cfield: _Field | None = None
         self.stats = {"goals": 0, "rejected": 0, "plans": 0, "map_updates": 0, "reached": 0}
 
     # ----------------------------------------------------------------- geometry
@@ -262,7 +288,7 @@ class MissionPlanner:
                                        "free cell of the map; move it into free water first")
         cost = goal.cost or self.s.cost
         speed = goal.speed if goal.speed is not None else self.s.speed
-        assumed = self._current_now() if cost != "distance" else None
+        assumed, fid = self._assumed(now) if cost != "distance" else (None, None)
         fld = self._field(cell, cost, speed, assumed)
         res, ms = self._timed(lambda: fld.path_from(start))
         if not res.reached:
@@ -275,7 +301,7 @@ class MissionPlanner:
         goal = replace(goal, id=gid, speed=goal.speed if goal.speed is not None else self.s.speed)
         old = self.active
         self.active = _Active(goal=goal, goal_id=gid, cell=cell, field=fld, cost=cost, assumed=assumed,
-                              checked=assumed)
+                              field_id=fid, checked=assumed, checked_field=fid)
         if old is not None:  # its acceptance ends here (also when the same id is sent again)
             outs.append(Notice(kind="goal_cancelled", message=f"goal {old.goal_id} replaced by {gid}",
                             goal_id=old.goal_id))
@@ -288,8 +314,15 @@ class MissionPlanner:
     def _current_now(self) -> tuple[float, ...]:
         return self.current if self.current is not None else (0.0,) * self.ndim
 
+    def _assumed(self, now: float) -> tuple[Assumed, str | None]:
+        """The current a time / energy plan is solved in now: the valid field's, else the estimate."""
+        f = self.cfield
+        if f is not None and (f.valid_until is None or now <= f.valid_until):
+            return f.values, f.id
+        return self._current_now(), None
+
     def _field(self, cell: tuple[int, ...], cost: str, speed: float,
-               current: tuple[float, ...] | None) -> NeuralField:
+               current: Assumed | None) -> NeuralField:
         if cost == "distance":
             return NeuralField(self.occ, cell, pool=self._pool)
         return NeuralField(self.occ, cell, pool=self._pool, cost=cost, speed=speed, current=current,
@@ -302,29 +335,75 @@ class MissionPlanner:
             return []
         v = tuple(float(x) for x in est.velocity[: self.ndim])
         self.current = v + (0.0,) * (self.ndim - len(v))
+        return self._reconsider(now)
+
+    def handle_field(self, msg: CurrentField, now: float) -> list[Notice | Plan]:
+        """Adopt a CurrentField for time / energy goals (resampled onto the map), or refuse it with one
+        ``current_field`` warning and change nothing (module docstring, "A current field")."""
+        old = self.cfield
+        if old is not None and old.id == msg.id and old.stamp == msg.stamp:
+            return []  # the same field re-sent: already in force
+        data = {"id": msg.id, "source": msg.source}
+        problem = self._no_origin()
+        if problem is None and msg.valid_until is not None and msg.valid_until < now:
+            problem = f"it expired at {msg.valid_until:.3f} (valid_until), {now - msg.valid_until:.1f} s ago"
+        values = None
+        if problem is None:
+            try:
+                values = field_on_grid(msg.values(), msg.origin, msg.spacing,
+                                       tuple(int(n) for n in self.occ.shape), self._o(), self.s.cell_size)
+            except PlanningError as exc:
+                problem = str(exc)
+        if problem is not None or values is None:
+            return [Notice(kind="current_field", level="warning",
+                           message=f"current field {msg.id} refused: {problem}; the planner keeps "
+                                   + (f"field {old.id}" if old is not None else "the current estimate"),
+                           data={**data, "accepted": False})]
+        values.setflags(write=False)
+        self.cfield = _Field(id=msg.id, stamp=msg.stamp, source=msg.source, valid_until=msg.valid_until,
+                             values=values)
+        top = float(np.sqrt((values * values).sum(axis=-1)).max())
+        until = "" if msg.valid_until is None else f", valid until {msg.valid_until:.3f}"
+        outs: list[Notice | Plan] = [Notice(
+            kind="current_field",
+            message=f"current field {msg.id} ({msg.source}, {' x '.join(map(str, msg.shape))} nodes) in "
+                    f"force for time / energy goals: up to {top:.3f} m/s over the map{until}",
+            data={**data, "accepted": True, "max_speed": round(top, 4), "shape": list(msg.shape),
+                  "valid_until": msg.valid_until})]
+        return outs + self._reconsider(now)
+
+    def _reconsider(self, now: float) -> list[Notice | Plan]:
+        """Re-plan a time / energy goal in the current of now (field or estimate) when it differs from the
+        one last checked by more than ``current_threshold`` somewhere on the map, at most once per
+        ``current_interval``; adopt the new plan only if it beats the kept path's cost in that current by
+        more than ``current_gain``."""
         a = self.active
         if a is None or a.plan is None or a.cost == "distance" or a.checked is None:
             return []
-        if math.dist(self.current, a.checked) <= self.s.current_threshold \
-                or now - a.last_current < self.s.current_interval:
+        cur, fid = self._assumed(now)
+        if cur is a.checked or now - a.last_current < self.s.current_interval:
+            return []  # unchanged, or too soon: a changed estimate comes again, a changed field is taken
+            # up by tick()
+        if _largest_change(cur, a.checked) <= self.s.current_threshold:
+            a.checked_field = fid  # near-equal: nothing to re-plan (e.g. a field re-sent under a new id)
             return []
         pos = self._vehicle_position(now)
         start = self._start_cell(pos) if pos is not None else None
         if pos is None or start is None:
             return []
-        a.last_current, a.checked = now, self.current
+        a.last_current, a.checked, a.checked_field = now, cur, fid
         speed = a.goal.speed if a.goal.speed is not None else self.s.speed
-        fld = self._field(a.cell, a.cost, speed, self.current)
+        fld = self._field(a.cell, a.cost, speed, cur)
         res, ms = self._timed(lambda: fld.path_from(start))
         if not res.reached:
             return []  # the kept plan stays; the vehicle's own re-plans report a lost path
         old = a.field.path_from(start)
-        model = cost_model(a.cost, tuple(int(n) for n in self.occ.shape), speed=speed, current=self.current,
+        model = cost_model(a.cost, tuple(int(n) for n in self.occ.shape), speed=speed, current=cur,
                            cell_size=self.s.cell_size)
         old_cost = path_cost(model, old.path) if old.reached else math.inf
         if not res.total < (1.0 - self.s.current_gain) * old_cost:
             return []
-        a.field, a.assumed = fld, self.current
+        a.field, a.assumed, a.field_id = fld, cur, fid
         return self._publish_plan(res.path, ms, now, "current", pos, res.total)
 
     def _goal_problem(self, goal: Goal) -> str | None:
@@ -439,10 +518,14 @@ class MissionPlanner:
         length = sum(math.dist(p, q) for p, q in zip(wps, wps[1:], strict=False))  # [m]
         a.seq += 1
         speed = a.goal.speed if a.goal.speed is not None else self.s.speed
+        assumed = a.assumed
+        if isinstance(assumed, np.ndarray):  # a field: its value at the plan's first cell
+            first = tuple(int(x) for x in np.asarray(path)[0])
+            assumed = tuple(float(x) for x in assumed[first])
         a.plan = Plan(stamp=now, goal_id=a.goal_id, waypoints=tuple(wps), length=length,
                       method="field+smooth" if self.s.smooth else "field", speed=speed, seq=a.seq,
                       reason=reason, planning_ms=ms, heading=a.goal.heading, cost=a.cost,
-                      current=a.assumed)
+                      current=assumed, current_field=a.field_id)
         a.total = total
         a.last_replan = now
         self._pace(a, reason, length)
@@ -481,7 +564,23 @@ class MissionPlanner:
         return self._publish_plan(res.path, ms, now, reason, pos, res.total)
 
     def tick(self, now: float) -> list[Notice | Plan]:
-        """Periodic work: give up on a goal that waited too long for a vehicle position."""
+        """Periodic work: give up on a goal that waited too long for a vehicle position; drop an expired
+        current field; reconsider a plan for a field the interval held back."""
+        outs: list[Notice | Plan] = []
+        f = self.cfield
+        if f is not None and f.valid_until is not None and now > f.valid_until:
+            self.cfield = None
+            outs.append(Notice(kind="current_field", level="warning",
+                               message=f"current field {f.id} expired (valid_until {f.valid_until:.3f}); "
+                                       "time / energy goals are planned in the current estimate again",
+                               data={"id": f.id, "source": f.source, "accepted": False, "expired": True}))
+        a = self.active
+        if a is not None and a.cost != "distance" and a.checked is not None \
+                and a.checked_field != (self.cfield.id if self.cfield is not None else None):
+            outs += self._reconsider(now)
+        return outs + self._tick_pending(now)
+
+    def _tick_pending(self, now: float) -> list[Notice | Plan]:
         if self.pending is not None and now > self.pending[1]:
             goal, _ = self.pending
             self.pending = None
@@ -593,5 +692,11 @@ class MissionPlanner:
 
 
 # --------------------------------------------------------------------------- geometry helpers
+def _largest_change(a: Assumed, b: Assumed) -> float:
+    """The largest |a - b| [m/s] over the map's cells (a uniform current broadcasts against a field)."""
+    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
+    return float(np.sqrt((d * d).sum(axis=-1)).max())
+
+
 def _fmt(p: tuple[float, ...]) -> str:
     return "[" + ", ".join(f"{x:g}" for x in p) + "]"

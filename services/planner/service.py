@@ -7,7 +7,8 @@
                                [zenoh options]
 
 Data flow: ``uuv/{v}/goal``, ``uuv/{v}/map``, ``uuv/{v}/nav``, ``uuv/{v}/origin`` and
-``uuv/{v}/current`` (the estimate, for time / energy plans) samples
+``uuv/{v}/current`` (the estimate, for time / energy plans) and ``uuv/{v}/current_field`` (a
+CurrentField, used instead of the estimate while valid; its own input limit, ``FIELD_MAX_PAYLOAD``) samples
 land in the Bus inbox; the loop decodes them (``protocol.codec``), hands them to the
 MissionPlanner and publishes its plans on ``uuv/{v}/plan`` and events on ``uuv/{v}/event``.
 The planner acts on no other service's events: it learns of arrival from ``uuv/{v}/nav``
@@ -46,10 +47,12 @@ from protocol.errors import ProtocolError
 from protocol.mapfile import MapFileError, load_map
 from protocol.messages import (
     ARRIVAL_TOLERANCE,
+    FIELD_MAX_PAYLOAD,
     MAP_UPDATE_CHUNK,
     PLAN_COSTS,
     Cancel,
     CurrentEstimate,
+    CurrentField,
     Goal,
     MapUpdate,
     NavState,
@@ -219,12 +222,20 @@ class PlannerService:
                                "origin": list(self.core.origin) if self.core.origin is not None else None,
                                "origin_geo": (list(self.cfg.settings.origin_geo)
                                               if self.cfg.settings.origin_geo is not None else None),
+                               "current_field": self._field_status(),
                                "errors": self.errors, "dropped": self.bus.dropped, **self.core.stats})
+
+    def _field_status(self) -> dict[str, object] | None:
+        f = self.core.cfield
+        if f is None:
+            return None
+        return {"id": f.id, "source": f.source, "stamp": f.stamp, "valid_until": f.valid_until}
 
     def start(self) -> None:
         for key, tag, block in ((keys.goal(self.v), "goal", COMMAND_WAIT),
                                 (keys.map_update(self.v), "map", COMMAND_WAIT),
                                 (keys.cancel(self.v), "cancel", COMMAND_WAIT),
+                (keys.current_field(self.v), "current_field", COMMAND_WAIT),
                                 (keys.nav(self.v), "nav", 0.0), (keys.origin(self.v), "origin", 0.0),
                                 (keys.current(self.v), "current", 0.0)):
             self.bus.subscribe(key, tag, block=block)
@@ -249,6 +260,8 @@ class PlannerService:
                 self._emit(self.core.handle_origin(decode(Origin, item.payload), now))
             elif item.tag == "current":
                 self._emit(self.core.handle_current(decode(CurrentEstimate, item.payload), now))
+            elif item.tag == "current_field":
+                self._on_field(item, now)
         except ProtocolError as exc:
             self.errors += 1
             if item.tag in ("nav", "origin", "current"):
@@ -283,6 +296,15 @@ class PlannerService:
             return
         self._emit(self.core.handle_cancel(msg, now))
         self._persist()
+
+    def _on_field(self, item: Inbound, now: float) -> None:
+        try:
+            msg = decode(CurrentField, item.payload, max_bytes=max(FIELD_MAX_PAYLOAD, self.cfg.max_payload))
+        except ProtocolError as exc:
+            self.bus.event("current_field", f"current field refused: {exc}; nothing changed", level="warning",
+                           field=exc.field, accepted=False)
+            return
+        self._emit(self.core.handle_field(msg, now))
 
     def _on_map(self, item: Inbound, now: float) -> None:
         try:

@@ -16,6 +16,7 @@ from protocol.codec import encode
 from protocol.messages import (
     Cancel,
     CurrentEstimate,
+    CurrentField,
     Dvl,
     Event,
     Goal,
@@ -99,6 +100,8 @@ SAMPLES: dict[str, Message] = {m.KIND: m for m in (
           armed=True, mode="GUIDED"),
     Dvl(stamp=1.0, valid=True, bottom_velocity=(0.5, 0.0, 0.01), altitude=4.0, fom=0.003, dt=0.18,
         beams_valid=(True, True, True, True)),
+    CurrentField.from_array([[[0.5, 0.0], [0.25, -0.125]], [[0.0, 0.0], [1.0, 2.0]]], stamp=1.0, id="f1",
+                            origin=(-1.0, 2.0), spacing=(5.0, 5.0), valid_until=10.0),
 )}
 
 

@@ -17,7 +17,7 @@ DEPLOY = Path(__file__).resolve().parents[3] / "deploy"
 #: be downsampled on the uplink. The other vehicle-side keys (plan, event, origin) cross whole.
 STREAMS = (keys.nav, keys.setpoint, keys.current, keys.dvl, keys.truth)
 #: Keys only the shore puts (orders): let in from the uplink, never sent up.
-ORDERS = (keys.goal, keys.map_update, keys.cancel, keys.resume)
+ORDERS = (keys.goal, keys.map_update, keys.cancel, keys.resume, keys.current_field)
 V = "uuvX"
 
 
