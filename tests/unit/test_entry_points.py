@@ -24,7 +24,7 @@ SCRIPTS = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scrip
 
 def test_every_process_has_a_console_script():
     assert set(SCRIPTS) == {"uuv", "uuv-planner", "uuv-estimator", "uuv-controller", "uuv-sim", "uuv-router",
-                            "uuv-launch", "uuv-dvl"}
+                            "uuv-launch", "uuv-dvl", "uuv-current-field"}
 
 
 @pytest.mark.parametrize("name", sorted(SCRIPTS))
