@@ -1,7 +1,8 @@
-"""The router, the planner and the field publisher (``python -m deploy.current_field``) as processes: a time goal
-planned in a published jet's field crosses the jet where the distance plan rides against it, says which field
-it assumed, and is faster along the true jet by a stated margin; a field that does not cover the map and a
-malformed one are refused with one event each and change nothing (docs/planner.md, "A current field")."""
+"""The router, the planner and the field publisher (``python -m deploy.current_field``) as processes: a time
+goal planned in a published jet's field crosses the jet where the distance plan rides against it, says which
+field it assumed, and is faster along the true jet by a stated margin; a field that does not cover the map
+and a malformed one are refused with one event each and change nothing (docs/planner.md, "A current
+field")."""
 
 from __future__ import annotations
 
@@ -56,7 +57,8 @@ def plan_for(st: Stack, goal_id: str, cost: str) -> Plan:
 def test_a_time_goal_is_planned_in_the_published_field(tmp_path: Path) -> None:
     scen = tmp_path / "open.toml"
     scen.write_text(f"[map]\nsize = [{N}, {N}]\nobstacles = []\ncell_size = 1.0\n\n"
-                    "[vehicle]\nstart = [0.0, 0.0]\nspeed = 1.0\n\n[current]\nmodel = \"uniform\"\nspeed = 0.0\n")
+                    "[vehicle]\nstart = [0.0, 0.0]\nspeed = 1.0\n\n"
+                    "[current]\nmodel = \"uniform\"\nspeed = 0.0\n")
     st = Stack(tmp_path, scen)
     try:
         st.start("router", "planner")
