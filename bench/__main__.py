@@ -9,6 +9,9 @@ Benchmarks (``--only`` names; ``--list`` prints them):
 - time_field: the neural field with cost "time" vs the distance field (1000^2, 100^3; uniform current and a
            double gyre), Zermelo's shear against its closed-form minimum, a jet crossing's arrival times
            (bench_time_field.py)
+- current_field: a time goal's plan in a CurrentField (double gyre on the map's cells and on 2 m nodes) vs
+           the uniform estimate, with the field's decode and resampling, demo map and 1000^2
+           (bench_current_field.py)
 - step:    1 m/s step response of the simulated vehicle, both velocity semantics (bench_semantics_step.py)
 - zenoh:   round trip of a small msgpack message through a real router, two sessions (bench_zenoh.py)
 - dvl:     Water Linked report lines parsed per second, one ping of the simulated A50 (bench_dvl.py)
@@ -72,6 +75,11 @@ def b_planner(quick: bool, res: Results) -> None:
 def b_time_field(quick: bool, res: Results) -> None:
     from bench import bench_time_field
     res.rows += bench_time_field.run(repeats=3 if quick else 5, quick=quick)
+
+
+def b_current_field(quick: bool, res: Results) -> None:
+    from bench import bench_current_field
+    res.rows += bench_current_field.run(repeats=3 if quick else 5, quick=quick)
 
 
 def b_step(quick: bool, res: Results) -> None:
@@ -162,6 +170,8 @@ def from_json(path: Path, markdown: bool) -> int:
 BENCHES: dict[str, tuple[str, Callable[[bool, Results], None]]] = {
     "planner": ("plan() vs skimage MCP_Geometric and python-tcod, 2D and 3D", b_planner),
     "time_field": ("time-cost field vs distance field, Zermelo shear, jet crossing", b_time_field),
+    "current_field": ("time plan in a CurrentField vs the uniform estimate, decode, resampling",
+                      b_current_field),
     "step": ("1 m/s step response of the simulator, both velocity semantics", b_step),
     "zenoh": ("Zenoh round trip through a router, put/subscribe and get/queryable", b_zenoh),
     "dvl": ("DVL report parsing and the simulated A50's ping", b_dvl),

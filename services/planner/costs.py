@@ -242,13 +242,14 @@ def field_on_grid(values: object, origin: object, spacing: object, shape: tuple[
         f = np.clip(f, 0.0, float(top))
         i0 = np.minimum(np.floor(f).astype(np.int64), top - 1)
         axes.append((i0, f - i0))
-    out = np.zeros(tuple(shape) + (ndim,))
-    for corner in itertools.product((0, 1), repeat=ndim):
-        idx = np.ix_(*[i0 + c for (i0, _), c in zip(axes, corner, strict=True)])
-        w = np.ones(tuple(shape))
-        for k, ((_, a), c) in enumerate(zip(axes, corner, strict=True)):
-            shp = [1] * ndim
-            shp[k] = shape[k]
-            w = w * (a if c else 1.0 - a).reshape(shp)
-        out += w[..., None] * v[idx]
-    return out
+    out = v
+    for k, (i0, a) in enumerate(axes):  # separable: linear along one axis at a time
+        shp = [1] * (ndim + 1)
+        shp[k] = len(a)
+        w = a.reshape(shp)
+        lo, hi = np.take(out, i0, axis=k), np.take(out, i0 + 1, axis=k)
+        hi -= lo
+        hi *= w
+        lo += hi  # lo + w (hi - lo)
+        out = lo
+    return np.ascontiguousarray(out)
