@@ -25,6 +25,7 @@ from deploy.launch_children import (
     ArdusubRun,
     child_commands,
     child_cwd,
+    forecast_command,
     pilot_port,
     record_command,
     scenario_dvl_port,
@@ -77,6 +78,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--record", type=Path, default=None, metavar="FILE.mcap",
                    help="record every key of the vehicle to this MCAP file (uuv record), and the "
                         "controller's MAVLink link beside it as FILE.tlog")
+    p.add_argument("--forecast", action="store_true",
+                   help="publish the scenario's own current as the forecast (a CurrentField on its map, "
+                        "every 10 s; python -m deploy.current_field): time / energy goals are planned in it")
     p.add_argument("--current-sigma", type=positive, default=0.05,
                    help="send the goal once the current estimate's sigma is below this [m/s]")
     p.add_argument("--sitl", choices=("sim", "ardusub"), default="sim",
@@ -212,6 +216,10 @@ def main(argv: list[str] | None = None) -> int:
         rec = record_command(ns.record, endpoint=endpoint, vehicle=vehicle, vehicle_config=vehicle_config,
                              scenario=run.setup.scenario if run is not None else sc.path)
         cmds.insert(1 if listen else 0, rec)
+    if ns.forecast:
+        assert sc.path is not None
+        cmds.append(forecast_command(run.setup.scenario if run is not None else sc.path, endpoint=endpoint,
+                                     vehicle=vehicle, vehicle_config=vehicle_config))
     def start_child(name: str, cmd: list[str]) -> bool:
         if name == "ardusub" and run is not None:  # in its folder, once its ports listen
             try:
@@ -229,7 +237,8 @@ def main(argv: list[str] | None = None) -> int:
 
     # the simulated vehicle drifts with the current until the controller engages it: it starts once
     # the services are up (the planner's first start compiles its kernels for seconds)
-    later = [(n, c) for n, c in cmds if n == "sim" and run is None]
+    # and so does the forecast publisher (its first field then reaches a planner that listens)
+    later = [(n, c) for n, c in cmds if n in ("sim", "forecast") and run is None]
     try:
         for name, cmd in cmds:
             if (name, cmd) not in later and not start_child(name, cmd):

@@ -163,6 +163,17 @@ def record_command(record: Path, *, endpoint: str, vehicle: str, scenario: Path,
                        "--scenario", str(scenario)])
 
 
+def forecast_command(scenario: Path, *, endpoint: str, vehicle: str, every: float = 10.0,
+                     vehicle_config: Path | None = None) -> tuple[str, list[str]]:
+    """Child ``forecast`` (``--forecast``): the scenario's own ``[current]`` sampled on its map, put as a
+    CurrentField (source ``forecast``) every ``every`` seconds (``python -m deploy.current_field``), so that
+    time / energy goals are planned in the current the vehicle meets."""
+    return ("forecast", [sys.executable, "-m", "deploy.current_field", "--model", str(scenario),
+                         *(["--config", str(vehicle_config)] if vehicle_config is not None else []),
+                         "--connect", endpoint, "--vehicle", vehicle, "--timeout", "60",
+                         "--every", f"{every:g}", "--source", "forecast", "--id", "forecast"])
+
+
 def scenario_dvl_port(sc: Scenario) -> int | None:
     """The scenario's ``[sim] dvl_port`` when it is a port the launcher can hand the DVL client (not 0)."""
     p = (sc.raw.get("sim") or {}).get("dvl_port")

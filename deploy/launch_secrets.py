@@ -45,7 +45,8 @@ def child_env(name: str, secrets: Path | None, vehicle: str = keys.DEFAULT_VEHIC
     """A child's environment: its own credentials file, never a password on the command line."""
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     if secrets is not None and name != "router":
-        role = "viewer" if name == "record" else name  # the recorder only watches
+        # the recorder only watches; the forecast publisher (--forecast) is an operator's tool
+        role = {"record": "viewer", "forecast": "operator"}.get(name, name)
         env[CREDENTIALS_FILE_ENV] = str(credentials_file(secrets, vehicle, role))
     return env
 
