@@ -9,7 +9,9 @@ a grid of twice the spacing; per map: the message's decode and validation (msgpa
 its resampling onto the map (``handle_field``), and a time goal's first plan (``handle_goal``'s
 ``planning_ms``: the field's solve and climb) in the field and in a uniform estimate of 0.5 m/s; medians of
 the repeats after a warm-up. Maps: the demo's (scenarios/demo.toml, 30 x 30, start to goal) and 1000^2
-with 20 % random obstacles (seed 0), corner to corner.
+with 20 % random obstacles (seed 0), corner to corner. Then over the bus (:func:`bus_rows`: a router and the
+planner as processes on the 1000^2 map): from the put of the field to the planner's ``current_field`` event,
+and a time goal's ``Plan.planning_ms`` with the field and with the uniform estimate.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -102,12 +105,73 @@ def map_rows(label: str, occ: np.ndarray, start: tuple[float, ...], goal: tuple[
     return rows
 
 
+def bus_rows() -> list[Row]:
+    """The field and a time goal through a real router and planner (processes) on the 1000^2 map."""
+    from bench.support.harness import Stack, wait_for
+    from protocol import keys
+    from protocol.messages import Event
+
+    rows: list[Row] = []
+    with tempfile.TemporaryDirectory(prefix="bench-field-") as d:
+        tmp = Path(d)
+        np.save(tmp / "big.npy", make_map((1000, 1000)))
+        scen = tmp / "big.toml"
+        scen.write_text('[map]\nfile = "big.npy"\ncell_size = 1.0\n\n[vehicle]\nstart = [0.0, 0.0]\n'
+                        'speed = 1.0\n\n[current]\nmodel = "uniform"\nspeed = 0.0\n')
+        st = Stack(tmp, scen)
+        try:
+            st.start("router", "planner")
+            st.connect()
+            st.wait_alive(("planner",), timeout=180.0)
+
+            def goal(gid: str) -> Plan:
+                st.put(keys.nav(st.vehicle), encode(NavState(stamp=time.time(), position=(0.0, 0.0, 2.0),
+                                                             velocity=(0.0, 0.0, 0.0))))
+                st.put(keys.goal(st.vehicle), encode(Goal(stamp=time.time(), position=(999.0, 999.0), id=gid,
+                                                          cost="time")))
+                return wait_for(lambda: next((p for p in st.rec.snapshot("plans") if p.goal_id == gid), None),
+                                120, f"the plan of {gid}")
+
+            goal("warm")
+            rows.append(Row(NAME, "bus, 1000x1000: time plan, uniform estimate (Plan.planning_ms)",
+                            f"{goal('uniform').planning_ms:.0f} ms"))
+            for step in (1, 2):
+                values, sp = gyre_nodes((1000, 1000), float(step))
+                msg = CurrentField.from_array(values, stamp=time.time(), id=f"bus-gyre-{step}",
+                                              origin=(0.0, 0.0), spacing=(sp, sp), source="model")
+                payload = encode(msg)
+                n0 = len(st.rec.snapshot("events"))
+                t0 = time.perf_counter()
+                st.put(keys.current_field(st.vehicle), payload)
+
+                def adopted(n0: int = n0, fid: str = msg.id) -> Event | None:
+                    return next((e for e in st.rec.snapshot("events")[n0:] if e.kind == "current_field"
+                                 and e.data.get("id") == fid), None)
+
+                e = wait_for(adopted, 60, "the planner's current_field event")
+                dt = time.perf_counter() - t0
+                assert e.data.get("accepted"), e.message
+                p = goal(f"field-{step}")
+                assert p.current_field == msg.id
+                what = f"bus, 1000x1000: double gyre on {' x '.join(map(str, msg.shape))} nodes " \
+                       f"({len(payload) / 1e6:.2f} MB)"
+                rows += [Row(NAME, f"{what}: put -> current_field event", f"{dt * 1e3:.0f} ms"),
+                         Row(NAME, f"{what}: time plan (Plan.planning_ms)", f"{p.planning_ms:.0f} ms")]
+            st.check_running()
+        finally:
+            st.close()
+            st.stop_all()
+    return rows
+
+
 def run(repeats: int = 5, quick: bool = False) -> list[Row]:
     sc = load_scenario(ROOT / "scenarios" / "demo.toml")
     assert sc.goal is not None
     rows = map_rows("demo 30x30", sc.occupancy(), tuple(sc.start), tuple(sc.goal), repeats)
     big = make_map((1000, 1000))
     rows += map_rows("1000x1000", big, (0.0, 0.0), (999.0, 999.0), 1 if quick else max(1, repeats // 2))
+    if not quick:
+        rows += bus_rows()
     return rows
 
 
