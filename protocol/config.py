@@ -126,6 +126,9 @@ KEYS: tuple[Key, ...] = (
         _one("planner", "smooth")),
     Key("planner", "cost", "str", "planning cost of a goal without one: distance, time or energy (in the "
         "estimated current; docs/planner.md)", _one("planner", "cost"), choices=PLAN_COSTS),
+    Key("planner", "field_bias", "bool", "shift a CurrentField by the difference between the current "
+        "estimate and the field at the vehicle (a forecast's bias; docs/planner.md)",
+        _one("planner", "field_bias")),
     Key("planner", "clearance", "float", "margin the plan keeps beyond the vehicle's radius from every "
         "obstacle; default: the scenario's [planner] clearance, else 0", _one("planner", "clearance"),
         unit="m", lo=0.0, hi=100.0),

@@ -54,7 +54,10 @@ field"): resampled onto the map's cells, it replaces the uniform estimate for ti
 is valid (until its ``valid_until``); one that does not match the map's dimension or does not cover the map
 is refused with one event and changes nothing. A new field, or its expiry, is reconsidered by the same rules
 (the largest change over the cells against ``current_threshold``, ``current_interval``, ``current_gain``);
-a reconsideration the interval holds back is made by :meth:`MissionPlanner.tick` once it has passed.
+a reconsideration the interval holds back is made by :meth:`MissionPlanner.tick` once it has passed. With
+``field_bias`` the field is shifted by the uniform difference between the latest valid estimate and the
+field at the vehicle's cell (a forecast's bias); a change of that bias is reconsidered like a change of the
+estimate.
 """
 
 from __future__ import annotations
@@ -122,6 +125,8 @@ class PlannerSettings:
     #: clearance``): the field plans on the map inflated by their sum (0: the point vehicle)
     radius: float = 0.0
     clearance: float = 0.0
+    #: correct a CurrentField by the uniform difference between the estimate and the field at the vehicle
+    field_bias: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -156,6 +161,7 @@ class _Active:
     field_id: str | None = None  # the CurrentField ``assumed`` is (None: the uniform estimate)
     checked: Assumed | None = None  # [m/s] the current (estimate or field) last reconsidered against
     checked_field: str | None = None  # the CurrentField id last reconsidered against (None: the estimate)
+    checked_bias: tuple[float, ...] | None = None  # [m/s] the field's bias correction last checked
     last_current: float = -math.inf  # [s] when the plan was last reconsidered for the current
     total: float = math.nan  # the plan's cost when published (time [s], energy, or length [cells])
 
@@ -193,6 +199,7 @@ class MissionPlanner:
         self.current: tuple[float, ...] | None = None
         #: the latest valid CurrentField, resampled onto the map (None: none, or it expired)
         self.cfield: _Field | None = None
+        self._biased: tuple[tuple[str, tuple[float, ...]], np.ndarray] | None = None  # field + bias, cached
         self.stats = {"goals": 0, "rejected": 0, "plans": 0, "map_updates": 0, "reached": 0}
 
     # ----------------------------------------------------------------- geometry
@@ -288,7 +295,9 @@ class MissionPlanner:
                                        "free cell of the map; move it into free water first")
         cost = goal.cost or self.s.cost
         speed = goal.speed if goal.speed is not None else self.s.speed
-        assumed, fid = self._assumed(now) if cost != "distance" else (None, None)
+        fid, bias = self._field_state(now)
+        assumed = self._materialize(fid, bias) if cost != "distance" else None
+        fid = fid if cost != "distance" else None
         fld = self._field(cell, cost, speed, assumed)
         res, ms = self._timed(lambda: fld.path_from(start))
         if not res.reached:
@@ -301,7 +310,7 @@ class MissionPlanner:
         goal = replace(goal, id=gid, speed=goal.speed if goal.speed is not None else self.s.speed)
         old = self.active
         self.active = _Active(goal=goal, goal_id=gid, cell=cell, field=fld, cost=cost, assumed=assumed,
-                              field_id=fid, checked=assumed, checked_field=fid)
+                              field_id=fid, checked=assumed, checked_field=fid, checked_bias=bias)
         if old is not None:  # its acceptance ends here (also when the same id is sent again)
             outs.append(Notice(kind="goal_cancelled", message=f"goal {old.goal_id} replaced by {gid}",
                             goal_id=old.goal_id))
@@ -314,12 +323,39 @@ class MissionPlanner:
     def _current_now(self) -> tuple[float, ...]:
         return self.current if self.current is not None else (0.0,) * self.ndim
 
-    def _assumed(self, now: float) -> tuple[Assumed, str | None]:
-        """The current a time / energy plan is solved in now: the valid field's, else the estimate."""
+    def _field_state(self, now: float) -> tuple[str | None, tuple[float, ...] | None]:
+        """The valid field's id (None: none, plan in the estimate) and its bias correction [m/s] (None: not
+        corrected -- ``field_bias`` off, or no valid estimate or vehicle position yet)."""
         f = self.cfield
-        if f is not None and (f.valid_until is None or now <= f.valid_until):
-            return f.values, f.id
-        return self._current_now(), None
+        if f is None or (f.valid_until is not None and now > f.valid_until):
+            return None, None
+        if not self.s.field_bias or self.current is None:
+            return f.id, None
+        pos = self._vehicle_position(now)
+        if pos is None:
+            return f.id, None
+        cell = tuple(min(max(c, 0), n - 1) for c, n in zip(self.to_cell(pos), self.occ.shape, strict=True))
+        return f.id, tuple(float(e - x) for e, x in zip(self.current, f.values[cell], strict=True))
+
+    def _materialize(self, fid: str | None, bias: tuple[float, ...] | None) -> Assumed:
+        """The current of :meth:`_field_state`'s answer: the estimate, the field, or the field + its bias
+        (cached, so that the same answer is the same array)."""
+        if fid is None or self.cfield is None:
+            return self._current_now()
+        if bias is None:
+            return self.cfield.values
+        key = (fid, bias)
+        if self._biased is None or self._biased[0] != key:
+            arr = self.cfield.values + np.asarray(bias)
+            arr.setflags(write=False)
+            self._biased = (key, arr)
+        return self._biased[1]
+
+    def _assumed(self, now: float) -> tuple[Assumed, str | None]:
+        """The current a time / energy plan is solved in now: the valid field's (bias-corrected with
+        ``field_bias``), else the estimate."""
+        fid, bias = self._field_state(now)
+        return self._materialize(fid, bias), fid
 
     def _field(self, cell: tuple[int, ...], cost: str, speed: float,
                current: Assumed | None) -> NeuralField:
@@ -380,18 +416,27 @@ class MissionPlanner:
         a = self.active
         if a is None or a.plan is None or a.cost == "distance" or a.checked is None:
             return []
-        cur, fid = self._assumed(now)
-        if cur is a.checked or now - a.last_current < self.s.current_interval:
-            return []  # unchanged, or too soon: a changed estimate comes again, a changed field is taken
-            # up by tick()
-        if _largest_change(cur, a.checked) <= self.s.current_threshold:
-            a.checked_field = fid  # near-equal: nothing to re-plan (e.g. a field re-sent under a new id)
-            return []
+        if now - a.last_current < self.s.current_interval:
+            return []  # too soon: a changed estimate comes again, a changed field is taken up by tick()
+        fid, bias = self._field_state(now)
+        if fid is not None and fid == a.checked_field:  # the same field: only its bias can have moved
+            zero = (0.0,) * self.ndim
+            if math.dist(bias or zero, a.checked_bias or zero) <= self.s.current_threshold:
+                return []
+            cur = self._materialize(fid, bias)
+        else:
+            cur = self._materialize(fid, bias)
+            if cur is a.checked:
+                return []
+            if _largest_change(cur, a.checked) <= self.s.current_threshold:
+                a.checked_field = fid  # near-equal: nothing to re-plan (e.g. a field re-sent under a new id)
+                a.checked_bias = bias
+                return []
         pos = self._vehicle_position(now)
         start = self._start_cell(pos) if pos is not None else None
         if pos is None or start is None:
             return []
-        a.last_current, a.checked, a.checked_field = now, cur, fid
+        a.last_current, a.checked, a.checked_field, a.checked_bias = now, cur, fid, bias
         speed = a.goal.speed if a.goal.speed is not None else self.s.speed
         fld = self._field(a.cell, a.cost, speed, cur)
         res, ms = self._timed(lambda: fld.path_from(start))

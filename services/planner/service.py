@@ -3,7 +3,7 @@
     python -m services.planner (--map FILE | --scenario FILE) [--cell-size M] [--speed M/S]
                                [--map-origin N,E[,D] | --map-origin-geo LAT,LON[,DEPTH]]
                                [--smooth] [--deviation M] [--tolerance M] [--state-file F]
-                               [--radius M] [--clearance M]
+                               [--radius M] [--clearance M] [--cost C] [--field-bias]
                                [zenoh options]
 
 Data flow: ``uuv/{v}/goal``, ``uuv/{v}/map``, ``uuv/{v}/nav``, ``uuv/{v}/origin`` and
@@ -112,6 +112,10 @@ def parse_cli(argv: list[str]) -> tuple[PlannerConfig, LogOptions]:
     p.add_argument("--cost", choices=PLAN_COSTS, default=PlannerSettings.__dataclass_fields__["cost"].default,
                    help="planning cost of a goal without one: distance (the shortest path), time (the "
                         "fastest in the estimated current) or energy (docs/planner.md) (default %(default)s)")
+    p.add_argument("--field-bias", action="store_true",
+                   help="correct a CurrentField (uuv/{v}/current_field) by the uniform difference between "
+                        "the current estimate and the field at the vehicle: a forecast's bias "
+                        "(docs/planner.md)")
     p.add_argument("--deviation", type=positive, default=1.0, help="re-plan beyond this distance [m]")
     p.add_argument("--tolerance", type=positive, default=ARRIVAL_TOLERANCE,
                    help="the goal is reached within this distance of the plan's end [m]; the "
@@ -161,7 +165,8 @@ def parse_cli(argv: list[str]) -> tuple[PlannerConfig, LogOptions]:
     clearance = clearance if ns.clearance is None else ns.clearance
     settings = PlannerSettings(
         cell_size=ns.cell_size or cell, speed=ns.speed or speed, max_speed=ns.max_speed or vmax,
-        smooth=ns.smooth, cost=ns.cost, deviation=ns.deviation, tolerance=ns.tolerance, origin=origin,
+        smooth=ns.smooth, cost=ns.cost, field_bias=ns.field_bias, deviation=ns.deviation,
+        tolerance=ns.tolerance, origin=origin,
         origin_geo=origin_geo, radius=radius, clearance=clearance,
     )
     cfg = PlannerConfig(bus=a.bus, vehicle=a.vehicle,

@@ -147,3 +147,31 @@ def test_an_expired_field_falls_back_to_the_estimate_with_one_event():
     (p,) = plans(outs)
     assert p.reason == "current" and p.current_field is None and p.current == (0.0, 0.0)
     assert m.tick(112.0) == []
+
+
+def uniform_field(c: tuple[float, float], fid: str = "u") -> CurrentField:
+    return CurrentField.from_array(np.tile(np.asarray(c), (N + 2, N + 2, 1)), stamp=100.0, id=fid,
+                                   origin=(-1.0, -1.0), spacing=(1.0, 1.0))
+
+
+def test_with_field_bias_the_estimate_at_the_vehicle_corrects_the_field():
+    est = CurrentEstimate(stamp=100.0, velocity=(0.0, 0.3), sigma=(0.01, 0.01))
+    plain = planner()
+    plain.handle_current(est, 100.0)
+    plain.handle_field(uniform_field((0.3, 0.0)), 100.0)
+    assert goal(plain).current == pytest.approx((0.3, 0.0), abs=1e-6)  # off: the field as sent
+    m = planner(field_bias=True, current_interval=5.0, current_threshold=0.1, current_gain=-1.0)
+    m.handle_current(est, 100.0)
+    m.handle_field(uniform_field((0.3, 0.0)), 100.0)
+    p = goal(m)  # bias = estimate - field at the vehicle = (-0.3, 0.3): the field becomes the estimate
+    assert p.current_field == "u" and p.current == pytest.approx((0.0, 0.3), abs=1e-6)
+    assert m.active is not None and m.active.checked_bias == pytest.approx((-0.3, 0.3))
+    # the estimate moves 0.05 m/s: the bias too, under the threshold: nothing
+    m.handle_nav(nav(0.0, 0.0, 106.0), 106.0)
+    assert not plans(m.handle_current(CurrentEstimate(stamp=106.0, velocity=(0.05, 0.3), sigma=(0.01, 0.01)),
+                                      106.0))
+    # it moves 0.4 m/s: the bias is reconsidered like a changed estimate (and adopted: gain -1)
+    (q,) = plans(m.handle_current(CurrentEstimate(stamp=106.1, velocity=(0.4, 0.3), sigma=(0.01, 0.01)),
+                                  106.1))
+    assert q.reason == "current" and q.current == pytest.approx((0.4, 0.3), abs=1e-6)
+    assert m.active.checked_bias == pytest.approx((0.1, 0.3))
