@@ -247,9 +247,9 @@ def field_on_grid(values: object, origin: object, spacing: object, shape: tuple[
         shp = [1] * (ndim + 1)
         shp[k] = len(a)
         w = a.reshape(shp)
-        lo, hi = np.take(out, i0, axis=k), np.take(out, i0 + 1, axis=k)
-        hi -= lo
-        hi *= w
-        lo += hi  # lo + w (hi - lo)
-        out = lo
+        below, above = np.take(out, i0, axis=k), np.take(out, i0 + 1, axis=k)
+        above -= below
+        above *= w
+        below += above  # below + w (above - below)
+        out = below
     return np.ascontiguousarray(out)
