@@ -139,7 +139,13 @@ class _Field:
     valid_until: float | None
     values: np.ndarray
 
+    @property
+    def key(self) -> FieldKey:
+        """What tells two fields apart: a field re-sent under its id with a new stamp is a new one."""
+        return (self.id, self.stamp)
 
+
+FieldKey = tuple[str, float]  # a CurrentField's (id, stamp)
 Assumed = tuple[float, ...] | np.ndarray  # a uniform current (ndim,) or a field grid + (ndim,) [m/s]
 
 
@@ -160,7 +166,7 @@ class _Active:
     assumed: Assumed | None = None  # [m/s] the current the field was solved in (time / energy)
     field_id: str | None = None  # the CurrentField ``assumed`` is (None: the uniform estimate)
     checked: Assumed | None = None  # [m/s] the current (estimate or field) last reconsidered against
-    checked_field: str | None = None  # the CurrentField id last reconsidered against (None: the estimate)
+    checked_field: FieldKey | None = None  # the CurrentField last reconsidered against (None: the estimate)
     checked_bias: tuple[float, ...] | None = None  # [m/s] the field's bias correction last checked
     last_current: float = -math.inf  # [s] when the plan was last reconsidered for the current
     total: float = math.nan  # the plan's cost when published (time [s], energy, or length [cells])
@@ -199,7 +205,8 @@ class MissionPlanner:
         self.current: tuple[float, ...] | None = None
         #: the latest valid CurrentField, resampled onto the map (None: none, or it expired)
         self.cfield: _Field | None = None
-        self._biased: tuple[tuple[str, tuple[float, ...]], np.ndarray] | None = None  # field + bias, cached
+        #: the field + its bias, cached by (field key, bias)
+        self._biased: tuple[tuple[FieldKey, tuple[float, ...]], np.ndarray] | None = None
         self.stats = {"goals": 0, "rejected": 0, "plans": 0, "map_updates": 0, "reached": 0}
 
     # ----------------------------------------------------------------- geometry
@@ -295,9 +302,9 @@ class MissionPlanner:
                                        "free cell of the map; move it into free water first")
         cost = goal.cost or self.s.cost
         speed = goal.speed if goal.speed is not None else self.s.speed
-        fid, bias = self._field_state(now)
-        assumed = self._materialize(fid, bias) if cost != "distance" else None
-        fid = fid if cost != "distance" else None
+        fkey, bias = self._field_state(now)
+        assumed = self._materialize(fkey, bias) if cost != "distance" else None
+        fkey = fkey if cost != "distance" else None
         fld = self._field(cell, cost, speed, assumed)
         res, ms = self._timed(lambda: fld.path_from(start))
         if not res.reached:
@@ -310,7 +317,8 @@ class MissionPlanner:
         goal = replace(goal, id=gid, speed=goal.speed if goal.speed is not None else self.s.speed)
         old = self.active
         self.active = _Active(goal=goal, goal_id=gid, cell=cell, field=fld, cost=cost, assumed=assumed,
-                              field_id=fid, checked=assumed, checked_field=fid, checked_bias=bias)
+                              field_id=fkey[0] if fkey else None, checked=assumed, checked_field=fkey,
+                              checked_bias=bias)
         if old is not None:  # its acceptance ends here (also when the same id is sent again)
             outs.append(Notice(kind="goal_cancelled", message=f"goal {old.goal_id} replaced by {gid}",
                             goal_id=old.goal_id))
@@ -323,39 +331,33 @@ class MissionPlanner:
     def _current_now(self) -> tuple[float, ...]:
         return self.current if self.current is not None else (0.0,) * self.ndim
 
-    def _field_state(self, now: float) -> tuple[str | None, tuple[float, ...] | None]:
-        """The valid field's id (None: none, plan in the estimate) and its bias correction [m/s] (None: not
+    def _field_state(self, now: float) -> tuple[FieldKey | None, tuple[float, ...] | None]:
+        """The valid field's key (None: none, plan in the estimate) and its bias correction [m/s] (None: not
         corrected -- ``field_bias`` off, or no valid estimate or vehicle position yet)."""
         f = self.cfield
         if f is None or (f.valid_until is not None and now > f.valid_until):
             return None, None
         if not self.s.field_bias or self.current is None:
-            return f.id, None
+            return f.key, None
         pos = self._vehicle_position(now)
         if pos is None:
-            return f.id, None
+            return f.key, None
         cell = tuple(min(max(c, 0), n - 1) for c, n in zip(self.to_cell(pos), self.occ.shape, strict=True))
-        return f.id, tuple(float(e - x) for e, x in zip(self.current, f.values[cell], strict=True))
+        return f.key, tuple(float(e - x) for e, x in zip(self.current, f.values[cell], strict=True))
 
-    def _materialize(self, fid: str | None, bias: tuple[float, ...] | None) -> Assumed:
+    def _materialize(self, fkey: FieldKey | None, bias: tuple[float, ...] | None) -> Assumed:
         """The current of :meth:`_field_state`'s answer: the estimate, the field, or the field + its bias
         (cached, so that the same answer is the same array)."""
-        if fid is None or self.cfield is None:
+        if fkey is None or self.cfield is None:
             return self._current_now()
         if bias is None:
             return self.cfield.values
-        key = (fid, bias)
+        key = (fkey, bias)
         if self._biased is None or self._biased[0] != key:
             arr = self.cfield.values + np.asarray(bias)
             arr.setflags(write=False)
             self._biased = (key, arr)
         return self._biased[1]
-
-    def _assumed(self, now: float) -> tuple[Assumed, str | None]:
-        """The current a time / energy plan is solved in now: the valid field's (bias-corrected with
-        ``field_bias``), else the estimate."""
-        fid, bias = self._field_state(now)
-        return self._materialize(fid, bias), fid
 
     def _field(self, cell: tuple[int, ...], cost: str, speed: float,
                current: Assumed | None) -> NeuralField:
@@ -418,25 +420,25 @@ class MissionPlanner:
             return []
         if now - a.last_current < self.s.current_interval:
             return []  # too soon: a changed estimate comes again, a changed field is taken up by tick()
-        fid, bias = self._field_state(now)
-        if fid is not None and fid == a.checked_field:  # the same field: only its bias can have moved
+        fkey, bias = self._field_state(now)
+        if fkey is not None and fkey == a.checked_field:  # the same field: only its bias can have moved
             zero = (0.0,) * self.ndim
             if math.dist(bias or zero, a.checked_bias or zero) <= self.s.current_threshold:
                 return []
-            cur = self._materialize(fid, bias)
+            cur = self._materialize(fkey, bias)
         else:
-            cur = self._materialize(fid, bias)
+            cur = self._materialize(fkey, bias)
             if cur is a.checked:
                 return []
             if _largest_change(cur, a.checked) <= self.s.current_threshold:
-                a.checked_field = fid  # near-equal: nothing to re-plan (e.g. a field re-sent under a new id)
+                a.checked_field = fkey  # near-equal: nothing to re-plan (e.g. a field re-sent under a new id)
                 a.checked_bias = bias
                 return []
         pos = self._vehicle_position(now)
         start = self._start_cell(pos) if pos is not None else None
         if pos is None or start is None:
             return []
-        a.last_current, a.checked, a.checked_field, a.checked_bias = now, cur, fid, bias
+        a.last_current, a.checked, a.checked_field, a.checked_bias = now, cur, fkey, bias
         speed = a.goal.speed if a.goal.speed is not None else self.s.speed
         fld = self._field(a.cell, a.cost, speed, cur)
         res, ms = self._timed(lambda: fld.path_from(start))
@@ -448,7 +450,7 @@ class MissionPlanner:
         old_cost = path_cost(model, old.path) if old.reached else math.inf
         if not res.total < (1.0 - self.s.current_gain) * old_cost:
             return []
-        a.field, a.assumed, a.field_id = fld, cur, fid
+        a.field, a.assumed, a.field_id = fld, cur, (fkey[0] if fkey else None)
         return self._publish_plan(res.path, ms, now, "current", pos, res.total)
 
     def _goal_problem(self, goal: Goal) -> str | None:
@@ -621,7 +623,7 @@ class MissionPlanner:
                                data={"id": f.id, "source": f.source, "accepted": False, "expired": True}))
         a = self.active
         if a is not None and a.cost != "distance" and a.checked is not None \
-                and a.checked_field != (self.cfield.id if self.cfield is not None else None):
+                and a.checked_field != (self.cfield.key if self.cfield is not None else None):
             outs += self._reconsider(now)
         return outs + self._tick_pending(now)
 

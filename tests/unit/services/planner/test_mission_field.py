@@ -120,14 +120,14 @@ def test_a_new_field_replans_under_the_rate_cap_and_near_equal_fields_never_flip
     m.handle_nav(nav(0.0, 0.0, 104.0), 104.0)
     outs = m.handle_field(jet_field("rev", stamp=104.0, scale=-1.0), 104.0)  # the jet reversed, 2 s later
     assert not plans(outs) and len(notices(outs)) == 1  # held back by the rate cap
-    assert not plans(m.tick(106.0)) and m.active is not None and m.active.checked_field == "jet"
+    assert not plans(m.tick(106.0)) and m.active is not None and m.active.checked_field == ("jet", 102.0)
     m.handle_nav(nav(0.0, 0.0, 107.5), 107.5)
     (q,) = plans(m.tick(107.5))  # taken up once the interval has passed
-    assert q.reason == "current" and q.current_field == "rev" and m.active.checked_field == "rev"
+    assert q.reason == "current" and q.current_field == "rev" and m.active.checked_field == ("rev", 104.0)
     # the same values under a new id: near-equal, no re-plan, and tick() stops asking
     m.handle_nav(nav(0.0, 0.0, 120.0), 120.0)
     assert not plans(m.handle_field(jet_field("rev-2", stamp=120.0, scale=-1.0), 120.0))
-    assert m.active.checked_field == "rev-2" and not m.tick(121.0)
+    assert m.active.checked_field == ("rev-2", 120.0) and not m.tick(121.0)
     # 5 % weaker (0.045 m/s at most from the one checked, under the 0.1 m/s threshold): no re-plan either
     assert not plans(m.handle_field(jet_field("rev-3", stamp=130.0, scale=-0.95), 130.0))
     # the estimate no longer moves a field plan
@@ -175,3 +175,14 @@ def test_with_field_bias_the_estimate_at_the_vehicle_corrects_the_field():
                                   106.1))
     assert q.reason == "current" and q.current == pytest.approx((0.4, 0.3), abs=1e-6)
     assert m.active.checked_bias == pytest.approx((0.1, 0.3))
+
+
+def test_a_field_re_sent_under_its_id_with_new_values_is_a_new_field():
+    m = planner(current_interval=5.0, current_threshold=0.1, current_gain=0.02)
+    m.handle_field(jet_field("fc", stamp=100.0), 100.0)
+    first = goal(m)
+    assert first.current_field == "fc"
+    m.handle_nav(nav(0.0, 0.0, 106.0), 106.0)
+    (p,) = plans(m.handle_field(jet_field("fc", stamp=106.0, scale=-1.0), 106.0))  # same id, reversed jet
+    assert p.reason == "current" and p.current_field == "fc" and p.waypoints != first.waypoints
+    assert m.active is not None and m.active.checked_field == ("fc", 106.0)
