@@ -186,3 +186,19 @@ def test_a_field_re_sent_under_its_id_with_new_values_is_a_new_field():
     (p,) = plans(m.handle_field(jet_field("fc", stamp=106.0, scale=-1.0), 106.0))  # same id, reversed jet
     assert p.reason == "current" and p.current_field == "fc" and p.waypoints != first.waypoints
     assert m.active is not None and m.active.checked_field == ("fc", 106.0)
+
+
+def test_a_3d_field_on_a_3d_map():
+    m = MissionPlanner(np.zeros((12, 10, 6), dtype=bool),
+                       PlannerSettings(cell_size=2.0, origin=(5.0, 0.0, 1.0)))
+    m.handle_nav(NavState(stamp=100.0, position=(5.0, 0.0, 1.0), velocity=(0.0, 0.0, 0.0)), 100.0)
+    z = np.linspace(0.0, 0.3, 4)  # a current along +x growing with depth, on 4 m nodes from (4, -1, 0) m
+    vals = np.zeros((7, 6, 4, 3))
+    vals[..., 0] = z
+    f = CurrentField.from_array(vals, stamp=100.0, id="f3", origin=(4.0, -1.0, 0.0), spacing=(4.0, 4.0, 4.0))
+    (n,) = m.handle_field(f, 100.0)
+    assert n.data["accepted"] is True and m.cfield is not None and m.cfield.values.shape == (12, 10, 6, 3)
+    assert m.cfield.values[0, 0, 0] == pytest.approx((0.025, 0.0, 0.0))  # cell 0 at 1 m depth: 0.1 / 4
+    p = plans(m.handle_goal(Goal(stamp=100.0, position=(25.0, 18.0, 11.0), id="g3", cost="time"), 100.0))[0]
+    assert p.current_field == "f3" and p.current == pytest.approx((0.025, 0.0, 0.0))
+    assert p.waypoints[-1] == (25.0, 18.0, 11.0)
