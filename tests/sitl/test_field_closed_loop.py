@@ -1,7 +1,7 @@
 """Closed loop on the project's simulator: a jet-crossing scenario (a gridded jet, the ``grid`` model) flown
 by ``deploy.launch`` with time goals, without and with ``--forecast`` (the scenario's own current published as
 a CurrentField): with the field the plan crosses the jet squarely and arrives sooner (docs/planner.md, "A
-current field": measured 86.9 s without, 69.6 s with)."""
+current field": measured 86.9 and 87.4 s without, 69.6 and 69.7 s with)."""
 
 from __future__ import annotations
 
