@@ -29,6 +29,7 @@ def test_a_scenario_model_on_its_map_and_on_coarser_nodes_covering_it():
     g = build(ns("--model", demo, "--spacing", "4", "--valid-for", "60", "--source", "forecast"), 0.0)
     assert g.shape == (9, 9) and g.spacing == (4.0, 4.0) and g.source == "forecast"
     assert g.valid_until == pytest.approx(g.stamp + 60.0)
+    assert build(ns("--model", demo, "--spacing", "10"), 5.0, 3).id == "t.3"  # --advance's k-th put
     on_map = field_on_grid(g.values(), g.origin, g.spacing, (30, 30), (0.0, 0.0), 1.0)  # covers the map
     assert np.allclose(on_map, c, atol=1e-6)
 
