@@ -3,11 +3,12 @@
     python -m services.planner (--map FILE | --scenario FILE) [--cell-size M] [--speed M/S]
                                [--map-origin N,E[,D] | --map-origin-geo LAT,LON[,DEPTH]]
                                [--smooth] [--deviation M] [--tolerance M] [--state-file F]
-                               [--radius M] [--clearance M]
+                               [--radius M] [--clearance M] [--cost C] [--field-bias]
                                [zenoh options]
 
 Data flow: ``uuv/{v}/goal``, ``uuv/{v}/map``, ``uuv/{v}/nav``, ``uuv/{v}/origin`` and
-``uuv/{v}/current`` (the estimate, for time / energy plans) samples
+``uuv/{v}/current`` (the estimate, for time / energy plans) and ``uuv/{v}/current_field`` (a
+CurrentField, used instead of the estimate while valid; its own input limit, ``FIELD_MAX_PAYLOAD``) samples
 land in the Bus inbox; the loop decodes them (``protocol.codec``), hands them to the
 MissionPlanner and publishes its plans on ``uuv/{v}/plan`` and events on ``uuv/{v}/event``.
 The planner acts on no other service's events: it learns of arrival from ``uuv/{v}/nav``
@@ -47,10 +48,12 @@ from protocol.errors import ProtocolError
 from protocol.mapfile import MapFileError, load_map
 from protocol.messages import (
     ARRIVAL_TOLERANCE,
+    FIELD_MAX_PAYLOAD,
     MAP_UPDATE_CHUNK,
     PLAN_COSTS,
     Cancel,
     CurrentEstimate,
+    CurrentField,
     Goal,
     MapUpdate,
     NavState,
@@ -111,6 +114,10 @@ def parse_cli(argv: list[str]) -> tuple[PlannerConfig, LogOptions]:
     p.add_argument("--cost", choices=PLAN_COSTS, default=PlannerSettings.__dataclass_fields__["cost"].default,
                    help="planning cost of a goal without one: distance (the shortest path), time (the "
                         "fastest in the estimated current) or energy (docs/planner.md) (default %(default)s)")
+    p.add_argument("--field-bias", action="store_true",
+                   help="correct a CurrentField (uuv/{v}/current_field) by the uniform difference between "
+                        "the current estimate and the field at the vehicle: a forecast's bias "
+                        "(docs/planner.md)")
     p.add_argument("--deviation", type=positive, default=1.0, help="re-plan beyond this distance [m]")
     p.add_argument("--tolerance", type=positive, default=ARRIVAL_TOLERANCE,
                    help="the goal is reached within this distance of the plan's end [m]; the "
@@ -165,7 +172,8 @@ def parse_cli(argv: list[str]) -> tuple[PlannerConfig, LogOptions]:
     clearance = clearance if ns.clearance is None else ns.clearance
     settings = PlannerSettings(
         cell_size=ns.cell_size or cell, speed=ns.speed or speed, max_speed=ns.max_speed or vmax,
-        smooth=ns.smooth, cost=ns.cost, deviation=ns.deviation, tolerance=ns.tolerance, origin=origin,
+        smooth=ns.smooth, cost=ns.cost, field_bias=ns.field_bias, deviation=ns.deviation,
+        tolerance=ns.tolerance, origin=origin,
         origin_geo=origin_geo, radius=radius, clearance=clearance, compile_above=ns.compile_above,
     )
     cfg = PlannerConfig(bus=a.bus, vehicle=a.vehicle,
@@ -227,12 +235,20 @@ class PlannerService:
                                "origin_geo": (list(self.cfg.settings.origin_geo)
                                               if self.cfg.settings.origin_geo is not None else None),
                                "kernels": kernels.status(),
+                               "current_field": self._field_status(),
                                "errors": self.errors, "dropped": self.bus.dropped, **self.core.stats})
+
+    def _field_status(self) -> dict[str, object] | None:
+        f = self.core.cfield
+        if f is None:
+            return None
+        return {"id": f.id, "source": f.source, "stamp": f.stamp, "valid_until": f.valid_until}
 
     def start(self) -> None:
         for key, tag, block in ((keys.goal(self.v), "goal", COMMAND_WAIT),
                                 (keys.map_update(self.v), "map", COMMAND_WAIT),
                                 (keys.cancel(self.v), "cancel", COMMAND_WAIT),
+                (keys.current_field(self.v), "current_field", COMMAND_WAIT),
                                 (keys.nav(self.v), "nav", 0.0), (keys.origin(self.v), "origin", 0.0),
                                 (keys.current(self.v), "current", 0.0)):
             self.bus.subscribe(key, tag, block=block)
@@ -257,6 +273,8 @@ class PlannerService:
                 self._emit(self.core.handle_origin(decode(Origin, item.payload), now))
             elif item.tag == "current":
                 self._emit(self.core.handle_current(decode(CurrentEstimate, item.payload), now))
+            elif item.tag == "current_field":
+                self._on_field(item, now)
         except ProtocolError as exc:
             self.errors += 1
             if item.tag in ("nav", "origin", "current"):
@@ -291,6 +309,15 @@ class PlannerService:
             return
         self._emit(self.core.handle_cancel(msg, now))
         self._persist()
+
+    def _on_field(self, item: Inbound, now: float) -> None:
+        try:
+            msg = decode(CurrentField, item.payload, max_bytes=max(FIELD_MAX_PAYLOAD, self.cfg.max_payload))
+        except ProtocolError as exc:
+            self.bus.event("current_field", f"current field refused: {exc}; nothing changed", level="warning",
+                           field=exc.field, accepted=False)
+            return
+        self._emit(self.core.handle_field(msg, now))
 
     def _on_map(self, item: Inbound, now: float) -> None:
         try:
