@@ -122,9 +122,15 @@ def scenario(legs: int, leg: float, spacing: float, current: float) -> dict[str,
             "sim": {"origin": [47.0, 8.0]}}
 
 
-def run(legs: int, leg: float, spacing: float, current: float, tmp: Path, log: Any = print) -> dict[str, Any]:
+def run(legs: int, leg: float, spacing: float, current: float, tmp: Path, log: Any = print,
+        heading_offset: float = 0.0) -> dict[str, Any]:
     scen = tmp / "survey.toml"
     scen.write_text(to_toml(scenario(legs, leg, spacing, current)), encoding="utf-8")
+    extra: list[str] = []
+    if heading_offset:  # the DVL client's [dvl] heading_offset, through the vehicle file
+        vehicle_file = tmp / "vehicle.toml"
+        vehicle_file.write_text(f"[dvl]\nheading_offset = {heading_offset!r}\n", encoding="utf-8")
+        extra = ["--config", str(vehicle_file)]
     goals = survey_goals(legs, leg, spacing)
     lock = threading.Lock()
     truths: list[Truth] = []
@@ -133,8 +139,8 @@ def run(legs: int, leg: float, spacing: float, current: float, tmp: Path, log: A
     setpoints: list[Setpoint] = []
     estimates: list[CurrentEstimate] = []
     result: dict[str, Any] = {"goals": [], "legs": legs, "leg_m": leg, "spacing_m": spacing,
-                              "current_m_s": current}
-    with nogps.launched(VEHICLE, scen, tmp, router_timeout=60.0, grace=20.0) as stack:
+                              "current_m_s": current, "heading_offset_deg": heading_offset}
+    with nogps.launched(VEHICLE, scen, tmp, extra, router_timeout=60.0, grace=20.0) as stack:
         proc, session = stack.proc, stack.session
         stack.subs += [subscribe_decoded(session, keys.truth(VEHICLE), Truth, truths.append, lock=lock),
                        subscribe_decoded(session, keys.nav(VEHICLE), NavState, navs.append, lock=lock),
@@ -226,12 +232,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--spacing", type=float, default=4.0, help="[m]")
     p.add_argument("--current", type=float, default=0.3, help="[m/s] towards east")
     p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--heading-offset", type=float, default=0.0, metavar="DEG",
+                   help="the DVL client's [dvl] heading_offset (docs/dvl.md, \"Heading alignment\")")
     p.add_argument("--plot", type=Path, default=None, metavar="FILE.png",
                    help="draw the EKF's error against the distance travelled (needs .[plot])")
     ns = p.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="bench-nogps-") as d:
         try:
-            res = run(ns.legs, ns.leg, ns.spacing, ns.current, Path(d))
+            res = run(ns.legs, ns.leg, ns.spacing, ns.current, Path(d), heading_offset=ns.heading_offset)
         except RuntimeError as exc:  # the launcher's last words say why
             out = Path(d) / "launch.out"
             tail = out.read_text(errors="replace").splitlines()[-15:] if out.exists() else []

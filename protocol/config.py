@@ -242,6 +242,9 @@ KEYS: tuple[Key, ...] = (
         "DISTANCE_SENSOR)", _one("dvl", "mavlink")),
     Key("dvl", "feed_autopilot", "bool", "feed the autopilot with [dvl] mavlink (false: another feeder "
         "such as BlueOS's DVL extension does)", _one("dvl", "no_feed_autopilot"), invert=True),
+    Key("dvl", "heading_offset", "float", "the autopilot's heading error (its heading minus the true one, "
+        "clockwise positive), taken out of the displacements fed to it", _one("dvl", "heading_offset"),
+        unit="deg", lo=-30.0, hi=30.0),
     # ------------------------------------------------------------------ logging
     Key("logging", "level", "str", "log level", _all("log_level"), choices=LOG_LEVELS),
     Key("logging", "json", "bool", "one JSON object per line on stderr (time, level, service, vehicle, "

@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from protocol.bus import LogOptions, parse_service, run_cli
-from protocol.cli_args import positive
+from protocol.cli_args import number, positive
 from services.dvl.service import SERVICE, TRACKING, DvlClientConfig, main
 
 
@@ -28,13 +28,18 @@ def parse_args(argv: list[str]) -> tuple[DvlClientConfig, LogOptions]:
     p.add_argument("--no-feed-autopilot", action="store_true",
                    help="do not feed the autopilot even with --mavlink (another feeder, e.g. BlueOS's "
                         "DVL extension, does)")
+    p.add_argument("--heading-offset", type=number(-30.0, 30.0, "deg"), default=d["heading_offset"].default,
+                   metavar="DEG",
+                   help="the autopilot's heading error (its heading minus the true one, clockwise "
+                        "positive) taken out of the fed displacements [deg] (default %(default)s; "
+                        "docs/dvl.md, \"Heading alignment\")")
     a = parse_service(p, SERVICE, argv)
     ns = a.ns
     if not 1 <= ns.port <= 65535:
         p.error("--port must be a TCP port in [1, 65535]")
     cfg = DvlClientConfig(bus=a.bus, vehicle=a.vehicle, host=ns.host, port=ns.port,
                           tracking=ns.tracking, silence=ns.silence, mavlink=ns.mavlink,
-                          feed_autopilot=not ns.no_feed_autopilot)
+                          feed_autopilot=not ns.no_feed_autopilot, heading_offset=ns.heading_offset)
     return cfg, a.log
 
 

@@ -49,11 +49,21 @@ class Feeder:
 
     own_system: int
     own_component: int
+    #: [rad] the autopilot's heading error (its heading minus the true one, clockwise positive): each
+    #: displacement is turned back by it, so the EKF's rotation by its own heading puts it where the
+    #: vehicle went (docs/dvl.md, "Heading alignment"); 0: fed as measured
+    heading_offset: float = 0.0
     last_attitude: tuple[float, float, float] | None = None  # at the previous fed report
     now_attitude: tuple[float, float, float] | None = None
     refused: str | None = None  # why feeding stopped
     fed: int = 0
     skipped: int = 0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.heading_offset, (int, float)) and math.isfinite(self.heading_offset)
+                and abs(self.heading_offset) <= math.pi / 6):
+            raise ValueError("heading_offset must be a finite angle within 30 deg [rad], "
+                             f"got {self.heading_offset!r}")
 
     def attitude(self, roll: float, pitch: float, yaw: float) -> None:
         if all(math.isfinite(x) for x in (roll, pitch, yaw)):
@@ -75,7 +85,11 @@ class Feeder:
             d_att = (_wrap(self.now_attitude[0] - att[0]), _wrap(self.now_attitude[1] - att[1]),
                      _wrap(self.now_attitude[2] - att[2]))
         self.fed += 1
-        move = (r.vx * dt, r.vy * dt, r.vz * dt)
+        f, rt = r.vx * dt, r.vy * dt
+        if self.heading_offset:
+            c, s = math.cos(self.heading_offset), math.sin(self.heading_offset)
+            f, rt = f * c + rt * s, rt * c - f * s
+        move = (f, rt, r.vz * dt)
         return PositionDelta(int(round(dt * 1e6)), d_att, move, confidence(r.fom))
 
     def distance_cm(self, r: wl.VelocityReport) -> int | None:

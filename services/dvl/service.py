@@ -28,6 +28,7 @@ docs/dvl.md has the protocol and how to connect a real A50.
 from __future__ import annotations
 
 import logging
+import math
 import select
 import socket
 import threading
@@ -67,6 +68,7 @@ class DvlClientConfig:
     backoff_most: float = 5.0  # [s]
     mavlink: str | None = None  # the autopilot's link (pymavlink connection string); None: no feed
     feed_autopilot: bool = True  # with a link: VISION_POSITION_DELTA, DISTANCE_SENSOR (services.dvl.feed)
+    heading_offset: float = 0.0  # [deg] the autopilot's heading error, taken out of the fed displacements
 
 
 class DvlClient:
@@ -76,7 +78,8 @@ class DvlClient:
         self.bus = bus
         self.cfg = cfg
         self.autopilot = autopilot  # a pymavlink connection, owned by this loop's thread (or None)
-        self.feeder = Feeder(ml_link.COMPANION_SYSTEM, ml_comp.DVL_COMPONENT)
+        self.feeder = Feeder(ml_link.COMPANION_SYSTEM, ml_comp.DVL_COMPONENT,
+                             heading_offset=math.radians(cfg.heading_offset))
         self.t0 = time.monotonic()
         self.next_heartbeat = 0.0
         self.streams_requested = False
@@ -117,7 +120,8 @@ class DvlClient:
                                "autopilot_feed": None if self.autopilot is None else {
                                    "url": self.cfg.mavlink, "fed": self.feeder.fed,
                                    "skipped": self.feeder.skipped, "refused": self.feeder.refused,
-                                   "errors": self.mavlink_errors}})
+                                   "errors": self.mavlink_errors,
+                                   "heading_offset_deg": self.cfg.heading_offset}})
 
     def _notify(self, n: Notice | None) -> None:
         if n is not None:

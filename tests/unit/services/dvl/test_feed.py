@@ -63,3 +63,27 @@ def test_another_feeder_stops_it_for_good():
     assert why is not None and "component 240" in why and "feed_autopilot = false" in why
     assert f.other_feeder(1, 240, "VISION_POSITION_DELTA") is None  # said once
     assert f.delta(report()) is None and f.distance_cm(report()) is None
+
+
+def test_a_heading_offset_turns_the_displacement_back_by_the_autopilots_heading_error():
+    """The autopilot believes a heading 1 deg clockwise of the true one: a displacement fed as
+    measured would be put 1 deg clockwise of where the vehicle went; turned back by the offset, the
+    EKF's rotation by its own heading puts it on the true track (0.5 m/s forward for 0.2 s)."""
+    delta = math.radians(1.0)
+    r = report(**{'"vx": -3.713480691658333e-05': '"vx": 0.5', '"vy": 5.703703573090024e-05': '"vy": 0.0',
+                  '"time": 106.3935775756836': '"time": 200.0'})
+    plain, aligned = Feeder(1, ml_comp.DVL_COMPONENT), Feeder(1, ml_comp.DVL_COMPONENT, heading_offset=delta)
+    d0, d1 = plain.delta(r), aligned.delta(r)
+    assert d0 is not None and d1 is not None
+    assert d0.position_delta[:2] == pytest.approx((0.1, 0.0))
+    assert d1.position_delta[:2] == pytest.approx((0.1 * math.cos(delta), -0.1 * math.sin(delta)))
+    assert d1.position_delta[2] == d0.position_delta[2]
+    yaw_true = math.radians(30.0)
+    yaw_ekf = yaw_true + delta  # the EKF rotates the body displacement by its heading
+    f, rt = d1.position_delta[:2]
+    north = f * math.cos(yaw_ekf) - rt * math.sin(yaw_ekf)
+    east = f * math.sin(yaw_ekf) + rt * math.cos(yaw_ekf)
+    assert (north, east) == pytest.approx((0.1 * math.cos(yaw_true), 0.1 * math.sin(yaw_true)))
+    for bad in (math.nan, math.radians(31.0)):
+        with pytest.raises(ValueError, match="heading_offset"):
+            Feeder(1, ml_comp.DVL_COMPONENT, heading_offset=bad)
