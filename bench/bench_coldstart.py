@@ -42,6 +42,7 @@ import zenoh
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench.bench_loop import make_map
 from bench.report import Row, rows_table
 from bench.support.harness import ROOT, query_status, wait_for
 from protocol import keys
@@ -65,17 +66,6 @@ def fresh_clone(dst: Path, tree: Path = ROOT) -> Path:
         else:
             shutil.copy2(src, dst / name)
     return dst
-
-
-def make_map(n: int, path: Path, seed: int = 3) -> None:
-    rng = np.random.default_rng(seed)
-    occ = np.zeros((n, n), dtype=bool)
-    for _ in range(int(0.2 * n * n / 9)):  # 3 x 3 blocks, about 20 % cover with overlaps
-        x, y = rng.integers(0, n - 3, size=2)
-        occ[x:x + 3, y:y + 3] = True
-    occ[:8, :8] = False
-    occ[-8:, -8:] = False
-    np.save(path, occ)
 
 
 def proc_status(pid: int) -> dict[str, float]:
@@ -201,7 +191,7 @@ Case = tuple[list[str], tuple[float, ...], tuple[float, ...], bool]
 
 def scenarios(tmp: Path, size: int) -> dict[str, Case]:
     """name -> (planner arguments relative to a clone, start, goal [m], waits for compiled kernels)."""
-    make_map(size, tmp / f"big{size}.npy")
+    make_map(size, 3, tmp / f"big{size}.npy")
     return {
         "demo": (["--scenario", "scenarios/demo.toml"], (3.0, 3.0), (26.0, 26.0), False),
         f"{size}²": (["--map", str(tmp / f"big{size}.npy"), "--cell-size", "1"], (3.0, 3.0),

@@ -16,7 +16,6 @@ and a time goal's ``Plan.planning_ms`` with the field and with the uniform estim
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import sys
 import tempfile
@@ -29,7 +28,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.bench_time_field import gyre_field, make_map
-from bench.report import Row, rows_table
+from bench.report import Row, repeats_main
 from protocol.codec import decode, encode
 from protocol.messages import FIELD_MAX_PAYLOAD, CurrentEstimate, CurrentField, Goal, NavState, Plan
 from protocol.scenario import load_scenario
@@ -176,12 +175,7 @@ def run(repeats: int = 5, quick: bool = False) -> list[Row]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--quick", action="store_true")
-    args = ap.parse_args(argv)
-    print(rows_table(run(args.repeats, args.quick)))
-    return 0
+    return repeats_main(run, __doc__, argv)
 
 
 if __name__ == "__main__":

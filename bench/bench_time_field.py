@@ -18,7 +18,6 @@ Three tables in one list of rows:
 
 from __future__ import annotations
 
-import argparse
 import math
 import statistics
 import sys
@@ -30,7 +29,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.report import Row, rows_table
+from bench.report import Row, repeats_main
 from services.geometry import crab_ground_speed
 from services.planner import NeuralField
 from services.planner.costs import cost_model, path_cost
@@ -222,12 +221,7 @@ def run(repeats: int = 5, quick: bool = False) -> list[Row]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--quick", action="store_true")
-    args = ap.parse_args(argv)
-    print(rows_table(run(args.repeats, args.quick)))
-    return 0
+    return repeats_main(run, __doc__, argv)
 
 
 if __name__ == "__main__":

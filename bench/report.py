@@ -206,3 +206,17 @@ class ProcSampler:
 
 def clock_ticks() -> float:
     return float(os.sysconf("SC_CLK_TCK")) if hasattr(os, "sysconf") else 100.0
+
+
+def repeats_main(run: Callable[[int, bool], Sequence[Row]], doc: str | None,
+                 argv: list[str] | None = None) -> int:
+    """The command line of a benchmark whose ``run(repeats, quick)`` returns rows: ``--repeats N``
+    (default 5), ``--quick``; prints the rows' table."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description=(doc or "").splitlines()[0] if doc else None)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args(argv)
+    print(rows_table(run(args.repeats, args.quick)))
+    return 0
