@@ -26,9 +26,10 @@ import math
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -42,6 +43,7 @@ from bench.support.harness import (  # noqa: E402
     wait_for,
 )
 from bench.support.vehicle_missions import fly_measured  # noqa: E402
+from protocol.messages import CurrentEstimate, Truth  # noqa: E402
 
 CASES = ("nominal", "drag_plus30", "drag_minus30", "thruster80", "tether5n")
 CURRENTS = {
@@ -56,15 +58,47 @@ START, GOAL = [3.0, 3.0], [26.0, 26.0]
 FILTER_ONLY = "--force-rel-sigma 0 --force-sigma 0 --thruster-rel-sigma 0"
 
 
-def scenario(tmp: Path, case: str, current: str) -> Path:
+def scenario(tmp: Path, case: str, current: str, sim: str = "") -> Path:
+    """The demo mission's scenario for ``case`` in ``current``; ``sim``: more ``[sim]`` lines."""
     path = tmp / f"{case}-{current}.toml"
     path.write_text("\n".join([
         "[map]", f'file = "{ROOT / "maps" / "demo.npy"}"', "cell_size = 1.0", "",
         "[vehicle]", f"start = {START}", "speed = 1.0", "max_speed = 2.0",
         'velocity_semantics = "over_ground"',
         f'hydro = "{ROOT / "scenarios" / "vehicles" / (case + ".toml")}"', "",
-        "[current]", CURRENTS[current], "[sim]", "ekf_delay_s = 1.0", ""]), encoding="utf-8")
+        "[current]", CURRENTS[current], "[sim]", "ekf_delay_s = 1.0", sim, ""]), encoding="utf-8")
     return path
+
+
+class Errors(NamedTuple):
+    """Estimates against the true current in a time window: mean and largest |error| [m/s], the
+    fraction within 2 sigma per axis, the mean reported sigma (largest axis) [m/s], how many."""
+
+    mean: float
+    max: float
+    coverage: tuple[float, ...]
+    sigma_mean: float
+    samples: int
+
+
+def estimate_errors(ests: Sequence[CurrentEstimate], truth: Sequence[Truth], t0: float, t1: float) -> Errors:
+    """Every estimate stamped in [t0, t1] against the Truth nearest in time (horizontal axes)."""
+    errs: list[float] = []
+    cover: list[list[bool]] = [[], []]
+    sig: list[float] = []
+    for est in ests:
+        if not t0 <= est.stamp <= t1 or not truth:
+            continue
+        true = min(truth, key=lambda t: abs(t.stamp - est.stamp)).current
+        e = [est.velocity[i] - true[i] for i in range(2)]
+        errs.append(math.hypot(*e))
+        for i in range(2):
+            cover[i].append(abs(e[i]) <= 2.0 * est.sigma[i])
+        sig.append(max(est.sigma[:2]))
+    n = len(errs)
+    return Errors(sum(errs) / n if n else math.nan, max(errs, default=math.nan),
+                  tuple(sum(c) / len(c) if c else math.nan for c in cover),
+                  sum(sig) / n if n else math.nan, n)
 
 
 @dataclass(frozen=True, slots=True)
@@ -131,24 +165,10 @@ def measure(tmp: Path, case: str, current: str, settle_s: float = 20.0, timeout:
             pass  # flown anyway: the error is what this measures
         t0 = time.time()
         f = fly_measured(st, "mission", to_local(st, GOAL), timeout=timeout)
-        t1 = t0 + f.time_s
-        truth = st.rec.snapshot("truth")
-        errs, cover, sig = [], [[], []], []
-        for est in st.rec.snapshot("current"):
-            if not t0 <= est.stamp <= t1 or not truth:
-                continue
-            true = min(truth, key=lambda t: abs(t.stamp - est.stamp)).current
-            e = [est.velocity[i] - true[i] for i in range(2)]
-            errs.append(math.hypot(*e))
-            for i in range(2):
-                cover[i].append(abs(e[i]) <= 2.0 * est.sigma[i])
-            sig.append(max(est.sigma[:2]))
-    n = len(errs)
+        e = estimate_errors(st.rec.snapshot("current"), st.rec.snapshot("truth"), t0, t0 + f.time_s)
     return Result(vehicle=vehicle, case=case, current=current, outcome=f.outcome, time_s=f.time_s,
-                  max_xtrack_m=f.max_xtrack_m, collided=f.collided,
-                  err_mean=sum(errs) / n if n else math.nan, err_max=max(errs, default=math.nan),
-                  coverage=tuple(sum(c) / len(c) if c else math.nan for c in cover),
-                  sigma_mean=sum(sig) / n if n else math.nan, samples=n)
+                  max_xtrack_m=f.max_xtrack_m, collided=f.collided, err_mean=e.mean, err_max=e.max,
+                  coverage=e.coverage, sigma_mean=e.sigma_mean, samples=e.samples)
 
 
 def table(results: list[Result]) -> str:
