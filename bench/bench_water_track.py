@@ -74,9 +74,9 @@ def replay_thrust_model(navs: list[NavState], ndim: int = 2) -> list[CurrentEsti
     next_t = None
     for nav in sorted(navs, key=lambda n: n.stamp):
         svc.handle(Inbound("nav", encode(nav), keys.nav("replay"), nav.stamp))
-        if next_t is None or nav.stamp >= next_t:
+        if next_t is None or nav.stamp >= next_t - 1e-6:
             out.append(svc.estimate(nav.stamp))
-            next_t = nav.stamp + 1.0 / RATE
+            next_t = (nav.stamp if next_t is None else max(next_t, nav.stamp - 1.0 / RATE)) + 1.0 / RATE
     return out
 
 
