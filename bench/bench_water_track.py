@@ -84,8 +84,7 @@ def measure(tmp: Path, case: str, current: str, vehicle: str, timeout: float) ->
     sim = f"seafloor_depth = 30.0\ndvl_port = {free_port()}\ndvl_water_tracking = true\n"
     extra = {"estimator": ["--semantics", "over_ground", "--rate", str(RATE)]}
     with stack(tmp, scenario(tmp, case, current, sim=sim), vehicle, extra) as st:
-        if vehicle == "sim":
-            st.start("dvl")  # the harness starts the DVL client on request (the launcher always does)
+        st.start("dvl")  # the harness starts the DVL client on request (the launcher always does)
 
         def from_water_track() -> bool:
             st_ = st.query_status("estimator")
@@ -99,8 +98,7 @@ def measure(tmp: Path, case: str, current: str, vehicle: str, timeout: float) ->
         status = st.query_status("estimator")
         water_from = dict(status.details.get("water_velocity_sources", {})) if status is not None else {}
         truth, navs, live = st.rec.snapshot("truth"), st.rec.snapshot("nav"), st.rec.snapshot("current")
-        if vehicle == "sim":
-            st.stop("dvl")
+        st.stop("dvl")
     replay = replay_thrust_model(navs)
     return Row(vehicle, case, current, f.outcome, f.time_s, water_from,
                estimate_errors(live, truth, t0, t1), estimate_errors(replay, truth, t0, t1))

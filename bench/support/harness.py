@@ -22,7 +22,7 @@ from typing import Any, TypeVar
 import zenoh
 
 from deploy import procs
-from deploy.launch_children import ArdusubRun, child_commands, child_cwd
+from deploy.launch_children import ArdusubRun, child_commands, child_cwd, scenario_dvl_port
 from protocol import keys
 from protocol import vehicle_session as vs
 from protocol.bus import BusConfig, open_session, subscribe_decoded, subscribe_presence
@@ -177,7 +177,10 @@ class Stack:
             sc = load_scenario(scenario)
             setup = prepare(sc.raw, scenario.parent, tmp / "ardusub", instance=free_instance(), name=sc.name,
                             physics=physics)
-            self.ardusub = ArdusubRun(binary=resolve_binary(ardusub), setup=setup, speedup=self.sim_speedup)
+            # as deploy.launch runs it: the current field placed by the start, the scenario's DVL A50
+            self.ardusub = ArdusubRun(binary=resolve_binary(ardusub), setup=setup, speedup=self.sim_speedup,
+                                      start=tuple(sc.start),
+                                      dvl_port=scenario_dvl_port(sc) if physics == "json" else None)
             self.start_position = sc.start
         elif sitl != "sim":
             raise ValueError(f"sitl must be 'sim' or 'ardusub', got {sitl!r}")
