@@ -159,6 +159,9 @@ KEYS: tuple[Key, ...] = (
         _one("estimator", "thrust_sigma"), unit="m/s"),
     Key("estimator", "mass", "float", "mass of the thrust model's acceleration correction, 0 = off",
         _one("estimator", "mass"), unit="kg"),
+    Key("estimator", "drag_fit", "bool", "refine the thrust model's drag coefficients from a DVL water "
+        "track and use them when the thrust model is the source (docs/currents.md)",
+        _one("estimator", "no_drag_fit"), invert=True),
     Key("estimator", "force_rel_sigma", "float", "the thrust model's force balance trusted to this fraction "
         "of the force, 1-sigma (its bias, added to the reported sigma), 0 = off",
         _one("estimator", "force_rel_sigma")),

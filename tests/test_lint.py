@@ -16,6 +16,7 @@ TYPED = [
     "services/controller/core.py", "services/controller/compensation.py", "services/controller/guidance.py",
     "services/controller/navquality.py",
     "services/estimator/filter.py", "services/estimator/thrust_model.py", "services/estimator/sources.py",
+    "services/estimator/drag_fit.py",
     "services/dvl/core.py", "services/dvl/feed.py",
     "sim/physics.py", "sim/currents.py", "sim/current_models.py", "sim/autopilot.py", "sim/hydro.py",
     "sim/hydro_file.py",

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 
 from protocol.bus import LogOptions, parse_service, run_cli
 from protocol.cli_args import non_negative, positive
@@ -39,6 +40,9 @@ def parse_args(argv: list[str]) -> tuple[EstimatorConfig, LogOptions]:
                         "(default %(default)s)")
     p.add_argument("--model", default=d["model"].default, metavar="FILE",
                    help="thrust model file (default: the shipped ArduSub vectored model)")
+    p.add_argument("--no-drag-fit", action="store_true",
+                   help="do not refine the thrust model's drag from a DVL water track (docs/currents.md, "
+                        "\"Refining the drag online\"; default: refine it)")
     p.add_argument("--dvl-sigma", type=positive, default=d["dvl_sigma"].default,
                    help="DVL water-track noise, 1-sigma per axis [m/s] (default %(default)s)")
     p.add_argument("--thrust-sigma", type=positive, default=d["thrust_sigma"].default,
@@ -63,6 +67,7 @@ def parse_args(argv: list[str]) -> tuple[EstimatorConfig, LogOptions]:
                           semantics=ns.semantics, model=ns.model, dvl_sigma=ns.dvl_sigma,
                           thrust_sigma=ns.thrust_sigma, mass=ns.mass, force_rel_sigma=ns.force_rel_sigma,
                           force_sigma=ns.force_sigma, thruster_rel_sigma=ns.thruster_rel_sigma)
+    cfg = replace(cfg, drag_fit=not ns.no_drag_fit)
     return cfg, a.log
 
 

@@ -49,6 +49,7 @@ from protocol.messages import (
 )
 from services.estimator import sources as src
 from services.estimator import thrust_model as tm
+from services.estimator.drag_fit import IN_USE, DragFit, DragFitConfig
 from services.estimator.filter import CurrentFilter, FilterInputError, Outcome
 
 log = logging.getLogger("services.estimator")
@@ -71,6 +72,7 @@ class EstimatorConfig:
     ndim: int = 2  # the map's dimension, 2 | 3, until a Plan says otherwise
     semantics: VelocitySemantics = DEFAULT_VELOCITY_SEMANTICS  # what the vehicle's setpoint is
     model: str = str(tm.DEFAULT_MODEL)  # thrust model file (services.estimator.thrust_model)
+    drag_fit: bool = True  # refine the thrust model's drag from a DVL water track (drag_fit.py)
     dvl_sigma: float = 0.02  # [m/s] DVL water-track noise, 1-sigma per axis
     thrust_sigma: float = 0.02  # [m/s] steady thrust model, 1-sigma per axis
     mass: float = 10.5  # [kg] acceleration correction of the thrust model (0: off)
@@ -91,6 +93,9 @@ class EstimatorService:
             semantics=cfg.semantics, model=self.model, dvl_sigma=cfg.dvl_sigma,
             thrust_sigma=cfg.thrust_sigma, mass=cfg.mass, force_rel_sigma=cfg.force_rel_sigma,
             force_sigma=cfg.force_sigma, thruster_rel_sigma=cfg.thruster_rel_sigma))
+        if cfg.drag_fit:  # the drag refined from the water track, fed and used by the selector
+            self.selector.fit = DragFit(DragFitConfig(model_k=self.model.drag))
+        self._fit_in_use = [False, False, False]  # per body axis, to log a change
         self.source = EstimateSource.NONE  # of the last fused measurement
         #: [m^2/s^2] the thrust model's systematic error at the last fused sample (sources.py), added
         #: to the reported covariance; None when the last fused sample was not the thrust model's
@@ -128,7 +133,18 @@ class EstimatorService:
                                "dvl_water_track": {"reports": self.water_track.reports,
                                                    "invalid": self.water_track.invalid,
                                                    "age_s": self.water_track.age(now)},
+                               "drag_fit": self.drag_fit_status(),
                                "model": self.model.name})
+
+    def drag_fit_status(self) -> dict[str, object]:
+        """Status ``drag_fit``: per body axis (forward, right, down) ``state`` (off, learning,
+        in_use), ``k``, ``model_k``, ``samples``, ``rel_se``, ``bias``; ``refused`` samples and the
+        ``last_refusal`` (docs/ICD.md, docs/currents.md)."""
+        sel = self.selector
+        fit = sel.fit if sel.fit is not None else DragFit(DragFitConfig(model_k=self.model.drag))
+        d = fit.status(enabled=sel.fit is not None)
+        d.update(refused=sel.fit_refused, last_refusal=sel.fit_error)
+        return d
 
     # ----------------------------------------------------------------- input
     def handle(self, item: Inbound) -> None:
@@ -171,6 +187,8 @@ class EstimatorService:
             self._warn("bad-input", f"ignoring an unusable NavState: {exc}")
             return
         self.sources[m.source] += 1
+        if self.selector.fit is not None and m.source == EstimateSource.DVL:
+            self._log_fit()
         self.water_last = _water_from(m.source, dvl_water, tcp_water)
         self.water_from[self.water_last] = self.water_from.get(self.water_last, 0) + 1
         self.outcomes[out.value] += 1
@@ -180,6 +198,17 @@ class EstimatorService:
         if out is Outcome.RESET:
             self._warn("reset", f"current estimate reset after {self.filter.max_rejections} "
                                 "rejected samples in a row (the current changed or navigation jumped)")
+
+    def _log_fit(self) -> None:
+        """Log an axis of the drag fit coming into use or leaving it."""
+        assert self.selector.fit is not None
+        for j, a in enumerate(self.selector.fit.axes()):
+            now = a.state == IN_USE
+            if now != self._fit_in_use[j]:
+                self._fit_in_use[j] = now
+                log.info("drag fit %s on the %s axis: k %.2f N/(m/s)^2 (model %.2f), %d samples, "
+                         "rel. s.e. %.4f", "in use" if now else "no longer in use",
+                         ("forward", "right", "down")[j], a.k, a.model_k, a.samples, a.rel_se or 0.0)
 
     def on_dvl(self, item: Inbound) -> None:
         """A Dvl report: its water track (water-track mode) is kept for the NavStates to come."""

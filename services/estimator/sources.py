@@ -23,6 +23,7 @@ from protocol.messages import (
     VelocitySemantics,
 )
 from services.estimator import thrust_model as tm
+from services.estimator.drag_fit import DragFit, DragFitError
 
 Array = NDArray[np.float64]
 
@@ -92,7 +93,7 @@ class SourceConfig:
         return self.force_rel_sigma > 0.0 or self.force_sigma > 0.0 or self.thruster_rel_sigma > 0.0
 
 
-def systematic_covariance(force: Array, u: Array, k: Array, rel: float, floor: float,
+def systematic_covariance(force: Array, u: Array, k: Array, rel: Array | float, floor: float,
                           extra: Array | float = 0.0) -> Array:
     """Body-frame diagonal [m^2/s^2] of the thrust model's systematic velocity error.
 
@@ -103,7 +104,7 @@ def systematic_covariance(force: Array, u: Array, k: Array, rel: float, floor: f
     ``du = min(dF / (2 k |u|), sqrt(dF / k))`` [m/s] (the slope, bounded by the error at rest).
     Unlike the thrust model's noise it does not average down over samples: the estimator adds it to
     the reported covariance. ``extra`` [N]: more force error per axis (the thrusters' own, from
-    ``thruster_rel_sigma``)."""
+    ``thruster_rel_sigma``). ``rel`` may differ per axis (the drag fit's own, where it is in use)."""
     df = rel * np.abs(force) + floor + extra
     du = np.minimum(df / (2.0 * k * np.maximum(np.abs(u), 1e-9)), np.sqrt(df / k))
     return np.asarray(du * du)
@@ -120,12 +121,16 @@ def deadzone_speed(model: tm.VehicleModel) -> Array:
 
 class SourceSelector:
     """Picks each NavState's through-water velocity (module docstring). Keeps the previous
-    over-ground velocity for the acceleration; :meth:`reset` forgets it."""
+    over-ground velocity for the acceleration; :meth:`reset` forgets it. ``fit``: the drag refined
+    from the water track (:mod:`services.estimator.drag_fit`), fed and used here; None: off."""
 
-    def __init__(self, cfg: SourceConfig | None = None) -> None:
+    def __init__(self, cfg: SourceConfig | None = None, fit: DragFit | None = None) -> None:
         self.cfg = cfg or SourceConfig()
         self._dz = deadzone_speed(self.cfg.model)
         self._k = np.asarray(self.cfg.model.drag, dtype=float)
+        self.fit = fit  # its refused samples counted, the last reason kept
+        self.fit_refused = 0
+        self.fit_error: str | None = None
         self.reset()
 
     def reset(self) -> None:
@@ -171,6 +176,8 @@ class SourceSelector:
         if dvl is not None or rep is not None:
             v = dvl if dvl is not None else rep
             assert v is not None
+            if self.fit is not None and pwm is not None:
+                self._feed(float(now), pwm, att, a, v)
             return Measurement(EstimateSource.DVL, v, c.dvl_sigma ** 2 * np.eye(n))
         if c.semantics == VelocitySemantics.WATER_RELATIVE:
             # the vehicle's own loop tracks the command through the water: the command, through
@@ -185,28 +192,55 @@ class SourceSelector:
                                systematic=sys_cov[:n, :n].copy() if c.systematic else None)
         return Measurement(EstimateSource.NONE)
 
-    def _thrust(self, pwm: list[float], att: Array, a_ned: Array) -> tuple[Array, Array, Array]:
-        """Thrust-model velocity NED [m/s] (3), its covariance and its systematic covariance (3 x 3)."""
-        model, c = self.cfg.model, self.cfg
+    def _balance(self, pwm: list[float], att: Array, a_ned: Array) -> tuple[Array, Array, Array, Array]:
+        """Body -> NED rotation, body acceleration [m/s^2], the drag's force ``F_thrust - bias - mass a``
+        [N] and, per body axis, whether a thruster pushing along it sits inside its deadzone."""
+        model = self.cfg.model
         rot = tm.rotation(float(att[0]), float(att[1]), float(att[2]))
         a3 = np.zeros(3)
         a3[: a_ned.shape[0]] = a_ned
         a_body = rot.T @ a3
-        f = tm.body_force(pwm, model) - np.asarray(model.bias) - c.mass * a_body
-        u = np.sign(f) * np.sqrt(np.abs(f) / self._k)
-        du = np.minimum(c.mass * np.abs(a_body) / (2.0 * self._k * np.maximum(np.abs(u), 1e-9)),
-                        np.sqrt(c.mass * np.abs(a_body) / self._k))
-        var = c.thrust_sigma ** 2 + (c.accel_share * du) ** 2
+        f = tm.body_force(pwm, model) - np.asarray(model.bias) - self.cfg.mass * a_body
         t = model.thrust
         in_dz = np.array([(t.deadzone[0] <= p <= t.deadzone[1]) and p != t.neutral for p in pwm])
-        if in_dz.any():
-            pushes = np.abs(model.frame.directions[in_dz]).sum(axis=0) > 0.0
-            var = var + np.where(pushes, self._dz ** 2 / 3.0, 0.0)
+        pushes = np.abs(model.frame.directions[in_dz]).sum(axis=0) > 0.0 if in_dz.any() else np.zeros(3, bool)
+        return rot, a_body, f, pushes
+
+    def _feed(self, now: float, pwm: list[float], att: Array, a_ned: Array, v_ned: Array) -> None:
+        """A water-track sample for the drag fit (a refused one is counted; nothing else changes)."""
+        assert self.fit is not None
+        rot, a_body, f, dz = self._balance(pwm, att, a_ned)
+        v3 = np.zeros(3)
+        v3[: v_ned.shape[0]] = v_ned
+        try:
+            self.fit.add(now, f, rot.T @ v3, a_body, tuple(bool(x) for x in dz))
+        except DragFitError as exc:
+            self.fit_refused += 1
+            self.fit_error = str(exc)
+
+    def _thrust(self, pwm: list[float], att: Array, a_ned: Array) -> tuple[Array, Array, Array]:
+        """Thrust-model velocity NED [m/s] (3), its covariance and its systematic covariance (3 x 3).
+        On the axes where the drag fit is in use its ``k`` replaces the model's and its relative
+        standard error ``force_rel_sigma`` in the systematic term (docs/currents.md)."""
+        model, c = self.cfg.model, self.cfg
+        rot, a_body, f, dz = self._balance(pwm, att, a_ned)
+        k, rel = self._k, np.full(3, c.force_rel_sigma)
+        if self.fit is not None:
+            use = self.fit.in_use()
+            k = np.where(use, self.fit.k(), self._k)
+            f = f - self.fit.bias()
+            rel = np.where(use, np.nan_to_num(self.fit.rel_se()), rel)
+        u = np.sign(f) * np.sqrt(np.abs(f) / k)
+        du = np.minimum(c.mass * np.abs(a_body) / (2.0 * k * np.maximum(np.abs(u), 1e-9)),
+                        np.sqrt(c.mass * np.abs(a_body) / k))
+        var = c.thrust_sigma ** 2 + (c.accel_share * du) ** 2
+        if dz.any():
+            var = var + np.where(dz, self._dz ** 2 / 3.0, 0.0)
         extra: Array | float = 0.0
         if c.thruster_rel_sigma > 0.0:
-            thrusts = np.abs([t.thrust(p) for p in pwm])
+            thrusts = np.abs([model.thrust.thrust(p) for p in pwm])
             extra = c.thruster_rel_sigma * (thrusts @ np.abs(model.frame.directions))
-        sys_var = systematic_covariance(f, u, self._k, c.force_rel_sigma, c.force_sigma, extra)
+        sys_var = systematic_covariance(f, u, k, rel, c.force_sigma, extra)
         return rot @ u, rot @ np.diag(var) @ rot.T, rot @ np.diag(sys_var) @ rot.T
 
 
