@@ -6,8 +6,10 @@ the PWMs minus the model's bias and ``mass * a``, as services/estimator/sources.
 the water-track velocity in the body frame -- is a measurement of the drag ``F_j = k_j u_j |u_j|``
 (``+ b_j`` with :attr:`DragFitConfig.fit_bias`) per body axis ``j``. :class:`DragFit` keeps the last
 :attr:`DragFitConfig.window` accepted samples of each axis and fits ``k_j`` by least squares over them;
-an axis is ``in_use`` once it has enough samples and its relative standard error is small. Why a
-sliding window, what counts as excited, what is refused: docs/currents.md, "Refining the drag online".
+an axis is ``in_use`` once it has enough samples over a spread of speeds, its relative standard error
+is small and a constant force fitted alongside (a tether's pull, which one speed cannot tell from drag)
+is not significant. Why a sliding window, what counts as excited, what is refused: docs/currents.md,
+"Refining the drag online".
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,8 +43,10 @@ class DragFitConfig:
     ``window``: accepted samples kept per axis; ``min_interval`` [s]: at most one sample this often
     (the A50 water-tracks at 2 Hz: the samples between two reports repeat one measurement);
     excitation: ``|u_j| >= min_speed`` [m/s], ``|a_j| <= max_accel`` [m/s^2] and no thruster
-    pushing along the axis inside its deadzone; ``in_use`` with ``min_samples`` samples and a relative
-    standard error ``<= max_rel_se``; ``bounds``: ``k`` within this factor range of ``model_k`` (a
+    pushing along the axis inside its deadzone; ``in_use`` with ``min_samples`` samples whose speeds
+    ``|u_j|`` span at least ``min_spread`` [m/s] (the range of the signed speeds), a relative standard error
+    ``<= max_rel_se`` and, unless ``fit_bias``, no significant constant force in a joint fit of
+    ``k u|u| + b`` (``|b| > max_offset`` [N] and beyond 3 of its standard errors); ``bounds``: ``k`` within this factor range of ``model_k`` (a
     sample whose own ``F / (u|u|)`` lies outside is refused); ``outlier``: a sample whose residual
     exceeds this many robust sigmas (1.4826 MAD, at least ``outlier_floor`` [N]) of the window's
     fit is refused; ``fit_bias``: per axis, fit a constant force ``b_j`` too (docs/currents.md)."""
@@ -52,7 +57,9 @@ class DragFitConfig:
     min_speed: float = 0.12
     max_accel: float = 0.15
     min_samples: int = 30
+    min_spread: float = 0.15
     max_rel_se: float = 0.03
+    max_offset: float = 1.0
     bounds: tuple[float, float] = (0.3, 3.0)
     outlier: float = 5.0
     outlier_floor: float = 0.5
@@ -63,7 +70,8 @@ class DragFitConfig:
             raise DragFitError(f"model_k must have 3 values, got {self.model_k!r}")
         for j, k in enumerate(self.model_k):
             _pos(f"model_k[{j}]", k)
-        for name in ("min_interval", "min_speed", "max_accel", "max_rel_se", "outlier", "outlier_floor"):
+        for name in ("min_interval", "min_speed", "max_accel", "min_spread", "max_rel_se", "max_offset",
+                     "outlier", "outlier_floor"):
             _pos(name, getattr(self, name))
         for name in ("window", "min_samples"):
             x = getattr(self, name)
@@ -82,7 +90,8 @@ class DragFitConfig:
 class AxisFit:
     """One body axis's fit: ``state`` (``learning`` or ``in_use``), ``k`` [N/(m/s)^2] (the model's
     until there is a fit), ``samples`` in the window, ``rel_se`` (None without a fit), ``bias`` [N]
-    (0 unless fitted), ``rms`` [N] of the residuals."""
+    (0 unless fitted), ``rms`` [N] of the residuals, ``spread`` [m/s] of the window's speeds,
+    ``offset`` [N] the constant force of the joint fit ``k u|u| + b`` (None without one)."""
 
     state: str
     k: float
@@ -91,6 +100,16 @@ class AxisFit:
     rel_se: float | None
     bias: float
     rms: float | None
+    spread: float = 0.0
+    offset: float | None = None
+
+
+class _Fit(NamedTuple):
+    k: float
+    b: float
+    rel_se: float  # of k
+    se_b: float  # [N] of b (0 without it)
+    rms: float  # [N]
 
 
 class _Axis:
@@ -102,15 +121,17 @@ class _Axis:
         self.n = 0  # samples held
         self.i = 0  # next slot
         self.model_k, self.bias_on, self.cfg = model_k, bias, cfg
-        self.fit: tuple[float, float, float, float] | None = None  # k, bias, rel_se, rms
+        self.fit: _Fit | None = None
+        self.joint: _Fit | None = None  # k u|u| + b, whatever fit_bias says: the constant force seen
 
     def arrays(self) -> tuple[Array, Array]:
         return self.phi[: self.n], self.f[: self.n]
 
-    def solve(self, phi: Array, f: Array) -> tuple[float, float, float, float] | None:
-        """Least squares ``f = k phi (+ b)``: (k, b, rel_se of k, rms) or None when not determined."""
+    @staticmethod
+    def solve(phi: Array, f: Array, bias: bool) -> _Fit | None:
+        """Least squares ``f = k phi (+ b)``, or None when not determined."""
         n = phi.shape[0]
-        cols = [phi] + ([np.ones(n)] if self.bias_on else [])
+        cols = [phi] + ([np.ones(n)] if bias else [])
         a = np.stack(cols, axis=1)
         p = a.shape[1]
         if n <= p:
@@ -126,29 +147,48 @@ class _Axis:
         if not k > 0.0:
             return None
         se = math.sqrt(max(0.0, s2 * float(inv[0, 0])))
-        return k, float(sol[1]) if self.bias_on else 0.0, se / k, math.sqrt(float(r @ r) / n)
+        se_b = math.sqrt(max(0.0, s2 * float(inv[1, 1]))) if bias else 0.0
+        return _Fit(k, float(sol[1]) if bias else 0.0, se / k, se_b, math.sqrt(float(r @ r) / n))
 
     def push(self, phi: float, f: float) -> None:
         self.phi[self.i], self.f[self.i] = phi, f
         self.i = (self.i + 1) % self.phi.shape[0]
         self.n = min(self.n + 1, self.phi.shape[0])
-        self.fit = self.solve(*self.arrays())
+        p, fs = self.arrays()
+        self.fit = self.solve(p, fs, self.bias_on)
+        self.joint = self.fit if self.bias_on else self.solve(p, fs, True)
+
+    def spread(self) -> float:
+        """[m/s] the range of the window's signed speeds ``u``."""
+        phi, _ = self.arrays()
+        if self.n == 0:
+            return 0.0
+        u = np.sign(phi) * np.sqrt(np.abs(phi))
+        return float(u.max() - u.min())
+
+    def offset_significant(self) -> bool:
+        """The joint fit sees a constant force that the drag alone does not explain."""
+        j = self.joint
+        return j is None or (abs(j.b) > self.cfg.max_offset and abs(j.b) > 3.0 * j.se_b)
 
     def in_use(self) -> bool:
-        c = self.cfg
-        if self.fit is None or self.n < c.min_samples:
+        c, fit = self.cfg, self.fit
+        if fit is None or self.n < c.min_samples or self.spread() < c.min_spread:
             return False
-        k, _, rel, _ = self.fit
+        if not self.bias_on and self.offset_significant():
+            return False
         lo, hi = c.bounds
-        return rel <= c.max_rel_se and lo * self.model_k < k < hi * self.model_k
+        return fit.rel_se <= c.max_rel_se and lo * self.model_k < fit.k < hi * self.model_k
 
     def summary(self) -> AxisFit:
+        spread = self.spread()
+        offset = None if self.joint is None else self.joint.b
         if self.fit is None:
-            return AxisFit(LEARNING, self.model_k, self.model_k, self.n, None, 0.0, None)
-        k, b, rel, rms = self.fit
+            return AxisFit(LEARNING, self.model_k, self.model_k, self.n, None, 0.0, None, spread, offset)
         lo, hi = self.cfg.bounds
-        k = min(max(k, lo * self.model_k), hi * self.model_k)
-        return AxisFit(IN_USE if self.in_use() else LEARNING, k, self.model_k, self.n, rel, b, rms)
+        k = min(max(self.fit.k, lo * self.model_k), hi * self.model_k)
+        return AxisFit(IN_USE if self.in_use() else LEARNING, k, self.model_k, self.n, self.fit.rel_se,
+                       self.fit.b, self.fit.rms, spread, offset)
 
 
 class DragFit:
@@ -206,7 +246,7 @@ class DragFit:
                                    f"{lo:g}-{hi:g} x the model's {ax.model_k:.4g} (F {f:.3g} N, "
                                    f"u {math.copysign(math.sqrt(abs(phi)), phi):.3g} m/s)")
         if ax.fit is not None and ax.n >= c.min_samples:
-            k, b, _, _ = ax.fit
+            k, b = ax.fit.k, ax.fit.b
             p, fs = ax.arrays()
             mad = float(np.median(np.abs(fs - (k * p + b))))
             limit = c.outlier * max(1.4826 * mad, c.outlier_floor)
@@ -242,7 +282,9 @@ class DragFit:
                 "k": [round(x.k, 4) for x in a], "model_k": [round(x.model_k, 4) for x in a],
                 "samples": [x.samples for x in a],
                 "rel_se": [None if x.rel_se is None else round(x.rel_se, 5) for x in a],
-                "bias": [round(x.bias, 4) for x in a]}
+                "bias": [round(x.bias, 4) for x in a],
+                "spread": [round(x.spread, 3) for x in a],
+                "offset": [None if x.offset is None else round(x.offset, 3) for x in a]}
 
 
 def _vec3(name: str, v: Sequence[float] | Array) -> Array:

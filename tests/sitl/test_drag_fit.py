@@ -1,10 +1,10 @@
 """The whole stack on the project's simulator, a vehicle with 30 % more drag than the estimator's thrust
 model (scenarios/vehicles/drag_plus30.toml) holding station in a 0.5 m/s current: first on the thrust
-model alone (the nominal drag: its error measured), then with the simulated A50 water-tracking (the
-estimator refines the drag: status ``drag_fit`` ``in_use`` on the horizontal axes), then with the DVL
-client stopped by its pid (the thrust model again, with the fitted drag). The fitted drag's error
-against the true current (uuv/{v}/sim/truth) is well below the nominal model's (docs/currents.md,
-"Refining the drag online").
+model alone (the nominal drag: its error measured), then with the simulated A50 water-tracking while it
+flies a leg out and back (the estimator refines the drag: status ``drag_fit`` ``in_use`` on the
+horizontal axes), then holding station again with the DVL client stopped by its pid (the thrust model
+again, with the fitted drag). The fitted drag's error against the true current (uuv/{v}/sim/truth) is
+well below the nominal model's (docs/currents.md, "Refining the drag online").
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from tests.support.current_checks import estimate_errors
 pytestmark = pytest.mark.sitl
 
 CURRENT = 0.5  # [m/s] towards 135 deg
+START, LEG = [12.0, 12.0], [6.0, 18.0]  # [m]
 WINDOW = 8.0  # [s] of estimates measured per phase
 SETTLE = 4.0  # [s] for the filter after a change of source
 
@@ -38,7 +39,7 @@ def phase_error(st, what: str) -> float:
 def test_the_drag_fitted_on_the_water_track_corrects_the_thrust_model(tmp_path: Path) -> None:
     sc = tmp_path / "drag_fit.toml"
     hydro = ROOT / "scenarios" / "vehicles" / "drag_plus30.toml"
-    sc.write_text(scenario_toml(size=[30, 30], obstacles=[], start=[12.0, 12.0], current_speed=CURRENT,
+    sc.write_text(scenario_toml(size=[30, 30], obstacles=[], start=START, current_speed=CURRENT,
                                 direction_deg=135.0, velocity_semantics="over_ground",
                                 extra=f'[sim]\ndepth = 2.0\nseafloor_depth = 30.0\ndvl_port = {free_port()}\n'
                                       f'dvl_water_tracking = true\n').replace(
@@ -59,20 +60,27 @@ def test_the_drag_fitted_on_the_water_track_corrects_the_thrust_model(tmp_path: 
         st.start("dvl")
         try:
             t_dvl = time.time()
+            # one speed through the water cannot tell a drag from a constant force: a leg out and back
+            n = len(st.rec.snapshot("events"))
+            st.send_goal(LEG, "out")
+            st.wait_event("goal_reached", "out", timeout=30.0, since=n)
+            st.send_goal(START, "back")
             d = wait_for(lambda: (f := fit())["state"][:2] == ["in_use", "in_use"] and f, 60.0,
                          "the drag fit in use on both horizontal axes")
             to_in_use = time.time() - t_dvl
+            st.wait_event("goal_reached", "back", timeout=30.0, since=n)
         finally:  # by pid: the water track goes stale, the thrust model is back
             assert st.stop("dvl") is not None
         fitted = phase_error(st, "fitted drag")
         after = fit()
         print(f"\ndrag fit: in use {to_in_use:.1f} s after the DVL client's start: k {d['k']} (model "
-              f"{d['model_k']}), rel. s.e. {d['rel_se']}, samples {d['samples']}, refused {d['refused']}; "
+              f"{d['model_k']}), rel. s.e. {d['rel_se']}, samples {d['samples']}, spread {d['spread']}, "
+              f"offset {d['offset']}, refused {d['refused']}; "
               f"thrust-model error: nominal {nominal:.3f} m/s, fitted {fitted:.3f} m/s")
     # the mismatch is there (0.10 m/s measured; 0.13-0.17 m/s on the demo mission) and the fit removes it
     # (0.001-0.01 m/s measured)
     assert nominal > 0.06, nominal
     assert fitted < 0.4 * nominal and fitted < 0.04, (nominal, fitted)
     assert after["state"][:2] == ["in_use", "in_use"]  # kept without the water track
-    for j in (0, 1):  # 1.3 x the nominal drag, plus the linear drag at the hold's low speed
-        assert 1.1 * d["model_k"][j] < d["k"][j] < 1.7 * d["model_k"][j], d
+    for j in (0, 1):  # 1.3 x the nominal drag, plus the linear drag
+        assert 1.15 * d["model_k"][j] < d["k"][j] < 1.6 * d["model_k"][j], d

@@ -44,6 +44,32 @@ def test_thirty_percent_more_drag_is_recovered_within_a_few_percent():
     assert np.isnan(fit.rel_se()[2])
 
 
+def test_one_speed_never_in_use_a_constant_force_keeps_it_out_and_linear_drag_does_not():
+    """At one operating point (holding station in a steady current) drag and a constant force (a
+    tether's pull) cannot be told apart: not in use however many samples. With a spread of speeds a
+    constant force shows in the joint fit and keeps the axis out of use; a linear drag term does not."""
+    rng = np.random.default_rng(9)
+    cfg = DragFitConfig(model_k=MODEL_K)
+    hold = DragFit(cfg)
+    for t, f, u, a in samples(240, rng, speed=(0.33, 0.38)):
+        hold.add(t, f, u, a)
+    assert [x.state for x in hold.axes()[:2]] == [LEARNING, LEARNING]
+    assert hold.axes()[0].rel_se < 0.03 and hold.axes()[0].spread < 0.15
+    tether = DragFit(cfg)
+    for t, f, u, a in samples(240, rng, bias=(-3.5, -3.5, 0.0), speed=(0.3, 1.2)):
+        tether.add(t, f, u, a)
+    ax = tether.axes()
+    assert [x.state for x in ax[:2]] == [LEARNING, LEARNING]
+    assert ax[0].offset == pytest.approx(-3.5, abs=0.3) and tether.status()["offset"][0] == pytest.approx(-3.5,
+                                                                                                          abs=0.3)
+    linear = DragFit(cfg)
+    for t, f, u, a in samples(240, rng, speed=(0.3, 1.2)):
+        linear.add(t, f + 2.0 * u, u, a)  # + 2 N/(m/s) linear drag, as drag_plus30.toml
+    ax = linear.axes()
+    assert [x.state for x in ax[:2]] == [IN_USE, IN_USE], ax
+    assert abs(ax[0].offset) < 1.0
+
+
 def test_in_use_only_with_enough_samples():
     fit = DragFit(DragFitConfig(model_k=MODEL_K, min_samples=30))
     rng = np.random.default_rng(2)
