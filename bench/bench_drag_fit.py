@@ -26,6 +26,7 @@ import math
 import statistics
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -87,24 +88,43 @@ def measure(tmp: Path, case: str, current: str, mode: str, hold: float = 15.0,
             s = st.query_status("estimator", timeout=2.0)
             assert s is not None
             return s.details["drag_fit"]
-        to_in_use, in_use = math.nan, [False]
+        to_in_use, in_use, trace = math.nan, [False], []
         if mode == "fitted":
             st.start("dvl")
         try:
             t_dvl = time.time()
 
-            def watch() -> bool:  # polled while the vehicle holds and flies out
+            def watch() -> bool:  # polled while the vehicle holds
                 if mode == "fitted" and not in_use[0] and fit()["state"][:2] == ["in_use", "in_use"]:
                     in_use[0] = True
                     nonlocal to_in_use
                     to_in_use = time.time() - t_dvl
                 return time.time() > t_hold + hold
+
+            def watch_flight() -> None:  # in a thread while the vehicle flies out
+                while mode == "fitted" and not done.is_set():
+                    d = fit()
+                    trace.append({"t": round(time.time() - t_dvl, 1), **{k: d[k] for k in (
+                        "state", "samples", "spread", "rel_se", "offset", "refused")}})
+                    if not in_use[0] and d["state"][:2] == ["in_use", "in_use"]:
+                        in_use[0] = True
+                        nonlocal to_in_use
+                        to_in_use = time.time() - t_dvl
+                    done.wait(1.0)
             wait_for(watch, hold + 10.0, "the hold", period=0.5)
-            out = fly_measured(st, "out", to_local(st, GOAL), timeout=90.0)
-            if mode == "fitted" and not in_use[0]:
-                watch()
+            done = threading.Event()
+            th = threading.Thread(target=watch_flight, daemon=True)
+            th.start()
+            try:
+                out = fly_measured(st, "out", to_local(st, GOAL), timeout=90.0)
+            finally:
+                done.set()
+                th.join()
         finally:
             st.stop("dvl")
+        # the source changes while the vehicle holds at the far end, not in the turn
+        t_far = time.time()
+        wait_for(lambda: time.time() > t_far + 8.0, 20.0, "the hold at the far end")
         d = fit()
         t0 = time.time()
         f = fly_measured(st, "back", to_local(st, START), timeout=90.0)
@@ -124,6 +144,8 @@ def measure(tmp: Path, case: str, current: str, mode: str, hold: float = 15.0,
             sig.append(max(est.sigma[:2]))
     n = len(errs)
     assert out.outcome == "reached", out
+    for row in trace:
+        print("  drag_fit", row, flush=True)
     return Result(case=case, current=current, mode=mode, to_in_use_s=to_in_use, k=tuple(d["k"]),
                   model_k=tuple(d["model_k"]), offset=tuple(d["offset"]),
                   hold_err=statistics.median(hold_errs) if hold_errs else math.nan, outcome=f.outcome,

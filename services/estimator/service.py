@@ -15,7 +15,9 @@ velocity (a DVL water track: the DVL client's ``Dvl`` on ``uuv/{v}/dvl`` in wate
 rotated into NED by the NavState's attitude, or the documented alternative, NavState's
 ``dvl_water_velocity`` from a DEBUG_VECT ``DVL_WATER``; the thrust model on the motor PWMs; or for
 a water-relative vehicle the command; status ``water_velocity_from`` says which) and the
-filter fuses the over-ground velocity against it. The estimate says which
+filter fuses the over-ground velocity against it; while a water track is fresh its samples refine the
+thrust model's drag (:mod:`services.estimator.drag_fit`, status ``drag_fit``, ``--no-drag-fit``),
+which the thrust model then uses on the axes where the fit is in use. The estimate says which
 source it used and carries its covariance. At a fixed rate against
 ``time.monotonic`` it publishes the estimate on ``uuv/{v}/current``; with no accepted sample for
 more than ``--stale`` seconds the estimate is published with ``valid=False`` and its sigma keeps

@@ -107,3 +107,17 @@ def test_a_plan_of_another_dimension_sets_it():
     assert len(svc.estimate(1001.0).velocity) == 3
     svc.handle(inbound("plan", plan3))  # the same dimension again: nothing restarts
     assert svc.filter is not None and svc.filter.samples > 0
+
+
+@pytest.mark.parametrize("on", [True, False])
+def test_the_status_says_what_the_drag_fit_does(on):
+    """``details.drag_fit``: per body axis learning (no water track yet) or off (``--no-drag-fit``)."""
+    svc = EstimatorService(Bus(), EstimatorConfig(bus=BusConfig(), vehicle="uuv1", drag_fit=on),  # type: ignore[arg-type]
+                           MODEL)
+    for nav in fly(world_2d(), 1.0):
+        svc.handle(inbound("nav", nav))
+    d = svc.status().details["drag_fit"]
+    assert d["state"] == (["learning"] * 3 if on else ["off"] * 3)
+    assert d["k"] == d["model_k"] == [round(k, 4) for k in MODEL.drag]
+    assert d["samples"] == [0, 0, 0] and d["refused"] == 0 and d["last_refusal"] is None
+    assert (svc.selector.fit is not None) is on
