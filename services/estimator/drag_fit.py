@@ -43,13 +43,14 @@ class DragFitConfig:
     ``window``: accepted samples kept per axis; ``min_interval`` [s]: at most one sample this often
     (the A50 water-tracks at 2 Hz: the samples between two reports repeat one measurement);
     excitation: ``|u_j| >= min_speed`` [m/s], ``|a_j| <= max_accel`` [m/s^2] and no thruster
-    pushing along the axis inside its deadzone; ``in_use`` with ``min_samples`` samples whose speeds
-    ``|u_j|`` span at least ``min_spread`` [m/s] (the range of the signed speeds), a relative standard error
-    ``<= max_rel_se`` and, unless ``fit_bias``, no significant constant force in a joint fit of
-    ``k u|u| + b`` (``|b| > max_offset`` [N] and beyond 3 of its standard errors); ``bounds``: ``k`` within this factor range of ``model_k`` (a
-    sample whose own ``F / (u|u|)`` lies outside is refused); ``outlier``: a sample whose residual
-    exceeds this many robust sigmas (1.4826 MAD, at least ``outlier_floor`` [N]) of the window's
-    fit is refused; ``fit_bias``: per axis, fit a constant force ``b_j`` too (docs/currents.md)."""
+    pushing along the axis inside its deadzone; ``in_use`` with ``min_samples`` samples whose signed
+    speeds ``u_j`` span at least ``min_spread`` [m/s], a relative standard error ``<= max_rel_se``
+    and, unless ``fit_bias``, no significant constant force in a joint fit of ``k u|u| + b``
+    (``|b| > max_offset`` [N] and beyond 3 of its standard errors); ``bounds``: ``k`` within this
+    factor range of ``model_k`` (a sample whose own ``F / (u|u|)`` lies outside is refused);
+    ``outlier``: a sample whose residual exceeds this many robust sigmas (1.4826 MAD, at least
+    ``outlier_floor`` [N]) of the window's fit is refused; ``fit_bias``: per axis, fit a constant
+    force ``b_j`` too (docs/currents.md)."""
 
     model_k: tuple[float, float, float]
     window: int = 240

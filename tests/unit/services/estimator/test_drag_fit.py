@@ -60,8 +60,8 @@ def test_one_speed_never_in_use_a_constant_force_keeps_it_out_and_linear_drag_do
         tether.add(t, f, u, a)
     ax = tether.axes()
     assert [x.state for x in ax[:2]] == [LEARNING, LEARNING]
-    assert ax[0].offset == pytest.approx(-3.5, abs=0.3) and tether.status()["offset"][0] == pytest.approx(-3.5,
-                                                                                                          abs=0.3)
+    assert ax[0].offset == pytest.approx(-3.5, abs=0.3)
+    assert tether.status()["offset"][0] == pytest.approx(-3.5, abs=0.3)
     linear = DragFit(cfg)
     for t, f, u, a in samples(240, rng, speed=(0.3, 1.2)):
         linear.add(t, f + 2.0 * u, u, a)  # + 2 N/(m/s) linear drag, as drag_plus30.toml
