@@ -50,7 +50,8 @@ class DragFitConfig:
     factor range of ``model_k`` (a sample whose own ``F / (u|u|)`` lies outside is refused);
     ``outlier``: a sample whose residual exceeds this many robust sigmas (1.4826 MAD, at least
     ``outlier_floor`` [N]) of the window's fit is refused; ``fit_bias``: per axis, fit a constant
-    force ``b_j`` too (docs/currents.md)."""
+    force ``b_j`` too; ``rel_floor``: the least relative force error the thrust model's systematic
+    term takes where the fit is in use (:meth:`DragFit.sigma_rel`; docs/currents.md)."""
 
     model_k: tuple[float, float, float]
     window: int = 240
@@ -65,6 +66,7 @@ class DragFitConfig:
     outlier: float = 5.0
     outlier_floor: float = 0.5
     fit_bias: tuple[bool, bool, bool] = (False, False, False)
+    rel_floor: float = 0.1
 
     def __post_init__(self) -> None:
         if len(self.model_k) != 3:
@@ -72,7 +74,7 @@ class DragFitConfig:
         for j, k in enumerate(self.model_k):
             _pos(f"model_k[{j}]", k)
         for name in ("min_interval", "min_speed", "max_accel", "min_spread", "max_rel_se", "max_offset",
-                     "outlier", "outlier_floor"):
+                     "outlier", "outlier_floor", "rel_floor"):
             _pos(name, getattr(self, name))
         for name in ("window", "min_samples"):
             x = getattr(self, name)
@@ -275,6 +277,12 @@ class DragFit:
         """Per axis: the fit's relative standard error of ``k`` where it is in use, NaN elsewhere."""
         return np.array([a.rel_se if a.state == IN_USE and a.rel_se is not None else math.nan
                          for a in self.axes()])
+
+    def sigma_rel(self) -> Array:
+        """Per axis: the relative force error of the thrust model's systematic term where the fit is
+        in use, ``max(rel_se, rel_floor)`` (``rel_se`` of correlated samples is optimistic, and the
+        fitted ``k`` is an effective one over the speeds seen); NaN elsewhere."""
+        return np.maximum(self.rel_se(), self.cfg.rel_floor)
 
     def status(self, enabled: bool = True) -> dict[str, object]:
         """The estimator status's ``drag_fit`` (docs/ICD.md): per body axis (forward, right, down)."""

@@ -220,8 +220,8 @@ class SourceSelector:
 
     def _thrust(self, pwm: list[float], att: Array, a_ned: Array) -> tuple[Array, Array, Array]:
         """Thrust-model velocity NED [m/s] (3), its covariance and its systematic covariance (3 x 3).
-        On the axes where the drag fit is in use its ``k`` replaces the model's and its relative
-        standard error ``force_rel_sigma`` in the systematic term (docs/currents.md)."""
+        On the axes where the drag fit is in use its ``k`` replaces the model's and its own relative
+        error (``DragFit.sigma_rel``) ``force_rel_sigma`` in the systematic term (docs/currents.md)."""
         model, c = self.cfg.model, self.cfg
         rot, a_body, f, dz = self._balance(pwm, att, a_ned)
         k, rel = self._k, np.full(3, c.force_rel_sigma)
@@ -229,7 +229,7 @@ class SourceSelector:
             use = self.fit.in_use()
             k = np.where(use, self.fit.k(), self._k)
             f = f - self.fit.bias()
-            rel = np.where(use, np.nan_to_num(self.fit.rel_se()), rel)
+            rel = np.where(use, np.nan_to_num(self.fit.sigma_rel()), rel)
         u = np.sign(f) * np.sqrt(np.abs(f) / k)
         du = np.minimum(c.mass * np.abs(a_body) / (2.0 * k * np.maximum(np.abs(u), 1e-9)),
                         np.sqrt(c.mass * np.abs(a_body) / k))

@@ -207,7 +207,7 @@ def test_the_selector_learns_from_the_water_track_and_uses_the_fit_for_the_thrus
     assert sel.fit_refused == 1 and "forward" in (sel.fit_error or "") and sel.fit.axes() == axes
 
 
-def test_the_fit_s_rel_se_replaces_force_rel_sigma_on_its_axes():
+def test_the_fit_s_own_error_replaces_force_rel_sigma_on_its_axes():
     model = tm.load(str(tm.DEFAULT_MODEL))
     cfg = src.SourceConfig(model=model, force_rel_sigma=0.2, force_sigma=0.0)
     fit = DragFit(DragFitConfig(model_k=model.drag))
@@ -218,7 +218,13 @@ def test_the_fit_s_rel_se_replaces_force_rel_sigma_on_its_axes():
     rel = fit.rel_se()
     assert 0.0 < rel[0] < 0.03 and 0.0 < rel[1] < 0.03
     pwm = [1650, 1580, 1350, 1420, 1500, 1500]
-    s_fit = np.diag(sel.select(0.0, (0.0, 0.0), motor_pwm=pwm).systematic)
+    m_fit = sel.select(0.0, (0.0, 0.0), motor_pwm=pwm)
+    s_fit = np.diag(m_fit.systematic)
     s_plain = np.diag(plain.select(0.0, (0.0, 0.0), motor_pwm=pwm).systematic)
-    # du ~ rel / 2 |u|: the fit's few-percent error instead of the 20 % of force_rel_sigma
-    assert s_plain[0] > 0.0 and np.all(s_fit <= s_plain * (2 * max(rel[:2]) / 0.2) ** 2)
+    # du = dF / (2 k |u|), dF = rel |F| (force_sigma 0): the fit's own error, at least its floor (10 %),
+    # instead of force_rel_sigma's 20 %
+    rel_sys = fit.sigma_rel()
+    assert list(rel_sys[:2]) == [0.1, 0.1] and np.isnan(rel_sys[2])
+    u = abs(m_fit.velocity[0])  # heading north: the body's forward axis
+    assert s_plain[0] > 0.0 and s_fit[0] == pytest.approx((0.1 * u / 2) ** 2, rel=1e-6)
+    assert s_fit[0] < 0.3 * s_plain[0]
