@@ -10,11 +10,11 @@ mission with the simulated A50 configured to water-track (the seafloor 30 m down
 the start and holding station there for ``--hold`` seconds, the demo mission flown out to (26, 26) m,
 then back to the start, where the vehicle holds station for 15 s. ``nominal``: the DVL client is never
 started (the thrust model's nominal drag throughout); ``fitted``: the DVL client runs from the hold's start
-to the end of the outbound flight (the estimator refines the drag: the time from its start to status
-``drag_fit`` ``in_use`` on both horizontal axes is measured, the fit's status traced) and is stopped by
-its pid at the far end, 8 s before the return (the thrust model with the fitted drag). Measured over the return flight as bench_mismatch does over its
-flight: the estimate's error against the true current (mean, max), its sigma and 2-sigma coverage per
-axis; and the thrust model's error over the last 8 s of the final hold.
+to the far end (the estimator refines the drag: the time from its start to status ``drag_fit`` ``in_use``
+on both horizontal axes is measured, the fit's status traced) and is stopped by its pid there, 8 s before
+the return (the thrust model with the fitted drag). Measured over the return flight as bench_mismatch
+does over its flight: the estimate's error against the true current (mean, max), its sigma and 2-sigma
+coverage per axis; and the thrust model's error over the last 8 s of the final hold.
 docs/currents.md ("Refining the drag online") has a run's table.
 """
 
