@@ -126,3 +126,17 @@ def test_by_default_the_thrust_models_bias_is_in_the_sigma_and_said_apart():
     assert min(h.model_sigma) > 0.05  # [m/s] 20 % of the force balance and the 0.94 N residual
     assert h.filter_sigma == pytest.approx(p.sigma, abs=1e-9) and max(p.sigma) < 0.05
     assert all(s > m for s, m in zip(h.sigma, h.model_sigma, strict=True))
+
+
+@pytest.mark.parametrize("on", [True, False])
+def test_the_status_says_what_the_drag_fit_does(on):
+    """``details.drag_fit``: per body axis learning (no water track yet) or off (``--no-drag-fit``)."""
+    svc = EstimatorService(Bus(), EstimatorConfig(bus=BusConfig(), vehicle="uuv1", drag_fit=on),  # type: ignore[arg-type]
+                           MODEL)
+    for nav in fly(world_2d(), 1.0):
+        svc.handle(inbound("nav", nav))
+    d = svc.status().details["drag_fit"]
+    assert d["state"] == (["learning"] * 3 if on else ["off"] * 3)
+    assert d["k"] == d["model_k"] == [round(k, 4) for k in MODEL.drag]
+    assert d["samples"] == [0, 0, 0] and d["refused"] == 0 and d["last_refusal"] is None
+    assert (svc.selector.fit is not None) is on
