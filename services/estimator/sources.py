@@ -66,7 +66,8 @@ class SourceConfig:
     calibration residual ``fit_rms``), see :func:`systematic_covariance`; ``thruster_rel_sigma``: each
     thruster's thrust trusted to this fraction (1-sigma), counted on every axis it pushes along (a
     thruster weaker than the others shows across the axes even where their forces cancel; 0.05
-    measured). All three 0 (the default): no systematic term, the reported sigma is the filter's."""
+    measured). All three 0 (this core's default): no systematic term, the reported sigma is the
+    filter's; the estimator service's defaults are the measured values (docs/currents.md)."""
 
     semantics: VelocitySemantics = DEFAULT_VELOCITY_SEMANTICS
     model: tm.VehicleModel = field(default_factory=tm.VehicleModel)
