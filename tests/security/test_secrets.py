@@ -126,7 +126,7 @@ def test_fleet_secrets_accounts_keys_and_router_config(tmp_path: Path) -> None:
     assert rules["uuv1-controller-out"]["key_exprs"] == ["uuv/uuv1/nav", "uuv/uuv1/setpoint",
                                                          "uuv/uuv1/origin", "uuv/uuv1/cancel"]
     assert rules["uuv2-operator-out"]["key_exprs"] == ["uuv/uuv2/goal", "uuv/uuv2/map", "uuv/uuv2/cancel",
-                                                       "uuv/uuv2/resume"]
+                                                       "uuv/uuv2/resume", "uuv/uuv2/current_field"]
     for r in acl["rules"]:  # every per-vehicle rule names its own vehicle, none matches uuv/*/...
         v = r["id"].split("-")[0]
         if v != "fleet":
