@@ -34,7 +34,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench.bench_mismatch import GOAL, HONEST, START, scenario  # noqa: E402
+from bench.bench_mismatch import GOAL, START, estimate_errors, scenario  # noqa: E402
 from bench.support.harness import running, to_local, wait_for  # noqa: E402
 from bench.support.vehicle_missions import fly_measured  # noqa: E402
 from protocol.net import free_port  # noqa: E402
@@ -131,28 +131,16 @@ def measure(tmp: Path, case: str, current: str, mode: str, hold: float = 15.0,
         t1 = t0 + f.time_s
         wait_for(lambda: time.time() > t1 + 15.0, 25.0, "the final hold")
         hold_errs = errors(st, t1 + 7.0, t1 + 15.0, "thrust_model")
-        truth = st.rec.snapshot("truth")
-        errs, cover, sig = [], [[], []], []
-        for est in st.rec.snapshot("current"):
-            if not t0 <= est.stamp <= t1 or not truth or not est.valid:
-                continue
-            true = min(truth, key=lambda t: abs(t.stamp - est.stamp)).current
-            e = [est.velocity[i] - true[i] for i in range(2)]
-            errs.append(math.hypot(*e))
-            for i in range(2):
-                cover[i].append(abs(e[i]) <= 2.0 * est.sigma[i])
-            sig.append(max(est.sigma[:2]))
-    n = len(errs)
+        valid = [c for c in st.rec.snapshot("current") if c.valid]
+        e = estimate_errors(valid, st.rec.snapshot("truth"), t0, t1)
     assert out.outcome == "reached", out
     for row in trace:
         print("  drag_fit", row, flush=True)
     return Result(case=case, current=current, mode=mode, to_in_use_s=to_in_use, k=tuple(d["k"]),
                   model_k=tuple(d["model_k"]), offset=tuple(d["offset"]),
                   hold_err=statistics.median(hold_errs) if hold_errs else math.nan, outcome=f.outcome,
-                  time_s=f.time_s, err_mean=sum(errs) / n if n else math.nan,
-                  err_max=max(errs, default=math.nan),
-                  sigma_mean=sum(sig) / n if n else math.nan,
-                  coverage=tuple(sum(c) / len(c) if c else math.nan for c in cover), samples=n)
+                  time_s=f.time_s, err_mean=e.mean, err_max=e.max, sigma_mean=e.sigma_mean,
+                  coverage=e.coverage, samples=e.samples)
 
 
 def table(results: list[Result]) -> str:
@@ -177,8 +165,8 @@ def main() -> int:
     p.add_argument("--modes", default=",".join(MODES))
     p.add_argument("--hold", type=float, default=15.0, help="seconds held at the start (default %(default)s)")
     p.add_argument("--json", type=Path)
-    p.add_argument("--estimator", default=HONEST,
-                   help="more estimator options (default %(default)r, bench_mismatch's; '' for none)")
+    p.add_argument("--estimator", default="",
+                   help="more estimator options (default none: the estimator's defaults)")
     args = p.parse_args()
     results = []
     with tempfile.TemporaryDirectory() as d:
