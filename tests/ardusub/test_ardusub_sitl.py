@@ -35,6 +35,7 @@ from bench.support.vehicle_missions import fly_measured
 from protocol import vehicle_session as vs
 from protocol.mavlink import companion as ml_comp
 from protocol.mavlink import link as ml_link
+from protocol.messages import Event
 
 BINARY = ardusub_binary()
 pytestmark = [
@@ -97,9 +98,9 @@ def test_guided_refused_before_the_ekf_is_ready_and_the_reason_is_an_event(stack
     assert result == ml_link.mav2.MAV_RESULT_FAILED, (result, texts)
     assert any(GUIDED_REFUSED in t for t in texts), texts
     # the controller turns the vehicle's STATUSTEXT into an event of kind "autopilot"
-    stack.wait_event("autopilot", timeout=5)
-    evs = [e for e in stack.rec.snapshot("events") if e.kind == "autopilot"]
-    assert any(GUIDED_REFUSED in e.message for e in evs), [e.message for e in evs]
+    wait_for(lambda: any(e.kind == "autopilot" and GUIDED_REFUSED in e.message
+                         for e in stack.rec.snapshot("events")), 5,
+             f"an autopilot event that says {GUIDED_REFUSED!r}")
 
 
 def test_truth_bridge_publishes_sitl_truth_in_the_local_frame(stack: Stack):
@@ -212,5 +213,14 @@ def test_a_ground_station_that_goes_away_triggers_the_gcs_failsafe(stack: Stack,
     print(f"\nGCS failsafe disarmed {dt:.2f} s after the last GCS heartbeat")
     assert stack.procs["controller"].poll() is None  # the controller kept running (and sending)
     assert dt >= 4.9  # FS_GCS_TIMEOUT (5 s) after the last heartbeat, not before
-    evs = [e for e in stack.rec.snapshot("events") if e.kind == "autopilot" and e.stamp > t_gone]
-    assert any("heartbeat lost" in e.message for e in evs), [e.message for e in evs]
+    # The text comes with the disarm but on another path (ArduSub -> controller -> bus), which may
+    # reach the recorder after the truth bridge's disarmed sample does: wait for it.
+
+    def lost_text() -> Event | None:
+        return next((e for e in stack.rec.snapshot("events") if e.kind == "autopilot"
+                     and e.stamp > t_gone and "heartbeat lost" in e.message), None)
+    try:
+        wait_for(lost_text, 5, "the autopilot event 'heartbeat lost'")
+    except AssertionError:
+        evs = [e.message for e in stack.rec.snapshot("events") if e.stamp > t_gone]
+        raise AssertionError(f"no 'heartbeat lost' event; events since: {evs}") from None

@@ -133,7 +133,9 @@ def test_goal_wait_status_watch_map_against_the_stack(tmp_path):
         r = uuv("goal", "11", "9", "--id", "cli-goal", "--wait", *ep)
         assert r.returncode == EXIT_REACHED, r.stdout + r.stderr
         assert "goal_accepted" in r.stdout and "goal_reached" in r.stdout
-        assert any(e.kind == "goal_reached" and e.goal_id == "cli-goal" for e in st.rec.snapshot("events"))
+        # the recorder hears the event on its own subscription, possibly after the CLI did
+        wait_for(lambda: any(e.kind == "goal_reached" and e.goal_id == "cli-goal"
+                             for e in st.rec.snapshot("events")), 5, "the recorder's goal_reached")
 
         r = uuv("goal", "6", "5", "--id", "in-block", "--wait", *ep)  # inside the obstacle block
         assert r.returncode == EXIT_NO_PATH and "goal_rejected" in r.stdout, r.stdout + r.stderr
