@@ -29,10 +29,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench.bench_planner import corner_free
 from bench.report import Row, repeats_main
 from services.geometry import crab_ground_speed
 from services.planner import NeuralField
 from services.planner.costs import cost_model, path_cost
+from services.planner.grid import OFFSETS
 
 NAME = "time_field"
 
@@ -151,6 +153,61 @@ def timed(fn: Callable[[], object], repeats: int) -> float:
     return statistics.median(ts)
 
 
+#: tcod's integer edge costs per second of move time (a 1 m move at 1 m/s costs 10,000)
+TCOD_PER_SECOND = 10_000
+
+
+def tcod_time_costs(occ: np.ndarray, current: np.ndarray,
+                    speed: float) -> list[tuple[tuple[int, ...], np.ndarray]]:
+    """The time field's directed moves as python-tcod ``CustomGraph`` edges: per neighbour offset o, an int32
+    array over destinations q of ``round(TCOD_PER_SECOND * d / g)`` for the move q - o -> q (the crab law's g
+    in the end cells' average current, as :mod:`services.planner.costs`), 0 where the move is not allowed
+    (off the map, a corner box not free, no positive g).  ``current`` is uniform (ndim,) or grid + (ndim,)."""
+    ndim = occ.ndim
+    cur = np.broadcast_to(current, occ.shape + (ndim,)) if current.ndim == 1 else current
+    pad = np.pad(cur, [(1, 1)] * ndim + [(0, 0)])
+    edges = []
+    for o in OFFSETS[ndim]:
+        move = tuple(int(c) for c in o)
+        src = pad[tuple(slice(1 - m, 1 - m + n) for m, n in zip(move, occ.shape, strict=True))]
+        c = 0.5 * (src + cur)
+        length = math.sqrt(sum(m * m for m in move))
+        along = (c @ np.asarray(move, float)) / length
+        rad = speed * speed - (c * c).sum(axis=-1) + along * along
+        g = along + np.sqrt(np.maximum(rad, 0.0))
+        ok = corner_free(occ, move) & (rad >= 0.0) & (g > 0.0)
+        w = np.where(ok, np.rint(TCOD_PER_SECOND * length / np.where(ok, g, 1.0)), 0.0)
+        edges.append((move, np.maximum(w, ok).astype(np.int32)))  # an allowed move costs >= 1
+    return edges
+
+
+def time_tcod_directed(occ: np.ndarray, start: tuple[int, ...], goal: tuple[int, ...], current: np.ndarray,
+                       speed: float) -> tuple[float, np.ndarray]:
+    """python-tcod's A* on the time field's own problem (:func:`tcod_time_costs`): [s] and its path.  The
+    heuristic is tcod's octile in the plane scaled to the cheapest move per octile metre, so it stays
+    admissible for any current (its z term unused, as in bench_planner)."""
+    import tcod.path
+
+    t0 = time.perf_counter()
+    graph = tcod.path.CustomGraph(occ.shape)
+    per_unit = math.inf  # cheapest cost per unit of the plane's octile distance, over every allowed move
+    for move, w in tcod_time_costs(occ, current, speed):
+        graph.add_edge(move, 1, cost=w)
+        a, b = sorted(abs(m) for m in move[:2])
+        octile = (b - a) + math.sqrt(2.0) * a
+        if octile > 0 and (w > 0).any():
+            per_unit = min(per_unit, float(w[w > 0].min()) / octile)
+    graph.set_heuristic(cardinal=int(per_unit), diagonal=int(per_unit * math.sqrt(2.0)))
+    pf = tcod.path.Pathfinder(graph)
+    pf.add_root(start)
+    pf.resolve(goal)
+    path = pf.path_to(goal)
+    dt = time.perf_counter() - t0
+    if len(path) == 0 or tuple(path[-1]) != tuple(goal):
+        raise AssertionError("tcod found no path")
+    return dt, np.asarray(path)
+
+
 def speed_rows(shape: tuple[int, ...], repeats: int) -> list[Row]:
     occ = make_map(shape)
     start, goal = (0,) * len(shape), tuple(s - 1 for s in shape)
@@ -164,7 +221,30 @@ def speed_rows(shape: tuple[int, ...], repeats: int) -> list[Row]:
                   .path_from(start), repeats)
         rows.append(Row(NAME, f"{label} time field, {name}", f"{t:.3f} s ({t / t_dist:.2f}x)",
                         target="<= 2x distance"))
+        rows.append(tcod_row(occ, start, goal, cur, label, name, t, repeats))
     return rows
+
+
+def tcod_row(occ: np.ndarray, start: tuple[int, ...], goal: tuple[int, ...], cur: np.ndarray, label: str,
+             name: str, t_field: float, repeats: int) -> Row:
+    """python-tcod on the same directed problem beside the time field; its path's time (the field's own
+    cost, :func:`costs.path_cost`) against the field's, which is exact (tcod's is to 1/TCOD_PER_SECOND s
+    per move)."""
+    what = f"{label} time, {name}: tcod CustomGraph (same problem)"
+    try:
+        import tcod.path  # noqa: F401
+    except ImportError as exc:
+        return Row(NAME, what, "skipped", note=f"tcod is not installed ({exc}); pip install -e '.[bench]'")
+    ts, path = [], np.zeros((0, occ.ndim))
+    for _ in range(max(1, repeats // 2)):
+        dt, path = time_tcod_directed(occ, start, goal, cur, 1.0)
+        ts.append(dt)
+    model = cost_model("time", occ.shape, speed=1.0, current=cur)
+    ours = NeuralField(occ, goal, cost="time", speed=1.0, current=cur).path_from(start).path
+    t_tcod = statistics.median(ts)
+    gap = path_cost(model, path) / path_cost(model, ours) - 1.0
+    return Row(NAME, what, f"{t_tcod:.3f} s (field {t_field / t_tcod:.2f}x its time)",
+               note=f"tcod's path time {100 * gap:+.4f} % of the field's (integer costs)")
 
 
 # -- a jet across the straight line --------------------------------------------------------------------------
