@@ -18,7 +18,8 @@ turns a position into that v_d with a carrot-chasing (line-of-sight) law:
    4 * tau * speed`` is critically damped or slower).
 5. *Cross-track feedback* (``cross_gain`` k [1/s] horizontally, ``cross_gain_z`` on the third
    (vertical) axis; default 0 = off): ``v_d += k * (foot - p)`` per axis, ``foot`` the progress
-   point on the path, the correction at most ``cross_max`` [m/s] long. The carrot alone turns
+   point on the path, the correction at most ``cross_max`` [m/s] and the plan's speed long (a 0.1 m/s
+   inspection goal found 0.17 m off its path is not corrected at 0.5 m/s). The carrot alone turns
    the vehicle back with a gain of only about ``speed / lookahead`` (1.25 /s at 1 m/s and 0.8 m);
    a vehicle whose own velocity loop is slow (ArduSub GUIDED: a 1 m/s target makes 0.61 m/s after
    0.5 s and 0.77 m/s after 10 s, the rest comes from its integrator) leaves the path at every
@@ -258,8 +259,9 @@ class PathFollower:
             if self.ndim == 3:
                 fix[2] *= self.cross_gain_z
             nf = float(np.linalg.norm(fix))
-            if nf > self.cross_max:
-                fix *= self.cross_max / nf
+            limit = min(self.cross_max, self.speed)  # a slow plan is not left at a sprint
+            if nf > limit:
+                fix *= limit / nf
             vec = vec + fix
         v_d = tuple(float(x) for x in vec)
         return Guidance(v_desired=v_d, cross_track=cross, distance_to_go=dist_to_go,

@@ -46,7 +46,8 @@ def test_a_slow_goal_with_a_heading_in_body_frd(tmp_path):
         assert len(settled) > 100 and max(sp.cross_track for sp in settled) <= 0.1
         truth = [t for t in st.rec.snapshot("truth") if t.stamp >= t0]
         fastest = max(math.hypot(*t.velocity[:2]) for t in truth)
-        assert fastest <= 1.5 * SPEED, f"{fastest:.3f} m/s over ground at a {SPEED} m/s goal"
+        # the command is the carrot at SPEED plus a return to the path of at most SPEED (guidance item 5)
+        assert fastest <= 2.0 * SPEED, f"{fastest:.3f} m/s over ground at a {SPEED} m/s goal"
         yaw = math.degrees(st.rec.snapshot("nav")[-1].attitude[2]) % 360.0
         assert abs(yaw - HEADING) <= 3.0, f"heading {yaw:.1f} deg at the goal"
         flight = time.time() - t0

@@ -142,6 +142,14 @@ def test_cross_track_feedback_is_bounded_by_cross_max() -> None:
     assert g.v_desired == pytest.approx((0.8 / n, -1.0 / n - 0.5), abs=1e-12)
 
 
+def test_cross_track_feedback_of_a_slow_plan_is_bounded_by_its_speed() -> None:
+    pf = PathFollower([(0.0, 0.0), (10.0, 0.0)], 0.1, lookahead=0.8, cross_gain=3.0, cross_max=1.0)
+    g = pf.command((2.0, 0.17))  # 3 /s * 0.17 m = 0.51 m/s, shortened to the plan's 0.1 m/s
+    n = math.hypot(0.8, 0.17)
+    assert g.v_desired == pytest.approx((0.1 * 0.8 / n, -0.1 * 0.17 / n - 0.1), abs=1e-12)
+    assert math.hypot(*g.v_desired) <= 2.0 * 0.1  # the carrot's speed plus at most as much back
+
+
 def test_cross_track_feedback_vertical_gain_3d() -> None:
     pf = PathFollower([(0.0, 0.0, 0.0), (10.0, 0.0, 0.0)], 1.0, lookahead=0.8, cross_gain=3.0,
                       cross_gain_z=1.0)
