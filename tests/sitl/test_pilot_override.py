@@ -28,6 +28,7 @@ from tests.support.override import (
     events,
     far_goal,
     uuv,
+    wait_override,
 )
 from tests.support.pilot import ACCEPTED, Pilot
 
@@ -96,7 +97,7 @@ def test_the_vehicles_own_gcs_failsafe_is_an_override_with_its_reason(stack):
     cruising(st, "gcs-failsafe", n_ev)
     st.pilot.heartbeats(False)  # the ground station goes quiet: FS_GCS_ENABLE 2 disarms
     try:
-        (ov,) = wait_for(lambda: events(st, n_ev, "override", "gcs-failsafe"), 20, "the override event")
+        (ov,) = wait_override(st, n_ev, "gcs-failsafe", timeout=20)
         assert ov.data["armed"] is False
         assert ov.data["reason"] and "heartbeat" in ov.data["reason"].lower(), ov.data
         assert "autopilot:" in ov.message
@@ -121,7 +122,7 @@ def test_on_override_abort_ends_the_goal_with_the_planner(stack):
     n_ev = len(st.rec.snapshot("events"))
     cruising(st, "pilot-abort", n_ev)
     assert st.pilot.set_mode("MANUAL") == ACCEPTED
-    (ov,) = wait_for(lambda: events(st, n_ev, "override", "pilot-abort"), 10, "the override event")
+    (ov,) = wait_override(st, n_ev, "pilot-abort")
     assert ov.data["action"] == "abort"
     cancelled = st.wait_event("goal_cancelled", "pilot-abort", timeout=10, since=n_ev)
     assert cancelled.source == "planner" and "override" in cancelled.message

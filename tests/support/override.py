@@ -31,6 +31,20 @@ def events(st: Stack, since: int, kind: str, goal_id: str | None = None):
             if e.kind == kind and (goal_id is None or e.goal_id == goal_id)]
 
 
+def wait_override(st: Stack, since: int, goal_id: str, timeout: float = 15.0):
+    """The one ``override`` event of ``goal_id`` after event ``since``; on a timeout the failure
+    says what the controller published and what its status says of its authority."""
+    try:
+        return wait_for(lambda: events(st, since, "override", goal_id), timeout, "the override event")
+    except AssertionError:
+        seen = [(e.kind, e.goal_id, e.message) for e in st.rec.snapshot("events")[since:]]
+        status = st.query_status("controller")
+        details = status.details if status is not None else None
+        auth = {k: details.get(k) for k in ("authority", "authority_goal")} if details else "no status"
+        raise AssertionError(f"no override event of {goal_id} in {timeout:g} s; controller: {auth}; "
+                             f"events since: {seen}") from None
+
+
 def far_goal(st: Stack) -> list[float]:
     """The mission's start or goal, whichever is farther from the vehicle (in the bus's frame)."""
     here = st.rec.snapshot("nav")[-1].position[:2]
@@ -74,7 +88,7 @@ def assert_taken_over(st: Stack, goal_id: str, n_ev: int, modes: tuple[str, ...]
     """One override event (the vehicle in one of ``modes``, ``armed`` unless None), the vehicle
     held so (never GUIDED again unless GUIDED is one of ``modes``) for HELD seconds, no setpoints
     and no engaging command from the controller after the override; the event."""
-    (ov,) = wait_for(lambda: events(st, n_ev, "override", goal_id), 15, "the override event")
+    (ov,) = wait_override(st, n_ev, goal_id)
     assert ov.source == "controller" and ov.level == "warning"
     assert ov.data["mode"] in modes and ov.data["previous_mode"] == "GUIDED", ov.data
     assert armed is None or ov.data["armed"] is armed, ov.data
