@@ -1,7 +1,8 @@
 """Closed loop on the project's simulator: a jet-crossing scenario (a gridded jet, the ``grid`` model) flown
 by ``deploy.launch`` with time goals, without and with ``--forecast`` (the scenario's own current published as
 a CurrentField): with the field the plan crosses the jet squarely and arrives sooner (docs/planner.md, "A
-current field": measured 86.9 and 87.4 s without, 69.6 and 69.7 s with)."""
+current field": on a 40 m map 86.9 and 87.4 s without, 69.6 and 69.7 s with; on this test's 24 m map 72.1 s
+without and 44.1 s with, at load average 13 on 2 cores)."""
 
 from __future__ import annotations
 
@@ -21,7 +22,7 @@ from protocol.messages import Plan
 pytestmark = pytest.mark.sitl
 
 #: the map [cells of 1 m]; the jet along -x (north) at y = 20 m: its peak [m/s] and width [m]
-N, PEAK, WIDTH = 40, 0.8, 4.0
+N, PEAK, WIDTH = 24, 0.8, 2.4
 
 
 def jet_scenario(tmp: Path) -> tuple[Path, Path]:
@@ -64,5 +65,6 @@ def test_a_jet_crossing_is_flown_faster_with_the_forecast_field(tmp_path: Path) 
     t_with, out, plans = fly(tmp_path / "with", scen, cfg, "--forecast")
     assert "started forecast" in out and "collision          no" in out
     assert plans[0].cost == "time" and plans[0].current_field == "forecast"
-    # measured 69.6 s against 86.9 s (20 % sooner); the margin asked here: 10 %
+    # measured 44.1 s against 72.1 s (39 % sooner); the margin asked here: 10 %
+    print(f"\njet crossing: {t_without:.1f} s without the field, {t_with:.1f} s with it")
     assert t_with < 0.9 * t_without, (t_with, t_without)
