@@ -98,7 +98,10 @@ def cost_model(cost: str, shape: tuple[int, ...], *, speed: object, current: obj
     if not np.all(np.isfinite(cur)):
         raise PlanningError("current has non-finite values (NaN or inf); every component must be finite")
     cur.setflags(write=False)
-    cmax = float(np.sqrt((cur * cur).sum(axis=-1)).max())
+    sq = cur[..., 0] * cur[..., 0]  # |c|^2 component by component: a reduction over the last axis is slow
+    for k in range(1, ndim):
+        sq += cur[..., k] * cur[..., k]
+    cmax = math.sqrt(float(sq.max()))  # sqrt is monotone: the largest |c| is sqrt of the largest |c|^2
     return CostModel(kind=kind, speed=v, cell_size=cs, current=cur, uniform=uniform, max_current=cmax)
 
 
@@ -166,14 +169,55 @@ def path_cost(model: CostModel, path: object) -> float:
     return total
 
 
+def along_bounds(model: CostModel, offsets: NDArray[np.int64]) -> NDArray[np.float64]:
+    """Per move m of the offset table: ``A_m = max over every cell i of c_i . u_m`` [m/s] (u_m the move's
+    unit direction), the largest current along m.  A move's current is the mean of its two end cells', and
+    ``c . u`` is linear, so every move of direction m has ``cbar . u_m <= A_m`` (the opposite direction's is
+    ``-min``: one projection per pair of directions)."""
+    cur = model.current.reshape(-1, model.current.shape[-1])
+    comps = [np.ascontiguousarray(cur[:, k]) for k in range(cur.shape[1])]  # contiguous: fast passes
+    rows = [tuple(int(x) for x in o) for o in offsets.tolist()]
+    index = {o: m for m, o in enumerate(rows)}
+    out = np.full(len(rows), math.nan)
+    buf = np.empty(cur.shape[0])
+    tmp = np.empty(cur.shape[0])
+    for m, o in enumerate(rows):
+        if not math.isnan(out[m]):
+            continue
+        first = True
+        for k, x in enumerate(o):
+            if x == 0:
+                continue
+            if first:
+                np.multiply(comps[k], float(x), out=buf)
+                first = False
+            elif abs(x) == 1:
+                (np.add if x > 0 else np.subtract)(buf, comps[k], out=buf)
+            else:
+                np.multiply(comps[k], float(x), out=tmp)
+                buf += tmp
+        n = math.sqrt(float(sum(x * x for x in o)))
+        out[m] = float(buf.max()) / n
+        j = index.get(tuple(-x for x in o))
+        if j is not None:
+            out[j] = -float(buf.min()) / n
+    return out
+
+
 def move_costs(model: CostModel, offsets: NDArray[np.int64]) -> NDArray[np.float64]:
     """Per move of the offset table: its cost in a uniform current, or (a current field) a lower bound over
-    every cell: time ``d / (V + max|c|)``, energy 0."""
+    every move of that direction: time ``d / (V + A_m)`` (:func:`along_bounds`; inf when ``V + A_m <= 0``: no
+    such move has a positive over-ground speed), energy 0.
+
+    Why it bounds: the crab law is ``g = a + sqrt(V^2 - |c|^2 + a^2)`` with ``a = c . u``, and ``|c|^2 >= a^2``,
+    so ``g <= a + V <= A_m + V`` for the mean current c of any move of direction m.  (A bound from the
+    per-cell g would not do: g is concave in c, so a mean current can beat both ends'.)"""
     ndim = offsets.shape[1]
     unit, step = move_tables(model, offsets)
     if not model.uniform:
         if model.kind == "time":
-            return step / (model.speed + model.max_current)
+            den = model.speed + along_bounds(model, offsets)
+            return np.where(den > 0.0, step / np.where(den > 0.0, den, 1.0), math.inf)
         return np.zeros(len(step))
     c = tuple(float(x) for x in model.current)
     return np.array([move_cost(model.kind, model.speed, float(d), tuple(float(x) for x in u[:ndim]), c)

@@ -219,6 +219,7 @@ class NeuralField:
             self._directed = (C.padded_current(self._model, pad), unit, step, self._model.speed,
                               self._model.mode)
             self._planes = C.heuristic_planes(self._model, table)
+            self._hval = np.empty(n, dtype=np.float64)  # h of the open cells (search_directed)
         self.reset()
 
     # -- state -------------------------------------------------------------------------------------------
@@ -322,7 +323,7 @@ class NeuralField:
             st = self._state
             ok = self._run(
                 "search_directed", st[0], st[1], st[3], *st[4:], self._pshape, self._offc, target,
-                self._counter, *self._directed, self._planes,
+                self._counter, *self._directed, self._planes, self._hval,
             )
         else:
             ok = self._run("search", *self._state, self._pshape, self._offc, target, self._counter,
