@@ -90,4 +90,8 @@ def warm_up() -> None:
     f.update([(2, 2)], False)  # decrease (on a complete field)
     t = NeuralField(occ, (0, 0), compile_above=0, cost="time", speed=1.0, current=(0.1, 0.0))
     t.path_from((4, 4))  # search_directed, climb_directed
+    field = np.zeros((5, 5, 2))
+    field[..., 0] = 0.1
+    NeuralField(occ, (0, 0), compile_above=0, cost="time", speed=1.0, current=field).path_from((4, 4))
+    # coarse_potential: the region-wise heuristic of a current field
     _ready = True

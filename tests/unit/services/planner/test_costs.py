@@ -326,3 +326,73 @@ def test_sixteen_neighbours_only_for_directed_costs_in_2d():
 def test_zermelo_sixteen_neighbours_within_two_percent():
     z = zermelo_case(neighbours=16)
     assert z["analytic"] < z["integrated"] < 1.02 * z["analytic"]  # measured +1.2 %
+
+
+def field_heuristic(f: NeuralField, start: tuple[int, ...]) -> np.ndarray:
+    """h of every cell for the search target ``start``, as search_directed evaluates it (the planes and the
+    region-wise bound, plain kernels' helpers)."""
+    from services.planner import _kernels as K
+
+    sf = f._flat(start)
+    rint, rh, rs = f._region_for(sf)
+    out = np.zeros(f._shape)
+    nd = len(f._shape)
+    for cell in itertools.product(*[range(s) for s in f._shape]):
+        d = [c - s for c, s in zip(cell, start, strict=True)] + [0] * (3 - nd)
+        h = K._planes_h(d[0], d[1], d[2], f._planes)
+        if rh.shape[0]:
+            x = list(cell) + [0] * (3 - nd)
+            t = list(start) + [0] * (3 - nd)
+            args = (rint[0], 1.0 / rint[0], *rint[1:8], rh)
+            h = max(h, rs * (K._region_h(*x, *args) - K._region_h(*t, *args)))
+        out[cell] = h
+    return out
+
+
+@pytest.mark.parametrize("shape,sixteen", [((13, 11), False), ((13, 11), True), ((7, 8, 7), False)])
+def test_field_heuristic_is_consistent_and_admissible(shape, sixteen):
+    """In a current field (up to ~1.6 V, some moves infeasible; and a smooth gyre-like one) the heuristic --
+    per-direction planes and the region-wise interpolated coarse potential -- never exceeds a move's cost
+    (h(v) - h(u) <= w(u -> v) for every allowed move) and is 0 at the target, so it is below the exact cost
+    from the target (checked against a brute-force Dijkstra forward from it)."""
+    rng = np.random.default_rng(40 + len(shape) + sixteen)
+    ndim = len(shape)
+    moves = [o for o in itertools.product((-1, 0, 1), repeat=ndim) if any(o)]
+    if sixteen:
+        moves += [o for o in itertools.product(range(-2, 3), repeat=2) if sorted(map(abs, o)) == [1, 2]]
+    allowed = allowed16 if sixteen else _allowed
+    used = tighter = 0
+    for trial in range(4):
+        v = 1.0
+        occ, goal, cur = random_case(rng, shape, False, v)
+        if trial % 2:  # smooth: a rotating current, strongest on the map's rim
+            grid = np.stack(np.meshgrid(*[np.arange(s) - s / 2 for s in shape], indexing="ij"), axis=-1)
+            cur = np.zeros(shape + (ndim,))
+            cur[..., 0], cur[..., 1] = -grid[..., 1], grid[..., 0]
+            cur *= 0.9 / np.abs(cur).max()
+        nb = 16 if sixteen else None
+        f = NeuralField(occ, goal, cost="time", speed=v, current=cur, neighbours=nb)
+        model = cost_model("time", shape, speed=v, current=cur)
+        free = [tuple(int(x) for x in c) for c in np.argwhere(~occ)]
+        for k in rng.permutation(len(free))[:3]:
+            start = free[k]
+            h = field_heuristic(f, start)
+            assert h[start] == 0.0
+            planes_only = NeuralField(occ, goal, cost="time", speed=v, current=cur, neighbours=nb)
+            planes_only._region = None
+            tighter += int((h > field_heuristic(planes_only, start) + 1e-9).sum())
+            # forward costs from start: the reverse of brute_field's search (reversed current, same ends)
+            for a in free:
+                for o in moves:
+                    if not allowed(occ, a, o):
+                        continue
+                    b = tuple(x + y for x, y in zip(a, o, strict=True))
+                    w = path_cost(model, [a, b])
+                    if math.isfinite(w):
+                        assert h[b] - h[a] <= w * (1.0 + 1e-12) + 1e-12, (a, b, h[b] - h[a], w)
+                        used += 1
+            fwd = NeuralField(occ, start, cost="time", speed=v, current=-cur, neighbours=nb)
+            exact = fwd.distances  # cost start -> x in cur = cost x -> start in -cur, reversed path
+            fin = np.isfinite(exact)
+            assert np.all(h[fin] <= exact[fin] * (1.0 + 1e-12) + 1e-12)
+    assert used > 0 and tighter > 0  # the region-wise bound was above the planes somewhere

@@ -164,4 +164,4 @@ def test_after_the_warm_up_every_field_runs_compiled() -> None:
         "print(*a, kernels.status(), f.compiled, NeuralField(np.zeros((4, 4), bool), (0, 0)).compiled)\n"
         "print(len(kern), all(getattr(K, n).signatures for n in kern), len(inl) > 10,\n"
         "      any(getattr(K, n).signatures for n in inl))\n")
-    assert out.splitlines() == ["False plain compiled True True", "7 True True False"]
+    assert out.splitlines() == ["False plain compiled True True", "8 True True False"]
