@@ -490,6 +490,23 @@ def decrease(occ, off, cost, need, dist, closed, parent, hkey, hg, hnode, hpos, 
 # -- directed costs (time / energy) ----------------------------------------------------------------------
 
 
+@kernel
+def along_max(cur, unit, out):
+    """``out[m]`` = the largest ``cur[i] . unit[m]`` over the rows i of ``cur`` (costs.along_bounds, one pass
+    for every direction)."""
+    nm = unit.shape[0]
+    for m in range(nm):
+        out[m] = -INF
+    for i in range(cur.shape[0]):
+        cx = cur[i, 0]
+        cy = cur[i, 1]
+        cz = cur[i, 2]
+        for m in range(nm):
+            a = cx * unit[m, 0] + cy * unit[m, 1] + cz * unit[m, 2]
+            if a > out[m]:
+                out[m] = a
+
+
 @inline
 def _planes_h(dx, dy, dz, planes):
     """max(0, max_k planes[k] . (dx, dy, dz)): the heuristic of ``costs.heuristic_planes``."""
@@ -501,80 +518,10 @@ def _planes_h(dx, dy, dz, planes):
     return h
 
 
-@inline
-def _region_h(x0, x1, x2, b, ib, n0, n1, n2, c0, c1, c2, nd, rh):
-    """The coarse potential ``rh`` (flat, C order; n0 x n1 x n2 nodes, n2 = 1 in 2D) at grid cell (x0, x1, x2)
-    (x2 = 0 in 2D), interpolated in the Kuhn simplex, reflected about source node (c0, c1, c2), that holds
-    it (B = ``b`` cells between nodes, ``ib`` = 1 / B; costs.region_rho; docs/planner.md, "A tighter
-    heuristic in a field")."""
-    # per axis: box, orientation about the source, the corner nearest the source, local coordinate
-    l0 = min(x0 // b, n0 - 2)
-    l1 = min(x1 // b, n1 - 2)
-    l2 = 0
-    t2 = -1.0
-    s2 = 0
-    v2 = 0
-    s0 = 1 if l0 >= c0 else -1
-    s1 = 1 if l1 >= c1 else -1
-    v0 = l0 if s0 > 0 else l0 + 1
-    v1 = l1 if s1 > 0 else l1 + 1
-    t0 = (x0 - l0 * b) * ib if s0 > 0 else ((l0 + 1) * b - x0) * ib
-    t1 = (x1 - l1 * b) * ib if s1 > 0 else ((l1 + 1) * b - x1) * ib
-    if nd == 3:
-        l2 = min(x2 // b, n2 - 2)
-        s2 = 1 if l2 >= c2 else -1
-        v2 = l2 if s2 > 0 else l2 + 1
-        t2 = (x2 - l2 * b) * ib if s2 > 0 else ((l2 + 1) * b - x2) * ib
-    hp = rh[(v0 * n1 + v1) * n2 + v2]
-    h = hp
-    for _ in range(nd):  # the simplex's edges: the axis of the largest remaining local coordinate first
-        if t0 >= t1 and t0 >= t2:
-            v0 += s0
-            t = t0
-            t0 = -2.0
-        elif t1 >= t2:
-            v1 += s1
-            t = t1
-            t1 = -2.0
-        else:
-            v2 += s2
-            t = t2
-            t2 = -2.0
-        hn = rh[(v0 * n1 + v1) * n2 + v2]
-        h += t * (hn - hp)
-        hp = hn
-    return h
-
-
-@kernel
-def coarse_potential(ecost, coff, src, pot, hkey, hg, hnode, hpos):
-    """Dijkstra from coarse node ``src`` over the coarse graph (``ecost[p, j]``: the cost of coarse move j
-    from node p to p + ``coff[j]``, inf where there is none): ``pot`` = the distances (inf: unreached).
-    ``hpos`` must be -1 everywhere on entry (and is again on return)."""
-    n = pot.shape[0]
-    nc = coff.shape[0]
-    for i in range(n):
-        pot[i] = INF
-    pot[src] = 0.0
-    size = _insert(src, 0.0, 0.0, hkey, hg, hnode, hpos, 0)
-    while size > 0:
-        p = _remove_min(hkey, hg, hnode, hpos, size)
-        size -= 1
-        dp = pot[p]
-        for j in range(nc):
-            w = ecost[p, j]
-            if w < INF:
-                q = p + coff[j]
-                nd = dp + w
-                if nd < pot[q]:
-                    pot[q] = nd
-                    size = _insert(q, nd, nd, hkey, hg, hnode, hpos, size)
-
-
 @kernel
 def search_directed(
     occ, off, need, dist, closed, parent, hkey, hg, hnode, hpos, hsize, shp, offc, target, counter,
-    cur, unit, step, speed, mode, planes, hval, rint, rh, rscale,
+    cur, unit, step, speed, mode, planes, hval,
 ):
     """``search`` for directed costs: D(i) = min_j cost(i -> j) + D(j), solved from the goal over reversed
     edges (settling c relaxes each neighbour u with D_c + cost(u -> c)); keys D + h(u - target) with h the
@@ -583,27 +530,10 @@ def search_directed(
     relaxed.  A uniform current's move costs are evaluated once per call (the same ``_move_cost``).
     ``hval[u]`` is h of each open cell for this call's target (set when the cell is first reached or the
     open set is re-keyed; every cell with a finite D is open or settled), so a decrease-key does not
-    re-evaluate the K planes.  A current field adds the region-wise bound (``rh`` not empty): h is then the
-    larger of the planes' and ``rscale * (region(u) - region(target))`` (``_region_h``; ``rint[8]`` is the
-    grid's padding)."""
+    re-evaluate the K planes."""
     nm = off.shape[0]
-    use_region = target >= 0 and rh.shape[0] > 0
-    goal_directed = target >= 0 and (planes.shape[0] > 0 or use_region)
+    goal_directed = target >= 0 and planes.shape[0] > 0
     tx, ty, tz = _coords(target if target >= 0 else 0, shp)
-    pad = rint[8]
-    padz = pad if shp.shape[0] == 3 else 0
-    rb = max(rint[0], 1)
-    rib = 1.0 / rb
-    rn0 = rint[1]
-    rn1 = rint[2]
-    rn2 = rint[3]
-    rc0 = rint[4]
-    rc1 = rint[5]
-    rc2 = rint[6]
-    rnd = rint[7]
-    href = 0.0
-    if use_region:
-        href = _region_h(tx - pad, ty - pad, tz - padz, rb, rib, rn0, rn1, rn2, rc0, rc1, rc2, rnd, rh)
     uniform = cur.shape[0] == 1
     wtab = np.empty(nm, dtype=np.float64)
     if uniform:
@@ -617,11 +547,6 @@ def search_directed(
         if goal_directed:
             ux, uy, uz = _coords(u, shp)
             h = _planes_h(ux - tx, uy - ty, uz - tz, planes)
-            if use_region:
-                r = rscale * (_region_h(ux - pad, uy - pad, uz - padz, rb, rib, rn0, rn1, rn2, rc0, rc1, rc2,
-                                        rnd, rh) - href)
-                if r > h:
-                    h = r
             hval[u] = h
         hkey[i] = dist[u] + h
     _heapify(hkey, hg, hnode, hpos, hsize)
@@ -662,16 +587,7 @@ def search_directed(
                 key = nd
                 if goal_directed:
                     if du == INF:  # first reached: h once per cell and target
-                        dx = cx + offc[m, 0]
-                        dy = cy + offc[m, 1]
-                        dz = cz + offc[m, 2]
-                        h = _planes_h(dx, dy, dz, planes)
-                        if use_region:
-                            r = rscale * (_region_h(dx + tx - pad, dy + ty - pad, dz + tz - padz, rb, rib,
-                                                    rn0, rn1, rn2, rc0, rc1, rc2, rnd, rh) - href)
-                            if r > h:
-                                h = r
-                        hval[u] = h
+                        hval[u] = _planes_h(cx + offc[m, 0], cy + offc[m, 1], cz + offc[m, 2], planes)
                     key += hval[u]
                 size = _insert(u, key, nd, hkey, hg, hnode, hpos, size)
     hsize[0] = size

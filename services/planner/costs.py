@@ -204,10 +204,11 @@ def along_bounds(model: CostModel, offsets: NDArray[np.int64]) -> NDArray[np.flo
     return out
 
 
-def move_costs(model: CostModel, offsets: NDArray[np.int64]) -> NDArray[np.float64]:
+def move_costs(model: CostModel, offsets: NDArray[np.int64],
+               along: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
     """Per move of the offset table: its cost in a uniform current, or (a current field) a lower bound over
-    every move of that direction: time ``d / (V + A_m)`` (:func:`along_bounds`; inf when ``V + A_m <= 0``: no
-    such move has a positive over-ground speed), energy 0.
+    every move of that direction: time ``d / (V + A_m)`` (``along``, else :func:`along_bounds`; inf when
+    ``V + A_m <= 0``: no such move has a positive over-ground speed), energy 0.
 
     Why it bounds: the crab law is ``g = a + sqrt(V^2 - |c|^2 + a^2)`` with ``a = c . u``, and
     ``|c|^2 >= a^2``, so ``g <= a + V <= A_m + V`` for the mean current c of any move of direction m.  (A
@@ -216,7 +217,7 @@ def move_costs(model: CostModel, offsets: NDArray[np.int64]) -> NDArray[np.float
     unit, step = move_tables(model, offsets)
     if not model.uniform:
         if model.kind == "time":
-            den = model.speed + along_bounds(model, offsets)
+            den = model.speed + (along_bounds(model, offsets) if along is None else along)
             return np.where(den > 0.0, step / np.where(den > 0.0, den, 1.0), math.inf)
         return np.zeros(len(step))
     c = tuple(float(x) for x in model.current)
@@ -224,7 +225,8 @@ def move_costs(model: CostModel, offsets: NDArray[np.int64]) -> NDArray[np.float
                      for u, d in zip(unit, step, strict=True)])
 
 
-def heuristic_planes(model: CostModel, offsets: NDArray[np.int64]) -> NDArray[np.float64]:
+def heuristic_planes(model: CostModel, offsets: NDArray[np.int64],
+                     along: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
     """The search heuristic as K linear lower bounds (K x 3, [cost per cell of displacement]):
     ``h(x) = max(0, max_k lambda_k . x)`` for a displacement x [cells] from the search target.
 
@@ -236,7 +238,7 @@ def heuristic_planes(model: CostModel, offsets: NDArray[np.int64]) -> NDArray[np
     triple of moves).  Energy in a current field has no useful bound (K = 0).
     """
     ndim = offsets.shape[1]
-    w = move_costs(model, offsets)
+    w = move_costs(model, offsets, along)
     off = offsets.astype(np.float64)
     ok = np.isfinite(w) & (w > 0.0)
     idx = np.flatnonzero(ok)
@@ -297,132 +299,3 @@ def field_on_grid(values: object, origin: object, spacing: object, shape: tuple[
         below += above  # below + w (above - below)
         out = below
     return np.ascontiguousarray(out)
-
-
-# -- a region-wise heuristic for a current field (docs/planner.md, "A tighter heuristic in a field") ---------
-
-
-def region_block(shape: tuple[int, ...]) -> int:
-    """The coarse spacing B [cells] of the region-wise heuristic: about 10,000 coarse nodes, B >= 3."""
-    cells = float(np.prod(shape))
-    return max(3, int(math.ceil((cells / 10_000.0) ** (1.0 / len(shape)))))
-
-
-def region_nodes(shape: tuple[int, ...], block: int) -> tuple[int, ...]:
-    """Coarse nodes per axis: node n at cell coordinate n * B, the last at or beyond the last cell."""
-    return tuple(max(2, -(-(s - 1) // block) + 1) for s in shape)
-
-
-def box_bounds(model: CostModel, offsets: NDArray[np.int64], block: int) -> NDArray[np.float64]:
-    """Per move m and coarse box b (the cube between coarse nodes b and b + 1): ``W[m][b]``, a lower bound of
-    the cost of every move of direction m whose segment meets the box (time only; inf: no such move is
-    allowed).  Shape (nm,) + (nodes - 1 per axis).
-
-    Such a move's two end cells lie within r = max|offset| (< B) cells of the box, so inside the box's block
-    of B cells and its two neighbours along every axis.  Over those cells, per component, the largest and
-    smallest current bound ``cbar . u_m`` for the end-average cbar (``sum_k max(u_k c_k)``; also
-    ``<= max|c|``), and ``g <= V + cbar . u_m`` as in :func:`move_costs`."""
-    cur = model.current
-    shape = cur.shape[:-1]
-    ndim = len(shape)
-    nodes = region_nodes(shape, block)
-    nb = [n - 1 for n in nodes]
-    pad = [(0, (nb[k] + 1) * block - shape[k]) for k in range(ndim)]
-    red_axes = tuple(range(1, 2 * ndim, 2))
-    blocked = [x for k in range(ndim) for x in (nb[k] + 1, block)]
-
-    def per_block(a: NDArray[np.float64], big: bool) -> NDArray[np.float64]:
-        a = np.pad(a, pad, constant_values=-math.inf if big else math.inf).reshape(blocked)
-        red = a.max(axis=red_axes) if big else a.min(axis=red_axes)
-        fn = np.maximum if big else np.minimum
-        for k in range(ndim):  # box j: blocks j - 1, j, j + 1 (block -1 does not exist)
-            here = np.take(red, range(0, nb[k]), axis=k)
-            after = np.take(red, range(1, nb[k] + 1), axis=k)
-            before = np.take(red, [0] + list(range(0, nb[k] - 1)), axis=k)
-            red = fn(fn(here, after), before)
-        return red
-
-    hi = [per_block(np.ascontiguousarray(cur[..., k]), True) for k in range(ndim)]
-    lo = [per_block(np.ascontiguousarray(cur[..., k]), False) for k in range(ndim)]
-    sq = cur[..., 0] * cur[..., 0]
-    for k in range(1, ndim):
-        sq += cur[..., k] * cur[..., k]
-    norm = np.sqrt(per_block(sq, True))
-    unit, step = move_tables(model, offsets)
-    out = np.empty((len(offsets),) + tuple(nb))
-    for m, o in enumerate(offsets.tolist()):
-        along = np.zeros(tuple(nb))
-        for k, x in enumerate(o):
-            if x:
-                along += unit[m, k] * (hi[k] if x > 0 else lo[k])
-        den = model.speed + np.minimum(along, norm)
-        out[m] = np.where(den > 0.0, step[m] / np.where(den > 0.0, den, 1.0), math.inf)
-    return out
-
-
-def coarse_edges(bounds: NDArray[np.float64], offsets: NDArray[np.int64], block: int
-                 ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
-    """The coarse graph of the region-wise heuristic: its nodes (flat, C order), the unit moves of the offset
-    table as coarse moves (flat offsets, and their indices in the table), and per node and coarse move the
-    cost ``B * min W_m`` over the boxes that hold the edge (inf off the coarse grid)."""
-    nb = bounds.shape[1:]
-    ndim = len(nb)
-    nodes = tuple(n + 1 for n in nb)
-    strides = np.array([int(np.prod(nodes[k + 1:])) for k in range(ndim)], dtype=np.int64)
-    unit_moves = [m for m, o in enumerate(offsets.tolist()) if max(abs(x) for x in o) == 1]
-    cost = np.full((int(np.prod(nodes)), len(unit_moves)), math.inf)
-    for j, m in enumerate(unit_moves):
-        o = offsets[m]
-        best = np.full(nodes, math.inf)
-        # the box with lower corner L holds the edge P -> P + o iff per axis: o_k != 0 -> L_k = min(P_k,
-        # P_k + o_k); o_k == 0 -> L_k in {P_k - 1, P_k}
-        for eps in itertools.product(*[(0,) if x else (0, 1) for x in o.tolist()]):
-            src, dst = [], []  # slices over P and over L for the boxes of this choice
-            for k in range(ndim):
-                if o[k] > 0:
-                    src.append(slice(0, nb[k]))
-                    dst.append(slice(0, nb[k]))
-                elif o[k] < 0:
-                    src.append(slice(1, nb[k] + 1))
-                    dst.append(slice(0, nb[k]))
-                elif eps[k] == 0:  # L = P
-                    src.append(slice(0, nb[k]))
-                    dst.append(slice(0, nb[k]))
-                else:  # L = P - 1
-                    src.append(slice(1, nb[k] + 1))
-                    dst.append(slice(0, nb[k]))
-            view = best[tuple(src)]
-            np.minimum(view, bounds[m][tuple(dst)], out=view)
-        cost[:, j] = (block * best).reshape(-1)
-    coff = (offsets[unit_moves] @ strides).astype(np.int64)
-    return cost, coff, strides
-
-
-def region_rho(potential: NDArray[np.float64], bounds: NDArray[np.float64], offsets: NDArray[np.int64],
-               source: tuple[int, ...], block: int) -> float:
-    """The largest ``grad h . o_m / W_m`` over every simplex of the reflected Kuhn triangulation (about coarse
-    node ``source``) of every box and every move m with a finite bound: the potential ``h`` interpolated in
-    the simplices is consistent after a scale ``1 / max(1, rho)`` (docs/planner.md)."""
-    H = potential
-    ndim = H.ndim
-    nb = bounds.shape[1:]
-    lower = np.stack(np.meshgrid(*[np.arange(n) for n in nb], indexing="ij"), axis=-1)
-    sig = np.where(lower >= np.asarray(source), 1, -1)
-    v0 = lower + (sig < 0)  # each box's corner nearest the source
-    fin = np.isfinite(bounds)
-    wsafe = np.where(fin, bounds, 1.0)
-    rho = 0.0
-    for perm in itertools.permutations(range(ndim)):
-        v = v0.copy()
-        g = np.zeros(lower.shape)
-        hv = H[tuple(v[..., j] for j in range(ndim))]
-        for k in perm:
-            v[..., k] += sig[..., k]
-            hn = H[tuple(v[..., j] for j in range(ndim))]
-            g[..., k] = sig[..., k] * (hn - hv) / block
-            hv = hn
-        for m in range(len(offsets)):
-            proj = (g * offsets[m]).sum(axis=-1)
-            r = np.where(fin[m], proj / wsafe[m], 0.0)
-            rho = max(rho, float(r.max()))
-    return rho

@@ -216,13 +216,15 @@ class NeuralField:
         self._directed: tuple[object, ...] = ()
         if self._model is not None:
             unit, step = C.move_tables(self._model, table)
-            self._directed = (C.padded_current(self._model, pad), unit, step, self._model.speed,
-                              self._model.mode)
-            self._planes = C.heuristic_planes(self._model, table)
+            pcur = C.padded_current(self._model, pad)
+            self._directed = (pcur, unit, step, self._model.speed, self._model.mode)
+            along = None
+            if not self._model.uniform and self._model.kind == "time" and self.compiled:
+                # the compiled pass over the padded current (its zero rows only loosen the bound)
+                along = np.empty(len(table))
+                self._run("along_max", pcur, unit, along)
+            self._planes = C.heuristic_planes(self._model, table, along)
             self._hval = np.empty(n, dtype=np.float64)  # h of the open cells (search_directed)
-        self._region: dict[str, Any] | None = None
-        if self._model is not None and self._model.kind == "time" and not self._model.uniform:
-            self._region = self._region_graph(table)
         self.reset()
 
     # -- state -------------------------------------------------------------------------------------------
@@ -326,7 +328,7 @@ class NeuralField:
             st = self._state
             ok = self._run(
                 "search_directed", st[0], st[1], st[3], *st[4:], self._pshape, self._offc, target,
-                self._counter, *self._directed, self._planes, self._hval, *self._region_for(target),
+                self._counter, *self._directed, self._planes, self._hval,
             )
         else:
             ok = self._run("search", *self._state, self._pshape, self._offc, target, self._counter,
@@ -334,47 +336,6 @@ class NeuralField:
         if self._hsize[0] == 0:
             self._complete = True
         return bool(ok)
-
-    def _region_graph(self, table: np.ndarray) -> dict[str, Any]:
-        """The coarse graph of the region-wise heuristic of a time field in a current field (built once per
-        field; costs.box_bounds / coarse_edges; docs/planner.md, "A tighter heuristic in a field")."""
-        assert self._model is not None
-        b = C.region_block(self._shape)
-        bounds = C.box_bounds(self._model, table, b)
-        ecost, coff, strides = C.coarse_edges(bounds, table, b)
-        nodes = C.region_nodes(self._shape, b)
-        k = len(ecost)
-        heap = {name: np.empty(k, dtype=dt) for name, dt in _STATE_DTYPES if name.startswith("h")}
-        heap["hpos"].fill(-1)
-        return {"block": b, "bounds": bounds, "ecost": ecost, "coff": coff, "nodes": nodes,
-                "pot": np.empty(k), "heap": heap, "table": table}
-
-    _NO_REGION = (np.zeros(9, dtype=np.int64), np.zeros(0), 0.0)
-
-    def _region_for(self, target: int) -> tuple[np.ndarray, np.ndarray, float]:
-        """(rint, rh, rscale) of search_directed for ``target``: the coarse potential from the node nearest
-        the target, scaled so that its interpolation is consistent (``costs.region_rho``)."""
-        reg = self._region
-        if reg is None or target < 0 or self._closed[target]:
-            return self._NO_REGION
-        b, nodes = reg["block"], reg["nodes"]
-        cell = self._unflat(np.array([target]))[0]
-        src = tuple(min(int(round(int(x) / b)), n - 1) for x, n in zip(cell, nodes, strict=True))
-        flat = int(np.ravel_multi_index(src, nodes))
-        hp = reg["heap"]
-        pot = reg["pot"]
-        self._run("coarse_potential", reg["ecost"], reg["coff"], flat, pot, hp["hkey"], hp["hg"], hp["hnode"],
-                  hp["hpos"])
-        fin = np.isfinite(pot)
-        if not fin.all():  # unreached nodes (no feasible coarse move): any finite value, scaled below
-            pot[~fin] = float(pot[fin].max()) if fin.any() else 0.0
-        rho = C.region_rho(pot.reshape(nodes), reg["bounds"], reg["table"], src, b)
-        if not rho > 0.0:
-            return self._NO_REGION
-        n3 = list(nodes) + [1] * (3 - len(nodes))
-        s3 = list(src) + [0] * (3 - len(src))
-        rint = np.array([b, *n3, *s3, self._ndim, self._pad], dtype=np.int64)
-        return rint, pot, (1.0 - 1e-9) / rho
 
     def complete(self) -> None:
         """Run the solver to exhaustion: every reachable neuron settled (the whole navigation function)."""

@@ -92,6 +92,5 @@ def warm_up() -> None:
     t.path_from((4, 4))  # search_directed, climb_directed
     field = np.zeros((5, 5, 2))
     field[..., 0] = 0.1
-    NeuralField(occ, (0, 0), compile_above=0, cost="time", speed=1.0, current=field).path_from((4, 4))
-    # coarse_potential: the region-wise heuristic of a current field
+    NeuralField(occ, (0, 0), compile_above=0, cost="time", speed=1.0, current=field)  # along_max
     _ready = True

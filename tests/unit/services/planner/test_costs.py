@@ -12,6 +12,7 @@ from bench.bench_time_field import polyline_time, zermelo_case, zermelo_min_time
 from services.controller.compensation import feasibility
 from services.geometry import crab_ground_speed
 from services.planner import NeuralField, PlanningError, plan
+from services.planner import costs as C
 from services.planner.costs import cost_model, path_cost
 from services.planner.smooth import touched_cells
 from tests.unit.reference import _allowed, distance_array
@@ -329,32 +330,26 @@ def test_zermelo_sixteen_neighbours_within_two_percent():
 
 
 def field_heuristic(f: NeuralField, start: tuple[int, ...]) -> np.ndarray:
-    """h of every cell for the search target ``start``, as search_directed evaluates it (the planes and the
-    region-wise bound, plain kernels' helpers)."""
+    """h of every cell for the search target ``start``, as search_directed evaluates it (the plain kernels'
+    helper)."""
     from services.planner import _kernels as K
 
-    sf = f._flat(start)
-    rint, rh, rs = f._region_for(sf)
     out = np.zeros(f._shape)
     nd = len(f._shape)
     for cell in itertools.product(*[range(s) for s in f._shape]):
         d = [c - s for c, s in zip(cell, start, strict=True)] + [0] * (3 - nd)
-        h = K._planes_h(d[0], d[1], d[2], f._planes)
-        if rh.shape[0]:
-            x = list(cell) + [0] * (3 - nd)
-            t = list(start) + [0] * (3 - nd)
-            args = (rint[0], 1.0 / rint[0], *rint[1:8], rh)
-            h = max(h, rs * (K._region_h(*x, *args) - K._region_h(*t, *args)))
-        out[cell] = h
+        out[cell] = K._planes_h(d[0], d[1], d[2], f._planes)
     return out
 
 
 @pytest.mark.parametrize("shape,sixteen", [((13, 11), False), ((13, 11), True), ((7, 8, 7), False)])
 def test_field_heuristic_is_consistent_and_admissible(shape, sixteen):
-    """In a current field (up to ~1.6 V, some moves infeasible; and a smooth gyre-like one) the heuristic --
-    per-direction planes and the region-wise interpolated coarse potential -- never exceeds a move's cost
-    (h(v) - h(u) <= w(u -> v) for every allowed move) and is 0 at the target, so it is below the exact cost
-    from the target (checked against a brute-force Dijkstra forward from it)."""
+    """In a current field (up to ~1.6 V, some moves infeasible; and a smooth rotating one, no vertical
+    component in 3D) the heuristic -- the planes of the per-direction bounds d / (V + max c.u) -- never
+    exceeds a move's cost (h(v) - h(u) <= w(u -> v) for every allowed move, the end-averaged current as the
+    kernels) and is 0 at the target, so it is below the exact cost from the target (the field of the
+    reversed current: the cost of a move in c is its reverse's in -c).  The bound is tighter than the old
+    d / (V + max|c|) somewhere (a vertical move in 3D; an axis the current barely follows)."""
     rng = np.random.default_rng(40 + len(shape) + sixteen)
     ndim = len(shape)
     moves = [o for o in itertools.product((-1, 0, 1), repeat=ndim) if any(o)]
@@ -378,9 +373,8 @@ def test_field_heuristic_is_consistent_and_admissible(shape, sixteen):
             start = free[k]
             h = field_heuristic(f, start)
             assert h[start] == 0.0
-            planes_only = NeuralField(occ, goal, cost="time", speed=v, current=cur, neighbours=nb)
-            planes_only._region = None
-            tighter += int((h > field_heuristic(planes_only, start) + 1e-9).sum())
+            old = (np.abs(np.asarray(f._table)) ** 2).sum(axis=1) ** 0.5 / (v + model.max_current)
+            tighter += int(np.any(C.move_costs(model, f._table) > old * (1.0 + 1e-6)))
             # forward costs from start: the reverse of brute_field's search (reversed current, same ends)
             for a in free:
                 for o in moves:
@@ -395,4 +389,4 @@ def test_field_heuristic_is_consistent_and_admissible(shape, sixteen):
             exact = fwd.distances  # cost start -> x in cur = cost x -> start in -cur, reversed path
             fin = np.isfinite(exact)
             assert np.all(h[fin] <= exact[fin] * (1.0 + 1e-12) + 1e-12)
-    assert used > 0 and tighter > 0  # the region-wise bound was above the planes somewhere
+    assert used > 0 and tighter > 0
