@@ -521,16 +521,13 @@ def _planes_h(dx, dy, dz, planes):
 @kernel
 def search_directed(
     occ, off, need, dist, closed, parent, hkey, hg, hnode, hpos, hsize, shp, offc, target, counter,
-    cur, unit, step, speed, mode, planes, hval,
+    cur, unit, step, speed, mode, planes,
 ):
     """``search`` for directed costs: D(i) = min_j cost(i -> j) + D(j), solved from the goal over reversed
     edges (settling c relaxes each neighbour u with D_c + cost(u -> c)); keys D + h(u - target) with h the
     largest of the linear lower bounds ``planes`` (K x 3, per cell of displacement; K = 0: no heuristic,
     ``costs.heuristic_planes``).  A move whose cost is inf (no positive over-ground speed) is never
-    relaxed.  A uniform current's move costs are evaluated once per call (the same ``_move_cost``).
-    ``hval[u]`` is h of each open cell for this call's target (set when the cell is first reached or the
-    open set is re-keyed; every cell with a finite D is open or settled), so a decrease-key does not
-    re-evaluate the K planes."""
+    relaxed.  A uniform current's move costs are evaluated once per call (the same ``_move_cost``)."""
     nm = off.shape[0]
     goal_directed = target >= 0 and planes.shape[0] > 0
     tx, ty, tz = _coords(target if target >= 0 else 0, shp)
@@ -547,7 +544,6 @@ def search_directed(
         if goal_directed:
             ux, uy, uz = _coords(u, shp)
             h = _planes_h(ux - tx, uy - ty, uz - tz, planes)
-            hval[u] = h
         hkey[i] = dist[u] + h
     _heapify(hkey, hg, hnode, hpos, hsize)
     n = dist.shape[0]
@@ -580,15 +576,12 @@ def search_directed(
                 nd = dc + wtab[back]
             else:
                 nd = dc + _move_cost(u, back, off, cur, unit, step, speed, mode)
-            du = dist[u]
-            if nd < du:
+            if nd < dist[u]:
                 dist[u] = nd
                 parent[u] = back
                 key = nd
                 if goal_directed:
-                    if du == INF:  # first reached: h once per cell and target
-                        hval[u] = _planes_h(cx + offc[m, 0], cy + offc[m, 1], cz + offc[m, 2], planes)
-                    key += hval[u]
+                    key += _planes_h(cx + offc[m, 0], cy + offc[m, 1], cz + offc[m, 2], planes)
                 size = _insert(u, key, nd, hkey, hg, hnode, hpos, size)
     hsize[0] = size
     counter[0] += settled

@@ -224,7 +224,6 @@ class NeuralField:
                 along = np.empty(len(table))
                 self._run("along_max", pcur, unit, along)
             self._planes = C.heuristic_planes(self._model, table, along)
-            self._hval = np.empty(n, dtype=np.float64)  # h of the open cells (search_directed)
         self.reset()
 
     # -- state -------------------------------------------------------------------------------------------
@@ -328,7 +327,7 @@ class NeuralField:
             st = self._state
             ok = self._run(
                 "search_directed", st[0], st[1], st[3], *st[4:], self._pshape, self._offc, target,
-                self._counter, *self._directed, self._planes, self._hval,
+                self._counter, *self._directed, self._planes,
             )
         else:
             ok = self._run("search", *self._state, self._pshape, self._offc, target, self._counter,
