@@ -208,6 +208,13 @@ def time_tcod_directed(occ: np.ndarray, start: tuple[int, ...], goal: tuple[int,
     return dt, np.asarray(path)
 
 
+def settled(occ: np.ndarray, goal: tuple[int, ...], start: tuple[int, ...], **kw: object) -> int:
+    """Cells the field settles for one corner-to-corner query (the work the heuristic leaves)."""
+    f = NeuralField(occ, goal, **kw)  # type: ignore[arg-type]
+    f.path_from(start)
+    return f.expanded
+
+
 def speed_rows(shape: tuple[int, ...], repeats: int) -> list[Row]:
     occ = make_map(shape)
     start, goal = (0,) * len(shape), tuple(s - 1 for s in shape)
@@ -215,12 +222,13 @@ def speed_rows(shape: tuple[int, ...], repeats: int) -> list[Row]:
     uni = np.zeros(len(shape))
     uni[0] = 0.5
     t_dist = timed(lambda: NeuralField(occ, goal).path_from(start), repeats)
-    rows = [Row(NAME, f"{label} distance field", f"{t_dist:.3f} s")]
+    rows = [Row(NAME, f"{label} distance field", f"{t_dist:.3f} s",
+                note=f"{settled(occ, goal, start)} cells settled")]
     for name, cur in (("uniform 0.5 m/s", uni), ("double gyre 0.5 m/s", gyre_field(shape, 0.5))):
-        t = timed(lambda cur=cur: NeuralField(occ, goal, cost="time", speed=1.0, current=cur)
-                  .path_from(start), repeats)
+        kw = {"cost": "time", "speed": 1.0, "current": cur}
+        t = timed(lambda kw=kw: NeuralField(occ, goal, **kw).path_from(start), repeats)
         rows.append(Row(NAME, f"{label} time field, {name}", f"{t:.3f} s ({t / t_dist:.2f}x)",
-                        target="<= 2x distance"))
+                        target="<= 2x distance", note=f"{settled(occ, goal, start, **kw)} cells settled"))
         rows.append(tcod_row(occ, start, goal, cur, label, name, t, repeats))
     return rows
 

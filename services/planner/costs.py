@@ -235,7 +235,8 @@ def heuristic_planes(model: CostModel, offsets: NDArray[np.int64],
     ``h(a) <= w(b -> a) + h(b)`` (consistent).  The planes kept are those through ndim moves whose costs
     they meet exactly -- the facets of the convex hull of ``o_m / w_m`` -- so h is the cheapest cost over the
     empty grid (in zero current the octile distance / V, in a uniform current the cost of the best pair /
-    triple of moves).  Energy in a current field has no useful bound (K = 0).
+    triple of moves; in a current field that of the per-direction bounds, ``along`` the largest current
+    along each move if the caller has it).  Energy in a current field has no useful bound (K = 0).
     """
     ndim = offsets.shape[1]
     w = move_costs(model, offsets, along)

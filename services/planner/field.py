@@ -55,15 +55,15 @@ Incremental updates (:meth:`NeuralField.update`)
 Directed costs (``cost="time"`` / ``"energy"``)
 -----------------------------------------------
 ``NeuralField(occ, goal, cost="time", speed=V, current=c, cell_size=h)`` solves the same equilibrium with the
-directed move costs of :mod:`services.planner.costs` instead of the move length: ``D(i) = min_j cost(i -> j)
-+ D(j)`` (a move with no positive over-ground speed is not an input), from the goal over reversed edges, in
+directed move costs of :mod:`services.planner.costs` instead of the move length: ``D(i) = min_j cost(i -> j) +
+D(j)`` (a move with no positive over-ground speed is not an input), from the goal over reversed edges, in
 order of ``D + h`` with h the cheapest cost over the empty grid (``costs.heuristic_planes``: exact for a
-uniform current; ``octile * cell / (V + max|c|)`` for a current field; none for energy in a field), admissible
-and consistent, lazy and resumable as above; the climb minimises ``cost(i -> j) + D_j``.  The distance field
-keeps its own kernels untouched.  Map updates on a directed field **reset** it (re-solved lazily on the next
-query).  ``distance`` / ``total`` are then in the cost's unit (seconds for time).  ``neighbours=16`` (2D,
-directed costs only) adds the moves of type (1, 2) (``grid.OFFSETS16``: allowed when the four cells their
-segment crosses are free); the grid is then padded by two cells.
+uniform current; for a current field the planes of the per-direction bounds ``d / (V + max c.u)``; none for
+energy in a field), admissible and consistent, lazy and resumable as above; the climb minimises ``cost(i -> j)
++ D_j``.  The distance field keeps its own kernels untouched.  Map updates on a directed field **reset** it
+(re-solved lazily on the next query).  ``distance`` / ``total`` are then in the cost's unit (seconds for
+time).  ``neighbours=16`` (2D, directed costs only) adds the moves of type (1, 2) (``grid.OFFSETS16``: allowed
+when the four cells their segment crosses are free); the grid is then padded by two cells.
 
 This module imports numpy and the standard library; the kernels live in ``_kernels`` and run plain or
 compiled by numba as ``services.planner.kernels`` chooses (by map size, ``compile_above``; numba is imported
