@@ -490,6 +490,23 @@ def decrease(occ, off, cost, need, dist, closed, parent, hkey, hg, hnode, hpos, 
 # -- directed costs (time / energy) ----------------------------------------------------------------------
 
 
+@kernel
+def along_max(cur, unit, out):
+    """``out[m]`` = the largest ``cur[i] . unit[m]`` over the rows i of ``cur`` (costs.along_bounds, one pass
+    for every direction)."""
+    nm = unit.shape[0]
+    for m in range(nm):
+        out[m] = -INF
+    for i in range(cur.shape[0]):
+        cx = cur[i, 0]
+        cy = cur[i, 1]
+        cz = cur[i, 2]
+        for m in range(nm):
+            a = cx * unit[m, 0] + cy * unit[m, 1] + cz * unit[m, 2]
+            if a > out[m]:
+                out[m] = a
+
+
 @inline
 def _planes_h(dx, dy, dz, planes):
     """max(0, max_k planes[k] . (dx, dy, dz)): the heuristic of ``costs.heuristic_planes``."""
