@@ -21,6 +21,11 @@ Benchmarks (``--only`` names; ``--list`` prints them):
            mission of the running stack (bench_loop.py)
 - load:    setpoint rate and largest gap under 0, 200 and 2,000 stray datagrams/s and under ArduSub SITL's
            streams, each with and without a busy core (bench_setpoint_load.py)
+- starved: the setpoints the vehicle receives (rate, p50 / p99 / max interval, longest gap) while the
+           planner solves a 2000^2 map with router, planner, estimator and controller in one cgroup of a
+           quarter of one core; the planner's solve time, the controller's and the planner's CPU; without a
+           quota, with it, with the planner at SCHED_IDLE and with the controller at SCHED_FIFO
+           (bench_starved.py; root)
 - matrix:  the estimate's error, the largest cross-track, the flight time and arrival, per vehicle (the
            simulator water_relative and over_ground, ArduSub SITL from $ARDUSUB_SITL) x what the controller
            sends (compensation on / off, right / compensating twice) x current (matrix.py)
@@ -114,6 +119,13 @@ def b_load(quick: bool, res: Results) -> None:
         res.notes.append("--quick: setpoint load on the simulator only, 5 s per condition")
 
 
+def b_starved(quick: bool, res: Results) -> None:
+    from bench import bench_starved
+    res.rows += bench_starved.run(runs=1 if quick else 2, goals=2 if quick else 4, log=log)
+    if quick:
+        res.notes.append("--quick: starved CPU with one run per condition of 2 solves")
+
+
 def b_matrix(quick: bool, res: Results) -> None:
     from bench import matrix
     vehicles = [v for v in matrix.VEHICLES if not quick or v.startswith("sim/")]
@@ -183,6 +195,8 @@ BENCHES: dict[str, tuple[str, Callable[[bool, Results], None]]] = {
     "dvl": ("DVL report parsing and the simulated A50's ping", b_dvl),
     "loop": ("setpoint rate, jitter, goal->setpoint latency, CPU and RSS per process", b_loop),
     "load": ("setpoint rate and largest gap under stray datagrams and a busy core", b_load),
+    "starved": ("setpoints at the vehicle while the planner solves 2000^2 on a quarter of one core",
+                b_starved),
     "matrix": ("estimate error, cross-track, flight time: vehicle x controller x current", b_matrix),
     "mismatch": ("cross-track, arrival, estimate error and coverage: vehicle x physics x current x mismatch",
                  b_mismatch),

@@ -1,0 +1,67 @@
+"""The pure helpers of bench/bench_starved.py: MAVLink frame ids in a datagram, interval statistics over
+measurement windows, the met / missed verdict and the cpu cgroup of /proc/PID/cgroup."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from bench.bench_starved import cpu_cgroup, interval_stats, mavlink_msgids, verdict
+from protocol.mavlink import companion as ml_comp
+from protocol.mavlink import link as ml_link
+
+
+def frame(msg: ml_link.Message) -> bytes:
+    return ml_link.Codec(255, 190).encode(msg)
+
+
+def test_msgids_of_back_to_back_frames_v2_and_v1():
+    sp = frame(ml_comp.velocity_setpoint(1, 1, (0.5, 0.0, 0.0)))
+    hb = frame(ml_comp.ground_station_heartbeat())
+    assert mavlink_msgids(sp) == [84]
+    assert mavlink_msgids(hb + sp + hb) == [0, 84, 0]
+    v1 = bytes([0xFE, 2, 0, 1, 1, 84, 0, 0, 0xAA, 0xBB])  # 6 header bytes, 2 payload, 2 checksum
+    assert mavlink_msgids(v1 + v1) == [84, 84]
+    signed = ml_link.Codec(255, 190, signing_key=bytes(range(32))).encode(
+        ml_comp.velocity_setpoint(1, 1, (0.5, 0.0, 0.0)))
+    assert signed[2] & 0x01 and mavlink_msgids(signed + hb) == [84, 0]
+
+
+@pytest.mark.parametrize("data", [b"", b"\x00" * 20, b"garbage!!!"])
+def test_msgids_of_no_frame(data):
+    assert mavlink_msgids(data) == []
+
+
+def test_a_truncated_frame_is_not_counted():
+    sp = frame(ml_comp.velocity_setpoint(1, 1, (0.5, 0.0, 0.0)))
+    assert mavlink_msgids(sp + sp[:-1]) == [84]
+
+
+def test_intervals_inside_windows_only_and_the_gap_counts_the_edges():
+    stamps = [0.00, 0.05, 0.10, 0.25, 0.30, 5.0, 10.02, 10.07]
+    s = interval_stats(stamps, [(0.0, 0.31), (10.0, 10.2)])
+    assert s.count == 7
+    assert s.p50_ms == pytest.approx(50.0)
+    assert s.max_ms == pytest.approx(150.0)  # 0.10 -> 0.25; 0.30 -> 10.02 spans two windows: not an interval
+    assert s.gap_ms == pytest.approx(150.0)
+    assert s.rate_hz == pytest.approx(1e3 / ((50 + 50 + 150 + 50 + 50) / 5))
+    assert s.seconds == pytest.approx(0.51)
+    tail = interval_stats([0.0, 0.05], [(0.0, 0.5)])
+    assert tail.gap_ms == pytest.approx(450.0)  # a stream that stopped shows its gap
+
+
+def test_intervals_without_two_stamps():
+    s = interval_stats([1.0], [(0.0, 2.0)])
+    assert math.isnan(s.p99_ms) and math.isnan(s.rate_hz) and s.gap_ms == pytest.approx(1000.0)
+
+
+def test_verdict():
+    assert verdict(59.9, 60) == "met" and verdict(60.1, 60) == "missed"
+    assert verdict(20.0, 19.5, upper=False) == "met" and verdict(19.0, 19.5, upper=False) == "missed"
+
+
+def test_cpu_cgroup():
+    assert cpu_cgroup("4:memory:/x\n2:cpuacct:/\n1:cpu:/uuv-starved-1\n0::/") == "/uuv-starved-1"
+    assert cpu_cgroup("3:cpu,cpuacct:/a/b\n") == "/a/b"
+    assert cpu_cgroup("0::/\n") is None
