@@ -20,10 +20,12 @@ Plan's arrival are measured:
 The trials: once without a quota (the reference), ``--runs`` times with router, planner, estimator and
 controller in one cgroup of ``--quota-us`` / ``--period-us`` (cgroup v1 ``cpu.cfs_quota_us``, else v2
 ``cpu.max``; without either, the four are pinned to one core beside a busy process: the row says which),
-the simulator and the relay outside; with ``--controller-rt`` the quota trials are repeated with the
-controller at that SCHED_FIFO priority (deploy/procs.py ``set_realtime``; the cgroup then has a real-time
-budget, ``RT_RUNTIME_US``). The cgroup is removed after each trial, also on error. Root only; the numbers
-depend on what else the machine runs (say it next to them). docs/performance.md, "Starved CPU".
+the simulator and the relay outside; once more with the planner at SCHED_IDLE, and with ``--controller-rt``
+``--runs`` times with the controller at that SCHED_FIFO priority (deploy/procs.py ``set_realtime``). Where
+the kernel groups real-time tasks (``cpu.rt_runtime_us``), part of the quota is the group's real-time
+budget (``RT_RUNTIME_US``, ``RT_CONTROLLER_US``), the CFS quota the rest. The cgroup is removed after each
+trial, also on error. Root only; the numbers depend on what else the machine runs (say it next to them).
+docs/performance.md, "Starved CPU".
 """
 
 from __future__ import annotations
@@ -65,9 +67,12 @@ P99_TARGET_MS = 60.0
 #: one setpoint that is no tick of its 20 Hz
 END_MARGIN = 0.06
 RATE_TARGET_HZ = 19.5
-#: [us per cpu.rt_period_us, 1 s] the cgroup's real-time budget: every Zenoh session has SCHED_FIFO 1
-#: threads (its shared-memory watchdog, "Watchdog Confir"), which a group without one refuses (EINVAL)
-RT_RUNTIME_US = 50_000
+#: [us per --period-us] the cgroup's real-time budget (cgroup v1 with real-time group scheduling), taken
+#: from the quota so that the total stays ``--quota-us``: every Zenoh session has SCHED_FIFO 1 threads
+#: (its shared-memory watchdog, "Watchdog Confir"), which a group without a budget refuses (EINVAL) ...
+RT_RUNTIME_US = 1_000
+#: ... and with the controller at SCHED_FIFO, its share (it takes 4-8 % of a core)
+RT_CONTROLLER_US = 10_000
 CONTROLLER_RT = 10  # SCHED_FIFO priority of the controller in the fixed trials (its systemd unit's)
 
 
@@ -168,7 +173,7 @@ class Confinement:
     else pinned to the last core beside a busy process. :meth:`close` undoes it (always called by
     :func:`confined`)."""
 
-    quota_us: int
+    quota_us: int  # the whole group's: the CFS quota is quota_us - rt_runtime_us where there is one
     period_us: int
     rt_runtime_us: int = RT_RUNTIME_US
     how: str = ""
@@ -196,13 +201,15 @@ class Confinement:
         g = CGROUP_V1 / name
         g.mkdir()
         self.group = g
-        _write(g / "cpu.cfs_period_us", str(self.period_us))
-        _write(g / "cpu.cfs_quota_us", str(self.quota_us))
-        rt = ""
+        rt, cfs = "", self.quota_us
         if (g / "cpu.rt_runtime_us").exists():  # the kernel groups real-time tasks too
+            _write(g / "cpu.rt_period_us", str(self.period_us))
             _write(g / "cpu.rt_runtime_us", str(self.rt_runtime_us))
-            rt = f", cpu.rt_runtime_us {self.rt_runtime_us}"
-        self.how = f"cgroup v1 cpu.cfs_quota_us / cfs_period_us = {self.quota_us} / {self.period_us}{rt}"
+            cfs -= self.rt_runtime_us
+            rt = f" + cpu.rt_runtime_us {self.rt_runtime_us}"
+        _write(g / "cpu.cfs_period_us", str(self.period_us))
+        _write(g / "cpu.cfs_quota_us", str(cfs))
+        self.how = f"cgroup v1 cpu.cfs_quota_us {cfs}{rt} / period {self.period_us}"
 
     def _v2(self, name: str) -> None:
         if "cpu" not in (CGROUP_V2 / "cgroup.controllers").read_text().split():
@@ -376,7 +383,8 @@ def _solve(st: Stack, cell: tuple[int, int], gid: str, timeout: float) -> tuple[
 def run_trial(st: Stack, tr: Trial, goals: list[tuple[int, int]], quota_us: int, period_us: int,
               log: Callable[[str], None]) -> None:
     pids = [st.pid(p) for p in ONBOARD]
-    ctx = confined(pids, quota_us, period_us) if tr.quota else contextlib.nullcontext(None)
+    rt_us = RT_CONTROLLER_US if tr.rt else RT_RUNTIME_US
+    ctx = confined(pids, quota_us, period_us, rt_us) if tr.quota else contextlib.nullcontext(None)
     with ctx as c:
         if c is not None:
             tr.how = c.how

@@ -11,7 +11,8 @@
   from the inbox -> ControllerCore -> SET_POSITION_TARGET_LOCAL_NED to the vehicle and the
   Setpoint on ``uuv/{v}/setpoint``; the vehicle's STATUSTEXTs -> ``autopilot`` events; its
   EKF origin -> ``uuv/{v}/origin``; status queries are answered here (protocol.bus). A new
-  plan is acted on at once (one extra setpoint), not at the next tick;
+  plan is acted on at once (one extra setpoint), not at the next tick; the planner's re-sent copy of
+  the plan being flown (byte for byte) is not decoded again (docs/performance.md, "Starved CPU");
 * VehicleLink's receive thread (services.controller.vehicle);
 * one vehicle worker (:class:`VehicleWorker`) for everything that waits for the vehicle's
   answers: telemetry rates, EKF origin and failsafe parameters when a vehicle (re)appears,
@@ -215,6 +216,7 @@ class ControllerService:
         self._origin: tuple[float, float, float] | None = None
         self._origin_next = 0.0
         self._gcs_warned = False
+        self._followed: tuple[bytes, Plan] | None = None  # the payload of the plan being flown, and it
 
     def status(self) -> Status:
         """Runs on the service loop's thread (the bus answers queries there)."""
@@ -257,8 +259,12 @@ class ControllerService:
         now = time.time()
         try:
             if item.tag == "plan":
+                if self._followed is not None and self._followed[1] is self.core.plan \
+                        and item.payload == self._followed[0]:
+                    return False  # the planner's re-sent copy of the plan being flown: not decoded again
                 plan = decode(Plan, item.payload)
                 if self.core.on_plan(plan, now):
+                    self._followed = (item.payload, plan)
                     log.info("following plan %s/%d (%d waypoints, %.2f m)", plan.goal_id, plan.seq,
                              len(plan.waypoints), plan.length)
                     return True
