@@ -402,13 +402,19 @@ def run_trial(st: Stack, tr: Trial, goals: list[tuple[int, int]], quota_us: int,
                     tr.solve_s.append(t1 - t0)
                     tr.planning_ms.append(ms)
                     log(f"{tr.label}: goal {i} solved in {t1 - t0:.2f} s (planning_ms {ms:.0f})")
+                time.sleep(0.6)  # the last plan's adoption window, still confined
         finally:
             set_policies(saved)
     hz = clock_ticks()
     tr.cpu = {p: sampler.usage[p].cpu_percent(hz) for p in ("controller", "planner")}
 
 
-def trial_rows(tr: Trial, vehicle: Intervals, own: Intervals) -> list[Row]:
+def adoption_windows(tr: Trial) -> list[tuple[float, float]]:
+    """Around each new plan's arrival (the controller decodes and adopts it): 0.3 s before to 0.5 s after."""
+    return [(t1 + END_MARGIN - 0.3, t1 + END_MARGIN + 0.5) for _, t1 in tr.windows]
+
+
+def trial_rows(tr: Trial, vehicle: Intervals, own: Intervals, adopt: Intervals) -> list[Row]:
     w = f"{tr.label}"
     p99 = vehicle.p99_ms
     return [
@@ -423,6 +429,8 @@ def trial_rows(tr: Trial, vehicle: Intervals, own: Intervals) -> list[Row]:
             note=f"longest gap {vehicle.gap_ms:.0f} ms"),
         Row(NAME, f"{w}: controller's Setpoint stamps, p99 / max interval",
             f"{own.p99_ms:.1f} / {own.max_ms:.1f} ms"),
+        Row(NAME, f"{w}: longest gap at the vehicle around a new plan's adoption (-0.3 s, +0.5 s)",
+            adopt.gap_ms, "ms"),
         Row(NAME, f"{w}: planner solve, goal put -> Plan, median of {len(tr.solve_s)}",
             float(np.median(tr.solve_s)), "s", note=f"max {max(tr.solve_s):.2f} s; planning_ms median "
             f"{float(np.median(tr.planning_ms)):.0f}"),
@@ -472,7 +480,8 @@ def run(size: int = 2000, runs: int = 2, goals: int = 4, quota_us: int = 25_000,
                 run_trial(st, tr, cells[1 + k * goals: 1 + (k + 1) * goals], quota_us, period_us, log)
                 veh = interval_stats(read_stamps(stamps_file), tr.windows)
                 own = interval_stats([sp.stamp for _, sp in st.rec.snapshot("setpoints")], tr.windows)
-                rows += trial_rows(tr, veh, own)
+                adopt = interval_stats(read_stamps(stamps_file), adoption_windows(tr))
+                rows += trial_rows(tr, veh, own, adopt)
                 log(f"{tr.label}: {veh.rate_hz:.1f} Hz, p99 {veh.p99_ms:.0f} ms, max {veh.max_ms:.0f} ms "
                     f"({tr.how})")
             st.check_running()
