@@ -466,6 +466,7 @@ def run(size: int = 2000, runs: int = 2, goals: int = 4, quota_us: int = 25_000,
     st.extra["sim"] = ["--mavlink", f"udpout:127.0.0.1:{tap_port}"]
     stamps_file = tmp / "vehicle_setpoints.txt"
     rows: list[Row] = []
+    load0 = os.getloadavg()[0]
     with Child(_tap, tap_port, st.mavlink_port, str(stamps_file)):
         try:
             st.start_all()
@@ -488,6 +489,8 @@ def run(size: int = 2000, runs: int = 2, goals: int = 4, quota_us: int = 25_000,
         finally:
             st.close()
             st.stop_all()
+    rows.append(Row(NAME, "the machine's 1-min load average at the start / the end",
+                    f"{load0:.2f} / {os.getloadavg()[0]:.2f}", note=f"{os.cpu_count()} CPUs"))
     return rows
 
 
