@@ -67,12 +67,16 @@ P99_TARGET_MS = 60.0
 #: one setpoint that is no tick of its 20 Hz
 END_MARGIN = 0.06
 RATE_TARGET_HZ = 19.5
-#: [us per --period-us] the cgroup's real-time budget (cgroup v1 with real-time group scheduling), taken
-#: from the quota so that the total stays ``--quota-us``: every Zenoh session has SCHED_FIFO 1 threads
-#: (its shared-memory watchdog, "Watchdog Confir"), which a group without a budget refuses (EINVAL) ...
-RT_RUNTIME_US = 1_000
-#: ... and with the controller at SCHED_FIFO, its share (it takes 4-8 % of a core)
-RT_CONTROLLER_US = 10_000
+#: [us per RT_PERIOD_US] the cgroup's real-time budget (cgroup v1 with real-time group scheduling), taken
+#: from the quota so that the total stays ``--quota-us`` / ``--period-us``: every Zenoh session has
+#: SCHED_FIFO 1 threads (its shared-memory watchdog, "Watchdog Confir"), which a group without a budget
+#: refuses (EINVAL) ...
+RT_RUNTIME_US = 10_000
+#: ... and with the controller at SCHED_FIFO, its share (it takes 7-8 % of a core on a loaded machine,
+#: in bursts of tens of ms when it decodes a new plan: hence the kernel's default period of 1 s)
+RT_CONTROLLER_US = 150_000
+RT_PERIOD_US = 1_000_000
+VEHICLE_RT = 20  # SCHED_FIFO of the simulator and the relay (not onboard; deploy.launch --realtime 20)
 CONTROLLER_RT = 10  # SCHED_FIFO priority of the controller in the fixed trials (its systemd unit's)
 
 
@@ -203,13 +207,13 @@ class Confinement:
         self.group = g
         rt, cfs = "", self.quota_us
         if (g / "cpu.rt_runtime_us").exists():  # the kernel groups real-time tasks too
-            _write(g / "cpu.rt_period_us", str(self.period_us))
+            _write(g / "cpu.rt_period_us", str(RT_PERIOD_US))
             _write(g / "cpu.rt_runtime_us", str(self.rt_runtime_us))
-            cfs -= self.rt_runtime_us
-            rt = f" + cpu.rt_runtime_us {self.rt_runtime_us}"
+            cfs -= round(self.rt_runtime_us * self.period_us / RT_PERIOD_US)
+            rt = f" + cpu.rt_runtime_us {self.rt_runtime_us} / {RT_PERIOD_US}"
         _write(g / "cpu.cfs_period_us", str(self.period_us))
         _write(g / "cpu.cfs_quota_us", str(cfs))
-        self.how = f"cgroup v1 cpu.cfs_quota_us {cfs}{rt} / period {self.period_us}"
+        self.how = f"cgroup v1 cpu.cfs_quota_us {cfs} / {self.period_us}{rt}"
 
     def _v2(self, name: str) -> None:
         if "cpu" not in (CGROUP_V2 / "cgroup.controllers").read_text().split():
@@ -467,9 +471,11 @@ def run(size: int = 2000, runs: int = 2, goals: int = 4, quota_us: int = 25_000,
     stamps_file = tmp / "vehicle_setpoints.txt"
     rows: list[Row] = []
     load0 = os.getloadavg()[0]
-    with Child(_tap, tap_port, st.mavlink_port, str(stamps_file)):
+    with Child(_tap, tap_port, st.mavlink_port, str(stamps_file)) as tap:
         try:
             st.start_all()
+            for p in (tap.proc.pid, st.pid("sim")):  # the instrument and the vehicle keep time
+                procs.set_realtime(p or 0, VEHICLE_RT)
             st.connect()
             st.wait_alive(timeout=240)
             st.wait_nav(timeout=60)
