@@ -59,8 +59,8 @@ def parse_ekf_origin(text: str | None) -> tuple[float, ...] | None:
     return v
 
 
-#: the children that play the vehicle: ``--realtime`` gives them a real-time priority
-REALTIME_CHILDREN = ("sim", "ardusub")
+#: the children that play the vehicle, and the controller: ``--realtime`` gives them a real-time priority
+REALTIME_CHILDREN = ("sim", "ardusub", "controller")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -106,8 +106,9 @@ def parser() -> argparse.ArgumentParser:
                         "the scenario's [sim] origin)")
     p.add_argument("--realtime", type=integer(1, 99), default=None, metavar="PRIO",
                    help="run the simulated vehicle (the simulator, or ArduSub SITL and its JSON physics) "
-                        "at the real-time priority PRIO (SCHED_FIFO, 1-99; needs root or CAP_SYS_NICE), "
-                        "so a busy machine does not make it late (docs/ardusub.md, \"The physics backend\")")
+                        "and the controller at the real-time priority PRIO (SCHED_FIFO, 1-99; needs root or "
+                        "CAP_SYS_NICE), so a busy machine does not make them late (docs/ardusub.md, \"The "
+                        "physics backend\"; docs/performance.md, \"Starved CPU\")")
     p.add_argument("--gcs", action="append", default=None, metavar="URL",
                    help="a ground station's MAVLink endpoint on the simulator (passed to python -m sim "
                         "--gcs), e.g. udpin:127.0.0.1:14551; repeatable. Not with --sitl ardusub, "
