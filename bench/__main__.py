@@ -1,6 +1,6 @@
 """Every benchmark of the project in one run, one table.
 
-    python -m bench [--quick] [--only NAME[,NAME]] [--markdown] [--json FILE] [--list]
+    python -m bench [--quick] [--only NAME[,NAME]] [--markdown] [--json FILE] [--readme README.md] [--list]
 
 Benchmarks (``--only`` names; ``--list`` prints them):
 
@@ -37,7 +37,9 @@ Benchmarks (``--only`` names; ``--list`` prints them):
 Prints the machine (CPU model and count, RAM, Python and library versions, date), the one table of every
 measured number (benchmark, what, target where there is one, measured) and the matrix. ``--quick`` is a
 subset of a few minutes (fewer repeats and samples, the matrix on the simulator in one current, flights
-bounded at 30 s); ``--from-json FILE`` prints the tables of an earlier ``--json`` run again. Benchmarks are
+bounded at 30 s); ``--from-json FILE`` prints the tables of an earlier ``--json`` run again; ``--readme
+README.md`` also writes every row that has a target, with met / missed, into the README's performance table
+(between its two ``<!-- python -m bench: ... -->`` markers). Benchmarks are
 timed on a shared machine: the numbers are medians where it makes sense and noisy all the same. A benchmark
 that fails is reported in the table and the exit code is 1; a missing optional yardstick (python-tcod,
 scikit-image: ``.[bench]``) is one ``skipped`` row, not a failure.
@@ -58,7 +60,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.report import Row, format_table, machine, machine_line, rows_table
+from bench.report import Row, format_table, machine, machine_line, replace_block, rows_table
 
 
 @dataclass
@@ -172,7 +174,7 @@ def render(m: dict[str, str], cmd: str, wall: float, res: Results, markdown: boo
     return "\n".join(out)
 
 
-def from_json(path: Path, markdown: bool) -> int:
+def from_json(path: Path, markdown: bool, readme: Path | None = None) -> int:
     """Print the tables of an earlier ``--json`` run again (the matrix's summary rows recomputed)."""
     from bench import matrix
     from bench.flights import Measured
@@ -181,7 +183,20 @@ def from_json(path: Path, markdown: bool) -> int:
     res = Results(rows + matrix.summary_rows([Measured.from_dict(x) for x in d["matrix"]]), d["matrix"],
                   d["notes"], d.get("mismatch", []))
     print(render(d["machine"], d["command"], d["wall_s"], res, markdown))
+    if readme is not None:
+        write_readme(readme, d["machine"], d["command"], res.rows)
     return 1 if d["failed"] else 0
+
+
+def write_readme(path: Path, m: dict[str, str], cmd: str, rows: list[Row]) -> None:
+    """Replace the README's performance block (between report.README_BEGIN / README_END) by the rows that
+    have a target, each with its measurement and met / missed, headed by the machine and the command."""
+    block = (f"`{cmd}` on {machine_line(m)}; every row with a target (the whole table: "
+             "[docs/performance.md](docs/performance.md)):\n\n"
+             + rows_table([r for r in rows if r.target], markdown=True))
+    path.write_text(replace_block(path.read_text(), block))
+    print(f"bench: {path}'s performance table written ({sum(1 for r in rows if r.target)} rows)",
+          file=sys.stderr)
 
 
 BENCHES: dict[str, tuple[str, Callable[[bool, Results], None]]] = {
@@ -222,9 +237,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--list", action="store_true", help="list the benchmarks and exit")
     ap.add_argument("--from-json", type=Path, metavar="FILE",
                     help="print the tables of an earlier --json run again, running nothing")
+    ap.add_argument("--readme", type=Path, metavar="README.md",
+                    help="also write the rows that have a target into this file's performance table "
+                         "(between the markers <!-- python -m bench: begin --> and <!-- ... end -->)")
     ns = ap.parse_args(argv)
+    if ns.readme is not None:
+        try:
+            replace_block(ns.readme.read_text(), "")
+        except (OSError, ValueError) as exc:
+            ap.error(f"--readme {ns.readme}: {exc}")
     if ns.from_json:
-        return from_json(ns.from_json, ns.markdown)
+        return from_json(ns.from_json, ns.markdown, ns.readme)
     if ns.list:
         for name, (what, _) in BENCHES.items():
             print(f"{name:8} {what}")
@@ -256,6 +279,8 @@ def main(argv: list[str] | None = None) -> int:
                                        "rows": [r.as_dict() for r in res.rows], "matrix": res.matrix,
                                        "mismatch": res.mismatch,
                                        "notes": res.notes}, indent=1))
+    if ns.readme is not None:
+        write_readme(ns.readme, m, cmd, res.rows)
     if failed:
         print(format_table(("failed",), [(f,) for f in failed], ns.markdown), file=sys.stderr)
     return 1 if failed else 0

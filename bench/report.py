@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import os
 import platform
+import re
 import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -73,11 +74,53 @@ def format_table(header: Sequence[str], body: Iterable[Sequence[str]], markdown:
     return "\n".join([line(head), line(["-" * w for w in widths]), *(line(r) for r in rows)])
 
 
+_TARGET = re.compile(r"^\s*(<=|>=|<|>|≤|≥)?\s*([0-9]*\.?[0-9]+)\s*(x|%)?")
+_NUMBER = r"[-+]?[0-9]*\.?[0-9]+"
+
+
+def verdict(row: Row) -> str:
+    """``met`` / ``missed`` for a row whose target reads ``<= N``, ``>= N``, ``<= Nx ...`` or ``>= N % ...``
+    (a bare ``N`` is an upper bound)
+    and whose measurement has such a number (the value itself, or in a text the first number followed
+    by the target's ``x`` / ``%``; a sign is dropped for ``%``: "+1.3 %" is 1.3); ``""`` when the row
+    has no such target or the text none such a number."""
+    m = _TARGET.match(row.target)
+    if m is None:
+        return ""
+    op, bound, suffix = m.group(1) or "<=", float(m.group(2)), m.group(3)
+    if isinstance(row.measured, (int, float)) and not isinstance(row.measured, bool):
+        if suffix or math.isnan(float(row.measured)):
+            return ""
+        value = float(row.measured)
+    else:
+        text = str(row.measured)
+        found = re.search(f"({_NUMBER})\\s*{re.escape(suffix)}" if suffix else f"^\\s*({_NUMBER})", text)
+        if found is None:
+            return ""
+        value = abs(float(found.group(1))) if suffix == "%" else float(found.group(1))
+    ok = {"<=": value <= bound, "≤": value <= bound, "<": value < bound,
+          ">=": value >= bound, "≥": value >= bound, ">": value > bound}[op]
+    return "met" if ok else "missed"
+
+
 def rows_table(rows: Sequence[Row], markdown: bool = False) -> str:
-    """The one table of ``python -m bench``: benchmark, what, target, measured."""
+    """The one table of ``python -m bench``: benchmark, what, target, measured, met / missed."""
     body = [(r.bench, r.what + (f" ({r.note})" if r.note else ""), r.target or "-",
-             fmt_value(r.measured, r.unit)) for r in rows]
-    return format_table(("bench", "what", "target", "measured"), body, markdown)
+             fmt_value(r.measured, r.unit), verdict(r) or "-") for r in rows]
+    return format_table(("bench", "what", "target", "measured", "met?"), body, markdown)
+
+
+README_BEGIN = "<!-- python -m bench: begin -->"
+README_END = "<!-- python -m bench: end -->"
+
+
+def replace_block(text: str, block: str) -> str:
+    """``text`` with what lies between :data:`README_BEGIN` and :data:`README_END` replaced by ``block``;
+    ValueError if the markers are not there once each, in that order."""
+    i, j = text.find(README_BEGIN), text.find(README_END)
+    if i < 0 or j < i or text.count(README_BEGIN) != 1 or text.count(README_END) != 1:
+        raise ValueError(f"the markers {README_BEGIN!r} and {README_END!r} must appear once each, in order")
+    return text[: i + len(README_BEGIN)] + "\n" + block.strip("\n") + "\n" + text[j:]
 
 
 # ------------------------------------------------------------------ the machine

@@ -51,7 +51,7 @@ def test_a_missing_anchor_is_a_skipped_row_not_a_failure(tmp_path, blocked, skip
     for w in skipped:
         assert "is not installed" in rows[w]["note"] and "pip install -e '.[bench]'" in rows[w]["note"]
         (line,) = [ln for ln in r.stdout.splitlines() if w in ln]  # one line of the table
-        assert line.rstrip().endswith("skipped")
+        assert line.split()[-2:] == ["skipped", "-"]  # measured, and no verdict
     assert rows["plan() 30x30, 20 % obstacles, corner to corner"]["measured"] > 0
     blocked_labels = ("tcod", "pyastar2d") + (("MCP",) if "skimage" in blocked else ())
     assert not any(b in w and "skipped" != row["measured"] for w, row in rows.items() for b in blocked_labels)

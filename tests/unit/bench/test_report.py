@@ -7,6 +7,8 @@ import math
 import pytest
 
 from bench.report import (
+    README_BEGIN,
+    README_END,
     ProcSampler,
     Row,
     cpu_model,
@@ -15,7 +17,9 @@ from bench.report import (
     mem_total_kib,
     parse_stat_cpu_ticks,
     parse_status_rss_kib,
+    replace_block,
     rows_table,
+    verdict,
 )
 
 # /proc/<pid>/stat of a process whose command holds a space and a ')': utime 1234, stime 56
@@ -105,8 +109,27 @@ def test_rows_table_has_target_dash_and_note():
     rows = [Row("loop", "setpoint rate", 20.0, "Hz", ">= 20"),
             Row("zenoh", "round trip", 0.084, "ms", note="median of 2000")]
     md = rows_table(rows, markdown=True).splitlines()
-    assert md[0] == "| bench | what | target | measured |"
-    assert md[2] == "| loop | setpoint rate | >= 20 | 20 Hz |"
-    assert md[3] == "| zenoh | round trip (median of 2000) | - | 0.084 ms |"
+    assert md[0] == "| bench | what | target | measured | met? |"
+    assert md[2] == "| loop | setpoint rate | >= 20 | 20 Hz | met |"
+    assert md[3] == "| zenoh | round trip (median of 2000) | - | 0.084 ms | - |"
     assert rows[0].as_dict() == {"bench": "loop", "what": "setpoint rate", "measured": 20.0, "unit": "Hz",
                                  "target": ">= 20", "note": ""}
+
+
+@pytest.mark.parametrize("measured, target, want", [
+    (0.05, "<= 0.1", "met"), (0.15, "<= 0.1", "missed"), (0.19, "0.15", "missed"), (19.9, ">= 20", "missed"),
+    ("0.209 s (1.12x)", "<= 2x distance", "met"), ("2.98 s (15.87x)", "<= 2x distance", "missed"),
+    ("101.3 s (+1.3 %)", "<= 2 % above analytic", "met"), ("98 s (22 % faster)", ">= 15 % faster", "met"),
+    ("98 s (12 % faster)", ">= 15 % faster", "missed"), ("skipped", "<= 0.1", ""), (0.5, "", ""),
+    (0.5, "same problem", ""), (float("nan"), "<= 1", ""), (3.0, "<= 2x", ""),
+])
+def test_verdict_reads_the_target_and_the_measurement(measured, target, want):
+    assert verdict(Row("b", "w", measured, target=target)) == want
+
+
+def test_replace_block_keeps_everything_outside_the_markers():
+    text = f"head\n{README_BEGIN}\nold table\n{README_END}\ntail\n"
+    assert replace_block(text, "new") == f"head\n{README_BEGIN}\nnew\n{README_END}\ntail\n"
+    for bad in ("no markers", f"{README_END}\n{README_BEGIN}", f"{README_BEGIN}{README_BEGIN}{README_END}"):
+        with pytest.raises(ValueError, match="markers"):
+            replace_block(bad, "new")
