@@ -35,6 +35,7 @@ import tracemalloc
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -97,14 +98,21 @@ def time_tcod_exact(occ: np.ndarray, start: Cell, goal: Cell) -> tuple[float, fl
         move = tuple(int(c) for c in o)
         graph.add_edge(move, TCOD_COSTS[sum(map(abs, move))], cost=corner_free(occ, move).astype(np.int32))
     graph.set_heuristic(cardinal=TCOD_COSTS[1], diagonal=TCOD_COSTS[2])
+    path = tcod_path(graph, start, goal)
+    return time.perf_counter() - t0, path_length(path)
+
+
+def tcod_path(graph: Any, start: Cell, goal: Cell) -> np.ndarray:
+    """tcod's A* over ``graph`` (a ``CustomGraph`` and its heuristic) from ``start`` to ``goal``."""
+    import tcod.path
+
     pf = tcod.path.Pathfinder(graph)
     pf.add_root(start)
     pf.resolve(goal)
     path = pf.path_to(goal)
-    dt = time.perf_counter() - t0
     if len(path) == 0 or tuple(path[-1]) != tuple(goal):
         raise AssertionError("tcod found no path")
-    return dt, path_length(path)
+    return np.asarray(path)
 
 
 def time_pyastar2d(occ: np.ndarray, start: Cell, goal: Cell) -> tuple[float, float]:

@@ -29,7 +29,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.bench_planner import corner_free
+from bench.bench_planner import corner_free, tcod_path
 from bench.report import Row, repeats_main
 from services.geometry import crab_ground_speed
 from services.planner import NeuralField
@@ -198,14 +198,8 @@ def time_tcod_directed(occ: np.ndarray, start: tuple[int, ...], goal: tuple[int,
         if octile > 0 and (w > 0).any():
             per_unit = min(per_unit, float(w[w > 0].min()) / octile)
     graph.set_heuristic(cardinal=int(per_unit), diagonal=int(per_unit * math.sqrt(2.0)))
-    pf = tcod.path.Pathfinder(graph)
-    pf.add_root(start)
-    pf.resolve(goal)
-    path = pf.path_to(goal)
-    dt = time.perf_counter() - t0
-    if len(path) == 0 or tuple(path[-1]) != tuple(goal):
-        raise AssertionError("tcod found no path")
-    return dt, np.asarray(path)
+    path = tcod_path(graph, start, goal)
+    return time.perf_counter() - t0, path
 
 
 def settled(occ: np.ndarray, goal: tuple[int, ...], start: tuple[int, ...], **kw: object) -> int:
