@@ -9,7 +9,7 @@ simulated vehicle pinned to ``velocity_semantics = "water_relative"`` and the co
 ``--velocity-semantics water_relative`` (CBNNP), a 0.5 m/s current towards 135 deg, then:
 
 * latency: for each of ``--goals`` goals, the time from the goal ``put`` to the stamp of the
-  first compensated Setpoint of that goal (target <= 100 ms on a 100 x 100 map). Both clocks
+  first compensated Setpoint of that goal (target <= 50 ms on a 100 x 100 map, first goal of a boot included). Both clocks
   are this machine's;
 * setpoint rate: the controller stamps every Setpoint with the time it sent it; over ``--rate-s``
   seconds of following one goal the intervals between consecutive stamps give the rate, the median
@@ -108,8 +108,8 @@ def run(goals: int = 10, size: int = 100, seed: int = 3, rate_s: float = 30.0,
         Row(NAME, "setpoint interval p99", p99, "ms", note=f"max {float(d.max()):.1f} ms"),
         Row(NAME, "setpoint interval p99 / median", p99 / med, "", "<= 2"),
         Row(NAME, f"goal put -> first compensated setpoint, median of {len(lat)} goals",
-            statistics.median(lat), "ms", "<= 100"),
-        Row(NAME, "goal put -> first compensated setpoint, max", max(lat), "ms", "<= 100",
+            statistics.median(lat), "ms", "<= 50"),
+        Row(NAME, "goal put -> first compensated setpoint, max", max(lat), "ms", "<= 50",
             note=f"goal {int(np.argmax(lat)) + 1} of {len(lat)}"),
     ]
     hz = clock_ticks()
