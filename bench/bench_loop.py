@@ -9,8 +9,8 @@ simulated vehicle pinned to ``velocity_semantics = "water_relative"`` and the co
 ``--velocity-semantics water_relative`` (CBNNP), a 0.5 m/s current towards 135 deg, then:
 
 * latency: for each of ``--goals`` goals, the time from the goal ``put`` to the stamp of the
-  first compensated Setpoint of that goal (target <= 50 ms on a 100 x 100 map, first goal of a boot included). Both clocks
-  are this machine's;
+  first compensated Setpoint of that goal (target <= 50 ms on a 100 x 100 map, first goal of a boot
+  included). Both clocks are this machine's;
 * setpoint rate: the controller stamps every Setpoint with the time it sent it; over ``--rate-s``
   seconds of following one goal the intervals between consecutive stamps give the rate, the median
   and the 99th percentile (targets: >= 20 Hz, p99 <= 2 x median);

@@ -44,7 +44,7 @@ from deploy.cli_text import (
     status_table,
 )
 from protocol import config, keys
-from protocol.bus import DEFAULT_CONNECT, configure_logging, stop_on_signals, subscribe_decoded
+from protocol.bus import DEFAULT_CONNECT, configure_logging, subscribe_decoded
 from protocol.errors import ProtocolError
 from protocol.messages import (
     MAP_UPDATE_CHUNK,
@@ -57,6 +57,7 @@ from protocol.messages import (
     Setpoint,
     split_map_update,
 )
+from protocol.signals import stop_on_signals
 
 
 def cmd_goal(ns: argparse.Namespace) -> int:

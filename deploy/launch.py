@@ -36,10 +36,11 @@ from deploy.launch_secrets import check_secrets, child_env, credentials_file, wr
 from deploy.launch_supervise import supervise, wait_for_services
 from deploy.procs import Child, set_realtime, spawn, stop_children
 from protocol import config, keys
-from protocol.bus import BusConfig, configure_logging, open_session, stop_on_signals
+from protocol.bus import BusConfig, configure_logging, open_session
 from protocol.cli_args import integer, non_negative, number, positive
 from protocol.net import free_port
 from protocol.scenario import ScenarioError, load_scenario
+from protocol.signals import stop_on_signals
 from sitl import ArdusubError
 from sitl.process import free_instance
 from sitl.setup import ARDUSUB_ENV, PHYSICS, prepare, resolve_binary

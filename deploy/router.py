@@ -25,7 +25,8 @@ from pathlib import Path
 
 import zenoh
 
-from protocol.bus import configure_logging, stop_on_signals
+from protocol.logs import configure_logging
+from protocol.signals import stop_on_signals
 
 DEFAULT_CONFIG = Path(__file__).with_name("zenohd.json5")
 DICTIONARY_ENV = "UUV_ZENOH_DICTIONARY"

@@ -39,6 +39,7 @@ from protocol.errors import ProtocolError
 from protocol.logs import LogOptions
 from protocol.logs import configure_logging as configure_logging  # where every process finds it
 from protocol.messages import Event, Message, Status
+from protocol.signals import stop_on_signals
 
 log = logging.getLogger(__name__)
 M = TypeVar("M", bound=Message)
@@ -425,20 +426,6 @@ def subscribe_presence(session: zenoh.Session, key: str, alive: set[str], lock: 
                 alive.discard(name)
 
     return session.liveliness().declare_subscriber(key, on_change, history=True)
-
-
-def stop_on_signals() -> threading.Event:
-    """A threading.Event set by SIGINT or SIGTERM (call from the main thread)."""
-    import signal
-
-    stop = threading.Event()
-
-    def handler(signum: int, frame: object) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGINT, handler)
-    signal.signal(signal.SIGTERM, handler)
-    return stop
 
 
 def run_cli(service: str, parse_args: Callable[[list[str]], tuple[Any, LogOptions | str]],

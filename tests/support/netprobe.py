@@ -22,10 +22,11 @@ from typing import Any
 import zenoh
 
 from protocol import keys
-from protocol.bus import BusConfig, open_session, stop_on_signals
+from protocol.bus import BusConfig, open_session
 from protocol.codec import ENCODING, decode, encode
 from protocol.errors import ProtocolError
 from protocol.messages import Event, Goal, NavState, Setpoint
+from protocol.signals import stop_on_signals
 
 MARKER = b"netprobe-marker"
 _out = threading.Lock()
