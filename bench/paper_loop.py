@@ -46,6 +46,8 @@ from sim import paper
 from sim.paper_cells import Cell, cell, format_table, targets
 
 ROWS = ("CBNNP", "BNNP", "CBNNP-time")
+#: ``--loop``: the vehicle's name in the tables' titles (``ardusub``: :mod:`bench.paper_loop_ardusub`)
+LOOP_VEHICLE = {"sim": "simulator", "ardusub": "ArduSub SITL"}
 ROW_COMPENSATION = {"CBNNP": True, "BNNP": False, "CBNNP-time": True}
 ROW_COST = {"CBNNP": None, "BNNP": None, "CBNNP-time": "time"}
 ORIGIN_3D = [0.0, 0.0, 1.0]  # [m] the 3D volume's cell (0, 0, 0) 1 m below the surface
@@ -250,7 +252,8 @@ def table_text(t: dict[str, object]) -> str:
     roman = {1: "I", 2: "II", 3: "III", 4: "IV"}[int(t["table"])]  # type: ignore[call-overload]
     flights: dict[str, list[Flight | None]] = t["flights"]  # type: ignore[assignment]
     rows = {r: [None if f is None else f.cell for f in fs] for r, fs in flights.items()}
-    body = format_table(f"TABLE {roman} (closed loop, simulator). {t['header']}",
+    vehicle = LOOP_VEHICLE[str(t.get("loop", "sim"))]
+    body = format_table(f"TABLE {roman} (closed loop, {vehicle}). {t['header']}",
                         t["columns"], rows)  # type: ignore[arg-type]
     return body + "\n" + "\n".join(targets(rows))
 
@@ -268,11 +271,22 @@ def _indices(text: str | None, n_max: int, what: str) -> list[int] | None:
     return out
 
 
+def check_ardusub(tables: Sequence[int]) -> None:
+    """``--loop ardusub``'s preconditions: the 2D tables only, and ``$ARDUSUB_SITL`` set."""
+    from bench.support.harness import ardusub_binary
+    if any(n not in (1, 2) for n in tables):
+        raise ValueError("--loop ardusub flies Tables I and II only (docs/paper.md, \"On ArduSub SITL\")")
+    if ardusub_binary() is None:
+        raise ValueError("--loop ardusub needs $ARDUSUB_SITL: an ArduSub SITL binary")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.paper_loop",
                                 description="The paper's Tables I-IV flown by the real stack on the "
                                             "simulator.")
-    p.add_argument("--loop", choices=("sim",), default="sim", help="the vehicle (only the simulator)")
+    p.add_argument("--loop", choices=tuple(LOOP_VEHICLE), default="sim",
+                   help="the vehicle: the project's simulator, or ArduSub SITL ($ARDUSUB_SITL; Tables I "
+                        "and II only)")
     p.add_argument("--tables", help="comma-separated table numbers 1-4 (default: all)")
     p.add_argument("--columns", help="comma-separated 1-based column numbers of each table (default: all)")
     p.add_argument("--rows", help=f"comma-separated rows of {', '.join(ROWS)} (default: all)")
@@ -282,7 +296,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                    "earlier --json FILE")
     args = p.parse_args(argv)
     try:
-        tables = _indices(args.tables, 4, "--tables") or [1, 2, 3, 4]
+        tables = _indices(args.tables, 4, "--tables") or ([1, 2, 3, 4] if args.loop == "sim" else [1, 2])
+        if args.loop == "ardusub" and not args.from_json:
+            check_ardusub(tables)
         if args.columns is not None:  # checked against the smallest selected table before flying
             _indices(args.columns, min(len(columns(n)[1]) for n in tables), "--columns")
     except ValueError as exc:
@@ -319,8 +335,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             cols = None if cols is None else [c - 1 for c in cols]
             tmp = Path(d) / f"table{n}"
             tmp.mkdir()
-            results.append(run_table(n, tmp, cols=cols, rows=rows,
-                                     log=lambda s: print(s, file=sys.stderr, flush=True)))
+            runner = run_table
+            if args.loop == "ardusub":
+                from bench import paper_loop_ardusub
+                runner = paper_loop_ardusub.run_table
+            results.append(runner(n, tmp, cols=cols, rows=rows,
+                                  log=lambda s: print(s, file=sys.stderr, flush=True)))
             print(table_text(results[-1]) + "\n", flush=True)
             if args.json:  # after every table: a later table's failure keeps the earlier ones
                 Path(args.json).write_text(json.dumps([_as_json(t) for t in results], indent=1))
@@ -333,7 +353,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _as_json(t: dict[str, object]) -> dict[str, object]:
     flights: dict[str, list[Flight | None]] = t["flights"]  # type: ignore[assignment]
-    return {"table": t["table"], "header": t["header"], "columns": t["columns"],
+    return {"table": t["table"], "loop": t.get("loop", "sim"), "header": t["header"], "columns": t["columns"],
             "rows": {r: [None if f is None else {**f.cell.as_dict(), "plan": f.plan, "track": f.track,
                                                  "collisions": f.collisions, "current": f.current}
                          for f in fs]
@@ -353,8 +373,12 @@ def _from_json(d: dict) -> dict[str, object]:
             plan=[tuple(w) for w in f["plan"]], track=[tuple(p) for p in f["track"]],
             collisions=[tuple(p) for p in f["collisions"]], current=tuple(f.get("current", ())))
             for f in fs]
+    loop = str(d.get("loop", "sim"))
+    if loop not in LOOP_VEHICLE:
+        raise ValueError(f"loop {loop!r}: choose from {', '.join(LOOP_VEHICLE)}")
     return {"table": n, "header": header, "columns": list(d["columns"]),
-            "currents": [by_label[c] for c in d["columns"]], "flights": flights, "geometry": geometry(n)}
+            "currents": [by_label[c] for c in d["columns"]], "flights": flights, "geometry": geometry(n),
+            "loop": loop}
 
 
 if __name__ == "__main__":

@@ -80,7 +80,8 @@ LOOP_ROWS: dict[str, dict[str, object]] = {
 def write_loop_figures(tables: list[dict[str, object]], outdir: Path) -> list[Path]:
     """``python -m bench.paper_loop --plot DIR``: one PNG per table, a panel per column, of the closed-loop
     flights: the obstacles, the CBNNP goal's first plan, each row's true track, collisions (red X) and the
-    true current (arrows, the same on the whole map). Axes in the paper's coordinates (cell index + 1)."""
+    true current (arrows, the same on the whole map). Axes in the paper's coordinates (cell index + 1).
+    A table flown on ArduSub SITL (``t["loop"] == "ardusub"``) is written as ``loop_ardusub_fig*.png``."""
     outdir.mkdir(parents=True, exist_ok=True)
     written = []
     for t in tables:
@@ -127,9 +128,11 @@ def write_loop_figures(tables: list[dict[str, object]], outdir: Path) -> list[Pa
             ax.plot(*goal[:, None], **ps.GOAL)
             ax.set_title(f"{t['header']}: {col}", fontsize=7)
             ax.legend(fontsize=5, loc="upper left")
-        fig.suptitle(f"Table {n}, closed loop (cf. Fig. {FIGURE[n]}); arrows: current", fontsize=9)
+        on = " on ArduSub SITL" if t.get("loop") == "ardusub" else ""
+        fig.suptitle(f"Table {n}, closed loop{on} (cf. Fig. {FIGURE[n]}); arrows: current", fontsize=9)
         fig.tight_layout()
-        path = outdir / f"loop_fig{FIGURE[n]}_table{n}.png"
+        kind = "loop_ardusub" if t.get("loop") == "ardusub" else "loop"
+        path = outdir / f"{kind}_fig{FIGURE[n]}_table{n}.png"
         fig.savefig(path, dpi=110)
         plt.close(fig)
         written.append(path)

@@ -1,0 +1,180 @@
+"""The paper's Tables I and II in the closed loop on ArduPilot's ArduSub SITL
+(``python -m bench.paper_loop --loop ardusub``; docs/paper.md, "On ArduSub SITL").
+
+The same cells as :mod:`bench.paper_loop` (its ``fly`` and :mod:`sim.paper_cells`), with the firmware as
+the vehicle: ONE SITL and one stack per table (ArduSub refuses GUIDED for ~40 s after boot, so it boots
+once, at :data:`~bench.support.harness.BOOT_SPEEDUP`, then runs at real time). Between cells the
+current is changed at run time (:func:`~bench.support.harness.set_current`, PARAM_SET of
+SIM_WIND_SPD/DIR; the defaults file keeps SIM_WIND_T = 1) and the vehicle is flown back to the start
+with a goal there. The current the stack uses is the estimator's (``--semantics over_ground``: the
+thrust model on the motor outputs). ArduSub's GUIDED tracks over-ground velocity, so the controller runs
+``--velocity-semantics over_ground`` (``deploy.launch --sitl ardusub``'s choice): the autopilot's own
+loop rejects the current, and the rows are
+
+- ``CBNNP``: compensation on: the controller sends the feasible over-ground velocity ``s * v_d`` (the
+  current enters through the feasibility scale ``s``, the uncertainty slow-down and the plan);
+- ``BNNP``: ``--no-compensation``: ``v_d`` as is. On this vehicle that is NOT the paper's drifting
+  baseline: ArduSub's velocity loop holds ``v_d`` over ground anyway (docs/velocity-semantics.md);
+- ``CBNNP-time``: compensated, the goal asks for the fastest path in the estimated current.
+
+Positions on the bus are in the SITL's local frame (the start at 0); the flights are stored in the
+map's frame (:func:`to_map`) so that tables, JSON and figures read as the emulator's. 2D tables only:
+docs/paper.md says why Tables III/IV are not flown here.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+from pathlib import Path
+
+from bench.paper_loop import (
+    MAX_SPEED,
+    ROW_COMPENSATION,
+    ROW_COST,
+    ROWS,
+    SPEED,
+    Column,
+    Flight,
+    Geometry,
+    columns,
+    fly,
+    geometry,
+    hold_at_start,
+)
+from bench.support.harness import (
+    BOOT_SPEEDUP,
+    Stack,
+    ardusub_binary,
+    engage_at_start,
+    scenario_toml,
+    set_current,
+)
+from sim.paper_cells import Cell
+
+#: [s] a flight not arrived by then is F (ArduSub's over-ground loop is slower than the emulator's
+#: water-relative vehicle: the 10.9 m paths take 14-20 s)
+FLIGHT_TIMEOUT = 45.0
+#: [s] the flight back to the start and the estimate's settling, each
+HOLD_TIMEOUT = 30.0
+TABLES = (1, 2)  # the 2D tables (docs/paper.md: why not III/IV)
+#: [m/s] ArduSub SITL's top speed through the water (vectored frame, thrust-limited; measured with
+#: bench/bench_sitl_step.py, docs/velocity-semantics.md)
+SITL_TOP_SPEED = 1.98
+
+
+def local_geometry(g: Geometry) -> Geometry:
+    """``g`` in the SITL's local frame, where the start is 0: start, goal and origin minus the start
+    (the bounds follow from the origin)."""
+    s = g.start
+    o = g.origin or [0.0] * len(g.size)
+    return replace(g, start=[0.0] * len(s), goal=[a - b for a, b in zip(g.goal, s, strict=True)],
+                   origin=[a - b for a, b in zip(o, s, strict=True)])
+
+
+def to_map(f: Flight, start: Sequence[float]) -> Flight:
+    """A flight recorded in the local frame moved into the map's (plus ``start``)."""
+    def mv(points: Sequence[Sequence[float]]) -> list[tuple[float, ...]]:
+        return [tuple(float(p) + s for p, s in zip(pt, start, strict=False)) for pt in points]
+    return replace(f, plan=mv(f.plan), track=mv(f.track), collisions=mv(f.collisions))
+
+
+def through_water_needed(speed: float, current: float, direction_deg: float,
+                         path_deg: float) -> float:
+    """The speed through the water [m/s] that ``speed`` over ground along ``path_deg`` needs in a
+    current of ``current`` [m/s] towards ``direction_deg``: ``|v_d - v_cur|``."""
+    a, c = math.radians(path_deg), math.radians(direction_deg)
+    return math.hypot(speed * math.cos(a) - current * math.cos(c),
+                      speed * math.sin(a) - current * math.sin(c))
+
+
+def scenario(tmp: Path, name: str, g: Geometry) -> Path:
+    """The table's scenario for ArduSub SITL: still water at boot (the current is PARAM_SET per cell),
+    the default over-ground vehicle, the paper's speeds."""
+    path = tmp / f"{name}.toml"
+    path.write_text(scenario_toml(size=g.size, obstacles=g.obstacles, start=g.start, current_speed=0.0,
+                                  direction_deg=0.0, compensation=True, speed=SPEED,
+                                  velocity_semantics="over_ground", map_origin=g.origin)
+                    .replace("max_speed = 2.0", f"max_speed = {MAX_SPEED}"))
+    return path
+
+
+def boot(tmp: Path, scen: Path) -> Stack:
+    """The stack on ArduSub SITL, GUIDED, armed and holding at the start, back at real time."""
+    st = Stack(tmp, scen, sitl="ardusub", ardusub=ardusub_binary(), boot_speedup=BOOT_SPEEDUP)
+    st.extra["sim"] = ["--no-current"]  # the current is set per cell (PARAM_SET), not the scenario's
+    try:
+        st.start_all()
+        st.connect()
+        st.wait_alive(timeout=90)
+        engage_at_start(st, timeout=180)
+    except BaseException:
+        st.close()
+        st.stop_all()
+        raise
+    return st
+
+
+def set_compensation(st: Stack, on: bool) -> None:
+    """The controller restarted with (``on``) or without ``--no-compensation``."""
+    args = [a for a in st.extra.get("controller", []) if a != "--no-compensation"]
+    st.extra["controller"] = args if on else [*args, "--no-compensation"]
+    st.stop("controller")
+    st.start("controller")
+    st.wait_alive()
+
+
+def fly_cell(st: Stack, g_local: Geometry, g: Geometry, col: Column, row: str, name: str,
+             flight_timeout: float, hold_timeout: float) -> tuple[Flight, list[str]]:
+    """One cell: the column's current set, back to the start and settled, the flight; in the map frame."""
+    set_current(st, col.speed, col.direction_deg)
+    notes = hold_at_start(st, g_local, f"{name}-hold", timeout=hold_timeout)
+    try:
+        f = fly(st, g_local, name, ROW_COST[row], timeout=flight_timeout)
+    except AssertionError as exc:  # no acceptance or no plan: an F with the reason
+        st.check_running()
+        f = Flight(cell=Cell(planned=math.nan, travelled=0.0, reached=False, collided=False,
+                             cross_track=math.nan, duration=math.nan, energy=math.nan, failure=str(exc)),
+                   plan=[], track=[], collisions=[], current=())
+    return to_map(f, g.start), notes
+
+
+def run_table(n: int, tmp: Path, *, cols: Sequence[int] | None = None, rows: Sequence[str] = ROWS,
+              log: Callable[[str], None] = print, flight_timeout: float = FLIGHT_TIMEOUT,
+              hold_timeout: float = HOLD_TIMEOUT) -> dict[str, object]:
+    """Every selected cell of Table ``n`` (1 or 2; ``cols`` 0-based, None: all) on one ArduSub SITL."""
+    if n not in TABLES:
+        raise ValueError(f"table {n}: --loop ardusub flies the 2D Tables I and II only (docs/paper.md)")
+    header, all_cols = columns(n)
+    idx = list(range(len(all_cols))) if cols is None else list(cols)
+    g = geometry(n)
+    gl = local_geometry(g)
+    order = sorted(rows, key=lambda r: not ROW_COMPENSATION[r])  # the compensated rows first
+    flights: dict[str, list[Flight | None]] = {r: [None] * len(idx) for r in rows}
+    t_boot = time.monotonic()
+    st = boot(tmp, scenario(tmp, f"t{n}-ardusub", g))
+    log(f"table {n}: ArduSub SITL engaged after {time.monotonic() - t_boot:.0f} s")
+    try:
+        compensation = True
+        for row in order:
+            if ROW_COMPENSATION[row] != compensation:
+                set_compensation(st, ROW_COMPENSATION[row])
+                compensation = ROW_COMPENSATION[row]
+            for k, ci in enumerate(idx):
+                col = all_cols[ci]
+                name = f"t{n}-{row}-{ci}".lower()
+                t0 = time.monotonic()
+                f, notes = fly_cell(st, gl, g, col, row, name, flight_timeout, hold_timeout)
+                flights[row][k] = f
+                c = f.cell
+                log(f"table {n} column {col.label} {row}: {c.mark} (planned {c.planned:.3f} m, travelled "
+                    f"{c.travelled:.3f} m, xt {c.cross_track:.3f} m, {c.duration:.1f} s, E {c.energy:.2f}"
+                    f"{''.join(', ' + x for x in [*notes, c.failure] if x)}; "
+                    f"{time.monotonic() - t0:.0f} s wall)")
+    finally:
+        st.close()
+        st.stop_all()
+    return {"table": n, "header": header, "columns": [all_cols[i].label for i in idx],
+            "currents": [all_cols[i] for i in idx], "flights": flights, "geometry": g, "loop": "ardusub"}
