@@ -271,11 +271,9 @@ def _indices(text: str | None, n_max: int, what: str) -> list[int] | None:
     return out
 
 
-def check_ardusub(tables: Sequence[int]) -> None:
-    """``--loop ardusub``'s preconditions: the 2D tables only, and ``$ARDUSUB_SITL`` set."""
+def check_ardusub() -> None:
+    """``--loop ardusub``'s precondition: ``$ARDUSUB_SITL`` set."""
     from bench.support.harness import ardusub_binary
-    if any(n not in (1, 2) for n in tables):
-        raise ValueError("--loop ardusub flies Tables I and II only (docs/paper.md, \"On ArduSub SITL\")")
     if ardusub_binary() is None:
         raise ValueError("--loop ardusub needs $ARDUSUB_SITL: an ArduSub SITL binary")
 
@@ -285,8 +283,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                 description="The paper's Tables I-IV flown by the real stack on the "
                                             "simulator.")
     p.add_argument("--loop", choices=tuple(LOOP_VEHICLE), default="sim",
-                   help="the vehicle: the project's simulator, or ArduSub SITL ($ARDUSUB_SITL; Tables I "
-                        "and II only)")
+                   help="the vehicle: the project's simulator, or ArduSub SITL ($ARDUSUB_SITL)")
     p.add_argument("--tables", help="comma-separated table numbers 1-4 (default: all)")
     p.add_argument("--columns", help="comma-separated 1-based column numbers of each table (default: all)")
     p.add_argument("--rows", help=f"comma-separated rows of {', '.join(ROWS)} (default: all)")
@@ -296,9 +293,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                    "earlier --json FILE")
     args = p.parse_args(argv)
     try:
-        tables = _indices(args.tables, 4, "--tables") or ([1, 2, 3, 4] if args.loop == "sim" else [1, 2])
+        tables = _indices(args.tables, 4, "--tables") or [1, 2, 3, 4]
         if args.loop == "ardusub" and not args.from_json:
-            check_ardusub(tables)
+            check_ardusub()
         if args.columns is not None:  # checked against the smallest selected table before flying
             _indices(args.columns, min(len(columns(n)[1]) for n in tables), "--columns")
     except ValueError as exc:

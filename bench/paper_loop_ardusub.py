@@ -1,4 +1,4 @@
-"""The paper's Tables I and II in the closed loop on ArduPilot's ArduSub SITL
+"""The paper's Tables I-IV in the closed loop on ArduPilot's ArduSub SITL
 (``python -m bench.paper_loop --loop ardusub``; docs/paper.md, "On ArduSub SITL").
 
 The same cells as :mod:`bench.paper_loop` (its ``fly`` and :mod:`sim.paper_cells`), with the firmware as
@@ -18,8 +18,9 @@ loop rejects the current, and the rows are
 - ``CBNNP-time``: compensated, the goal asks for the fastest path in the estimated current.
 
 Positions on the bus are in the SITL's local frame (the start at 0); the flights are stored in the
-map's frame (:func:`to_map`) so that tables, JSON and figures read as the emulator's. 2D tables only:
-docs/paper.md says why Tables III/IV are not flown here.
+map's frame (:func:`to_map`) so that tables, JSON and figures read as the emulator's. In 3D the current
+has its vertical part (SIM_WIND_DIR_Z, :func:`~bench.support.harness.set_current_3d`); the vehicle boots
+at the surface, which is the start's depth in the local frame.
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ from bench.support.harness import (
     engage_at_start,
     scenario_toml,
     set_current,
+    set_current_3d,
 )
 from sim.paper_cells import Cell
 
@@ -59,7 +61,7 @@ from sim.paper_cells import Cell
 FLIGHT_TIMEOUT = 45.0
 #: [s] the flight back to the start and the estimate's settling, each
 HOLD_TIMEOUT = 30.0
-TABLES = (1, 2)  # the 2D tables (docs/paper.md: why not III/IV)
+TABLES = (1, 2, 3, 4)
 #: [m/s] ArduSub SITL's top speed through the water (vectored frame, thrust-limited; measured with
 #: bench/bench_sitl_step.py, docs/velocity-semantics.md)
 SITL_TOP_SPEED = 1.98
@@ -129,8 +131,12 @@ def set_compensation(st: Stack, on: bool) -> None:
 def fly_cell(st: Stack, g_local: Geometry, g: Geometry, col: Column, row: str, name: str,
              flight_timeout: float, hold_timeout: float) -> tuple[Flight, list[str]]:
     """One cell: the column's current set, back to the start and settled, the flight; in the map frame."""
-    set_current(st, col.speed, col.direction_deg)
+    if len(g.size) == 3:
+        set_current_3d(st, col.speed, col.direction_deg, col.elevation_deg)
+    else:
+        set_current(st, col.speed, col.direction_deg)
     notes = hold_at_start(st, g_local, f"{name}-hold", timeout=hold_timeout)
+    n_truth = len(st.rec.snapshot("truth"))
     try:
         f = fly(st, g_local, name, ROW_COST[row], timeout=flight_timeout)
     except AssertionError as exc:  # no acceptance or no plan: an F with the reason
@@ -138,15 +144,19 @@ def fly_cell(st: Stack, g_local: Geometry, g: Geometry, col: Column, row: str, n
         f = Flight(cell=Cell(planned=math.nan, travelled=0.0, reached=False, collided=False,
                              cross_track=math.nan, duration=math.nan, energy=math.nan, failure=str(exc)),
                    plan=[], track=[], collisions=[], current=())
+    truth = st.rec.snapshot("truth")[n_truth:]
+    v_top = max((math.hypot(*t.velocity[:2]) for t in truth), default=math.nan)
+    w_top = max((math.hypot(*t.water_velocity[:2]) for t in truth if t.water_velocity), default=math.nan)
+    notes.append(f"top speed {v_top:.2f} m/s over ground, {w_top:.2f} m/s through the water")
     return to_map(f, g.start), notes
 
 
 def run_table(n: int, tmp: Path, *, cols: Sequence[int] | None = None, rows: Sequence[str] = ROWS,
               log: Callable[[str], None] = print, flight_timeout: float = FLIGHT_TIMEOUT,
               hold_timeout: float = HOLD_TIMEOUT) -> dict[str, object]:
-    """Every selected cell of Table ``n`` (1 or 2; ``cols`` 0-based, None: all) on one ArduSub SITL."""
+    """Every selected cell of Table ``n`` (``cols`` 0-based, None: all) on one ArduSub SITL."""
     if n not in TABLES:
-        raise ValueError(f"table {n}: --loop ardusub flies the 2D Tables I and II only (docs/paper.md)")
+        raise ValueError(f"table {n} does not exist; choose 1, 2, 3 or 4")
     header, all_cols = columns(n)
     idx = list(range(len(all_cols))) if cols is None else list(cols)
     g = geometry(n)

@@ -453,6 +453,28 @@ def set_current(st: Stack, speed: float, direction_deg: float, timeout: float = 
     wait_for(on, timeout, f"the truth bridge to report the current {speed} m/s towards {direction_deg} deg")
 
 
+def set_current_3d(st: Stack, speed: float, direction_deg: float, elevation_deg: float,
+                   timeout: float = 15.0) -> None:
+    """:func:`set_current` with a vertical part (a 3D scenario): SIM_WIND_SPD/DIR/DIR_Z by PARAM_SET,
+    ``elevation_deg`` positive down (:func:`sitl.wind.wind_params`); waits until the truth bridge
+    reports the (north, east, down) current."""
+    link = SitlLink(st)
+    try:
+        link.set_params({k: v for k, v in wind_params("uniform", speed, direction_deg, elevation_deg,
+                                                         ndim=3).items()
+                         if k in ("SIM_WIND_SPD", "SIM_WIND_DIR", "SIM_WIND_DIR_Z")})
+    finally:
+        link.close()
+    a, e = math.radians(direction_deg), math.radians(elevation_deg)
+    want = (speed * math.cos(e) * math.cos(a), speed * math.cos(e) * math.sin(a), speed * math.sin(e))
+
+    def on() -> bool:
+        truth = st.rec.snapshot("truth")
+        return bool(truth) and len(truth[-1].current) == 3 and math.dist(truth[-1].current, want) < 0.01
+    wait_for(on, timeout, f"the truth bridge to report the current {speed} m/s towards {direction_deg} deg, "
+                          f"{elevation_deg} deg down")
+
+
 def set_sim_speedup(st: Stack, speedup: float) -> None:
     """ArduSub SITL's speed-up by PARAM_SET of ``SIM_SPEEDUP`` (SITL's own physics), at run time;
     returns once the SITL echoes it (libraries/SITL/SIM_Aircraft.cpp applies it at its next step)."""

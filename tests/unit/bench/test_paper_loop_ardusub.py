@@ -48,14 +48,16 @@ def test_the_paper_columns_stay_within_the_sitl_top_speed():
     assert worst < SITL_TOP_SPEED
 
 
-def test_run_table_refuses_the_3d_tables(tmp_path):
-    with pytest.raises(ValueError, match="Tables I and II only"):
-        run_table(3, tmp_path)
+def test_run_table_refuses_a_table_that_does_not_exist(tmp_path):
+    with pytest.raises(ValueError, match="table 5 does not exist"):
+        run_table(5, tmp_path)
 
 
-def test_loop_ardusub_refuses_3d_tables_before_flying(capsys):
-    assert paper_loop.main(["--loop", "ardusub", "--tables", "3"]) == 2
-    assert "Tables I and II only" in capsys.readouterr().err
+def test_local_geometry_in_3d_keeps_the_volume_below_the_start():
+    g = geometry(3)
+    gl = local_geometry(g)
+    assert gl.start == [0.0, 0.0, 0.0] and gl.goal == [7.0, 8.0, 8.0] and gl.origin == [-1.0, 0.0, 0.0]
+    assert gl.bounds[2] == (-0.5, g.size[2] - 0.5)
 
 
 def test_loop_ardusub_needs_the_binary(monkeypatch, capsys):
