@@ -47,6 +47,7 @@ from bench.paper_loop import (
 )
 from bench.support.harness import (
     BOOT_SPEEDUP,
+    SitlLink,
     Stack,
     ardusub_binary,
     engage_at_start,
@@ -54,6 +55,8 @@ from bench.support.harness import (
     set_current,
     set_current_3d,
 )
+from protocol import vehicle_session as vs
+from protocol.mavlink import companion as ml_comp
 from sim.paper_cells import Cell
 
 #: [s] a flight not arrived by then is F (ArduSub's over-ground loop is slower than the emulator's
@@ -119,6 +122,27 @@ def boot(tmp: Path, scen: Path) -> Stack:
     return st
 
 
+#: ArduSub's speed and acceleration limits, logged at the start of a table (docs/paper.md)
+LIMIT_PARAMS = ("WPNAV_SPEED", "WPNAV_ACCEL", "WPNAV_SPEED_DN", "WPNAV_SPEED_UP", "PILOT_SPEED_UP")
+
+
+def read_params(st: Stack, names: Sequence[str], timeout: float = 5.0) -> dict[str, float]:
+    """The SITL's values of ``names`` (PARAM_REQUEST_READ on SERIAL2); those not answered are left out."""
+    link = SitlLink(st)
+    got: dict[str, float] = {}
+    try:
+        for name in names:
+            link.conn.mav.send(ml_comp.param_request_read(*link.target, name))
+        deadline = time.monotonic() + timeout
+        while len(got) < len(names) and time.monotonic() < deadline:
+            for ev in link.pump():
+                if isinstance(ev, vs.ParamValue) and ev.name in names:
+                    got[ev.name] = ev.value
+    finally:
+        link.close()
+    return got
+
+
 def set_compensation(st: Stack, on: bool) -> None:
     """The controller restarted with (``on``) or without ``--no-compensation``."""
     args = [a for a in st.extra.get("controller", []) if a != "--no-compensation"]
@@ -126,6 +150,13 @@ def set_compensation(st: Stack, on: bool) -> None:
     st.stop("controller")
     st.start("controller")
     st.wait_alive()
+
+
+def failed(reason: str) -> Flight:
+    """A cell that was not flown (no plan, no track): F with ``reason``."""
+    return Flight(cell=Cell(planned=math.nan, travelled=0.0, reached=False, collided=False,
+                            cross_track=math.nan, duration=math.nan, energy=math.nan, failure=reason),
+                  plan=[], track=[], collisions=[], current=())
 
 
 def fly_cell(st: Stack, g_local: Geometry, g: Geometry, col: Column, row: str, name: str,
@@ -141,9 +172,7 @@ def fly_cell(st: Stack, g_local: Geometry, g: Geometry, col: Column, row: str, n
         f = fly(st, g_local, name, ROW_COST[row], timeout=flight_timeout)
     except AssertionError as exc:  # no acceptance or no plan: an F with the reason
         st.check_running()
-        f = Flight(cell=Cell(planned=math.nan, travelled=0.0, reached=False, collided=False,
-                             cross_track=math.nan, duration=math.nan, energy=math.nan, failure=str(exc)),
-                   plan=[], track=[], collisions=[], current=())
+        f = failed(str(exc))
     truth = st.rec.snapshot("truth")[n_truth:]
     v_top = max((math.hypot(*t.velocity[:2]) for t in truth), default=math.nan)
     w_top = max((math.hypot(*t.water_velocity[:2]) for t in truth if t.water_velocity), default=math.nan)
@@ -165,8 +194,9 @@ def run_table(n: int, tmp: Path, *, cols: Sequence[int] | None = None, rows: Seq
     flights: dict[str, list[Flight | None]] = {r: [None] * len(idx) for r in rows}
     t_boot = time.monotonic()
     st = boot(tmp, scenario(tmp, f"t{n}-ardusub", g))
-    log(f"table {n}: ArduSub SITL engaged after {time.monotonic() - t_boot:.0f} s")
     try:
+        log(f"table {n}: ArduSub SITL engaged after {time.monotonic() - t_boot:.0f} s; "
+            + ", ".join(f"{k} {v:g}" for k, v in read_params(st, LIMIT_PARAMS).items()))
         compensation = True
         for row in order:
             if ROW_COMPENSATION[row] != compensation:
@@ -176,7 +206,11 @@ def run_table(n: int, tmp: Path, *, cols: Sequence[int] | None = None, rows: Seq
                 col = all_cols[ci]
                 name = f"t{n}-{row}-{ci}".lower()
                 t0 = time.monotonic()
-                f, notes = fly_cell(st, gl, g, col, row, name, flight_timeout, hold_timeout)
+                try:
+                    f, notes = fly_cell(st, gl, g, col, row, name, flight_timeout, hold_timeout)
+                except AssertionError as exc:  # e.g. the current not taken: an F, the table goes on
+                    st.check_running()
+                    f, notes = failed(str(exc)), []
                 flights[row][k] = f
                 c = f.cell
                 log(f"table {n} column {col.label} {row}: {c.mark} (planned {c.planned:.3f} m, travelled "
