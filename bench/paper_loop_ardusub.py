@@ -123,7 +123,7 @@ def boot(tmp: Path, scen: Path) -> Stack:
 
 
 #: ArduSub's speed and acceleration limits, logged at the start of a table (docs/paper.md)
-LIMIT_PARAMS = ("WPNAV_SPEED", "WPNAV_ACCEL", "WPNAV_SPEED_DN", "WPNAV_SPEED_UP", "PILOT_SPEED_UP")
+LIMIT_PARAMS = ("WPNAV_SPEED", "WPNAV_ACCEL", "PILOT_SPEED_UP", "PILOT_SPEED_DN", "PILOT_ACCEL_Z")
 
 
 def read_params(st: Stack, names: Sequence[str], timeout: float = 5.0) -> dict[str, float]:
