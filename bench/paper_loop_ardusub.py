@@ -54,6 +54,7 @@ from bench.support.harness import (
     scenario_toml,
     set_current,
     set_current_3d,
+    wait_for,
 )
 from protocol import vehicle_session as vs
 from protocol.mavlink import companion as ml_comp
@@ -65,6 +66,10 @@ FLIGHT_TIMEOUT = 45.0
 #: [s] the flight back to the start and the estimate's settling, each
 HOLD_TIMEOUT = 30.0
 TABLES = (1, 2, 3, 4)
+#: [s] the least time the vehicle holds in a column's current before the flight: ArduSub's velocity
+#: loop absorbs a new current with its integrator, over seconds (the flight back to the start gives
+#: every cell but a table's first this and more)
+SETTLE_S = 5.0
 #: [m/s] ArduSub SITL's top speed through the water (vectored frame, thrust-limited; measured with
 #: bench/bench_sitl_step.py, docs/velocity-semantics.md)
 SITL_TOP_SPEED = 1.98
@@ -166,7 +171,9 @@ def fly_cell(st: Stack, g_local: Geometry, g: Geometry, col: Column, row: str, n
         set_current_3d(st, col.speed, col.direction_deg, col.elevation_deg)
     else:
         set_current(st, col.speed, col.direction_deg)
+    t_set = time.monotonic()
     notes = hold_at_start(st, g_local, f"{name}-hold", timeout=hold_timeout)
+    wait_for(lambda: time.monotonic() >= t_set + SETTLE_S, SETTLE_S + 1.0, "the hold in the new current")
     n_truth = len(st.rec.snapshot("truth"))
     try:
         f = fly(st, g_local, name, ROW_COST[row], timeout=flight_timeout)
