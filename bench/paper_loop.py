@@ -20,6 +20,9 @@ first plan), travelled / planned, the time from acceptance to arrival and the en
 One stack per table: the simulator and the estimator are restarted for each cell (the vehicle back at
 the start, the new column's current; a fresh estimate), the controller once per row. Before each flight
 the vehicle holds at the start (a goal there) until the estimate is within 0.05 m/s of the truth.
+
+``--loop ardusub`` flies the same cells on ArduPilot's ArduSub SITL (:mod:`bench.paper_loop_ardusub`;
+docs/paper.md, "On ArduSub SITL").
 """
 
 from __future__ import annotations
@@ -281,7 +284,7 @@ def check_ardusub() -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.paper_loop",
                                 description="The paper's Tables I-IV flown by the real stack on the "
-                                            "simulator.")
+                                            "simulator or on ArduSub SITL.")
     p.add_argument("--loop", choices=tuple(LOOP_VEHICLE), default="sim",
                    help="the vehicle: the project's simulator, or ArduSub SITL ($ARDUSUB_SITL)")
     p.add_argument("--tables", help="comma-separated table numbers 1-4 (default: all)")
