@@ -242,13 +242,16 @@ def run_table(n: int, tmp: Path, *, cols: Sequence[int] | None = None, rows: Seq
                                          cross_track=math.nan, duration=math.nan, energy=math.nan,
                                          failure=str(exc)), plan=[], track=[], collisions=[], current=())
                 flights[row][k] = f
-                c = f.cell
-                log(f"table {n} column {col.label} {row}: {c.mark} (planned {c.planned:.3f} m, travelled "
-                    f"{c.travelled:.3f} m, xt {c.cross_track:.3f} m, {c.duration:.1f} s, E {c.energy:.2f}"
-                    f"{''.join(', ' + x for x in [*notes, c.failure] if x)}; "
-                    f"{time.monotonic() - t0:.0f} s wall)")
+                log(cell_line(n, col, row, f.cell, notes, time.monotonic() - t0))
     return {"table": n, "header": header, "columns": [all_cols[i].label for i in idx],
             "currents": [all_cols[i] for i in idx], "flights": flights, "geometry": g}
+
+
+def cell_line(n: int, col: Column, row: str, c: Cell, notes: Sequence[str], wall: float) -> str:
+    """The progress line of one flown cell."""
+    return (f"table {n} column {col.label} {row}: {c.mark} (planned {c.planned:.3f} m, travelled "
+            f"{c.travelled:.3f} m, xt {c.cross_track:.3f} m, {c.duration:.1f} s, E {c.energy:.2f}"
+            f"{''.join(', ' + x for x in [*notes, c.failure] if x)}; {wall:.0f} s wall)")
 
 
 def table_text(t: dict[str, object]) -> str:

@@ -40,6 +40,7 @@ from bench.paper_loop import (
     Column,
     Flight,
     Geometry,
+    cell_line,
     columns,
     fly,
     geometry,
@@ -219,11 +220,7 @@ def run_table(n: int, tmp: Path, *, cols: Sequence[int] | None = None, rows: Seq
                     st.check_running()
                     f, notes = failed(str(exc)), []
                 flights[row][k] = f
-                c = f.cell
-                log(f"table {n} column {col.label} {row}: {c.mark} (planned {c.planned:.3f} m, travelled "
-                    f"{c.travelled:.3f} m, xt {c.cross_track:.3f} m, {c.duration:.1f} s, E {c.energy:.2f}"
-                    f"{''.join(', ' + x for x in [*notes, c.failure] if x)}; "
-                    f"{time.monotonic() - t0:.0f} s wall)")
+                log(cell_line(n, col, row, f.cell, notes, time.monotonic() - t0))
     finally:
         st.close()
         st.stop_all()
