@@ -172,36 +172,12 @@ def path_cost(model: CostModel, path: object) -> float:
 def along_bounds(model: CostModel, offsets: NDArray[np.int64]) -> NDArray[np.float64]:
     """Per move m of the offset table: ``A_m = max over every cell i of c_i . u_m`` [m/s] (u_m the move's
     unit direction), the largest current along m.  A move's current is the mean of its two end cells', and
-    ``c . u`` is linear, so every move of direction m has ``cbar . u_m <= A_m`` (the opposite direction's is
-    ``-min``: one projection per pair of directions)."""
-    cur = model.current.reshape(-1, model.current.shape[-1])
-    comps = [np.ascontiguousarray(cur[:, k]) for k in range(cur.shape[1])]  # contiguous: fast passes
-    rows = [tuple(int(x) for x in o) for o in offsets.tolist()]
-    index = {o: m for m, o in enumerate(rows)}
-    out = np.full(len(rows), math.nan)
-    buf = np.empty(cur.shape[0])
-    tmp = np.empty(cur.shape[0])
-    for m, o in enumerate(rows):
-        if not math.isnan(out[m]):
-            continue
-        first = True
-        for k, x in enumerate(o):
-            if x == 0:
-                continue
-            if first:
-                np.multiply(comps[k], float(x), out=buf)
-                first = False
-            elif abs(x) == 1:
-                (np.add if x > 0 else np.subtract)(buf, comps[k], out=buf)
-            else:
-                np.multiply(comps[k], float(x), out=tmp)
-                buf += tmp
-        n = math.sqrt(float(sum(x * x for x in o)))
-        out[m] = float(buf.max()) / n
-        j = index.get(tuple(-x for x in o))
-        if j is not None:
-            out[j] = -float(buf.min()) / n
-    return out
+    ``c . u`` is linear, so every move of direction m has ``cbar . u_m <= A_m`` (the compiled kernel
+    ``along_max`` computes the same on large maps)."""
+    ndim = offsets.shape[1]
+    cur = model.current.reshape(-1, ndim)
+    unit, _ = move_tables(model, offsets)
+    return np.array([float((cur @ u[:ndim]).max()) for u in unit])
 
 
 def move_costs(model: CostModel, offsets: NDArray[np.int64],
