@@ -75,6 +75,21 @@ def test_services_after_router_but_not_bound_to_it(name):
         assert "uuv-router" not in u.get(dep, ""), f"{dep} would tie {name} to the router"
 
 
+@pytest.mark.parametrize("name", NAMES)
+def test_only_the_control_loop_runs_at_a_real_time_priority(name):
+    """The controller's 20 Hz loop is SCHED_FIFO 10 (a planner solve on the same cores cannot delay a
+    setpoint: docs/performance.md, "Starved CPU"); its children start normal; every other unit is normal,
+    and no unit may change its own policy (RestrictRealtime)."""
+    s = unit(name)["Service"]
+    assert s["RestrictRealtime"] == "yes"
+    if name == "controller":
+        assert s["CPUSchedulingPolicy"] == "fifo"
+        assert 1 <= int(s["CPUSchedulingPriority"]) <= 49  # below the kernel's own threaded IRQs (50)
+        assert s["CPUSchedulingResetOnFork"] == "yes"
+    else:
+        assert s.get("CPUSchedulingPolicy", "other") in ("other", "batch", "idle")
+
+
 @pytest.mark.parametrize("name", [n for n in NAMES if n != "router"])
 def test_credentials_from_systemd_not_the_command_line(name):
     s = unit(name)["Service"]
