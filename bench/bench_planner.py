@@ -222,30 +222,41 @@ def bench_map(occ: np.ndarray, start: Cell, goal: Cell, name: str, anchors: list
 
 
 def bench_arena(anchors: list[Anchor], repeats: int, log: Callable[[str], None]) -> list[Row]:
-    """All 130 scenarios of Moving AI's arena map, the total time per planner (median over the repeats)."""
+    """All 130 scenarios of Moving AI's arena map, the total time per planner (median over the repeats).
+
+    The map (49², 2,401 cells) is below ``compile_above``, so ``plan()``'s default runs the plain (pure
+    Python) kernels there; the rows compared with the anchors run the compiled kernels
+    (``compile_above=0``, warmed up first): the benchmark measures the kernels. The default form is one
+    informational row beside them."""
     occ = load_map(ARENA / "arena.map")
     scen = load_scenarios(ARENA / "arena.map.scen")
     mine = [a for a in anchors if 2 in a.dims]
-    totals: dict[str, list[float]] = {"plan()": [], **{a.short: [] for a in mine}}
+    totals: dict[str, list[float]] = {"plan()": [], "default": [], **{a.short: [] for a in mine}}
     worst = 0.0
+    pool = BufferPool()
+    plan(occ, scen[0].start, scen[0].goal, compile_above=0, pool=pool)  # warm-up: compiled, buffers pooled
     for _ in range(max(1, repeats)):
-        t_plan = 0.0
         t_a = dict.fromkeys(totals, 0.0)
         for s in scen:
             t = time.perf_counter()
+            r = plan(occ, s.start, s.goal, compile_above=0, pool=pool)
+            t_a["plan()"] += time.perf_counter() - t
+            worst = max(worst, abs(r.length - s.optimal_length))
+            t = time.perf_counter()
             r = plan(occ, s.start, s.goal)
-            t_plan += time.perf_counter() - t
+            t_a["default"] += time.perf_counter() - t
             worst = max(worst, abs(r.length - s.optimal_length))
             for a in mine:
                 t_a[a.short] += a.timer(occ, s.start, s.goal)[0]
-        totals["plan()"].append(t_plan)
-        for a in mine:
-            totals[a.short].append(t_a[a.short])
+        for k, v in t_a.items():
+            totals[k].append(v)
     med = {k: statistics.median(v) for k, v in totals.items()}
-    rows = [Row(NAME, f"Moving AI arena, {len(scen)} scenarios: plan() total", med["plan()"], "s",
-                note=f"largest |length - optimal| {worst:.2e} cells")]
+    rows = [Row(NAME, f"Moving AI arena, {len(scen)} scenarios: plan() total, compiled kernels", med["plan()"],
+                "s", note=f"compile_above=0; largest |length - optimal| {worst:.2e} cells")]
+    rows.append(Row(NAME, "Moving AI arena: plan() total, default form (plain kernels: 2,401 cells <= "
+                    "compile_above)", med["default"], "s", note="informational: no numba on a small map"))
     rows += [Row(NAME, f"Moving AI arena: {a.label} total", med[a.short], "s", note=a.problem) for a in mine]
-    rows += [Row(NAME, f"ratio plan() / {a.short} arena", med["plan()"] / med[a.short], "",
+    rows += [Row(NAME, f"ratio plan() compiled / {a.short} arena", med["plan()"] / med[a.short], "",
                  a.ratio_target[2], note=a.problem) for a in mine]
     log("arena: " + ", ".join(f"{k} {v:.4f} s" for k, v in med.items()))
     return rows
@@ -258,9 +269,10 @@ def run(repeats: int = 5, seed: int = 0, shapes: tuple[tuple[int, ...], ...] | N
     for skipped in rows:
         log(f"{skipped.what}: skipped, {skipped.note}")
     t0 = time.perf_counter()
-    plan(np.zeros((4, 4), dtype=bool), (0, 0), (3, 3))
-    plan(np.zeros((3, 3, 3), dtype=bool), (0, 0, 0), (2, 2, 2))
-    rows.append(Row(NAME, "numba warm-up (compile or cache load)", time.perf_counter() - t0, "s"))
+    plan(np.zeros((4, 4), dtype=bool), (0, 0), (3, 3), compile_above=0)
+    plan(np.zeros((3, 3, 3), dtype=bool), (0, 0, 0), (2, 2, 2), compile_above=0)
+    rows.append(Row(NAME, "numba warm-up (compile or cache load of search and climb)", time.perf_counter() - t0,
+                    "s"))
     pool = BufferPool()
     for shape in shapes:
         occ, start, goal = make_map(shape, seed)

@@ -239,9 +239,64 @@ def valid_table(need):
     return (ok.astype(np.int64) << np.arange(need.shape[0], dtype=np.int64)).sum(axis=1)
 
 
+# -- the search's open set: a monotone radix heap over the keys' bit patterns ---------------------------
+
+
+@inline
+def _bitlen(x):
+    """Number of significant bits of an integer 0 <= x < 2**63 (0 for 0)."""
+    b = 0
+    if x >> 32:
+        x >>= 32
+        b += 32
+    if x >> 16:
+        x >>= 16
+        b += 16
+    if x >> 8:
+        x >>= 8
+        b += 8
+    if x >> 4:
+        x >>= 4
+        b += 4
+    if x >> 2:
+        x >>= 2
+        b += 2
+    if x >> 1:
+        x >>= 1
+        b += 1
+    return b + x
+
+
+@inline
+def _compact(head, nxt, hnode, hg, dist, closed):
+    """Free every stale entry of the radix heap (its cell settled, or reached again at a lower D); returns
+    (the free list, the number of entries freed)."""
+    free = -1
+    gone = 0
+    for b in range(64):
+        e = head[b]
+        prev = -1
+        while e >= 0:
+            ne = nxt[e]
+            u = hnode[e]
+            if closed[u] == 0 and hg[e] == dist[u]:
+                prev = e
+            else:
+                if prev < 0:
+                    head[b] = ne
+                else:
+                    nxt[prev] = ne
+                nxt[e] = free
+                free = e
+                gone += 1
+            e = ne
+    return free, gone
+
+
 @kernel
 def search(
-    occ, off, cost, need, dist, closed, parent, hkey, hg, hnode, hpos, hsize, shp, offc, target, counter, vtab
+    occ, off, cost, need, dist, closed, parent, hkey, hkeyi, hg, hnode, hpos, hsize, shp, offc, target,
+    counter, vtab, nxt,
 ):
     """Settle cells in order of D + h(target) until ``target`` is settled (or, target < 0, to exhaustion).
 
@@ -250,36 +305,77 @@ def search(
     first, so a field can be resumed for a new start.  Returns 1 if the target is settled, 0 if it is
     unreachable.  ``off`` has 8 (2D) or 26 (3D) moves; in 2D ``vtab`` is the valid-move mask of every
     free-neighbour mask (256 entries, :func:`valid_table`), 3D evaluates the 26 boxes per cell.
+
+    The open set is a radix heap (docs/planner.md, "The search's queue"): with a consistent heuristic the
+    keys popped never decrease, and the bit patterns of non-negative floats order as the floats, so an
+    entry lives in bucket ``bitlen(bits(key) ^ bits(last popped key))`` (64 buckets, singly linked lists
+    through ``nxt`` over the entries ``hkey`` / ``hkeyi`` (the same buffer as int64) / ``hg`` / ``hnode``);
+    bucket 0 holds the keys equal to the last one and is a stack, so equal keys pop last in, first out.  A
+    lower D for an open cell adds an entry (the old one is stale: ``hg != dist``, skipped when met).  A key
+    that rounding puts below the last popped one (by an ulp) is lifted to it.  Between calls the open set is
+    a plain list (``hnode[:hsize]``, ``hpos``), which the other kernels' 4-ary heap also reads.
     """
     nm = off.shape[0]
     debruijn = _DEBRUIJN
     goal_directed = target >= 0
     tx, ty, tz = _coords(target if goal_directed else 0, shp)
+    cap = hkey.shape[0]
+    head = np.full(64, -1, dtype=np.int64)
     size = hsize[0]
+    last = 0
     for i in range(size):
         u = hnode[i]
+        hpos[u] = -1
         hg[i] = dist[u]
         hkey[i] = dist[u] + (_heur(u, target, shp) if goal_directed else 0.0)
-    _heapify(hkey, hg, hnode, hpos, hsize)
-    n = dist.shape[0]
-    # ``pend``: a cell just reached that precedes the whole heap, so it is settled next without entering it
-    # (exact: it is the minimum of the open set either way).  Heap size and counter live in locals.
-    pend = -1
-    pk = 0.0
-    size = hsize[0]
+        if i == 0 or hkeyi[i] < last:
+            last = hkeyi[i]
+    for i in range(size):
+        b = _bitlen(hkeyi[i] ^ last)
+        nxt[i] = head[b]
+        head[b] = i
+    free = -1  # free entries (a stack through nxt); entries >= top were never used in this call
+    top = size
+    live = size
     settled = 0
     done = goal_directed and closed[target] == 1
-    for _ in range(n):
-        if done:
-            break
-        if pend >= 0:
-            c = pend
-            pend = -1
-        elif size == 0:
-            break
-        else:
-            c = _remove_min(hkey, hg, hnode, hpos, size)
-            size -= 1
+    while live > 0 and not done:
+        e = head[0]
+        if e < 0:  # bucket 0 empty: the smallest key of the lowest non-empty bucket becomes ``last``
+            b = 1
+            while head[b] < 0:
+                b += 1
+            mn = -1
+            e = head[b]
+            while e >= 0:
+                u = hnode[e]
+                if closed[u] == 0 and hg[e] == dist[u] and (mn < 0 or hkeyi[e] < mn):
+                    mn = hkeyi[e]
+                e = nxt[e]
+            if mn >= 0:
+                last = mn
+            e = head[b]
+            head[b] = -1
+            while e >= 0:  # every entry moves to a lower bucket; stale ones are freed
+                ne = nxt[e]
+                u = hnode[e]
+                if closed[u] == 0 and hg[e] == dist[u]:
+                    bb = _bitlen(hkeyi[e] ^ last)
+                    nxt[e] = head[bb]
+                    head[bb] = e
+                else:
+                    nxt[e] = free
+                    free = e
+                    live -= 1
+                e = ne
+            continue
+        head[0] = nxt[e]
+        nxt[e] = free
+        free = e
+        live -= 1
+        c = hnode[e]
+        if closed[c] == 1 or hg[e] != dist[c]:
+            continue
         closed[c] = 1
         settled += 1
         dc = dist[c]
@@ -290,22 +386,22 @@ def search(
         done = c == target
         # free / settled neighbour masks with fixed trip counts (8 in 2D, 26 in 3D), so the loops unroll
         if nm == 8:
-            free = 0
+            fr = 0
             shut = 0
             for k in range(8):
-                free |= int(occ[c + off[k]] == 0) << k
+                fr |= int(occ[c + off[k]] == 0) << k
                 shut |= int(closed[c + off[k]]) << k
-            cand = vtab[free] & ~shut
+            cand = vtab[fr] & ~shut
         else:
-            free = 0
+            fr = 0
             shut = 0
             for k in range(26):
-                free |= int(occ[c + off[k]] == 0) << k
+                fr |= int(occ[c + off[k]] == 0) << k
                 shut |= int(closed[c + off[k]]) << k
             cand = 0
             for m in range(26):
                 nb = need[m]
-                cand |= int((free & nb) == nb) << m
+                cand |= int((fr & nb) == nb) << m
             cand &= ~shut
         while cand != 0:
             low = cand & -cand
@@ -319,19 +415,44 @@ def search(
                 key = nd
                 if goal_directed:
                     key += _octile(cx + offc[m, 0], cy + offc[m, 1], cz + offc[m, 2])
-                if hpos[u] < 0 and (pend < 0 or _before(key, nd, pk, dist[pend])):
-                    if pend >= 0:
-                        size = _insert(pend, pk, dist[pend], hkey, hg, hnode, hpos, size)
-                    pend = u
-                    pk = key
+                if free < 0 and top == cap:  # every entry in use: drop the stale ones (there is room then)
+                    free, gone = _compact(head, nxt, hnode, hg, dist, closed)
+                    live -= gone
+                if free >= 0:
+                    e = free
+                    free = nxt[e]
                 else:
-                    size = _insert(u, key, nd, hkey, hg, hnode, hpos, size)
-        if pend >= 0 and size > 0 and not _before(pk, dist[pend], hkey[0], hg[0]):
-            size = _insert(pend, pk, dist[pend], hkey, hg, hnode, hpos, size)
-            pend = -1
-    if pend >= 0:
-        size = _insert(pend, pk, dist[pend], hkey, hg, hnode, hpos, size)
-    hsize[0] = size
+                    e = top
+                    top += 1
+                hkey[e] = key
+                hg[e] = nd
+                hnode[e] = u
+                kb = hkeyi[e]
+                if kb < last:
+                    kb = last
+                    hkeyi[e] = kb
+                bb = _bitlen(kb ^ last)
+                nxt[e] = head[bb]
+                head[bb] = e
+                live += 1
+    # the open set back as a list: the one live entry of each open cell (D strictly decreases per entry)
+    cells = np.empty(live, dtype=np.int64)
+    k = 0
+    for b in range(64):
+        e = head[b]
+        while e >= 0:
+            u = hnode[e]
+            if closed[u] == 0 and hg[e] == dist[u]:
+                cells[k] = u
+                k += 1
+            e = nxt[e]
+    for i in range(k):
+        u = cells[i]
+        hnode[i] = u
+        hpos[u] = i
+        hg[i] = dist[u]
+        hkey[i] = dist[u]
+    hsize[0] = k
     counter[0] += settled
     if goal_directed:
         return 1 if closed[target] == 1 else 0

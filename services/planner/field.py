@@ -96,6 +96,7 @@ _STATE_DTYPES = (
     ("hg", np.float64),
     ("hnode", np.int32),
     ("hpos", np.int32),
+    ("nxt", np.int32),
 )
 
 
@@ -205,6 +206,8 @@ class NeuralField:
         self._hg = bufs["hg"]
         self._hnode = bufs["hnode"]
         self._hpos = bufs["hpos"]
+        self._hkeyi = self._hkey.view(np.int64)  # the search's radix heap reads the keys' bit patterns
+        self._nxt = bufs["nxt"]
         self._hsize = np.zeros(1, dtype=np.int64)
         self._counter = np.zeros(1, dtype=np.int64)
         #: The arguments every solver kernel starts with (arrays updated in place, never rebound).
@@ -330,8 +333,9 @@ class NeuralField:
                 self._counter, *self._directed, self._planes,
             )
         else:
-            ok = self._run("search", *self._state, self._pshape, self._offc, target, self._counter,
-                           self._vtab)
+            st = self._state
+            ok = self._run("search", *st[:8], self._hkeyi, *st[8:], self._pshape, self._offc, target,
+                           self._counter, self._vtab, self._nxt)
         if self._hsize[0] == 0:
             self._complete = True
         return bool(ok)
