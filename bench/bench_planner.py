@@ -251,8 +251,8 @@ def bench_arena(anchors: list[Anchor], repeats: int, log: Callable[[str], None])
         for k, v in t_a.items():
             totals[k].append(v)
     med = {k: statistics.median(v) for k, v in totals.items()}
-    rows = [Row(NAME, f"Moving AI arena, {len(scen)} scenarios: plan() total, compiled kernels", med["plan()"],
-                "s", note=f"compile_above=0; largest |length - optimal| {worst:.2e} cells")]
+    rows = [Row(NAME, f"Moving AI arena, {len(scen)} scenarios: plan() total, compiled kernels",
+                med["plan()"], "s", note=f"compile_above=0; largest |length - optimal| {worst:.2e} cells")]
     rows.append(Row(NAME, "Moving AI arena: plan() total, default form (plain kernels: 2,401 cells <= "
                     "compile_above)", med["default"], "s", note="informational: no numba on a small map"))
     rows += [Row(NAME, f"Moving AI arena: {a.label} total", med[a.short], "s", note=a.problem) for a in mine]
@@ -271,8 +271,8 @@ def run(repeats: int = 5, seed: int = 0, shapes: tuple[tuple[int, ...], ...] | N
     t0 = time.perf_counter()
     plan(np.zeros((4, 4), dtype=bool), (0, 0), (3, 3), compile_above=0)
     plan(np.zeros((3, 3, 3), dtype=bool), (0, 0, 0), (2, 2, 2), compile_above=0)
-    rows.append(Row(NAME, "numba warm-up (compile or cache load of search and climb)", time.perf_counter() - t0,
-                    "s"))
+    rows.append(Row(NAME, "numba warm-up (compile or cache load of search and climb)",
+                    time.perf_counter() - t0, "s"))
     pool = BufferPool()
     for shape in shapes:
         occ, start, goal = make_map(shape, seed)

@@ -73,6 +73,7 @@ buffers can be reused across fields through a :class:`BufferPool` the caller own
 
 from __future__ import annotations
 
+import functools
 import math
 import weakref
 from collections.abc import Iterable
@@ -82,11 +83,23 @@ import numpy as np
 
 from services.planner import _kernels, kernels
 from services.planner import costs as C
-from services.planner.grid import BOX_BITS, COSTS, NEED16, OFFSETS, OFFSETS16, Cell, as_cell, as_occupancy
+from services.planner.grid import (
+    BOX_BITS,
+    COSTS,
+    NEED16,
+    OFFSETS,
+    OFFSETS16,
+    Cell,
+    as_cell,
+    as_index,
+    as_occupancy,
+)
 from services.planner.result import PlanningError, PlanResult, no_path
 
 #: Relative tie tolerance of the climb (path rule).
 TIE_EPS = 1e-12
+#: sqrt(q) for the squared move lengths q of every neighbourhood (a climb's length counts its moves)
+_ROOTS = tuple(math.sqrt(q) for q in range(6))
 
 _STATE_DTYPES = (
     ("dist", np.float64),
@@ -98,6 +111,13 @@ _STATE_DTYPES = (
     ("hpos", np.int32),
     ("nxt", np.int32),
 )
+
+
+def _offc(table: np.ndarray) -> np.ndarray:
+    """The move table as (dx, dy, dz) rows (dz = 0 in 2D): the kernels' heuristic offsets."""
+    offc = np.zeros((len(table), 3), dtype=np.int64)
+    offc[:, : table.shape[1]] = table
+    return offc
 
 
 #: The 2D valid-move table of the search kernel (every free-neighbour mask), and a stand-in in 3D.
@@ -136,7 +156,26 @@ class BufferPool:
 
 
 def _new_state(n: int) -> dict[str, np.ndarray]:
-    return {name: np.empty(n, dtype=dt) for name, dt in _STATE_DTYPES}
+    bufs = {name: np.empty(n, dtype=dt) for name, dt in _STATE_DTYPES}
+    bufs["hkeyi"] = bufs["hkey"].view(np.int64)  # the search's radix heap reads the keys' bit patterns
+    return bufs
+
+
+@functools.lru_cache(maxsize=8)
+def _geometry(shape: tuple[int, ...], pad: int) -> tuple[Any, ...]:
+    """Read-only constants of a padded grid (a memo: a plan's set-up on a small map is mostly this):
+    padded shape (tuple and array), strides, flat move offsets, (dx, dy, dz) move rows, move costs and the
+    inner slices.  pad 1: the 8 / 26 moves, pad 2: the 16 of 2D."""
+    ndim = len(shape)
+    table = OFFSETS[ndim] if pad == 1 else OFFSETS16
+    pshape = tuple(s + 2 * pad for s in shape)
+    strides = [1] * ndim
+    for k in range(ndim - 2, -1, -1):
+        strides[k] = strides[k + 1] * pshape[k + 1]
+    off = table @ np.array(strides, dtype=np.int64)
+    cost = COSTS[ndim] if pad == 1 else np.sqrt((table * table).sum(axis=1)).astype(float)
+    inner = tuple(slice(pad, pad + s) for s in shape)
+    return pshape, np.array(pshape, dtype=np.int64), tuple(strides), off, _offc(table), cost, inner
 
 
 def _move_model(ndim: int, neighbours: int | None, cost: str) -> tuple[np.ndarray, np.ndarray, int]:
@@ -175,20 +214,13 @@ class NeuralField:
         self._ndim = occ.ndim
         self._shape = tuple(int(s) for s in occ.shape)
         self._pad = pad
-        pshape = tuple(s + 2 * pad for s in self._shape)
-        self._pshape = np.array(pshape, dtype=np.int64)
-        strides = np.array([int(np.prod(pshape[k + 1 :])) for k in range(self._ndim)], dtype=np.int64)
-        self._strides = strides
-        self._off = (table @ strides).astype(np.int64)
-        offc = np.zeros((len(self._off), 3), dtype=np.int64)
-        offc[:, : self._ndim] = table
-        self._offc = offc
+        pshape, self._pshape, self._strides, self._off, self._offc, self._cost, self._inner = \
+            _geometry(self._shape, pad)
+        self._pshape_t = pshape
         self._table = table
-        self._cost = COSTS[self._ndim] if pad == 1 else np.sqrt((table * table).sum(axis=1)).astype(float)
         self._need = need
         self._vtab = _VALID8 if len(self._off) == 8 else _NO_TABLE
-        self._cells = int(np.prod(self._shape))
-        self._inner = tuple(slice(pad, pad + s) for s in self._shape)
+        self._cells = math.prod(self._shape)
         pocc = np.ones(pshape, dtype=np.uint8)
         pocc[self._inner] = occ
         self._pocc = pocc
@@ -206,7 +238,7 @@ class NeuralField:
         self._hg = bufs["hg"]
         self._hnode = bufs["hnode"]
         self._hpos = bufs["hpos"]
-        self._hkeyi = self._hkey.view(np.int64)  # the search's radix heap reads the keys' bit patterns
+        self._hkeyi = bufs["hkeyi"]
         self._nxt = bufs["nxt"]
         self._hsize = np.zeros(1, dtype=np.int64)
         self._counter = np.zeros(1, dtype=np.int64)
@@ -248,13 +280,16 @@ class NeuralField:
             self._hsize[0] = 1
 
     def _flat(self, cell: Cell) -> int:
-        return int(sum((c + self._pad) * int(s) for c, s in zip(cell, self._strides, strict=False)))
+        return sum((c + self._pad) * s for c, s in zip(cell, self._strides, strict=True))
 
     def _unflat(self, flat: np.ndarray) -> np.ndarray:
-        return (
-            np.stack(np.unravel_index(flat, tuple(int(s) for s in self._pshape)), axis=1).astype(np.int64)
-            - self._pad
-        )
+        out = np.empty((len(flat), self._ndim), dtype=np.int64)
+        rest = np.asarray(flat, dtype=np.int64)
+        for k in range(self._ndim - 1, 0, -1):
+            rest, out[:, k] = np.divmod(rest, self._pshape_t[k])
+        out[:, 0] = rest
+        out -= self._pad
+        return out
 
     @property
     def goal(self) -> Cell:
@@ -301,7 +336,7 @@ class NeuralField:
     def distances(self) -> np.ndarray:
         """D for every cell of the completed field [cells] (inf where unreachable or obstacle)."""
         self.complete()
-        return self._dist.reshape(tuple(int(s) for s in self._pshape))[self._inner].copy()
+        return self._dist.reshape(self._pshape_t)[self._inner].copy()
 
     @property
     def activity(self) -> np.ndarray:
@@ -356,7 +391,7 @@ class NeuralField:
 
     def _cell(self, value: object, name: str) -> Cell:
         """Validate a cell index against the map's shape (not its occupancy)."""
-        return as_cell(value, np.zeros(self._shape, dtype=bool), name)
+        return as_index(value, self._shape, name)
 
     def path_from(self, start: object) -> PlanResult:
         """Shortest path from ``start`` to the goal by climbing the activity (see the path rule above)."""
@@ -393,8 +428,10 @@ class NeuralField:
         if k <= 0:  # cannot happen for a settled start; never return a non-path
             raise RuntimeError(f"{self._costname} climb from {s} stopped after {-k} cells")
         path = self._unflat(out[:k])
-        steps = np.diff(path, axis=0)
-        length = math.fsum(np.sqrt((steps * steps).sum(axis=1)).tolist())
+        steps = path[1:] - path[:-1]
+        # every step is a move of squared length 1, 2, 3 (or 5: the 16 moves): count them
+        counts = np.bincount((steps * steps).sum(axis=1), minlength=6).tolist()
+        length = math.fsum(n * _ROOTS[q] for q, n in enumerate(counts) if n)
         return PlanResult(reached=True, path=path, length=length, method="field",
                           expanded=self.expanded - before, cost=self._costname, total=total)
 

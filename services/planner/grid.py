@@ -98,7 +98,10 @@ def octile(a: Cell | np.ndarray, b: Cell | np.ndarray) -> float:
 
 
 def as_occupancy(occupancy: object) -> np.ndarray:
-    """Validate an occupancy grid and return it as a C-contiguous bool array (True = obstacle)."""
+    """Validate an occupancy grid and return it as a C-contiguous bool array (True = obstacle), a new one."""
+    if type(occupancy) is np.ndarray and occupancy.dtype == bool and occupancy.ndim in (2, 3) \
+            and occupancy.size:  # the common case, without the general checks below
+        return np.array(occupancy, order="C")
     try:
         arr = np.asarray(occupancy)
     except Exception as exc:
@@ -118,25 +121,36 @@ def as_occupancy(occupancy: object) -> np.ndarray:
     return np.ascontiguousarray(arr != 0)
 
 
+def as_index(value: object, shape: tuple[int, ...], name: str) -> Cell:
+    """Validate a cell coordinate against a map's shape: right length, integer-valued, finite, inside."""
+    ndim = len(shape)
+    if type(value) is tuple and len(value) == ndim and all(type(v) is int for v in value):
+        cell: Cell = value  # the common case: a tuple of ints
+    else:
+        try:
+            coords = [float(v) for v in value]  # type: ignore[attr-defined]
+        except (TypeError, ValueError):
+            raise PlanningError(
+                f"{name} {value!r} is not a sequence of numbers; pass integer cell indices"
+            ) from None
+        if len(coords) != ndim:
+            raise PlanningError(
+                f"{name} has {len(coords)} coordinates but the map is {ndim}D; pass {ndim} cell indices"
+            )
+        if not all(math.isfinite(c) and c == int(c) for c in coords):
+            raise PlanningError(f"{name} {tuple(coords)} must be finite integer cell indices")
+        cell = tuple(int(c) for c in coords)
+    for c, s in zip(cell, shape, strict=True):
+        if not 0 <= c < s:
+            raise PlanningError(
+                f"{name} {cell} is outside the map of shape {shape}; indices run from 0 to shape-1"
+            )
+    return cell
+
+
 def as_cell(value: object, occ: np.ndarray, name: str) -> Cell:
     """Validate a cell coordinate against a map: right length, integer-valued, finite, inside, free."""
-    try:
-        coords = [float(v) for v in value]  # type: ignore[attr-defined]
-    except (TypeError, ValueError):
-        raise PlanningError(
-            f"{name} {value!r} is not a sequence of numbers; pass integer cell indices"
-        ) from None
-    if len(coords) != occ.ndim:
-        raise PlanningError(
-            f"{name} has {len(coords)} coordinates but the map is {occ.ndim}D; pass {occ.ndim} cell indices"
-        )
-    if not all(math.isfinite(c) and c == int(c) for c in coords):
-        raise PlanningError(f"{name} {tuple(coords)} must be finite integer cell indices")
-    cell = tuple(int(c) for c in coords)
-    if not all(0 <= c < s for c, s in zip(cell, occ.shape, strict=False)):
-        raise PlanningError(
-            f"{name} {cell} is outside the map of shape {occ.shape}; indices run from 0 to shape-1"
-        )
+    cell = as_index(value, occ.shape, name)
     if occ[cell]:
         raise PlanningError(f"{name} {cell} is inside an obstacle; choose a free cell")
     return cell

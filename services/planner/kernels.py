@@ -23,6 +23,7 @@ DEFAULT_COMPILE_ABOVE = 40_000
 PLAIN: types.ModuleType = _kernels
 
 _ready = False  # set once warm_up has run every kernel compiled
+_K: types.SimpleNamespace | None = None  # the compiled form, once built
 _warming = False  # warm_up has started
 
 
@@ -36,9 +37,12 @@ def check_threshold(value: object) -> int:
 def compiled() -> types.SimpleNamespace:
     """The compiled form (numba imported and the dispatchers built on the first call, thread-safely; each
     kernel is compiled, or loaded from numba's cache, on its first call)."""
-    from services.planner._compiled import K
+    global _K
+    if _K is None:
+        from services.planner._compiled import K
 
-    return K
+        _K = K
+    return _K
 
 
 def loaded() -> bool:
