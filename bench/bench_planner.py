@@ -221,6 +221,49 @@ def bench_map(occ: np.ndarray, start: Cell, goal: Cell, name: str, anchors: list
     return rows
 
 
+def bench_field(occ: np.ndarray, start: Cell, goal: Cell, name: str, repeats: int, pool: BufferPool,
+                log: Callable[[str], None]) -> list[Row]:
+    """The field's properties on a solved map (issue 19): a re-plan from a drifted cell (a settled cell 3
+    cells off the path's middle: the climb alone), and a 10-cell change (10 free cells of the path's middle
+    third blocked: ``update`` + the re-plan from the start) against a fresh ``plan()``, interleaved."""
+    t_climb, t_upd, t_fresh = [], [], []
+    for _ in range(repeats):
+        f = NeuralField(occ, goal, pool=pool)
+        r = f.path_from(start)
+        mid = r.path[len(r.path) // 2]
+        near = (tuple(int(v) for v in mid + d) for d in itertools.product((3, -3, 0), repeat=2))
+        inside = (c for c in near if all(0 <= v < n for v, n in zip(c, occ.shape, strict=True)))
+        drift = next(c for c in inside if not occ[c] and f._closed[f._flat(c)] == 1)
+        t = time.perf_counter()
+        f.path_from(drift)
+        t_climb.append(time.perf_counter() - t)
+        third = r.path[len(r.path) // 3: 2 * len(r.path) // 3]
+        cells = [tuple(int(v) for v in c) for c in third[:: max(1, len(third) // 10)][:10]]
+        t = time.perf_counter()
+        f.update(cells, True)
+        r2 = f.path_from(start)
+        t_upd.append(time.perf_counter() - t)
+        del f
+        occ2 = occ.copy()
+        for c in cells:
+            occ2[c] = True
+        t = time.perf_counter()
+        r3 = plan(occ2, start, goal, pool=pool)
+        t_fresh.append(time.perf_counter() - t)
+        assert abs(r2.length - r3.length) <= 1e-9 * r3.length, (r2.length, r3.length)
+    climb, upd, fresh = (statistics.median(v) for v in (t_climb, t_upd, t_fresh))
+    log(f"{name} field: climb from a drifted cell {climb * 1e3:.3f} ms, 10-cell update + re-plan "
+        f"{upd * 1e3:.1f} ms, fresh plan {fresh * 1e3:.1f} ms")
+    return [
+        Row(NAME, f"re-plan from a drifted cell on a solved {name} field (the climb)", climb * 1e3, "ms",
+            "<= 1", note="a settled cell 3 cells off the path"),
+        Row(NAME, f"10 cells blocked on the path of a solved {name} field: update + re-plan", upd * 1e3,
+            "ms"),
+        Row(NAME, f"ratio 10-cell update + re-plan / fresh plan() {name}", upd / fresh, "", "<= 0.1",
+            note=f"fresh plan() {fresh * 1e3:.1f} ms on the changed map; same length"),
+    ]
+
+
 def bench_arena(anchors: list[Anchor], repeats: int, log: Callable[[str], None]) -> list[Row]:
     """All 130 scenarios of Moving AI's arena map, the total time per planner (median over the repeats).
 
@@ -278,6 +321,8 @@ def run(repeats: int = 5, seed: int = 0, shapes: tuple[tuple[int, ...], ...] | N
         occ, start, goal = make_map(shape, seed)
         name = "x".join(str(s) for s in shape)
         rows += bench_map(occ, start, goal, name, anchors, _repeats(shape, repeats), pool, log)
+        if shape == (1000, 1000):
+            rows += bench_field(occ, start, goal, name, repeats, pool, log)
     pool.clear()
     if arena and (ARENA / "arena.map").is_file():
         rows += bench_arena(anchors, max(1, repeats // 2), log)

@@ -536,32 +536,53 @@ def invalidate(occ, off, need, dist, closed, parent, roots, queue):
 
 
 @kernel
-def rebuild_frontier(occ, off, cost, need, dist, closed, parent, hkey, hg, hnode, hpos, hsize):
-    """Recompute the open set from the settled cells: tentative D of each unsettled cell = min over settled
-    valid neighbours of D_j + d_ij (the field equation restricted to settled inputs).
-
-    The caller first resets the unsettled cells (D = inf, parent = -1) and ``hpos`` (= -1) with numpy: a
-    compiled masked int8 store loop was miscompiled on one tested CPU/LLVM combination.
-    """
+def rebuild_frontier(occ, off, cost, need, dist, closed, parent, hkey, hg, hnode, hpos, hsize, queue, qn):
+    """Recompute the open set after :func:`invalidate`: tentative D of each unsettled cell next to a settled
+    one = min over its settled valid neighbours of D_j + d_ij (the field equation restricted to settled
+    inputs).  Blocking only shrinks the settled set and the valid moves, so those cells are the old open
+    cells (``hnode[:hsize]``) and the cells ``invalidate`` unsettled (``queue[:qn]``, already D = inf,
+    parent -1): the work is local to the change and the frontier, not a pass over the grid.  The open set
+    becomes the list of the ones with a finite D."""
     nm = off.shape[0]
-    n = dist.shape[0]
-    hsize[0] = 0
-    for c in range(n):
-        if closed[c] == 0:
+    size = hsize[0]
+    cand = np.empty(size + qn, dtype=np.int64)
+    k = 0
+    for i in range(size):
+        u = hnode[i]
+        hpos[u] = -1
+        if closed[u] == 0:
+            dist[u] = INF
+            parent[u] = -1
+            cand[k] = u
+            k += 1
+    for i in range(qn):
+        cand[k] = queue[i]
+        k += 1
+    out = 0
+    for i in range(k):
+        u = cand[i]
+        if occ[u] != 0:
             continue
-        bits = _free_bits(occ, off, c)
-        dc = dist[c]
+        bits = _free_bits(occ, off, u)
+        best = INF
+        bm = -1
         for m in range(nm):
             nb = need[m]
-            if bits & nb != nb:
-                continue
-            u = c + off[m]
-            if closed[u] == 0 and dc + cost[m] < dist[u]:
-                dist[u] = dc + cost[m]
-                parent[u] = nm - 1 - m
-    for c in range(n):
-        if closed[c] == 0 and dist[c] < INF:
-            _push_or_decrease(c, dist[c], dist[c], hkey, hg, hnode, hpos, hsize)
+            if bits & nb == nb:
+                j = u + off[m]
+                v = dist[j] + cost[m]
+                if closed[j] == 1 and v < best:
+                    best = v
+                    bm = m
+        if bm >= 0:
+            dist[u] = best
+            parent[u] = bm
+            hnode[out] = u
+            hpos[u] = out
+            hkey[out] = best
+            hg[out] = best
+            out += 1
+    hsize[0] = out
 
 
 @kernel

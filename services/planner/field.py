@@ -361,6 +361,8 @@ class NeuralField:
     def _search(self, target: int) -> bool:
         if self._complete:
             return bool(self._closed[target]) if target >= 0 else True
+        if target >= 0 and self._closed[target]:  # settled already: D is exact, the open set stays as it is
+            return True
         if self._model is not None:
             st = self._state
             ok = self._run(
@@ -463,16 +465,18 @@ class NeuralField:
         if newly_blocked:
             roots = self._around(newly_blocked)
             queue = np.empty(self._dist.shape[0], dtype=np.int64)
-            self._run(
+            qn = self._run(
                 "invalidate", self._occ_flat, self._off, self._need, self._dist, self._closed, self._parent,
                 roots, queue,
             )
-            unsettled = self._closed == 0
-            self._dist[unsettled] = np.inf
-            self._parent[unsettled] = -1
-            self._hpos.fill(-1)
-            self._dist[g] = 0.0  # the goal's excitation (it is unsettled only in a fresh field)
-            self._run("rebuild_frontier", *self._state)
+            self._run("rebuild_frontier", *self._state, queue, qn)
+            if self._closed[g] == 0:  # a fresh field: only the goal's excitation is open
+                self._dist[g] = 0.0
+                n = int(self._hsize[0])
+                if self._hpos[g] < 0:
+                    self._hnode[n] = g
+                    self._hpos[g] = n
+                    self._hsize[0] = n + 1
             self._complete = self._hsize[0] == 0
         if newly_freed:
             self.complete()
