@@ -6,10 +6,11 @@ run the same code: only numba-compilable Python here, and plain-``math`` scalars
 All arrays are flat views of a grid padded by one obstacle cell on every side, so a neighbour of an interior
 cell is always a valid index.  Per cell: ``occ`` (uint8, 1 = obstacle), ``dist`` (float64, D = distance to the
 goal [cells], inf = unknown), ``closed`` (uint8, 1 = settled: D is exact), ``parent`` (int8, the move index m
-such that ``cell + off[m]`` is the neighbour that gave D; -1 none).  The open set is an indexed 4-ary
-heap (``hkey``, ``hg``, ``hnode``, ``hpos``, ``hsize``) with decrease-key, so it never holds more than one
-entry per cell.  ``hg[i]`` is D of the entry's cell, kept next to its key so that comparisons stay inside
-the heap arrays; order: smaller key first, on equal keys the larger D (nearer the search target) first.
+such that ``cell + off[m]`` is the neighbour that gave D; -1 none).  Between kernel calls the open set is
+a list ``hnode[:hsize]`` (``hpos[cell]`` its index, -1 outside).  ``search`` keeps it in a radix heap
+(docs/planner.md, "The search's queue"); ``decrease`` and ``search_directed`` in an indexed 4-ary heap
+(``hkey``, ``hg``, ``hnode``, ``hpos``, ``hsize``) with decrease-key, one entry per cell, ``hg[i]`` the D of
+the entry's cell kept next to its key; order: smaller key first, on equal keys the larger D first.
 
 ``need[m]`` is the corner-rule table ``grid.BOX_BITS``: move m from c is valid iff every neighbour k of c with
 bit k set in ``need[m]`` is free.  The opposite of move m is ``nm - 1 - m`` (lexicographic offset table).
