@@ -543,7 +543,9 @@ def rebuild_frontier(occ, off, cost, need, dist, closed, parent, hkey, hg, hnode
     inputs).  Blocking only shrinks the settled set and the valid moves, so those cells are the old open
     cells (``hnode[:hsize]``) and the cells ``invalidate`` unsettled (``queue[:qn]``, already D = inf,
     parent -1): the work is local to the change and the frontier, not a pass over the grid.  The open set
-    becomes the list of the ones with a finite D."""
+    becomes the list of the ones with a finite D.  (The resets are stores through an index list, as in
+    ``invalidate``; a compiled masked int8 store pass over the whole grid was once miscompiled on one
+    CPU/LLVM combination, which is why the grid-wide version reset in numpy.)"""
     nm = off.shape[0]
     size = hsize[0]
     cand = np.empty(size + qn, dtype=np.int64)
