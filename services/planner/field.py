@@ -73,6 +73,7 @@ buffers can be reused across fields through a :class:`BufferPool` the caller own
 
 from __future__ import annotations
 
+import functools
 import math
 import weakref
 from collections.abc import Iterable
@@ -82,11 +83,23 @@ import numpy as np
 
 from services.planner import _kernels, kernels
 from services.planner import costs as C
-from services.planner.grid import BOX_BITS, COSTS, NEED16, OFFSETS, OFFSETS16, Cell, as_cell, as_occupancy
+from services.planner.grid import (
+    BOX_BITS,
+    COSTS,
+    NEED16,
+    OFFSETS,
+    OFFSETS16,
+    Cell,
+    as_cell,
+    as_index,
+    as_occupancy,
+)
 from services.planner.result import PlanningError, PlanResult, no_path
 
 #: Relative tie tolerance of the climb (path rule).
 TIE_EPS = 1e-12
+#: sqrt(q) for the squared move lengths q of every neighbourhood (a climb's length counts its moves)
+_ROOTS = tuple(math.sqrt(q) for q in range(6))
 
 _STATE_DTYPES = (
     ("dist", np.float64),
@@ -96,7 +109,15 @@ _STATE_DTYPES = (
     ("hg", np.float64),
     ("hnode", np.int32),
     ("hpos", np.int32),
+    ("nxt", np.int32),
 )
+
+
+def _offc(table: np.ndarray) -> np.ndarray:
+    """The move table as (dx, dy, dz) rows (dz = 0 in 2D): the kernels' heuristic offsets."""
+    offc = np.zeros((len(table), 3), dtype=np.int64)
+    offc[:, : table.shape[1]] = table
+    return offc
 
 
 #: The 2D valid-move table of the search kernel (every free-neighbour mask), and a stand-in in 3D.
@@ -135,7 +156,26 @@ class BufferPool:
 
 
 def _new_state(n: int) -> dict[str, np.ndarray]:
-    return {name: np.empty(n, dtype=dt) for name, dt in _STATE_DTYPES}
+    bufs = {name: np.empty(n, dtype=dt) for name, dt in _STATE_DTYPES}
+    bufs["hkeyi"] = bufs["hkey"].view(np.int64)  # the search's radix heap reads the keys' bit patterns
+    return bufs
+
+
+@functools.lru_cache(maxsize=8)
+def _geometry(shape: tuple[int, ...], pad: int) -> tuple[Any, ...]:
+    """Read-only constants of a padded grid (a memo: a plan's set-up on a small map is mostly this):
+    padded shape (tuple and array), strides, flat move offsets, (dx, dy, dz) move rows, move costs and the
+    inner slices.  pad 1: the 8 / 26 moves, pad 2: the 16 of 2D."""
+    ndim = len(shape)
+    table = OFFSETS[ndim] if pad == 1 else OFFSETS16
+    pshape = tuple(s + 2 * pad for s in shape)
+    strides = [1] * ndim
+    for k in range(ndim - 2, -1, -1):
+        strides[k] = strides[k + 1] * pshape[k + 1]
+    off = table @ np.array(strides, dtype=np.int64)
+    cost = COSTS[ndim] if pad == 1 else np.sqrt((table * table).sum(axis=1)).astype(float)
+    inner = tuple(slice(pad, pad + s) for s in shape)
+    return pshape, np.array(pshape, dtype=np.int64), tuple(strides), off, _offc(table), cost, inner
 
 
 def _move_model(ndim: int, neighbours: int | None, cost: str) -> tuple[np.ndarray, np.ndarray, int]:
@@ -174,20 +214,13 @@ class NeuralField:
         self._ndim = occ.ndim
         self._shape = tuple(int(s) for s in occ.shape)
         self._pad = pad
-        pshape = tuple(s + 2 * pad for s in self._shape)
-        self._pshape = np.array(pshape, dtype=np.int64)
-        strides = np.array([int(np.prod(pshape[k + 1 :])) for k in range(self._ndim)], dtype=np.int64)
-        self._strides = strides
-        self._off = (table @ strides).astype(np.int64)
-        offc = np.zeros((len(self._off), 3), dtype=np.int64)
-        offc[:, : self._ndim] = table
-        self._offc = offc
+        pshape, self._pshape, self._strides, self._off, self._offc, self._cost, self._inner = \
+            _geometry(self._shape, pad)
+        self._pshape_t = pshape
         self._table = table
-        self._cost = COSTS[self._ndim] if pad == 1 else np.sqrt((table * table).sum(axis=1)).astype(float)
         self._need = need
         self._vtab = _VALID8 if len(self._off) == 8 else _NO_TABLE
-        self._cells = int(np.prod(self._shape))
-        self._inner = tuple(slice(pad, pad + s) for s in self._shape)
+        self._cells = math.prod(self._shape)
         pocc = np.ones(pshape, dtype=np.uint8)
         pocc[self._inner] = occ
         self._pocc = pocc
@@ -205,6 +238,8 @@ class NeuralField:
         self._hg = bufs["hg"]
         self._hnode = bufs["hnode"]
         self._hpos = bufs["hpos"]
+        self._hkeyi = bufs["hkeyi"]
+        self._nxt = bufs["nxt"]
         self._hsize = np.zeros(1, dtype=np.int64)
         self._counter = np.zeros(1, dtype=np.int64)
         #: The arguments every solver kernel starts with (arrays updated in place, never rebound).
@@ -245,13 +280,16 @@ class NeuralField:
             self._hsize[0] = 1
 
     def _flat(self, cell: Cell) -> int:
-        return int(sum((c + self._pad) * int(s) for c, s in zip(cell, self._strides, strict=False)))
+        return sum((c + self._pad) * s for c, s in zip(cell, self._strides, strict=True))
 
     def _unflat(self, flat: np.ndarray) -> np.ndarray:
-        return (
-            np.stack(np.unravel_index(flat, tuple(int(s) for s in self._pshape)), axis=1).astype(np.int64)
-            - self._pad
-        )
+        out = np.empty((len(flat), self._ndim), dtype=np.int64)
+        rest = np.asarray(flat, dtype=np.int64)
+        for k in range(self._ndim - 1, 0, -1):
+            rest, out[:, k] = np.divmod(rest, self._pshape_t[k])
+        out[:, 0] = rest
+        out -= self._pad
+        return out
 
     @property
     def goal(self) -> Cell:
@@ -298,7 +336,7 @@ class NeuralField:
     def distances(self) -> np.ndarray:
         """D for every cell of the completed field [cells] (inf where unreachable or obstacle)."""
         self.complete()
-        return self._dist.reshape(tuple(int(s) for s in self._pshape))[self._inner].copy()
+        return self._dist.reshape(self._pshape_t)[self._inner].copy()
 
     @property
     def activity(self) -> np.ndarray:
@@ -323,6 +361,8 @@ class NeuralField:
     def _search(self, target: int) -> bool:
         if self._complete:
             return bool(self._closed[target]) if target >= 0 else True
+        if target >= 0 and self._closed[target]:  # settled already: D is exact, the open set stays as it is
+            return True
         if self._model is not None:
             st = self._state
             ok = self._run(
@@ -330,8 +370,9 @@ class NeuralField:
                 self._counter, *self._directed, self._planes,
             )
         else:
-            ok = self._run("search", *self._state, self._pshape, self._offc, target, self._counter,
-                           self._vtab)
+            st = self._state
+            ok = self._run("search", *st[:8], self._hkeyi, *st[8:], self._pshape, self._offc, target,
+                           self._counter, self._vtab, self._nxt)
         if self._hsize[0] == 0:
             self._complete = True
         return bool(ok)
@@ -352,7 +393,7 @@ class NeuralField:
 
     def _cell(self, value: object, name: str) -> Cell:
         """Validate a cell index against the map's shape (not its occupancy)."""
-        return as_cell(value, np.zeros(self._shape, dtype=bool), name)
+        return as_index(value, self._shape, name)
 
     def path_from(self, start: object) -> PlanResult:
         """Shortest path from ``start`` to the goal by climbing the activity (see the path rule above)."""
@@ -389,8 +430,10 @@ class NeuralField:
         if k <= 0:  # cannot happen for a settled start; never return a non-path
             raise RuntimeError(f"{self._costname} climb from {s} stopped after {-k} cells")
         path = self._unflat(out[:k])
-        steps = np.diff(path, axis=0)
-        length = math.fsum(np.sqrt((steps * steps).sum(axis=1)).tolist())
+        steps = path[1:] - path[:-1]
+        # every step is a move of squared length 1, 2, 3 (or 5: the 16 moves): count them
+        counts = np.bincount((steps * steps).sum(axis=1), minlength=6).tolist()
+        length = math.fsum(n * _ROOTS[q] for q, n in enumerate(counts) if n)
         return PlanResult(reached=True, path=path, length=length, method="field",
                           expanded=self.expanded - before, cost=self._costname, total=total)
 
@@ -422,16 +465,18 @@ class NeuralField:
         if newly_blocked:
             roots = self._around(newly_blocked)
             queue = np.empty(self._dist.shape[0], dtype=np.int64)
-            self._run(
+            qn = self._run(
                 "invalidate", self._occ_flat, self._off, self._need, self._dist, self._closed, self._parent,
                 roots, queue,
             )
-            unsettled = self._closed == 0
-            self._dist[unsettled] = np.inf
-            self._parent[unsettled] = -1
-            self._hpos.fill(-1)
-            self._dist[g] = 0.0  # the goal's excitation (it is unsettled only in a fresh field)
-            self._run("rebuild_frontier", *self._state)
+            self._run("rebuild_frontier", *self._state, queue, qn)
+            if self._closed[g] == 0:  # a fresh field: only the goal's excitation is open
+                self._dist[g] = 0.0
+                n = int(self._hsize[0])
+                if self._hpos[g] < 0:
+                    self._hnode[n] = g
+                    self._hpos[g] = n
+                    self._hsize[0] = n + 1
             self._complete = self._hsize[0] == 0
         if newly_freed:
             self.complete()
