@@ -2,23 +2,31 @@
 
 ``@kernel`` / ``@inline`` only record numba's options for a function and return it unchanged, so
 ``services.planner._kernels`` imports without numba and its functions run as written (the uncompiled path).
-:func:`compile_module` imports numba and builds, from one such module, a namespace of ``njit(cache=True)``
-dispatchers: every tagged function is re-created over a copy of the module's globals in which each tagged
-name is its dispatcher, so a kernel calls (and numba inlines, ``inline="always"``) the compiled helpers.
-docs/planner.md, "Cold start and memory".
+:func:`compile_module` imports numba (:func:`load_numba`) and builds, from one such module, a namespace of
+``njit(cache=True)`` dispatchers: every tagged function is re-created over a copy of the module's globals in
+which each tagged name is its dispatcher, so a kernel calls (and numba inlines, ``inline="always"``) the
+compiled helpers.  A kernel's first call loads its machine code from numba's cache without numba's registry
+refresh (:func:`load_cached`); a cache miss compiles as numba does.  docs/planner.md, "Cold start and memory".
 """
 
 from __future__ import annotations
 
+import contextlib
+import sys
 import types
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any, TypeVar
 
 F = TypeVar("F", bound=Callable[..., Any])
 
 #: numba options of every tagged function (weak: tags die with their functions)
 _OPTIONS: weakref.WeakKeyDictionary[Callable[..., Any], dict[str, Any]] = weakref.WeakKeyDictionary()
+
+#: numba's optional bindings that the kernels do not use, kept out while numba imports and compiles (when
+#: not imported already): scipy's BLAS (numba's ``np.linalg``; importing ``scipy.linalg`` takes 0.7 s and
+#: 14 MiB) and cffi (numba's cffi function types, 0.08 s).  Neither is a dependency of the project.
+UNUSED_BINDINGS = ("scipy.linalg", "cffi")
 
 
 def kernel(fn: F) -> F:
@@ -41,9 +49,86 @@ def options(fn: object) -> dict[str, Any] | None:
         return None
 
 
+@contextlib.contextmanager
+def without_unused_bindings() -> Iterator[None]:
+    """Within: ``import`` of any of :data:`UNUSED_BINDINGS` not imported already raises ImportError (numba
+    then leaves that support out, as when the package is not installed)."""
+    blocked = [m for m in UNUSED_BINDINGS if m not in sys.modules]
+    for m in blocked:
+        sys.modules[m] = None  # type: ignore[assignment]
+    try:
+        yield
+    finally:
+        for m in blocked:
+            if m in sys.modules and sys.modules[m] is None:
+                del sys.modules[m]
+
+
+def load_numba() -> None:
+    """Import numba without :data:`UNUSED_BINDINGS` (about 0.7 s in a new process)."""
+    with without_unused_bindings():
+        import numba  # noqa: F401
+
+
+def load_cached(dispatcher: Any, args: tuple[object, ...]) -> bool:
+    """Load ``dispatcher``'s machine code for the types of ``args`` from numba's on-disk cache, as
+    ``Dispatcher.compile`` does on a cache hit but without refreshing numba's typing and lowering registries
+    first (about 1 s of a new process's first cache load; machine code needs only numba's runtime).  False
+    (nothing changed) on a miss or if this numba's internals differ: the caller then calls the dispatcher,
+    which compiles (or loads) as usual."""
+    try:
+        from numba.core.compiler_lock import global_compiler_lock
+        from numba.core.runtime import rtsys
+
+        with global_compiler_lock:  # every compile holds it: none sees the refresh skipped
+            sig = tuple(dispatcher.typeof_pyval(a) for a in args)
+            if sig in dispatcher.overloads:
+                return True
+            ctx = dispatcher.targetctx
+            rtsys.initialize(ctx)  # numba's runtime (NRT), the one part of the refresh machine code needs
+            ctx.refresh = _no_refresh  # an instance attribute: shadows the method for this call only
+            try:
+                cres = dispatcher._cache.load_overload(sig, ctx)
+            finally:
+                del ctx.refresh
+            if cres is None or cres.objectmode:
+                return False
+            dispatcher._cache_hits[sig] += 1
+            ctx.insert_user_function(cres.entry_point, cres.fndesc, [cres.library])
+            dispatcher.add_overload(cres)
+            return True
+    except Exception:  # another numba's internals: let the dispatcher do it its way
+        return False
+
+
+def _no_refresh() -> None:
+    pass
+
+
+class _FirstCall:
+    """A dispatcher until its first call, which tries :func:`load_cached` and then puts the dispatcher
+    itself in its place in the namespace (later calls go straight to numba)."""
+
+    __slots__ = ("_dispatcher", "_name", "_space")
+
+    def __init__(self, dispatcher: Any, name: str, space: types.SimpleNamespace) -> None:
+        self._dispatcher, self._name, self._space = dispatcher, name, space
+
+    def __call__(self, *args: object) -> Any:
+        setattr(self._space, self._name, self._dispatcher)
+        if load_cached(self._dispatcher, args):
+            return self._dispatcher(*args)
+        with without_unused_bindings():  # a compile: numba loads its registries, without these
+            return self._dispatcher(*args)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._dispatcher, name)
+
+
 def compile_module(module: types.ModuleType) -> types.SimpleNamespace:
     """The compiled form of ``module``: one numba dispatcher per tagged name (compiled on first call, or
     loaded from numba's on-disk cache), the module's other globals as they are."""
+    load_numba()
     from numba import njit
 
     src = vars(module)
@@ -56,6 +141,8 @@ def compile_module(module: types.ModuleType) -> types.SimpleNamespace:
             fn.__qualname__ = src[name].__qualname__
             fn.__doc__ = src[name].__doc__
         ns[name] = njit(cache=True, **opts)(fn)
-    out = types.SimpleNamespace(**{name: ns[name] for name, _, _ in tagged})
+    out = types.SimpleNamespace()
+    for name, _, _ in tagged:
+        setattr(out, name, _FirstCall(ns[name], name, out))
     out.__globals__ = ns
     return out
