@@ -1,4 +1,5 @@
-"""``python -m services.planner``: the offline ``plan`` command, or (no subcommand) the planner service."""
+"""``python -m services.planner``: the offline ``plan`` and ``compile`` commands, or (no subcommand) the
+planner service."""
 
 from __future__ import annotations
 
@@ -10,6 +11,10 @@ def _dispatch(argv: list[str]) -> int:
         from services.planner import cli
 
         return cli.main(argv[1:])
+    if argv and argv[0] == "compile":
+        from services.planner import cli
+
+        return cli.compile_main(argv[1:])
     from protocol.bus import run_cli
     from services.planner import service  # the Zenoh service adapter
 

@@ -12,7 +12,9 @@ refresh (:func:`load_cached`); a cache miss compiles as numba does.  docs/planne
 from __future__ import annotations
 
 import contextlib
+import subprocess
 import sys
+import threading
 import types
 import weakref
 from collections.abc import Callable, Iterator
@@ -105,29 +107,93 @@ def _no_refresh() -> None:
     pass
 
 
-class _FirstCall:
-    """A dispatcher until its first call, which tries :func:`load_cached` and then puts the dispatcher
-    itself in its place in the namespace (later calls go straight to numba)."""
+#: called with a kernel's name after its first call returns (the ``compile`` command reports with it)
+after_first_call: Callable[[str], None] | None = None
 
-    __slots__ = ("_dispatcher", "_name", "_space")
+#: [s] longest wait for another process to compile a kernel before compiling it here
+ELSEWHERE_WAIT = 900.0
+
+
+class _FirstCall:
+    """A dispatcher until its first call, which waits if another process is compiling it
+    (:func:`compile_elsewhere`), tries :func:`load_cached` and puts the dispatcher itself in its place in
+    the namespace (later calls go straight to numba)."""
+
+    __slots__ = ("_dispatcher", "_name", "_space", "elsewhere")
 
     def __init__(self, dispatcher: Any, name: str, space: types.SimpleNamespace) -> None:
         self._dispatcher, self._name, self._space = dispatcher, name, space
+        self.elsewhere: threading.Event | None = None
 
     def __call__(self, *args: object) -> Any:
+        if self.elsewhere is not None:
+            self.elsewhere.wait(ELSEWHERE_WAIT)
         setattr(self._space, self._name, self._dispatcher)
         if load_cached(self._dispatcher, args):
-            return self._dispatcher(*args)
-        with without_unused_bindings():  # a compile: numba loads its registries, without these
-            return self._dispatcher(*args)
+            out = self._dispatcher(*args)
+        else:
+            with without_unused_bindings():  # a compile: numba loads its registries, without these
+                out = self._dispatcher(*args)
+        if after_first_call is not None:
+            after_first_call(self._name)
+        return out
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._dispatcher, name)
 
 
+def dispatcher(space: types.SimpleNamespace, name: str) -> Any:
+    """The numba dispatcher of ``name`` in a :func:`compile_module` namespace."""
+    return space.__globals__[name]
+
+
+def cached(disp: Any) -> bool:
+    """Whether numba's on-disk cache holds machine code of ``disp``'s current source for this CPU (any
+    signature; False if this numba's internals differ)."""
+    try:
+        cache = disp._cache
+        key = cache._index_key((), disp.targetctx.codegen())
+        return any(k[1:] == key[1:] for k in cache._cache_file._load_index())
+    except Exception:
+        return False
+
+
+def compile_elsewhere(space: types.SimpleNamespace, names: list[str],
+                      argv: list[str]) -> subprocess.Popen[str]:
+    """Start ``argv``, a process that compiles the kernels ``names`` into numba's cache and prints
+    ``compiled NAME ...`` after each; until it has, or has exited, a first call of one of them here waits for
+    it (then loads it from the cache, or compiles it here if the process did not)."""
+    events = {n: threading.Event() for n in names}
+    for n in names:
+        getattr(space, n).elsewhere = events[n]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, text=True)
+
+    def read() -> None:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            words = line.split()
+            if len(words) > 1 and words[0] == "compiled" and words[1] in events:
+                events[words[1]].set()
+        proc.wait()
+        for e in events.values():
+            e.set()
+
+    threading.Thread(target=read, name="kernels-elsewhere", daemon=True).start()
+    return proc
+
+
+def restrict(space: types.SimpleNamespace, module: types.ModuleType, names: list[str]) -> None:
+    """In ``space`` (:func:`compile_module` of ``module``), every kernel but ``names`` runs its plain
+    function (on the same arrays): only ``names`` are compiled on their first calls."""
+    for n in space.__kernels__:
+        if n not in names:
+            setattr(space, n, getattr(module, n))
+
+
 def compile_module(module: types.ModuleType) -> types.SimpleNamespace:
     """The compiled form of ``module``: one numba dispatcher per tagged name (compiled on first call, or
-    loaded from numba's on-disk cache), the module's other globals as they are."""
+    loaded from numba's on-disk cache), the module's other globals as they are (``__globals__``), the names
+    of its kernels in the module's order (``__kernels__``: tagged, not inlined)."""
     load_numba()
     from numba import njit
 
@@ -145,4 +211,5 @@ def compile_module(module: types.ModuleType) -> types.SimpleNamespace:
     for name, _, _ in tagged:
         setattr(out, name, _FirstCall(ns[name], name, out))
     out.__globals__ = ns
+    out.__kernels__ = tuple(name for name, _, opts in tagged if not opts.get("inline"))
     return out

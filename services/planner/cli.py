@@ -1,9 +1,14 @@
-"""The offline ``plan`` command (docs/ICD.md, "Commands").
+"""The offline ``plan`` and ``compile`` commands (docs/ICD.md, "Commands").
 
 ``python -m services.planner plan --map FILE --start X,Y[,Z] --goal X,Y[,Z] [--method paper|field] [--smooth]
 [--json] [--k-g K]`` -- cell coordinates.  Exit status: 0 path found, 3 no path exists or was found (the paper
 method trapped), 2 bad input with one line on stderr (no traceback).  ``--json`` prints one object
 ``{"reached", "path" (cells), "length" (cells), "method", "planning_ms", "error"?}``.
+
+``python -m services.planner compile [KERNEL ...] [--parent PID]`` -- compile the field's kernels (default:
+every one) into numba's on-disk cache, or load them from it; one line ``compiled NAME SECONDS s`` per kernel
+as it is ready.  ``--parent``: exit when process PID does (the planner service starts it so).  Exit status
+0, or 2 with one line on stderr for an unknown kernel (docs/planner.md, "Cold start and memory").
 """
 
 from __future__ import annotations
@@ -113,3 +118,51 @@ def main(argv: Sequence[str]) -> int:
     else:
         print(f"no path: {result.reason}")
     return EXIT_OK if result.reached else EXIT_NO_PATH
+
+
+def compile_main(argv: Sequence[str]) -> int:
+    """``compile``: fill numba's cache with the named kernels (all by default)."""
+    p = _Parser(prog="python -m services.planner compile",
+                description="Compile the field's kernels into numba's on-disk cache (or load them from it).")
+    p.add_argument("kernels", nargs="*", metavar="KERNEL", help="kernel names (default: every kernel)")
+    p.add_argument("--parent", type=int, default=None, metavar="PID", help="exit when process PID exits")
+    try:
+        args = p.parse_args(list(argv))
+    except _BadInput as exc:
+        print(f"compile: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if args.parent is not None:
+        _exit_with(args.parent)
+    from services.planner import _jit, _kernels, kernels
+
+    space = kernels.compiled()
+    unknown = [n for n in args.kernels if n not in space.__kernels__]
+    if unknown:
+        print(f"compile: error: unknown kernel {', '.join(unknown)}; the kernels are "
+              f"{', '.join(space.__kernels__)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    names = list(args.kernels or space.__kernels__)
+    _jit.restrict(space, _kernels, names)
+    t0 = time.perf_counter()
+
+    def report(name: str) -> None:
+        nonlocal t0
+        print(f"compiled {name} {time.perf_counter() - t0:.2f} s", flush=True)
+        t0 = time.perf_counter()
+
+    _jit.after_first_call = report
+    kernels.warm_up()
+    return EXIT_OK
+
+
+def _exit_with(pid: int) -> None:
+    """Exit this process (status 1) once ``pid`` is no longer its parent."""
+    import os
+    import threading
+
+    def watch() -> None:
+        while os.getppid() == pid:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()

@@ -25,6 +25,8 @@ import json
 import logging
 import math
 import os
+import subprocess
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -409,11 +411,43 @@ class PlannerService:
         self._persist()
 
 
+def warm_up(children: list[subprocess.Popen[str]]) -> None:
+    """The compiled kernels at boot (a map above ``compile_above``): numba imported, every kernel loaded
+    from numba's cache; if more than one is missing, the first (``search``: a goal needs it first) is
+    compiled here and the others by a ``compile`` process at the same time, appended to ``children``
+    (docs/planner.md, "Cold start and memory")."""
+    from services.planner import _jit
+
+    space = kernels.compiled()
+    missing = [n for n in space.__kernels__ if not _jit.cached(_jit.dispatcher(space, n))]
+    if len(missing) > 1:
+        argv = [sys.executable, "-m", "services.planner", "compile", *missing[1:],
+                "--parent", str(os.getpid())]
+        children.append(_jit.compile_elsewhere(space, missing[1:], argv))
+        log.info("compiling the kernels %s here and %s in process %d", missing[0], ", ".join(missing[1:]),
+                 children[-1].pid)
+    kernels.warm_up()
+
+
 def run(cfg: PlannerConfig, stop: object) -> int:
+    children: list[subprocess.Popen[str]] = []
     if cfg.occupancy.size > cfg.settings.compile_above:
         # a large map: compile (or load from numba's cache) the kernels while the rest boots; a goal that
         # comes first waits only for the kernels it needs (docs/planner.md, "Cold start and memory")
-        threading.Thread(target=kernels.warm_up, name="kernels-warm-up", daemon=True).start()
+        threading.Thread(target=warm_up, args=(children,), name="kernels-warm-up", daemon=True).start()
+    try:
+        return _serve(cfg, stop)
+    finally:
+        for c in list(children):
+            if c.poll() is None:
+                c.terminate()
+                try:
+                    c.wait(5.0)
+                except subprocess.TimeoutExpired:
+                    c.kill()
+
+
+def _serve(cfg: PlannerConfig, stop: object) -> int:
     with open_session(cfg.bus) as session:
         bus = Bus(session, cfg.vehicle, SERVICE, announce=False)
         svc = PlannerService(bus, cfg)
