@@ -116,17 +116,18 @@ ELSEWHERE_WAIT = 900.0
 
 class _FirstCall:
     """A dispatcher until its first call, which waits if another process is compiling it
-    (:func:`compile_elsewhere`), tries :func:`load_cached` and puts the dispatcher itself in its place in
-    the namespace (later calls go straight to numba)."""
+    (:func:`compile_elsewhere`), tries :func:`load_cached` (compiles on a miss) and puts the dispatcher
+    itself in its place in the namespace (later calls go straight to numba)."""
 
-    __slots__ = ("_dispatcher", "_name", "_space", "elsewhere")
+    __slots__ = ("_dispatcher", "_name", "_space", "elsewhere", "wait")
 
     def __init__(self, dispatcher: Any, name: str, space: types.SimpleNamespace) -> None:
         self._dispatcher, self._name, self._space = dispatcher, name, space
-        self.elsewhere: threading.Event | None = None
+        self.elsewhere: threading.Event | None = None  # set once another process has compiled it
+        self.wait = True  # wait for it (else compile here unless it is already set)
 
     def __call__(self, *args: object) -> Any:
-        if self.elsewhere is not None:
+        if self.elsewhere is not None and self.wait:
             self.elsewhere.wait(ELSEWHERE_WAIT)
         setattr(self._space, self._name, self._dispatcher)
         if load_cached(self._dispatcher, args):
@@ -158,14 +159,17 @@ def cached(disp: Any) -> bool:
         return False
 
 
-def compile_elsewhere(space: types.SimpleNamespace, names: list[str],
-                      argv: list[str]) -> subprocess.Popen[str]:
+def compile_elsewhere(space: types.SimpleNamespace, names: list[str], argv: list[str],
+                      wait: bool | Callable[[str], bool] = True) -> subprocess.Popen[str]:
     """Start ``argv``, a process that compiles the kernels ``names`` into numba's cache and prints
-    ``compiled NAME ...`` after each; until it has, or has exited, a first call of one of them here waits for
-    it (then loads it from the cache, or compiles it here if the process did not)."""
+    ``compiled NAME ...`` after each.  A first call here of one of them for which ``wait`` is true waits
+    until it has (or has exited), then loads it from the cache (or compiles it if the process did not);
+    one for which ``wait`` is false loads it if the process has compiled it already, else compiles it here
+    at once."""
     events = {n: threading.Event() for n in names}
     for n in names:
-        getattr(space, n).elsewhere = events[n]
+        first = getattr(space, n)
+        first.elsewhere, first.wait = events[n], wait(n) if callable(wait) else wait
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, text=True)
 
     def read() -> None:

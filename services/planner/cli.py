@@ -5,10 +5,11 @@
 method trapped), 2 bad input with one line on stderr (no traceback).  ``--json`` prints one object
 ``{"reached", "path" (cells), "length" (cells), "method", "planning_ms", "error"?}``.
 
-``python -m services.planner compile [KERNEL ...] [--parent PID]`` -- compile the field's kernels (default:
-every one) into numba's on-disk cache, or load them from it; one line ``compiled NAME SECONDS s`` per kernel
-as it is ready.  ``--parent``: exit when process PID does (the planner service starts it so).  Exit status
-0, or 2 with one line on stderr for an unknown kernel (docs/planner.md, "Cold start and memory").
+``python -m services.planner compile [KERNEL ...] [--parent PID] [--nice N]`` -- compile the field's
+kernels (default: every one) into numba's on-disk cache, or load them from it; one line ``compiled NAME
+SECONDS s`` per kernel as it is ready.  ``--parent``: exit when process PID does; ``--nice``: lower this
+process's priority (the planner service starts it with both).  Exit status 0, or 2 with one line on stderr
+for an unknown kernel (docs/planner.md, "Cold start and memory").
 """
 
 from __future__ import annotations
@@ -126,6 +127,7 @@ def compile_main(argv: Sequence[str]) -> int:
                 description="Compile the field's kernels into numba's on-disk cache (or load them from it).")
     p.add_argument("kernels", nargs="*", metavar="KERNEL", help="kernel names (default: every kernel)")
     p.add_argument("--parent", type=int, default=None, metavar="PID", help="exit when process PID exits")
+    p.add_argument("--nice", type=int, default=0, metavar="N", help="add N to this process's niceness")
     try:
         args = p.parse_args(list(argv))
     except _BadInput as exc:
@@ -133,6 +135,10 @@ def compile_main(argv: Sequence[str]) -> int:
         return EXIT_BAD_INPUT
     if args.parent is not None:
         _exit_with(args.parent)
+    if args.nice:
+        import os
+
+        os.nice(args.nice)
     from services.planner import _jit, _kernels, kernels
 
     space = kernels.compiled()

@@ -411,20 +411,30 @@ class PlannerService:
         self._persist()
 
 
+#: the kernels a goal needs (its search and its climb), first: compiled here unless already compiled by the
+#: warm-up's ``compile`` process
+GOAL_KERNELS = ("search", "climb")
+#: the ``compile`` process's niceness: it takes the cores the planner leaves idle
+COMPILE_NICE = 10
+
+
 def warm_up(children: list[subprocess.Popen[str]]) -> None:
     """The compiled kernels at boot (a map above ``compile_above``): numba imported, every kernel loaded
-    from numba's cache; if more than one is missing, the first (``search``: a goal needs it first) is
-    compiled here and the others by a ``compile`` process at the same time, appended to ``children``
-    (docs/planner.md, "Cold start and memory")."""
+    from numba's cache.  Kernels missing from it but the first are compiled by a ``compile`` process at
+    once (appended to ``children``; niceness :data:`COMPILE_NICE`) while this one compiles the first, so a
+    goal's second kernel may be ready when its first is; a goal never waits for that process for
+    :data:`GOAL_KERNELS` (compiled here if it has not yet), the rest of the warm-up does (docs/planner.md,
+    "Cold start and memory")."""
     from services.planner import _jit
 
     space = kernels.compiled()
     missing = [n for n in space.__kernels__ if not _jit.cached(_jit.dispatcher(space, n))]
     if len(missing) > 1:
-        argv = [sys.executable, "-m", "services.planner", "compile", *missing[1:],
-                "--parent", str(os.getpid())]
-        children.append(_jit.compile_elsewhere(space, missing[1:], argv))
-        log.info("compiling the kernels %s here and %s in process %d", missing[0], ", ".join(missing[1:]),
+        rest = missing[1:]
+        argv = [sys.executable, "-m", "services.planner", "compile", *rest, "--parent", str(os.getpid()),
+                "--nice", str(COMPILE_NICE)]
+        children.append(_jit.compile_elsewhere(space, rest, argv, wait=lambda n: n not in GOAL_KERNELS))
+        log.info("compiling the kernel %s here, %s in process %d", missing[0], ", ".join(rest),
                  children[-1].pid)
     kernels.warm_up()
 

@@ -165,3 +165,71 @@ def test_after_the_warm_up_every_field_runs_compiled() -> None:
         "print(len(kern), all(getattr(K, n).signatures for n in kern), len(inl) > 10,\n"
         "      any(getattr(K, n).signatures for n in inl))\n")
     assert out.splitlines() == ["False plain compiled True True", "8 True True False"]
+
+
+@pytest.mark.process
+def test_a_cached_kernel_loads_without_numba_registries_or_scipy() -> None:
+    """With numba's cache filled, a new process loads every kernel on its first call without numba's
+    typing / lowering registries (numba.np.arraymath never imported) nor scipy.linalg, and plans as the
+    plain form does (the length of test_a_small_map_never_imports_numba)."""
+    code = (
+        "import sys, numpy as np\n"
+        "from services.planner import kernels, _jit\n"
+        "from services.planner.field import NeuralField\n"
+        "kernels.warm_up()\n"
+        "K = kernels.compiled()\n"
+        "occ = np.zeros((30, 30), dtype=bool); occ[10:20, 5:25] = True\n"
+        "print(round(NeuralField(occ, (29, 29), compile_above=0).path_from((0, 0)).length, 6))\n"
+        "print(all(_jit.dispatcher(K, n).stats.cache_hits for n in K.__kernels__),\n"
+        "      'numba.np.arraymath' in sys.modules, 'scipy.linalg' in sys.modules)\n")
+    run_python(code)  # fills the cache if this tree's kernels changed
+    assert run_python(code).splitlines() == ["50.384776", "True False False"]
+
+
+def run_command(args: list[str], env: dict[str, str]) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "services.planner", *args], cwd=ROOT, capture_output=True,
+                          text=True, timeout=600, env=env)
+
+
+def fresh_cache_env(tmp_path) -> dict[str, str]:
+    import os
+
+    return {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba"), "PYTHONPATH": str(ROOT)}
+
+
+@pytest.mark.process
+def test_the_compile_command_fills_the_cache_with_the_named_kernels(tmp_path) -> None:
+    env = fresh_cache_env(tmp_path)
+    r = run_command(["compile", "along_max"], env)
+    assert r.returncode == 0, r.stderr
+    assert [line.split()[:2] for line in r.stdout.splitlines()] == [["compiled", "along_max"]]
+    r = subprocess.run([sys.executable, "-c", "from services.planner import kernels, _jit\n"
+                        "K = kernels.compiled()\n"
+                        "print(sorted(n for n in K.__kernels__ if _jit.cached(_jit.dispatcher(K, n))))"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=300, env=env)
+    assert r.stdout.strip() == "['along_max']", r.stderr
+    r = run_command(["compile", "along_max", "nope"], env)
+    assert r.returncode == 2 and r.stdout == ""
+    err = r.stderr.strip().splitlines()
+    assert len(err) == 1 and "unknown kernel nope" in err[0] and "search" in err[0], err
+
+
+@pytest.mark.process
+def test_the_service_warm_up_compiles_search_here_and_the_rest_in_a_compile_process(tmp_path) -> None:
+    """An empty cache: the planner's warm-up compiles the first kernel (search) itself while a ``compile``
+    process compiles the others; it loads those from the cache (a hit each, never compiled here) but for
+    the goal's climb, which it compiles itself if that process has not yet."""
+    code = ("from services.planner import kernels, _jit\n"
+            "from services.planner.service import GOAL_KERNELS, warm_up\n"
+            "children = []\n"
+            "warm_up(children)\n"
+            "K = kernels.compiled()\n"
+            "st = {n: _jit.dispatcher(K, n).stats for n in K.__kernels__}\n"
+            "print(len(children), children[0].wait(), kernels.status())\n"
+            "miss = {n for n, s in st.items() if s.cache_misses}\n"
+            "print('search' in miss, miss <= set(GOAL_KERNELS))\n"
+            "print(all(s.cache_hits for n, s in st.items() if n not in GOAL_KERNELS))\n")
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=900,
+                       env=fresh_cache_env(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().splitlines() == ["1 0 compiled", "True True", "True"], r.stderr
