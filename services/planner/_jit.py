@@ -12,9 +12,7 @@ refresh (:func:`load_cached`); a cache miss compiles as numba does.  docs/planne
 from __future__ import annotations
 
 import contextlib
-import subprocess
 import sys
-import threading
 import types
 import weakref
 from collections.abc import Callable, Iterator
@@ -116,14 +114,14 @@ ELSEWHERE_WAIT = 900.0
 
 class _FirstCall:
     """A dispatcher until its first call, which waits if another process is compiling it
-    (:func:`compile_elsewhere`), tries :func:`load_cached` (compiles on a miss) and puts the dispatcher
-    itself in its place in the namespace (later calls go straight to numba)."""
+    (``services.planner.service.compile_elsewhere``), tries :func:`load_cached` (compiles on a miss) and
+    puts the dispatcher itself in its place in the namespace (later calls go straight to numba)."""
 
     __slots__ = ("_dispatcher", "_name", "_space", "elsewhere", "wait")
 
     def __init__(self, dispatcher: Any, name: str, space: types.SimpleNamespace) -> None:
         self._dispatcher, self._name, self._space = dispatcher, name, space
-        self.elsewhere: threading.Event | None = None  # set once another process has compiled it
+        self.elsewhere: Any = None  # a threading.Event set once another process has compiled it
         self.wait = True  # wait for it (else compile here unless it is already set)
 
     def __call__(self, *args: object) -> Any:
@@ -157,33 +155,6 @@ def cached(disp: Any) -> bool:
         return any(k[1:] == key[1:] for k in cache._cache_file._load_index())
     except Exception:
         return False
-
-
-def compile_elsewhere(space: types.SimpleNamespace, names: list[str], argv: list[str],
-                      wait: bool | Callable[[str], bool] = True) -> subprocess.Popen[str]:
-    """Start ``argv``, a process that compiles the kernels ``names`` into numba's cache and prints
-    ``compiled NAME ...`` after each.  A first call here of one of them for which ``wait`` is true waits
-    until it has (or has exited), then loads it from the cache (or compiles it if the process did not);
-    one for which ``wait`` is false loads it if the process has compiled it already, else compiles it here
-    at once."""
-    events = {n: threading.Event() for n in names}
-    for n in names:
-        first = getattr(space, n)
-        first.elsewhere, first.wait = events[n], wait(n) if callable(wait) else wait
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, text=True)
-
-    def read() -> None:
-        assert proc.stdout is not None
-        for line in proc.stdout:
-            words = line.split()
-            if len(words) > 1 and words[0] == "compiled" and words[1] in events:
-                events[words[1]].set()
-        proc.wait()
-        for e in events.values():
-            e.set()
-
-    threading.Thread(target=read, name="kernels-elsewhere", daemon=True).start()
-    return proc
 
 
 def restrict(space: types.SimpleNamespace, module: types.ModuleType, names: list[str]) -> None:

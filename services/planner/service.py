@@ -29,8 +29,10 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -411,6 +413,33 @@ class PlannerService:
         self._persist()
 
 
+def compile_elsewhere(space: SimpleNamespace, names: list[str], argv: list[str],
+                      wait: bool | Callable[[str], bool] = True) -> subprocess.Popen[str]:
+    """Start ``argv``, a process that compiles the kernels ``names`` into numba's cache and prints
+    ``compiled NAME ...`` after each.  A first call here of one of them for which ``wait`` is true waits
+    until it has (or has exited), then loads it from the cache (or compiles it if the process did not);
+    one for which ``wait`` is false loads it if the process has compiled it already, else compiles it here
+    at once."""
+    events = {n: threading.Event() for n in names}
+    for n in names:
+        first = getattr(space, n)
+        first.elsewhere, first.wait = events[n], wait(n) if callable(wait) else wait
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, text=True)
+
+    def read() -> None:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            words = line.split()
+            if len(words) > 1 and words[0] == "compiled" and words[1] in events:
+                events[words[1]].set()
+        proc.wait()
+        for e in events.values():
+            e.set()
+
+    threading.Thread(target=read, name="kernels-elsewhere", daemon=True).start()
+    return proc
+
+
 #: the kernels a goal needs (its search and its climb), first: compiled here unless already compiled by the
 #: warm-up's ``compile`` process
 GOAL_KERNELS = ("search", "climb")
@@ -433,7 +462,7 @@ def warm_up(children: list[subprocess.Popen[str]]) -> None:
         rest = missing[1:]
         argv = [sys.executable, "-m", "services.planner", "compile", *rest, "--parent", str(os.getpid()),
                 "--nice", str(COMPILE_NICE)]
-        children.append(_jit.compile_elsewhere(space, rest, argv, wait=lambda n: n not in GOAL_KERNELS))
+        children.append(compile_elsewhere(space, rest, argv, wait=lambda n: n not in GOAL_KERNELS))
         log.info("compiling the kernel %s here, %s in process %d", missing[0], ", ".join(rest),
                  children[-1].pid)
     kernels.warm_up()
