@@ -9,7 +9,9 @@ fresh clone after ``pip install -e .``).  numba's cache then lives in the copy's
 next to the sources, so the first run is a fresh install and the second on the same copy a warm start.  A
 navigation publisher puts the vehicle at the start at 20 Hz from before the process starts; once the planner
 announces itself one goal is sent.  Measured: the time from ``Popen`` to the planner's presence and to its
-first Plan of the goal; VmRSS when it is up (idle) and VmRSS / VmHWM after the plan (/proc/PID/status), and
+first Plan of the goal, and the planner's CPU time by then (utime + stime: less sensitive to a shared
+machine's load; a ``compile`` process it starts is not counted); VmRSS when it is up (idle) and VmRSS / VmHWM
+after the plan (/proc/PID/status), and
 for a map above ``compile_above`` again once its status says ``kernels: compiled``.  Maps: the demo scenario
 (30 x 30 cells: the plain kernels, numba never loaded) and a ``--size`` square map with 20 % random 3 x 3
 blocks (the compiled kernels).  The README's demo (``deploy.launch``): peak VmRSS and CPU of each process.
@@ -93,6 +95,15 @@ def child_env(tree: Path) -> dict[str, str]:
     return env
 
 
+def cpu_seconds(pid: int) -> float:
+    """utime + stime of ``pid`` [s] (/proc/PID/stat; its children not included); NaN if gone."""
+    try:
+        f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return float("nan")
+
+
 def llvm_mapped(pid: int) -> bool:
     """Whether numba's LLVM (llvmlite's shared library) is mapped into ``pid``."""
     try:
@@ -163,6 +174,7 @@ class Bench:
                     return next((t for t, pl in plans if pl.goal_id == "first"), None)
             out["plan_s"] = wait_for(planned, timeout, "the first plan", period=0.005) - t0
             out["planned"] = proc_status(p.pid)
+            out["plan_cpu_s"] = cpu_seconds(p.pid)  # less sensitive than plan_s to a shared machine's load
             if wait_compiled:
                 def compiled() -> bool:
                     st = query_status(self.session, vehicle, "planner", timeout=2.0)
@@ -348,7 +360,8 @@ def run(repeats: int = 2, size: int = 1000, quick: bool = False,
                 for state in ("fresh", "warm"):
                     k += 1
                     r = b.run(clone, f"cold{k}", args, start, goal, wait)
-                    log(f"{name} {state} #{i + 1}: up {r['up_s']:.2f} s, plan {r['plan_s']:.2f} s, "
+                    log(f"{name} {state} #{i + 1}: up {r['up_s']:.2f} s, plan {r['plan_s']:.2f} s "
+                        f"(planner CPU {r['plan_cpu_s']:.2f} s), "
                         f"RSS idle {r['idle'].get('VmRSS', 0):.0f} MiB, after the plan "
                         f"{r['planned'].get('VmRSS', 0):.0f} MiB (HWM {r['planned'].get('VmHWM', 0):.0f}), "
                         f"kernels {r['kernels']}, LLVM mapped {r['llvm']}"
@@ -363,7 +376,8 @@ def run(repeats: int = 2, size: int = 1000, quick: bool = False,
                 rows.append(Row(NAME, f"{name}: planner process start -> first Plan, {what}, "
                                 f"median of {len(rs)}",
                                 t, "s", f"<= {limit:g}", note=f"{verdict(t, limit)}; up (presence) "
-                                f"{statistics.median(r['up_s'] for r in rs):.2f} s; kernels "
+                                f"{statistics.median(r['up_s'] for r in rs):.2f} s; planner CPU to the plan "
+                                f"{statistics.median(r['plan_cpu_s'] for r in rs):.2f} s; kernels "
                                 f"{rs[-1]['kernels']}"))
             rs = runs["warm"] + runs["fresh"]
             rows.append(Row(NAME, f"{name}: planner VmRSS idle (up) / after the first plan",
