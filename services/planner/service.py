@@ -449,22 +449,23 @@ COMPILE_NICE = 10
 
 def warm_up(children: list[subprocess.Popen[str]]) -> None:
     """The compiled kernels at boot (a map above ``compile_above``): numba imported, every kernel loaded
-    from numba's cache.  Kernels missing from it but the first are compiled by a ``compile`` process at
-    once (appended to ``children``; niceness :data:`COMPILE_NICE`) while this one compiles the first, so a
-    goal's second kernel may be ready when its first is; a goal never waits for that process for
-    :data:`GOAL_KERNELS` (compiled here if it has not yet), the rest of the warm-up does (docs/planner.md,
-    "Cold start and memory")."""
+    from numba's cache.  Of the kernels missing from it, this process compiles the first of
+    :data:`GOAL_KERNELS` (a goal needs it first) and a ``compile`` process (appended to ``children``;
+    niceness :data:`COMPILE_NICE`) the others at the same time, so a goal's second kernel may be ready when
+    its first is; a goal never waits for that process for a goal kernel (compiled here if it is not there
+    yet), the rest of the warm-up does (docs/planner.md, "Cold start and memory")."""
     from services.planner import _jit
 
     space = kernels.compiled()
     missing = [n for n in space.__kernels__ if not _jit.cached(_jit.dispatcher(space, n))]
-    if len(missing) > 1:
-        rest = missing[1:]
+    here = [n for n in missing if n in GOAL_KERNELS][:1]
+    rest = [n for n in missing if n not in here]
+    if rest:
         argv = [sys.executable, "-m", "services.planner", "compile", *rest, "--parent", str(os.getpid()),
                 "--nice", str(COMPILE_NICE)]
         children.append(compile_elsewhere(space, rest, argv, wait=lambda n: n not in GOAL_KERNELS))
-        log.info("compiling the kernel %s here, %s in process %d", missing[0], ", ".join(rest),
-                 children[-1].pid)
+        log.info("compiling the kernels %s in process %d%s", ", ".join(rest), children[-1].pid,
+                 f", {here[0]} here" if here else "")
     kernels.warm_up()
 
 
