@@ -414,17 +414,23 @@ class PlannerService:
 
 
 def compile_elsewhere(space: SimpleNamespace, names: list[str], argv: list[str],
-                      wait: bool | Callable[[str], bool] = True) -> subprocess.Popen[str]:
+                      wait: bool | Callable[[str], bool] = True) -> subprocess.Popen[str] | None:
     """Start ``argv``, a process that compiles the kernels ``names`` into numba's cache and prints
     ``compiled NAME ...`` after each.  A first call here of one of them for which ``wait`` is true waits
     until it has (or has exited), then loads it from the cache (or compiles it if the process did not);
     one for which ``wait`` is false loads it if the process has compiled it already, else compiles it here
-    at once."""
+    at once.  None (nothing waits) if the process cannot be started."""
     events = {n: threading.Event() for n in names}
     for n in names:
         first = getattr(space, n)
         first.elsewhere, first.wait = events[n], wait(n) if callable(wait) else wait
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, text=True)
+    try:
+        proc = subprocess.Popen(argv, stdout=subprocess.PIPE, text=True)
+    except OSError as exc:
+        log.warning("cannot start %s (%s): compiling every kernel here", argv[:4], exc)
+        for e in events.values():
+            e.set()
+        return None
 
     def read() -> None:
         assert proc.stdout is not None
@@ -463,9 +469,11 @@ def warm_up(children: list[subprocess.Popen[str]]) -> None:
     if rest:
         argv = [sys.executable, "-m", "services.planner", "compile", *rest, "--parent", str(os.getpid()),
                 "--nice", str(COMPILE_NICE)]
-        children.append(compile_elsewhere(space, rest, argv, wait=lambda n: n not in GOAL_KERNELS))
-        log.info("compiling the kernels %s in process %d%s", ", ".join(rest), children[-1].pid,
-                 f", {here[0]} here" if here else "")
+        child = compile_elsewhere(space, rest, argv, wait=lambda n: n not in GOAL_KERNELS)
+        if child is not None:
+            children.append(child)
+            log.info("compiling the kernels %s in process %d%s", ", ".join(rest), child.pid,
+                     f", {here[0]} here" if here else "")
     kernels.warm_up()
 
 

@@ -233,3 +233,11 @@ def test_the_service_warm_up_compiles_search_here_and_the_rest_in_a_compile_proc
                        env=fresh_cache_env(tmp_path))
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip().splitlines() == ["1 0 compiled", "True True", "True"], r.stderr
+
+
+def test_a_compile_process_that_cannot_start_leaves_no_kernel_waiting() -> None:
+    from services.planner import kernels, service
+
+    space = kernels.compiled()
+    assert service.compile_elsewhere(space, ["invalidate"], [str(ROOT / "no-such-python")]) is None
+    assert space.invalidate.elsewhere.is_set()  # its first call compiles (or loads) here at once
