@@ -25,10 +25,14 @@ import json
 import logging
 import math
 import os
+import subprocess
+import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -409,11 +413,89 @@ class PlannerService:
         self._persist()
 
 
+def compile_elsewhere(space: SimpleNamespace, names: list[str], argv: list[str],
+                      wait: bool | Callable[[str], bool] = True) -> subprocess.Popen[str] | None:
+    """Start ``argv``, a process that compiles the kernels ``names`` into numba's cache and prints
+    ``compiled NAME ...`` after each.  A first call here of one of them for which ``wait`` is true waits
+    until it has (or has exited), then loads it from the cache (or compiles it if the process did not);
+    one for which ``wait`` is false loads it if the process has compiled it already, else compiles it here
+    at once.  None (nothing waits) if the process cannot be started."""
+    events = {n: threading.Event() for n in names}
+    for n in names:
+        first = getattr(space, n)
+        first.elsewhere, first.wait = events[n], wait(n) if callable(wait) else wait
+    try:
+        proc = subprocess.Popen(argv, stdout=subprocess.PIPE, text=True)
+    except OSError as exc:
+        log.warning("cannot start %s (%s): compiling every kernel here", argv[:4], exc)
+        for e in events.values():
+            e.set()
+        return None
+
+    def read() -> None:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            words = line.split()
+            if len(words) > 1 and words[0] == "compiled" and words[1] in events:
+                events[words[1]].set()
+        proc.wait()
+        for e in events.values():
+            e.set()
+
+    threading.Thread(target=read, name="kernels-elsewhere", daemon=True).start()
+    return proc
+
+
+#: the kernels a goal needs (its search and its climb), first: compiled here unless already compiled by the
+#: warm-up's ``compile`` process
+GOAL_KERNELS = ("search", "climb")
+#: the ``compile`` process's niceness: it takes the cores the planner leaves idle
+COMPILE_NICE = 10
+
+
+def warm_up(children: list[subprocess.Popen[str]]) -> None:
+    """The compiled kernels at boot (a map above ``compile_above``): numba imported, every kernel loaded
+    from numba's cache.  Of the kernels missing from it, this process compiles the first of
+    :data:`GOAL_KERNELS` (a goal needs it first) and a ``compile`` process (appended to ``children``;
+    niceness :data:`COMPILE_NICE`) the others at the same time, so a goal's second kernel may be ready when
+    its first is; a goal never waits for that process for a goal kernel (compiled here if it is not there
+    yet), the rest of the warm-up does (docs/planner.md, "Cold start and memory")."""
+    from services.planner import _jit
+
+    space = kernels.compiled()
+    missing = [n for n in space.__kernels__ if not _jit.cached(_jit.dispatcher(space, n))]
+    here = [n for n in missing if n in GOAL_KERNELS][:1]
+    rest = [n for n in missing if n not in here]
+    if rest:
+        argv = [sys.executable, "-m", "services.planner", "compile", *rest, "--parent", str(os.getpid()),
+                "--nice", str(COMPILE_NICE)]
+        child = compile_elsewhere(space, rest, argv, wait=lambda n: n not in GOAL_KERNELS)
+        if child is not None:
+            children.append(child)
+            log.info("compiling the kernels %s in process %d%s", ", ".join(rest), child.pid,
+                     f", {here[0]} here" if here else "")
+    kernels.warm_up()
+
+
 def run(cfg: PlannerConfig, stop: object) -> int:
+    children: list[subprocess.Popen[str]] = []
     if cfg.occupancy.size > cfg.settings.compile_above:
         # a large map: compile (or load from numba's cache) the kernels while the rest boots; a goal that
         # comes first waits only for the kernels it needs (docs/planner.md, "Cold start and memory")
-        threading.Thread(target=kernels.warm_up, name="kernels-warm-up", daemon=True).start()
+        threading.Thread(target=warm_up, args=(children,), name="kernels-warm-up", daemon=True).start()
+    try:
+        return _serve(cfg, stop)
+    finally:
+        for c in list(children):
+            if c.poll() is None:
+                c.terminate()
+                try:
+                    c.wait(5.0)
+                except subprocess.TimeoutExpired:
+                    c.kill()
+
+
+def _serve(cfg: PlannerConfig, stop: object) -> int:
     with open_session(cfg.bus) as session:
         bus = Bus(session, cfg.vehicle, SERVICE, announce=False)
         svc = PlannerService(bus, cfg)
