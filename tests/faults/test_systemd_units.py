@@ -113,6 +113,14 @@ def test_execstart_runs_a_module_with_options_it_knows(name):
                                text=True, timeout=60).stdout
     for opt in (a for a in argv[3:] if a.startswith("--")):
         assert opt in help_text, f"{module} has no option {opt}"
+    for pre in all_values(name, "Service", "ExecStartPre"):  # "-": its failure does not stop the start
+        pre_argv = shlex.split(pre.removeprefix("-"))
+        assert pre_argv[:3] == [VENV_PYTHON, "-m", module], pre
+        res = subprocess.run([sys.executable, "-m", module, pre_argv[3], "--help"], cwd=ROOT,
+                             capture_output=True, text=True, timeout=60)
+        assert res.returncode == 0, res.stderr
+        for opt in (a for a in pre_argv[4:] if a.startswith("--")):
+            assert opt in res.stdout, f"{module} {pre_argv[3]} has no option {opt}"
     env = {v.split("=", 1)[0] for v in all_values(name, "Service", "Environment")}
     for var in re.findall(r"\$\{(\w+)\}", " ".join(argv)):
         assert var in env, f"${{{var}}} has no default Environment= in uuv-{name}.service"
