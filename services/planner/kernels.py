@@ -3,8 +3,9 @@
 The kernels (``services.planner._kernels``) are one source in two forms with the same semantics and the same
 results: run as written (no numba imported, no compilation, no LLVM in memory; about 100x slower per settled
 cell) or compiled by numba (``_jit.compile_module``; a first compile takes seconds, loading numba's on-disk
-cache about half a second in a new process, and numba with LLVM takes about 100 MiB).  A field of a map of more than
-``compile_above`` cells uses the compiled form, which is built (and numba imported) on that first use; a map
+cache about half a second in a new process, and numba with LLVM takes about 100 MiB).  A field of a map of
+more than ``compile_above`` cells uses the compiled form, which is built (and numba imported) on that first
+use; a map
 of at most that many cells uses the plain form unless a warm-up (:func:`warm_up`, e.g. in a background thread
 started at boot by the planner service) has compiled every kernel already.  The threshold, its measurement
 and the memory it saves: docs/planner.md, "Cold start and memory".
