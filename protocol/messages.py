@@ -140,7 +140,11 @@ def check_vec(name: str, value: Any, dims: tuple[int, ...] = (2, 3), *, bound: f
         )
     if len(value) not in dims:
         raise _fail(name, f"expected {' or '.join(map(str, dims))} coordinates, got {len(value)}")
-    return tuple(check_float(f"{name}[{i}]", v, lo=-bound, hi=bound) for i, v in enumerate(value))
+    out = []
+    for i, v in enumerate(value):  # a float in range (NaN and inf fail the comparison) as is: no name built
+        out.append(v if type(v) is float and -bound <= v <= bound
+                   else check_float(f"{name}[{i}]", v, lo=-bound, hi=bound))
+    return tuple(out)
 
 
 def check_str(name: str, value: Any, *, max_len: int = MAX_ID_LEN) -> str:
@@ -220,8 +224,8 @@ class Message:
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {"schema": SCHEMA}
-        for f in fields(self):
-            out[f.name] = _plain(getattr(self, f.name))
+        for name in _names(type(self)):
+            out[name] = _plain(getattr(self, name))
         return out
 
     @classmethod
@@ -234,10 +238,7 @@ class Message:
         if schema != SCHEMA:
             raise ProtocolError(f"field 'schema': this service speaks schema {SCHEMA}, got {schema!r}",
                                 field="schema")
-        kwargs: dict[str, Any] = {}
-        for f in fields(cls):
-            if f.name in d:
-                kwargs[f.name] = d[f.name]
+        kwargs = {name: d[name] for name in _names(cls) if name in d}
         try:
             return cls(**kwargs)
         except TypeError as exc:  # missing required field
@@ -255,7 +256,28 @@ def _required(f: Any) -> bool:
     return bool(f.default is MISSING and f.default_factory is MISSING)
 
 
+_FIELD_NAMES: dict[type, tuple[str, ...]] = {}
+
+
+def _names(cls: type) -> tuple[str, ...]:
+    """The field names of a message class (``dataclasses.fields`` once per class: it is not free)."""
+    names = _FIELD_NAMES.get(cls)
+    if names is None:
+        names = _FIELD_NAMES[cls] = tuple(f.name for f in fields(cls))
+    return names
+
+
+#: values that are their own wire form (checked by exact type: an Enum member of a str or int
+#: Enum is not one of them)
+_SCALARS = frozenset({float, int, str, bool, type(None)})
+
+
 def _plain(v: Any) -> Any:
+    t = type(v)
+    if t in _SCALARS:
+        return v
+    if t is tuple:
+        return [x if type(x) in _SCALARS else _plain(x) for x in v]
     if isinstance(v, Enum):
         return v.value
     if isinstance(v, tuple):

@@ -265,6 +265,21 @@ class DragFit:
     def in_use(self) -> Array:
         return np.array([ax.in_use() for ax in self._axes])
 
+    def terms(self) -> tuple[tuple[bool, float, float, float], ...]:
+        """Per axis ``(in_use, k, bias, sigma_rel)`` as :meth:`in_use`, :meth:`k`, :meth:`bias` and
+        :meth:`sigma_rel` give them, in one pass (the thrust model asks for them every sample);
+        ``k``, ``bias`` and ``sigma_rel`` are the model's k, 0 and NaN on an axis not in use."""
+        out = []
+        lo, hi = self.cfg.bounds
+        for ax in self._axes:
+            fit = ax.fit
+            if fit is None or not ax.in_use():
+                out.append((False, ax.model_k, 0.0, math.nan))
+                continue
+            k = min(max(fit.k, lo * ax.model_k), hi * ax.model_k)
+            out.append((True, k, fit.b, max(fit.rel_se, self.cfg.rel_floor)))
+        return tuple(out)
+
     def k(self) -> Array:
         """[N/(m/s)^2] per axis: the fit's where it is in use, the model's elsewhere."""
         return np.array([a.k if a.state == IN_USE else a.model_k for a in self.axes()])

@@ -162,7 +162,7 @@ class CurrentFilter:
             raise FilterInputError(f"{name} must be {self.ndim} numbers, got {v!r:.60}") from exc
         if a.shape != (self.ndim,):
             raise FilterInputError(f"{name} must have {self.ndim} components, got shape {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             raise FilterInputError(f"{name} must be finite, got {a.tolist()}")
         return a
 
@@ -177,7 +177,13 @@ class CurrentFilter:
         if a.shape != (self.ndim, self.ndim) or not np.all(np.isfinite(a)):
             raise FilterInputError(f"{name} must be a finite {self.ndim} x {self.ndim} matrix, "
                                    f"got shape {a.shape}")
-        if not np.allclose(a, a.T, atol=1e-12) or float(np.linalg.eigvalsh(a).min()) < -1e-12:
+        m = a.tolist()
+        n = self.ndim
+        # np.allclose(a, a.T, atol=1e-12) and min eigenvalue >= -1e-12, without numpy's overhead
+        # on a 2 x 2 / 3 x 3 (every sample): a + 1e-12 I positive definite suffices, else eigvalsh
+        symmetric = all(abs(m[i][j] - m[j][i]) <= 1e-12 + 1e-5 * abs(m[j][i])
+                        for i in range(n) for j in range(n))
+        if not symmetric or not (_definite(m, 1e-12) or float(np.linalg.eigvalsh(a).min()) >= -1e-12):
             raise FilterInputError(f"{name} must be symmetric positive semi-definite")
         return a
 
@@ -199,6 +205,9 @@ class CurrentFilter:
     def _bound(self, P: Array) -> Array:
         """Symmetric, eigenvalues clipped to [p_min, sigma0^2]."""
         P = 0.5 * (P + P.T)
+        m = P.tolist()
+        if _definite(m, -self.p_min) and _definite([[-x for x in row] for row in m], self.p_max):
+            return P  # every eigenvalue inside (p_min, p_max) already: the clip would change nothing
         w, V = np.linalg.eigh(P)
         w = np.clip(w, self.p_min, self.p_max)
         return np.asarray((V * w) @ V.T)
@@ -333,3 +342,21 @@ class CurrentFilter:
         if self.last_accepted is None:
             return math.inf
         return max(0.0, float(now) - self.last_accepted)
+
+
+def _definite(m: list[list[float]], shift: float) -> bool:
+    """Whether the symmetric 2 x 2 or 3 x 3 ``m + shift I`` is positive definite (its leading
+    principal minors are positive: Sylvester's criterion)."""
+    a = m[0][0] + shift
+    if not a > 0.0:
+        return False
+    d = m[1][1] + shift
+    minor2 = a * d - m[0][1] * m[1][0]
+    if not minor2 > 0.0:
+        return False
+    if len(m) == 2:
+        return True
+    e = m[2][2] + shift
+    det = (a * (d * e - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * e - m[1][2] * m[2][0])
+           + m[0][2] * (m[1][0] * m[2][1] - d * m[2][0]))
+    return det > 0.0

@@ -129,6 +129,14 @@ class SourceSelector:
         self.cfg = cfg or SourceConfig()
         self._dz = deadzone_speed(self.cfg.model)
         self._k = np.asarray(self.cfg.model.drag, dtype=float)
+        # the thrust model's constants as floats: its balance runs on every sample (plain floats:
+        # numpy on 3-vectors costs more than the arithmetic, docs/performance.md "Onboard CPU")
+        model = self.cfg.model
+        self._dirs = tuple(tuple(float(x) for x in d) for d in model.frame.directions)
+        self._absdirs = tuple(tuple(abs(x) for x in d) for d in self._dirs)
+        self._kf = tuple(float(x) for x in model.drag)
+        self._biasf = tuple(float(x) for x in model.bias)
+        self._dz2 = tuple(float(x) ** 2 / 3.0 for x in self._dz)
         self.fit = fit  # its refused samples counted, the last reason kept
         self.fit_refused = 0
         self.fit_error: str | None = None
@@ -196,15 +204,34 @@ class SourceSelector:
     def _balance(self, pwm: list[float], att: Array, a_ned: Array) -> tuple[Array, Array, Array, Array]:
         """Body -> NED rotation, body acceleration [m/s^2], the drag's force ``F_thrust - bias - mass a``
         [N] and, per body axis, whether a thruster pushing along it sits inside its deadzone."""
-        model = self.cfg.model
-        rot = tm.rotation(float(att[0]), float(att[1]), float(att[2]))
-        a3 = np.zeros(3)
-        a3[: a_ned.shape[0]] = a_ned
-        a_body = rot.T @ a3
-        f = tm.body_force(pwm, model) - np.asarray(model.bias) - self.cfg.mass * a_body
-        t = model.thrust
-        in_dz = np.array([(t.deadzone[0] <= p <= t.deadzone[1]) and p != t.neutral for p in pwm])
-        pushes = np.abs(model.frame.directions[in_dz]).sum(axis=0) > 0.0 if in_dz.any() else np.zeros(3, bool)
+        rot, a_body, f, pushes = self._balance_f(pwm, att, a_ned)
+        return np.array(rot), np.array(a_body), np.array(f), np.array(pushes)
+
+    def _balance_f(self, pwm: list[float], att: Array, a_ned: Array
+                   ) -> tuple[tuple[tuple[float, float, float], ...], list[float], list[float], list[bool]]:
+        """:meth:`_balance` in plain floats: rotation rows, body acceleration, force, deadzone axes."""
+        t = self.cfg.model.thrust
+        roll, pitch, yaw = float(att[0]), float(att[1]), float(att[2])
+        cr, sr = math.cos(roll), math.sin(roll)
+        cp, sp = math.cos(pitch), math.sin(pitch)
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        rot = ((cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr),
+               (sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr),
+               (-sp, cp * sr, cp * cr))
+        a3 = [float(x) for x in a_ned] + [0.0] * (3 - a_ned.shape[0])
+        a_body = [rot[0][j] * a3[0] + rot[1][j] * a3[1] + rot[2][j] * a3[2] for j in range(3)]
+        fx = fy = fz = 0.0
+        pushes = [False, False, False]
+        lo, hi = t.deadzone
+        for p, d, ad in zip(pwm, self._dirs, self._absdirs, strict=True):
+            th = t.thrust(p)
+            fx += th * d[0]
+            fy += th * d[1]
+            fz += th * d[2]
+            if lo <= p <= hi and p != t.neutral:
+                pushes = [pushes[j] or ad[j] > 0.0 for j in range(3)]
+        m, b = self.cfg.mass, self._biasf
+        f = [fx - b[0] - m * a_body[0], fy - b[1] - m * a_body[1], fz - b[2] - m * a_body[2]]
         return rot, a_body, f, pushes
 
     def _feed(self, now: float, pwm: list[float], att: Array, a_ned: Array, v_ned: Array) -> None:
@@ -222,27 +249,47 @@ class SourceSelector:
     def _thrust(self, pwm: list[float], att: Array, a_ned: Array) -> tuple[Array, Array, Array]:
         """Thrust-model velocity NED [m/s] (3), its covariance and its systematic covariance (3 x 3).
         On the axes where the drag fit is in use its ``k`` replaces the model's and its own relative
-        error (``DragFit.sigma_rel``) ``force_rel_sigma`` in the systematic term (docs/currents.md)."""
+        error (``DragFit.sigma_rel``) ``force_rel_sigma`` in the systematic term (docs/currents.md).
+        Plain floats per axis (the same arithmetic as :func:`systematic_covariance`)."""
         model, c = self.cfg.model, self.cfg
-        rot, a_body, f, dz = self._balance(pwm, att, a_ned)
-        k, rel = self._k, np.full(3, c.force_rel_sigma)
+        rot, a_body, f, dz = self._balance_f(pwm, att, a_ned)
+        k, rel = list(self._kf), [c.force_rel_sigma] * 3
         if self.fit is not None:
-            use = self.fit.in_use()
-            k = np.where(use, self.fit.k(), self._k)
-            f = f - self.fit.bias()
-            rel = np.where(use, np.nan_to_num(self.fit.sigma_rel()), rel)
-        u = np.sign(f) * np.sqrt(np.abs(f) / k)
-        du = np.minimum(c.mass * np.abs(a_body) / (2.0 * k * np.maximum(np.abs(u), 1e-9)),
-                        np.sqrt(c.mass * np.abs(a_body) / k))
-        var = c.thrust_sigma ** 2 + (c.accel_share * du) ** 2
-        if dz.any():
-            var = var + np.where(dz, self._dz ** 2 / 3.0, 0.0)
-        extra: Array | float = 0.0
+            for j, (use, kj, bj, sj) in enumerate(self.fit.terms()):
+                f[j] -= bj
+                if use:
+                    k[j], rel[j] = kj, 0.0 if math.isnan(sj) else sj
+        extra = [0.0, 0.0, 0.0]
         if c.thruster_rel_sigma > 0.0:
-            thrusts = np.abs([model.thrust.thrust(p) for p in pwm])
-            extra = c.thruster_rel_sigma * (thrusts @ np.abs(model.frame.directions))
-        sys_var = systematic_covariance(f, u, k, rel, c.force_sigma, extra)
-        return rot @ u, rot @ np.diag(var) @ rot.T, rot @ np.diag(sys_var) @ rot.T
+            for p, ad in zip(pwm, self._absdirs, strict=True):
+                th = abs(model.thrust.thrust(p))
+                for j in range(3):
+                    extra[j] += th * ad[j]
+            extra = [c.thruster_rel_sigma * e for e in extra]
+        u, var, sys_var = [0.0] * 3, [0.0] * 3, [0.0] * 3
+        for j in range(3):
+            fj, kj = f[j], k[j]
+            uj = math.copysign(math.sqrt(abs(fj) / kj), fj) if fj != 0.0 else 0.0
+            u[j] = uj
+            ma = c.mass * abs(a_body[j])
+            du = min(ma / (2.0 * kj * max(abs(uj), 1e-9)), math.sqrt(ma / kj))
+            var[j] = c.thrust_sigma ** 2 + (c.accel_share * du) ** 2 + (self._dz2[j] if dz[j] else 0.0)
+            df = rel[j] * abs(fj) + c.force_sigma + extra[j]
+            ds = min(df / (2.0 * kj * max(abs(uj), 1e-9)), math.sqrt(df / kj))
+            sys_var[j] = ds * ds
+        v = [rot[i][0] * u[0] + rot[i][1] * u[1] + rot[i][2] * u[2] for i in range(3)]
+        return np.array(v), _rotate_diag(rot, var), _rotate_diag(rot, sys_var)
+
+
+def _rotate_diag(rot: tuple[tuple[float, float, float], ...], d: list[float]) -> Array:
+    """``rot @ diag(d) @ rot.T`` (3 x 3), symmetric by construction."""
+    out = np.empty((3, 3))
+    for i in range(3):
+        ri = rot[i]
+        for j in range(i, 3):
+            rj = rot[j]
+            out[i, j] = out[j, i] = ri[0] * d[0] * rj[0] + ri[1] * d[1] * rj[1] + ri[2] * d[2] * rj[2]
+    return out
 
 
 #: [s] a DVL water track older than this is not used (the A50 water-tracks at 2 Hz: three periods)
@@ -292,6 +339,6 @@ def _vec(name: str, v: Sequence[float], n: int | None) -> Array:
     if a.ndim != 1 or (n is None and a.shape[0] not in (2, 3)) or (n is not None and a.shape[0] != n):
         want = n if n is not None else "2 or 3"
         raise SourceError(f"{name} must have {want} components, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise SourceError(f"{name} must be finite, got {a.tolist()}")
     return a
