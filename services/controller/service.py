@@ -11,7 +11,8 @@
   from the inbox -> ControllerCore -> SET_POSITION_TARGET_LOCAL_NED to the vehicle and the
   Setpoint on ``uuv/{v}/setpoint``; the vehicle's STATUSTEXTs -> ``autopilot`` events; its
   EKF origin -> ``uuv/{v}/origin``; status queries are answered here (protocol.bus). A new
-  plan is acted on at once (one extra setpoint), not at the next tick; the planner's re-sent copy of
+  plan, and the worker's engagement outcome (a wake-up in the inbox), are acted on at once (one extra
+  setpoint), not at the next tick; the planner's re-sent copy of
   the plan being flown (byte for byte) is not decoded again (docs/performance.md, "Starved CPU");
 * VehicleLink's receive thread (services.controller.vehicle);
 * one vehicle worker (:class:`VehicleWorker`) for everything that waits for the vehicle's
@@ -52,6 +53,7 @@ PARAM_ATTEMPTS = 3  # PARAM_REQUEST_READ / PARAM_SET rounds, one second apart
 REASON_BEFORE = 3.0  # [s] an autopilot STATUSTEXT this long before an override explains it
 REASON_WAIT = 0.5  # [s] an override event waits this long for the autopilot's STATUSTEXT
 REASON_SEVERITY = 4  # MAV_SEVERITY_WARNING and worse: the texts that can explain an override
+WAKE = "wake"  # the inbox tag of the worker's wake-up (no payload, nothing on the bus)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -85,6 +87,9 @@ class VehicleWorker:
     busy: bool = False  # an engagement was asked for and its outcome is not back yet
     _params: _ParamReads | None = None
     _proceed: Any = None
+    #: called (on the worker's thread) once an engagement's outcome is queued, so that the service
+    #: loop acts on it at once instead of at its next tick
+    wake: Any = None
 
     def start(self) -> None:
         self._thread = threading.Thread(target=self._run, name="vehicle-worker", daemon=True)
@@ -127,6 +132,8 @@ class VehicleWorker:
                     outcome = link.engage(timeout=ENGAGE_TIMEOUT, proceed=self._proceed)
                     self.busy = False
                     self.results.put(("engagement", outcome))
+                    if self.wake is not None:
+                        self.wake()
                     continue
                 self._step_params(time.monotonic())
                 if (self.cfg.ekf_origin is not None and link.origin() is None
@@ -245,8 +252,16 @@ class ControllerService:
         self.bus.subscribe(keys.resume(self.v), "resume")
         self.bus.subscribe(keys.dvl(self.v), "dvl")
         self.bus.subscribe_liveliness(keys.alive(self.v, "estimator"), "alive")
-        self.worker = VehicleWorker(self.link, self.cfg)
+        self.worker = VehicleWorker(self.link, self.cfg, wake=self._wake)
         self.worker.start()
+
+    def _wake(self) -> None:
+        """(The worker's thread) an engagement's outcome is queued: the loop steps at once, so the
+        first setpoint of a goal that engaged the vehicle leaves as soon as it is GUIDED and armed."""
+        try:
+            self.bus.inbox.put_nowait(Inbound(WAKE, b"", "", time.time()))
+        except (queue.Full, AttributeError):  # a full inbox steps soon anyway
+            pass
 
     def close(self) -> None:
         self._flush_overrides(force=True)
@@ -255,8 +270,11 @@ class ControllerService:
             self.worker = None
 
     def handle(self, item: Inbound) -> bool:
-        """Handle one inbound sample; True when a new plan was adopted."""
+        """Handle one inbound sample; True when the loop should step at once: a new plan was
+        adopted, or the worker has an engagement's outcome (:meth:`_wake`)."""
         now = time.time()
+        if item.tag == WAKE:
+            return True
         try:
             if item.tag == "plan":
                 if self._followed is not None and self._followed[1] is self.core.plan \
@@ -470,7 +488,7 @@ def main(cfg: ControllerConfig, stop: threading.Event) -> int:
                 while not stop.is_set():
                     item = bus.get(timeout=next_tick - time.monotonic())
                     if item is not None and svc.handle(item):
-                        svc.step()  # act on a new plan at once
+                        svc.step()  # act on a new plan (or the vehicle just engaged) at once
                     if time.monotonic() >= next_tick:
                         svc.step()
                         next_tick += period  # a fixed schedule: no drift
