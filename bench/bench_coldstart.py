@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import re
 import shutil
@@ -265,7 +266,9 @@ ONBOARD = ("router", "planner", "estimator", "controller")
 def demo_memory(tree: Path = ROOT, timeout: float = 240.0) -> dict[str, dict[str, float]]:
     """The README's demo (``deploy.launch --scenario scenarios/demo.toml --exit-on-arrival``) from ``tree``:
     per child process (named by the launcher's ``started NAME (pid N)`` lines), the peak VmRSS sampled every
-    0.2 s, its VmHWM at the last sample, its CPU time [s] and how long it was seen [s]."""
+    0.2 s, its VmHWM at the last sample, its CPU time [s] and how long it was seen [s] (``cpu_s``,
+    ``wall_s``: start-up included), and the CPU time over the flight, from the launcher's ``goal ... sent``
+    line to the planner's ``goal_reached`` of the scenario's goal (``flight_cpu_s``, ``flight_s``)."""
     env = child_env(tree)
     p = subprocess.Popen([sys.executable, "-m", "deploy.launch", "--scenario", "scenarios/demo.toml",
                           "--exit-on-arrival"], cwd=tree, env=env, stdout=subprocess.PIPE,
@@ -273,6 +276,7 @@ def demo_memory(tree: Path = ROOT, timeout: float = 240.0) -> dict[str, dict[str
     pids: dict[str, int] = {}
     peak: dict[str, dict[str, float]] = {}
     lines: list[str] = []
+    marks: dict[str, float] = {}  # "goal", "arrived": monotonic [s]
 
     def read() -> None:
         assert p.stdout is not None
@@ -281,11 +285,16 @@ def demo_memory(tree: Path = ROOT, timeout: float = 240.0) -> dict[str, dict[str
             m = re.search(r"started (\w+) \(pid (\d+)\)", line)
             if m:
                 pids[m.group(1)] = int(m.group(2))
+            if re.search(r"launch: goal \[.*\] m sent", line):
+                marks.setdefault("goal", time.monotonic())
+            if "goal_reached: goal scenario-goal" in line:
+                marks.setdefault("arrived", time.monotonic())
 
     reader = threading.Thread(target=read, daemon=True)
     reader.start()
     hz = os.sysconf("SC_CLK_TCK")
     deadline = time.monotonic() + timeout
+    at: dict[str, dict[str, tuple[float, float]]] = {}  # name -> mark -> (monotonic, CPU [s]) first seen
     try:
         while p.poll() is None and time.monotonic() < deadline:
             for name, pid in list(pids.items()):
@@ -296,12 +305,14 @@ def demo_memory(tree: Path = ROOT, timeout: float = 240.0) -> dict[str, dict[str
                 except (OSError, IndexError):
                     continue
                 if st:
-                    d = peak.setdefault(name, {"VmRSS": 0.0, "VmHWM": 0.0, "cpu_s": 0.0,
-                                               "t0": time.monotonic()})
-                    d["wall_s"] = time.monotonic() - d["t0"]
+                    now = time.monotonic()
+                    d = peak.setdefault(name, {"VmRSS": 0.0, "VmHWM": 0.0, "cpu_s": 0.0, "t0": now})
+                    d["wall_s"] = now - d["t0"]
                     d["VmRSS"] = max(d["VmRSS"], st.get("VmRSS", 0.0))
                     d["VmHWM"] = max(d["VmHWM"], st.get("VmHWM", 0.0))
                     d["cpu_s"] = cpu
+                    for mark in list(marks):
+                        at.setdefault(name, {}).setdefault(mark, (now, cpu))
             time.sleep(0.2)
     finally:
         if p.poll() is None:
@@ -310,19 +321,37 @@ def demo_memory(tree: Path = ROOT, timeout: float = 240.0) -> dict[str, dict[str
         reader.join(5)
     if p.returncode != 0:
         raise RuntimeError(f"the demo exited {p.returncode}: {''.join(lines[-20:])}")
+    for name, d in peak.items():
+        m = at.get(name, {})
+        if "goal" in m and "arrived" in m:
+            d["flight_s"] = m["arrived"][0] - m["goal"][0]
+            d["flight_cpu_s"] = m["arrived"][1] - m["goal"][1]
     return peak
 
 
 def demo_rows(tree: Path = ROOT) -> list[Row]:
     peak = demo_memory(tree)
+
+    def pct(d: dict[str, float], cpu: str = "cpu_s", wall: str = "wall_s") -> float:
+        return 100 * d[cpu] / d[wall] if d.get(wall) else math.nan
+
     rows = [Row(NAME, f"demo: {name} peak VmRSS", peak[name]["VmRSS"], "MiB",
                 note=f"VmHWM {peak[name]['VmHWM']:.1f} MiB, CPU {peak[name]['cpu_s']:.2f} s in "
-                f"{peak[name]['wall_s']:.0f} s = {100 * peak[name]['cpu_s'] / peak[name]['wall_s']:.1f} % "
-                "of a core (start-up included)")
+                f"{peak[name]['wall_s']:.0f} s = {pct(peak[name]):.1f} % of a core (start-up included), "
+                f"{pct(peak[name], 'flight_cpu_s', 'flight_s'):.1f} % from the goal to arrival")
             for name in (*ONBOARD, "sim") if name in peak]
     total = sum(peak[n]["VmRSS"] for n in ONBOARD if n in peak)
     rows.append(Row(NAME, "demo: onboard services (router, planner, estimator, controller) together, "
                     "sum of peak VmRSS", total, "MiB", "<= 200", note=verdict(total, 200.0)))
+    on = [peak[n] for n in ONBOARD if n in peak]
+    cpu = sum(pct(d) for d in on)
+    flight = sum(pct(d, "flight_cpu_s", "flight_s") for d in on)
+    secs = max((d.get("flight_s", math.nan) for d in on), default=math.nan)
+    rows.append(Row(NAME, "demo: onboard services together, CPU (the whole run, start-up included)", cpu,
+                    "% of a core", "<= 10", note=f"{verdict(cpu, 10.0)}; sum of each process's CPU time "
+                    "over its lifetime (utime + stime)"))
+    rows.append(Row(NAME, "demo: onboard services together, CPU from the goal to arrival", flight,
+                    "% of a core", "<= 10", note=f"{verdict(flight, 10.0)}; {secs:.0f} s of flight"))
     return rows
 
 
