@@ -23,6 +23,7 @@ Pure: numpy-free, stdlib only, no IO. Every input is checked; non-finite values 
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -75,6 +76,8 @@ def _checked(v_desired: Sequence[float], v_current: Sequence[float],
 
 
 def _vec(name: str, v: Sequence[float]) -> Vec:
+    if type(v) is tuple and 2 <= len(v) <= 3 and all(type(x) is float and math.isfinite(x) for x in v):
+        return v  # already what the checks below make of it (every tick: no copy)
     try:
         out = tuple(float(x) for x in v)
     except (TypeError, ValueError) as exc:
@@ -87,7 +90,8 @@ def _vec(name: str, v: Sequence[float]) -> Vec:
 
 
 def _dot(a: Vec, b: Vec) -> float:
-    return sum(x * y for x, y in zip(a, b, strict=True))
+    """``a . b`` of two vectors of one length (checked by the callers)."""
+    return sum(map(operator.mul, a, b))
 
 
 def _norm(a: Vec) -> float:
