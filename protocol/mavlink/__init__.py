@@ -11,5 +11,11 @@ read every MAVLink message through this package, so both speak the same ArduSub 
 """
 
 import os
+import sys
 
 os.environ["MAVLINK20"] = "1"  # before any module of the package imports pymavlink: MAVLink 2 framing
+# pymavlink's mavutil, when imported, loads its default dialect, "all" (the largest module of all), and for
+# PyInstaller's sake the MAVLink 1 "all" inside a try; every link here speaks MAVLink 2 ardupilotmega, so
+# neither is loaded: 0.12 s of CPU and 10 MiB less in each process that speaks MAVLink (docs/performance.md)
+os.environ.setdefault("MAVLINK_DIALECT", "ardupilotmega")
+sys.modules.setdefault("pymavlink.dialects.v10.all", None)  # type: ignore[arg-type]
