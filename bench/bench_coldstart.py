@@ -295,6 +295,7 @@ def demo_memory(tree: Path = ROOT, timeout: float = 240.0) -> dict[str, dict[str
     hz = os.sysconf("SC_CLK_TCK")
     deadline = time.monotonic() + timeout
     at: dict[str, dict[str, tuple[float, float]]] = {}  # name -> mark -> (monotonic, CPU [s]) first seen
+    last: dict[str, tuple[float, float]] = {}  # name -> its last sample
     try:
         while p.poll() is None and time.monotonic() < deadline:
             for name, pid in list(pids.items()):
@@ -311,6 +312,7 @@ def demo_memory(tree: Path = ROOT, timeout: float = 240.0) -> dict[str, dict[str
                     d["VmRSS"] = max(d["VmRSS"], st.get("VmRSS", 0.0))
                     d["VmHWM"] = max(d["VmHWM"], st.get("VmHWM", 0.0))
                     d["cpu_s"] = cpu
+                    last[name] = (now, cpu)
                     for mark in list(marks):
                         at.setdefault(name, {}).setdefault(mark, (now, cpu))
             time.sleep(0.2)
@@ -323,6 +325,8 @@ def demo_memory(tree: Path = ROOT, timeout: float = 240.0) -> dict[str, dict[str
         raise RuntimeError(f"the demo exited {p.returncode}: {''.join(lines[-20:])}")
     for name, d in peak.items():
         m = at.get(name, {})
+        if "arrived" in marks and "arrived" not in m and name in last:
+            m["arrived"] = last[name]  # it ended (the launcher stops it on arrival) before a sample saw it
         if "goal" in m and "arrived" in m:
             d["flight_s"] = m["arrived"][0] - m["goal"][0]
             d["flight_cpu_s"] = m["arrived"][1] - m["goal"][1]
