@@ -294,6 +294,29 @@ def _compact(head, nxt, hnode, hg, dist, closed):
     return free, gone
 
 
+@inline
+def _open_list(head, nxt, hnode, hg, hkey, hpos, dist, closed, live):
+    """The radix heap's open set back as a plain list (``hnode[:k]``, ``hpos``, keys D): the one live entry
+    of each open cell (D strictly decreases per entry); returns k."""
+    cells = np.empty(live, dtype=np.int64)
+    k = 0
+    for b in range(64):
+        e = head[b]
+        while e >= 0:
+            u = hnode[e]
+            if closed[u] == 0 and hg[e] == dist[u]:
+                cells[k] = u
+                k += 1
+            e = nxt[e]
+    for i in range(k):
+        u = cells[i]
+        hnode[i] = u
+        hpos[u] = i
+        hg[i] = dist[u]
+        hkey[i] = dist[u]
+    return k
+
+
 @kernel
 def search(
     occ, off, cost, need, dist, closed, parent, hkey, hkeyi, hg, hnode, hpos, hsize, shp, offc, target,
@@ -436,23 +459,7 @@ def search(
                 nxt[e] = head[bb]
                 head[bb] = e
                 live += 1
-    # the open set back as a list: the one live entry of each open cell (D strictly decreases per entry)
-    cells = np.empty(live, dtype=np.int64)
-    k = 0
-    for b in range(64):
-        e = head[b]
-        while e >= 0:
-            u = hnode[e]
-            if closed[u] == 0 and hg[e] == dist[u]:
-                cells[k] = u
-                k += 1
-            e = nxt[e]
-    for i in range(k):
-        u = cells[i]
-        hnode[i] = u
-        hpos[u] = i
-        hg[i] = dist[u]
-        hkey[i] = dist[u]
+    k = _open_list(head, nxt, hnode, hg, hkey, hpos, dist, closed, live)
     hsize[0] = k
     counter[0] += settled
     if goal_directed:
@@ -665,14 +672,17 @@ def _planes_h(dx, dy, dz, planes):
 
 @kernel
 def search_directed(
-    occ, off, need, dist, closed, parent, hkey, hg, hnode, hpos, hsize, shp, offc, target, counter,
-    cur, unit, step, speed, mode, planes,
+    occ, off, need, dist, closed, parent, hkey, hkeyi, hg, hnode, hpos, hsize, shp, offc, target, counter,
+    cur, unit, step, speed, mode, planes, nxt,
 ):
     """``search`` for directed costs: D(i) = min_j cost(i -> j) + D(j), solved from the goal over reversed
     edges (settling c relaxes each neighbour u with D_c + cost(u -> c)); keys D + h(u - target) with h the
     largest of the linear lower bounds ``planes`` (K x 3, per cell of displacement; K = 0: no heuristic,
-    ``costs.heuristic_planes``).  A move whose cost is inf (no positive over-ground speed) is never
-    relaxed.  A uniform current's move costs are evaluated once per call (the same ``_move_cost``)."""
+    ``costs.heuristic_planes``; consistent, so the keys popped never decrease).  A move whose cost is inf
+    (no positive over-ground speed) is never relaxed.  A uniform current's move costs are evaluated once per
+    call (the same ``_move_cost``).  The open set is ``search``'s radix heap (the same buffers and rules:
+    LIFO on equal keys, stale entries skipped, compaction when the pool is full, a plain list between
+    calls)."""
     nm = off.shape[0]
     goal_directed = target >= 0 and planes.shape[0] > 0
     tx, ty, tz = _coords(target if target >= 0 else 0, shp)
@@ -681,25 +691,67 @@ def search_directed(
     if uniform:
         for m in range(nm):
             wtab[m] = _move_cost(0, m, off, cur, unit, step, speed, mode)
+    cap = hkey.shape[0]
+    head = np.full(64, -1, dtype=np.int64)
     size = hsize[0]
+    last = 0
     for i in range(size):
         u = hnode[i]
+        hpos[u] = -1
         hg[i] = dist[u]
         h = 0.0
         if goal_directed:
             ux, uy, uz = _coords(u, shp)
             h = _planes_h(ux - tx, uy - ty, uz - tz, planes)
         hkey[i] = dist[u] + h
-    _heapify(hkey, hg, hnode, hpos, hsize)
-    n = dist.shape[0]
-    size = hsize[0]
+        if i == 0 or hkeyi[i] < last:
+            last = hkeyi[i]
+    for i in range(size):
+        b = _bitlen(hkeyi[i] ^ last)
+        nxt[i] = head[b]
+        head[b] = i
+    free = -1
+    top = size
+    live = size
     settled = 0
     done = target >= 0 and closed[target] == 1
-    for _ in range(n):
-        if done or size == 0:
-            break
-        c = _remove_min(hkey, hg, hnode, hpos, size)
-        size -= 1
+    while live > 0 and not done:
+        e = head[0]
+        if e < 0:  # bucket 0 empty: the smallest key of the lowest non-empty bucket becomes ``last``
+            b = 1
+            while head[b] < 0:
+                b += 1
+            mn = -1
+            e = head[b]
+            while e >= 0:
+                u = hnode[e]
+                if closed[u] == 0 and hg[e] == dist[u] and (mn < 0 or hkeyi[e] < mn):
+                    mn = hkeyi[e]
+                e = nxt[e]
+            if mn >= 0:
+                last = mn
+            e = head[b]
+            head[b] = -1
+            while e >= 0:
+                ne = nxt[e]
+                u = hnode[e]
+                if closed[u] == 0 and hg[e] == dist[u]:
+                    bb = _bitlen(hkeyi[e] ^ last)
+                    nxt[e] = head[bb]
+                    head[bb] = e
+                else:
+                    nxt[e] = free
+                    free = e
+                    live -= 1
+                e = ne
+            continue
+        head[0] = nxt[e]
+        nxt[e] = free
+        free = e
+        live -= 1
+        c = hnode[e]
+        if closed[c] == 1 or hg[e] != dist[c]:
+            continue
         closed[c] = 1
         settled += 1
         dc = dist[c]
@@ -727,8 +779,28 @@ def search_directed(
                 key = nd
                 if goal_directed:
                     key += _planes_h(cx + offc[m, 0], cy + offc[m, 1], cz + offc[m, 2], planes)
-                size = _insert(u, key, nd, hkey, hg, hnode, hpos, size)
-    hsize[0] = size
+                if free < 0 and top == cap:  # every entry in use: drop the stale ones (there is room then)
+                    free, gone = _compact(head, nxt, hnode, hg, dist, closed)
+                    live -= gone
+                if free >= 0:
+                    e = free
+                    free = nxt[e]
+                else:
+                    e = top
+                    top += 1
+                hkey[e] = key
+                hg[e] = nd
+                hnode[e] = u
+                kb = hkeyi[e]
+                if kb < last:
+                    kb = last
+                    hkeyi[e] = kb
+                bb = _bitlen(kb ^ last)
+                nxt[e] = head[bb]
+                head[bb] = e
+                live += 1
+    k = _open_list(head, nxt, hnode, hg, hkey, hpos, dist, closed, live)
+    hsize[0] = k
     counter[0] += settled
     if target >= 0:
         return 1 if closed[target] == 1 else 0

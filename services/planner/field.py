@@ -366,8 +366,8 @@ class NeuralField:
         if self._model is not None:
             st = self._state
             ok = self._run(
-                "search_directed", st[0], st[1], st[3], *st[4:], self._pshape, self._offc, target,
-                self._counter, *self._directed, self._planes,
+                "search_directed", st[0], st[1], st[3], *st[4:8], self._hkeyi, *st[8:], self._pshape,
+                self._offc, target, self._counter, *self._directed, self._planes, self._nxt,
             )
         else:
             st = self._state
