@@ -673,16 +673,18 @@ def _planes_h(dx, dy, dz, planes):
 @kernel
 def search_directed(
     occ, off, need, dist, closed, parent, hkey, hkeyi, hg, hnode, hpos, hsize, shp, offc, target, counter,
-    cur, unit, step, speed, mode, planes, nxt,
+    cur, unit, step, speed, mode, planes, wlow, nxt,
 ):
     """``search`` for directed costs: D(i) = min_j cost(i -> j) + D(j), solved from the goal over reversed
     edges (settling c relaxes each neighbour u with D_c + cost(u -> c)); keys D + h(u - target) with h the
     largest of the linear lower bounds ``planes`` (K x 3, per cell of displacement; K = 0: no heuristic,
     ``costs.heuristic_planes``; consistent, so the keys popped never decrease).  A move whose cost is inf
     (no positive over-ground speed) is never relaxed.  A uniform current's move costs are evaluated once per
-    call (the same ``_move_cost``).  The open set is ``search``'s radix heap (the same buffers and rules:
-    LIFO on equal keys, stale entries skipped, compaction when the pool is full, a plain list between
-    calls)."""
+    call (the same ``_move_cost``); in a current field a move is evaluated only if its lower bound ``wlow``
+    (per direction, ``costs.move_costs`` shrunk by 1e-9) could improve its cell, so a cell reached at
+    its final D skips the crab law for every later neighbour.  The open set is ``search``'s radix heap
+    (the same buffers and rules: LIFO on equal keys, stale entries skipped, compaction when the pool is
+    full, a plain list between calls)."""
     nm = off.shape[0]
     goal_directed = target >= 0 and planes.shape[0] > 0
     tx, ty, tz = _coords(target if target >= 0 else 0, shp)
@@ -772,6 +774,8 @@ def search_directed(
             if uniform:
                 nd = dc + wtab[back]
             else:
+                if dc + wlow[back] >= dist[u]:  # no cost of this direction can improve u
+                    continue
                 nd = dc + _move_cost(u, back, off, cur, unit, step, speed, mode)
             if nd < dist[u]:
                 dist[u] = nd

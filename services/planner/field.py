@@ -259,6 +259,9 @@ class NeuralField:
                 along = np.empty(len(table))
                 self._run("along_max", pcur, unit, along)
             self._planes = C.heuristic_planes(self._model, table, along)
+            # per-direction lower bounds of a move's cost (a move that cannot improve is not evaluated)
+            w = C.move_costs(self._model, table, along)
+            self._wlow = np.where(np.isnan(w), 0.0, np.maximum(w, 0.0)) * (1.0 - 1e-9)
         self.reset()
 
     # -- state -------------------------------------------------------------------------------------------
@@ -367,7 +370,7 @@ class NeuralField:
             st = self._state
             ok = self._run(
                 "search_directed", st[0], st[1], st[3], *st[4:8], self._hkeyi, *st[8:], self._pshape,
-                self._offc, target, self._counter, *self._directed, self._planes, self._nxt,
+                self._offc, target, self._counter, *self._directed, self._planes, self._wlow, self._nxt,
             )
         else:
             st = self._state
