@@ -71,6 +71,13 @@ TABLES = (1, 2, 3, 4)
 #: loop absorbs a new current with its integrator, over seconds (the flight back to the start gives
 #: every cell but a table's first this and more)
 SETTLE_S = 5.0
+#: the hold at the start is settled when the navigation has stayed within HOLD_RADIUS [m] of the start
+#: and below HOLD_SPEED [m/s] for HOLD_STILL_S [s]: a current set while the vehicle holds first pushes
+#: it off the start, and its velocity loop's integrator takes 10-20 s to take the current's drag over
+#: (docs/paper.md, "The first flight after a boot")
+HOLD_RADIUS = 0.1
+HOLD_SPEED = 0.05
+HOLD_STILL_S = 2.0
 #: [m/s] ArduSub SITL's top speed through the water (vectored frame, thrust-limited; measured with
 #: bench/bench_sitl_step.py, docs/velocity-semantics.md)
 SITL_TOP_SPEED = 1.98
@@ -165,6 +172,19 @@ def failed(reason: str) -> Flight:
                   plan=[], track=[], collisions=[], current=())
 
 
+def hold_settled(st: Stack, point: Sequence[float], since: float) -> bool:
+    """The navigation since ``since`` [s, bus time] has its last :data:`HOLD_STILL_S` within
+    :data:`HOLD_RADIUS` of ``point`` and slower than :data:`HOLD_SPEED` (the first sample at least that
+    old)."""
+    navs = [n for n in st.rec.snapshot("nav") if n.stamp >= since]
+    if not navs or navs[-1].stamp - navs[0].stamp < HOLD_STILL_S:
+        return False
+    t_from = navs[-1].stamp - HOLD_STILL_S
+    return all(math.dist(n.position[:len(point)], point) <= HOLD_RADIUS
+               and math.hypot(*n.velocity[:len(point)]) <= HOLD_SPEED
+               for n in navs if n.stamp >= t_from)
+
+
 def fly_cell(st: Stack, g_local: Geometry, g: Geometry, col: Column, row: str, name: str,
              flight_timeout: float, hold_timeout: float) -> tuple[Flight, list[str]]:
     """One cell: the column's current set, back to the start and settled, the flight; in the map frame."""
@@ -175,6 +195,12 @@ def fly_cell(st: Stack, g_local: Geometry, g: Geometry, col: Column, row: str, n
     t_set = time.monotonic()
     notes = hold_at_start(st, g_local, f"{name}-hold", timeout=hold_timeout)
     wait_for(lambda: time.monotonic() >= t_set + SETTLE_S, SETTLE_S + 1.0, "the hold in the new current")
+    t_hold = time.time()
+    try:
+        wait_for(lambda: hold_settled(st, g_local.start, t_hold), hold_timeout, "the hold to settle")
+    except AssertionError:
+        notes.append(f"hold not settled within {HOLD_RADIUS:g} m after {hold_timeout:g} s")
+    notes.append(f"hold settled {time.time() - t_hold:.1f} s after the minimum")
     n_truth = len(st.rec.snapshot("truth"))
     try:
         f = fly(st, g_local, name, ROW_COST[row], timeout=flight_timeout)

@@ -12,7 +12,11 @@ estimator, controller, the simulator). Its cell is computed from:
 
 Numbers of a cell:
 
-- travelled length: the polyline through the true positions [m];
+- travelled length: the polyline through the true positions [m], thinned to points at least
+  :data:`LENGTH_STEP` (0.1 m) apart (:func:`track_length`): ArduSub SITL's truth (SIM_STATE) is
+  quantised to 1e-7 deg (1.1 cm north, 0.8 cm east here) and 1 cm of altitude, and at 20 Hz its
+  3-4 cm steps through that grid made the raw polyline 2-3 % longer than the vehicle's path
+  (docs/paper.md, "The travelled length");
 - planned length: the first plan's polyline [m];
 - largest true cross-track: the largest distance of a true position from the first plan [m];
 - remaining: the distance from the last true position to the plan's end [m] (the goal ends within the
@@ -79,8 +83,27 @@ class Cell:
                 "time": self.duration, "energy": self.energy, "failure": self.failure}
 
 
+#: [m] the least spacing of the true positions the travelled length is measured through
+LENGTH_STEP = 0.1
+
+
 def polyline_length(points: Sequence[Sequence[float]]) -> float:
     return sum(math.dist(a, b) for a, b in zip(points, points[1:], strict=False))
+
+
+def track_length(points: Sequence[Sequence[float]], step: float = LENGTH_STEP) -> float:
+    """The length [m] of the polyline through ``points`` kept at least ``step`` [m] apart (each
+    point is kept when it lies ``step`` or more from the last one kept; the last point always is): a
+    position quantised to a grid of ~1 cm, sampled every few centimetres, adds its rounding to every
+    step of the raw polyline; 0.1 m chords leave ~0.1 % of it and cut a 0.5 m radius turn by 0.2 %."""
+    if not points:
+        return 0.0
+    total, last = 0.0, points[0]
+    for p in points[1:]:
+        d = math.dist(last, p)
+        if d >= step:
+            total, last = total + d, p
+    return total + math.dist(last, points[-1])
 
 
 def outside(position: Sequence[float], bounds: Sequence[tuple[float, float]]) -> bool:
@@ -106,7 +129,7 @@ def cell(planned: Sequence[Sequence[float]], track: Sequence[Sample], *, reached
         have_water = True
         energy += math.sqrt(sum(x * x for x in w)) ** 3 * (b[0] - a[0])
     end = t_end if t_end is not None else (track[-1][0] if track else t_accepted)
-    return Cell(planned=polyline_length(planned), travelled=polyline_length(positions), reached=reached,
+    return Cell(planned=polyline_length(planned), travelled=track_length(positions), reached=reached,
                 collided=collided, cross_track=xt, duration=end - t_accepted,
                 energy=energy if have_water else math.nan,
                 remaining=math.dist(positions[-1], planned[-1]) if positions and planned else math.nan,

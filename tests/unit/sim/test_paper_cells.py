@@ -2,6 +2,7 @@
 and the table's text."""
 
 import math
+import random
 
 import pytest
 
@@ -65,3 +66,38 @@ def test_table_text_and_targets():
     assert len(t) == 3 and not any("MISSED" in line for line in t), t
     assert "MISSED" in targets({"CBNNP": [good, bad]})[0]
     assert targets({"BNNP": [good]}) == ["no CBNNP cell run"]
+
+
+def quantised(points, q=(0.0111, 0.0076, 0.01)):
+    return [tuple(round(x / qk) * qk for x, qk in zip(p, q, strict=False)) for p in points]
+
+
+@pytest.mark.parametrize("ndim", [2, 3])
+def test_travelled_length_is_not_lengthened_by_a_quantised_truth(ndim):
+    # ArduSub SITL's SIM_STATE: positions on a ~1 cm grid, 20 Hz at 0.7 m/s (3.5 cm steps, unevenly
+    # spaced as its samples are) along a diagonal, and 0.3-0.6 cm of noise per axis as measured: the raw
+    # polyline through them is 1.4-2 % long (in SITL flights 2.5-3.5 %), the thinned one not
+    rng = random.Random(7)
+    n = 400
+    d = (0.7, 0.6, 0.5)[:ndim]
+    u = [x / math.hypot(*d) for x in d]
+    along = [0.0] + [0.035 * k + rng.uniform(-0.015, 0.015) for k in range(1, n)] + [0.035 * n]
+    true = [tuple(a * x + rng.gauss(0.0, 0.003) * (0 < k < n) for x in u) for k, a in enumerate(along)]
+    length = 0.035 * n
+    pts = quantised(true)
+    from sim.paper_cells import polyline_length, track_length
+    assert polyline_length(pts) > 1.01 * length, polyline_length(pts) / length
+    assert track_length(pts) == pytest.approx(length, rel=0.003)
+    c = cell([true[0], true[-1]], track(pts, dt=0.05), reached=True, t_accepted=0.0)
+    assert c.travelled == pytest.approx(length, rel=0.003)
+
+
+def test_travelled_length_of_a_smooth_dense_track_is_its_polyline():
+    # the emulator's truth: unquantised, a 90 deg turn of radius 0.5 m sampled every 1 cm
+    from sim.paper_cells import polyline_length, track_length
+    arc = [(0.5 * math.sin(a), 0.5 - 0.5 * math.cos(a)) for a in (k * math.pi / 2 / 80 for k in range(81))]
+    pts = [(x - 1.0, 0.0) for x in (k * 0.01 for k in range(101))] + arc[1:] + \
+          [(0.5, 0.5 + k * 0.01) for k in range(1, 101)]
+    assert track_length(pts) == pytest.approx(polyline_length(pts), rel=0.002)
+    assert track_length([]) == 0.0 and track_length([(1.0, 2.0)]) == 0.0
+    assert track_length([(0.0, 0.0), (0.05, 0.0)]) == pytest.approx(0.05)  # the last point always counts
