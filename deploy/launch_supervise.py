@@ -29,6 +29,33 @@ HOLD_GOAL = "launch-hold"
 #: the estimate follows a change of the current within ~2 s (docs/velocity-semantics.md): the goal waits
 #: this long after the vehicle is held in the scenario's current
 ESTIMATE_SETTLE_S = 3.0
+#: ArduSub (SITL): the scenario's goal also waits until the vehicle holds still at the hold point, its
+#: navigation within HOLD_RADIUS [m] of it and slower than HOLD_SPEED [m/s] for HOLD_STILL_S [s], at most
+#: HOLD_SETTLE_MAX_S [s] after the estimate settled. GUIDED's velocity loop takes a current's drag into its
+#: integrator over 10-20 s; a first goal flown before that went faster downstream and left its plan by
+#: 0.21-0.23 m in 0.9 m/s, 0.17 m after this wait (docs/paper.md, "The first flight after a boot")
+HOLD_RADIUS = 0.1
+HOLD_SPEED = 0.05
+HOLD_STILL_S = 2.0
+HOLD_SETTLE_MAX_S = 20.0
+
+
+class StillWatch:
+    """How long [s] the navigation has stayed within ``radius`` [m] of ``point`` and slower than
+    ``speed`` [m/s], from the positions and velocities given to :meth:`update` (pure)."""
+
+    def __init__(self, point: tuple[float, ...], radius: float = HOLD_RADIUS,
+                 speed: float = HOLD_SPEED) -> None:
+        self.point, self.radius, self.speed = tuple(point), radius, speed
+        self.since = math.inf
+
+    def update(self, now: float, position: tuple[float, ...], velocity: tuple[float, ...]) -> float:
+        """Take one navigation sample at ``now`` [s]; the time it has been still for [s] (0: not still)."""
+        n = len(self.point)
+        still = (math.dist(position[:n], self.point) <= self.radius
+                 and math.sqrt(sum(v * v for v in velocity[:n])) <= self.speed)
+        self.since = min(self.since, now) if still else math.inf
+        return now - self.since if still else 0.0
 
 
 def child_died(children: list[Child]) -> bool:
@@ -103,6 +130,9 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
     hold_sent = not hold_first
     field = make_current(sc.current, sc.ndim) if match_current else None
     ready_since = math.inf
+    settled_since = math.inf
+    still: StillWatch | None = None  # ArduSub: the vehicle holding still at the hold point
+    still_for = 0.0
     last_progress = 0.0
     announced: set[str] = set()
     rc = 0
@@ -128,6 +158,7 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
                             speed=sc.speed)
                 send_goal(session, vehicle, hold)
                 hold_sent = True
+                still = StillWatch(hold.position) if match_current else None
                 print("launch: hold goal at the start sent (engages the vehicle once its EKF has a "
                       "position)", flush=True)
             if hold_first:
@@ -136,8 +167,19 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
                 ready_since = min(ready_since, time.monotonic()) if ready else math.inf
                 # an estimate settled before the vehicle was held in its current is not yet the current's
                 settled = settled and time.monotonic() - ready_since >= ESTIMATE_SETTLE_S
+            if still is not None and nav is not None and not goal_sent:
+                still_for = still.update(time.monotonic(), nav.position, nav.velocity)
+            settled_since = min(settled_since, time.monotonic()) if settled else math.inf
+            if settled and still is not None and still_for < HOLD_STILL_S and not goal_sent:
+                settled = time.monotonic() - settled_since >= HOLD_SETTLE_MAX_S
+                if settled:
+                    print(f"launch: the vehicle not still within {HOLD_RADIUS:g} m of the hold point after "
+                          f"{HOLD_SETTLE_MAX_S:g} s: the goal goes anyway", flush=True)
             if not goal_sent and set(SERVICES) <= alive and nav is not None and settled:
                 assert sc.goal is not None and cur is not None
+                if still is not None and still_for >= HOLD_STILL_S:
+                    print(f"launch: holding still at the start (within {HOLD_RADIUS:g} m, "
+                          f"{HOLD_STILL_S:g} s)", flush=True)
                 print("launch: current estimate " + ", ".join(f"{c:+.3f}" for c in cur.velocity)
                       + f" m/s (sigma {max(cur.sigma):.3f}, filter {max(cur.filter_sigma):.3f})", flush=True)
                 goal = Goal(stamp=time.time(), position=sc.goal, id="scenario-goal", speed=sc.speed)

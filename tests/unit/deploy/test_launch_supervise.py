@@ -57,3 +57,15 @@ def test_a_dead_child_or_the_deadline_fails_the_stack(tmp_path: Path, capsys: py
     finally:
         procs.stop_children([bad, live], grace=5.0)
     assert live.proc.returncode is not None and live.log.closed
+
+
+def test_the_vehicle_is_still_once_near_the_hold_point_and_slow_and_the_clock_restarts_when_it_moves():
+    from deploy.launch_supervise import HOLD_RADIUS, HOLD_SPEED, StillWatch
+    w = StillWatch((0.0, 0.0))
+    assert w.update(0.0, (0.25, 0.0), (0.0, 0.0)) == 0.0  # pushed off by a new current
+    assert w.update(1.0, (0.09, 0.0), (-0.04, 0.0)) == 0.0  # back inside: the clock starts
+    assert w.update(3.5, (0.08, 0.0), (-0.01, 0.0)) == pytest.approx(2.5)
+    assert w.update(4.0, (0.05, 0.0), (0.0, HOLD_SPEED + 0.01)) == 0.0  # too fast: not still
+    assert w.update(4.5, (0.0, HOLD_RADIUS + 0.01), (0.0, 0.0)) == 0.0  # too far
+    assert w.update(5.0, (0.0, 0.0, 3.0), (0.0, 0.0, 0.0)) == 0.0  # in 2D the depth does not count
+    assert w.update(6.0, (0.0, 0.0, 3.0), (0.0, 0.0, 0.0)) == pytest.approx(1.0)
