@@ -96,3 +96,26 @@ def test_json_without_loop_is_the_simulator_and_an_unknown_loop_is_refused():
     d["loop"] = "boat"
     with pytest.raises(ValueError, match="boat"):
         _from_json(d)
+
+
+def test_the_hold_is_settled_once_the_navigation_stays_near_the_start_and_still():
+    from types import SimpleNamespace
+
+    from bench.paper_loop_ardusub import HOLD_RADIUS, HOLD_STILL_S, hold_settled
+    from bench.support.harness import Record
+    from protocol.messages import NavState
+
+    rec = Record()
+    st = SimpleNamespace(rec=rec)
+
+    def nav(t: float, x: float, v: float = 0.0) -> None:
+        rec.nav.append(NavState(stamp=t, position=(x, 0.0), velocity=(v, 0.0)))
+    for k in range(20):  # pushed 0.25 m off by a new current, then back to 0.12 m
+        nav(100.0 + 0.1 * k, 0.25 - 0.0065 * k, -0.03)
+    assert not hold_settled(st, (0.0, 0.0), 100.0)
+    for k in range(int(HOLD_STILL_S * 10) + 1):  # within the radius and still for HOLD_STILL_S
+        nav(102.0 + 0.1 * k, HOLD_RADIUS - 0.02)
+    assert hold_settled(st, (0.0, 0.0), 100.0)
+    assert not hold_settled(st, (0.0, 0.0), 103.0)  # too few samples since then
+    nav(104.1, HOLD_RADIUS - 0.02, 0.2)  # moving again
+    assert not hold_settled(st, (0.0, 0.0), 100.0)
