@@ -46,7 +46,7 @@ from protocol.codec import encode
 from protocol.mapfile import load_map
 from protocol.messages import Goal
 from sim import paper
-from sim.paper_cells import Cell, cell, format_table, targets
+from sim.paper_cells import Cell, cell, format_table, targets, track_length
 
 ROWS = ("CBNNP", "BNNP", "CBNNP-time")
 #: ``--loop``: the vehicle's name in the tables' titles (``ardusub``: :mod:`bench.paper_loop_ardusub`)
@@ -370,7 +370,10 @@ def _from_json(d: dict) -> dict[str, object]:
     flights = {}
     for r, fs in d["rows"].items():
         flights[r] = [None if f is None else Flight(
-            cell=Cell(planned=f["planned"], travelled=f["travelled"], reached=f["reached"],
+            # the travelled length again from the stored track, by today's rule (paper_cells.track_length)
+            cell=Cell(planned=f["planned"],
+                      travelled=track_length(f["track"]) if f["track"] else f["travelled"],
+                      reached=f["reached"],
                       collided=f["collided"], cross_track=f["cross_track"], duration=f["time"],
                       energy=f["energy"], remaining=f["remaining"], failure=f["failure"]),
             plan=[tuple(w) for w in f["plan"]], track=[tuple(p) for p in f["track"]],

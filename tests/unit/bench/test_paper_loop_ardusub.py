@@ -68,8 +68,8 @@ def test_loop_ardusub_needs_the_binary(monkeypatch, capsys):
 
 def _table() -> dict[str, object]:
     header, cols = paper_loop.columns(1)
-    c = Cell(planned=10.9, travelled=10.7, reached=True, collided=False, cross_track=0.12, duration=15.0,
-             energy=9.0, remaining=0.2)
+    c = Cell(planned=10.9, travelled=math.dist((1.0, 0.0), (8.0, 7.8)), reached=True, collided=False,
+             cross_track=0.12, duration=15.0, energy=9.0, remaining=0.2)
     f = Flight(cell=c, plan=[(1.0, 0.0), (8.0, 8.0)], track=[(1.0, 0.0), (8.0, 7.8)], collisions=[],
                current=(0.05, 0.0))
     return {"table": 1, "header": header, "columns": [cols[0].label], "currents": [cols[0]],
@@ -83,6 +83,9 @@ def test_an_ardusub_table_keeps_its_vehicle_through_json(tmp_path, capsys):
     assert d["loop"] == "ardusub"
     back = _from_json(d)
     assert back["loop"] == "ardusub" and table_text(back) == table_text(t)
+    # the travelled length is measured again from the stored track (paper_cells.track_length)
+    d["rows"]["CBNNP"][0]["travelled"] = 11.5
+    assert _from_json(d)["flights"]["CBNNP"][0].cell.travelled == pytest.approx(math.dist((1.0, 0.0), (8.0, 7.8)))
     path = tmp_path / "t.json"
     path.write_text(json.dumps([d]))
     assert paper_loop.main(["--from-json", str(path)]) == 0
