@@ -85,7 +85,8 @@ def test_an_ardusub_table_keeps_its_vehicle_through_json(tmp_path, capsys):
     assert back["loop"] == "ardusub" and table_text(back) == table_text(t)
     # the travelled length is measured again from the stored track (paper_cells.track_length)
     d["rows"]["CBNNP"][0]["travelled"] = 11.5
-    assert _from_json(d)["flights"]["CBNNP"][0].cell.travelled == pytest.approx(math.dist((1.0, 0.0), (8.0, 7.8)))
+    again = _from_json(d)["flights"]["CBNNP"][0].cell
+    assert again.travelled == pytest.approx(math.dist((1.0, 0.0), (8.0, 7.8)))
     path = tmp_path / "t.json"
     path.write_text(json.dumps([d]))
     assert paper_loop.main(["--from-json", str(path)]) == 0
