@@ -7,9 +7,9 @@ once, at :data:`~bench.support.harness.BOOT_SPEEDUP`, then runs at real time). B
 current is changed at run time (:func:`~bench.support.harness.set_current`, PARAM_SET of
 SIM_WIND_SPD/DIR; the defaults file keeps SIM_WIND_T = 1) and the vehicle is flown back to the start
 with a goal there and held until it is still there (:func:`hold_settled`). The current the stack uses
-is the estimator's (``--semantics over_ground``: the
-thrust model on the motor outputs). ArduSub's GUIDED tracks over-ground velocity, so the controller runs
-``--velocity-semantics over_ground`` (``deploy.launch --sitl ardusub``'s choice): the autopilot's own
+is the estimator's (``--semantics over_ground``: the thrust model on the motor outputs). ArduSub's
+GUIDED tracks over-ground velocity, so the controller runs ``--velocity-semantics over_ground``
+(``deploy.launch --sitl ardusub``'s choice): the autopilot's own
 loop rejects the current, and the rows are
 
 - ``CBNNP``: compensation on: the controller sends the feasible over-ground velocity ``s * v_d`` (the
