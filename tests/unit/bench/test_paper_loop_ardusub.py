@@ -68,8 +68,8 @@ def test_loop_ardusub_needs_the_binary(monkeypatch, capsys):
 
 def _table() -> dict[str, object]:
     header, cols = paper_loop.columns(1)
-    c = Cell(planned=10.9, travelled=10.7, reached=True, collided=False, cross_track=0.12, duration=15.0,
-             energy=9.0, remaining=0.2)
+    c = Cell(planned=10.9, travelled=math.dist((1.0, 0.0), (8.0, 7.8)), reached=True, collided=False,
+             cross_track=0.12, duration=15.0, energy=9.0, remaining=0.2)
     f = Flight(cell=c, plan=[(1.0, 0.0), (8.0, 8.0)], track=[(1.0, 0.0), (8.0, 7.8)], collisions=[],
                current=(0.05, 0.0))
     return {"table": 1, "header": header, "columns": [cols[0].label], "currents": [cols[0]],
@@ -83,6 +83,10 @@ def test_an_ardusub_table_keeps_its_vehicle_through_json(tmp_path, capsys):
     assert d["loop"] == "ardusub"
     back = _from_json(d)
     assert back["loop"] == "ardusub" and table_text(back) == table_text(t)
+    # the travelled length is measured again from the stored track (paper_cells.track_length)
+    d["rows"]["CBNNP"][0]["travelled"] = 11.5
+    again = _from_json(d)["flights"]["CBNNP"][0].cell
+    assert again.travelled == pytest.approx(math.dist((1.0, 0.0), (8.0, 7.8)))
     path = tmp_path / "t.json"
     path.write_text(json.dumps([d]))
     assert paper_loop.main(["--from-json", str(path)]) == 0
@@ -96,3 +100,26 @@ def test_json_without_loop_is_the_simulator_and_an_unknown_loop_is_refused():
     d["loop"] = "boat"
     with pytest.raises(ValueError, match="boat"):
         _from_json(d)
+
+
+def test_the_hold_is_settled_once_the_navigation_stays_near_the_start_and_still():
+    from types import SimpleNamespace
+
+    from bench.paper_loop_ardusub import HOLD_RADIUS, HOLD_STILL_S, hold_settled
+    from bench.support.harness import Record
+    from protocol.messages import NavState
+
+    rec = Record()
+    st = SimpleNamespace(rec=rec)
+
+    def nav(t: float, x: float, v: float = 0.0) -> None:
+        rec.nav.append(NavState(stamp=t, position=(x, 0.0), velocity=(v, 0.0)))
+    for k in range(20):  # pushed 0.25 m off by a new current, then back to 0.12 m
+        nav(100.0 + 0.1 * k, 0.25 - 0.0065 * k, -0.03)
+    assert not hold_settled(st, (0.0, 0.0), 100.0)
+    for k in range(int(HOLD_STILL_S * 10) + 1):  # within the radius and still for HOLD_STILL_S
+        nav(102.0 + 0.1 * k, HOLD_RADIUS - 0.02)
+    assert hold_settled(st, (0.0, 0.0), 100.0)
+    assert not hold_settled(st, (0.0, 0.0), 103.0)  # too few samples since then
+    nav(104.1, HOLD_RADIUS - 0.02, 0.2)  # moving again
+    assert not hold_settled(st, (0.0, 0.0), 100.0)
