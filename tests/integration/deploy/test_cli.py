@@ -197,10 +197,14 @@ def test_record_a_mission_and_replay_it(tmp_path):
             assert r.returncode == EXIT_REACHED, r.stdout + r.stderr
             # the recorder gets goal_reached from the router when uuv does, give or take its
             # scheduling: stopped the moment uuv exits (some 40 ms later), it may not have it yet.
-            # A second of the vehicle's truth after the arrival, seen here, has passed it too
+            # A second of the vehicle's truth after the arrival, seen here, has passed it too.
+            # Three: the plot's final current error is the estimate's at the recording's end, and the
+            # stop at the goal swings the thrust-model estimate for 1-2 s (measured: 0.248 m/s in a
+            # 0.2 m/s current 1.8 s before the end of a 1 s recording; 0.147 m/s off once under CI
+            # load), then it settles (0.002-0.02 m/s off while cruising)
             reached = st.wait_event("goal_reached", "rec-goal", timeout=10)
-            wait_for(lambda: st.rec.snapshot("truth")[-1].stamp > reached.stamp + 1.0, 15,
-                     "a second of truth after the arrival")
+            wait_for(lambda: st.rec.snapshot("truth")[-1].stamp > reached.stamp + 3.0, 15,
+                     "three seconds of truth after the arrival")
         finally:
             rec.send_signal(subprocess.signal.SIGINT)
             out, err = rec.communicate(timeout=20)

@@ -54,5 +54,7 @@ def test_loop_tables_from_json(tmp_path):
     assert p.returncode == 0, p.stderr
     lines = p.stdout.splitlines()
     assert lines[0].startswith("TABLE I (closed loop, simulator)")
-    assert lines[2].split() == ["CBNNP", "10.5000"] and lines[9].split() == ["BNNP", "F"]
+    # the travelled length is measured again from the stored track (paper_cells.track_length): its
+    # one segment (1, 0) -> (7.8, 7.9) is 10.4235 m, not the stored mark
+    assert lines[2].split() == ["CBNNP", "10.4235"] and lines[9].split() == ["BNNP", "F"]
     assert "CBNNP arrived without collision in 1 of 1 columns: met" in p.stdout
