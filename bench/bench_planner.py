@@ -12,8 +12,14 @@ The anchors (docs/performance.md, "The planner's yardsticks"):
   free: **the same problem**. A* with tcod's octile heuristic in the plane (admissible; in 3D without the z
   term, which tcod adds as a separate per-layer cost that over-estimates the 3D diagonals). Its path's length
   is compared with plan()'s.
-- ``pyastar2d`` (C++ A*, 2D only) and ``MCP`` (scikit-image ``MCP_Geometric``) — **an easier problem**: both
-  cut corners, so their paths are shorter than the exact optimum and their lengths are reported, not compared.
+- ``MCP`` (scikit-image ``MCP_Geometric``) — **an easier problem**: it cuts corners (a diagonal move needs
+  only its destination free), so its paths are shorter than the exact optimum; its lengths are reported, not
+  compared.  plan()'s solver is also timed on MCP's own problem (``corner_cutting_field``: the same kernels
+  with the corner rule replaced by "the destination is free"; its length equals MCP's): the like-for-like row.
+- ``pyastar2d`` (C++ A*, 2D only) — **a still easier problem**: it cuts corners and a diagonal move costs 1
+  like a straight one (weights are per destination cell), so it minimises the number of moves, not the
+  length (on an empty map its path to a cell 10 cells away zig-zags, 10.83 cells long); no planner here
+  solves exactly its problem, so its ratios compare different problems.
 
 Maps: 20 % random obstacles (fixed seed; start and goal corners kept free), corner to corner: 2D 1000², 2000²,
 4000²; 3D 100³ and 300 × 300 × 60; and the Moving AI ``arena`` map's 130 scenarios (tests/data/movingai: the
@@ -138,23 +144,54 @@ class Anchor:
     module: str
     dist: str
     timer: Callable[[np.ndarray, Cell, Cell], tuple[float, float]]
-    same_problem: bool
+    problem: str  # "same problem", or how the anchor's problem is easier
     dims: tuple[int, ...]
     ratio_target: dict[int, str]
 
     @property
-    def problem(self) -> str:
-        return "same problem" if self.same_problem else "easier problem: cuts corners"
+    def same_problem(self) -> bool:
+        return self.problem == SAME
 
+
+SAME = "same problem"
+CUTS = "easier problem: cuts corners"
+#: pyastar2d's problem (its weights are per destination cell, whatever the move's direction)
+FEWEST_MOVES = "easier problem: cuts corners, a diagonal move costs 1 (fewest moves, not shortest)"
 
 ANCHORS = (
-    Anchor("tcod", "tcod CustomGraph, no corner cutting", "tcod.path", "tcod", time_tcod_exact, True, (2, 3),
+    Anchor("tcod", "tcod CustomGraph, no corner cutting", "tcod.path", "tcod", time_tcod_exact, SAME, (2, 3),
            {2: "<= 0.1", 3: "<= 0.1"}),
-    Anchor("pyastar2d", "pyastar2d A*", "pyastar2d", "pyastar2d", time_pyastar2d, False, (2,),
+    Anchor("pyastar2d", "pyastar2d A*", "pyastar2d", "pyastar2d", time_pyastar2d, FEWEST_MOVES, (2,),
            {2: "<= 1.0"}),
-    Anchor("MCP", "skimage MCP_Geometric", "skimage.graph", "scikit-image", time_mcp, False, (2, 3),
+    Anchor("MCP", "skimage MCP_Geometric", "skimage.graph", "scikit-image", time_mcp, CUTS, (2, 3),
            {2: "<= 0.05", 3: "<= 0.02"}),
 )
+
+
+def corner_cutting_field(occ: np.ndarray, goal: Cell, pool: BufferPool | None = None) -> NeuralField:
+    """plan()'s solver (the same kernels, moves and costs) on MCP's problem: a move needs only its destination
+    free.  Not a planner option (docs/ICD.md: no corner cutting); the benchmark's like-for-like timing
+    against the corner-cutting anchors, which swaps the field's corner-rule tables for "own bit only"."""
+    f = NeuralField(occ, goal, pool=pool)
+    own = (np.int64(1) << np.arange(len(f._off), dtype=np.int64)).astype(f._need.dtype)
+    f._need = own
+    if len(f._off) == 8:
+        f._vtab = np.arange(256, dtype=f._vtab.dtype)  # every free neighbour is a valid move
+    f._state = (*f._state[:3], own, *f._state[4:])
+    return f
+
+
+def time_corner_cutting(occ: np.ndarray, start: Cell, goal: Cell,
+                        pool: BufferPool) -> tuple[float, float, int]:
+    """(time [s], length [cells], cells settled) of plan()'s solver on the corner-cutting problem (field built
+    and climbed, as plan() does)."""
+    t0 = time.perf_counter()
+    f = corner_cutting_field(occ, goal, pool)
+    r = f.path_from(start)
+    dt = time.perf_counter() - t0
+    if not r.reached:
+        raise AssertionError("the corner-cutting solve found no path")
+    return dt, r.length, f.expanded
 
 
 def available(anchors: tuple[Anchor, ...] = ANCHORS) -> tuple[list[Anchor], list[Row]]:
@@ -190,27 +227,34 @@ def bench_map(occ: np.ndarray, start: Cell, goal: Cell, name: str, anchors: list
     mine = [a for a in anchors if occ.ndim in a.dims]
     r = plan(occ, start, goal, pool=pool)
     tp: list[float] = []
+    tc: list[float] = []
     ta: dict[str, list[float]] = {a.short: [] for a in mine}
     lengths: dict[str, float] = {}
     for _ in range(repeats):  # interleaved, so that load from other processes hits all alike
         t = time.perf_counter()
         r = plan(occ, start, goal, pool=pool)
         tp.append(time.perf_counter() - t)
+        dt, cut_length, cut_settled = time_corner_cutting(occ, start, goal, pool)
+        tc.append(dt)
         for a in mine:
             dt, lengths[a.short] = a.timer(occ, start, goal)
             ta[a.short].append(dt)
-    f = NeuralField(occ, goal)
+    f = NeuralField(occ, goal, pool=pool)
+    f.path_from(start)
+    settled = f.expanded
     f.complete()
     exact = f.distance(start)
     del f
     assert abs(r.length - exact) <= 1e-9 * exact, (r.length, exact)
     mp = statistics.median(tp)
+    mc = statistics.median(tc)
     med = {k: statistics.median(v) for k, v in ta.items()}
     rows = [Row(NAME, f"plan() {name}, 20 % obstacles, corner to corner", mp, "s")]
     rows += [Row(NAME, f"{a.label} {name}", med[a.short], "s", note=a.problem) for a in mine]
     rows += [Row(NAME, f"ratio plan() / {a.short} {name}", mp / med[a.short], "", a.ratio_target[occ.ndim],
                  note=a.problem) for a in mine]
     rows.append(Row(NAME, f"path length {name}: plan() (exact, no corner cutting)", r.length, "cells"))
+    rows += corner_cutting_rows(name, mc, cut_length, cut_settled, settled, mine, med, lengths)
     for a in mine:
         same = ("equal to plan()'s" if abs(lengths[a.short] - r.length) <= 1e-9 * r.length
                 else f"{lengths[a.short] - r.length:+.3f} cells vs plan()")
@@ -218,6 +262,24 @@ def bench_map(occ: np.ndarray, start: Cell, goal: Cell, name: str, anchors: list
                         note=f"{a.problem}; {same}"))
     log(f"{name}: plan() {mp:.4f} s, " + ", ".join(f"{k} {v:.4f} s" for k, v in med.items())
         + f"; lengths {r.length:.3f} / " + " / ".join(f"{k} {v:.3f}" for k, v in lengths.items()))
+    return rows
+
+
+def corner_cutting_rows(name: str, t: float, length: float, settled: int, exact_settled: int,
+                        anchors: list[Anchor], med: dict[str, float], lengths: dict[str, float]) -> list[Row]:
+    """The solver on MCP's corner-cutting problem: its time, the cells it settles against the exact
+    problem's, and its ratio to each corner-cutting anchor (like for like with MCP: the same length)."""
+    rows = [Row(NAME, f"plan()'s solver on the corner-cutting problem {name}", t, "s",
+                note=f"length {length:.3f} cells; {settled:,} cells settled against {exact_settled:,} "
+                     "without corner cutting")]
+    for a in anchors:
+        if a.same_problem:
+            continue
+        same = abs(lengths[a.short] - length) <= 1e-9 * length
+        if a.problem == CUTS and not same:
+            raise AssertionError(f"{a.short} {lengths[a.short]} != corner-cutting solver {length}")
+        rows.append(Row(NAME, f"ratio corner-cutting solver / {a.short} {name}", t / med[a.short], "",
+                        note="same problem (equal lengths)" if same else a.problem))
     return rows
 
 
