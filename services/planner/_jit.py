@@ -5,8 +5,9 @@
 :func:`compile_module` imports numba (:func:`load_numba`) and builds, from one such module, a namespace of
 ``njit(cache=True)`` dispatchers: every tagged function is re-created over a copy of the module's globals in
 which each tagged name is its dispatcher, so a kernel calls (and numba inlines, ``inline="always"``) the
-compiled helpers.  A kernel's first call loads its machine code from numba's cache without numba's registry
-refresh (:func:`load_cached`); a cache miss compiles as numba does.  docs/planner.md, "Cold start and memory".
+compiled helpers; a helper tagged :func:`twin` compiles its intrinsic form instead.  A kernel's first call
+loads its machine code from numba's cache without numba's registry refresh (:func:`load_cached`); a cache
+miss compiles as numba does.  docs/planner.md, "Cold start and memory".
 """
 
 from __future__ import annotations
@@ -39,6 +40,19 @@ def inline(fn: F) -> F:
     """A helper that numba inlines into its callers (``njit(cache=True, inline="always")``)."""
     _OPTIONS[fn] = {"inline": "always"}
     return fn
+
+
+def twin(compiled: str) -> Callable[[F], F]:
+    """A helper inlined as :func:`inline` does, whose compiled form is ``compiled``, a function of
+    ``services.planner._intrinsics`` (numba intrinsics: one instruction where the plain form takes a dozen);
+    the plain form runs as written.  Both give the same values
+    (tests/unit/services/planner/test_kernel_forms.py)."""
+
+    def tag(fn: F) -> F:
+        _OPTIONS[fn] = {"inline": "always", "twin": compiled}
+        return fn
+
+    return tag
 
 
 def options(fn: object) -> dict[str, Any] | None:
@@ -176,6 +190,12 @@ def compile_module(module: types.ModuleType) -> types.SimpleNamespace:
     ns: dict[str, Any] = dict(src)
     tagged = [(name, obj, opts) for name, obj in src.items() if (opts := options(obj)) is not None]
     for name, fn, opts in tagged:
+        opts = dict(opts)
+        if "twin" in opts:
+            from services.planner import _intrinsics
+
+            ns[name] = njit(cache=True, inline=opts["inline"])(getattr(_intrinsics, opts.pop("twin")))
+            continue
         if isinstance(fn, types.FunctionType) and fn.__globals__ is src:
             # the same code over the new globals: its helpers resolve to their dispatchers
             fn = types.FunctionType(fn.__code__, ns, fn.__name__, fn.__defaults__, fn.__closure__)

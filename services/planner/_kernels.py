@@ -34,7 +34,7 @@ import math
 import numpy as np
 
 from services import geometry
-from services.planner._jit import inline, kernel
+from services.planner._jit import inline, kernel, twin
 
 SQRT2 = math.sqrt(2.0)
 SQRT3 = math.sqrt(3.0)
@@ -242,10 +242,23 @@ def valid_table(need):
 
 # -- the search's open set: a monotone radix heap over the keys' bit patterns ---------------------------
 
+#: The distance search's keys drop their 12 lowest bits (``bits & KEY_GRAIN``: rounded down to 4096 units in
+#: the last place, at most 4e-9 cells below 8192).  A key D + h is a + b√2 (+ c√3) with integer move counts,
+#: so keys that are equal in exact arithmetic differ only by rounding (a few units in the last place) and now
+#: tie (bucket 0, last in first out) instead of being sorted by their rounding errors; keys that differ in
+#: exact arithmetic differ by far more than the grain (docs/planner.md, "The search's queue").
+KEY_GRAIN = ~((1 << 12) - 1)
 
-@inline
+
+@twin("lowbit")
+def _lowbit(b):
+    """Index of the single set bit of a power of two 0 < b < 2**32 (compiled: ``tzcnt``)."""
+    return _DEBRUIJN[((b * 0x077CB531) >> 27) & 31]
+
+
+@twin("bitlen")
 def _bitlen(x):
-    """Number of significant bits of an integer 0 <= x < 2**63 (0 for 0)."""
+    """Number of significant bits of an integer 0 <= x < 2**63 (0 for 0; compiled: ``64 - lzcnt``)."""
     b = 0
     if x >> 32:
         x >>= 32
@@ -340,7 +353,6 @@ def search(
     a plain list (``hnode[:hsize]``, ``hpos``), which the other kernels' 4-ary heap also reads.
     """
     nm = off.shape[0]
-    debruijn = _DEBRUIJN
     goal_directed = target >= 0
     tx, ty, tz = _coords(target if goal_directed else 0, shp)
     cap = hkey.shape[0]
@@ -352,6 +364,7 @@ def search(
         hpos[u] = -1
         hg[i] = dist[u]
         hkey[i] = dist[u] + (_heur(u, target, shp) if goal_directed else 0.0)
+        hkeyi[i] = hkeyi[i] & KEY_GRAIN
         if i == 0 or hkeyi[i] < last:
             last = hkeyi[i]
     for i in range(size):
@@ -413,24 +426,24 @@ def search(
             fr = 0
             shut = 0
             for k in range(8):
-                fr |= int(occ[c + off[k]] == 0) << k
-                shut |= int(closed[c + off[k]]) << k
+                fr |= (occ[c + off[k]] == 0) << k
+                shut |= (closed[c + off[k]] != 0) << k
             cand = vtab[fr] & ~shut
         else:
             fr = 0
             shut = 0
             for k in range(26):
-                fr |= int(occ[c + off[k]] == 0) << k
-                shut |= int(closed[c + off[k]]) << k
+                fr |= (occ[c + off[k]] == 0) << k
+                shut |= (closed[c + off[k]] != 0) << k
             cand = 0
             for m in range(26):
                 nb = need[m]
-                cand |= int((fr & nb) == nb) << m
+                cand |= ((fr & nb) == nb) << m
             cand &= ~shut
         while cand != 0:
             low = cand & -cand
             cand ^= low
-            m = debruijn[((low * 0x077CB531) >> 27) & 31]
+            m = _lowbit(low)
             u = c + off[m]
             nd = dc + cost[m]
             if nd < dist[u]:
@@ -451,10 +464,10 @@ def search(
                 hkey[e] = key
                 hg[e] = nd
                 hnode[e] = u
-                kb = hkeyi[e]
+                kb = hkeyi[e] & KEY_GRAIN
                 if kb < last:
                     kb = last
-                    hkeyi[e] = kb
+                hkeyi[e] = kb
                 bb = _bitlen(kb ^ last)
                 nxt[e] = head[bb]
                 head[bb] = e

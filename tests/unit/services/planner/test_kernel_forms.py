@@ -241,3 +241,20 @@ def test_a_compile_process_that_cannot_start_leaves_no_kernel_waiting() -> None:
     space = kernels.compiled()
     assert service.compile_elsewhere(space, ["invalidate"], [str(ROOT / "no-such-python")]) is None
     assert space.invalidate.elsewhere.is_set()  # its first call compiles (or loads) here at once
+
+
+def test_the_bit_helpers_compiled_twins_give_the_plain_forms_values() -> None:
+    """``_bitlen`` / ``_lowbit`` run numba intrinsics compiled (services/planner/_intrinsics.py) and shifts /
+    a De Bruijn table plain: the same values over every bit position and random integers."""
+    from services.planner import _jit, _kernels, kernels
+
+    space = kernels.compiled()
+    bitlen = _jit.dispatcher(space, "_bitlen")
+    rng = np.random.default_rng(0)
+    values = [0, 1, 2, 3, 2**62, 2**63 - 1] + [int(v) for v in rng.integers(0, 2**63 - 1, 200)]
+    values += [1 << k for k in range(63)] + [(1 << k) - 1 for k in range(1, 63)]
+    for v in values:
+        assert _kernels._bitlen(v) == v.bit_length() == bitlen(np.int64(v))
+    lowbit = _jit.dispatcher(space, "_lowbit")
+    for k in range(32):
+        assert _kernels._lowbit(1 << k) == k == lowbit(np.int64(1 << k))
