@@ -156,7 +156,7 @@ class Anchor:
 SAME = "same problem"
 CUTS = "easier problem: cuts corners"
 #: pyastar2d's problem (its weights are per destination cell, whatever the move's direction)
-FEWEST_MOVES = "easier problem: cuts corners, a diagonal move costs 1 (fewest moves, not shortest)"
+FEWEST_MOVES = "easier problem: cuts corners, a diagonal move costs 1: fewest moves, not shortest"
 
 ANCHORS = (
     Anchor("tcod", "tcod CustomGraph, no corner cutting", "tcod.path", "tcod", time_tcod_exact, SAME, (2, 3),
@@ -279,7 +279,7 @@ def corner_cutting_rows(name: str, t: float, length: float, settled: int, exact_
         if a.problem == CUTS and not same:
             raise AssertionError(f"{a.short} {lengths[a.short]} != corner-cutting solver {length}")
         rows.append(Row(NAME, f"ratio corner-cutting solver / {a.short} {name}", t / med[a.short], "",
-                        note="same problem (equal lengths)" if same else a.problem))
+                        note="same problem: equal lengths" if same else a.problem))
     return rows
 
 

@@ -1,6 +1,7 @@
 """The compiled forms of the kernels' bit helpers (``_jit.twin``): numba intrinsics, one instruction each
 (``lzcnt`` / ``tzcnt``) where the plain forms in ``services.planner._kernels`` take a dozen.  Imported only
-when the compiled form is built (it imports numba); docs/planner.md, "The search's queue"."""
+when the compiled form is built (it imports numba); docs/planner.md, "The search's queue".  numba's cache
+of a kernel is keyed on ``_kernels.py``'s source alone: a change here needs that cache cleared."""
 
 from __future__ import annotations
 

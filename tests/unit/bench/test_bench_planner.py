@@ -55,7 +55,7 @@ def test_the_rows_say_which_anchor_solves_which_problem():
     rows = {r.what: r for r in got}
     assert rows["ratio plan() / MCP 50x50"].note == bp.CUTS
     like = rows["ratio corner-cutting solver / MCP 50x50"]
-    assert like.note == "same problem (equal lengths)" and like.measured > 0
+    assert like.note == "same problem: equal lengths" and like.measured > 0
     assert "cells settled against" in rows["plan()'s solver on the corner-cutting problem 50x50"].note
 
 
