@@ -81,7 +81,7 @@ from typing import Any
 
 import numpy as np
 
-from services.planner import _kernels, kernels
+from services.planner import _kernels, kernels, wave
 from services.planner import costs as C
 from services.planner.grid import (
     BOX_BITS,
@@ -354,8 +354,12 @@ class NeuralField:
         return kernels.choose(self._cells, self._compile_above) is not kernels.PLAIN
 
     def _run(self, name: str, *args: object) -> Any:
-        """Kernel ``name`` in the form :func:`kernels.choose` picks; the plain form gets memoryviews."""
-        k = kernels.choose(self._cells, self._compile_above)
+        """Kernel ``name`` in the form :func:`kernels.choose` picks (plain while another process compiles
+        it, :func:`kernels.instead`); the plain form gets memoryviews."""
+        if kernels.instead(name, self._cells, self._compile_above):
+            k: Any = kernels.PLAIN
+        else:
+            k = kernels.choose(self._cells, self._compile_above)
         if k is kernels.PLAIN:
             args = tuple(memoryview(a) if isinstance(a, np.ndarray) else a  # type: ignore[arg-type]
                          for a in args)
@@ -372,6 +376,11 @@ class NeuralField:
                 "search_directed", st[0], st[1], st[3], *st[4:8], self._hkeyi, *st[8:], self._pshape,
                 self._offc, target, self._counter, *self._directed, self._planes, self._wlow, self._nxt,
             )
+        elif kernels.instead("search", self._cells, self._compile_above):
+            # numba's search is being compiled by another process: the numpy bucketed Dijkstra meanwhile
+            ok = wave.search(self._occ_flat, self._off, self._cost, self._need, self._dist, self._closed,
+                             self._parent, self._hkey, self._hg, self._hnode, self._hpos, self._hsize,
+                             self._counter, target)
         else:
             st = self._state
             ok = self._run("search", *st[:8], self._hkeyi, *st[8:], self._pshape, self._offc, target,

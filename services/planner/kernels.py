@@ -14,6 +14,7 @@ and the memory it saves: docs/planner.md, "Cold start and memory".
 from __future__ import annotations
 
 import types
+from collections.abc import Callable
 
 from services.planner import _kernels
 
@@ -24,6 +25,13 @@ DEFAULT_COMPILE_ABOVE = 40_000
 PLAIN: types.ModuleType = _kernels
 
 _ready = False  # set once warm_up has run every kernel compiled
+#: names of compiled kernels another process is compiling into numba's cache (the planner service's cold
+#: start, ``services.planner.service.compile_elsewhere``): meanwhile a field runs the distance search in
+#: numpy (services/planner/wave.py) and the climb plain instead of waiting for them
+elsewhere: set[str] = set()
+#: while set, called by :func:`instead` before it answers: the planner service's wait for its warm-up's look
+#: at numba's cache (until that look, :data:`elsewhere` is not yet filled)
+verdict: Callable[[], object] | None = None
 _K: types.SimpleNamespace | None = None  # the compiled form, once built
 _warming = False  # warm_up has started
 
@@ -73,6 +81,25 @@ def choose(cells: int, compile_above: int | None = None) -> types.ModuleType | t
     if _ready or cells > limit:
         return compiled()
     return PLAIN
+
+
+#: kernels a field runs another way while :data:`elsewhere` has them (the search: services/planner/wave.py)
+INSTEAD = ("search", "climb")
+
+
+def instead(name: str, cells: int, compile_above: int | None = None) -> bool:
+    """Whether a field of ``cells`` cells should not call compiled kernel ``name`` now: it would run the
+    compiled form (more than ``compile_above`` cells, or the kernels warm), and another process is
+    compiling ``name`` (a first call would wait for it).  Needs no numba."""
+    if name not in INSTEAD:
+        return False
+    limit = DEFAULT_COMPILE_ABOVE if compile_above is None else compile_above
+    if cells <= limit and not _ready:
+        return False  # the plain form anyway
+    wait = verdict
+    if wait is not None:  # a warm-up is looking at numba's cache
+        wait()
+    return name in elsewhere
 
 
 def warm_up() -> None:

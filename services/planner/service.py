@@ -431,14 +431,17 @@ def compile_elsewhere(space: SimpleNamespace, names: list[str], argv: list[str],
         for e in events.values():
             e.set()
         return None
+    kernels.elsewhere.update(names)  # meanwhile a field searches in numpy and climbs plain
 
     def read() -> None:
         assert proc.stdout is not None
         for line in proc.stdout:
             words = line.split()
             if len(words) > 1 and words[0] == "compiled" and words[1] in events:
+                kernels.elsewhere.discard(words[1])
                 events[words[1]].set()
         proc.wait()
+        kernels.elsewhere.difference_update(names)
         for e in events.values():
             e.set()
 
@@ -446,43 +449,63 @@ def compile_elsewhere(space: SimpleNamespace, names: list[str], argv: list[str],
     return proc
 
 
-#: the kernels a goal needs (its search and its climb), first: compiled here unless already compiled by the
-#: warm-up's ``compile`` process
+#: the kernels a goal needs (its search and its climb): compiled first by the warm-up's ``compile`` process
 GOAL_KERNELS = ("search", "climb")
 #: the ``compile`` process's niceness: it takes the cores the planner leaves idle
 COMPILE_NICE = 10
 
 
+_looked = threading.Event()  # the warm-up has looked at numba's cache (kernels.elsewhere is filled)
+#: [s] longest wait of a goal for that look (numba's import, then an index read per kernel)
+LOOK_WAIT = 120.0
+
+
+def start_warm_up(children: list[subprocess.Popen[str]]) -> threading.Thread:
+    """:func:`warm_up` in a background thread; a goal's search or climb of the compiled form waits until
+    it has looked at numba's cache (``kernels.verdict``), then runs without what is compiled elsewhere."""
+    _looked.clear()
+    kernels.verdict = lambda: _looked.wait(LOOK_WAIT)
+    t = threading.Thread(target=warm_up, args=(children,), name="kernels-warm-up", daemon=True)
+    t.start()
+    return t
+
+
 def warm_up(children: list[subprocess.Popen[str]]) -> None:
     """The compiled kernels at boot (a map above ``compile_above``): numba imported, every kernel loaded
-    from numba's cache.  Of the kernels missing from it, this process compiles the first of
-    :data:`GOAL_KERNELS` (a goal needs it first) and a ``compile`` process (appended to ``children``;
-    niceness :data:`COMPILE_NICE`) the others at the same time, so a goal's second kernel may be ready when
-    its first is; a goal never waits for that process for a goal kernel (compiled here if it is not there
-    yet), the rest of the warm-up does (docs/planner.md, "Cold start and memory")."""
+    from numba's cache.  The kernels missing from it are compiled by a ``compile`` process (appended to
+    ``children``; niceness :data:`COMPILE_NICE`), a goal's kernels first; until that process has compiled
+    them a goal's distance search runs in numpy (services/planner/wave.py) and its climb plain, so the
+    first goal of a fresh install is answered at once; a kernel of another goal waits for the process
+    (docs/planner.md, "Cold start and memory").  Then every kernel is loaded here from the cache."""
     from services.planner import _jit
 
-    space = kernels.compiled()
-    missing = [n for n in space.__kernels__ if not _jit.cached(_jit.dispatcher(space, n))]
-    here = [n for n in missing if n in GOAL_KERNELS][:1]
-    rest = [n for n in missing if n not in here]
-    if rest:
-        argv = [sys.executable, "-m", "services.planner", "compile", *rest, "--parent", str(os.getpid()),
-                "--nice", str(COMPILE_NICE)]
-        child = compile_elsewhere(space, rest, argv, wait=lambda n: n not in GOAL_KERNELS)
-        if child is not None:
-            children.append(child)
-            log.info("compiling the kernels %s in process %d%s", ", ".join(rest), child.pid,
-                     f", {here[0]} here" if here else "")
+    try:
+        space = kernels.compiled()
+        missing = [n for n in space.__kernels__ if not _jit.cached(_jit.dispatcher(space, n))]
+        rest = [n for n in GOAL_KERNELS if n in missing] + [n for n in missing if n not in GOAL_KERNELS]
+        child = None
+        if rest:
+            argv = [sys.executable, "-m", "services.planner", "compile", *rest, "--parent", str(os.getpid()),
+                    "--nice", str(COMPILE_NICE)]
+            child = compile_elsewhere(space, rest, argv)
+            if child is not None:
+                children.append(child)
+                log.info("compiling the kernels %s in process %d", ", ".join(rest), child.pid)
+    finally:
+        kernels.verdict = None
+        _looked.set()
+    if child is not None:
+        for n in rest:
+            getattr(space, n).elsewhere.wait(_jit.ELSEWHERE_WAIT)
     kernels.warm_up()
 
 
 def run(cfg: PlannerConfig, stop: object) -> int:
     children: list[subprocess.Popen[str]] = []
     if cfg.occupancy.size > cfg.settings.compile_above:
-        # a large map: compile (or load from numba's cache) the kernels while the rest boots; a goal that
-        # comes first waits only for the kernels it needs (docs/planner.md, "Cold start and memory")
-        threading.Thread(target=warm_up, args=(children,), name="kernels-warm-up", daemon=True).start()
+        # a large map: load the kernels from numba's cache (or have them compiled) while the rest boots; a
+        # goal meanwhile searches in numpy (docs/planner.md, "Cold start and memory")
+        start_warm_up(children)
     try:
         return _serve(cfg, stop)
     finally:

@@ -215,24 +215,30 @@ def test_the_compile_command_fills_the_cache_with_the_named_kernels(tmp_path) ->
 
 
 @pytest.mark.process
-def test_the_service_warm_up_compiles_search_here_and_the_rest_in_a_compile_process(tmp_path) -> None:
-    """An empty cache: the planner's warm-up compiles the first kernel (search) itself while a ``compile``
-    process compiles the others; it loads those from the cache (a hit each, never compiled here) but for
-    the goal's climb, which it compiles itself if that process has not yet."""
-    code = ("from services.planner import kernels, _jit\n"
-            "from services.planner.service import GOAL_KERNELS, warm_up\n"
+def test_the_service_warm_up_compiles_in_a_compile_process_and_a_goal_meanwhile_runs_without_it(
+        tmp_path) -> None:
+    """An empty cache: the planner's warm-up hands every kernel to a ``compile`` process; a goal meanwhile is
+    answered by the numpy search and the plain climb while that process still compiles (it does not wait
+    for it), exactly; then the warm-up loads every kernel from the cache (a hit each, none compiled here)."""
+    code = ("import numpy as np\n"
+            "from services.planner import kernels, _jit\n"
+            "from services.planner.field import NeuralField\n"
+            "from services.planner.service import start_warm_up\n"
             "children = []\n"
-            "warm_up(children)\n"
+            "t = start_warm_up(children)\n"
+            "occ = np.zeros((250, 250), bool); occ[40:210, 120] = True\n"
+            "r = NeuralField(occ, (249, 249), compile_above=0).path_from((0, 0))\n"
+            "ref = NeuralField(occ, (249, 249), compile_above=10**12).path_from((0, 0))\n"
+            "print(abs(r.length - ref.length) < 1e-9, len(children), children[0].poll() is None)\n"
+            "t.join()\n"
             "K = kernels.compiled()\n"
             "st = {n: _jit.dispatcher(K, n).stats for n in K.__kernels__}\n"
-            "print(len(children), children[0].wait(), kernels.status())\n"
-            "miss = {n for n, s in st.items() if s.cache_misses}\n"
-            "print('search' in miss, miss <= set(GOAL_KERNELS))\n"
-            "print(all(s.cache_hits for n, s in st.items() if n not in GOAL_KERNELS))\n")
+            "print(children[0].wait(), kernels.status(), sorted(kernels.elsewhere))\n"
+            "print(any(s.cache_misses for s in st.values()), all(s.cache_hits for s in st.values()))\n")
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=900,
                        env=fresh_cache_env(tmp_path))
     assert r.returncode == 0, r.stderr
-    assert r.stdout.strip().splitlines() == ["1 0 compiled", "True True", "True"], r.stderr
+    assert r.stdout.strip().splitlines() == ["True 1 True", "0 compiled []", "False True"], r.stderr
 
 
 def test_a_compile_process_that_cannot_start_leaves_no_kernel_waiting() -> None:
