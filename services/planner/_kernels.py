@@ -522,11 +522,70 @@ def climb(occ, off, cost, need, dist, start, eps_rel, out):
     return k if dist[c] == 0.0 else -k
 
 
+# -- blocking: which settled cells lose their D (``invalidate``) ----------------------------------------
+# ``closed`` of a cell of the affected set while ``invalidate`` runs (1 = settled, 0 = not, as elsewhere):
+_PENDING = 2  # affected, not looked at yet, no tie seen
+_TIE = 5  # affected, not looked at yet, a neighbour may give it its D
+_QUEUED = 3  # affected, looked at, on the re-check stack
+_FAILED = 4  # affected, looked at, no settled neighbour gave its D (yet)
+
+
+@inline
+def _tie_move(occ, off, cost, need, dist, closed, c):
+    """A valid move m from free cell c to a settled neighbour j with D_j + d_m == D_c (the first in offset
+    order); -1 if none (or c is an obstacle)."""
+    if occ[c] != 0:
+        return -1
+    dc = dist[c]
+    bits = _free_bits(occ, off, c)
+    for m in range(off.shape[0]):
+        nb = need[m]
+        if bits & nb == nb:
+            j = c + off[m]
+            if closed[j] == 1 and dist[j] + cost[m] == dc:
+                return m
+    return -1
+
+
+@inline
+def _kept(off, cost, dist, closed, c, stack, top):
+    """c keeps its D: a neighbour u whose D it may give (D_c + d == D_u) is marked for a look (not looked at
+    yet) or pushed on the re-check stack (looked at and failed); returns the new stack top."""
+    closed[c] = 1
+    dc = dist[c]
+    for m in range(off.shape[0]):
+        u = c + off[m]
+        s = closed[u]
+        if (s == _PENDING or s == _FAILED) and dc + cost[m] == dist[u]:
+            if s == _PENDING:
+                closed[u] = _TIE
+            else:
+                closed[u] = _QUEUED
+                stack[top] = u
+                top += 1
+    return top
+
+
 @kernel
-def invalidate(occ, off, need, dist, closed, parent, roots, queue):
-    """Unsettle every settled root whose cell is now an obstacle or whose parent move is no longer valid,
-    and all its descendants in the parent tree (their D was derived through the broken move).  Returns the
-    number of cells unsettled."""
+def invalidate(occ, off, cost, need, dist, closed, parent, roots, queue):
+    """Unsettle the settled cells whose D is no longer known exact after cells became obstacles; returns
+    their number (``queue[:qn]``, D = inf, parent -1).
+
+    Affected (the set A): every settled root whose cell is now an obstacle or whose parent move is no longer
+    valid, and all its descendants through ``parent``.  A cell of A is **kept** (settled, its D and subtree
+    unchanged) if it has a valid move to a settled cell j with D_j + d == D, the same float sum the solver
+    stored (its old parent, or another: equal-cost ties are common on octile grids); any other is unsettled.
+    Exact: blocking only removes moves, so no D can fall, and a cell with a valid move of cost d to a cell
+    whose D_j is exact has D <= D_j + d = its old D <= D: it keeps it.  Every settled cell outside A is
+    exact (its parent chain is intact), a cell is kept only while such an exact neighbour is settled, and a
+    kept cell stays settled, so by induction over the order in which cells are kept every kept D is exact,
+    whatever that order; d >= 1 makes D_j < D, so no cell is kept on its own account (no cycle).  Every kept
+    cell's parent is settled, as the resumed search needs.  The order only decides the work: A in
+    breadth-first order from the roots (the old tree's order: a child of a kept cell keeps its D at one
+    look), a full look only for a cell that had a settled tie neighbour when it was reached (``_TIE``), and
+    a cell that has failed is looked at again when a neighbour it may tie with is kept (the stack): at the
+    end no unsettled cell has a tie with a settled one, the same set a pass in increasing D would keep.
+    docs/planner.md, "Incremental updates"."""
     nm = off.shape[0]
     n = dist.shape[0]
     qn = 0
@@ -538,22 +597,62 @@ def invalidate(occ, off, need, dist, closed, parent, roots, queue):
             nb = need[parent[r]]
             bad = _free_bits(occ, off, r) & nb != nb
         if bad:
-            closed[r] = 0
+            closed[r] = _PENDING
             queue[qn] = r
             qn += 1
+    nroots = qn
     head = 0
-    while head < qn:
+    while head < qn:  # A, breadth first; a cell next to a settled one that gives its D is marked _TIE
         c = queue[head]
         head += 1
+        dc = dist[c]
+        tie = False
         for m in range(nm):
             u = c - off[m]
-            if 0 <= u < n and closed[u] == 1 and parent[u] == m:
-                closed[u] = 0
-                queue[qn] = u
-                qn += 1
-        dist[c] = INF
-        parent[c] = -1
-    return qn
+            if 0 <= u < n and closed[u] == 1:
+                if parent[u] == m:
+                    closed[u] = _PENDING
+                    queue[qn] = u
+                    qn += 1
+                elif dist[u] + cost[m] == dc:
+                    tie = True
+        if tie:
+            closed[c] = _TIE
+    stack = np.empty(qn, dtype=np.int64)
+    top = 0
+    for i in range(qn):  # one look at each, in that order
+        c = queue[i]
+        pm = parent[c]
+        if i >= nroots and closed[c + off[pm]] == 1:  # its parent kept: its move is valid, its D exact
+            top = _kept(off, cost, dist, closed, c, stack, top)
+            continue
+        m = -1
+        if closed[c] == _TIE:
+            m = _tie_move(occ, off, cost, need, dist, closed, c)
+        if m >= 0:
+            parent[c] = m
+            top = _kept(off, cost, dist, closed, c, stack, top)
+        else:
+            closed[c] = _FAILED
+    while top > 0:  # looks again at the cells a kept neighbour may give their D
+        top -= 1
+        c = stack[top]
+        m = _tie_move(occ, off, cost, need, dist, closed, c)
+        if m >= 0:
+            parent[c] = m
+            top = _kept(off, cost, dist, closed, c, stack, top)
+        else:
+            closed[c] = _FAILED
+    k = 0
+    for i in range(qn):
+        c = queue[i]
+        if closed[c] != 1:
+            closed[c] = 0
+            dist[c] = INF
+            parent[c] = -1
+            queue[k] = c
+            k += 1
+    return k
 
 
 @kernel

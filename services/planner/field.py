@@ -478,8 +478,8 @@ class NeuralField:
             roots = self._around(newly_blocked)
             queue = np.empty(self._dist.shape[0], dtype=np.int64)
             qn = self._run(
-                "invalidate", self._occ_flat, self._off, self._need, self._dist, self._closed, self._parent,
-                roots, queue,
+                "invalidate", self._occ_flat, self._off, self._cost, self._need, self._dist, self._closed,
+                self._parent, roots, queue,
             )
             self._run("rebuild_frontier", *self._state, queue, qn)
             if self._closed[g] == 0:  # a fresh field: only the goal's excitation is open
