@@ -531,8 +531,17 @@ _FAILED = 4  # affected, looked at, no settled neighbour gave its D (yet)
 
 
 @inline
-def _tie_move(occ, off, cost, need, dist, closed, c):
-    """A valid move m from free cell c to a settled neighbour j with D_j + d_m == D_c (the first in offset
+def _tie(v, d, tol_rel, dcap):
+    """Whether the sum v = D_j + d_m gives D = d: within ``tol_rel * max(1, d)`` if d < ``dcap``, else equal
+    (``invalidate``'s docstring says why that is exact)."""
+    if d < dcap:
+        return abs(v - d) <= tol_rel * max(1.0, d)
+    return v == d
+
+
+@inline
+def _tie_move(occ, off, cost, need, dist, closed, c, tol_rel, dcap):
+    """A valid move m from free cell c to a settled neighbour j that gives D_c (``_tie``; the first in offset
     order); -1 if none (or c is an obstacle)."""
     if occ[c] != 0:
         return -1
@@ -542,21 +551,21 @@ def _tie_move(occ, off, cost, need, dist, closed, c):
         nb = need[m]
         if bits & nb == nb:
             j = c + off[m]
-            if closed[j] == 1 and dist[j] + cost[m] == dc:
+            if closed[j] == 1 and _tie(dist[j] + cost[m], dc, tol_rel, dcap):
                 return m
     return -1
 
 
 @inline
-def _kept(off, cost, dist, closed, c, stack, top):
-    """c keeps its D: a neighbour u whose D it may give (D_c + d == D_u) is marked for a look (not looked at
-    yet) or pushed on the re-check stack (looked at and failed); returns the new stack top."""
+def _kept(off, cost, dist, closed, c, stack, top, tol_rel, dcap):
+    """c keeps its D: a neighbour u whose D it may give (``_tie``) is marked for a look (not looked at yet)
+    or pushed on the re-check stack (looked at and failed); returns the new stack top."""
     closed[c] = 1
     dc = dist[c]
     for m in range(off.shape[0]):
         u = c + off[m]
         s = closed[u]
-        if (s == _PENDING or s == _FAILED) and dc + cost[m] == dist[u]:
+        if (s == _PENDING or s == _FAILED) and _tie(dc + cost[m], dist[u], tol_rel, dcap):
             if s == _PENDING:
                 closed[u] = _TIE
             else:
@@ -567,24 +576,35 @@ def _kept(off, cost, dist, closed, c, stack, top):
 
 
 @kernel
-def invalidate(occ, off, cost, need, dist, closed, parent, roots, queue):
+def invalidate(occ, off, cost, need, dist, closed, parent, roots, queue, tol_rel, dcap):
     """Unsettle the settled cells whose D is no longer known exact after cells became obstacles; returns
-    their number (``queue[:qn]``, D = inf, parent -1).
+    the number of them next to a settled cell, listed in ``queue[:k]`` (every one unsettled has D = inf,
+    parent -1; the others cannot take a tentative D, so ``rebuild_frontier`` needs only these).
 
     Affected (the set A): every settled root whose cell is now an obstacle or whose parent move is no longer
-    valid, and all its descendants through ``parent``.  A cell of A is **kept** (settled, its D and subtree
-    unchanged) if it has a valid move to a settled cell j with D_j + d == D, the same float sum the solver
-    stored (its old parent, or another: equal-cost ties are common on octile grids); any other is unsettled.
-    Exact: blocking only removes moves, so no D can fall, and a cell with a valid move of cost d to a cell
-    whose D_j is exact has D <= D_j + d = its old D <= D: it keeps it.  Every settled cell outside A is
-    exact (its parent chain is intact), a cell is kept only while such an exact neighbour is settled, and a
-    kept cell stays settled, so by induction over the order in which cells are kept every kept D is exact,
-    whatever that order; d >= 1 makes D_j < D, so no cell is kept on its own account (no cycle).  Every kept
-    cell's parent is settled, as the resumed search needs.  The order only decides the work: A in
-    breadth-first order from the roots (the old tree's order: a child of a kept cell keeps its D at one
-    look), a full look only for a cell that had a settled tie neighbour when it was reached (``_TIE``), and
-    a cell that has failed is looked at again when a neighbour it may tie with is kept (the stack): at the
-    end no unsettled cell has a tie with a settled one, the same set a pass in increasing D would keep.
+    valid, and all its descendants through ``parent``.  A free cell of A is **kept** (settled, its D and
+    subtree unchanged) if it has a valid move of cost d to a settled cell j whose D_j + d gives its D
+    (``_tie``: its old parent, or another: equal-cost paths are common on octile grids); any other is
+    unsettled.  Exact: blocking only removes moves, so no D can fall, and a cell with a valid move of cost
+    d to a cell whose D_j is exact has D <= D_j + d = its old D <= D, so it keeps it.  Every settled cell
+    outside A is exact (its parent chain is intact), a cell is kept only while such a neighbour is settled,
+    and a kept cell stays settled, so by induction over the order in which cells are kept every kept D is
+    exact, whatever that order; d >= 1 makes D_j < D (no cell is kept on its own account), and every kept
+    cell's parent is settled, as the resumed search needs.
+
+    The sums are floats, and equal path lengths summed in another order differ in the last bits, so below
+    D = ``dcap`` a tie is D_j + d within ``tol_rel * max(1, D)`` (the climb's 1e-12), above it an exact
+    equality.  That is exact too: a stored D is a float sum along a path of <= D moves, off by at most
+    u D^2 (u = 2^-53), so the real lengths differ by at most tol_rel D + 3 u D^2; their difference is
+    a + b sqrt2 (+ c sqrt3) with integers a, b, c and conjugates at most 2 D, and its norm, a nonzero integer
+    unless it is 0, bounds it below by 1 / (2D) in 2D and 1 / (2D)^3 in 3D; with ``dcap`` 5e4 (2D) or 500
+    (3D) the bound is the larger, so the real lengths are equal, the kept D is the one a fresh solve would
+    sum to rounding, and the tests' 1e-9 holds.
+
+    The order only decides the work: A breadth first from the roots (a child of a kept cell keeps its D at
+    one look), a full look only at a cell that had a settled tie neighbour when it was reached
+    (``_TIE``), and a failed cell looked at again when a neighbour it may tie with is kept (the stack): at
+    the end no unsettled cell ties with a settled one, the set a pass in increasing D would keep.
     docs/planner.md, "Incremental updates"."""
     nm = off.shape[0]
     n = dist.shape[0]
@@ -614,7 +634,7 @@ def invalidate(occ, off, cost, need, dist, closed, parent, roots, queue):
                     closed[u] = _PENDING
                     queue[qn] = u
                     qn += 1
-                elif dist[u] + cost[m] == dc:
+                elif _tie(dist[u] + cost[m], dc, tol_rel, dcap):
                     tie = True
         if tie:
             closed[c] = _TIE
@@ -624,34 +644,40 @@ def invalidate(occ, off, cost, need, dist, closed, parent, roots, queue):
         c = queue[i]
         pm = parent[c]
         if i >= nroots and closed[c + off[pm]] == 1:  # its parent kept: its move is valid, its D exact
-            top = _kept(off, cost, dist, closed, c, stack, top)
+            top = _kept(off, cost, dist, closed, c, stack, top, tol_rel, dcap)
             continue
         m = -1
         if closed[c] == _TIE:
-            m = _tie_move(occ, off, cost, need, dist, closed, c)
+            m = _tie_move(occ, off, cost, need, dist, closed, c, tol_rel, dcap)
         if m >= 0:
             parent[c] = m
-            top = _kept(off, cost, dist, closed, c, stack, top)
+            top = _kept(off, cost, dist, closed, c, stack, top, tol_rel, dcap)
         else:
             closed[c] = _FAILED
     while top > 0:  # looks again at the cells a kept neighbour may give their D
         top -= 1
         c = stack[top]
-        m = _tie_move(occ, off, cost, need, dist, closed, c)
+        m = _tie_move(occ, off, cost, need, dist, closed, c, tol_rel, dcap)
         if m >= 0:
             parent[c] = m
-            top = _kept(off, cost, dist, closed, c, stack, top)
+            top = _kept(off, cost, dist, closed, c, stack, top, tol_rel, dcap)
         else:
             closed[c] = _FAILED
     k = 0
-    for i in range(qn):
+    for i in range(qn):  # unsettle the others; list those next to a settled cell (the new frontier's)
         c = queue[i]
         if closed[c] != 1:
+            edge = False
+            for m in range(nm):
+                if closed[c + off[m]] == 1:
+                    edge = True
+                    break
             closed[c] = 0
             dist[c] = INF
             parent[c] = -1
-            queue[k] = c
-            k += 1
+            if edge:
+                queue[k] = c
+                k += 1
     return k
 
 

@@ -98,6 +98,9 @@ from services.planner.result import PlanningError, PlanResult, no_path
 
 #: Relative tie tolerance of the climb (path rule).
 TIE_EPS = 1e-12
+#: Below this D [cells] a blocked cell's equal-cost move may tie within TIE_EPS, above it only exactly
+#: (the bound up to which that keeps D exact: ``_kernels.invalidate``), by number of dimensions.
+TIE_CAP = {2: 5e4, 3: 500.0}
 #: sqrt(q) for the squared move lengths q of every neighbourhood (a climb's length counts its moves)
 _ROOTS = tuple(math.sqrt(q) for q in range(6))
 
@@ -479,7 +482,7 @@ class NeuralField:
             queue = np.empty(self._dist.shape[0], dtype=np.int64)
             qn = self._run(
                 "invalidate", self._occ_flat, self._off, self._cost, self._need, self._dist, self._closed,
-                self._parent, roots, queue,
+                self._parent, roots, queue, TIE_EPS, TIE_CAP[self._ndim],
             )
             self._run("rebuild_frontier", *self._state, queue, qn)
             if self._closed[g] == 0:  # a fresh field: only the goal's excitation is open
