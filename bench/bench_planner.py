@@ -288,7 +288,7 @@ def bench_field(occ: np.ndarray, start: Cell, goal: Cell, name: str, repeats: in
     """The field's properties on a solved map (issue 19): a re-plan from a drifted cell (a settled cell 3
     cells off the path's middle: the climb alone), and a 10-cell change (10 free cells of the path's middle
     third blocked: ``update`` + the re-plan from the start) against a fresh ``plan()``, interleaved."""
-    t_climb, t_upd, t_fresh = [], [], []
+    t_climb, t_upd, t_fresh, n_lost, n_again = [], [], [], [], []
     for _ in range(repeats):
         f = NeuralField(occ, goal, pool=pool)
         r = f.path_from(start)
@@ -301,10 +301,16 @@ def bench_field(occ: np.ndarray, start: Cell, goal: Cell, name: str, repeats: in
         t_climb.append(time.perf_counter() - t)
         third = r.path[len(r.path) // 3: 2 * len(r.path) // 3]
         cells = [tuple(int(v) for v in c) for c in third[:: max(1, len(third) // 10)][:10]]
+        settled = int(np.count_nonzero(f._closed == 1))
         t = time.perf_counter()
         f.update(cells, True)
+        t_mid = time.perf_counter()
+        n_lost.append(settled - int(np.count_nonzero(f._closed == 1)))  # not timed
+        before = f.expanded
+        t_re = time.perf_counter()
         r2 = f.path_from(start)
-        t_upd.append(time.perf_counter() - t)
+        t_upd.append(time.perf_counter() - t_re + t_mid - t)
+        n_again.append(f.expanded - before)
         del f
         occ2 = occ.copy()
         for c in cells:
@@ -315,7 +321,8 @@ def bench_field(occ: np.ndarray, start: Cell, goal: Cell, name: str, repeats: in
         assert abs(r2.length - r3.length) <= 1e-9 * r3.length, (r2.length, r3.length)
     climb, upd, fresh = (statistics.median(v) for v in (t_climb, t_upd, t_fresh))
     log(f"{name} field: climb from a drifted cell {climb * 1e3:.3f} ms, 10-cell update + re-plan "
-        f"{upd * 1e3:.1f} ms, fresh plan {fresh * 1e3:.1f} ms")
+        f"{upd * 1e3:.1f} ms ({n_lost[0]} cells unsettled, {n_again[0]} settled again), fresh plan "
+        f"{fresh * 1e3:.1f} ms")
     return [
         Row(NAME, f"re-plan from a drifted cell on a solved {name} field (the climb)", climb * 1e3, "ms",
             "<= 1", note="a settled cell 3 cells off the path"),
@@ -323,6 +330,9 @@ def bench_field(occ: np.ndarray, start: Cell, goal: Cell, name: str, repeats: in
             "ms"),
         Row(NAME, f"ratio 10-cell update + re-plan / fresh plan() {name}", upd / fresh, "", "<= 0.1",
             note=f"fresh plan() {fresh * 1e3:.1f} ms on the changed map; same length"),
+        Row(NAME, f"cells the 10-cell update unsettles on the solved {name} field", n_lost[0], "cells",
+            note="a settled cell keeps its D if a valid equal-cost move reaches a settled cell"),
+        Row(NAME, f"cells the re-plan after the 10-cell update settles {name}", n_again[0], "cells"),
     ]
 
 

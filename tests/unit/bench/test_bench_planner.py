@@ -31,6 +31,9 @@ def test_the_field_rows_have_the_issue_targets():
     ratio = by["ratio 10-cell update + re-plan / fresh plan() 80x80"]
     assert climb.target == "<= 1" and climb.unit == "ms" and climb.measured > 0
     assert ratio.target == "<= 0.1" and ratio.measured > 0 and "same length" in ratio.note
+    lost = by["cells the 10-cell update unsettles on the solved 80x80 field"]
+    again = by["cells the re-plan after the 10-cell update settles 80x80"]
+    assert lost.unit == again.unit == "cells" and lost.measured >= 0 and again.measured >= 0
 
 
 def test_the_corner_cutting_solver_solves_mcps_problem_and_the_planner_still_does_not_cut_corners():
