@@ -41,10 +41,11 @@ function.
 Incremental updates (:meth:`NeuralField.update`)
 ------------------------------------------------
 * Cells that become obstacles: distances can only grow.  Settled cells whose parent move became invalid (the
-  cell itself is now an obstacle, or an obstacle entered the move's corner box) are unsettled together with
-  all their descendants in the parent tree; every other settled D is still exact (its parent chain is intact
-  and no distance can shrink).  The open set is rebuilt from the settled cells and the search continues
-  lazily.
+  cell itself is now an obstacle, or an obstacle entered the move's corner box) and all their descendants in
+  the parent tree are affected; every other settled D is still exact (its parent chain is intact and no
+  distance can shrink).  An affected cell with a valid move to a settled cell that gives its D (an
+  equal-cost tie) keeps its D and subtree; the others are unsettled (``_kernels.invalidate``; docs/planner.md,
+  "Incremental updates").  The open set is rebuilt around them and the search continues lazily.
 * Cells that become free: distances can only shrink.  On a complete field, a decrease-propagation Dijkstra is
   seeded from the cells next to each freed cell (the endpoints of every newly valid move).  A partial field
   is reset instead (it is re-solved lazily from the goal on the next query): decreases inside the settled
