@@ -229,7 +229,6 @@ def test_sums_that_differ_in_the_last_bits_tie_below_the_cap_and_only_exactly_ab
     """On a sparse map some cells' other equal-length path sums to a float a few units in the last place
     off: below TIE_CAP they keep their D (re-parented within TIE_EPS) and only the changed cells are
     unsettled; with the cap at 0 (exact equality only) they are unsettled too, and every D is still exact."""
-    kept_loose = {}
     for cap in (None, 0.0):
         if cap is not None:
             monkeypatch.setitem(TIE_CAP, 2, cap)
@@ -241,9 +240,7 @@ def test_sums_that_differ_in_the_last_bits_tie_below_the_cap_and_only_exactly_ab
         closed, dist, parent = flat_state(f)
         loose = [c for c in np.flatnonzero((before[0] == 1) & (closed == 1) & (parent != before[2])).tolist()
                  if dist[c + int(f._off[parent[c]])] + f._cost[parent[c]] != dist[c]]
-        kept_loose[cap] = len(loose)
         if cap is None:
             assert lost == changed and loose
         else:
             assert changed < lost <= rule and not loose
-    assert kept_loose[None] > 0 and kept_loose[0.0] == 0
