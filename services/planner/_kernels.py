@@ -524,55 +524,76 @@ def climb(occ, off, cost, need, dist, start, eps_rel, out):
 
 # -- blocking: which settled cells lose their D (``invalidate``) ----------------------------------------
 # ``closed`` of a cell of the affected set while ``invalidate`` runs (1 = settled, 0 = not, as elsewhere):
-_PENDING = 2  # affected, not looked at yet, no tie seen
-_TIE = 5  # affected, not looked at yet, a neighbour may give it its D
-_QUEUED = 3  # affected, looked at, on the re-check stack
-_FAILED = 4  # affected, looked at, no settled neighbour gave its D (yet)
+_PENDING = 2  # affected, no settled neighbour
+_EDGE = 5  # affected, a settled neighbour, none that may give its D
+_TIE = 3  # affected, a settled neighbour may give its D: on the heap
+_FAILED = 4  # affected, looked at: no settled neighbour gives its D
 
 
 @inline
-def _tie(v, d, tol_rel, dcap):
-    """Whether the sum v = D_j + d_m gives D = d: within ``tol_rel * max(1, d)`` if d < ``dcap``, else equal
-    (``invalidate``'s docstring says why that is exact)."""
-    if d < dcap:
-        return abs(v - d) <= tol_rel * max(1.0, d)
-    return v == d
+def _band(d, tol_rel, dcap):
+    """How far a sum D_j + d_m may be from D = d and still give it: ``tol_rel * max(1, d)`` below ``dcap``,
+    0 (equal) above (``invalidate``'s docstring says why that is exact)."""
+    return tol_rel * max(1.0, d) if d < dcap else 0.0
 
 
 @inline
 def _tie_move(occ, off, cost, need, dist, closed, c, tol_rel, dcap):
-    """A valid move m from free cell c to a settled neighbour j that gives D_c (``_tie``; the first in offset
-    order); -1 if none (or c is an obstacle)."""
+    """A valid move m from free cell c to a settled neighbour j that gives D_c (within ``_band``; the first in
+    offset order); -1 if none (or c is an obstacle)."""
     if occ[c] != 0:
         return -1
     dc = dist[c]
+    band = _band(dc, tol_rel, dcap)
     bits = _free_bits(occ, off, c)
     for m in range(off.shape[0]):
         nb = need[m]
         if bits & nb == nb:
             j = c + off[m]
-            if closed[j] == 1 and _tie(dist[j] + cost[m], dc, tol_rel, dcap):
+            if closed[j] == 1 and abs(dist[j] + cost[m] - dc) <= band:
                 return m
     return -1
 
 
 @inline
-def _kept(off, cost, dist, closed, c, stack, top, tol_rel, dcap):
-    """c keeps its D: a neighbour u whose D it may give (``_tie``) is marked for a look (not looked at yet)
-    or pushed on the re-check stack (looked at and failed); returns the new stack top."""
-    closed[c] = 1
-    dc = dist[c]
-    for m in range(off.shape[0]):
-        u = c + off[m]
-        s = closed[u]
-        if (s == _PENDING or s == _FAILED) and _tie(dc + cost[m], dist[u], tol_rel, dcap):
-            if s == _PENDING:
-                closed[u] = _TIE
-            else:
-                closed[u] = _QUEUED
-                stack[top] = u
-                top += 1
-    return top
+def _tie_push(u, key, hk, hn, size):
+    """Push u with key D onto ``invalidate``'s binary min-heap ``hk`` / ``hn`` of ``size`` entries; returns
+    the new size."""
+    i = size
+    while i > 0:
+        p = (i - 1) >> 1
+        if hk[p] <= key:
+            break
+        hk[i] = hk[p]
+        hn[i] = hn[p]
+        i = p
+    hk[i] = key
+    hn[i] = u
+    return size + 1
+
+
+@inline
+def _tie_pop(hk, hn, size):
+    """Remove the first entry of that heap (read ``hn[0]`` first); returns the new size."""
+    size -= 1
+    key = hk[size]
+    u = hn[size]
+    i = 0
+    while True:
+        ch = 2 * i + 1
+        if ch >= size:
+            break
+        if ch + 1 < size and hk[ch + 1] < hk[ch]:
+            ch += 1
+        if hk[ch] >= key:
+            break
+        hk[i] = hk[ch]
+        hn[i] = hn[ch]
+        i = ch
+    if size > 0:
+        hk[i] = key
+        hn[i] = u
+    return size
 
 
 @kernel
@@ -584,13 +605,17 @@ def invalidate(occ, off, cost, need, dist, closed, parent, roots, queue, tol_rel
     Affected (the set A): every settled root whose cell is now an obstacle or whose parent move is no longer
     valid, and all its descendants through ``parent``.  A free cell of A is **kept** (settled, its D and
     subtree unchanged) if it has a valid move of cost d to a settled cell j whose D_j + d gives its D
-    (``_tie``: its old parent, or another: equal-cost paths are common on octile grids); any other is
-    unsettled.  Exact: blocking only removes moves, so no D can fall, and a cell with a valid move of cost
-    d to a cell whose D_j is exact has D <= D_j + d = its old D <= D, so it keeps it.  Every settled cell
-    outside A is exact (its parent chain is intact), a cell is kept only while such a neighbour is settled,
-    and a kept cell stays settled, so by induction over the order in which cells are kept every kept D is
-    exact, whatever that order; d >= 1 makes D_j < D (no cell is kept on its own account), and every kept
-    cell's parent is settled, as the resumed search needs.
+    (``_band``: equal-cost paths are common on octile grids), and so is every descendant of a kept cell
+    (its parent move is valid: it is not a root); any other is unsettled.  Exact: blocking only removes
+    moves, so no D can fall, and a cell with a valid move of cost d to a cell whose D_j is exact has
+    D <= D_j + d = its old D <= D, so it keeps it.  The cells that may have such a j (``_TIE``: a settled
+    neighbour outside A, or a kept one since, gives their D) are looked at in increasing D (a binary heap
+    over D), and a cell kept keeps its subtree at once (depth first through ``parent``), so
+    when a cell is looked at every cell of smaller D has its final status (a cell is kept only by a look or
+    by a kept ancestor, both of smaller D; a tie neighbour has D_j <= D - 1 + band): a neighbour settled
+    then is outside A (exact: its parent chain is intact) or kept (exact by induction).  d >= 1 makes
+    D_j < D, so no cell is kept on its own account, and every kept cell's parent is settled, as the resumed
+    search needs.
 
     The sums are floats, and equal path lengths summed in another order differ in the last bits, so below
     D = ``dcap`` a tie is D_j + d within ``tol_rel * max(1, D)`` (the climb's 1e-12), above it an exact
@@ -599,13 +624,7 @@ def invalidate(occ, off, cost, need, dist, closed, parent, roots, queue, tol_rel
     a + b sqrt2 (+ c sqrt3) with integers a, b, c and conjugates at most 2 D, and its norm, a nonzero integer
     unless it is 0, bounds it below by 1 / (2D) in 2D and 1 / (2D)^3 in 3D; with ``dcap`` 5e4 (2D) or 500
     (3D) the bound is the larger, so the real lengths are equal, the kept D is the one a fresh solve would
-    sum to rounding, and the tests' 1e-9 holds.
-
-    The order only decides the work: A breadth first from the roots (a child of a kept cell keeps its D at
-    one look), a full look only at a cell that had a settled tie neighbour when it was reached
-    (``_TIE``), and a failed cell looked at again when a neighbour it may tie with is kept (the stack): at
-    the end no unsettled cell ties with a settled one, the set a pass in increasing D would keep.
-    docs/planner.md, "Incremental updates"."""
+    sum to rounding, and the tests' 1e-9 holds.  docs/planner.md, "Incremental updates"."""
     nm = off.shape[0]
     n = dist.shape[0]
     qn = 0
@@ -618,64 +637,77 @@ def invalidate(occ, off, cost, need, dist, closed, parent, roots, queue, tol_rel
             bad = _free_bits(occ, off, r) & nb != nb
         if bad:
             closed[r] = _PENDING
+            parent[r] = -1  # a root: its move is gone (its children still point at it)
             queue[qn] = r
             qn += 1
-    nroots = qn
     head = 0
-    while head < qn:  # A, breadth first; a cell next to a settled one that gives its D is marked _TIE
+    while head < qn:  # A, breadth first
         c = queue[head]
         head += 1
-        dc = dist[c]
-        tie = False
         for m in range(nm):
             u = c - off[m]
-            if 0 <= u < n and closed[u] == 1:
-                if parent[u] == m:
-                    closed[u] = _PENDING
-                    queue[qn] = u
-                    qn += 1
-                elif _tie(dist[u] + cost[m], dc, tol_rel, dcap):
-                    tie = True
-        if tie:
-            closed[c] = _TIE
-    stack = np.empty(qn, dtype=np.int64)
-    top = 0
-    for i in range(qn):  # one look at each, in that order
+            if 0 <= u < n and closed[u] == 1 and parent[u] == m:
+                closed[u] = _PENDING
+                queue[qn] = u
+                qn += 1
+    hk = np.empty(qn, dtype=np.float64)
+    hn = np.empty(qn, dtype=np.int64)
+    hs = 0
+    for i in range(qn):  # its cells next to a settled one (outside A now): _EDGE, or _TIE if it may give D
         c = queue[i]
-        pm = parent[c]
-        if i >= nroots and closed[c + off[pm]] == 1:  # its parent kept: its move is valid, its D exact
-            top = _kept(off, cost, dist, closed, c, stack, top, tol_rel, dcap)
+        dc = dist[c]
+        band = _band(dc, tol_rel, dcap)
+        s = _PENDING
+        for m in range(nm):
+            u = c + off[m]
+            if closed[u] == 1:
+                s = _EDGE
+                if abs(dist[u] + cost[m] - dc) <= band:
+                    s = _TIE
+                    break
+        closed[c] = s
+        if s == _TIE:
+            hs = _tie_push(c, dc, hk, hn, hs)
+    stack = np.empty(qn, dtype=np.int64)
+    while hs > 0:  # the candidates in increasing D
+        c = hn[0]
+        hs = _tie_pop(hk, hn, hs)
+        if closed[c] != _TIE:
             continue
-        m = -1
-        if closed[c] == _TIE:
-            m = _tie_move(occ, off, cost, need, dist, closed, c, tol_rel, dcap)
-        if m >= 0:
-            parent[c] = m
-            top = _kept(off, cost, dist, closed, c, stack, top, tol_rel, dcap)
-        else:
-            closed[c] = _FAILED
-    while top > 0:  # looks again at the cells a kept neighbour may give their D
-        top -= 1
-        c = stack[top]
         m = _tie_move(occ, off, cost, need, dist, closed, c, tol_rel, dcap)
-        if m >= 0:
-            parent[c] = m
-            top = _kept(off, cost, dist, closed, c, stack, top, tol_rel, dcap)
-        else:
+        if m < 0:
             closed[c] = _FAILED
+            continue
+        parent[c] = m
+        closed[c] = 1
+        stack[0] = c
+        top = 1
+        while top > 0:  # c and its subtree keep their D; a neighbour they may give its D becomes a candidate
+            top -= 1
+            k = stack[top]
+            dk = dist[k]
+            for mm in range(nm):
+                u = k + off[mm]
+                s = closed[u]
+                if s == _PENDING or s == _EDGE or s == _TIE:
+                    if parent[u] == nm - 1 - mm:  # a child (the move back to k)
+                        closed[u] = 1
+                        stack[top] = u
+                        top += 1
+                    elif s != _TIE:
+                        closed[u] = _EDGE
+                        if abs(dk + cost[mm] - dist[u]) <= _band(dist[u], tol_rel, dcap):
+                            closed[u] = _TIE
+                            hs = _tie_push(u, dist[u], hk, hn, hs)
     k = 0
     for i in range(qn):  # unsettle the others; list those next to a settled cell (the new frontier's)
         c = queue[i]
-        if closed[c] != 1:
-            edge = False
-            for m in range(nm):
-                if closed[c + off[m]] == 1:
-                    edge = True
-                    break
+        s = closed[c]
+        if s != 1:
             closed[c] = 0
             dist[c] = INF
             parent[c] = -1
-            if edge:
+            if s != _PENDING:  # _EDGE or _FAILED (a failed look had a settled neighbour)
                 queue[k] = c
                 k += 1
     return k
