@@ -158,19 +158,28 @@ def test_a_cell_without_an_equal_cost_neighbour_is_unsettled_with_its_subtree(fo
 
 
 def tie_rich(seed: int) -> tuple[np.ndarray, np.random.Generator]:
+    """Seeds 0-7: 0-8 % random obstacles (2D for even seeds, 3D for odd); 8-11: a few rectangles on open
+    water (2D), where whole regions of the affected set keep their D."""
     rng = np.random.default_rng(seed)
+    if seed >= 8:
+        occ = np.zeros((int(rng.integers(30, 45)), int(rng.integers(30, 45))), dtype=bool)
+        for _ in range(5):
+            x, y = (int(rng.integers(2, s - 6)) for s in occ.shape)
+            occ[x:x + int(rng.integers(2, 9)), y:y + int(rng.integers(2, 9))] = True
+        return occ, rng
     shape = (int(rng.integers(20, 36)), int(rng.integers(20, 36))) if seed % 2 == 0 \
         else tuple(int(v) for v in rng.integers(6, 10, size=3))
     return rng.random(shape) < rng.uniform(0.0, 0.08), rng
 
 
-@pytest.mark.parametrize("seed", range(8))
+@pytest.mark.parametrize("seed", range(12))
 def test_random_tie_rich_maps_keep_only_exact_d_in_both_forms(seed: int) -> None:
-    """Sparse maps (0-8 % obstacles: many equal-cost paths), complete and partial fields, rounds of cells
-    blocked on and off the path: after each, every settled D is exact and closed under ``parent``, no cell
-    is unsettled that a settled neighbour gives its D, the old rule's set is a superset (strictly, over the
-    rounds), on a complete field exactly the cells whose D changed are unsettled, both forms leave the same
-    state, and the re-plans and the completed field equal the reference."""
+    """Sparse maps (0-8 % obstacles, or a few rectangles: many equal-cost paths), complete and partial
+    fields, rounds of cells blocked on and off the path: after each, every settled D is exact and closed
+    under ``parent``, no cell is unsettled that a settled neighbour gives its D, the old rule's set is a
+    superset (strictly, over the rounds), on a complete field exactly the cells whose D changed are
+    unsettled, both forms leave the same state, and the re-plans and the completed field equal the
+    reference."""
     occ, rng = tie_rich(seed)
     free = np.argwhere(~occ)
     goal = tuple(int(v) for v in free[0])
