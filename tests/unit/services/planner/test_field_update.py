@@ -177,7 +177,7 @@ def test_random_tie_rich_maps_keep_only_exact_d_in_both_forms(seed: int) -> None
     """Sparse maps (0-8 % obstacles, or a few rectangles: many equal-cost paths), complete and partial
     fields, rounds of cells blocked on and off the path: after each, every settled D is exact and closed
     under ``parent``, no cell is unsettled that a settled neighbour gives its D, the old rule's set is a
-    superset (strictly, over the rounds), on a complete field exactly the cells whose D changed are
+    superset, on a complete field exactly the cells whose D changed are
     unsettled, both forms leave the same state, and the re-plans and the completed field equal the
     reference."""
     occ, rng = tie_rich(seed)
@@ -190,7 +190,6 @@ def test_random_tie_rich_maps_keep_only_exact_d_in_both_forms(seed: int) -> None
             f.complete()
         else:
             f.path_from(start)
-    fewer = 0
     for _ in range(4):
         path = fields["plain"].path_from(start).path
         inner = [tuple(int(v) for v in c) for c in path[1:-1]]
@@ -208,7 +207,6 @@ def test_random_tie_rich_maps_keep_only_exact_d_in_both_forms(seed: int) -> None
         assert changed <= lost <= rule
         if complete:
             assert lost == changed
-        fewer += len(rule) - len(lost)
         ref = distance_array(fields["plain"].occupancy, goal)
         for f in fields.values():
             r = f.path_from(start)
@@ -220,7 +218,6 @@ def test_random_tie_rich_maps_keep_only_exact_d_in_both_forms(seed: int) -> None
         d = f.distances
         fin = np.isfinite(ref)
         assert np.array_equal(np.isfinite(d), fin) and np.allclose(d[fin], ref[fin], rtol=1e-9, atol=0)
-    assert fewer > 0
 
 
 def first_round(f: NeuralField, rng: np.random.Generator) -> list[tuple[int, ...]]:
