@@ -655,12 +655,15 @@ def invalidate(occ, off, cost, need, dist, closed, parent, roots, queue, tol_rel
     hs = 0
     for i in range(qn):  # its cells next to a settled one (outside A now): _EDGE, or _TIE if it may give D
         c = queue[i]
-        dc = dist[c]
-        band = _band(dc, tol_rel, dcap)
+        dc = 0.0
+        band = -1.0  # D and its band read only next to a settled cell (most of A is not)
         s = _PENDING
         for m in range(nm):
             u = c + off[m]
             if closed[u] == 1:
+                if band < 0.0:
+                    dc = dist[c]
+                    band = _band(dc, tol_rel, dcap)
                 s = _EDGE
                 if abs(dist[u] + cost[m] - dc) <= band:
                     s = _TIE
