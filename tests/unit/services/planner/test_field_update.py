@@ -250,3 +250,27 @@ def test_sums_that_differ_in_the_last_bits_tie_below_the_cap_and_only_exactly_ab
             assert lost == changed and loose
         else:
             assert changed < lost <= rule and not loose
+
+
+@pytest.mark.parametrize("seed", [0, 1, 8])
+def test_a_field_the_numpy_search_settled_keeps_exact_d_when_blocked(seed: int) -> None:
+    """The cold start's numpy search (services/planner/wave.py) leaves the kernels' state, parents included:
+    blocking cells of a field it settled keeps only exact D, and the re-plan equals the reference."""
+    from services.planner import wave
+
+    occ, rng = tie_rich(seed)
+    free = np.argwhere(~occ)
+    goal, start = tuple(int(v) for v in free[0]), tuple(int(v) for v in free[-1])
+    f = NeuralField(occ, goal, compile_above=FORMS["plain"])
+    wave.search(f._occ_flat, f._off, f._cost, f._need, f._dist, f._closed, f._parent, f._hkey, f._hg,
+                f._hnode, f._hpos, f._hsize, f._counter, -1)
+    f._complete = True
+    path = f.path_from(start).path
+    pick = [tuple(int(v) for v in path[len(path) // 2])]
+    lost, changed, rule = block(f, pick)
+    assert changed <= lost <= rule and lost == changed
+    ref = distance_array(f.occupancy, goal)
+    r = f.path_from(start)
+    assert r.reached == math.isfinite(ref[start])
+    if r.reached:
+        assert r.length == pytest.approx(ref[start], rel=1e-9)
