@@ -41,10 +41,11 @@ function.
 Incremental updates (:meth:`NeuralField.update`)
 ------------------------------------------------
 * Cells that become obstacles: distances can only grow.  Settled cells whose parent move became invalid (the
-  cell itself is now an obstacle, or an obstacle entered the move's corner box) are unsettled together with
-  all their descendants in the parent tree; every other settled D is still exact (its parent chain is intact
-  and no distance can shrink).  The open set is rebuilt from the settled cells and the search continues
-  lazily.
+  cell itself is now an obstacle, or an obstacle entered the move's corner box) and all their descendants in
+  the parent tree are affected; every other settled D is still exact (its parent chain is intact and no
+  distance can shrink).  An affected cell with a valid move to a settled cell that gives its D (an
+  equal-cost tie) keeps its D and subtree; the others are unsettled (``_kernels.invalidate``; docs/planner.md,
+  "Incremental updates").  The open set is rebuilt around them and the search continues lazily.
 * Cells that become free: distances can only shrink.  On a complete field, a decrease-propagation Dijkstra is
   seeded from the cells next to each freed cell (the endpoints of every newly valid move).  A partial field
   is reset instead (it is re-solved lazily from the goal on the next query): decreases inside the settled
@@ -98,6 +99,9 @@ from services.planner.result import PlanningError, PlanResult, no_path
 
 #: Relative tie tolerance of the climb (path rule).
 TIE_EPS = 1e-12
+#: Below this D [cells] a blocked cell's equal-cost move may tie within TIE_EPS, above it only exactly
+#: (the bound up to which that keeps D exact: ``_kernels.invalidate``), by number of dimensions.
+TIE_CAP = {2: 5e4, 3: 500.0}
 #: sqrt(q) for the squared move lengths q of every neighbourhood (a climb's length counts its moves)
 _ROOTS = tuple(math.sqrt(q) for q in range(6))
 
@@ -478,8 +482,8 @@ class NeuralField:
             roots = self._around(newly_blocked)
             queue = np.empty(self._dist.shape[0], dtype=np.int64)
             qn = self._run(
-                "invalidate", self._occ_flat, self._off, self._need, self._dist, self._closed, self._parent,
-                roots, queue,
+                "invalidate", self._occ_flat, self._off, self._cost, self._need, self._dist, self._closed,
+                self._parent, roots, queue, TIE_EPS, TIE_CAP[self._ndim],
             )
             self._run("rebuild_frontier", *self._state, queue, qn)
             if self._closed[g] == 0:  # a fresh field: only the goal's excitation is open
