@@ -18,6 +18,7 @@ from typing import Any
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 from pymavlink.dialects.v20.ardupilotmega import MAVError, MAVLink_message  # noqa: F401 (re-exported)
+from pymavlink.mavutil import add_message  # noqa: F401 (re-exported: conn.messages bookkeeping)
 
 # --------------------------------------------------------------------------- ids
 DIALECT = "ardupilotmega"

@@ -58,6 +58,7 @@ from typing import Any
 from protocol import vehicle_session as vs
 from protocol.mavlink import ardusub as ml_sub
 from protocol.mavlink import companion as ml_comp
+from protocol.mavlink import decode as ml_decode
 from protocol.mavlink import link as ml_link
 from protocol.vehicle_session import VehicleState
 from services.controller.tlog import TlogWriter
@@ -72,6 +73,7 @@ UDP_MAX = 65535  # [bytes] largest datagram read
 MAX_DATAGRAMS = 64  # datagrams read per wake-up before the loop's own work runs again
 MAX_MESSAGES = 256  # messages parsed per wake-up (all its datagrams together)
 MAX_PER_DATAGRAM = 64  # messages parsed of one datagram (a 1500-byte datagram holds <= 70 HEARTBEATs)
+_LIGHT_POST = frozenset(ml_decode.FAST_TYPES)  # see VehicleLink._post
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,6 +114,7 @@ class VehicleLink:
         self.conn: Any = ml_link.connect(url, source_system=source_system, source_component=source_component,
                                     signing_key=signing_key)
         self.conn.mav.robust_parsing = True  # bad bytes become BAD_DATA, never an exception
+        self._decoder = ml_decode.TelemetryDecoder(self.conn.mav)  # the receive thread's, with conn.mav
         # every send packs with this one, never with the receive thread's parser (conn.mav)
         self._tx = ml_link.sender(self.conn, source_system=source_system, source_component=source_component)
         # udpin: this link owns the socket (see the module docstring)
@@ -256,7 +259,7 @@ class VehicleLink:
                         continue
                     data = frame  # maybe the vehicle, restarted at a new address: that frame only
                 try:
-                    msgs, cut = ml_link.parse_datagram(self.conn.mav, data, min(MAX_PER_DATAGRAM, budget))
+                    msgs, cut = self._decoder.parse(data, min(MAX_PER_DATAGRAM, budget))
                 except ml_link.MAVError:
                     counts["bad_data"] += 1
                     continue
@@ -265,12 +268,31 @@ class VehicleLink:
                 budget -= len(msgs)
                 for m in msgs:  # pymavlink's bookkeeping (conn.messages, ...) of the vehicle's messages
                     if m.get_type() != "BAD_DATA" and ts in (None, m.get_srcSystem()):
-                        self.conn.post_message(m)
-                out.extend((m, address) for m in msgs)
+                        self._post(m)
+                    out.append((m, address))
         finally:
             with self._lock:
                 self._counts.update(counts)
         return out
+
+    def _post(self, m: ml_link.Message) -> None:
+        """pymavlink's bookkeeping of a message (``conn.messages``, ...): all of it
+        (``post_message``) but for the telemetry the decoder reads itself, of which only what
+        is read here is kept (``conn.messages``, the message's ``_timestamp``; not pymavlink's
+        packet-loss counters, which nothing here reads)."""
+        kind = m._type
+        if kind not in _LIGHT_POST:
+            self.conn.post_message(m)
+            return
+        now = time.time()
+        m._posted = True
+        m._timestamp = now
+        self.conn.timestamp = now
+        state = self.conn.sysid_state.get(m._header.srcSystem)
+        if state is None:
+            self.conn.post_message(m)  # a system's first message: pymavlink makes its record
+            return
+        ml_link.add_message(state.messages, kind, m)
 
     def _udp_write(self, buf: bytes) -> None:
         """``conn.write`` of a udpin link: to the vehicle's address only (called under _tx_lock)."""
