@@ -69,6 +69,12 @@ Array = NDArray[np.float64]
 Points = Sequence[Sequence[float]] | Array  # waypoints [m], one row per point
 
 MAX_WAYPOINTS = 1_000_000
+_FEW_SEGMENTS = 16  # a search window of fewer segments is computed in plain floats
+
+
+def _norm(a: Sequence[float], b: Sequence[float]) -> float:
+    """|a - b| of two points in plain floats."""
+    return math.sqrt(sum((x - y) * (x - y) for x, y in zip(a, b, strict=True)))
 
 
 class GuidanceError(ValueError):
@@ -178,6 +184,9 @@ class PathFollower:
         self._seg_len = np.linalg.norm(seg, axis=1)
         self._cum = np.concatenate(([0.0], np.cumsum(self._seg_len)))
         self._cum_list: list[float] = self._cum.tolist()
+        # the same in plain floats for each tick's few segments (numpy costs more than it saves there)
+        self._pts: list[tuple[float, ...]] = [tuple(q) for q in self.points.tolist()]
+        self._seg_len_list: list[float] = self._seg_len.tolist()
         self.length = float(self._cum[-1])
         self._s = 0.0
         self._seg = 0
@@ -195,6 +204,18 @@ class PathFollower:
         t = (s - self._cum[i]) / self._seg_len[i]
         return np.asarray(self.points[i] + t * (self.points[i + 1] - self.points[i]))
 
+    def _point(self, s: float) -> tuple[float, ...]:
+        """:meth:`point_at` in plain floats."""
+        pts = self._pts
+        if len(pts) == 1 or s <= 0.0:
+            return pts[0]
+        if s >= self.length:
+            return pts[-1]
+        i = min(bisect.bisect_right(self._cum_list, s) - 1, len(self._seg_len_list) - 1)
+        t = (s - self._cum_list[i]) / self._seg_len_list[i]
+        a, b = pts[i], pts[i + 1]
+        return tuple(x + t * (y - x) for x, y in zip(a, b, strict=True))
+
     @property
     def progress(self) -> float:
         """Arc length [m] of the progress point (monotonic)."""
@@ -204,16 +225,44 @@ class PathFollower:
     def arrived(self) -> bool:
         return self._arrived
 
-    def _advance(self, p: Array) -> float:
+    def _advance(self, p: tuple[float, ...]) -> float:
         """Move the progress to the path point closest to ``p`` within ``[s, s + window]``
         and return its distance [m] (the cross-track error)."""
-        if self.points.shape[0] == 1:
-            return float(np.linalg.norm(p - self.points[0]))
-        last = len(self._seg_len) - 1
+        if len(self._pts) == 1:
+            return _norm(p, self._pts[0])
+        last = len(self._seg_len_list) - 1
         s_hi = min(self.length, self._s + self.window) if self._located else self.length
         self._located = True
         lo = self._seg
         hi = max(lo, min(last, bisect.bisect_left(self._cum_list, s_hi) - 1))
+        if hi - lo < _FEW_SEGMENTS:
+            return self._advance_few(p, lo, hi, s_hi, last)
+        return self._advance_many(np.asarray(p, dtype=np.float64), lo, hi, s_hi, last)
+
+    def _advance_few(self, p: tuple[float, ...], lo: int, hi: int, s_hi: float, last: int) -> float:
+        """:meth:`_advance` over the segments ``lo..hi`` in plain floats (each tick's case: the
+        window holds a few segments), the same arithmetic as :func:`services.geometry.closest_on_segments`."""
+        pts, cum, seg_len = self._pts, self._cum_list, self._seg_len_list
+        best_d, best_s = math.inf, 0.0
+        for i in range(lo, hi + 1):
+            t_lo = min(max((self._s - cum[lo]) / seg_len[lo], 0.0), 1.0) if i == lo else 0.0
+            t_hi = min(max((s_hi - cum[hi]) / seg_len[hi], 0.0), 1.0) if i == hi else 1.0
+            a, b = pts[i], pts[i + 1]
+            ab = [y - x for x, y in zip(a, b, strict=True)]
+            den = sum(c * c for c in ab)
+            t = sum((q - x) * c for q, x, c in zip(p, a, ab, strict=True)) / (den if den > 0.0 else 1.0)
+            t = min(max(t, t_lo), t_hi)
+            e = [x + t * c - q for x, c, q in zip(a, ab, p, strict=True)]
+            d = math.sqrt(sum(x * x for x in e))
+            if d < best_d:
+                best_d, best_s = d, cum[i] + t * seg_len[i]
+        if best_s > self._s:
+            self._s = min(best_s, s_hi)
+            self._seg = min(last, max(lo, bisect.bisect_right(cum, self._s) - 1))
+        return best_d
+
+    def _advance_many(self, p: Array, lo: int, hi: int, s_hi: float, last: int) -> float:
+        """:meth:`_advance` over the segments ``lo..hi``, vectorised (the first search, a long window)."""
         seg_len = self._seg_len[lo:hi + 1]
         t_lo = np.zeros(hi - lo + 1)
         t_hi = np.ones(hi - lo + 1)
@@ -232,19 +281,21 @@ class PathFollower:
     def command(self, position: Sequence[float]) -> Guidance:
         """The desired over-ground velocity v_d [m/s] at ``position`` [m] (the law is static in
         the position: no time argument)."""
-        p = np.asarray(position, dtype=np.float64)
-        if p.shape != (self.ndim,) or not np.all(np.isfinite(p)):
+        try:
+            p = tuple(float(x) for x in position)
+        except (TypeError, ValueError) as exc:
+            raise GuidanceError(f"position must be {self.ndim} finite coordinates, got {position!r}") from exc
+        if len(p) != self.ndim or not all(math.isfinite(x) for x in p):
             raise GuidanceError(f"position must be {self.ndim} finite coordinates, got {position!r}")
         cross = self._advance(p)
-        goal = self.points[-1]
-        to_goal = float(np.linalg.norm(goal - p))
+        to_goal = _norm(self._pts[-1], p)
         dist_to_go = max(self.length - self._s, to_goal)
         if to_goal <= self.tolerance:
             self._arrived = True
 
-        carrot = self.point_at(self._s + self.lookahead)
-        d = carrot - p
-        nd = float(np.linalg.norm(d))
+        carrot = self._point(self._s + self.lookahead)
+        d = [c - x for c, x in zip(carrot, p, strict=True)]
+        nd = math.sqrt(sum(x * x for x in d))
         if nd < 1e-9:  # on the goal itself
             return Guidance(v_desired=(0.0,) * self.ndim, cross_track=cross,
                             distance_to_go=dist_to_go, segment_index=self._seg, progress=self._s,
@@ -252,17 +303,16 @@ class PathFollower:
         v = self.speed
         if self.slowdown_radius > 0.0:
             v = min(v, self.speed * dist_to_go / self.slowdown_radius)
-        vec = (v / nd) * d
+        k = v / nd
+        vec = [k * x for x in d]
         if self.cross_gain > 0.0 or self.cross_gain_z > 0.0:
-            fix = self.point_at(self._s) - p
-            fix[:2] *= self.cross_gain
-            if self.ndim == 3:
-                fix[2] *= self.cross_gain_z
-            nf = float(np.linalg.norm(fix))
+            gains = (self.cross_gain, self.cross_gain, self.cross_gain_z)
+            fix = [(f - x) * g for f, x, g in zip(self._point(self._s), p, gains, strict=False)]
+            nf = math.sqrt(sum(x * x for x in fix))
             limit = min(self.cross_max, self.speed)  # a slow plan is not left at a sprint
             if nf > limit:
-                fix *= limit / nf
-            vec = vec + fix
-        v_d = tuple(float(x) for x in vec)
+                fix = [x * (limit / nf) for x in fix]
+            vec = [x + f for x, f in zip(vec, fix, strict=True)]
+        v_d = tuple(vec)
         return Guidance(v_desired=v_d, cross_track=cross, distance_to_go=dist_to_go,
                         segment_index=self._seg, progress=self._s, arrived=self._arrived)

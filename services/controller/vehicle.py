@@ -198,14 +198,8 @@ class VehicleLink:
                 log.warning("MAVLink receive failed: %s", exc)
                 self._stop.wait(RECV_TIMEOUT)
                 continue
-            for msg, address in batch:
-                if self.tlog is not None and msg.get_type() != "BAD_DATA":
-                    self.tlog.add(ml_link.packet_bytes(msg))
-                try:
-                    self._handle(msg, address)
-                except Exception:  # one bad packet must not end the link: count, log, go on
-                    self._count("handler_errors")
-                    log.exception("failed to handle %s", msg.get_type())
+            if batch:
+                self._handle_batch(batch)
             if self.tlog is not None:
                 self._write_tlog()
 
@@ -310,6 +304,30 @@ class VehicleLink:
         with self._lock:
             self._counts[key] += 1
 
+    def _handle_batch(self, batch: list[tuple[ml_link.Message, tuple[str, int] | None]]) -> None:
+        """Feed the messages of one wake-up to the session under one hold of its lock (kept in the
+        tlog first); a message whose handling fails is counted and logged, the others go on."""
+        events: list[vs.Event] = []
+        failed: list[tuple[ml_link.Message, Exception]] = []
+        tlog = self.tlog
+        with self._cond:
+            updates = self.session.updates
+            now = time.monotonic()
+            for msg, address in batch:
+                if tlog is not None and msg.get_type() != "BAD_DATA":
+                    tlog.add(ml_link.packet_bytes(msg))
+                try:
+                    events += self.session.handle(msg, now, address)
+                except Exception as exc:  # one bad packet must not end the link: count, log, go on
+                    self._counts["handler_errors"] += 1
+                    failed.append((msg, exc))
+            if self.session.updates != updates:
+                self._stamp = time.time()
+                self._cond.notify_all()
+        for msg, exc in failed:
+            log.error("failed to handle %s", msg.get_type(), exc_info=exc)
+        self._log_events(events)
+
     def _handle(self, msg: ml_link.Message, address: tuple[str, int] | None = None) -> None:
         """Feed one parsed message to the session; log what a person wants to know."""
         with self._cond:
@@ -318,6 +336,10 @@ class VehicleLink:
             if self.session.updates != updates:
                 self._stamp = time.time()
                 self._cond.notify_all()
+        self._log_events(events)
+
+    @staticmethod
+    def _log_events(events: list[vs.Event]) -> None:
         for ev in events:
             if isinstance(ev, vs.VehicleFound):
                 log.info("vehicle is system %d component %d%s", ev.system, ev.component,
