@@ -631,7 +631,8 @@ class ControllerCore:
         if n_d > MAX_SPEED:  # a 20 m/s plan plus the cross-track feedback: no UUV command is faster
             v_d = tuple(x * MAX_SPEED / n_d for x in v_d)
         if follower is self.follower and self.s.compensation:  # BNNP ignores the current
-            v_d = tuple(self.uncertainty_scale(now) * x for x in v_d)
+            k = self.uncertainty_scale(now)  # once per tick, not per axis
+            v_d = tuple(k * x for x in v_d)
         nav_hold = self.nav.state is NavQuality.HOLD
         v_d = tuple(self.nav.scale * x for x in v_d)
         c = compensate(v_d, v_cur, max_speed=self.s.max_speed)  # the paper's v_plan
