@@ -520,8 +520,10 @@ class VehicleLink:
                             mav2.MAV_CMD_COMPONENT_ARM_DISARM, deadline)
         if res != mav2.MAV_RESULT_ACCEPTED:
             return self._refused("arm", res, sent, mav2.MAV_CMD_COMPONENT_ARM_DISARM)
-        confirmed_after = time.monotonic()
-        ok = self._wait_for(lambda: self.session.hb_time >= confirmed_after and self.session.armed
+        # a HEARTBEAT since the arm command was sent confirms it: the vehicle sends one at once on
+        # arming, often in the datagrams of the ACK itself, which a HEARTBEAT newer than the ACK's
+        # handling would miss (then the next one, a second later, confirmed it)
+        ok = self._wait_for(lambda: self.session.hb_time >= sent and self.session.armed
                             and self.session.mode == "GUIDED", deadline)
         return Engagement(True, "done") if ok else Engagement(False, "confirm", "HEARTBEAT not GUIDED+armed")
 
