@@ -5,6 +5,7 @@ read every MAVLink message through this package, so both speak the same ArduSub 
 ``ardupilotmega``). One module per concept, imported by name (this package re-exports nothing):
 
 * :mod:`protocol.mavlink.link`: ids, connections, datagrams, .tlog records, signing, bytes codec;
+* :mod:`protocol.mavlink.decode`: the frequent telemetry decoded without pymavlink's parser;
 * :mod:`protocol.mavlink.ardusub`: ArduSub's tables: modes, type masks, frames, parameter types, depth;
 * :mod:`protocol.mavlink.companion`: what the companion computer sends and reads;
 * :mod:`protocol.mavlink.vehicle`: what the vehicle (the simulator's emulator) sends and reads.

@@ -32,7 +32,8 @@ and ArduSub alone sends 100-200 messages/s):
 * at most :data:`MAX_PER_DATAGRAM` messages of one datagram are parsed (``BAD_DATA`` included;
   the rest is dropped, ``datagrams_cut``), at most :data:`MAX_DATAGRAMS` datagrams and
   :data:`MAX_MESSAGES` messages per wake-up of the receive thread;
-* the receive thread alone parses, with pymavlink's ``conn.mav``; every sender packs with its own
+* the receive thread alone parses: the telemetry with :class:`protocol.mavlink.decode.TelemetryDecoder`,
+  everything else with pymavlink's ``conn.mav`` (docs/performance.md); every sender packs with its own
   MAVLink object (:func:`protocol.mavlink.link.sender`: its own sequence numbers, the same signing
   key) under a send lock that is never held while parsing, so a setpoint never waits for the
   receive thread.
