@@ -32,7 +32,8 @@ and ArduSub alone sends 100-200 messages/s):
 * at most :data:`MAX_PER_DATAGRAM` messages of one datagram are parsed (``BAD_DATA`` included;
   the rest is dropped, ``datagrams_cut``), at most :data:`MAX_DATAGRAMS` datagrams and
   :data:`MAX_MESSAGES` messages per wake-up of the receive thread;
-* the receive thread alone parses, with pymavlink's ``conn.mav``; every sender packs with its own
+* the receive thread alone parses: the telemetry with :class:`protocol.mavlink.decode.TelemetryDecoder`,
+  everything else with pymavlink's ``conn.mav`` (docs/performance.md); every sender packs with its own
   MAVLink object (:func:`protocol.mavlink.link.sender`: its own sequence numbers, the same signing
   key) under a send lock that is never held while parsing, so a setpoint never waits for the
   receive thread.
@@ -58,6 +59,7 @@ from typing import Any
 from protocol import vehicle_session as vs
 from protocol.mavlink import ardusub as ml_sub
 from protocol.mavlink import companion as ml_comp
+from protocol.mavlink import decode as ml_decode
 from protocol.mavlink import link as ml_link
 from protocol.vehicle_session import VehicleState
 from services.controller.tlog import TlogWriter
@@ -72,6 +74,7 @@ UDP_MAX = 65535  # [bytes] largest datagram read
 MAX_DATAGRAMS = 64  # datagrams read per wake-up before the loop's own work runs again
 MAX_MESSAGES = 256  # messages parsed per wake-up (all its datagrams together)
 MAX_PER_DATAGRAM = 64  # messages parsed of one datagram (a 1500-byte datagram holds <= 70 HEARTBEATs)
+_LIGHT_POST = frozenset(ml_decode.FAST_TYPES)  # see VehicleLink._post
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,6 +115,7 @@ class VehicleLink:
         self.conn: Any = ml_link.connect(url, source_system=source_system, source_component=source_component,
                                     signing_key=signing_key)
         self.conn.mav.robust_parsing = True  # bad bytes become BAD_DATA, never an exception
+        self._decoder = ml_decode.TelemetryDecoder(self.conn.mav)  # the receive thread's, with conn.mav
         # every send packs with this one, never with the receive thread's parser (conn.mav)
         self._tx = ml_link.sender(self.conn, source_system=source_system, source_component=source_component)
         # udpin: this link owns the socket (see the module docstring)
@@ -195,14 +199,8 @@ class VehicleLink:
                 log.warning("MAVLink receive failed: %s", exc)
                 self._stop.wait(RECV_TIMEOUT)
                 continue
-            for msg, address in batch:
-                if self.tlog is not None and msg.get_type() != "BAD_DATA":
-                    self.tlog.add(ml_link.packet_bytes(msg))
-                try:
-                    self._handle(msg, address)
-                except Exception:  # one bad packet must not end the link: count, log, go on
-                    self._count("handler_errors")
-                    log.exception("failed to handle %s", msg.get_type())
+            if batch:
+                self._handle_batch(batch)
             if self.tlog is not None:
                 self._write_tlog()
 
@@ -256,7 +254,7 @@ class VehicleLink:
                         continue
                     data = frame  # maybe the vehicle, restarted at a new address: that frame only
                 try:
-                    msgs, cut = ml_link.parse_datagram(self.conn.mav, data, min(MAX_PER_DATAGRAM, budget))
+                    msgs, cut = self._decoder.parse(data, min(MAX_PER_DATAGRAM, budget))
                 except ml_link.MAVError:
                     counts["bad_data"] += 1
                     continue
@@ -265,12 +263,31 @@ class VehicleLink:
                 budget -= len(msgs)
                 for m in msgs:  # pymavlink's bookkeeping (conn.messages, ...) of the vehicle's messages
                     if m.get_type() != "BAD_DATA" and ts in (None, m.get_srcSystem()):
-                        self.conn.post_message(m)
-                out.extend((m, address) for m in msgs)
+                        self._post(m)
+                    out.append((m, address))
         finally:
             with self._lock:
                 self._counts.update(counts)
         return out
+
+    def _post(self, m: ml_link.Message) -> None:
+        """pymavlink's bookkeeping of a message (``conn.messages``, ...): all of it
+        (``post_message``) but for the telemetry the decoder reads itself, of which only what
+        is read here is kept (``conn.messages``, the message's ``_timestamp``; not pymavlink's
+        packet-loss counters, which nothing here reads)."""
+        kind = m._type
+        if kind not in _LIGHT_POST:
+            self.conn.post_message(m)
+            return
+        now = time.time()
+        m._posted = True
+        m._timestamp = now
+        self.conn.timestamp = now
+        state = self.conn.sysid_state.get(m._header.srcSystem)
+        if state is None:
+            self.conn.post_message(m)  # a system's first message: pymavlink makes its record
+            return
+        ml_link.add_message(state.messages, kind, m)
 
     def _udp_write(self, buf: bytes) -> None:
         """``conn.write`` of a udpin link: to the vehicle's address only (called under _tx_lock)."""
@@ -288,6 +305,30 @@ class VehicleLink:
         with self._lock:
             self._counts[key] += 1
 
+    def _handle_batch(self, batch: list[tuple[ml_link.Message, tuple[str, int] | None]]) -> None:
+        """Feed the messages of one wake-up to the session under one hold of its lock (kept in the
+        tlog first); a message whose handling fails is counted and logged, the others go on."""
+        events: list[vs.Event] = []
+        failed: list[tuple[ml_link.Message, Exception]] = []
+        tlog = self.tlog
+        with self._cond:
+            updates = self.session.updates
+            now = time.monotonic()
+            for msg, address in batch:
+                if tlog is not None and msg.get_type() != "BAD_DATA":
+                    tlog.add(ml_link.packet_bytes(msg))
+                try:
+                    events += self.session.handle(msg, now, address)
+                except Exception as exc:  # one bad packet must not end the link: count, log, go on
+                    self._counts["handler_errors"] += 1
+                    failed.append((msg, exc))
+            if self.session.updates != updates:
+                self._stamp = time.time()
+                self._cond.notify_all()
+        for msg, exc in failed:
+            log.error("failed to handle %s", msg.get_type(), exc_info=exc)
+        self._log_events(events)
+
     def _handle(self, msg: ml_link.Message, address: tuple[str, int] | None = None) -> None:
         """Feed one parsed message to the session; log what a person wants to know."""
         with self._cond:
@@ -296,6 +337,10 @@ class VehicleLink:
             if self.session.updates != updates:
                 self._stamp = time.time()
                 self._cond.notify_all()
+        self._log_events(events)
+
+    @staticmethod
+    def _log_events(events: list[vs.Event]) -> None:
         for ev in events:
             if isinstance(ev, vs.VehicleFound):
                 log.info("vehicle is system %d component %d%s", ev.system, ev.component,
@@ -476,8 +521,10 @@ class VehicleLink:
                             mav2.MAV_CMD_COMPONENT_ARM_DISARM, deadline)
         if res != mav2.MAV_RESULT_ACCEPTED:
             return self._refused("arm", res, sent, mav2.MAV_CMD_COMPONENT_ARM_DISARM)
-        confirmed_after = time.monotonic()
-        ok = self._wait_for(lambda: self.session.hb_time >= confirmed_after and self.session.armed
+        # a HEARTBEAT since the arm command was sent confirms it: the vehicle sends one at once on
+        # arming, often in the datagrams of the ACK itself, which a HEARTBEAT newer than the ACK's
+        # handling would miss (then the next one, a second later, confirmed it)
+        ok = self._wait_for(lambda: self.session.hb_time >= sent and self.session.armed
                             and self.session.mode == "GUIDED", deadline)
         return Engagement(True, "done") if ok else Engagement(False, "confirm", "HEARTBEAT not GUIDED+armed")
 
