@@ -1,8 +1,10 @@
 """Hypothesis strategies shared by the fuzz tests: hostile bytes, JSON-like trees and
-near-valid messages (right keys, wrong values)."""
+near-valid messages (right keys, wrong values). The builders are cached: a strategy built inside a
+``flatmap`` is then built once, not once per draw (the same examples, drawn several times faster)."""
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from collections import Counter
@@ -44,6 +46,7 @@ json_scalars = st.one_of(st.none(), st.booleans(), st.integers(min_value=-(2**63
                          st.floats(allow_nan=False, allow_infinity=False), st.text(max_size=40))
 
 
+@functools.cache
 def trees(leaves: st.SearchStrategy[Any] = scalars, max_leaves: int = 16) -> st.SearchStrategy[Any]:
     """Arbitrary nested lists/maps of ``leaves``."""
     return st.recursive(
@@ -54,6 +57,7 @@ def trees(leaves: st.SearchStrategy[Any] = scalars, max_leaves: int = 16) -> st.
     )
 
 
+@functools.cache
 def vector_values() -> st.SearchStrategy[Any]:
     """Values for a vector field: good, wrong length, wrong element types, non-finite, huge."""
     good = st.lists(st.floats(-1e3, 1e3), min_size=2, max_size=3)
@@ -68,6 +72,7 @@ def vector_values() -> st.SearchStrategy[Any]:
     )
 
 
+@functools.cache
 def field_value(name: str) -> st.SearchStrategy[Any]:
     vectorish = {"position", "velocity", "attitude", "water_velocity", "commanded", "sigma",
                  "v_desired", "v_current", "v_plan", "current"}
@@ -87,6 +92,7 @@ def field_value(name: str) -> st.SearchStrategy[Any]:
     return st.one_of(scalars, st.text(min_size=0, max_size=300), trees(max_leaves=6))
 
 
+@functools.cache
 def near_valid(cls: type[Message]) -> st.SearchStrategy[dict[str, Any]]:
     """Dicts with (mostly) the right keys of ``cls`` and arbitrary values; sometimes unknown
     keys, sometimes a wrong schema, sometimes a key missing."""
@@ -111,10 +117,12 @@ def to_json(obj: Any) -> bytes | None:
 
 
 # --------------------------------------------------------------------------- valid messages
+@functools.cache
 def coords(n: int, lo: float = -3.0, hi: float = 12.0) -> st.SearchStrategy[tuple[float, ...]]:
     return st.tuples(*[st.floats(lo, hi, allow_nan=False)] * n)
 
 
+@functools.cache
 def dims(n: int | None = None) -> st.SearchStrategy[int]:
     """2 or 3; with ``n``, mostly ``n`` and sometimes the other one (a wrong-dimension message)."""
     return st.sampled_from([2, 2, 2, 3] if n is None else [n, n, n, n, 5 - n])
@@ -124,21 +132,29 @@ stamps = st.one_of(st.floats(0.0, 2e9), st.just(1.7e9), st.floats(0.0, 1e12))
 ids = st.one_of(st.none(), st.text(min_size=1, max_size=8), st.sampled_from(["g1", "g2", "dup"]))
 
 
+@functools.cache
 def goals(n: int | None = None) -> st.SearchStrategy[Goal]:
-    return dims(n).flatmap(lambda n: st.builds(
-        Goal, stamp=stamps, position=coords(n), id=ids,
-        speed=st.one_of(st.none(), st.floats(1e-3, 20.0))))
+    @functools.cache
+    def build(n: int) -> st.SearchStrategy[Goal]:
+        return st.builds(Goal, stamp=stamps, position=coords(n), id=ids,
+                         speed=st.one_of(st.none(), st.floats(1e-3, 20.0)))
+    return dims(n).flatmap(build)
 
 
+@functools.cache
 def map_updates(n: int | None = None) -> st.SearchStrategy[MapUpdate]:
-    return dims(n).flatmap(lambda n: st.tuples(st.lists(coords(n), max_size=6),
-                                              st.lists(coords(n), max_size=6))
-                          .filter(lambda ar: ar[0] or ar[1])
-                          .flatmap(lambda ar: st.builds(MapUpdate, stamp=stamps, add=st.just(ar[0]),
-                                                        remove=st.just(ar[1]), id=ids)))
+    @functools.cache
+    def build(n: int) -> st.SearchStrategy[MapUpdate]:
+        return (st.tuples(st.lists(coords(n), max_size=6), st.lists(coords(n), max_size=6))
+                .filter(lambda ar: ar[0] or ar[1])
+                .flatmap(lambda ar: st.builds(MapUpdate, stamp=stamps, add=st.just(ar[0]),
+                                              remove=st.just(ar[1]), id=ids)))
+    return dims(n).flatmap(build)
 
 
+@functools.cache
 def navs(n: int | None = None) -> st.SearchStrategy[NavState]:
+    @functools.cache
     def build(n: int) -> st.SearchStrategy[NavState]:
         v = coords(n, -5.0, 5.0)
         return st.builds(NavState, stamp=stamps, position=coords(n, -1e6, 1e6) | coords(n),
@@ -149,7 +165,9 @@ def navs(n: int | None = None) -> st.SearchStrategy[NavState]:
     return dims(n).flatmap(build)
 
 
+@functools.cache
 def plans(n: int | None = None) -> st.SearchStrategy[Plan]:
+    @functools.cache
     def build(n: int) -> st.SearchStrategy[Plan]:
         wp = st.one_of(coords(n), st.just((1.0,) * n))  # repeats make zero-length segments
         return st.builds(Plan, stamp=stamps, goal_id=st.sampled_from(["g1", "g2", "dup"]),
@@ -160,7 +178,9 @@ def plans(n: int | None = None) -> st.SearchStrategy[Plan]:
     return dims(n).flatmap(build)
 
 
+@functools.cache
 def estimates(n: int | None = None) -> st.SearchStrategy[CurrentEstimate]:
+    @functools.cache
     def build(n: int) -> st.SearchStrategy[CurrentEstimate]:
         return st.builds(CurrentEstimate, stamp=stamps, velocity=coords(n, -20.0, 20.0),
                          sigma=coords(n, 0.0, 1e3), samples=st.integers(0, 10**6),
@@ -168,6 +188,7 @@ def estimates(n: int | None = None) -> st.SearchStrategy[CurrentEstimate]:
     return dims(n).flatmap(build)
 
 
+@functools.cache
 def events() -> st.SearchStrategy[Event]:
     return st.builds(Event, stamp=stamps, source=st.sampled_from(["planner", "controller", "x"]),
                      kind=st.sampled_from(["goal_reached", "goal_cancelled", "no_path", "warning"]),

@@ -10,6 +10,7 @@ they were; an unknown Goal field is warned about once.
 
 from __future__ import annotations
 
+import functools
 import logging
 import time
 from typing import Any
@@ -84,6 +85,7 @@ class FakeBus:
         return 1.0
 
 
+@functools.cache
 def payloads(right: st.SearchStrategy[Message], cls: type[Message],
              json_too: bool = False) -> st.SearchStrategy[bytes]:
     others = st.sampled_from(ALL_MESSAGES).flatmap(near_valid).map(pack)
@@ -202,9 +204,13 @@ def test_controller_service(no_internal_errors: list[str], items: list[tuple[str
 
 
 # --------------------------------------------------------------------------- estimator
+def nav_payloads(n: int) -> st.SearchStrategy[bytes]:
+    """Payloads for the nav input of an ``n``-D estimator (cached: built once, not per draw)."""
+    return payloads(navs(n), NavState)
+
+
 @SVC
-@given(items=st.lists(st.sampled_from([2, 3]).flatmap(
-    lambda n: payloads(navs(n), NavState)), min_size=1, max_size=12))
+@given(items=st.lists(st.sampled_from([2, 3]).flatmap(nav_payloads), min_size=1, max_size=12))
 def test_estimator_service(items: list[bytes]) -> None:
     svc = EstimatorService(FakeBus(service="estimator"), EstimatorConfig(bus=BusConfig(),  # type: ignore[arg-type]
                                                                          vehicle="uuv1"))
