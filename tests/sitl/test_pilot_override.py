@@ -20,6 +20,7 @@ import pytest
 from bench.support.harness import running, wait_for
 from bench.support.missions import write_scenario
 from protocol import keys
+from sim.emulator import GCS_WARN_PERIOD
 from tests.support.override import (
     HELD,
     assert_taken_over,
@@ -93,6 +94,10 @@ def test_the_pilot_disarms_and_a_new_goal_replaces_the_suspended_one(stack):
 
 def test_the_vehicles_own_gcs_failsafe_is_an_override_with_its_reason(stack):
     st = stack
+    # ArduSub says "heartbeat lost" at most every 30 s from boot (Sub::failsafe_gcs_check): a
+    # failsafe earlier than that, on a fresh stack, comes without its reason
+    wait_for(lambda: st.query_status("sim").details["sim_time"] > GCS_WARN_PERIOD + 1.0,
+             GCS_WARN_PERIOD + 10, "the vehicle's first 30 s")
     n_ev = len(st.rec.snapshot("events"))
     cruising(st, "gcs-failsafe", n_ev)
     st.pilot.heartbeats(False)  # the ground station goes quiet: FS_GCS_ENABLE 2 disarms

@@ -53,13 +53,21 @@ def far_goal(st: Stack) -> list[float]:
 
 
 def cruising(st: Stack, goal_id: str, n_ev: int) -> None:
-    """Send ``goal_id`` to the far end of the map and wait until the vehicle flies it."""
-    st.send_goal(far_goal(st), goal_id)
+    """Send ``goal_id`` to the far end of the map and wait until the vehicle flies it: a NavState
+    newer than the goal (not the one a controller published before it was restarted, which may
+    show the vehicle still coasting from the last goal) shows it GUIDED, armed and cruising."""
+    t_goal = time.time()
+    goal = far_goal(st)
+    st.send_goal(goal, goal_id)
     st.wait_event("plan_ready", goal_id, timeout=15, since=n_ev)
 
     def moving() -> bool:
         n = st.rec.snapshot("nav")
-        return bool(n) and n[-1].armed and n[-1].mode == "GUIDED" and math.hypot(*n[-1].velocity[:2]) > 0.5
+        if not n or n[-1].stamp <= t_goal or not n[-1].armed or n[-1].mode != "GUIDED":
+            return False
+        (vx, vy), (px, py) = n[-1].velocity[:2], n[-1].position[:2]
+        ahead = (vx * (goal[0] - px) + vy * (goal[1] - py)) / max(1e-9, math.dist(goal, (px, py)))
+        return math.hypot(vx, vy) > 0.5 and ahead > 0.2  # under way to this goal
     wait_for(moving, 20, f"the vehicle flying {goal_id}")
 
 
