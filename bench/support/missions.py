@@ -44,6 +44,19 @@ def converged_current(st: Stack, tol: float = 0.05) -> bool:
     return cur[-1].valid and math.dist(est[: len(true)], true) <= tol
 
 
+def stack_report(st: Stack, since: int = 0, lines: int = 25) -> str:
+    """What a failed wait needs to be understood: the events since event ``since``, the last
+    NavState, the controller's and the simulator's status, the tail of the controller's log."""
+    seen = [(e.kind, e.goal_id, e.message) for e in st.rec.snapshot("events")[since:]]
+    nav = st.rec.snapshot("nav")
+    out = [f"events since: {seen}", f"last nav: {nav[-1] if nav else None}"]
+    for name in ("controller", "sim"):
+        status = st.query_status(name, timeout=2.0)
+        out.append(f"{name} status: {status.details if status is not None else None}")
+    tail = st.log_text("controller").splitlines()[-lines:]
+    return "\n".join([*out, "controller log (tail):", *tail])
+
+
 def fly(st: Stack, goal_id: str, goal=GOAL, timeout: float = 60.0, must_end: bool = True):
     """Send a goal and wait for its end (arrival, no path, rejection); without ``must_end``
     give up quietly after ``timeout`` [s]. Returns (outcome, first plan, track, collided)."""
@@ -64,7 +77,10 @@ def fly(st: Stack, goal_id: str, goal=GOAL, timeout: float = 60.0, must_end: boo
         return None
 
     if must_end:
-        outcome = wait_for(done, timeout, f"arrival of {goal_id}")
+        try:
+            outcome = wait_for(done, timeout, f"arrival of {goal_id}")
+        except AssertionError as exc:
+            raise AssertionError(f"{exc}\n{stack_report(st, n_ev)}") from None
     else:
         deadline = time.monotonic() + timeout
         while (outcome := done()) is None and time.monotonic() < deadline:

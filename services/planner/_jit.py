@@ -13,10 +13,12 @@ miss compiles as numba does.  docs/planner.md, "Cold start and memory".
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 import types
 import weakref
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any, TypeVar
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -131,15 +133,14 @@ class _FirstCall:
     (``services.planner.service.compile_elsewhere``), tries :func:`load_cached` (compiles on a miss) and
     puts the dispatcher itself in its place in the namespace (later calls go straight to numba)."""
 
-    __slots__ = ("_dispatcher", "_name", "_space", "elsewhere", "wait")
+    __slots__ = ("_dispatcher", "_name", "_space", "elsewhere")
 
     def __init__(self, dispatcher: Any, name: str, space: types.SimpleNamespace) -> None:
         self._dispatcher, self._name, self._space = dispatcher, name, space
         self.elsewhere: Any = None  # a threading.Event set once another process has compiled it
-        self.wait = True  # wait for it (else compile here unless it is already set)
 
     def __call__(self, *args: object) -> Any:
-        if self.elsewhere is not None and self.wait:
+        if self.elsewhere is not None:
             self.elsewhere.wait(ELSEWHERE_WAIT)
         setattr(self._space, self._name, self._dispatcher)
         if load_cached(self._dispatcher, args):
@@ -169,6 +170,34 @@ def cached(disp: Any) -> bool:
         return any(k[1:] == key[1:] for k in cache._cache_file._load_index())
     except Exception:
         return False
+
+
+def kernel_names(module: types.ModuleType) -> tuple[str, ...]:
+    """The kernels of ``module`` (tagged, not inlined; :func:`compile_module`'s ``__kernels__``), found
+    without numba."""
+    return tuple(name for name, obj in vars(module).items()
+                 if (opts := options(obj)) is not None and not opts.get("inline"))
+
+
+def nothing_cached(module: types.ModuleType) -> bool:
+    """True when numba's on-disk cache certainly holds no kernel of ``module``, found without importing
+    numba (a fresh install): no index file of the module (``<module>.<kernel>-<line>.py<ver>.nbi``) where
+    numba keeps them: under ``$NUMBA_CACHE_DIR`` when it is set (numba then looks nowhere else), else in the
+    ``__pycache__`` beside the module's source or the user-wide ``numba`` cache folder.  False when one is
+    there (whether it is valid for this source and CPU only numba can tell: :func:`cached`), or when the
+    module has no source file."""
+    source = getattr(module, "__file__", None)
+    if not source:
+        return False
+    src = Path(source).resolve()
+    pattern = f"{src.stem}.*.nbi"
+    chosen = os.environ.get("NUMBA_CACHE_DIR")
+    if chosen:
+        return not any(Path(chosen).rglob(pattern))
+    if any((src.parent / "__pycache__").glob(pattern)):
+        return False
+    user = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "numba"
+    return not any(user.rglob(pattern))
 
 
 def restrict(space: types.SimpleNamespace, module: types.ModuleType, names: list[str]) -> None:

@@ -67,11 +67,12 @@ def ready() -> bool:
 
 
 def status() -> str:
-    """``plain`` (numba not loaded), ``compiling`` (loaded, or a warm-up under way, not every kernel
-    compiled yet) or ``compiled`` (:func:`warm_up` done): the planner's status field ``kernels``."""
+    """``plain`` (numba not loaded), ``compiling`` (loaded, a warm-up under way or another process
+    compiling, not every kernel compiled yet) or ``compiled`` (:func:`warm_up` done): the planner's status
+    field ``kernels``."""
     if _ready:
         return "compiled"
-    return "compiling" if _warming or loaded() else "plain"
+    return "compiling" if _warming or loaded() or elsewhere else "plain"
 
 
 def choose(cells: int, compile_above: int | None = None) -> types.ModuleType | types.SimpleNamespace:

@@ -29,7 +29,6 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
@@ -413,17 +412,17 @@ class PlannerService:
         self._persist()
 
 
-def compile_elsewhere(space: SimpleNamespace, names: list[str], argv: list[str],
-                      wait: bool | Callable[[str], bool] = True) -> subprocess.Popen[str] | None:
+def compile_elsewhere(space: SimpleNamespace | None, names: list[str], argv: list[str],
+                      events: dict[str, threading.Event] | None = None) -> subprocess.Popen[str] | None:
     """Start ``argv``, a process that compiles the kernels ``names`` into numba's cache and prints
-    ``compiled NAME ...`` after each.  A first call here of one of them for which ``wait`` is true waits
-    until it has (or has exited), then loads it from the cache (or compiles it if the process did not);
-    one for which ``wait`` is false loads it if the process has compiled it already, else compiles it here
-    at once.  None (nothing waits) if the process cannot be started."""
-    events = {n: threading.Event() for n in names}
-    for n in names:
-        first = getattr(space, n)
-        first.elsewhere, first.wait = events[n], wait(n) if callable(wait) else wait
+    ``compiled NAME ...`` after each; ``events`` (filled here when given) holds one event per name, set once
+    it has (or the process has exited).  A first call in ``space`` (None: numba is not imported yet; see
+    :func:`attach`) of one of them waits for its event, then loads it from the cache (or compiles it if the
+    process did not).  None (nothing waits) if the process cannot be started."""
+    events = {} if events is None else events
+    events.update({n: threading.Event() for n in names})
+    if space is not None:
+        attach(space, events)
     try:
         proc = subprocess.Popen(argv, stdout=subprocess.PIPE, text=True)
     except OSError as exc:
@@ -447,6 +446,15 @@ def compile_elsewhere(space: SimpleNamespace, names: list[str], argv: list[str],
 
     threading.Thread(target=read, name="kernels-elsewhere", daemon=True).start()
     return proc
+
+
+def attach(space: SimpleNamespace, events: dict[str, threading.Event]) -> None:
+    """The first call in ``space`` of each kernel of ``events`` waits for its event
+    (:func:`compile_elsewhere`)."""
+    for n, e in events.items():
+        first = getattr(space, n)
+        if hasattr(first, "elsewhere"):  # not called yet (a call puts numba's dispatcher in its place)
+            first.elsewhere = e
 
 
 #: the kernels a goal needs (its search and its climb): compiled first by the warm-up's ``compile`` process
@@ -476,18 +484,28 @@ def warm_up(children: list[subprocess.Popen[str]]) -> None:
     ``children``; niceness :data:`COMPILE_NICE`), a goal's kernels first; until that process has compiled
     them a goal's distance search runs in numpy (services/planner/wave.py) and its climb plain, so the
     first goal of a fresh install is answered at once; a kernel of another goal waits for the process
-    (docs/planner.md, "Cold start and memory").  Then every kernel is loaded here from the cache."""
-    from services.planner import _jit
+    (docs/planner.md, "Cold start and memory").  Then every kernel is loaded here from the cache.
 
+    A fresh install (no index file of the kernels in numba's cache, :func:`_jit.nothing_cached`) is told
+    without importing numba: every kernel goes to the process at once, and numba is imported here only once
+    it has compiled a goal's kernels, so its import (~0.3-0.7 s of the interpreter's lock) neither delays
+    the first goal nor slows its numpy search."""
+    from services.planner import _jit, _kernels
+
+    events: dict[str, threading.Event] = {}
+    space: SimpleNamespace | None = None
+    child = None
     try:
-        space = kernels.compiled()
-        missing = [n for n in space.__kernels__ if not _jit.cached(_jit.dispatcher(space, n))]
+        if _jit.nothing_cached(_kernels):
+            missing = list(_jit.kernel_names(_kernels))
+        else:
+            space = kernels.compiled()
+            missing = [n for n in space.__kernels__ if not _jit.cached(_jit.dispatcher(space, n))]
         rest = [n for n in GOAL_KERNELS if n in missing] + [n for n in missing if n not in GOAL_KERNELS]
-        child = None
         if rest:
             argv = [sys.executable, "-m", "services.planner", "compile", *rest, "--parent", str(os.getpid()),
                     "--nice", str(COMPILE_NICE)]
-            child = compile_elsewhere(space, rest, argv)
+            child = compile_elsewhere(space, rest, argv, events)
             if child is not None:
                 children.append(child)
                 log.info("compiling the kernels %s in process %d", ", ".join(rest), child.pid)
@@ -495,8 +513,14 @@ def warm_up(children: list[subprocess.Popen[str]]) -> None:
         kernels.verdict = None
         _looked.set()
     if child is not None:
-        for n in rest:
-            getattr(space, n).elsewhere.wait(_jit.ELSEWHERE_WAIT)
+        if space is None:
+            for n in GOAL_KERNELS:
+                if n in events:
+                    events[n].wait(_jit.ELSEWHERE_WAIT)
+            space = kernels.compiled()
+            attach(space, {n: e for n, e in events.items() if not e.is_set()})
+        for e in events.values():
+            e.wait(_jit.ELSEWHERE_WAIT)
     kernels.warm_up()
 
 

@@ -217,9 +217,10 @@ def test_the_compile_command_fills_the_cache_with_the_named_kernels(tmp_path) ->
 @pytest.mark.process
 def test_the_service_warm_up_compiles_in_a_compile_process_and_a_goal_meanwhile_runs_without_it(
         tmp_path) -> None:
-    """An empty cache: the planner's warm-up hands every kernel to a ``compile`` process; a goal meanwhile is
-    answered by the numpy search and the plain climb while that process still compiles (it does not wait
-    for it), exactly; then the warm-up loads every kernel from the cache (a hit each, none compiled here)."""
+    """An empty cache: the planner's warm-up hands every kernel to a ``compile`` process without importing
+    numba; a goal meanwhile is answered by the numpy search and the plain climb while that process still
+    compiles (it does not wait for it), exactly; then the warm-up loads every kernel from the cache (a hit
+    each, none compiled here)."""
     code = ("import numpy as np\n"
             "from services.planner import kernels, _jit\n"
             "from services.planner.field import NeuralField\n"
@@ -229,7 +230,9 @@ def test_the_service_warm_up_compiles_in_a_compile_process_and_a_goal_meanwhile_
             "occ = np.zeros((250, 250), bool); occ[40:210, 120] = True\n"
             "r = NeuralField(occ, (249, 249), compile_above=0).path_from((0, 0))\n"
             "ref = NeuralField(occ, (249, 249), compile_above=10**12).path_from((0, 0))\n"
-            "print(abs(r.length - ref.length) < 1e-9, len(children), children[0].poll() is None)\n"
+            "import sys\n"
+            "print(abs(r.length - ref.length) < 1e-9, len(children), children[0].poll() is None,\n"
+            "      'numba' in sys.modules)\n"
             "t.join()\n"
             "K = kernels.compiled()\n"
             "st = {n: _jit.dispatcher(K, n).stats for n in K.__kernels__}\n"
@@ -238,13 +241,14 @@ def test_the_service_warm_up_compiles_in_a_compile_process_and_a_goal_meanwhile_
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=900,
                        env=fresh_cache_env(tmp_path))
     assert r.returncode == 0, r.stderr
-    assert r.stdout.strip().splitlines() == ["True 1 True", "0 compiled []", "False True"], r.stderr
+    # numba is not imported while the process compiles a goal's kernels (the cache is known empty without it)
+    assert r.stdout.strip().splitlines() == ["True 1 True False", "0 compiled []", "False True"], r.stderr
 
 
 def test_a_compile_process_that_cannot_start_leaves_no_kernel_waiting() -> None:
-    from services.planner import kernels, service
+    from services.planner import _jit, _kernels, service
 
-    space = kernels.compiled()
+    space = _jit.compile_module(_kernels)  # its own dispatchers: none called yet
     assert service.compile_elsewhere(space, ["invalidate"], [str(ROOT / "no-such-python")]) is None
     assert space.invalidate.elsewhere.is_set()  # its first call compiles (or loads) here at once
 
@@ -264,3 +268,42 @@ def test_the_bit_helpers_compiled_twins_give_the_plain_forms_values() -> None:
     lowbit = _jit.dispatcher(space, "_lowbit")
     for k in range(32):
         assert _kernels._lowbit(1 << k) == k == lowbit(np.int64(1 << k))
+
+
+def test_the_kernel_names_without_numba_are_the_compiled_forms() -> None:
+    from services.planner import _jit, _kernels, kernels
+
+    assert _jit.kernel_names(_kernels) == kernels.compiled().__kernels__
+
+
+def test_an_empty_cache_is_told_without_numba(tmp_path, monkeypatch) -> None:
+    """``nothing_cached``: only where numba would look (``$NUMBA_CACHE_DIR`` alone when set; else the
+    module's ``__pycache__`` and the user-wide folder), only the module's own index files."""
+    import types
+
+    from services.planner import _jit
+
+    src = tmp_path / "pkg" / "mod.py"
+    src.parent.mkdir()
+    src.write_text("")
+    mod = types.ModuleType("mod")
+    mod.__file__ = str(src)
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert _jit.nothing_cached(mod)
+    (src.parent / "__pycache__").mkdir()
+    (src.parent / "__pycache__" / "other.f-3.py311.nbi").write_bytes(b"")
+    assert _jit.nothing_cached(mod)  # another module's
+    (src.parent / "__pycache__" / "mod.f-3.py311.nbi").write_bytes(b"")
+    assert not _jit.nothing_cached(mod)
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "chosen"))
+    assert _jit.nothing_cached(mod)  # numba looks only there
+    (tmp_path / "chosen" / "pkg_0123").mkdir(parents=True)
+    (tmp_path / "chosen" / "pkg_0123" / "mod.f-3.py311.nbi").write_bytes(b"")
+    assert not _jit.nothing_cached(mod)
+    monkeypatch.delenv("NUMBA_CACHE_DIR")
+    (src.parent / "__pycache__" / "mod.f-3.py311.nbi").unlink()
+    (tmp_path / "xdg" / "numba" / "x").mkdir(parents=True)
+    (tmp_path / "xdg" / "numba" / "x" / "mod.g-9.py311.nbi").write_bytes(b"")
+    assert not _jit.nothing_cached(mod)  # the user-wide folder
+    assert not _jit.nothing_cached(types.ModuleType("nofile"))
