@@ -174,6 +174,15 @@ class _Active:
     checked_bias: tuple[float, ...] | None = None  # [m/s] the field's bias correction last checked
     last_current: float = -math.inf  # [s] when the plan was last reconsidered for the current
     total: float = math.nan  # the plan's cost when published (time [s], energy, or length [cells])
+    route: np.ndarray | None = None  # ``route_of``'s waypoints as an array (every NavState measures it)
+    route_of: Plan | None = None
+
+    def waypoints(self) -> np.ndarray:
+        """The plan's waypoints as an (n, ndim) array, made once per plan."""
+        assert self.plan is not None
+        if self.route_of is not self.plan or self.route is None:
+            self.route, self.route_of = np.asarray(self.plan.waypoints, dtype=np.float64), self.plan
+        return self.route
 
 
 class MissionPlanner:
@@ -663,7 +672,7 @@ class MissionPlanner:
                            data={"position": [float(x) for x in pos], "distance": round(d, 4)})]
         if now - a.last_replan < a.backoff:
             return []
-        if polyline_distance(pos, a.plan.waypoints) > self.s.deviation:
+        if polyline_distance(pos, a.waypoints()) > self.s.deviation:
             return self._replan(now, "deviation")
         return []
 
