@@ -117,6 +117,18 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def port_free(port: int) -> bool:
+    """Whether a TCP listener could bind 127.0.0.1:``port`` now, as the router will (SO_REUSEADDR: the
+    closed connections of an earlier router in TIME_WAIT do not count, a listening socket does)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
 def main(argv: list[str] | None = None) -> int:
     p = parser()
     ns = config.parse(p, "launch", sys.argv[1:] if argv is None else argv)
@@ -177,6 +189,10 @@ def main(argv: list[str] | None = None) -> int:
     else:
         port = ns.port or free_port()
         endpoint = listen = f"tcp/127.0.0.1:{port}"
+        if not port_free(port):  # another launch's router: its vehicle must not get this launch's goals
+            print(f"launch: {endpoint} is in use (another router, or another launch, is running): stop it, "
+                  "or give --port 0 (any free port), or --connect it", file=sys.stderr)
+            return 2
     log_dir = ns.log_dir or Path(tempfile.mkdtemp(prefix="uuv-launch-"))
     log_dir.mkdir(parents=True, exist_ok=True)
     if ns.sitl == "ardusub":
