@@ -186,6 +186,7 @@ class VehicleState:
     motor_pwm: tuple[int, ...] | None = None  # SERVO_OUTPUT_RAW [us]
     dvl_water_velocity: tuple[float, float, float] | None = None  # NED [m/s], at most 0.5 s old
     ekf: EkfStatus | None = None  # the last EKF_STATUS_REPORT, at most EKF_MAX_AGE old
+    position_age: float = math.inf  # [s] since the last LOCAL_POSITION_NED (inf before the first)
 
 
 # --------------------------------------------------------------------------- readers
@@ -550,7 +551,8 @@ class VehicleSession:
                             armed=self.armed, mode=self.mode, heartbeat_age=now - self.hb_time,
                             have_position=self.have_position, motor_pwm=self.pwm,
                             dvl_water_velocity=fresh(self.dvl, self.dvl_time, now),
-                            ekf=fresh(self.ekf, self.ekf_time, now, EKF_MAX_AGE))
+                            ekf=fresh(self.ekf, self.ekf_time, now, EKF_MAX_AGE),
+                            position_age=now - self.pos_time)
 
 
 _Handler = Callable[[VehicleSession, Any, float, Address, list[Event]], bool]

@@ -167,6 +167,15 @@ class ControllerSettings:
 CROSS_GAIN = (3.0, 1.0)  # (horizontal, vertical)
 HEADING_MODES = ("free", "path")
 VELOCITY, POSITION_VELOCITY = "velocity", "position_velocity"
+
+#: [s] a vehicle position older than this (the telemetry stalled: a busy autopilot or link) makes a
+#: ``position_velocity`` setpoint's velocity its component along the path at the progress point: the
+#: velocity of a stale position carries a cross-track correction for where the vehicle was, and ArduSub
+#: moves the position target on along it until the next target (twice its velocity per loop), so a
+#: stalled stream of such targets drove the vehicle across the path and 1-2.4 m beyond it (the
+#: project's simulator stopped for 0.6 s while another process loaded the cores); the position target
+#: on the path corrects the cross-track itself. Three periods of the 20 Hz telemetry.
+STALE_POSITION = 0.15
 SETPOINT_KINDS = (VELOCITY, POSITION_VELOCITY)
 #: the setpoint kind of each semantics when ``setpoint`` is not given
 DEFAULT_SETPOINT: dict[str, str] = {VelocitySemantics.OVER_GROUND: VELOCITY,
@@ -577,12 +586,15 @@ class ControllerCore:
     # ----------------------------------------------------------------- a tick
     def tick(self, now: float, position: Vec, link_ok: bool, engaged: bool, *,
              mode: str | None = None, armed: bool | None = None,
-             have_position: bool = True, ekf: tuple[int, float] | None = None) -> TickResult:
+             have_position: bool = True, ekf: tuple[int, float] | None = None,
+             position_age: float = 0.0) -> TickResult:
         """One control step at ``position`` (NED [m], 3 components). ``engaged``: the vehicle
         is GUIDED and armed (``mode`` / ``armed``, when given, say what it is instead, for the
         events); ``have_position``: ``position`` is a fresh estimate (else nothing is sent);
         ``ekf``: the autopilot's latest fresh EKF_STATUS_REPORT as (flags, pos_horiz_variance),
-        None when there is none (the speed law of :mod:`services.controller.navquality`)."""
+        None when there is none (the speed law of :mod:`services.controller.navquality`);
+        ``position_age`` [s]: how old ``position`` is (a ``position_velocity`` setpoint's velocity is
+        then only its component along the path, see :data:`STALE_POSITION`)."""
         notes: list[Notice] = []
         nxt, notice = LINK_TRANSITIONS.get((self.link_state, bool(link_ok)), (self.link_state, None))
         self.link_state = nxt
@@ -648,6 +660,8 @@ class ControllerCore:
             # from now on the position target is the goal point
             follower = self.hold = self._follower([self.hold_point], self.s.hold_speed)
         target = self._position_target(follower, g.progress, on_path and not nav_hold, position)
+        if target is not None and position_age > STALE_POSITION:
+            sent = along_path(follower, g.progress, sent)
         cmd = tuple(sent) + (0.0,) * (3 - ndim)
         self.last_command = cmd
         heading = self._heading(v_d, goal_heading)
@@ -744,3 +758,22 @@ class ControllerCore:
     @staticmethod
     def _goal_point(f: PathFollower) -> Vec:
         return tuple(float(x) for x in f.points[-1])
+
+
+def along_path(follower: PathFollower, progress: float, v: Vec) -> Vec:
+    """The component of ``v`` along ``follower``'s path at arc length ``progress`` (its horizontal
+    direction there for a 2D ``v`` of a 3D path); zero at a single point (a hold) or the path's end."""
+    n = len(v)
+    a = follower.point_at(progress)
+    b = follower.point_at(progress + ALONG_STEP)
+    d = [float(b[i] - a[i]) for i in range(min(n, len(a)))]
+    nd = math.sqrt(sum(x * x for x in d))
+    if nd < 1e-9:
+        return (0.0,) * n
+    u = [x / nd for x in d] + [0.0] * (n - len(d))
+    k = sum(x * y for x, y in zip(v, u, strict=True))
+    return tuple(k * x for x in u)
+
+
+#: [m] the step along the path that gives its direction at a point (:func:`along_path`)
+ALONG_STEP = 0.05

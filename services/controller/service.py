@@ -333,7 +333,8 @@ class ControllerService:
         engaged = st.armed and st.mode == "GUIDED"
         ekf = None if st.ekf is None else (st.ekf.flags, st.ekf.pos_horiz_variance)
         res: TickResult = self.core.tick(now, st.position, link_ok, engaged, mode=st.mode, armed=st.armed,
-                                         have_position=st.have_position, ekf=ekf)
+                                         have_position=st.have_position, ekf=ekf,
+                                         position_age=st.position_age)
         for n in res.notes:
             if n.kind == "override":  # sent once the autopilot's reason had a moment to arrive
                 self._overrides.append((time.monotonic(), time.monotonic() + REASON_WAIT, n))

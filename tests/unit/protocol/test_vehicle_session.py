@@ -91,7 +91,7 @@ def test_telemetry_events() -> None:
                                  attitude=(0.0, 0.0, 0.0), depth=depth.depth, armed=False, mode="MANUAL",
                                  heartbeat_age=1.5, have_position=True,
                                  motor_pwm=(1500, 1620, 1500, 1500, 1500, 1500, 1100, 1900),
-                                 dvl_water_velocity=(0.5, -0.25, 0.0))
+                                 dvl_water_velocity=(0.5, -0.25, 0.0), position_age=0.5)
     assert s.state(1.51, stamp=1234.0).dvl_water_velocity is None  # older than 0.5 s: no water lock
 
 

@@ -180,6 +180,33 @@ def test_position_velocity_sends_the_paths_nearest_point_with_the_velocity_as_fe
     assert r2.position == pytest.approx((3.2, 0.0, 1.5))
 
 
+def test_position_velocity_sends_only_the_velocity_along_the_path_while_the_position_is_stale():
+    """A position older than STALE_POSITION (the telemetry stalled): the velocity sent is v_d's component
+    along the path at the progress point (its cross-track correction was for where the vehicle was);
+    the Setpoint still records v_d, v_cur and v_plan; a fresh position sends the whole law again."""
+    from services.controller.core import STALE_POSITION
+
+    c = posvel_core()
+    c.on_plan(plan(), 1.0)  # along +x
+    c.on_current(est((0.0, 0.0, 0.0)), 1.0)
+    fresh = c.tick(1.0, (2.0, 0.3, 1.5), link_ok=True, engaged=True, position_age=0.05)
+    assert fresh.command[1] < -0.1  # back towards the path (y = 0)
+    stale = c.tick(1.05, (2.0, 0.3, 1.5), link_ok=True, engaged=True, position_age=STALE_POSITION + 0.1)
+    assert stale.position == pytest.approx(fresh.position)
+    assert stale.command[0] == pytest.approx(fresh.command[0]) and stale.command[1:] == (0.0, 0.0)
+    assert stale.setpoint.v_desired == pytest.approx(fresh.setpoint.v_desired)
+    assert stale.setpoint.v_sent == pytest.approx((fresh.command[0], 0.0))
+    again = c.tick(1.1, (2.0, 0.3, 1.5), link_ok=True, engaged=True, position_age=0.0)
+    assert again.command == pytest.approx(fresh.command)
+    # velocity setpoints are not changed by the age (no position target pulls the vehicle back)
+    v_only = ControllerCore(ControllerSettings())
+    v_only.on_estimator_presence(True)
+    v_only.on_plan(plan(), 1.0)
+    v_only.on_current(est((0.0, 0.0, 0.0)), 1.0)
+    r = v_only.tick(1.0, (2.0, 0.3, 1.5), link_ok=True, engaged=True, position_age=1.0)
+    assert r.command == pytest.approx(fresh.command)
+
+
 def test_position_velocity_holds_at_the_goal_point_and_relatches_the_depth_after_a_pause():
     c = posvel_core()
     c.on_plan(plan(), 1.0)
