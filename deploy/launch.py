@@ -38,7 +38,7 @@ from deploy.procs import Child, set_realtime, spawn, stop_children
 from protocol import config, keys
 from protocol.bus import BusConfig, configure_logging, open_session
 from protocol.cli_args import integer, non_negative, number, positive
-from protocol.net import free_port
+from protocol.net import free_port, port_free
 from protocol.scenario import ScenarioError, load_scenario
 from protocol.signals import stop_on_signals
 from sitl import ArdusubError
@@ -115,18 +115,6 @@ def parser() -> argparse.ArgumentParser:
                         "--gcs), e.g. udpin:127.0.0.1:14551; repeatable. Not with --sitl ardusub, "
                         "whose ground-station port (SERIAL2) is printed at start")
     return p
-
-
-def port_free(port: int) -> bool:
-    """Whether a TCP listener could bind 127.0.0.1:``port`` now, as the router will (SO_REUSEADDR: the
-    closed connections of an earlier router in TIME_WAIT do not count, a listening socket does)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
 
 
 def main(argv: list[str] | None = None) -> int:
