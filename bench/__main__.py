@@ -5,7 +5,7 @@
 Benchmarks (``--only`` names; ``--list`` prints them):
 
 - planner: plan() against python-tcod (same rules), pyastar2d and skimage MCP (both cut corners), 2D 1000^2 to
-           4000^2, 3D 100^3 and 300x300x60, Moving AI arena (bench_planner.py)
+           4000^2, 3D 100^3 and 300x300x60, Moving AI arena and orz900d (bench_planner.py)
 - time_field: the neural field with cost "time" vs the distance field (1000^2, 100^3; uniform current and a
            double gyre), Zermelo's shear against its closed-form minimum, a jet crossing's arrival times
            (bench_time_field.py)

@@ -22,11 +22,12 @@ The anchors (docs/performance.md, "The planner's yardsticks"):
   solves exactly its problem, so its ratios compare different problems.
 
 Maps: 20 % random obstacles (fixed seed; start and goal corners kept free), corner to corner: 2D 1000², 2000²,
-4000²; 3D 100³ and 300 × 300 × 60; and the Moving AI ``arena`` map's 130 scenarios (tests/data/movingai: the
-same move rules, their optimal lengths checked). Times are medians over the repeats after a warm-up, the
-planners interleaved; numba's compilation / cache load is timed separately. plan()'s length is checked against
-a full exact field (``NeuralField.complete()``) to 1e-9. An anchor that does not import is one ``skipped``
-row (``pip install -e '.[bench]'``).
+4000²; 3D 100³ and 300 × 300 × 60; the Moving AI ``arena`` map's 130 scenarios and the large Moving AI game
+map ``orz900d`` (1491 × 656), 40 scenarios whose optima tcod's exact graph computed
+(tests/data/movingai, ``make_scen.py``: the same move rules, their optimal lengths checked). Times are
+medians over the repeats after a warm-up, the planners interleaved; numba's compilation / cache load is timed
+separately. plan()'s length is checked against a full exact field (``NeuralField.complete()``) to 1e-9. An
+anchor that does not import is one ``skipped`` row (``pip install -e '.[bench]'``).
 """
 
 from __future__ import annotations
@@ -49,12 +50,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.report import Row, rows_table
 from protocol.mapfile import load_map, load_scenarios
-from services.planner import NeuralField, plan
+from services.planner import NeuralField, kernels, plan
 from services.planner.field import BufferPool
 from services.planner.grid import OFFSETS
 
 NAME = "planner"
 ARENA = Path(__file__).resolve().parents[1] / "tests" / "data" / "movingai"
+#: the Moving AI maps benchmarked (tests/data/movingai): the small arena, and orz900d, a large game map
+MOVINGAI = ("arena", "orz900d")
 
 Cell = tuple[int, ...]
 
@@ -343,10 +346,21 @@ def bench_arena(anchors: list[Anchor], repeats: int, log: Callable[[str], None])
     Python) kernels there; the rows compared with the anchors run the compiled kernels
     (``compile_above=0``, warmed up first): the benchmark measures the kernels. The default form is one
     informational row beside them."""
-    occ = load_map(ARENA / "arena.map")
-    scen = load_scenarios(ARENA / "arena.map.scen")
+    return bench_movingai("arena", anchors, repeats, log)
+
+
+def bench_movingai(name: str, anchors: list[Anchor], repeats: int, log: Callable[[str], None]) -> list[Row]:
+    """Every scenario of the Moving AI map ``name`` (``tests/data/movingai/NAME.map`` and its ``.scen``), the
+    total time per planner (median over the repeats), plan() on the compiled kernels (``compile_above=0``;
+    on a map below the default ``compile_above`` the default form is one informational row beside them) and
+    each length checked against the scenario's optimum.  ``orz900d`` (1491 × 656, Dragon Age: Origins) is
+    the large game map: its scenarios' optima come from tcod's exact graph (tests/data/movingai/README.md)."""
+    occ = load_map(ARENA / f"{name}.map")
+    scen = load_scenarios(ARENA / f"{name}.map.scen")
+    small = occ.size <= kernels.DEFAULT_COMPILE_ABOVE
     mine = [a for a in anchors if 2 in a.dims]
-    totals: dict[str, list[float]] = {"plan()": [], "default": [], **{a.short: [] for a in mine}}
+    totals: dict[str, list[float]] = {"plan()": [], **({"default": []} if small else {}),
+                                      **{a.short: [] for a in mine}}
     worst = 0.0
     pool = BufferPool()
     plan(occ, scen[0].start, scen[0].goal, compile_above=0, pool=pool)  # warm-up: compiled, buffers pooled
@@ -357,23 +371,27 @@ def bench_arena(anchors: list[Anchor], repeats: int, log: Callable[[str], None])
             r = plan(occ, s.start, s.goal, compile_above=0, pool=pool)
             t_a["plan()"] += time.perf_counter() - t
             worst = max(worst, abs(r.length - s.optimal_length))
-            t = time.perf_counter()
-            r = plan(occ, s.start, s.goal)
-            t_a["default"] += time.perf_counter() - t
-            worst = max(worst, abs(r.length - s.optimal_length))
+            if small:
+                t = time.perf_counter()
+                r = plan(occ, s.start, s.goal)
+                t_a["default"] += time.perf_counter() - t
+                worst = max(worst, abs(r.length - s.optimal_length))
             for a in mine:
                 t_a[a.short] += a.timer(occ, s.start, s.goal)[0]
         for k, v in t_a.items():
             totals[k].append(v)
     med = {k: statistics.median(v) for k, v in totals.items()}
-    rows = [Row(NAME, f"Moving AI arena, {len(scen)} scenarios: plan() total, compiled kernels",
+    size = "x".join(str(n) for n in occ.shape)
+    rows = [Row(NAME, f"Moving AI {name} ({size}), {len(scen)} scenarios: plan() total, compiled kernels",
                 med["plan()"], "s", note=f"compile_above=0; largest |length - optimal| {worst:.2e} cells")]
-    rows.append(Row(NAME, "Moving AI arena: plan() total, default form (plain kernels: 2,401 cells <= "
-                    "compile_above)", med["default"], "s", note="informational: no numba on a small map"))
-    rows += [Row(NAME, f"Moving AI arena: {a.label} total", med[a.short], "s", note=a.problem) for a in mine]
-    rows += [Row(NAME, f"ratio plan() compiled / {a.short} arena", med["plan()"] / med[a.short], "",
+    if small:
+        rows.append(Row(NAME, f"Moving AI {name}: plan() total, default form (plain kernels: {occ.size:,} "
+                        "cells <= compile_above)", med["default"], "s",
+                        note="informational: no numba on a small map"))
+    rows += [Row(NAME, f"Moving AI {name}: {a.label} total", med[a.short], "s", note=a.problem) for a in mine]
+    rows += [Row(NAME, f"ratio plan() compiled / {a.short} {name}", med["plan()"] / med[a.short], "",
                  a.ratio_target[2], note=a.problem) for a in mine]
-    log("arena: " + ", ".join(f"{k} {v:.4f} s" for k, v in med.items()))
+    log(f"{name}: " + ", ".join(f"{k} {v:.4f} s" for k, v in med.items()))
     return rows
 
 
@@ -396,10 +414,9 @@ def run(repeats: int = 5, seed: int = 0, shapes: tuple[tuple[int, ...], ...] | N
         if shape == (1000, 1000):
             rows += bench_field(occ, start, goal, name, repeats, pool, log)
     pool.clear()
-    if arena and (ARENA / "arena.map").is_file():
-        rows += bench_arena(anchors, max(1, repeats // 2), log)
-    rows.append(Row(NAME, "a large Moving AI map (1024² city/game)", "not run",
-                    note="only the arena map ships in tests/data/movingai; no other is reachable here"))
+    if arena:
+        for name in MOVINGAI:
+            rows += bench_movingai(name, anchors, max(1, repeats // 2), log)
     if memory and any(len(s) == 3 for s in shapes):
         occ, start, goal = make_map(next(s for s in shapes if len(s) == 3), seed)
         tracemalloc.start()
@@ -414,7 +431,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--quick", action="store_true", help="only 1000² and 100³, no arena")
+    p.add_argument("--quick", action="store_true", help="only 1000² and 100³, no Moving AI maps")
     args = p.parse_args(argv)
     quick = args.quick
     print(rows_table(run(args.repeats, args.seed, QUICK_SHAPES if quick else SHAPES, arena=not quick)))

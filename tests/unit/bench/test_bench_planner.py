@@ -16,7 +16,7 @@ from services.planner.field import BufferPool
 def test_the_arena_rows_run_the_compiled_kernels_and_say_so():
     logs: list[str] = []
     rows = {r.what: r for r in bp.bench_arena([], 1, logs.append)}
-    compiled = rows["Moving AI arena, 130 scenarios: plan() total, compiled kernels"]
+    compiled = rows["Moving AI arena (49x49), 130 scenarios: plan() total, compiled kernels"]
     assert compiled.measured > 0 and "compile_above=0" in compiled.note
     (default,) = [r for w, r in rows.items() if "default form" in w]
     assert default.measured > 0 and "plain kernels" in default.what and "informational" in default.note
@@ -67,3 +67,11 @@ def test_pyastar2d_costs_a_diagonal_move_like_a_straight_one():
     path = pyastar2d.astar_path(np.ones((20, 20), dtype=np.float32), (0, 0), (10, 0), allow_diagonal=True)
     assert len(path) == 11  # ten moves: as few as the straight line's
     assert bp.path_length(path) > 10.0 + 1e-6  # but not the straight line: its problem is the fewest moves
+
+
+def test_the_large_moving_ai_map_runs_compiled_with_every_length_optimal():
+    rows = {r.what: r for r in bp.bench_movingai("orz900d", [], 1, lambda _: None)}
+    compiled = rows["Moving AI orz900d (1491x656), 40 scenarios: plan() total, compiled kernels"]
+    assert compiled.measured > 0
+    assert not [w for w in rows if "default form" in w]  # above compile_above: the default is compiled
+    assert float(compiled.note.split("optimal| ")[1].split()[0]) < 1e-6
