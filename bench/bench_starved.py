@@ -67,6 +67,8 @@ P99_TARGET_MS = 60.0
 #: one setpoint that is no tick of its 20 Hz
 END_MARGIN = 0.06
 RATE_TARGET_HZ = 19.5
+#: setpoints inside a trial's windows below which its rate and p99 are not judged (one second at 20 Hz)
+MIN_SETPOINTS = 20
 #: [us per RT_PERIOD_US] the cgroup's real-time budget (cgroup v1 with real-time group scheduling), taken
 #: from the quota so that the total stays ``--quota-us`` / ``--period-us``: every Zenoh session has
 #: SCHED_FIFO 1 threads (its shared-memory watchdog, "Watchdog Confir"), which a group without a budget
@@ -419,16 +421,23 @@ def adoption_windows(tr: Trial) -> list[tuple[float, float]]:
 
 
 def trial_rows(tr: Trial, vehicle: Intervals, own: Intervals, adopt: Intervals) -> list[Row]:
+    """The rows of one trial.  With fewer than :data:`MIN_SETPOINTS` setpoints inside the solves' windows
+    (solves of a few tens of ms without a quota) the rate and the p99 are not judged: they read "too few"
+    (a p99 of two intervals, one of them the immediate setpoint a new plan sends, says nothing)."""
     w = f"{tr.label}"
     p99 = vehicle.p99_ms
+    many = vehicle.count >= MIN_SETPOINTS
+    few = f"too few setpoints ({vehicle.count} in {vehicle.seconds:.1f} s)"
     return [
         Row(NAME, f"{w}: confinement", tr.how),
-        Row(NAME, f"{w}: setpoint rate at the vehicle during the solves", vehicle.rate_hz, "Hz",
-            f">= {RATE_TARGET_HZ:g}", note=f"{verdict(vehicle.rate_hz, RATE_TARGET_HZ, upper=False)}; "
-            f"{vehicle.count} setpoints in {vehicle.seconds:.1f} s"),
+        Row(NAME, f"{w}: setpoint rate at the vehicle during the solves", vehicle.rate_hz if many else few,
+            "Hz" if many else "", f">= {RATE_TARGET_HZ:g}",
+            note=f"{verdict(vehicle.rate_hz, RATE_TARGET_HZ, upper=False)}; {vehicle.count} setpoints in "
+            f"{vehicle.seconds:.1f} s" if many else f"not judged: fewer than {MIN_SETPOINTS}"),
         Row(NAME, f"{w}: setpoint interval at the vehicle, p50", vehicle.p50_ms, "ms"),
-        Row(NAME, f"{w}: setpoint interval at the vehicle, p99", p99, "ms", f"<= {P99_TARGET_MS:g}",
-            note=verdict(p99, P99_TARGET_MS)),
+        Row(NAME, f"{w}: setpoint interval at the vehicle, p99", p99 if many else few, "ms" if many else "",
+            f"<= {P99_TARGET_MS:g}", note=verdict(p99, P99_TARGET_MS) if many else
+            f"not judged: fewer than {MIN_SETPOINTS}"),
         Row(NAME, f"{w}: setpoint interval at the vehicle, max", vehicle.max_ms, "ms",
             note=f"longest gap {vehicle.gap_ms:.0f} ms"),
         Row(NAME, f"{w}: controller's Setpoint stamps, p99 / max interval",

@@ -1,5 +1,6 @@
 """The pure helpers of bench/bench_starved.py: MAVLink frame ids in a datagram, interval statistics over
-measurement windows, the met / missed verdict and the cpu cgroup of /proc/PID/cgroup."""
+measurement windows, the met / missed verdict, a trial's rows (not judged on too few setpoints) and the cpu
+cgroup of /proc/PID/cgroup."""
 
 from __future__ import annotations
 
@@ -7,7 +8,8 @@ import math
 
 import pytest
 
-from bench.bench_starved import cpu_cgroup, interval_stats, mavlink_msgids, verdict
+from bench import report
+from bench.bench_starved import Trial, cpu_cgroup, interval_stats, mavlink_msgids, trial_rows, verdict
 from protocol.mavlink import companion as ml_comp
 from protocol.mavlink import link as ml_link
 
@@ -65,3 +67,21 @@ def test_cpu_cgroup():
     assert cpu_cgroup("4:memory:/x\n2:cpuacct:/\n1:cpu:/uuv-starved-1\n0::/") == "/uuv-starved-1"
     assert cpu_cgroup("3:cpu,cpuacct:/a/b\n") == "/a/b"
     assert cpu_cgroup("0::/\n") is None
+
+
+def test_a_trial_with_too_few_setpoints_is_not_judged():
+    tr = Trial("no quota", quota=False, solve_s=[0.05], planning_ms=[20.0],
+               cpu={"controller": 1.0, "planner": 2.0})
+    few = interval_stats([10.0, 10.0028, 10.02], [(9.99, 10.05)])  # two intervals, one a plan's own step
+    many = interval_stats([10.0 + 0.05 * i for i in range(40)], [(9.99, 12.0)])
+    for iv, judged in ((few, False), (many, True)):
+        rows = {r.what: r for r in trial_rows(tr, iv, iv, iv)}
+        rate = rows["no quota: setpoint rate at the vehicle during the solves"]
+        p99 = rows["no quota: setpoint interval at the vehicle, p99"]
+        if judged:
+            assert rate.measured == pytest.approx(20.0) and report.verdict(rate) == "met"
+            assert p99.measured == pytest.approx(50.0) and report.verdict(p99) == "met"
+        else:
+            assert rate.measured == p99.measured == "too few setpoints (3 in 0.1 s)"
+            assert report.verdict(rate) == report.verdict(p99) == ""  # no met / missed either way
+            assert "not judged" in rate.note and "not judged" in p99.note
