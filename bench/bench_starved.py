@@ -118,8 +118,11 @@ class Intervals:
 
     @property
     def rate_hz(self) -> float:
-        """1 / the mean interval (a count over short windows is off by one per window)."""
-        return 1e3 / self.mean_ms
+        """Setpoints per second of the windows: the count over their length.  A regular stream at any phase
+        puts rate x length stamps in a window on average (one more or less in each), so the count is not
+        biased; 1 / the mean interval is, when throttled ticks come in bursts (a 100 ms gap, then two at once:
+        the mean of the intervals inside a short window then reads 30 Hz)."""
+        return self.count / self.seconds if self.seconds > 0 else float("nan")
 
 
 def interval_stats(stamps: Sequence[float], windows: Sequence[tuple[float, float]]) -> Intervals:

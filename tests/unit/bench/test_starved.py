@@ -47,7 +47,7 @@ def test_intervals_inside_windows_only_and_the_gap_counts_the_edges():
     assert s.p50_ms == pytest.approx(50.0)
     assert s.max_ms == pytest.approx(150.0)  # 0.10 -> 0.25; 0.30 -> 10.02 spans two windows: not an interval
     assert s.gap_ms == pytest.approx(150.0)
-    assert s.rate_hz == pytest.approx(1e3 / ((50 + 50 + 150 + 50 + 50) / 5))
+    assert s.rate_hz == pytest.approx(7 / 0.51)  # the count over the windows' length
     assert s.seconds == pytest.approx(0.51)
     tail = interval_stats([0.0, 0.05], [(0.0, 0.5)])
     assert tail.gap_ms == pytest.approx(450.0)  # a stream that stopped shows its gap
@@ -55,7 +55,7 @@ def test_intervals_inside_windows_only_and_the_gap_counts_the_edges():
 
 def test_intervals_without_two_stamps():
     s = interval_stats([1.0], [(0.0, 2.0)])
-    assert math.isnan(s.p99_ms) and math.isnan(s.rate_hz) and s.gap_ms == pytest.approx(1000.0)
+    assert math.isnan(s.p99_ms) and s.rate_hz == pytest.approx(0.5) and s.gap_ms == pytest.approx(1000.0)
 
 
 def test_verdict():
@@ -73,7 +73,7 @@ def test_a_trial_with_too_few_setpoints_is_not_judged():
     tr = Trial("no quota", quota=False, solve_s=[0.05], planning_ms=[20.0],
                cpu={"controller": 1.0, "planner": 2.0})
     few = interval_stats([10.0, 10.0028, 10.02], [(9.99, 10.05)])  # two intervals, one a plan's own step
-    many = interval_stats([10.0 + 0.05 * i for i in range(40)], [(9.99, 12.0)])
+    many = interval_stats([10.0 + 0.05 * i for i in range(40)], [(9.99, 11.99)])
     for iv, judged in ((few, False), (many, True)):
         rows = {r.what: r for r in trial_rows(tr, iv, iv, iv)}
         rate = rows["no quota: setpoint rate at the vehicle during the solves"]
@@ -85,3 +85,11 @@ def test_a_trial_with_too_few_setpoints_is_not_judged():
             assert rate.measured == p99.measured == "too few setpoints (3 in 0.1 s)"
             assert report.verdict(rate) == report.verdict(p99) == ""  # no met / missed either way
             assert "not judged" in rate.note and "not judged" in p99.note
+
+
+def test_the_rate_is_the_count_over_the_windows_not_one_over_the_mean_interval():
+    # a 20 Hz stream whose ticks came late and in pairs (a 98 ms gap, then two 2 ms apart): 20 a second
+    stamps = sorted(t for k in range(10) for t in (0.1 * k, 0.1 * k + 0.002))
+    iv = interval_stats(stamps, [(0.0, 0.499), (0.5, 0.999)])
+    assert iv.count == 20 and iv.rate_hz == pytest.approx(20.0, rel=1e-2)
+    assert 1e3 / iv.mean_ms == pytest.approx(22.4, abs=0.1)  # 1 / the mean interval: 9 in 0.402 s a window
