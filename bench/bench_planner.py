@@ -55,7 +55,7 @@ from services.planner.field import BufferPool
 from services.planner.grid import OFFSETS
 
 NAME = "planner"
-ARENA = Path(__file__).resolve().parents[1] / "tests" / "data" / "movingai"
+MOVINGAI_DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "movingai"
 #: the Moving AI maps benchmarked (tests/data/movingai): the small arena, and orz900d, a large game map
 MOVINGAI = ("arena", "orz900d")
 
@@ -355,8 +355,8 @@ def bench_movingai(name: str, anchors: list[Anchor], repeats: int, log: Callable
     on a map below the default ``compile_above`` the default form is one informational row beside them) and
     each length checked against the scenario's optimum.  ``orz900d`` (1491 × 656, Dragon Age: Origins) is
     the large game map: its scenarios' optima come from tcod's exact graph (tests/data/movingai/README.md)."""
-    occ = load_map(ARENA / f"{name}.map")
-    scen = load_scenarios(ARENA / f"{name}.map.scen")
+    occ = load_map(MOVINGAI_DATA / f"{name}.map")
+    scen = load_scenarios(MOVINGAI_DATA / f"{name}.map.scen")
     small = occ.size <= kernels.DEFAULT_COMPILE_ABOVE
     mine = [a for a in anchors if 2 in a.dims]
     totals: dict[str, list[float]] = {"plan()": [], **({"default": []} if small else {}),
