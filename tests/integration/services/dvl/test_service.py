@@ -306,6 +306,9 @@ def test_garbage_from_the_dvl_is_counted_and_the_client_goes_on(tmp_path: Path) 
                               "both good reports published")
                 assert st["bad_lines"] == 3 and st["truncated_lines"] == 1 and st["lines"] == 6
                 assert st["reports"] == {"velocity": 2, "position_local": 1}
+                # the status's count and the samples reach this session by different ways: a status that
+                # says 2 may come before the second sample does
+                wait_for(lambda: len(dvls) >= 2, 10.0, "both reports at the subscriber")
                 with lock:
                     assert len(dvls) == 2 and dvls[1].position is not None  # the DR report rode along
                 assert proc.poll() is None  # still running
