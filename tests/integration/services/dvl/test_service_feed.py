@@ -109,6 +109,9 @@ def test_the_client_feeds_the_ekf_and_refuses_a_second_feeder(tmp_path: Path) ->
                 assert feed["fed"] == 3 and feed["skipped"] == 3 and "component 240" in feed["refused"]
                 late = received({"VISION_POSITION_DELTA"}, 1, 1.0)["VISION_POSITION_DELTA"]
                 assert not [m for m in late if m.get_srcComponent() == ml_comp.DVL_COMPONENT]
+                # the event and the status reply reach this session by different ways: wait for the event
+                wait_for(lambda: any(e.data.get("state") == "other_feeder" for e in list(events)), 10.0,
+                         "the other_feeder event")
                 with lock:
                     assert len([e for e in events if e.data.get("state") == "other_feeder"]) == 1
         finally:
