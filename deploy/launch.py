@@ -39,7 +39,7 @@ from protocol import config, keys
 from protocol.bus import BusConfig, configure_logging, open_session
 from protocol.cli_args import integer, non_negative, number, positive
 from protocol.net import free_port, port_free
-from protocol.scenario import ScenarioError, load_scenario
+from protocol.scenario import ScenarioError, load_scenario, sim_depth
 from protocol.signals import stop_on_signals
 from sitl import ArdusubError
 from sitl.process import free_instance
@@ -211,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{run.setup.physics}, SITL folder "
               f"{run.setup.work_dir}); map shifted so that the start is local (0, 0): {run.setup.scenario}; "
               "the controller sends feasible over-ground velocities (ArduSub's loop absorbs the current)"
-              + ("; 2D: the vehicle flies at the surface where it boots ([sim] depth is not used)"
+              + (f"; 2D: the vehicle flies at [sim] depth {sim_depth(sc):g} m (it boots at the surface)"
                  if sc.ndim == 2 else ""), flush=True)
         print(f"launch: pilot: a ground station (system 255) connects to "
               f"tcp:127.0.0.1:{pilot_port(run.setup)} (SITL SERIAL2)", flush=True)

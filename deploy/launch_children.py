@@ -13,7 +13,7 @@ from pathlib import Path
 
 from deploy.make_secrets import DICTIONARY, fleet_vehicles, signing_key_for
 from protocol.messages import DEFAULT_VELOCITY_SEMANTICS, VelocitySemantics
-from protocol.scenario import Scenario
+from protocol.scenario import Scenario, sim_depth
 from sitl.process import SitlProcess
 from sitl.setup import Setup
 
@@ -67,7 +67,9 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
     derived scenario, and the controller runs ``--velocity-semantics over_ground``: ArduSub's
     GUIDED velocity loop is over ground and absorbs the current itself, so the controller sends
     the feasible over-ground velocity along the path (not v_d - v_cur, which would compensate
-    twice) and keeps the paper's v_plan for feasibility and the Setpoint record.
+    twice) and keeps the paper's v_plan for feasibility and the Setpoint record; a 2D scenario is
+    flown at its ``[sim] depth`` (``--depth``: ArduSub, booted at the surface, re-zeroes its depth
+    whenever its pressure sensor reads above zero, and a vehicle held there climbs out of the water).
 
     With ``secrets`` (a folder made by ``python -m deploy.make_secrets``) the router
     authenticates and enforces access control (deploy/zenohd-secure.json5) and the vehicle link
@@ -124,6 +126,10 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
                              *(["--tlog", str(tlog)] if tlog is not None else []),
                              *(["--ekf-origin", ",".join(f"{x:.7f}" for x in ardusub.ekf_origin)]
                                if ardusub is not None and ardusub.ekf_origin is not None else []),
+                             # ArduSub boots at the surface and re-zeroes its depth whenever it reads
+                             # above zero: a 2D plan is flown at the scenario's [sim] depth
+                             *(["--depth", f"{sim_depth(sc):g}"] if ardusub is not None and sc.ndim == 2
+                               else []),
                              *sign, *z]),
     ]
     if ardusub is None:

@@ -22,7 +22,7 @@ from protocol import keys
 from protocol.bus import subscribe_presence
 from protocol.codec import ENCODING, encode
 from protocol.messages import Goal, Truth
-from protocol.scenario import Scenario
+from protocol.scenario import Scenario, sim_depth
 from sim.currents import CurrentField, make_current
 
 HOLD_GOAL = "launch-hold"
@@ -40,20 +40,31 @@ HOLD_STILL_S = 2.0
 HOLD_SETTLE_MAX_S = 20.0
 
 
+#: [m] a 2D scenario on ArduSub is flown at its [sim] depth (the controller's --depth): the vehicle, booted at
+#: the surface, dives there while it holds, and is still only within this of it
+HOLD_DEPTH = 0.2
+
+
 class StillWatch:
     """How long [s] the navigation has stayed within ``radius`` [m] of ``point`` and slower than
-    ``speed`` [m/s], from the positions and velocities given to :meth:`update` (pure)."""
+    ``speed`` [m/s], from the positions and velocities given to :meth:`update` (pure). With ``depth``
+    (a 2D point flown at that depth [m]) also within :data:`HOLD_DEPTH` of it, its vertical speed
+    counted."""
 
     def __init__(self, point: tuple[float, ...], radius: float = HOLD_RADIUS,
-                 speed: float = HOLD_SPEED) -> None:
-        self.point, self.radius, self.speed = tuple(point), radius, speed
+                 speed: float = HOLD_SPEED, depth: float | None = None) -> None:
+        self.point, self.radius, self.speed, self.depth = tuple(point), radius, speed, depth
         self.since = math.inf
 
     def update(self, now: float, position: tuple[float, ...], velocity: tuple[float, ...]) -> float:
         """Take one navigation sample at ``now`` [s]; the time it has been still for [s] (0: not still)."""
         n = len(self.point)
+        depth = self.depth
+        deep = depth is not None and len(position) > n
+        m = n + 1 if deep and len(velocity) > n else n
         still = (math.dist(position[:n], self.point) <= self.radius
-                 and math.sqrt(sum(v * v for v in velocity[:n])) <= self.speed)
+                 and math.sqrt(sum(v * v for v in velocity[:m])) <= self.speed
+                 and (depth is None or len(position) <= n or abs(position[n] - depth) <= HOLD_DEPTH))
         self.since = min(self.since, now) if still else math.inf
         return now - self.since if still else 0.0
 
@@ -158,7 +169,8 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
                             speed=sc.speed)
                 send_goal(session, vehicle, hold)
                 hold_sent = True
-                still = StillWatch(hold.position) if match_current else None
+                still = (StillWatch(hold.position, depth=sim_depth(sc) if sc.ndim == 2 else None)
+                         if match_current else None)
                 print("launch: hold goal at the start sent (engages the vehicle once its EKF has a "
                       "position)", flush=True)
             if hold_first:

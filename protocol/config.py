@@ -195,6 +195,9 @@ KEYS: tuple[Key, ...] = (
         "nearest the vehicle as a position target, the velocity as feed-forward; over_ground only); "
         "default by the velocity semantics", _one("controller", "setpoint"),
         choices=("velocity", "position_velocity")),
+    Key("controller", "depth", "float", "fly 2D plans at this depth below the local origin (default: the "
+        "depth the vehicle has when sending begins)", _one("controller", "depth"), unit="m",
+        lo=0.0, hi=11000.0),
     Key("controller", "current_stale", "float", "estimate age that raises a warning",
         _one("controller", "current_stale"), unit="s"),
     Key("controller", "current_hold", "float", "estimate age after which the current is unknown (hold)",

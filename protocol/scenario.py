@@ -318,6 +318,19 @@ def parse_scenario(data: dict[str, Any], *, base: Path | None = None, name: str 
     )
 
 
+SIM_DEPTH = 2.0  # [m] default ``[sim] depth``
+
+
+def sim_depth(sc: Scenario) -> float:
+    """``[sim] depth`` [m]: the depth a 2D scenario's vehicle flies at (the simulator's vehicle, and
+    ArduSub SITL's through the controller's ``--depth``), in [0, 11000]; :data:`SIM_DEPTH` when absent."""
+    t = sc.raw.get("sim")
+    depth = t.get("depth", SIM_DEPTH) if isinstance(t, dict) else SIM_DEPTH
+    if isinstance(depth, bool) or not isinstance(depth, (int, float)) or not 0.0 <= depth <= 11000.0:
+        raise ScenarioError(f"[sim] depth must be a number of metres in [0, 11000], got {depth!r}")
+    return float(depth)
+
+
 def load_scenario(path: str | Path) -> Scenario:
     """Read a scenario TOML file."""
     p = Path(path)

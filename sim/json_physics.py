@@ -50,7 +50,7 @@ from protocol.bus import (
 )
 from protocol.cli_args import rate
 from protocol.messages import NavState, Status, Truth
-from protocol.scenario import Scenario, ScenarioError, load_scenario
+from protocol.scenario import Scenario, ScenarioError, load_scenario, sim_depth
 from sim import rigid_body as rb
 from sim.current_files import load_grid
 from sim.currents import make_current
@@ -270,12 +270,8 @@ def current_context(sc: Scenario, shape: tuple[int, ...],
     half = sc.cell_size / 2.0
     extent = tuple((sc.origin[i] + o[i] - half, sc.origin[i] + o[i] + (shape[i] - 0.5) * sc.cell_size)
                    for i in range(2))
-    sim_t = sc.raw.get("sim")
-    depth = sim_t.get("depth", 2.0) if isinstance(sim_t, dict) else 2.0
-    if isinstance(depth, bool) or not isinstance(depth, (int, float)) or not 0.0 <= depth <= 11000.0:
-        raise ScenarioError(f"[sim] depth must be a number of metres in [0, 11000], got {depth!r}")
     gridded = sc.current.model == "grid" and "file" in sc.current.params
-    return {"depth": float(depth), "geo_origin": sc.sim_origin, "extent": extent,
+    return {"depth": sim_depth(sc), "geo_origin": sc.sim_origin, "extent": extent,
             "grid": load_grid(sc.current.params["file"]) if gridded else None}
 
 

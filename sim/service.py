@@ -52,7 +52,7 @@ from protocol.bus import Bus, BusConfig, open_session
 from protocol.mavlink import ardusub as ml_sub
 from protocol.mavlink import link as ml_link
 from protocol.messages import Status, Truth
-from protocol.scenario import Scenario, ScenarioError, load_scenario
+from protocol.scenario import Scenario, ScenarioError, load_scenario, sim_depth
 from sim.current_files import scenario_current
 from sim.dvl import DvlConfig, Seabed, SimDvl
 from sim.dvl_server import DvlServer
@@ -96,12 +96,10 @@ def build_world(sc: Scenario, radius: float | None = None) -> tuple[World, dict[
     """The physical world of scenario ``sc`` and its ``[sim]`` options (validated); ``radius`` [m]
     overrides the scenario's hull radius."""
     t = _sim_table(sc)
-    depth = t.get("depth", 2.0)
+    depth = sim_depth(sc)
     origin = t.get("origin", [47.0, 8.0])
     density = t.get("water_density", ml_sub.FRESH_WATER)
     ekf_delay = t.get("ekf_delay_s", DEFAULT_EKF_DELAY)
-    if isinstance(depth, bool) or not isinstance(depth, (int, float)) or not 0.0 <= depth <= 11000.0:
-        raise ScenarioError(f"[sim] depth must be a number of metres in [0, 11000], got {depth!r}")
     if (not isinstance(origin, list) or len(origin) != 2
             or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in origin)
             or not (-89.0 <= origin[0] <= 89.0 and -180.0 <= origin[1] <= 180.0)):

@@ -42,7 +42,7 @@ from protocol.messages import (
     Truth,
 )
 from protocol.net import free_port
-from protocol.scenario import load_scenario
+from protocol.scenario import load_scenario, sim_depth
 from protocol.vehicle_session import VehicleSession
 from sitl import ArdusubError
 from sitl.process import free_instance
@@ -492,9 +492,12 @@ def engage_at_start(st: Stack, goal_id: str = "hold", timeout: float = 120.0) ->
     """ArduSub SITL: a goal where the vehicle is, so that the controller engages it (GUIDED is
     refused for ~30-40 s after boot), then wait for GUIDED + armed and for the truth bridge's
     current. A SITL booted faster than :attr:`Stack.speedup` (``boot_speedup``,
-    :func:`set_sim_speedup`) is set back to it once engaged."""
+    :func:`set_sim_speedup`) is set back to it once engaged. A 2D scenario on ArduSub is flown at
+    its ``[sim] depth`` (the controller's ``--depth``): the vehicle, booted at the surface, dives
+    there while it holds; this waits until it is within 0.2 m of it."""
+    sc = load_scenario(st.scenario)
     nav = st.wait_nav(timeout=timeout)
-    st.send_goal(list(nav.position[: load_scenario(st.scenario).ndim]), goal_id)
+    st.send_goal(list(nav.position[: sc.ndim]), goal_id)
 
     def engaged() -> bool:
         st.check_running()
@@ -503,6 +506,14 @@ def engage_at_start(st: Stack, goal_id: str = "hold", timeout: float = 120.0) ->
     wait_for(engaged, timeout, "the vehicle GUIDED and armed")
     if st.ardusub is not None and st.sim_speedup != st.speedup:
         set_sim_speedup(st, st.speedup)
+    if st.ardusub is not None and sc.ndim == 2:
+        depth = sim_depth(sc)
+
+        def at_depth() -> bool:
+            st.check_running()
+            navs = st.rec.snapshot("nav")
+            return bool(navs) and abs(navs[-1].position[2] - depth) < 0.2
+        wait_for(at_depth, 60.0, f"the vehicle at its [sim] depth {depth:g} m")
 
 
 @contextlib.contextmanager

@@ -85,6 +85,12 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, LogOptions]:
                         "its feed-forward: the autopilot's position loop holds the path; over_ground "
                         "vehicles, local_ned frame); default: by the velocity semantics "
                         f"({', '.join(f'{k}: {v}' for k, v in DEFAULT_SETPOINT.items())})")
+    p.add_argument("--depth", type=number(0.0, 11000.0, "m"), default=None,
+                   help="fly 2D plans at this depth [m] below the local frame's origin (position "
+                        "targets' z; velocity setpoints close vz on it); default: the depth the vehicle "
+                        "has when sending begins. On ArduSub give one below the surface: it re-zeroes "
+                        "its depth whenever the pressure sensor reads above zero, so a vehicle held at "
+                        "the surface climbs (docs/ardusub.md)")
     p.add_argument("--tolerance", type=number(0.0, 100.0, "m", open_lo=True), default=d.tolerance,
                    help="arrival radius [m] (default %(default)s)")
     p.add_argument("--current-stale", type=number(0.0, 3600.0, "s", open_lo=True),
@@ -145,7 +151,7 @@ def parse_args(argv: list[str]) -> tuple[ControllerConfig, LogOptions]:
                                     uncertainty_gain=ns.uncertainty_gain,
                                     sigma_growth=ns.sigma_growth, heading=ns.heading,
                                     uncertainty_floor=ns.uncertainty_floor,
-                                    on_override=ns.on_override, setpoint=ns.setpoint,
+                                    on_override=ns.on_override, setpoint=ns.setpoint, depth=ns.depth,
                                     nav=NavQualitySettings(slow_ratio=ns.nav_slow_ratio,
                                                            hold_ratio=ns.nav_hold_ratio,
                                                            resume_ratio=ns.nav_slow_ratio,

@@ -19,8 +19,8 @@ Degraded inputs:
   over-ground velocity ``s v_d``; ``water_relative``: v_plan) and, when no positive speed along
   the path is reachable, on ``infeasible`` (hold / continue / abort; docs/ICD.md);
 * ``setpoint = "position_velocity"`` (over-ground vehicles): the tick's result also carries a
-  position target, the path follower's progress point (2D plans at the depth latched when sending
-  began), which the adapter sends with the velocity as its feed-forward; velocity only while an
+  position target, the path follower's progress point (2D plans at ``depth``, or the depth latched
+  when sending began), which the adapter sends with the velocity as its feed-forward; velocity only while an
   infeasible current's action is being sent (docs/ICD.md, "MAVLink");
 * the autopilot's navigation degraded (its EKF_STATUS_REPORT, ``tick(ekf=...)``): the velocity is
   scaled by :mod:`services.controller.navquality`'s speed law, zero (a velocity-only hold, the goal
@@ -113,6 +113,13 @@ class ControllerSettings:
     # its feed-forward: the autopilot's own position loop closes the cross-track, over_ground only);
     # None = by the semantics (:data:`DEFAULT_SETPOINT`)
     setpoint: str | None = None
+    # [m] the depth (NED z of the local frame, down) a 2D plan is flown at: its position targets'
+    # z, and a velocity-only setpoint's vz closes on it (the vertical cross-track gain); None: the
+    # depth the vehicle has when the controller begins sending. ArduSub re-zeroes its depth
+    # whenever the pressure sensor reads above its zero (Sub::read_barometer), so a vehicle held at
+    # the surface where it booted ratchets its zero upwards and climbs out of the water
+    # (docs/ardusub.md): a 2D plan on ArduSub is flown below the surface
+    depth: float | None = None
     # someone else changed the mode or disarmed while the controller had the vehicle: "suspend"
     # the goal until a Resume (or a new goal), or "abort" it (cancelled with the planner)
     on_override: str = "suspend"
@@ -139,6 +146,11 @@ class ControllerSettings:
                                   or not math.isfinite(x) or x < 0.0):
                 raise ValueError(f"{name} must be a finite number >= 0 [1/s] (or None: by the "
                                  f"semantics), got {x!r}")
+        d = self.depth
+        if d is not None and (isinstance(d, bool) or not isinstance(d, (int, float))
+                              or not math.isfinite(d) or not 0.0 <= d <= 11000.0):
+            raise ValueError(f"depth must be a number of metres in [0, 11000] (or None: the depth the "
+                             f"vehicle has), got {self.depth!r}")
         if not (isinstance(self.cross_max, (int, float)) and math.isfinite(self.cross_max)
                 and self.cross_max > 0.0):
             raise ValueError(f"cross_max must be a finite number > 0 [m/s], got {self.cross_max!r}")
@@ -663,6 +675,8 @@ class ControllerCore:
         if target is not None and position_age > STALE_POSITION:
             sent = along_path(follower, g.progress, sent)
         cmd = tuple(sent) + (0.0,) * (3 - ndim)
+        if ndim == 2 and target is None and self.s.depth is not None and len(position) > 2:
+            cmd = (cmd[0], cmd[1], self._depth_rate(float(position[2])))
         self.last_command = cmd
         heading = self._heading(v_d, goal_heading)
         sp = Setpoint(stamp=now, goal_id=goal_id, v_desired=c.v_desired, v_current=c.v_current,
@@ -675,18 +689,26 @@ class ControllerCore:
     def _position_target(self, follower: PathFollower, progress: float, on_path: bool,
                          position: Vec) -> Vec | None:
         """The position target [m] NED of a ``position_velocity`` setpoint: the follower's progress
-        point (the path point nearest the vehicle, or the hold point), at the depth latched when the
-        controller began sending for a 2D plan. None (a velocity-only setpoint) for ``velocity``,
+        point (the path point nearest the vehicle, or the hold point); a 2D plan's at ``depth``, or at
+        the depth latched when the controller began sending. None (a velocity-only setpoint) for ``velocity``,
         and while what is sent is not the velocity along the path (``on_path`` false: an infeasible
         current's hold or full speed), so that the autopilot is not pulled back to the path then."""
         if self.s.setpoint_kind != POSITION_VELOCITY:
             return None
         if self._depth is None:
-            self._depth = float(position[2]) if len(position) > 2 else 0.0
+            self._depth = (self.s.depth if self.s.depth is not None
+                           else float(position[2]) if len(position) > 2 else 0.0)
         if not on_path:
             return None
         foot = tuple(float(x) for x in follower.point_at(progress))
         return foot if len(foot) == 3 else (foot[0], foot[1], self._depth)
+
+    def _depth_rate(self, z: float) -> float:
+        """[m/s] down: a velocity-only setpoint's vz for a 2D plan at ``depth``, the vertical
+        cross-track law (its gain, :data:`CROSS_GAIN`'s when that is 0), at most ``cross_max``."""
+        assert self.s.depth is not None
+        k = self.cross_gain[1] or CROSS_GAIN[1]
+        return max(-self.s.cross_max, min(self.s.cross_max, k * (self.s.depth - z)))
 
     def _heading(self, v_d: Vec, goal_heading: float | None) -> float | None:
         """The heading [deg] to command: the goal's; else with ``heading = "path"`` the direction

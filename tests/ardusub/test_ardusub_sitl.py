@@ -36,6 +36,7 @@ from protocol import vehicle_session as vs
 from protocol.mavlink import companion as ml_comp
 from protocol.mavlink import link as ml_link
 from protocol.messages import Event
+from protocol.scenario import load_scenario, sim_depth
 
 BINARY = ardusub_binary()
 pytestmark = [
@@ -112,10 +113,13 @@ def test_truth_bridge_publishes_sitl_truth_in_the_local_frame(stack: Stack):
     assert math.dist(truth.position[:2], nav.position[:2]) < 0.3  # EKF vs truth
     rate = len([t for t in stack.rec.snapshot("truth") if t.stamp > time.time() - 2.0]) / 2.0
     assert rate >= 15.0
-    # a 2D mission flies where the vehicle boots: at the surface (the controller sends vz = 0)
+    # a 2D mission flies at the scenario's [sim] depth (the controller's --depth), not where the vehicle
+    # boots: at the surface ArduSub re-zeroes its depth whenever it reads above zero and the vehicle climbs
     z = status.details["position"][2]
-    print(f"\ntruth z {z:+.3f} m (NED, EKF origin), nav depth {nav.depth:+.3f} m, truth rate {rate:.1f} Hz")
-    assert abs(z) < 0.5
+    depth = sim_depth(load_scenario(stack.scenario))
+    print(f"\ntruth z {z:+.3f} m (NED, EKF origin), nav depth {nav.depth:+.3f} m, [sim] depth {depth:g} m, "
+          f"truth rate {rate:.1f} Hz")
+    assert abs(z - depth) < 0.3 and abs(nav.position[2] - depth) < 0.2
 
 
 # still water, then 0.3 m/s across the path, then 0.5 m/s; there and back again

@@ -69,3 +69,10 @@ def test_the_vehicle_is_still_once_near_the_hold_point_and_slow_and_the_clock_re
     assert w.update(4.5, (0.0, HOLD_RADIUS + 0.01), (0.0, 0.0)) == 0.0  # too far
     assert w.update(5.0, (0.0, 0.0, 3.0), (0.0, 0.0, 0.0)) == 0.0  # in 2D the depth does not count
     assert w.update(6.0, (0.0, 0.0, 3.0), (0.0, 0.0, 0.0)) == pytest.approx(1.0)
+    # a 2D point flown at a depth (ArduSub: the controller's --depth): diving there is not still
+    from deploy.launch_supervise import HOLD_DEPTH
+    d = StillWatch((0.0, 0.0), depth=2.0)
+    assert d.update(0.0, (0.0, 0.0, 0.1), (0.0, 0.0, 0.0)) == 0.0  # at the surface where it booted
+    assert d.update(1.0, (0.0, 0.0, 1.9), (0.0, 0.0, 0.3)) == 0.0  # nearly there, still descending
+    assert d.update(2.0, (0.0, 0.0, 2.0 - HOLD_DEPTH + 0.01), (0.0, 0.0, 0.02)) == 0.0
+    assert d.update(3.0, (0.0, 0.0, 2.05), (0.0, 0.0, 0.0)) == pytest.approx(1.0)

@@ -222,6 +222,43 @@ def test_position_velocity_holds_at_the_goal_point_and_relatches_the_depth_after
     assert r3.position[2] == pytest.approx(2.0, abs=0.05)
 
 
+def test_a_2d_plan_is_flown_at_the_set_depth_in_both_setpoint_kinds():
+    """``depth`` (the launcher's ``--depth`` for ArduSub, which re-zeroes its depth whenever it reads
+    above zero at the surface): position targets hold it; velocity setpoints close vz on it by the
+    vertical cross-track gain, at most cross_max; the horizontal command is unchanged; a 3D plan's
+    depth is its path's, and a vehicle at the depth gets vz = 0."""
+    c = posvel_core(depth=2.0)
+    c.on_plan(plan(), 1.0)
+    c.on_current(est((0.0, 0.0, 0.0)), 1.0)
+    r = c.tick(1.0, (2.0, 0.3, 0.05), link_ok=True, engaged=True)  # at the surface, where it booted
+    assert r.position == pytest.approx((2.0, 0.0, 2.0)) and r.command[2] == 0.0
+    ref = ControllerCore(ControllerSettings())
+    ref.on_estimator_presence(True)
+    ref.on_plan(plan(), 1.0)
+    ref.on_current(est((0.0, 0.0, 0.0)), 1.0)
+    r0 = ref.tick(1.0, (2.0, 0.3, 0.05), link_ok=True, engaged=True)
+    v = ControllerCore(ControllerSettings(depth=2.0))
+    v.on_estimator_presence(True)
+    v.on_plan(plan(), 1.0)
+    v.on_current(est((0.0, 0.0, 0.0)), 1.0)
+    r1 = v.tick(1.0, (2.0, 0.3, 0.05), link_ok=True, engaged=True)
+    assert r1.position is None and r1.command[:2] == pytest.approx(r0.command[:2]) and r0.command[2] == 0.0
+    assert r1.command[2] == pytest.approx(1.0)  # 1.95 m too shallow x 1 /s, at most cross_max 1 m/s
+    assert v.tick(1.05, (2.1, 0.3, 1.8), link_ok=True, engaged=True).command[2] == pytest.approx(0.2)
+    assert v.tick(1.1, (2.2, 0.3, 2.0), link_ok=True, engaged=True).command[2] == pytest.approx(0.0)
+    assert v.tick(1.15, (2.3, 0.3, 2.3), link_ok=True, engaged=True).command[2] == pytest.approx(-0.3)
+    v3 = ControllerCore(ControllerSettings(depth=2.0))
+    v3.on_estimator_presence(True)
+    v3.on_plan(plan(goal_id="g3", wps=((0.0, 0.0, 1.0), (10.0, 0.0, 1.0))), 1.0)
+    v3.on_current(est((0.0, 0.0, 0.0)), 1.0)
+    r3 = v3.tick(1.0, (5.0, 0.0, 1.0), link_ok=True, engaged=True)
+    assert r3.command[2] == pytest.approx(0.0, abs=1e-9)
+    with pytest.raises(ValueError, match="depth"):
+        ControllerSettings(depth=-1.0)
+    with pytest.raises(ValueError, match="depth"):
+        ControllerSettings(depth=float("nan"))
+
+
 def test_position_velocity_sends_velocity_only_while_the_current_is_too_strong():
     c = posvel_core(max_speed=0.3)
     c.on_plan(plan(), 1.0)
