@@ -53,6 +53,13 @@ def fleet_router_file(state_dir: Path) -> Path:
     return state_dir / "zenohd-fleet.json5"
 
 
+def ardusub_depth(sc: Scenario) -> float | None:
+    """[m] the depth a scenario is flown at on ArduSub SITL (the controller's ``--depth``): a 2D one's
+    ``[sim] depth``, None in 3D (the path's own). ArduSub boots at the surface and re-zeroes its depth
+    whenever its pressure sensor reads above zero, so a vehicle held there climbs (docs/ardusub.md)."""
+    return sim_depth(sc) if sc.ndim == 2 else None
+
+
 def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: int,
                    listen: str | None, state_dir: Path,
                    secrets: Path | None = None,
@@ -103,6 +110,7 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
             raise ValueError("--gcs with --sitl ardusub: the SITL's ground-station port is its SERIAL2 "
                              f"(tcp:127.0.0.1:{pilot_port(ardusub.setup)})")
         scen = str(ardusub.setup.scenario)
+    depth = ardusub_depth(sc) if ardusub is not None else None
     cmds: list[tuple[str, list[str]]] = []
     if listen:
         if secrets is None:
@@ -126,10 +134,7 @@ def child_commands(sc: Scenario, *, endpoint: str, vehicle: str, mavlink_port: i
                              *(["--tlog", str(tlog)] if tlog is not None else []),
                              *(["--ekf-origin", ",".join(f"{x:.7f}" for x in ardusub.ekf_origin)]
                                if ardusub is not None and ardusub.ekf_origin is not None else []),
-                             # ArduSub boots at the surface and re-zeroes its depth whenever it reads
-                             # above zero: a 2D plan is flown at the scenario's [sim] depth
-                             *(["--depth", f"{sim_depth(sc):g}"] if ardusub is not None and sc.ndim == 2
-                               else []),
+                             *(["--depth", f"{depth:g}"] if depth is not None else []),
                              *sign, *z]),
     ]
     if ardusub is None:

@@ -15,14 +15,14 @@ from pathlib import Path
 import zenoh
 
 from deploy.goal_summary import GoalLedger
-from deploy.launch_children import SERVICES
+from deploy.launch_children import SERVICES, ardusub_depth
 from deploy.launch_monitor import Monitor, watch
 from deploy.procs import Child, last_line
 from protocol import keys
 from protocol.bus import subscribe_presence
 from protocol.codec import ENCODING, encode
 from protocol.messages import Goal, Truth
-from protocol.scenario import Scenario, sim_depth
+from protocol.scenario import Scenario
 from sim.currents import CurrentField, make_current
 
 HOLD_GOAL = "launch-hold"
@@ -59,12 +59,11 @@ class StillWatch:
     def update(self, now: float, position: tuple[float, ...], velocity: tuple[float, ...]) -> float:
         """Take one navigation sample at ``now`` [s]; the time it has been still for [s] (0: not still)."""
         n = len(self.point)
-        depth = self.depth
-        deep = depth is not None and len(position) > n
-        m = n + 1 if deep and len(velocity) > n else n
+        dz = abs(position[n] - self.depth) if self.depth is not None and len(position) > n else None
+        m = n + 1 if dz is not None and len(velocity) > n else n
         still = (math.dist(position[:n], self.point) <= self.radius
                  and math.sqrt(sum(v * v for v in velocity[:m])) <= self.speed
-                 and (depth is None or len(position) <= n or abs(position[n] - depth) <= HOLD_DEPTH))
+                 and (dz is None or dz <= HOLD_DEPTH))
         self.since = min(self.since, now) if still else math.inf
         return now - self.since if still else 0.0
 
@@ -169,8 +168,7 @@ def supervise(session: zenoh.Session, sc: Scenario, vehicle: str, children: list
                             speed=sc.speed)
                 send_goal(session, vehicle, hold)
                 hold_sent = True
-                still = (StillWatch(hold.position, depth=sim_depth(sc) if sc.ndim == 2 else None)
-                         if match_current else None)
+                still = StillWatch(hold.position, depth=ardusub_depth(sc)) if match_current else None
                 print("launch: hold goal at the start sent (engages the vehicle once its EKF has a "
                       "position)", flush=True)
             if hold_first:

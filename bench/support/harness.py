@@ -22,7 +22,8 @@ from typing import Any, TypeVar
 import zenoh
 
 from deploy import procs
-from deploy.launch_children import ArdusubRun, child_commands, child_cwd, scenario_dvl_port
+from deploy.launch_children import ArdusubRun, ardusub_depth, child_commands, child_cwd, scenario_dvl_port
+from deploy.launch_supervise import HOLD_DEPTH
 from protocol import keys
 from protocol import vehicle_session as vs
 from protocol.bus import BusConfig, open_session, subscribe_decoded, subscribe_presence
@@ -42,7 +43,7 @@ from protocol.messages import (
     Truth,
 )
 from protocol.net import free_port
-from protocol.scenario import load_scenario, sim_depth
+from protocol.scenario import load_scenario
 from protocol.vehicle_session import VehicleSession
 from sitl import ArdusubError
 from sitl.process import free_instance
@@ -494,7 +495,7 @@ def engage_at_start(st: Stack, goal_id: str = "hold", timeout: float = 120.0) ->
     current. A SITL booted faster than :attr:`Stack.speedup` (``boot_speedup``,
     :func:`set_sim_speedup`) is set back to it once engaged. A 2D scenario on ArduSub is flown at
     its ``[sim] depth`` (the controller's ``--depth``): the vehicle, booted at the surface, dives
-    there while it holds; this waits until it is within 0.2 m of it."""
+    there while it holds; this waits until it is within ``HOLD_DEPTH`` (0.2 m) of it, as the launcher does."""
     sc = load_scenario(st.scenario)
     nav = st.wait_nav(timeout=timeout)
     st.send_goal(list(nav.position[: sc.ndim]), goal_id)
@@ -506,13 +507,12 @@ def engage_at_start(st: Stack, goal_id: str = "hold", timeout: float = 120.0) ->
     wait_for(engaged, timeout, "the vehicle GUIDED and armed")
     if st.ardusub is not None and st.sim_speedup != st.speedup:
         set_sim_speedup(st, st.speedup)
-    if st.ardusub is not None and sc.ndim == 2:
-        depth = sim_depth(sc)
-
+    depth = ardusub_depth(sc) if st.ardusub is not None else None
+    if depth is not None:
         def at_depth() -> bool:
             st.check_running()
             navs = st.rec.snapshot("nav")
-            return bool(navs) and abs(navs[-1].position[2] - depth) < 0.2
+            return bool(navs) and abs(navs[-1].position[2] - depth) < HOLD_DEPTH
         wait_for(at_depth, 60.0, f"the vehicle at its [sim] depth {depth:g} m")
 
 
